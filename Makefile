@@ -1,0 +1,30 @@
+# Two commands: `make demo` and `make test`. Both create .venv with pinned versions first.
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.contour_net-installed
+
+.PHONY: demo test bench clean venv
+
+venv: $(STAMP)
+
+$(STAMP): requirements.txt constraints.txt setup.py setup.cfg package.xml
+	$(PYTHON) -m venv $(VENV)
+	@echo "installing pinned dependencies into $(VENV) (log: $(VENV)/install.log)"
+	$(PY) -m pip install --quiet --no-warn-script-location -r requirements.txt -c constraints.txt \
+		> $(VENV)/install.log 2>&1 || { cat $(VENV)/install.log; exit 1; }
+	$(PY) -m pip install --quiet --no-warn-script-location --no-deps --no-build-isolation -e . \
+		>> $(VENV)/install.log 2>&1 || { cat $(VENV)/install.log; exit 1; }
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(PY) -m contour_net demo
+
+test: $(STAMP)
+	$(PY) -m pytest -q
+
+bench: $(STAMP)
+	$(PY) bench/bench_batch_2d.py
+
+clean:
+	rm -rf $(VENV) build *.egg-info

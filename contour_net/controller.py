@@ -1,0 +1,136 @@
+"""Contour-Net: the contact-driven state machine around the Hopf CPG (paper section 2.2).
+
+One :meth:`ContourNetController.step` advances N antennas by one control period. The ROS
+node calls it with N = 1; the offline tracers call it with thousands. There is no other
+implementation of the model.
+
+Order of one step, for each antenna:
+
+1. A contact *event* is the rising edge of the binary contact signal. Whatever the contact
+   lasts, only its first step forwards the phase (the "discrete pulse" block of figure 1).
+2. The oscillator derivative (x', y') at the moment the contact arrives is recorded: these
+   are the contact features of section 3.
+3. Any contact switches to sampling mode at once; T_sampling without contact switches back.
+4. On an event the phase is forwarded by 180 degrees (x, y -> -x, -y), or, in the
+   surface-normal variant (section 3.2), set so that the commanded velocity points along
+   the surface normal, the amplitude kept.
+5. The velocity command is (s1 x, s2 y) of the current state; then the oscillator advances
+   one Euler step with the parameters of the current mode.
+
+Velocity is commanded from the state *before* the Euler advance, so the first command
+after an event is exactly the reversed (or normal-aligned) direction.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .hopf import amplitude_and_phase, hopf_derivative, hopf_euler_step, state_from_phase
+from .params import ContourNetParams
+
+SEARCHING = 0
+SAMPLING = 1
+
+
+@dataclass
+class StepOutput:
+    """What one controller step produced, per antenna (arrays of length N)."""
+
+    velocity: np.ndarray       # (N, 2) joint velocity commands (s1 x, s2 y)
+    event: np.ndarray          # (N,) bool: a contact event (rising edge) this step
+    state_derivative: np.ndarray  # (N, 2) oscillator (x', y') when the contact arrived
+    sampling: np.ndarray       # (N,) bool: sampling mode after this step's switch
+
+
+class ContourNetController:
+    """N independent Contour-Net controllers advanced together."""
+
+    def __init__(self, params: ContourNetParams, n: int = 1, phase=0.0, amplitude=None):
+        if int(n) < 1:
+            raise ValueError(f'n must be >= 1, got {n!r}')
+        self.params = params
+        self.n = int(n)
+        amplitude = params.mu_searching if amplitude is None else amplitude
+        x, y = state_from_phase(np.broadcast_to(amplitude, (self.n,)), np.broadcast_to(phase, (self.n,)))
+        self.x = np.array(x, dtype=float)
+        self.y = np.array(y, dtype=float)
+        self.sampling = np.zeros(self.n, dtype=bool)
+        self.in_contact = np.zeros(self.n, dtype=bool)
+        self.time_since_contact = np.full(self.n, np.inf)
+        self.phase_forwards = np.zeros(self.n, dtype=np.int64)
+        self.steps = 0
+        self._scale = np.array([params.s1, params.s2])
+
+    # -- parameters of the current mode ------------------------------------------------
+    def mode_parameters(self):
+        """(mu, omega) arrays for each antenna's current mode."""
+        p = self.params
+        mu = np.where(self.sampling, p.mu_sampling, p.mu_searching)
+        omega = np.where(self.sampling, p.omega_sampling, p.omega_searching)
+        return mu, omega
+
+    @property
+    def mode(self) -> np.ndarray:
+        return np.where(self.sampling, SAMPLING, SEARCHING)
+
+    def velocity_command(self) -> np.ndarray:
+        """(N, 2) velocities (s1 x, s2 y) for the current oscillator state."""
+        return np.stack([self.x, self.y], axis=1) * self._scale
+
+    # -- the step -----------------------------------------------------------------------
+    def step(self, contact, normal=None) -> StepOutput:
+        """Advance every antenna by one control period.
+
+        contact: (N,) booleans, the binary contact signal sensed this period.
+        normal: optional (N, 2) surface normals in command (joint-velocity) space, used
+            only where ``params.normal_phase`` is set and an event occurs; a row of NaN or
+            zeros means "unknown" and falls back to the 180 degree forward.
+        """
+        p = self.params
+        contact = np.asarray(contact)
+        if contact.shape != (self.n,):
+            contact = np.broadcast_to(contact, (self.n,)) if contact.ndim == 0 else contact
+        if contact.shape != (self.n,):
+            raise ValueError(f'contact must have shape ({self.n},), got {contact.shape}')
+        contact = contact.astype(bool)
+
+        event = contact & ~self.in_contact
+        self.in_contact = contact.copy()
+
+        mu, omega = self.mode_parameters()
+        dx, dy = hopf_derivative(self.x, self.y, p.gamma, mu, omega)
+        state_derivative = np.where(event[:, None], np.stack([dx, dy], axis=1), np.nan)
+
+        self.time_since_contact = np.where(contact, 0.0, self.time_since_contact + p.dt)
+        self.sampling = contact | (self.sampling & (self.time_since_contact < p.t_sampling))
+
+        if event.any():
+            self._forward_phase(event, normal)
+
+        velocity = self.velocity_command()
+        mu, omega = self.mode_parameters()
+        self.x, self.y = hopf_euler_step(self.x, self.y, p.gamma, mu, omega, p.dt)
+        self.steps += 1
+        return StepOutput(velocity=velocity, event=event, state_derivative=state_derivative,
+                          sampling=self.sampling.copy())
+
+    def _forward_phase(self, event: np.ndarray, normal) -> None:
+        new_x = np.where(event, -self.x, self.x)
+        new_y = np.where(event, -self.y, self.y)
+        if self.params.normal_phase and normal is not None:
+            normal = np.asarray(normal, dtype=float)
+            if normal.shape != (self.n, 2):
+                raise ValueError(f'normal must have shape ({self.n}, 2), got {normal.shape}')
+            # Velocity is (s1 x, s2 y): to move along n the state must point along n / s.
+            direction = normal / self._scale
+            norm = np.linalg.norm(direction, axis=1)
+            usable = event & np.isfinite(norm) & (norm > 1e-12)
+            if usable.any():
+                amplitude, _ = amplitude_and_phase(self.x, self.y)
+                with np.errstate(invalid='ignore', divide='ignore'):
+                    unit = direction / norm[:, None]
+                new_x = np.where(usable, amplitude * unit[:, 0], new_x)
+                new_y = np.where(usable, amplitude * unit[:, 1], new_y)
+        self.x, self.y = new_x, new_y
+        self.phase_forwards += event

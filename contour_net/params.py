@@ -1,0 +1,211 @@
+"""Contour-Net parameters: one table of names, ranges and meanings, read from ROS params files.
+
+The YAML files in ``config/`` are in the standard ROS form
+(``node_name: {ros__parameters: {...}}``), so the same file serves
+``--ros-args --params-file`` and the offline tools. The ranges below are the single
+source of validation: the ROS node turns them into ``ParameterDescriptor`` ranges and the
+core refuses out-of-range values with the same reason.
+"""
+from __future__ import annotations
+
+import math
+import os
+import sys
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any, Mapping
+
+import yaml
+
+PACKAGE = 'contour_net'
+
+
+class ParameterError(ValueError):
+    """A parameter value that the model cannot run with; ``name`` says which."""
+
+    def __init__(self, name: str, reason: str):
+        super().__init__(f'parameter {name!r}: {reason}')
+        self.name = name
+        self.reason = reason
+
+
+class ParamsFileError(ValueError):
+    """A params file that cannot be used; the message names the file and the problem."""
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """Name, default, open/closed range and meaning of one numeric or boolean parameter."""
+
+    name: str
+    default: Any
+    low: float | None = None
+    high: float | None = None
+    low_inclusive: bool = False
+    unit: str = ''
+    description: str = ''
+
+    def check(self, value: Any) -> Any:
+        """Return the value converted to its type, or raise ParameterError with the reason."""
+        if isinstance(self.default, bool):
+            if not isinstance(value, bool):
+                raise ParameterError(self.name, f'must be true or false, got {value!r}')
+            return value
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ParameterError(self.name, f'must be a number, got {value!r}')
+        value = float(value)
+        if not math.isfinite(value):
+            raise ParameterError(self.name, f'must be finite, got {value!r}')
+        if self.low is not None:
+            if self.low_inclusive and value < self.low:
+                raise ParameterError(self.name, f'must be >= {self.low:g}, got {value:g}')
+            if not self.low_inclusive and value <= self.low:
+                raise ParameterError(self.name, f'must be > {self.low:g}, got {value:g}')
+        if self.high is not None and value > self.high:
+            raise ParameterError(self.name, f'must be <= {self.high:g}, got {value:g}')
+        return value
+
+    def range_text(self) -> str:
+        if self.low is None and self.high is None:
+            return ''
+        left = '[' if self.low_inclusive else '('
+        return f'{left}{self.low:g}, {self.high:g}]'
+
+
+# T_sampling default: one sampling period (2*pi/omega_sampling = 3.14 s) plus 60 %.
+# A probe that is still at the surface comes back to it within one sampling circle, so a
+# full period without contact means the surface is lost; the margin covers the amplitude
+# transient after the switch. See docs/MODEL.md.
+CONTOUR_NET_PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec('gamma', 4.0, 0.0, 1000.0, unit='1/s',
+              description='Hopf convergence speed gamma (Table 1)'),
+    ParamSpec('mu_searching', 1.0, 0.0, 100.0,
+              description='limit-cycle amplitude in searching mode'),
+    ParamSpec('mu_sampling', 0.2, 0.0, 100.0,
+              description='limit-cycle amplitude in sampling mode'),
+    ParamSpec('omega_searching', 1.0, 0.0, 1000.0, unit='rad/s',
+              description='angular frequency in searching mode'),
+    ParamSpec('omega_sampling', 2.0, 0.0, 1000.0, unit='rad/s',
+              description='angular frequency in sampling mode'),
+    ParamSpec('dt', 0.02, 0.0, 1.0, unit='s',
+              description='fixed forward-Euler time step (the control period)'),
+    ParamSpec('s1', 1.0, 0.0, 100.0,
+              description='velocity scale of joint 1: d(alpha)/dt = s1 * x'),
+    ParamSpec('s2', 1.0, 0.0, 100.0,
+              description='velocity scale of joint 2: d(beta)/dt = s2 * y'),
+    ParamSpec('t_sampling', 5.0, 0.0, 1.0e6, unit='s',
+              description='time without contact after which sampling mode returns to searching'),
+    ParamSpec('normal_phase', False,
+              description='set the phase after a contact so the probe leaves along the surface '
+                          'normal (paper section 3.2) instead of the fixed 180 degree forward'),
+)
+
+SPECS_BY_NAME = {spec.name: spec for spec in CONTOUR_NET_PARAMS}
+
+
+@dataclass(frozen=True)
+class ContourNetParams:
+    """Validated parameters of the Hopf CPG and the Contour-Net state machine (Table 1)."""
+
+    gamma: float = 4.0
+    mu_searching: float = 1.0
+    mu_sampling: float = 0.2
+    omega_searching: float = 1.0
+    omega_sampling: float = 2.0
+    dt: float = 0.02
+    s1: float = 1.0
+    s2: float = 1.0
+    t_sampling: float = 5.0
+    normal_phase: bool = False
+
+    def __post_init__(self):
+        for f in fields(self):
+            object.__setattr__(self, f.name, SPECS_BY_NAME[f.name].check(getattr(self, f.name)))
+        # The forward-Euler map rotates by asin(omega*dt) per step; beyond omega*dt = 1 it has
+        # no limit cycle at all, so the oscillator would not oscillate as Table 1 intends.
+        for name in ('omega_searching', 'omega_sampling'):
+            if getattr(self, name) * self.dt >= 1.0:
+                raise ParameterError(
+                    name, f'{name} * dt = {getattr(self, name) * self.dt:g} must be < 1 '
+                          'for the Euler-integrated oscillator to have a limit cycle')
+        for name in ('mu_searching', 'mu_sampling'):
+            if self.gamma * getattr(self, name) ** 2 * self.dt >= 1.0:
+                raise ParameterError(
+                    name, f'gamma * {name}^2 * dt = {self.gamma * getattr(self, name) ** 2 * self.dt:g}'
+                          ' must be < 1, or forward Euler overshoots the amplitude')
+
+    @classmethod
+    def from_mapping(cls, values: Mapping[str, Any], source: str = 'parameters') -> 'ContourNetParams':
+        unknown = sorted(set(values) - set(SPECS_BY_NAME))
+        if unknown:
+            raise ParamsFileError(f'{source}: unknown parameter(s) {", ".join(unknown)}; '
+                                  f'known: {", ".join(SPECS_BY_NAME)}')
+        return cls(**dict(values))
+
+    @classmethod
+    def from_file(cls, path: str | os.PathLike, node: str = 'cpg_node') -> 'ContourNetParams':
+        values = read_node_params(path, node)
+        try:
+            return cls.from_mapping(values, source=str(path))
+        except ParameterError as exc:
+            raise ParamsFileError(f'{path}: {exc}') from exc
+
+    def as_dict(self) -> dict[str, Any]:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    @property
+    def sampling_radius(self) -> float:
+        """Radius of the probe's circle in sampling mode, in command units (s * mu / omega)."""
+        return max(self.s1, self.s2) * self.mu_sampling / self.omega_sampling
+
+
+def read_params_file(path: str | os.PathLike) -> dict[str, dict[str, Any]]:
+    """Read a ROS params file into ``{node_name: {param: value}}`` (safe YAML only)."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ParamsFileError(f'{path}: cannot read: {exc.strerror or exc}') from exc
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ParamsFileError(f'{path}: not valid YAML: {exc}') from exc
+    if not isinstance(data, dict):
+        raise ParamsFileError(f'{path}: expected a mapping of node names, got {type(data).__name__}')
+    nodes: dict[str, dict[str, Any]] = {}
+    for node, body in data.items():
+        if not isinstance(body, dict) or set(body) != {'ros__parameters'} \
+                or not isinstance(body['ros__parameters'], dict):
+            raise ParamsFileError(f'{path}: node {node!r} must hold exactly one key '
+                                  "'ros__parameters' with a mapping of parameters")
+        nodes[str(node).lstrip('/')] = dict(body['ros__parameters'])
+    return nodes
+
+
+def read_node_params(path: str | os.PathLike, node: str) -> dict[str, Any]:
+    nodes = read_params_file(path)
+    if node not in nodes:
+        raise ParamsFileError(f'{path}: no section for node {node!r} (found: {", ".join(nodes) or "none"})')
+    return nodes[node]
+
+
+def config_dir() -> Path:
+    """The package's config/ folder: installed share/ (ament index or prefix) or the source tree."""
+    candidates = []
+    for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
+        if prefix:
+            candidates.append(Path(prefix) / 'share' / PACKAGE / 'config')
+    candidates.append(Path(__file__).resolve().parent.parent / 'config')
+    candidates.append(Path(sys.prefix) / 'share' / PACKAGE / 'config')
+    for candidate in candidates:
+        if (candidate / 'contour_net_2d.yaml').is_file():
+            return candidate
+    raise FileNotFoundError('contour_net config/ not found; looked in: '
+                            + ', '.join(str(c) for c in candidates))
+
+
+def default_params(dims: int) -> ContourNetParams:
+    """Table 1 of the paper, 2D or 3D column, from config/contour_net_<dims>d.yaml."""
+    if dims not in (2, 3):
+        raise ValueError(f'dims must be 2 or 3, got {dims!r}')
+    return ContourNetParams.from_file(config_dir() / f'contour_net_{dims}d.yaml')

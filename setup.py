@@ -1,0 +1,30 @@
+"""ament_python packaging of contour_net (also plain pip-installable)."""
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'contour_net'
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(include=['contour_net', 'contour_net.*', 'sim_bridge', 'sim_bridge.*']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
+        ('share/' + PACKAGE, ['package.xml']),
+        ('share/' + PACKAGE + '/config', sorted(glob('config/*.yaml'))),
+        ('share/' + PACKAGE + '/msg_docs', sorted(glob('msg_docs/*.md'))),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='contour_net developers',
+    maintainer_email='dev@contour-net.local',
+    description='Contour-Net: tactile contour tracing and shape recognition for a robot antenna',
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    entry_points={
+        'console_scripts': [
+            'contour-net = contour_net.cli:main',
+        ],
+    },
+)

@@ -1,0 +1,1 @@
+"""sim_bridge: simulated antennas that stand in for the hardware (PyBullet worlds)."""

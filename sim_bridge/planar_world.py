@@ -1,0 +1,164 @@
+"""The paper's 2D simulation: point probes moved by velocity commands among planar contours.
+
+Every contour is extruded into vertical walls (z in [-1, 1]) of a static PyBullet triangle
+mesh; the probes move in the z = 0 plane and each step's motion is a ray cast. N scenes
+(one probe each, any number of contours) live side by side in one PyBullet world, 50 units
+apart along x, and are stepped together with batched ray tests.
+
+Contact policy: a step whose segment crosses a contour is cut short and the probe rests
+``margin`` short of the surface, measured along the surface normal, so it never ends a
+step on or inside a contour. That step reports contact, the hit point and the normal.
+A probe pushing into the surface from rest stays where it is and keeps reporting contact.
+
+Only in-plane rays are cast, so the extruded walls need no caps.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from .pybullet_scene import BulletScene
+from .shapes2d import Contour
+
+WALL_HALF_HEIGHT = 1.0
+SCENE_SPACING = 50.0
+# Cosine floor for the margin pull-back: at grazing incidence the probe stops at most
+# margin / 0.05 before the hit point along its path.
+_MIN_COS = 0.05
+
+
+@dataclass
+class PlanarStep:
+    """Result of one world step, per probe."""
+
+    contact: np.ndarray   # (N,) bool
+    point: np.ndarray     # (N, 2) contact point on the surface, NaN where no contact
+    normal: np.ndarray    # (N, 2) outward unit normal at the contact, NaN where none
+    position: np.ndarray  # (N, 2) probe positions after the step
+
+
+def wall_mesh(contour: Contour, half_height: float = WALL_HALF_HEIGHT):
+    """Vertices and triangles of the contour's edges extruded into vertical quads."""
+    starts, ends = contour.segments()
+    count = len(starts)
+    vertices = np.empty((4 * count, 3))
+    vertices[0::4, :2] = starts
+    vertices[1::4, :2] = ends
+    vertices[2::4, :2] = ends
+    vertices[3::4, :2] = starts
+    vertices[0::4, 2] = vertices[1::4, 2] = -half_height
+    vertices[2::4, 2] = vertices[3::4, 2] = half_height
+    base = 4 * np.arange(count)[:, None]
+    triangles = np.concatenate([base + [0, 1, 2], base + [0, 2, 3]])
+    return vertices, triangles
+
+
+class PlanarWorld:
+    """N independent planar scenes, each with one point probe, in one PyBullet world."""
+
+    def __init__(self, scenes: Sequence[Sequence[Contour]], probe_positions, dt: float,
+                 margin: float = 1e-4, ray_batch: int = 256,
+                 normal_samples: int = 72, normal_radius: float = 0.05):
+        if dt <= 0 or not np.isfinite(dt):
+            raise ValueError(f'dt must be > 0, got {dt!r}')
+        if margin <= 0:
+            raise ValueError(f'margin must be > 0, got {margin!r}')
+        self.n = len(scenes)
+        self.dt = float(dt)
+        self.margin = float(margin)
+        self.normal_samples = int(normal_samples)
+        self.normal_radius = float(normal_radius)
+        self.contours = [list(scene) for scene in scenes]
+        self.offsets = np.zeros((self.n, 2))
+        self.offsets[:, 0] = SCENE_SPACING * np.arange(self.n)
+        self.position = np.array(probe_positions, dtype=float).reshape(self.n, 2)
+        self.scene = BulletScene(ray_batch=ray_batch)
+        for i, contours in enumerate(self.contours):
+            for contour in contours:
+                vertices, triangles = wall_mesh(contour)
+                self.scene.add_mesh(vertices, triangles, position=(*self.offsets[i], 0.0))
+
+    def close(self) -> None:
+        self.scene.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def _to_world(self, points: np.ndarray, index: np.ndarray) -> np.ndarray:
+        out = np.zeros((len(points), 3))
+        out[:, :2] = points + self.offsets[index]
+        return out
+
+    def cast(self, index: np.ndarray, starts: np.ndarray, ends: np.ndarray):
+        """Ray casts in scene-local 2D coordinates for the scenes ``index``.
+
+        Returns (hit, fraction, point, normal) with points and normals in local 2D.
+        """
+        index = np.asarray(index)
+        hits = self.scene.cast(self._to_world(starts, index), self._to_world(ends, index))
+        point = hits.point[:, :2] - self.offsets[index]
+        normal = hits.normal[:, :2]
+        with np.errstate(invalid='ignore'):
+            normal = normal / np.linalg.norm(normal, axis=1, keepdims=True)
+        return hits.hit, hits.fraction, point, normal
+
+    def step(self, velocity) -> PlanarStep:
+        """Move every probe by dt * velocity, stopping at the first surface crossed."""
+        velocity = np.asarray(velocity, dtype=float)
+        if velocity.shape != (self.n, 2):
+            raise ValueError(f'velocity must have shape ({self.n}, 2), got {velocity.shape}')
+        if not np.isfinite(velocity).all():
+            raise ValueError('velocity contains NaN or inf')
+        move = self.dt * velocity
+        length = np.linalg.norm(move, axis=1)
+        moving = np.flatnonzero(length > 0)
+        contact = np.zeros(self.n, dtype=bool)
+        point = np.full((self.n, 2), np.nan)
+        normal = np.full((self.n, 2), np.nan)
+        new_position = self.position.copy()
+        if len(moving):
+            start = self.position[moving]
+            end = start + move[moving]
+            hit, fraction, hit_point, hit_normal = self.cast(moving, start, end)
+            new_position[moving[~hit]] = end[~hit]
+            if hit.any():
+                idx = moving[hit]
+                direction = move[idx] / length[idx, None]
+                cos = np.abs(np.einsum('ij,ij->i', direction, hit_normal[hit]))
+                pull_back = self.margin / np.maximum(cos, _MIN_COS)
+                travel = np.maximum(fraction[hit] * length[idx] - pull_back, 0.0)
+                new_position[idx] = start[hit] + direction * travel[:, None]
+                contact[idx] = True
+                point[idx] = hit_point[hit]
+                normal[idx] = hit_normal[hit]
+        self.position = new_position
+        return PlanarStep(contact=contact, point=point, normal=normal, position=new_position.copy())
+
+    def estimate_normals(self, index, centers) -> np.ndarray:
+        """Surface normals by the paper's local 360 degree sub-sampling (footnote 1).
+
+        From each centre (a probe resting at the surface), ``normal_samples`` rays of length
+        ``normal_radius`` fan out over the full circle; the directions that run into the
+        surface are averaged like a mean resultant vector, and the normal is its opposite.
+        Rows with no ray hitting anything are NaN.
+        """
+        index = np.asarray(index)
+        centers = np.asarray(centers, dtype=float).reshape(len(index), 2)
+        k = self.normal_samples
+        angles = 2 * np.pi * np.arange(k) / k
+        fan = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+        starts = np.repeat(centers, k, axis=0)
+        ends = starts + self.normal_radius * np.tile(fan, (len(index), 1))
+        hit, _, _, _ = self.cast(np.repeat(index, k), starts, ends)
+        blocked = hit.reshape(len(index), k)
+        resultant = blocked.astype(float) @ fan
+        norm = np.linalg.norm(resultant, axis=1)
+        with np.errstate(invalid='ignore', divide='ignore'):
+            estimate = -resultant / norm[:, None]
+        estimate[norm < 1e-12] = np.nan
+        return estimate

@@ -1,0 +1,156 @@
+"""The Contour-Net state machine: modes, T_sampling, one phase forward per event, normals."""
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from contour_net.controller import SAMPLING, SEARCHING, ContourNetController
+from contour_net.params import ContourNetParams, ParameterError, default_params
+
+P2 = default_params(2)
+
+
+def controller(n=1, **overrides):
+    return ContourNetController(dataclasses.replace(P2, **overrides), n=n)
+
+
+def test_starts_searching_and_switches_to_sampling_on_the_contact_step():
+    c = controller()
+    c.step([False])
+    assert c.mode[0] == SEARCHING
+    out = c.step([True])
+    assert out.event[0] and out.sampling[0] and c.mode[0] == SAMPLING
+
+
+def test_sampling_mode_drives_the_amplitude_to_the_sampling_circle():
+    c = controller(t_sampling=1000.0)
+    c.step([True])
+    for _ in range(int(200.0 / P2.dt)):   # sampling mode relaxes at 2 gamma r^2 = 0.4 /s
+        c.step([False])
+    r = math.hypot(c.x[0], c.y[0])
+    # Euler circle of the 2D sampling mode: sqrt(0.04 + (1 - sqrt(1 - 0.04**2)) / 0.08)
+    assert r == pytest.approx(math.sqrt(0.04 + (1 - math.sqrt(1 - 0.04 ** 2)) / 0.08), rel=1e-6)
+
+
+def test_returns_to_searching_exactly_after_t_sampling_without_contact():
+    c = controller(t_sampling=1.0)
+    c.step([True])
+    steps_in_sampling = 0
+    while c.mode[0] == SAMPLING:
+        c.step([False])
+        steps_in_sampling += 1
+        assert steps_in_sampling < 1000
+    # time_since_contact reaches t_sampling after t_sampling / dt contact-free steps
+    assert steps_in_sampling == round(1.0 / P2.dt)
+
+
+def test_a_new_contact_restarts_the_sampling_clock():
+    c = controller(t_sampling=1.0)
+    c.step([True])
+    for _ in range(40):
+        c.step([False])
+    c.step([True])
+    for _ in range(40):
+        c.step([False])
+    assert c.mode[0] == SAMPLING     # 80 steps = 1.6 s since the first, 0.8 s since the last
+
+
+@pytest.mark.parametrize('duration', [1, 2, 10])
+def test_exactly_one_phase_forward_per_contact_event(duration):
+    c = controller()
+    for _ in range(5):
+        c.step([False])
+    before = np.array([c.x[0], c.y[0]])
+    out = c.step([True])
+    # The first command after the event is the reversed state (180 degree forward).
+    np.testing.assert_allclose(out.velocity[0], -before * [P2.s1, P2.s2], rtol=1e-12)
+    forwards = [out.event[0]]
+    for _ in range(duration - 1):
+        forwards.append(c.step([True]).event[0])
+    forwards.append(c.step([False]).event[0])
+    assert sum(forwards) == 1
+    assert c.phase_forwards[0] == 1
+
+
+def test_forward_is_a_pure_negation_of_the_state():
+    c = controller()
+    c.x[:] = 0.3
+    c.y[:] = -0.4
+    c.step([True])
+    # after the step the state advanced once from (-0.3, 0.4)
+    from contour_net.hopf import hopf_euler_step
+    ex, ey = hopf_euler_step(-0.3, 0.4, P2.gamma, P2.mu_sampling, P2.omega_sampling, P2.dt)
+    assert (c.x[0], c.y[0]) == pytest.approx((ex, ey), abs=1e-15)
+
+
+@pytest.mark.parametrize('s1,s2', [(1.0, 1.0), (0.5, 2.0)])
+def test_normal_phase_leaves_along_the_normal_with_the_amplitude_kept(s1, s2):
+    c = controller(n=3, normal_phase=True, s1=s1, s2=s2)
+    for _ in range(7):
+        c.step(np.zeros(3, bool))
+    amplitude = np.hypot(c.x, c.y)
+    angles = np.array([0.3, 2.0, -1.2])
+    normals = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    out = c.step(np.ones(3, bool), normals)
+    direction = out.velocity / np.linalg.norm(out.velocity, axis=1, keepdims=True)
+    np.testing.assert_allclose(direction, normals, atol=1e-12)
+    state = out.velocity / [s1, s2]
+    np.testing.assert_allclose(np.linalg.norm(state, axis=1), amplitude, rtol=1e-12)
+
+
+def test_normal_phase_without_a_usable_normal_falls_back_to_the_180_degree_forward():
+    c = controller(n=2, normal_phase=True)
+    c.step([False, False])
+    before = np.stack([c.x, c.y], axis=1)
+    out = c.step([True, True], np.array([[np.nan, np.nan], [0.0, 0.0]]))
+    np.testing.assert_allclose(out.velocity, -before, rtol=1e-12)
+
+
+def test_contact_features_are_the_oscillator_derivative_at_the_event():
+    from contour_net.hopf import hopf_derivative
+    c = controller()
+    for _ in range(3):
+        c.step([False])
+    x, y = c.x[0], c.y[0]
+    out = c.step([True])
+    expected = hopf_derivative(x, y, P2.gamma, P2.mu_searching, P2.omega_searching)
+    np.testing.assert_allclose(out.state_derivative[0], expected, rtol=1e-12)
+    assert np.isnan(c.step([True]).state_derivative[0]).all()   # no event, no sample
+
+
+def test_batch_equals_single_antennas():
+    rng = np.random.default_rng(3)
+    n, steps = 16, 400
+    contacts = rng.random((steps, n)) < 0.05
+    batch = ContourNetController(P2, n=n, phase=np.linspace(0, 6, n))
+    singles = [ContourNetController(P2, n=1, phase=phase) for phase in np.linspace(0, 6, n)]
+    for k in range(steps):
+        out = batch.step(contacts[k])
+        for i, single in enumerate(singles):
+            single_out = single.step(contacts[k, i:i + 1])
+            assert np.array_equal(single_out.velocity[0], out.velocity[i])
+    assert np.array_equal(batch.phase_forwards, [s.phase_forwards[0] for s in singles])
+
+
+def test_wrong_length_contact_is_refused():
+    c = controller(n=3)
+    with pytest.raises(ValueError, match='shape'):
+        c.step([True, False])
+
+
+@pytest.mark.parametrize('name,value', [
+    ('gamma', 0.0), ('gamma', -1.0), ('mu_searching', 0.0), ('mu_sampling', -0.2),
+    ('dt', 0.0), ('dt', -0.02), ('gamma', float('nan')), ('mu_sampling', float('nan')),
+    ('dt', float('inf')), ('omega_sampling', 0.0), ('t_sampling', 0.0), ('s1', 0.0),
+])
+def test_bad_parameters_raise_an_error_naming_the_parameter(name, value):
+    with pytest.raises(ParameterError) as info:
+        ContourNetParams(**{**P2.as_dict(), name: value})
+    assert info.value.name == name
+    assert name in str(info.value)
+
+
+def test_euler_instability_is_refused_with_a_reason():
+    with pytest.raises(ParameterError, match='omega_sampling'):
+        ContourNetParams(**{**P2.as_dict(), 'omega_sampling': 60.0})
