@@ -15,6 +15,8 @@ $(STAMP): requirements.txt constraints.txt setup.py setup.cfg package.xml
 		> $(VENV)/install.log 2>&1 || { cat $(VENV)/install.log; exit 1; }
 	$(PY) -m pip install --quiet --no-warn-script-location --no-deps --no-build-isolation -e . \
 		>> $(VENV)/install.log 2>&1 || { cat $(VENV)/install.log; exit 1; }
+	@# setup.cfg puts executables in lib/contour_net (where `ros2 run` looks); link them into bin.
+	for exe in $(VENV)/lib/contour_net/*; do ln -sf "../lib/contour_net/$$(basename $$exe)" $(VENV)/bin/; done
 	touch $(STAMP)
 
 demo: $(STAMP)

@@ -151,8 +151,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--trials', type=_positive_int, default=100, help='trials per noise level (default 100)')
     p.add_argument('--levels', default='0.5:10:0.5', help='noise levels r, start:stop:step (default 0.5:10:0.5)')
     p.add_argument('--seed', type=int, default=0)
-    p.add_argument('--budget', type=_positive_int, default=30000,
-                   help='step budget per trial (default 30000 = 600 s sim time; docs/MODEL.md)')
+    p.add_argument('--budget', type=_positive_int, default=100000,
+                   help='step budget per trial (default 100000 = 2000 s sim time; docs/MODEL.md)')
     p.add_argument('--png', metavar='FILE', help='write the success rates as a figure like figure 3B')
     p.add_argument('--no-progress', action='store_true', help='no progress bar on stderr')
     common(p)

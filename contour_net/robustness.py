@@ -52,7 +52,7 @@ def make_surfaces(levels, trials: int, seed: int):
 
 
 def robustness_sweep(params: ContourNetParams, levels, trials: int = 100, seed: int = 0,
-                     budget_steps: int = 30000, progress=None) -> dict:
+                     budget_steps: int = 100000, progress=None) -> dict:
     """Run the sweep; returns levels, success rates and per-trial outcomes."""
     if trials < 1:
         raise ValueError(f'trials must be >= 1, got {trials}')

@@ -2,8 +2,10 @@
 
 Every contour is extruded into vertical walls (z in [-1, 1]) of a static PyBullet triangle
 mesh; the probes move in the z = 0 plane and each step's motion is a ray cast. N scenes
-(one probe each, any number of contours) live side by side in one PyBullet world, 50 units
-apart along x, and are stepped together with batched ray tests.
+(one probe each, any number of contours) live side by side, 50 units apart along x, and
+are stepped together with batched ray tests. Scenes are sharded over several PyBullet
+clients of at most SCENES_PER_CLIENT each: PyBullet's ray cost grows with the number of
+bodies in a client (measured here: 0.4 us a ray with 1 body, 0.65 with 128, 3.2 with 1024).
 
 Contact policy: a step whose segment crosses a contour is cut short and the probe rests
 ``margin`` short of the surface, measured along the surface normal, so it never ends a
@@ -24,6 +26,7 @@ from .shapes2d import Contour
 
 WALL_HALF_HEIGHT = 1.0
 SCENE_SPACING = 50.0
+SCENES_PER_CLIENT = 64
 # Cosine floor for the margin pull-back: at grazing incidence the probe stops at most
 # margin / 0.05 before the hit point along its path.
 _MIN_COS = 0.05
@@ -71,17 +74,22 @@ class PlanarWorld:
         self.normal_samples = int(normal_samples)
         self.normal_radius = float(normal_radius)
         self.contours = [list(scene) for scene in scenes]
+        self.shard = np.arange(self.n) // SCENES_PER_CLIENT
         self.offsets = np.zeros((self.n, 2))
-        self.offsets[:, 0] = SCENE_SPACING * np.arange(self.n)
+        self.offsets[:, 0] = SCENE_SPACING * (np.arange(self.n) % SCENES_PER_CLIENT)
         self.position = np.array(probe_positions, dtype=float).reshape(self.n, 2)
-        self.scene = BulletScene(ray_batch=ray_batch)
+        self.clients = [BulletScene(ray_batch=ray_batch) for _ in range(int(self.shard[-1]) + 1)]
         for i, contours in enumerate(self.contours):
             for contour in contours:
                 vertices, triangles = wall_mesh(contour)
-                self.scene.add_mesh(vertices, triangles, position=(*self.offsets[i], 0.0))
+                self.clients[self.shard[i]].add_mesh(vertices, triangles,
+                                                     position=(*self.offsets[i], 0.0))
+        for client in self.clients:
+            client.prepare()
 
     def close(self) -> None:
-        self.scene.close()
+        for client in self.clients:
+            client.close()
 
     def __enter__(self):
         return self
@@ -100,12 +108,24 @@ class PlanarWorld:
         Returns (hit, fraction, point, normal) with points and normals in local 2D.
         """
         index = np.asarray(index)
-        hits = self.scene.cast(self._to_world(starts, index), self._to_world(ends, index))
-        point = hits.point[:, :2] - self.offsets[index]
-        normal = hits.normal[:, :2]
+        world_starts = self._to_world(starts, index)
+        world_ends = self._to_world(ends, index)
+        count = len(index)
+        hit = np.zeros(count, dtype=bool)
+        fraction = np.ones(count)
+        point = np.full((count, 2), np.nan)
+        normal = np.full((count, 2), np.nan)
+        shards = self.shard[index]
+        for shard in np.unique(shards):
+            rows = np.flatnonzero(shards == shard)
+            hits = self.clients[shard].cast(world_starts[rows], world_ends[rows])
+            hit[rows] = hits.hit
+            fraction[rows] = hits.fraction
+            point[rows] = hits.point[:, :2] - self.offsets[index[rows]]
+            normal[rows] = hits.normal[:, :2]
         with np.errstate(invalid='ignore'):
             normal = normal / np.linalg.norm(normal, axis=1, keepdims=True)
-        return hits.hit, hits.fraction, point, normal
+        return hit, fraction, point, normal
 
     def step(self, velocity) -> PlanarStep:
         """Move every probe by dt * velocity, stopping at the first surface crossed."""

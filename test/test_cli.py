@@ -1,0 +1,70 @@
+"""The contour-net command as a user runs it: a real subprocess, JSON on the last line."""
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def run_cli(*args, check=True):
+    proc = subprocess.run([sys.executable, '-m', 'contour_net', *args], cwd=ROOT,
+                          capture_output=True, text=True, timeout=600)
+    if check:
+        assert proc.returncode == 0, proc.stderr
+    return proc
+
+
+def last_json(proc):
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def test_trace_star_json_meets_the_issue_figures(tmp_path):
+    png = tmp_path / 'star.png'
+    summary = last_json(run_cli('trace', '--dims', '2', '--shape', 'star', '--json', '--png', str(png)))
+    assert summary['contacts'] >= 35
+    assert summary['phase_forwards'] == summary['contacts']
+    assert summary['perimeter_coverage'] >= 0.95
+    for key in ('sim_time_s', 'wall_s'):
+        assert summary[key] > 0
+    assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+
+
+def test_trace_with_normal_phase_runs_and_differs():
+    plain = last_json(run_cli('trace', '--shape', 'square', '--seed', '3', '--steps', '2000', '--json'))
+    normal = last_json(run_cli('trace', '--shape', 'square', '--seed', '3', '--steps', '2000',
+                               '--normal-phase', '--json'))
+    assert normal['normal_phase'] and not plain['normal_phase']
+    assert normal['contacts'] > 10 and plain['contacts'] > 10
+    assert normal['contacts'] == normal['phase_forwards']
+
+
+def test_robustness_small_sweep_json(tmp_path):
+    png = tmp_path / 'fig3b.png'
+    result = last_json(run_cli('robustness', '--trials', '4', '--levels', '0.5,1', '--budget', '20000',
+                               '--no-progress', '--json', '--png', str(png)))
+    assert result['levels'] == [0.5, 1.0]
+    assert result['success_rate'][0] == 1.0      # a near-flat surface is always scanned
+    assert len(result['success_rate']) == 2
+    assert png.is_file()
+
+
+@pytest.mark.parametrize('verb', ['trace', 'robustness', 'demo'])
+def test_every_verb_has_help(verb):
+    proc = run_cli(verb, '--help')
+    assert 'usage: contour-net ' + verb in proc.stdout
+
+
+def test_a_bad_params_file_is_refused_naming_file_and_parameter(tmp_path):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('cpg_node:\n  ros__parameters:\n    gamma: -4.0\n')
+    proc = run_cli('trace', '--params-file', str(bad), check=False)
+    assert proc.returncode == 2
+    assert str(bad) in proc.stderr and 'gamma' in proc.stderr and '> 0' in proc.stderr
+
+
+def test_bad_levels_are_refused_with_a_reason():
+    proc = run_cli('robustness', '--levels', '1:0:0.5', check=False)
+    assert proc.returncode == 2 and '--levels' in proc.stderr

@@ -1,0 +1,36 @@
+"""The core imports and runs with rclpy absent: a fresh interpreter that cannot import it."""
+import os
+import subprocess
+import sys
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+PROGRAM = r'''
+import importlib.abc, sys
+
+class BlockROS(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path=None, target=None):
+        if name.split('.')[0] in ('rclpy', 'rosidl_runtime_py', 'std_msgs', 'sensor_msgs'):
+            raise ImportError(f'{name} is blocked in this test')
+        return None
+
+sys.meta_path.insert(0, BlockROS())
+import contour_net, contour_net.hopf, contour_net.controller, contour_net.params
+import contour_net.tracing, contour_net.robustness, contour_net.cli
+import sim_bridge.planar_world, sim_bridge.shapes2d
+from contour_net.params import default_params
+from contour_net.tracing import trace_planar_shape
+summary, _, _ = trace_planar_shape('circle', default_params(2), seed=1, steps=800)
+assert summary['contacts'] > 3, summary
+try:
+    import rclpy
+except ImportError:
+    print('CORE-OK')
+'''
+
+
+def test_core_runs_without_rclpy():
+    proc = subprocess.run([sys.executable, '-c', PROGRAM], cwd=ROOT, capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert 'CORE-OK' in proc.stdout
