@@ -3,9 +3,8 @@
 Every contour is extruded into vertical walls (z in [-1, 1]) of a static PyBullet triangle
 mesh; the probes move in the z = 0 plane and each step's motion is a ray cast. N scenes
 (one probe each, any number of contours) live side by side, 50 units apart along x, and
-are stepped together with batched ray tests. Scenes are sharded over several PyBullet
-clients of at most SCENES_PER_CLIENT each: PyBullet's ray cost grows with the number of
-bodies in a client (measured here: 0.4 us a ray with 1 body, 0.65 with 128, 3.2 with 1024).
+are stepped together with batched ray tests (sharded over PyBullet clients, see
+sim_bridge.pybullet_scene.ShardedScenes).
 
 Contact policy: a step whose segment crosses a contour is cut short and the probe rests
 ``margin`` short of the surface, measured along the surface normal, so it never ends a
@@ -21,12 +20,11 @@ from typing import Sequence
 
 import numpy as np
 
-from .pybullet_scene import BulletScene
+from .pybullet_scene import ShardedScenes
 from .shapes2d import Contour
 
 WALL_HALF_HEIGHT = 1.0
 SCENE_SPACING = 50.0
-SCENES_PER_CLIENT = 64
 # Cosine floor for the margin pull-back: at grazing incidence the probe stops at most
 # margin / 0.05 before the hit point along its path.
 _MIN_COS = 0.05
@@ -74,22 +72,15 @@ class PlanarWorld:
         self.normal_samples = int(normal_samples)
         self.normal_radius = float(normal_radius)
         self.contours = [list(scene) for scene in scenes]
-        self.shard = np.arange(self.n) // SCENES_PER_CLIENT
-        self.offsets = np.zeros((self.n, 2))
-        self.offsets[:, 0] = SCENE_SPACING * (np.arange(self.n) % SCENES_PER_CLIENT)
         self.position = np.array(probe_positions, dtype=float).reshape(self.n, 2)
-        self.clients = [BulletScene(ray_batch=ray_batch) for _ in range(int(self.shard[-1]) + 1)]
+        self.scenes = ShardedScenes(self.n, SCENE_SPACING, ray_batch=ray_batch)
         for i, contours in enumerate(self.contours):
             for contour in contours:
-                vertices, triangles = wall_mesh(contour)
-                self.clients[self.shard[i]].add_mesh(vertices, triangles,
-                                                     position=(*self.offsets[i], 0.0))
-        for client in self.clients:
-            client.prepare()
+                self.scenes.add_mesh(i, *wall_mesh(contour))
+        self.scenes.prepare()
 
     def close(self) -> None:
-        for client in self.clients:
-            client.close()
+        self.scenes.close()
 
     def __enter__(self):
         return self
@@ -97,35 +88,17 @@ class PlanarWorld:
     def __exit__(self, *exc):
         self.close()
 
-    def _to_world(self, points: np.ndarray, index: np.ndarray) -> np.ndarray:
-        out = np.zeros((len(points), 3))
-        out[:, :2] = points + self.offsets[index]
-        return out
-
     def cast(self, index: np.ndarray, starts: np.ndarray, ends: np.ndarray):
         """Ray casts in scene-local 2D coordinates for the scenes ``index``.
 
         Returns (hit, fraction, point, normal) with points and normals in local 2D.
         """
-        index = np.asarray(index)
-        world_starts = self._to_world(starts, index)
-        world_ends = self._to_world(ends, index)
-        count = len(index)
-        hit = np.zeros(count, dtype=bool)
-        fraction = np.ones(count)
-        point = np.full((count, 2), np.nan)
-        normal = np.full((count, 2), np.nan)
-        shards = self.shard[index]
-        for shard in np.unique(shards):
-            rows = np.flatnonzero(shards == shard)
-            hits = self.clients[shard].cast(world_starts[rows], world_ends[rows])
-            hit[rows] = hits.hit
-            fraction[rows] = hits.fraction
-            point[rows] = hits.point[:, :2] - self.offsets[index[rows]]
-            normal[rows] = hits.normal[:, :2]
+        lift = lambda p: np.column_stack([p, np.zeros(len(p))])  # noqa: E731
+        hits = self.scenes.cast(index, lift(np.asarray(starts, float)), lift(np.asarray(ends, float)))
+        normal = hits.normal[:, :2]
         with np.errstate(invalid='ignore'):
             normal = normal / np.linalg.norm(normal, axis=1, keepdims=True)
-        return hit, fraction, point, normal
+        return hits.hit, hits.fraction, hits.point[:, :2], normal
 
     def step(self, velocity) -> PlanarStep:
         """Move every probe by dt * velocity, stopping at the first surface crossed."""
