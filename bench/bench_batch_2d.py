@@ -19,7 +19,7 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from contour_net.params import default_params  # noqa: E402
-from contour_net.tracing import random_planar_start, run_planar, start_controller  # noqa: E402
+from contour_net.tracing import random_planar_start, run_closed_loop, start_controller  # noqa: E402
 from sim_bridge.planar_world import PlanarWorld  # noqa: E402
 from sim_bridge.shapes2d import SHAPES_2D  # noqa: E402
 
@@ -31,7 +31,7 @@ def antenna_steps_per_second(n: int, steps: int, seed: int) -> float:
     controller = start_controller(params, starts)
     with PlanarWorld([[s.contour] for s in starts], [s.probe for s in starts], dt=params.dt) as world:
         t0 = time.perf_counter()
-        run_planar(controller, world, steps, record_path=False)
+        run_closed_loop(controller, world, steps, record_path=False)
         elapsed = time.perf_counter() - t0
     return n * steps / elapsed
 

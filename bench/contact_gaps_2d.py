@@ -12,7 +12,7 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from contour_net.params import default_params  # noqa: E402
-from contour_net.tracing import random_planar_start, run_planar, start_controller  # noqa: E402
+from contour_net.tracing import random_planar_start, run_closed_loop, start_controller  # noqa: E402
 from sim_bridge.planar_world import PlanarWorld  # noqa: E402
 from sim_bridge.shapes2d import SHAPES_2D  # noqa: E402
 
@@ -28,7 +28,7 @@ def main():
         starts = [random_planar_start(SHAPES_2D[i % 4], rng) for i in range(args.traces)]
         controller = start_controller(params, starts)
         with PlanarWorld([[s.contour] for s in starts], [s.probe for s in starts], dt=params.dt) as world:
-            run = run_planar(controller, world, args.steps, record_path=False)
+            run = run_closed_loop(controller, world, args.steps, record_path=False)
         gaps = np.concatenate([np.diff(run.events.for_antenna(i)[0]) for i in range(args.traces)])
         gaps = gaps * params.dt
         period = 2 * np.pi / params.omega_sampling

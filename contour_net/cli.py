@@ -67,7 +67,7 @@ def cmd_trace(args) -> int:
                                              normal_source=args.normal_source)
     if args.png:
         from .plotting import plot_planar_trace
-        _, points, _ = run.events.for_antenna(0)
+        _, points, _, _ = run.events.for_antenna(0)
         title = (f'{args.shape}, scale {start.scale:.2f}, seed {args.seed}, '
                  f'{"surface-normal" if params.normal_phase else "fixed 180°"} phase: '
                  f'{summary["contacts"]} contacts')

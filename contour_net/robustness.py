@@ -20,7 +20,7 @@ from sim_bridge.shapes2d import Contour, rough_surface
 
 from .controller import ContourNetController
 from .params import ContourNetParams
-from .tracing import run_planar
+from .tracing import run_closed_loop
 
 START_ABOVE = 0.3
 
@@ -77,7 +77,7 @@ def robustness_sweep(params: ContourNetParams, levels, trials: int = 100, seed: 
 
     scenes = [[Contour(s, closed=False)] for s in surfaces]
     with PlanarWorld(scenes, starts, dt=params.dt) as world:
-        run_planar(controller, world, budget_steps, record_path=False, done=done,
+        run_closed_loop(controller, world, budget_steps, record_path=False, done=done,
                    progress=progress)
     success = reached.reshape(len(levels), trials)
     needed = steps_needed.reshape(len(levels), trials)

@@ -1,9 +1,9 @@
 """Offline tracing: the Contour-Net controller driving probes in the planar world.
 
 The loop here is the closed loop of figure 1: the contact sensed after step k-1 goes into
-controller step k, whose velocity command moves the probe in world step k. The same loop
-serves a single trace (figure 2B), the robustness sweep (figure 3B) and, batched, the 2D
-datasets.
+controller step k, whose velocity command moves the antenna in world step k. The same loop
+serves the planar world and the 3D antenna world, a single trace (figures 2B, 4) and, batched,
+the robustness sweep (figure 3B) and the datasets.
 """
 from __future__ import annotations
 
@@ -12,13 +12,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sim_bridge.planar_world import PlanarWorld
+from sim_bridge.planar_world import NORMAL_SOURCES, PlanarWorld
 from sim_bridge.shapes2d import Contour, base_shape, place
 
 from .controller import ContourNetController
 from .params import ContourNetParams
-
-NORMAL_SOURCES = ('subsample', 'ray')
 
 
 @dataclass
@@ -26,43 +24,45 @@ class ContactEvents:
     """Contact events of a batch, in the order they happened."""
 
     step: list = field(default_factory=list)        # controller step of the event
-    antenna: list = field(default_factory=list)     # which probe
-    point: list = field(default_factory=list)       # (2,) contact point, scene-local
+    antenna: list = field(default_factory=list)     # which antenna / probe
+    point: list = field(default_factory=list)       # contact point, scene frame
     derivative: list = field(default_factory=list)  # (2,) oscillator (x', y') at the event
+    distance: list = field(default_factory=list)    # contact distance along the antenna (3D), NaN in 2D
 
     def for_antenna(self, i: int):
-        mask = np.asarray(self.antenna) == i
+        """(steps, points, derivatives, distances) of antenna i's events."""
+        mask = np.asarray(self.antenna, dtype=np.int64) == i
         if not mask.any():
-            return np.zeros(0, int), np.zeros((0, 2)), np.zeros((0, 2))
+            return np.zeros(0, int), np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0)
         return (np.asarray(self.step)[mask], np.asarray(self.point)[mask],
-                np.asarray(self.derivative)[mask])
+                np.asarray(self.derivative)[mask], np.asarray(self.distance)[mask])
 
     def counts(self, n: int) -> np.ndarray:
         return np.bincount(np.asarray(self.antenna, dtype=np.int64), minlength=n)
 
 
 @dataclass
-class PlanarRun:
-    """Everything a planar run recorded."""
+class ClosedLoopRun:
+    """Everything a closed-loop run recorded."""
 
     events: ContactEvents
     contact: np.ndarray                 # (steps, N) contact flags sensed after each step
-    path: np.ndarray | None             # (steps + 1, N, 2) probe positions, if recorded
+    path: np.ndarray | None             # (steps + 1, N, 2) world state (probe position or joints)
     steps: int
     wall_s: float
 
 
-def run_planar(controller: ContourNetController, world: PlanarWorld, steps: int, *,
-               normal_source: str = 'subsample', record_path: bool = True,
-               done=None, progress=None) -> PlanarRun:
-    """Close the loop for ``steps`` control periods.
+def run_closed_loop(controller: ContourNetController, world, steps: int, *,
+                    record_path: bool = True, done=None, progress=None) -> ClosedLoopRun:
+    """Close the loop of figure 1 for ``steps`` control periods.
 
-    done: optional callable(position (N, 2)) -> (N,) bool; a probe that is done is held
-        still (zero velocity, no ray cast) for the rest of the run.
+    world: a PlanarWorld or an AntennaWorld (anything with ``n``, ``state()``,
+        ``step(velocity)`` returning contact flags and points, and
+        ``control_normals(result)`` giving surface normals in command space).
+    done: optional callable(state (N, 2)) -> (N,) bool; an antenna that is done is held
+        still (zero velocity) for the rest of the run, and the run ends when all are.
     progress: optional callable(n_steps) called after each step (e.g. a tqdm update).
     """
-    if normal_source not in NORMAL_SOURCES:
-        raise ValueError(f'normal_source must be one of {NORMAL_SOURCES}, got {normal_source!r}')
     if controller.n != world.n:
         raise ValueError(f'controller has {controller.n} antennas, world {world.n}')
     n = world.n
@@ -71,49 +71,44 @@ def run_planar(controller: ContourNetController, world: PlanarWorld, steps: int,
     contact_log = np.zeros((steps, n), dtype=bool)
     path = np.empty((steps + 1, n, 2)) if record_path else None
     if record_path:
-        path[0] = world.position
+        path[0] = world.state()
     contact = np.zeros(n, dtype=bool)
-    point = np.full((n, 2), np.nan)
-    normal = np.full((n, 2), np.nan)
+    point = distance = None
+    normal = None
     finished = np.zeros(n, dtype=bool)
     t0 = time.perf_counter()
     for k in range(steps):
-        out = controller.step(contact, normal if want_normals else None)
+        out = controller.step(contact, normal)
         if out.event.any():
             for i in np.flatnonzero(out.event):
                 events.step.append(k)
                 events.antenna.append(int(i))
                 events.point.append(point[i].copy())
                 events.derivative.append(out.state_derivative[i].copy())
+                events.distance.append(float(distance[i]) if distance is not None else np.nan)
         velocity = out.velocity
         if finished.any():
             velocity = np.where(finished[:, None], 0.0, velocity)
         result = world.step(velocity)
         contact, point = result.contact, result.point
-        if want_normals and contact.any():
-            normal = np.full((n, 2), np.nan)
-            idx = np.flatnonzero(contact)
-            if normal_source == 'ray':
-                normal[idx] = result.normal[idx]
-            else:
-                normal[idx] = world.estimate_normals(idx, result.position[idx])
+        distance = getattr(result, 'distance', None)
+        normal = world.control_normals(result) if want_normals and contact.any() else None
         contact_log[k] = contact
+        state = result.position if hasattr(result, 'position') else result.joints
         if record_path:
-            path[k + 1] = result.position
-        if done is not None:
-            finished |= np.asarray(done(result.position), dtype=bool)
-            if finished.all():
-                contact_log = contact_log[:k + 1]
-                if record_path:
-                    path = path[:k + 2]
-                steps = k + 1
-                if progress is not None:
-                    progress(1)
-                break
+            path[k + 1] = state
         if progress is not None:
             progress(1)
-    return PlanarRun(events=events, contact=contact_log, path=path, steps=steps,
-                     wall_s=time.perf_counter() - t0)
+        if done is not None:
+            finished |= np.asarray(done(state), dtype=bool)
+            if finished.all():
+                steps = k + 1
+                contact_log = contact_log[:steps]
+                if record_path:
+                    path = path[:steps + 1]
+                break
+    return ClosedLoopRun(events=events, contact=contact_log, path=path, steps=steps,
+                         wall_s=time.perf_counter() - t0)
 
 
 def count_rising_edges(contact: np.ndarray) -> np.ndarray:
@@ -140,13 +135,17 @@ def perimeter_coverage(contour: Contour, contact_points: np.ndarray, tolerance: 
 
 @dataclass(frozen=True)
 class PlanarStart:
-    """A randomised 2D trial: object pose and the probe's starting point and phase."""
+    """A randomised 2D trial: object pose, the probe's start and the point it first aims at."""
 
     shape: str
     scale: float
     rotation: float
     probe: tuple[float, float]
-    phase: float
+    aim: tuple[float, float]
+
+    @property
+    def origin(self):
+        return self.probe
 
     @property
     def contour(self) -> Contour:
@@ -180,10 +179,10 @@ def random_planar_start(shape: str, rng: np.random.Generator, scale=None) -> Pla
     """Section 3.1 randomisation: size 100-200 %, rotation 0-360 degrees, random first contact.
 
     A point is drawn uniformly along the placed contour (at least VERTEX_CLEARANCE from a
-    vertex); the probe starts START_GAP outside it along the outward normal, its first
-    search velocity aimed at that point, so the first contact lands there (the search
-    circle bends the path by about 0.01 units on the way). Starts that would lie inside the
-    shape (possible in the star's notches) are drawn again.
+    vertex); the probe starts START_GAP outside it along the outward normal and its first
+    search circle passes through that point (``start_controller``), so the first contact
+    lands there. Starts that would lie inside the shape (possible in the star's notches)
+    are drawn again.
     """
     scale = float(rng.uniform(1.0, 2.0)) if scale is None else float(scale)
     rotation = float(rng.uniform(0.0, 2 * np.pi))
@@ -201,14 +200,26 @@ def random_planar_start(shape: str, rng: np.random.Generator, scale=None) -> Pla
     else:
         raise RuntimeError(f'no valid start found on {shape} at scale {scale:g}')
     return PlanarStart(shape, scale, rotation, (float(probe[0]), float(probe[1])),
-                       float(np.arctan2(-outward[1], -outward[0])))
+                       (float(target[0]), float(target[1])))
 
 
 def start_controller(params: ContourNetParams, starts) -> ContourNetController:
-    """Controllers whose first velocity points the way each start asks (s1, s2 respected)."""
-    phases = np.array([s.phase for s in starts])
+    """Controllers in searching mode whose first searching circle passes through each
+    start's ``aim`` point (in command space: the plane, or joint angles).
+
+    The searching circle turns counter-clockwise with radius R = s mu / omega, so to pass
+    through a point at chord length c the heading must be turned clockwise from the chord
+    by the tangent-chord angle asin(c / 2R). With s1 != s2 the path is an ellipse and only
+    the heading is aimed.
+    """
+    origin = np.array([s.origin for s in starts], dtype=float)
+    chord = np.array([s.aim for s in starts], dtype=float) - origin
+    heading = np.arctan2(chord[:, 1], chord[:, 0])
+    if params.s1 == params.s2:
+        radius = params.s1 * params.mu_searching / params.omega_searching
+        heading -= np.arcsin(np.minimum(1.0, np.linalg.norm(chord, axis=1) / (2 * radius)))
     # The state must point along (cos, sin) / s for the velocity (s1 x, s2 y) to point there.
-    direction = np.stack([np.cos(phases) / params.s1, np.sin(phases) / params.s2], axis=1)
+    direction = np.stack([np.cos(heading) / params.s1, np.sin(heading) / params.s2], axis=1)
     return ContourNetController(params, n=len(starts),
                                 phase=np.arctan2(direction[:, 1], direction[:, 0]))
 
@@ -221,9 +232,9 @@ def trace_planar_shape(shape: str, params: ContourNetParams, seed: int = 0, step
     contour = start.contour
     t0 = time.perf_counter()
     controller = start_controller(params, [start])
-    with PlanarWorld([[contour]], [start.probe], dt=params.dt) as world:
-        run = run_planar(controller, world, steps, normal_source=normal_source)
-    _, points, _ = run.events.for_antenna(0)
+    with PlanarWorld([[contour]], [start.probe], dt=params.dt, normal_source=normal_source) as world:
+        run = run_closed_loop(controller, world, steps)
+    _, points, _, _ = run.events.for_antenna(0)
     summary = {
         'dims': 2,
         'shape': shape,
@@ -240,3 +251,108 @@ def trace_planar_shape(shape: str, params: ContourNetParams, seed: int = 0, step
         'wall_s': time.perf_counter() - t0,
     }
     return summary, start, run
+
+
+def trace_antenna_shape(shape: str, params: ContourNetParams, seed: int = 0, steps: int = 4000,
+                        scale=None, antenna=None):
+    """One 3D trace of figure 4; returns (summary dict, scene, run)."""
+    from sim_bridge.world3d import AntennaWorld, random_scene
+
+    rng = np.random.default_rng(seed)
+    scene = random_scene(shape, rng, antenna, scale)
+    t0 = time.perf_counter()
+    controller = start_controller(params, [scene])
+    with AntennaWorld([scene], dt=params.dt, antenna=antenna) as world:
+        run = run_closed_loop(controller, world, steps)
+    _, _, _, distances = run.events.for_antenna(0)
+    summary = {
+        'dims': 3,
+        'shape': shape,
+        'seed': seed,
+        'scale': scene.scale,
+        'position': list(scene.position),
+        'normal_phase': params.normal_phase,
+        'steps': run.steps,
+        'contacts': int(count_rising_edges(run.contact[:-1])[0]),  # the events the controller sensed
+        'phase_forwards': int(controller.phase_forwards[0]),
+        'sim_time_s': run.steps * params.dt,
+        'contact_distance': {
+            'min': float(distances.min()) if len(distances) else None,
+            'mean': float(distances.mean()) if len(distances) else None,
+            'max': float(distances.max()) if len(distances) else None,
+        },
+        'wall_s': time.perf_counter() - t0,
+    }
+    return summary, scene, run
+
+
+# -- batches over processes ------------------------------------------------------------------
+
+def planar_world_for(starts, params: ContourNetParams, normal_source: str = 'subsample'):
+    """World factory for ``run_batch``: one planar scene per start."""
+    return PlanarWorld([[s.contour] for s in starts], [s.probe for s in starts], dt=params.dt,
+                       normal_source=normal_source)
+
+
+def antenna_world_for(scenes, params: ContourNetParams):
+    """World factory for ``run_batch``: one antenna-object pair per scene."""
+    from sim_bridge.world3d import AntennaWorld
+    return AntennaWorld(scenes, dt=params.dt)
+
+
+def _run_chunk(make_world, starts, params, steps, record_path):
+    controller = start_controller(params, starts)
+    world = make_world(starts, params)
+    try:
+        run = run_closed_loop(controller, world, steps, record_path=record_path)
+    finally:
+        world.close()
+    return run, controller.phase_forwards
+
+
+def _merge(parts, offsets) -> tuple[ClosedLoopRun, np.ndarray]:
+    events = ContactEvents()
+    rows = []
+    for (run, _), offset in zip(parts, offsets):
+        ev = run.events
+        rows += [(s, a + offset, p, d, dist) for s, a, p, d, dist in
+                 zip(ev.step, ev.antenna, ev.point, ev.derivative, ev.distance)]
+    rows.sort(key=lambda r: (r[0], r[1]))   # the order one big batch would have recorded
+    for s, a, p, d, dist in rows:
+        events.step.append(s)
+        events.antenna.append(a)
+        events.point.append(p)
+        events.derivative.append(d)
+        events.distance.append(dist)
+    runs = [run for run, _ in parts]
+    merged = ClosedLoopRun(
+        events=events,
+        contact=np.concatenate([r.contact for r in runs], axis=1),
+        path=np.concatenate([r.path for r in runs], axis=1) if runs[0].path is not None else None,
+        steps=runs[0].steps,
+        wall_s=max(r.wall_s for r in runs))
+    return merged, np.concatenate([forwards for _, forwards in parts])
+
+
+def run_batch(make_world, starts, params: ContourNetParams, steps: int, *, workers: int = 1,
+              record_path: bool = False):
+    """Trace every start for ``steps`` steps, split over ``workers`` processes.
+
+    Antennas are independent, so splitting the batch changes nothing but the speed: the
+    result equals one batch of all starts. Returns (run, phase_forwards per antenna).
+    """
+    starts = list(starts)
+    workers = max(1, min(int(workers), len(starts)))
+    if workers == 1:
+        return _merge([_run_chunk(make_world, starts, params, steps, record_path)], [0])
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    bounds = np.linspace(0, len(starts), workers + 1).astype(int)
+    methods = multiprocessing.get_all_start_methods()
+    context = multiprocessing.get_context('fork' if 'fork' in methods else 'spawn')
+    with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+        futures = [pool.submit(_run_chunk, make_world, starts[lo:hi], params, steps, record_path)
+                   for lo, hi in zip(bounds[:-1], bounds[1:])]
+        parts = [f.result() for f in futures]
+    return _merge(parts, bounds[:-1])

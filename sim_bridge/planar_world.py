@@ -23,6 +23,7 @@ import numpy as np
 from .pybullet_scene import ShardedScenes
 from .shapes2d import Contour
 
+NORMAL_SOURCES = ('subsample', 'ray')
 WALL_HALF_HEIGHT = 1.0
 SCENE_SPACING = 50.0
 # Cosine floor for the margin pull-back: at grazing incidence the probe stops at most
@@ -60,12 +61,15 @@ class PlanarWorld:
     """N independent planar scenes, each with one point probe, in one PyBullet world."""
 
     def __init__(self, scenes: Sequence[Sequence[Contour]], probe_positions, dt: float,
-                 margin: float = 1e-4, ray_batch: int = 256,
+                 margin: float = 1e-4, ray_batch: int = 256, normal_source: str = 'subsample',
                  normal_samples: int = 72, normal_radius: float = 0.05):
         if dt <= 0 or not np.isfinite(dt):
             raise ValueError(f'dt must be > 0, got {dt!r}')
         if margin <= 0:
             raise ValueError(f'margin must be > 0, got {margin!r}')
+        if normal_source not in NORMAL_SOURCES:
+            raise ValueError(f'normal_source must be one of {NORMAL_SOURCES}, got {normal_source!r}')
+        self.normal_source = normal_source
         self.n = len(scenes)
         self.dt = float(dt)
         self.margin = float(margin)
@@ -131,6 +135,21 @@ class PlanarWorld:
                 normal[idx] = hit_normal[hit]
         self.position = new_position
         return PlanarStep(contact=contact, point=point, normal=normal, position=new_position.copy())
+
+    def state(self) -> np.ndarray:
+        """(N, 2) probe positions."""
+        return self.position.copy()
+
+    def control_normals(self, result: PlanarStep) -> np.ndarray:
+        """Normals at this step's contacts for the surface-normal phase (command space =
+        the plane): the 360 degree sub-sampling estimate, or the ray's face normal."""
+        normal = np.full((self.n, 2), np.nan)
+        idx = np.flatnonzero(result.contact)
+        if self.normal_source == 'ray':
+            normal[idx] = result.normal[idx]
+        else:
+            normal[idx] = self.estimate_normals(idx, result.position[idx])
+        return normal
 
     def estimate_normals(self, index, centers) -> np.ndarray:
         """Surface normals by the paper's local 360 degree sub-sampling (footnote 1).

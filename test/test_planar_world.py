@@ -12,7 +12,7 @@ from matplotlib.path import Path
 
 from contour_net.controller import ContourNetController
 from contour_net.params import default_params
-from contour_net.tracing import random_planar_start, run_planar, start_controller, trace_planar_shape
+from contour_net.tracing import random_planar_start, run_closed_loop, start_controller, trace_planar_shape
 from sim_bridge.planar_world import PlanarWorld
 from sim_bridge.shapes2d import SHAPES_2D, Contour, base_shape, place, rough_surface
 
@@ -72,7 +72,7 @@ def test_the_probe_never_ends_a_step_inside_a_shape(normal_phase):
     starts = [random_planar_start(SHAPES_2D[i % 4], rng) for i in range(12)]
     controller = start_controller(params, starts)
     with PlanarWorld([[s.contour] for s in starts], [s.probe for s in starts], dt=params.dt) as world:
-        run = run_planar(controller, world, 6000)
+        run = run_closed_loop(controller, world, 6000)
     assert run.contact.sum() > 12 * 60   # the probes really did work along the surfaces
     for i, start in enumerate(starts):
         path = run.path[:, i]
@@ -143,11 +143,11 @@ def test_batch_of_traces_equals_single_traces():
     starts = [random_planar_start(SHAPES_2D[i % 4], rng) for i in range(6)]
     controller = start_controller(P2, starts)
     with PlanarWorld([[s.contour] for s in starts], [s.probe for s in starts], dt=P2.dt) as world:
-        batch = run_planar(controller, world, 1500)
+        batch = run_closed_loop(controller, world, 1500)
     for i, start in enumerate(starts):
         single_controller = start_controller(P2, [start])
         with PlanarWorld([[start.contour]], [start.probe], dt=P2.dt) as world:
-            single = run_planar(single_controller, world, 1500)
+            single = run_closed_loop(single_controller, world, 1500)
         np.testing.assert_allclose(single.path[:, 0], batch.path[:, i], atol=1e-12)
         assert np.array_equal(single.contact[:, 0], batch.contact[:, i])
 

@@ -1,0 +1,208 @@
+"""The paper's 3D simulation (section 2.4): antennas probing objects, batched in PyBullet.
+
+Each of N scenes holds one head with its two-joint antenna and one object. The whole shaft
+from head to tip is the sensor: each step it is ray-cast against the scene, and the first
+hit gives the contact flag, the contact distance along the antenna, the contact point and
+the surface normal.
+
+Contact policy (the antenna never passes through an object): the joints move by
+dt * joint velocity, clamped to the joint limits; if the shaft at the new angles would hit
+the object, the step is not taken, the joints stay, and the step reports contact with that
+hit's distance, point and normal. The shaft at every accepted pose is therefore clear of
+the object, so a ray never starts inside a shape (PyBullet would report no hit for a
+convex one); the head itself is kept outside every object by the placement rules
+(``random_scene``). A contact lasts several steps while the command keeps pushing in.
+
+Objects are static triangle meshes (GEOM_FORCE_CONCAVE_TRIMESH: exact hits for the
+non-convex torus, and hits from either side).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from .antenna import AntennaModel
+from .pybullet_scene import ShardedScenes
+from .shapes3d import base_mesh, place_mesh, random_rotation
+
+SCENE_SPACING = 200.0
+# Base circumradius of every object at 100 % (section 3.3 scales 100-150 %). With the head at
+# the origin and objects 20-30 units ahead this spans 5-11 degrees, several sampling
+# circles (0.035 rad with Table 1's 3D column) across.
+OBJECT_SIZE = 2.5
+
+
+@dataclass(frozen=True)
+class Scene3D:
+    """One object's placement, the antenna's starting angles and the angles it first aims at."""
+
+    shape: str
+    scale: float
+    rotation: tuple          # 3x3 rotation matrix, row-major, as nested tuples
+    position: tuple          # (x, y, z) of the object's centre, head frame = world frame
+    joints: tuple            # (alpha, beta) at the start [rad]
+    aim: tuple               # (alpha, beta) the first searching circle passes through [rad]
+
+    @property
+    def origin(self):
+        return self.joints
+
+    def mesh(self):
+        vertices, triangles = base_mesh(self.shape)
+        return place_mesh(vertices, OBJECT_SIZE * self.scale, np.array(self.rotation),
+                          self.position), triangles
+
+    @property
+    def radius(self) -> float:
+        return OBJECT_SIZE * self.scale
+
+
+def joints_towards(point) -> np.ndarray:
+    """Joint angles that point the antenna (head at the origin, identity head) at a point."""
+    x, y, z = point
+    return np.array([np.arctan2(y, x), np.arctan2(z, np.hypot(x, y))])
+
+
+def random_scene(shape: str, rng: np.random.Generator, antenna: AntennaModel = None,
+                 scale=None) -> Scene3D:
+    """Section 3.3 randomisation: scale 100-150 %, position x in [20, 30], y, z in [-5, 5],
+    a uniformly random rotation, and a random initial antenna location around the object.
+
+    The start is drawn near a random point inside the object (a random face's centroid moved
+    INSIDE_DEPTH inwards): the antenna points START_GAP (random, radians of joint angle) beside
+    that direction, clear of the object, and its first searching circle passes through it
+    (contour_net.tracing.start_controller), so the first contact comes at once and at a random place on the silhouette (aiming at the centre
+    would miss through the torus's hole; aiming at a vertex can graze past it).
+    """
+    antenna = antenna or AntennaModel()
+    scale = float(rng.uniform(1.0, 1.5)) if scale is None else float(scale)
+    rotation = random_rotation(rng)
+    position = np.array([rng.uniform(20, 30), rng.uniform(-5, 5), rng.uniform(-5, 5)])
+    spec = dict(shape=shape, scale=scale, rotation=tuple(map(tuple, rotation)), position=tuple(position))
+    vertices, triangles = Scene3D(joints=(0.0, 0.0), aim=(0.0, 0.0), **spec).mesh()
+    checker = _ShaftChecker(vertices, triangles, antenna)
+    a, b, c = (vertices[triangles[:, k]] for k in range(3))
+    outward = np.cross(b - a, c - a)
+    outward /= np.linalg.norm(outward, axis=1, keepdims=True)
+    inside = (a + b + c) / 3 - INSIDE_DEPTH * outward
+    for _attempt in range(1000):
+        target = joints_towards(inside[rng.integers(len(inside))])
+        bearing = rng.uniform(0, 2 * np.pi)
+        joints = antenna.clamp(target + rng.uniform(*START_GAP) * np.array([np.cos(bearing), np.sin(bearing)]))
+        if not checker.blocked(joints):
+            checker.close()
+            return Scene3D(joints=tuple(joints), aim=tuple(target), **spec)
+    checker.close()
+    raise RuntimeError(f'no clear start found for {shape} at {position}')
+
+
+START_GAP = (0.03, 0.12)
+INSIDE_DEPTH = 0.3   # less than half the thinnest part (the torus tube: 2 * 0.875)
+
+
+class _ShaftChecker:
+    """A one-object world to test candidate start angles."""
+
+    def __init__(self, vertices, triangles, antenna):
+        self.antenna = antenna
+        self.scenes = ShardedScenes(1, SCENE_SPACING)
+        self.scenes.add_mesh(0, vertices, triangles)
+        self.scenes.prepare()
+
+    def blocked(self, joints) -> bool:
+        tip = self.antenna.tip(np.zeros(3), np.asarray(joints, float)[None])
+        return bool(self.scenes.cast(np.zeros(1, int), np.zeros((1, 3)), tip).hit[0])
+
+    def close(self):
+        self.scenes.close()
+
+
+@dataclass
+class AntennaStep:
+    """Result of one world step, per antenna."""
+
+    contact: np.ndarray        # (N,) bool
+    distance: np.ndarray       # (N,) contact distance along the antenna from the head, NaN if none
+    point: np.ndarray          # (N, 3) contact point (scene frame), NaN if none
+    normal: np.ndarray         # (N, 3) unit surface normal facing the head, NaN if none
+    joint_normal: np.ndarray   # (N, 2) joint-space direction moving the antenna along the normal
+    joints: np.ndarray         # (N, 2) joint angles after the step
+
+
+class AntennaWorld:
+    """N antenna-object pairs stepped together with batched ray casts."""
+
+    def __init__(self, scenes: Sequence[Scene3D], dt: float, antenna: AntennaModel = None,
+                 ray_batch: int = 256, scenes_per_client: int = 64):
+        if not (np.isfinite(dt) and dt > 0):
+            raise ValueError(f'dt must be > 0, got {dt!r}')
+        self.scenes_spec = list(scenes)
+        self.n = len(self.scenes_spec)
+        self.dt = float(dt)
+        self.antenna = antenna or AntennaModel()
+        self.joints = np.array([s.joints for s in self.scenes_spec], dtype=float).reshape(self.n, 2)
+        self.head = np.zeros(3)
+        self.scenes = ShardedScenes(self.n, SCENE_SPACING, per_client=scenes_per_client,
+                                    ray_batch=ray_batch)
+        for i, spec in enumerate(self.scenes_spec):
+            vertices, triangles = spec.mesh()
+            self.scenes.add_mesh(i, vertices, triangles)
+        self.scenes.prepare()
+        blocked = self.shaft_hits(np.arange(self.n), self.joints).hit
+        if blocked.any():
+            raise ValueError(f'antenna starts inside or through an object in scene(s) '
+                             f'{np.flatnonzero(blocked).tolist()}')
+
+    def close(self) -> None:
+        self.scenes.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def shaft_hits(self, index: np.ndarray, joints: np.ndarray):
+        """Ray casts of the antenna shafts (head to tip) of scenes ``index`` at ``joints``."""
+        tips = self.antenna.tip(self.head, joints)
+        return self.scenes.cast(index, np.broadcast_to(self.head, tips.shape), tips)
+
+    def state(self) -> np.ndarray:
+        """(N, 2) joint angles."""
+        return self.joints.copy()
+
+    def control_normals(self, result: AntennaStep) -> np.ndarray:
+        """Normals in command space (joint velocities) for the surface-normal phase."""
+        return result.joint_normal
+
+    def tip(self) -> np.ndarray:
+        return self.antenna.tip(self.head, self.joints)
+
+    def step(self, joint_velocity) -> AntennaStep:
+        velocity = np.asarray(joint_velocity, dtype=float)
+        if velocity.shape != (self.n, 2):
+            raise ValueError(f'joint velocity must have shape ({self.n}, 2), got {velocity.shape}')
+        if not np.isfinite(velocity).all():
+            raise ValueError('joint velocity contains NaN or inf')
+        target = self.antenna.clamp(self.joints + self.dt * velocity)
+        moving = np.flatnonzero(np.any(target != self.joints, axis=1))
+        contact = np.zeros(self.n, dtype=bool)
+        distance = np.full(self.n, np.nan)
+        point = np.full((self.n, 3), np.nan)
+        normal = np.full((self.n, 3), np.nan)
+        joint_normal = np.full((self.n, 2), np.nan)
+        if len(moving):
+            hits = self.shaft_hits(moving, target[moving])
+            free = moving[~hits.hit]
+            self.joints[free] = target[free]
+            if hits.hit.any():
+                idx = moving[hits.hit]
+                contact[idx] = True
+                distance[idx] = hits.fraction[hits.hit] * self.antenna.length
+                point[idx] = hits.point[hits.hit]
+                normal[idx] = hits.normal[hits.hit]
+                joint_normal[idx] = self.antenna.normal_in_joint_space(self.joints[idx], normal[idx])
+        return AntennaStep(contact=contact, distance=distance, point=point, normal=normal,
+                           joint_normal=joint_normal, joints=self.joints.copy())
