@@ -25,6 +25,27 @@ class RayHits:
     normal: np.ndarray     # (R, 3) unit normal facing the ray's start, NaN where no hit
     body: np.ndarray       # (R,) PyBullet body id, -1 where no hit
 
+    @classmethod
+    def empty(cls, count: int) -> 'RayHits':
+        return cls(hit=np.zeros(count, bool), fraction=np.ones(count),
+                   point=np.full((count, 3), np.nan), normal=np.full((count, 3), np.nan),
+                   body=np.full(count, -1, dtype=np.int64))
+
+    def take(self, rows: np.ndarray) -> 'RayHits':
+        return RayHits(hit=self.hit[rows], fraction=self.fraction[rows], point=self.point[rows],
+                       normal=self.normal[rows], body=self.body[rows])
+
+    def face_starts(self, starts: np.ndarray, ends: np.ndarray) -> None:
+        """Set ``hit`` from ``body`` and turn every hit normal to face its ray's start
+        (triangle meshes are hit from both sides)."""
+        self.hit = self.body >= 0
+        if self.hit.any():
+            direction = ends[self.hit] - starts[self.hit]
+            nrm = self.normal[self.hit]
+            nrm[np.einsum('ij,ij->i', nrm, direction) > 0] *= -1
+            nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+            self.normal[self.hit] = nrm
+
 
 class BulletScene:
     """Static meshes in their own PyBullet DIRECT client."""
@@ -60,11 +81,14 @@ class BulletScene:
         """Cast rays from ``starts`` to ``ends`` (both (R, 3)); first hit of each."""
         starts = np.asarray(starts, dtype=float)
         ends = np.asarray(ends, dtype=float)
+        out = RayHits.empty(len(starts))
+        self.cast_into(starts, ends, out, 0)
+        out.face_starts(starts, ends)
+        return out
+
+    def cast_into(self, starts: np.ndarray, ends: np.ndarray, out: 'RayHits', row0: int) -> None:
+        """Cast rays and write their raw hits into ``out`` from row ``row0`` on."""
         count = len(starts)
-        fraction = np.ones(count)
-        point = np.full((count, 3), np.nan)
-        normal = np.full((count, 3), np.nan)
-        body = np.full(count, -1, dtype=np.int64)
         for lo in range(0, count, self.ray_batch):
             hi = min(lo + self.ray_batch, count)
             results = pybullet.rayTestBatch(starts[lo:hi].tolist(), ends[lo:hi].tolist(),
@@ -72,20 +96,11 @@ class BulletScene:
             uids = np.fromiter((r[0] for r in results), dtype=np.int64, count=hi - lo)
             for i in np.flatnonzero(uids >= 0):   # hits are rare: touch only those
                 uid, _link, frac, pos, nrm = results[i]
-                body[lo + i] = uid
-                fraction[lo + i] = frac
-                point[lo + i] = pos
-                normal[lo + i] = nrm
-        hit = body >= 0
-        if hit.any():
-            # Triangle meshes are hit from both sides; make every normal face the ray start.
-            direction = ends[hit] - starts[hit]
-            flip = np.einsum('ij,ij->i', normal[hit], direction) > 0
-            nrm = normal[hit]
-            nrm[flip] *= -1
-            nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
-            normal[hit] = nrm
-        return RayHits(hit=hit, fraction=fraction, point=point, normal=normal, body=body)
+                row = row0 + lo + i
+                out.body[row] = uid
+                out.fraction[row] = frac
+                out.point[row] = pos
+                out.normal[row] = nrm
 
     def close(self) -> None:
         if self.client is not None and self.client >= 0:
@@ -138,22 +153,20 @@ class ShardedScenes:
     def cast(self, index: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> RayHits:
         """Rays in the local frames of scenes ``index`` (R,); hit points come back local."""
         index = np.asarray(index)
+        order = np.argsort(index, kind='stable')   # one contiguous run of rays per client
+        index = index[order]
         offsets = self.offsets[index]
-        world_starts = np.asarray(starts, float) + offsets
-        world_ends = np.asarray(ends, float) + offsets
-        count = len(index)
-        out = RayHits(hit=np.zeros(count, bool), fraction=np.ones(count),
-                      point=np.full((count, 3), np.nan), normal=np.full((count, 3), np.nan),
-                      body=np.full(count, -1, dtype=np.int64))
-        shards = self.shard[index]
-        for shard in np.unique(shards):
-            rows = np.flatnonzero(shards == shard) if len(self.clients) > 1 else np.arange(count)
-            hits = self.clients[shard].cast(world_starts[rows], world_ends[rows])
-            out.hit[rows] = hits.hit
-            out.fraction[rows] = hits.fraction
-            out.point[rows] = hits.point - offsets[rows]
-            out.normal[rows] = hits.normal
-            out.body[rows] = hits.body
+        world_starts = np.asarray(starts, float)[order] + offsets
+        world_ends = np.asarray(ends, float)[order] + offsets
+        out = RayHits.empty(len(index))
+        bounds = np.searchsorted(self.shard[index], np.arange(len(self.clients) + 1))
+        for shard, (lo, hi) in enumerate(zip(bounds[:-1], bounds[1:])):
+            if hi > lo:
+                self.clients[shard].cast_into(world_starts[lo:hi], world_ends[lo:hi], out, lo)
+        out.face_starts(world_starts, world_ends)
+        out.point[out.hit] -= offsets[out.hit]
+        if np.any(order[1:] < order[:-1]):
+            out = out.take(np.argsort(order))
         return out
 
     def close(self) -> None:

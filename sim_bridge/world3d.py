@@ -24,7 +24,7 @@ from typing import Sequence
 import numpy as np
 
 from .antenna import AntennaModel
-from .pybullet_scene import ShardedScenes
+from .pybullet_scene import RayHits, ShardedScenes
 from .shapes3d import base_mesh, place_mesh, random_rotation
 
 SCENE_SPACING = 200.0
@@ -119,6 +119,83 @@ class _ShaftChecker:
         self.scenes.close()
 
 
+class SilhouetteCull:
+    """Exact, conservative culling of shaft ray tests, in numpy for all antennas at once.
+
+    Seen from the head, every object lies in front of the head (all vertices have positive
+    depth along the direction to its centre), so its central (gnomonic) projection onto the
+    plane at unit depth is a bounded set, contained in the convex hull of the projected
+    vertices (equal to it for the convex objects; the torus's hole stays inside the hull).
+    A shaft whose direction projects outside that hull, by more than MARGIN, cannot touch
+    the object, and its PyBullet ray test is skipped. The answer is unchanged (a test
+    compares culled and unculled runs); only pointless rays are saved.
+    """
+
+    # In the projection plane (tan of an angle, ~ radians here). PyBullet's hit points were
+    # seen up to 6e-5 units outside the hull of the mesh it was given (scenes sit thousands of
+    # units from the client's origin), i.e. ~3e-6 in this plane; 1e-3 is far above that and
+    # still below one searching step (0.005 rad), so only a thin band around each
+    # silhouette is ray-tested.
+    MARGIN = 1e-3
+
+    def __init__(self, head: np.ndarray, placed_vertices):
+        from scipy.spatial import ConvexHull
+
+        count = len(placed_vertices)
+        self.basis = np.zeros((count, 3, 3))
+        hulls = []
+        for i, vertices in enumerate(placed_vertices):
+            rel = np.asarray(vertices, float) - head
+            axis = rel.mean(axis=0)
+            axis /= np.linalg.norm(axis)
+            e1 = np.cross(axis, [0.0, 0.0, 1.0] if abs(axis[2]) < 0.9 else [1.0, 0.0, 0.0])
+            e1 /= np.linalg.norm(e1)
+            e2 = np.cross(axis, e1)
+            self.basis[i] = np.stack([e1, e2, axis], axis=1)
+            depth = rel @ axis
+            if np.any(depth <= 0):
+                raise ValueError(f'object {i} reaches behind the head; cannot cull its rays')
+            plane = (rel @ self.basis[i][:, :2]) / depth[:, None]
+            corners = plane[ConvexHull(plane).vertices]          # counter-clockwise
+            edges = np.roll(corners, -1, axis=0) - corners
+            normals = np.stack([edges[:, 1], -edges[:, 0]], axis=1)
+            normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+            hulls.append((normals, np.einsum('ij,ij->i', normals, corners), corners))
+        width = max(len(n) for n, _, _ in hulls)
+        self.normals = np.zeros((count, width, 2))
+        self.offsets = np.full((count, width), np.inf)
+        self.disc_centre = np.zeros((count, 2))
+        self.disc_radius = np.zeros(count)
+        for i, (normals, offsets, corners) in enumerate(hulls):
+            self.normals[i, :len(normals)] = normals
+            self.offsets[i, :len(offsets)] = offsets
+            self.disc_centre[i] = corners.mean(axis=0)
+            self.disc_radius[i] = np.linalg.norm(corners - self.disc_centre[i], axis=1).max() + self.MARGIN
+        self.e1, self.e2, self.axis = (np.ascontiguousarray(self.basis[:, :, k]) for k in range(3))
+
+    def may_hit(self, index: np.ndarray, direction: np.ndarray) -> np.ndarray:
+        """(M,) bool: whether shafts along ``direction`` (M, 3) could touch objects ``index``.
+
+        A disc around each hull screens all shafts cheaply; the hull's edges are tested only
+        for the few inside their disc.
+        """
+        rows = slice(None) if len(index) == len(self.axis) else index
+        depth = np.einsum('ij,ij->i', direction, self.axis[rows])
+        with np.errstate(divide='ignore', invalid='ignore'):
+            px = np.einsum('ij,ij->i', direction, self.e1[rows]) / depth
+            py = np.einsum('ij,ij->i', direction, self.e2[rows]) / depth
+        centre = self.disc_centre[rows]
+        radius = self.disc_radius[rows]
+        result = (depth > 0) & ((px - centre[:, 0]) ** 2 + (py - centre[:, 1]) ** 2 <= radius ** 2)
+        close = np.flatnonzero(result)
+        if len(close):
+            scene = np.asarray(index)[close]
+            outside = (self.normals[scene, :, 0] * px[close, None] + self.normals[scene, :, 1] * py[close, None]
+                       - self.offsets[scene])
+            result[close] = outside.max(axis=1) <= self.MARGIN
+        return result
+
+
 @dataclass
 class AntennaStep:
     """Result of one world step, per antenna."""
@@ -144,6 +221,7 @@ class AntennaWorld:
         self.antenna = antenna or AntennaModel()
         self.joints = np.array([s.joints for s in self.scenes_spec], dtype=float).reshape(self.n, 2)
         self.head = np.zeros(3)
+        self.cull = SilhouetteCull(self.head, [s.mesh()[0] for s in self.scenes_spec])
         self.scenes = ShardedScenes(self.n, SCENE_SPACING, per_client=scenes_per_client,
                                     ray_batch=ray_batch)
         for i, spec in enumerate(self.scenes_spec):
@@ -164,10 +242,17 @@ class AntennaWorld:
     def __exit__(self, *exc):
         self.close()
 
-    def shaft_hits(self, index: np.ndarray, joints: np.ndarray):
+    def shaft_hits(self, index: np.ndarray, joints: np.ndarray) -> RayHits:
         """Ray casts of the antenna shafts (head to tip) of scenes ``index`` at ``joints``."""
-        tips = self.antenna.tip(self.head, joints)
-        return self.scenes.cast(index, np.broadcast_to(self.head, tips.shape), tips)
+        direction = self.antenna.direction(joints)
+        near = np.flatnonzero(self.cull.may_hit(index, direction))
+        hits = RayHits.empty(len(index))
+        if len(near):
+            tips = self.head + self.antenna.length * direction[near]
+            found = self.scenes.cast(index[near], np.broadcast_to(self.head, tips.shape), tips)
+            for name in ('hit', 'fraction', 'point', 'normal', 'body'):
+                getattr(hits, name)[near] = getattr(found, name)
+        return hits
 
     def state(self) -> np.ndarray:
         """(N, 2) joint angles."""
