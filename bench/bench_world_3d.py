@@ -8,7 +8,7 @@ Three ways to advance antennas with the same model, timed back to back:
 Figures are antenna-steps per second of stepping (set-up excluded, reported apart);
 ratios are against `plain`.
 
-    .venv/bin/python bench/bench_world_3d.py [--antennas 2048] [--workers 2] [--steps 1500]
+    .venv/bin/python bench/bench_world_3d.py [--antennas 4096] [--workers 2] [--steps 1500]
 """
 from __future__ import annotations
 
@@ -82,7 +82,7 @@ def batched(scenes, params, steps: int, workers: int):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--antennas', type=int, default=2048)
+    parser.add_argument('--antennas', type=int, default=4096)
     parser.add_argument('--workers', type=int, default=2)
     parser.add_argument('--steps', type=int, default=1500)
     args = parser.parse_args()

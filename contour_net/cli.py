@@ -52,10 +52,8 @@ def _scale(text: str) -> float:
 
 
 def cmd_trace(args) -> int:
-    if args.dims != 2:
-        print('contour-net trace: --dims 3 is not available yet (3D antenna world: issue 3)',
-              file=sys.stderr)
-        return 2
+    if args.dims == 3:
+        return _trace_3d(args)
     if args.shape not in SHAPES_2D:
         print(f'contour-net trace: 2D shapes are {", ".join(SHAPES_2D)}; got {args.shape!r}',
               file=sys.stderr)
@@ -78,6 +76,53 @@ def cmd_trace(args) -> int:
         f'  contacts {summary["contacts"]}, phase forwards {summary["phase_forwards"]}, '
         f'perimeter coverage {summary["perimeter_coverage"]:.3f} '
         f'(within {summary["coverage_tolerance"]:.3g} of a contact), wall {summary["wall_s"]:.2f} s',
+    ]
+    if args.png:
+        lines.append(f'  figure: {summary["png"]}')
+    _emit(args, summary, lines)
+    return 0
+
+
+def _trace_3d(args) -> int:
+    from sim_bridge.shapes3d import SHAPES_3D
+
+    if args.shape not in SHAPES_3D:
+        print(f'contour-net trace: 3D shapes are {", ".join(SHAPES_3D)}; got {args.shape!r}',
+              file=sys.stderr)
+        return 2
+    if args.scale is not None and not 1.0 <= args.scale <= 1.5:
+        print(f'contour-net trace: --scale for 3D must be in [1, 1.5] (section 3.3), got {args.scale}',
+              file=sys.stderr)
+        return 2
+    from .tracing import trace_antenna_shape
+    params = _params(args)
+    summary, scene, run = trace_antenna_shape(args.shape, params, seed=args.seed, steps=args.steps,
+                                              scale=args.scale)
+    if args.png:
+        import numpy as np
+
+        from sim_bridge.antenna import AntennaModel
+        from .plotting import plot_antenna_trace
+        antenna = AntennaModel()
+        _, points, _, distances = run.events.for_antenna(0)
+        directions = antenna.direction(run.path[:, 0])
+        depth = float(np.mean(distances)) if len(distances) else antenna.length
+        vertices, triangles = scene.mesh()
+        title = (f'{args.shape}, scale {scene.scale:.2f}, seed {args.seed}, '
+                 f'{"surface-normal" if params.normal_phase else "fixed 180°"} phase: '
+                 f'{summary["contacts"]} contacts')
+        summary['png'] = plot_antenna_trace(args.png, vertices, triangles, np.zeros(3),
+                                            antenna.length * directions, points,
+                                            depth_path=depth * directions,
+                                            antenna_end=depth * directions[-1], title=title)
+    d = summary['contact_distance']
+    lines = [
+        f'traced {args.shape} (3D, scale {scene.scale:.2f}, centre '
+        f'({", ".join(f"{v:.1f}" for v in scene.position)}), seed {args.seed}) for {summary["steps"]} '
+        f'steps = {summary["sim_time_s"]:.1f} s sim time',
+        f'  contacts {summary["contacts"]}, phase forwards {summary["phase_forwards"]}, contact distance '
+        + (f'{d["min"]:.2f} / {d["mean"]:.2f} / {d["max"]:.2f} (min / mean / max)' if d['min'] is not None
+           else 'none') + f', wall {summary["wall_s"]:.2f} s',
     ]
     if args.png:
         lines.append(f'  figure: {summary["png"]}')
@@ -134,16 +179,18 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = verbs.add_parser('trace', help='trace one object and summarise the contacts (figure 2B)')
     p.add_argument('--dims', type=int, choices=(2, 3), default=2)
-    p.add_argument('--shape', default='star', help='2D: ' + ', '.join(SHAPES_2D))
+    p.add_argument('--shape', default='star', help='2D: ' + ', '.join(SHAPES_2D) + '; 3D: torus, '
+                   'octahedron, soccer_ball, cube, tetrahedron')
     p.add_argument('--seed', type=int, default=0, help='seeds the pose and the start (default 0)')
     p.add_argument('--steps', type=_positive_int, default=4000,
                    help='control steps of dt to run (default 4000 = 80 s)')
     p.add_argument('--scale', type=_scale, default=None,
-                   help='object scale (default: random in [1, 2] from the seed, section 3.1)')
+                   help='object scale (default: random from the seed, in [1, 2] for 2D '
+                        '(section 3.1) and [1, 1.5] for 3D (section 3.3))')
     p.add_argument('--normal-source', choices=('subsample', 'ray'), default='subsample',
                    help='surface normal for --normal-phase: 360 degree sub-sampling as in the '
                         "paper's footnote, or the ray hit's face normal")
-    p.add_argument('--png', metavar='FILE', help='write the trace as a figure like figure 2B')
+    p.add_argument('--png', metavar='FILE', help='write the trace as a figure like figure 2B (2D) or 4 (3D)')
     common(p)
     p.set_defaults(func=cmd_trace)
 

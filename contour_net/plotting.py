@@ -53,3 +53,43 @@ def plot_success_rate(path, levels, success_rate, trials, budget_steps):
                  fontsize=9)
     ax.grid(axis='y', alpha=0.3)
     return _save(fig, path)
+
+
+def plot_antenna_trace(path, vertices, triangles, head, tip_path, contact_points, depth_path=None,
+                       antenna_end=None, title=''):
+    """Figure 4: the object in grey, the head (green) with its antenna, the antenna's path in
+    blue, contacts as red dots.
+
+    The antenna reaches past the object, so its tip's path lies behind it; ``depth_path``
+    (the antenna point at the mean contact distance) shows the scan on the object instead.
+    """
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    fig = plt.figure(figsize=(6, 5.5))
+    ax = fig.add_subplot(projection='3d')
+    faces = np.asarray(vertices)[np.asarray(triangles)]
+    ax.add_collection3d(Poly3DCollection(faces, facecolor='0.75', edgecolor='0.55', linewidth=0.2,
+                                         alpha=0.45))
+    trace = np.asarray(depth_path if depth_path is not None else tip_path)
+    ax.plot(trace[:, 0], trace[:, 1], trace[:, 2], color='tab:blue', lw=0.7,
+            label='antenna path at contact depth' if depth_path is not None else 'tip path')
+    cp = np.asarray(contact_points).reshape(-1, 3)
+    if len(cp):
+        ax.scatter(cp[:, 0], cp[:, 1], cp[:, 2], color='red', s=9, depthshade=False, label='contacts')
+    ax.scatter(*np.asarray(head), color='green', s=80, label='head')
+    if antenna_end is not None:
+        seg = np.stack([head, antenna_end])
+        ax.plot(seg[:, 0], seg[:, 1], seg[:, 2], color='green', lw=1.5)
+    pts = np.vstack([faces.reshape(-1, 3), trace])
+    centre = pts.mean(axis=0)
+    span = (pts.max(axis=0) - pts.min(axis=0)).max() / 2 * 1.1
+    ax.set_xlim(centre[0] - span, centre[0] + span)
+    ax.set_ylim(centre[1] - span, centre[1] + span)
+    ax.set_zlim(centre[2] - span, centre[2] + span)
+    ax.view_init(elev=12, azim=200)   # looking back at the object from beside the head
+    ax.set_xlabel('x')
+    ax.set_ylabel('y')
+    ax.set_zlabel('z')
+    ax.set_title(title, fontsize=9)
+    ax.legend(loc='upper left', fontsize=7)
+    return _save(fig, path)

@@ -16,11 +16,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-# Objects sit 20-30 units ahead (section 3.3) with circumradius up to 2.5 * 1.5 = 3.75
-# (sim_bridge.world3d), so the farthest surface point is about 35 units away; 36 reaches
-# past every object while keeping contacts spread along the antenna.
-DEFAULT_LENGTH = 36.0
-# Objects subtend at most atan((5 + 3.75) / (20 - 3.75)) = 28 degrees off-axis; +-60 degrees
+# Objects sit 20-30 units ahead (section 3.3) with circumradius up to 3.5 * 1.5 = 5.25
+# (sim_bridge.world3d), so the farthest surface point is at most |(30, 5, 5)| + 5.25 = 36.5
+# units away; 38 reaches past every object, so the whole silhouette can be touched.
+DEFAULT_LENGTH = 38.0
+# Objects reach at most atan((5 + 5.25) / (20 - 5.25)) = 35 degrees off-axis; +-60 degrees
 # leaves the searching circle (0.25 rad radius) room around every placement.
 DEFAULT_JOINT_LIMIT = np.radians(60.0)
 

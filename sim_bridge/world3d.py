@@ -29,9 +29,11 @@ from .shapes3d import base_mesh, place_mesh, random_rotation
 
 SCENE_SPACING = 200.0
 # Base circumradius of every object at 100 % (section 3.3 scales 100-150 %). With the head at
-# the origin and objects 20-30 units ahead this spans 5-11 degrees, several sampling
-# circles (0.035 rad with Table 1's 3D column) across.
-OBJECT_SIZE = 2.5
+# the origin and objects 20-30 units ahead an object subtends 0.12-0.27 rad, comparable to the
+# searching circle (0.25 rad with Table 1's 3D column), which then rarely encloses an object
+# without touching it, while 35 contacts (sampling circles of 0.035 rad) still encircle its
+# silhouette about twice (docs/MODEL.md).
+OBJECT_SIZE = 3.5
 
 
 @dataclass(frozen=True)
@@ -99,7 +101,7 @@ def random_scene(shape: str, rng: np.random.Generator, antenna: AntennaModel = N
 
 
 START_GAP = (0.03, 0.12)
-INSIDE_DEPTH = 0.3   # less than half the thinnest part (the torus tube: 2 * 0.875)
+INSIDE_DEPTH = 0.3   # well inside the thinnest part (the torus tube, radius 0.35 * 3.5 = 1.2)
 
 
 class _ShaftChecker:
@@ -212,7 +214,7 @@ class AntennaWorld:
     """N antenna-object pairs stepped together with batched ray casts."""
 
     def __init__(self, scenes: Sequence[Scene3D], dt: float, antenna: AntennaModel = None,
-                 ray_batch: int = 256, scenes_per_client: int = 64):
+                 ray_batch: int = 256, scenes_per_client: int = 256):
         if not (np.isfinite(dt) and dt > 0):
             raise ValueError(f'dt must be > 0, got {dt!r}')
         self.scenes_spec = list(scenes)

@@ -68,3 +68,19 @@ def test_a_bad_params_file_is_refused_naming_file_and_parameter(tmp_path):
 def test_bad_levels_are_refused_with_a_reason():
     proc = run_cli('robustness', '--levels', '1:0:0.5', check=False)
     assert proc.returncode == 2 and '--levels' in proc.stderr
+
+
+@pytest.mark.parametrize('shape', ['torus', 'octahedron', 'soccer_ball', 'cube', 'tetrahedron'])
+def test_trace_3d_json_gives_35_contacts(shape, tmp_path):
+    png = tmp_path / f'{shape}.png'
+    summary = last_json(run_cli('trace', '--dims', '3', '--shape', shape, '--json', '--png', str(png)))
+    assert summary['contacts'] >= 35
+    assert summary['phase_forwards'] == summary['contacts']
+    d = summary['contact_distance']
+    assert 14.0 < d['min'] <= d['mean'] <= d['max'] < 38.0     # objects lie 14.75-36.5 units out
+    assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+
+
+def test_trace_3d_refuses_a_2d_shape():
+    proc = run_cli('trace', '--dims', '3', '--shape', 'star', check=False)
+    assert proc.returncode == 2 and 'soccer_ball' in proc.stderr
