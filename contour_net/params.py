@@ -35,10 +35,11 @@ class ParamsFileError(ValueError):
 
 @dataclass(frozen=True)
 class ParamSpec:
-    """Name, default, open/closed range and meaning of one numeric or boolean parameter."""
+    """Name, type, open/closed range and meaning of one parameter. Values (Table 1) live in
+    the params files of config/ only, so there is one place to change them."""
 
     name: str
-    default: Any
+    kind: type           # float or bool
     low: float | None = None
     high: float | None = None
     low_inclusive: bool = False
@@ -47,7 +48,7 @@ class ParamSpec:
 
     def check(self, value: Any) -> Any:
         """Return the value converted to its type, or raise ParameterError with the reason."""
-        if isinstance(self.default, bool):
+        if self.kind is bool:
             if not isinstance(value, bool):
                 raise ParameterError(self.name, f'must be true or false, got {value!r}')
             return value
@@ -77,25 +78,25 @@ class ParamSpec:
 # full period without contact means the surface is lost; the margin covers the amplitude
 # transient after the switch. See docs/MODEL.md.
 CONTOUR_NET_PARAMS: tuple[ParamSpec, ...] = (
-    ParamSpec('gamma', 4.0, 0.0, 1000.0, unit='1/s',
+    ParamSpec('gamma', float, 0.0, 1000.0, unit='1/s',
               description='Hopf convergence speed gamma (Table 1)'),
-    ParamSpec('mu_searching', 1.0, 0.0, 100.0,
+    ParamSpec('mu_searching', float, 0.0, 100.0,
               description='limit-cycle amplitude in searching mode'),
-    ParamSpec('mu_sampling', 0.2, 0.0, 100.0,
+    ParamSpec('mu_sampling', float, 0.0, 100.0,
               description='limit-cycle amplitude in sampling mode'),
-    ParamSpec('omega_searching', 1.0, 0.0, 1000.0, unit='rad/s',
+    ParamSpec('omega_searching', float, 0.0, 1000.0, unit='rad/s',
               description='angular frequency in searching mode'),
-    ParamSpec('omega_sampling', 2.0, 0.0, 1000.0, unit='rad/s',
+    ParamSpec('omega_sampling', float, 0.0, 1000.0, unit='rad/s',
               description='angular frequency in sampling mode'),
-    ParamSpec('dt', 0.02, 0.0, 1.0, unit='s',
+    ParamSpec('dt', float, 0.0, 1.0, unit='s',
               description='fixed forward-Euler time step (the control period)'),
-    ParamSpec('s1', 1.0, 0.0, 100.0,
+    ParamSpec('s1', float, 0.0, 100.0,
               description='velocity scale of joint 1: d(alpha)/dt = s1 * x'),
-    ParamSpec('s2', 1.0, 0.0, 100.0,
+    ParamSpec('s2', float, 0.0, 100.0,
               description='velocity scale of joint 2: d(beta)/dt = s2 * y'),
-    ParamSpec('t_sampling', 5.0, 0.0, 1.0e6, unit='s',
+    ParamSpec('t_sampling', float, 0.0, 1.0e6, unit='s',
               description='time without contact after which sampling mode returns to searching'),
-    ParamSpec('normal_phase', False,
+    ParamSpec('normal_phase', bool,
               description='set the phase after a contact so the probe leaves along the surface '
                           'normal (paper section 3.2) instead of the fixed 180 degree forward'),
 )
@@ -105,18 +106,22 @@ SPECS_BY_NAME = {spec.name: spec for spec in CONTOUR_NET_PARAMS}
 
 @dataclass(frozen=True)
 class ContourNetParams:
-    """Validated parameters of the Hopf CPG and the Contour-Net state machine (Table 1)."""
+    """Validated parameters of the Hopf CPG and the Contour-Net state machine.
 
-    gamma: float = 4.0
-    mu_searching: float = 1.0
-    mu_sampling: float = 0.2
-    omega_searching: float = 1.0
-    omega_sampling: float = 2.0
-    dt: float = 0.02
-    s1: float = 1.0
-    s2: float = 1.0
-    t_sampling: float = 5.0
-    normal_phase: bool = False
+    No defaults here: Table 1's values come from config/contour_net_{2d,3d}.yaml
+    (``default_params``), the one place they are written.
+    """
+
+    gamma: float
+    mu_searching: float
+    mu_sampling: float
+    omega_searching: float
+    omega_sampling: float
+    dt: float
+    s1: float
+    s2: float
+    t_sampling: float
+    normal_phase: bool
 
     def __post_init__(self):
         for f in fields(self):
@@ -140,6 +145,9 @@ class ContourNetParams:
         if unknown:
             raise ParamsFileError(f'{source}: unknown parameter(s) {", ".join(unknown)}; '
                                   f'known: {", ".join(SPECS_BY_NAME)}')
+        missing = [name for name in SPECS_BY_NAME if name not in values]
+        if missing:
+            raise ParamsFileError(f'{source}: missing parameter(s) {", ".join(missing)}')
         return cls(**dict(values))
 
     @classmethod

@@ -235,22 +235,29 @@ def trace_planar_shape(shape: str, params: ContourNetParams, seed: int = 0, step
     with PlanarWorld([[contour]], [start.probe], dt=params.dt, normal_source=normal_source) as world:
         run = run_closed_loop(controller, world, steps)
     _, points, _, _ = run.events.for_antenna(0)
-    summary = {
-        'dims': 2,
+    summary = _trace_summary(2, shape, seed, start.scale, params, controller, run, t0)
+    summary.update({
+        'rotation_deg': float(np.degrees(start.rotation)),
+        'perimeter_coverage': perimeter_coverage(contour, points, params.sampling_radius),
+        'coverage_tolerance': params.sampling_radius,
+    })
+    return summary, start, run
+
+
+def _trace_summary(dims, shape, seed, scale, params, controller, run, t0) -> dict:
+    """The keys every single-trace summary has (`contour-net trace --json`)."""
+    return {
+        'dims': dims,
         'shape': shape,
         'seed': seed,
-        'scale': start.scale,
-        'rotation_deg': float(np.degrees(start.rotation)),
+        'scale': scale,
         'normal_phase': params.normal_phase,
         'steps': run.steps,
         'contacts': int(count_rising_edges(run.contact[:-1])[0]),  # the events the controller sensed
         'phase_forwards': int(controller.phase_forwards[0]),
         'sim_time_s': run.steps * params.dt,
-        'perimeter_coverage': perimeter_coverage(contour, points, params.sampling_radius),
-        'coverage_tolerance': params.sampling_radius,
         'wall_s': time.perf_counter() - t0,
     }
-    return summary, start, run
 
 
 def trace_antenna_shape(shape: str, params: ContourNetParams, seed: int = 0, steps: int = 4000,
@@ -265,24 +272,15 @@ def trace_antenna_shape(shape: str, params: ContourNetParams, seed: int = 0, ste
     with AntennaWorld([scene], dt=params.dt, antenna=antenna) as world:
         run = run_closed_loop(controller, world, steps)
     _, _, _, distances = run.events.for_antenna(0)
-    summary = {
-        'dims': 3,
-        'shape': shape,
-        'seed': seed,
-        'scale': scene.scale,
+    summary = _trace_summary(3, shape, seed, scene.scale, params, controller, run, t0)
+    summary.update({
         'position': list(scene.position),
-        'normal_phase': params.normal_phase,
-        'steps': run.steps,
-        'contacts': int(count_rising_edges(run.contact[:-1])[0]),  # the events the controller sensed
-        'phase_forwards': int(controller.phase_forwards[0]),
-        'sim_time_s': run.steps * params.dt,
         'contact_distance': {
             'min': float(distances.min()) if len(distances) else None,
             'mean': float(distances.mean()) if len(distances) else None,
             'max': float(distances.max()) if len(distances) else None,
         },
-        'wall_s': time.perf_counter() - t0,
-    }
+    })
     return summary, scene, run
 
 

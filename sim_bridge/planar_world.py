@@ -20,7 +20,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .pybullet_scene import ShardedScenes
+from .pybullet_scene import OwnsScenes, ShardedScenes
 from .shapes2d import Contour
 
 NORMAL_SOURCES = ('subsample', 'ray')
@@ -57,7 +57,7 @@ def wall_mesh(contour: Contour, half_height: float = WALL_HALF_HEIGHT):
     return vertices, triangles
 
 
-class PlanarWorld:
+class PlanarWorld(OwnsScenes):
     """N independent planar scenes, each with one point probe, in one PyBullet world."""
 
     def __init__(self, scenes: Sequence[Sequence[Contour]], probe_positions, dt: float,
@@ -82,15 +82,6 @@ class PlanarWorld:
             for contour in contours:
                 self.scenes.add_mesh(i, *wall_mesh(contour))
         self.scenes.prepare()
-
-    def close(self) -> None:
-        self.scenes.close()
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
 
     def cast(self, index: np.ndarray, starts: np.ndarray, ends: np.ndarray):
         """Ray casts in scene-local 2D coordinates for the scenes ``index``.

@@ -172,3 +172,18 @@ class ShardedScenes:
     def close(self) -> None:
         for client in self.clients:
             client.close()
+
+
+class OwnsScenes:
+    """Context-manager plumbing for a world that owns a ``ShardedScenes`` as ``self.scenes``."""
+
+    scenes: ShardedScenes
+
+    def close(self) -> None:
+        self.scenes.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()

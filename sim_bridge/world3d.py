@@ -24,7 +24,7 @@ from typing import Sequence
 import numpy as np
 
 from .antenna import AntennaModel
-from .pybullet_scene import RayHits, ShardedScenes
+from .pybullet_scene import OwnsScenes, RayHits, ShardedScenes
 from .shapes3d import base_mesh, place_mesh, random_rotation
 
 SCENE_SPACING = 200.0
@@ -210,7 +210,7 @@ class AntennaStep:
     joints: np.ndarray         # (N, 2) joint angles after the step
 
 
-class AntennaWorld:
+class AntennaWorld(OwnsScenes):
     """N antenna-object pairs stepped together with batched ray casts."""
 
     def __init__(self, scenes: Sequence[Scene3D], dt: float, antenna: AntennaModel = None,
@@ -234,15 +234,6 @@ class AntennaWorld:
         if blocked.any():
             raise ValueError(f'antenna starts inside or through an object in scene(s) '
                              f'{np.flatnonzero(blocked).tolist()}')
-
-    def close(self) -> None:
-        self.scenes.close()
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
 
     def shaft_hits(self, index: np.ndarray, joints: np.ndarray) -> RayHits:
         """Ray casts of the antenna shafts (head to tip) of scenes ``index`` at ``joints``."""

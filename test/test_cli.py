@@ -59,7 +59,8 @@ def test_every_verb_has_help(verb):
 
 def test_a_bad_params_file_is_refused_naming_file_and_parameter(tmp_path):
     bad = tmp_path / 'bad.yaml'
-    bad.write_text('cpg_node:\n  ros__parameters:\n    gamma: -4.0\n')
+    good = open(os.path.join(ROOT, 'config', 'contour_net_2d.yaml')).read()
+    bad.write_text(good.replace('gamma: 4.0', 'gamma: -4.0'))
     proc = run_cli('trace', '--params-file', str(bad), check=False)
     assert proc.returncode == 2
     assert str(bad) in proc.stderr and 'gamma' in proc.stderr and '> 0' in proc.stderr

@@ -4,6 +4,8 @@ import pytest
 from contour_net.params import (CONTOUR_NET_PARAMS, ContourNetParams, ParamsFileError, config_dir,
                                 read_params_file)
 
+FULL = (config_dir() / 'contour_net_2d.yaml').read_text()
+
 
 def test_config_files_are_ros_params_files_with_every_parameter():
     for dims in (2, 3):
@@ -11,14 +13,17 @@ def test_config_files_are_ros_params_files_with_every_parameter():
         assert set(nodes['cpg_node']) == {spec.name for spec in CONTOUR_NET_PARAMS}
 
 
-def test_dataclass_defaults_equal_the_2d_file():
-    assert ContourNetParams() == ContourNetParams.from_file(config_dir() / 'contour_net_2d.yaml')
+def test_a_file_missing_a_parameter_is_refused(tmp_path):
+    path = tmp_path / 'p.yaml'
+    path.write_text('cpg_node:\n  ros__parameters:\n    gamma: 4.0\n')
+    with pytest.raises(ParamsFileError, match='missing parameter.*mu_searching'):
+        ContourNetParams.from_file(path)
 
 
 @pytest.mark.parametrize('text,needle', [
-    ('cpg_node:\n  ros__parameters:\n    gama: 4.0\n', 'unknown parameter(s) gama'),
-    ('cpg_node:\n  ros__parameters:\n    dt: .nan\n', "'dt'"),
-    ('cpg_node:\n  ros__parameters:\n    normal_phase: 3\n', 'normal_phase'),
+    (FULL.replace('gamma', 'gama'), 'unknown parameter(s) gama'),
+    (FULL.replace('dt: 0.02', 'dt: .nan'), "'dt'"),
+    (FULL.replace('normal_phase: false', 'normal_phase: 3'), 'normal_phase'),
     ('cpg_node:\n  params:\n    dt: 0.02\n', 'ros__parameters'),
     ('cpg_node: [1, 2\n', 'not valid YAML'),
     ('other_node:\n  ros__parameters: {}\n', "no section for node 'cpg_node'"),
