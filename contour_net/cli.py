@@ -9,6 +9,7 @@ import dataclasses
 import json
 import sys
 
+from .npzio import NpzFileError
 from .params import ContourNetParams, ParameterError, ParamsFileError, default_params
 
 SHAPES_2D = ('triangle', 'square', 'star', 'circle')
@@ -157,6 +158,184 @@ def cmd_robustness(args) -> int:
     return 0
 
 
+def cmd_dataset(args) -> int:
+    import time
+
+    from tqdm import tqdm
+
+    from .dataset import CLASSES, encircling_report, generate_dataset
+    params = _params(args)
+    total = args.per_shape * len(CLASSES[args.dims])
+    t0 = time.perf_counter()
+    with tqdm(total=total, desc=f'tracing {args.dims}D scans', unit='scan', file=sys.stderr,
+              disable=args.no_progress) as bar:
+        dataset = generate_dataset(args.dims, args.per_shape, params, contacts=args.contacts,
+                                   seed=args.seed, workers=args.workers, progress=bar.update)
+    path = dataset.save(args.output)
+    wall = time.perf_counter() - t0
+    full = float((dataset.n_contacts >= args.contacts).mean())
+    summary = {'output': path, 'samples': int(len(dataset.labels)), 'dims': args.dims,
+               'classes': list(dataset.class_names), 'full_scans': full,
+               'encircled': float(dataset.encircled.mean()), 'wall_s': wall}
+    lines = [f'wrote {path}: {total} scans of {args.contacts} contacts x {", ".join(dataset.components)} '
+             f'({wall:.1f} s)'] + encircling_report(dataset)
+    if dataset.encircled.mean() < 1.0:
+        lines.append(f'note: {100 * (1 - dataset.encircled.mean()):.1f} % of scans did not go once round '
+                     'their object within the kept contacts (section 3.1 asks that all do)')
+    _emit(args, summary, lines)
+    return 0
+
+
+def _components(text: str):
+    try:
+        components = tuple(int(v) for v in text.split(','))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected a comma-separated list of 0, 1, 2; got {text!r}') from None
+    if not components or any(c not in (0, 1, 2) for c in components) or len(set(components)) != len(components):
+        raise argparse.ArgumentTypeError(f'components must be distinct values of 0, 1, 2; got {text!r}')
+    return components
+
+
+def cmd_train(args) -> int:
+    import time
+
+    from .classifier import ShapeModel
+    from .dataset import Dataset
+    dataset = Dataset.load(args.data)
+    t0 = time.perf_counter()
+    model = ShapeModel.train(dataset, components=args.components, n_hidden=args.hidden,
+                             weight_range=args.weight_range, ridge=args.ridge, random_state=args.seed)
+    train_s = time.perf_counter() - t0
+    model.meta['trained_from'] = str(args.data)
+    path = model.save(args.output)
+    train_accuracy = float((model.predict(dataset.samples, dataset.n_contacts) == dataset.labels).mean())
+    summary = {'output': path, 'samples': int(len(dataset.labels)), 'n_hidden': args.hidden,
+               'weight_range': args.weight_range, 'train_s': train_s, 'train_accuracy': train_accuracy,
+               'classes': list(dataset.class_names)}
+    _emit(args, summary, [f'trained No-Prop-fast ({args.hidden} hidden, ±{args.weight_range:g}) on '
+                          f'{len(dataset.labels)} scans in {train_s:.2f} s; training accuracy '
+                          f'{100 * train_accuracy:.1f} %; wrote {path}'])
+    return 0
+
+
+def _score_model(args) -> int:
+    import numpy as np
+
+    from .classifier import ShapeModel
+    from .dataset import Dataset
+    from .models import default_model_path
+    path = default_model_path() if args.model == 'default' else args.model
+    model = ShapeModel.load(path)
+    dataset = Dataset.load(args.data)
+    if tuple(dataset.class_names) != tuple(model.class_names):
+        print(f'contour-net evaluate: {args.data} has classes {list(dataset.class_names)}, the model '
+              f'{path} knows {list(model.class_names)}', file=sys.stderr)
+        return 2
+    predicted = model.predict(dataset.samples, dataset.n_contacts)
+    k = len(model.class_names)
+    confusion = np.zeros((k, k), dtype=int)
+    np.add.at(confusion, (dataset.labels, predicted), 1)
+    accuracy = float(np.mean(predicted == dataset.labels))
+    summary = {'model': str(path), 'data': str(args.data), 'accuracy': accuracy, 'n': int(len(predicted)),
+               'class_names': list(model.class_names), 'confusion': confusion.tolist()}
+    lines = [f'{path} on {args.data}: accuracy {100 * accuracy:.1f} % of {len(predicted)} scans',
+             'confusion (rows: true, columns: predicted): ' + ', '.join(model.class_names)]
+    lines += [f'  {name:12s} ' + ' '.join(f'{v:6d}' for v in row) for name, row in zip(model.class_names, confusion)]
+    _emit(args, summary, lines)
+    return 0
+
+
+QUICK = {'per_shape_3d': 150, 'per_shape_2d': 60, 'hidden': (100, 300, 600), 'weights': (0.1, 0.5, 2.0)}
+PAPER = {'per_shape_3d': 3000, 'per_shape_2d': 400, 'hidden': (100, 200, 400, 600, 800, 1000, 1500, 2000, 3000),
+         'weights': (0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0)}
+
+
+def cmd_evaluate(args) -> int:
+    if args.model:
+        if not args.data or len(args.data) != 1:
+            print('contour-net evaluate: --model needs one --data FILE.npz', file=sys.stderr)
+            return 2
+        args.data = args.data[0]
+        return _score_model(args)
+    import dataclasses
+    import warnings
+
+    from sklearn.exceptions import ConvergenceWarning
+    from tqdm import tqdm
+
+    from . import experiments, plotting
+    from .dataset import Dataset, generate_dataset
+    warnings.filterwarnings('ignore', category=ConvergenceWarning)
+    sizes = QUICK if args.quick else PAPER
+    repeats = args.repeats or (1 if args.quick else 25)
+    out_dir = args.out_dir
+
+    given = [Dataset.load(path) for path in (args.data or [])]
+
+    def dataset(dims, per_shape, normal_phase=False, seed=0):
+        """A --data file made with these settings, else a freshly traced one."""
+        for ds in given:
+            m = ds.meta
+            if (m['dims'], m['per_shape'], bool(m['params']['normal_phase'])) == (dims, per_shape, normal_phase):
+                return ds
+        params = dataclasses.replace(default_params(dims), normal_phase=normal_phase)
+        with tqdm(total=per_shape * (4 if dims == 2 else 3), desc=f'tracing {dims}D scans', unit='scan',
+                  file=sys.stderr, disable=args.no_progress) as bar:
+            return generate_dataset(dims, per_shape, params, seed=seed, workers=args.workers, progress=bar.update)
+
+    experiment = args.experiment or ('fig7c' if args.dims == 2 else 'fig11')
+    bar = tqdm(desc=f'{experiment}: cross-validation fits', unit='fit', file=sys.stderr, disable=args.no_progress)
+    if experiment == 'fig11':
+        result = experiments.figure_11(dataset(3, sizes['per_shape_3d']), repeats, args.seed, bar.update)
+        png = plotting.plot_algorithms(f'{out_dir}/fig11_algorithms.png', {k: result[k] for k in ('noprop', 'svm', 'mlp')},
+                                       f'3D, {sizes["per_shape_3d"]} per shape, 10-fold x {repeats}')
+        lines = ['algorithm  accuracy mean (min-max)   train s/fit']
+        lines += [f'{k:9s}  {100 * result[k]["accuracy_mean"]:5.1f} % ({100 * result[k]["accuracy_min"]:.1f}-'
+                  f'{100 * result[k]["accuracy_max"]:.1f})      {result[k]["train_s"]:.3f}' for k in ('noprop', 'svm', 'mlp')]
+    elif experiment == 'fig7c':
+        per = sizes['per_shape_2d']
+        result = experiments.figure_7c(dataset(2, per), dataset(2, per, normal_phase=True), sizes['hidden'],
+                                       repeats, args.seed, bar.update)
+        png = plotting.plot_accuracy_curves(f'{out_dir}/fig7c_2d_hidden.png',
+                                            {'fixed 180° phase': result['fixed_phase'],
+                                             'surface-normal phase': result['normal_phase']},
+                                            f'2D, {per} per shape, 10-fold x {repeats}')
+        lines = ['hidden   fixed phase   normal phase']
+        lines += [f'{f["n_hidden"]:6d}   {100 * f["accuracy_mean"]:6.1f} %     {100 * n["accuracy_mean"]:6.1f} %'
+                  for f, n in zip(result['fixed_phase'], result['normal_phase'])]
+    elif experiment == 'fig8':
+        per = 100 if args.quick else 1000
+        result = experiments.figure_8(dataset(3, per, seed=1), sizes['weights'], sizes['hidden'], repeats,
+                                      args.seed, bar.update)
+        png = plotting.plot_accuracy_grid(f'{out_dir}/fig8_weight_range.png', result['weight_ranges'],
+                                          result['hidden_sizes'], result['accuracy_mean'],
+                                          f'3D, {per} per shape, 10-fold x {repeats}')
+        lines = ['weight range x hidden size: mean accuracy %']
+        lines += [f'±{w:<5g} ' + ' '.join(f'{100 * a:5.1f}' for a in row)
+                  for w, row in zip(result['weight_ranges'], result['accuracy_mean'])]
+    elif experiment == 'fig10a':
+        per_sizes = (50, 100, 150) if args.quick else (400, 1000, 3000)
+        result = experiments.figure_10a({s: dataset(3, s, seed=s) for s in per_sizes}, sizes['hidden'], repeats,
+                                        args.seed, bar.update)
+        png = plotting.plot_accuracy_curves(f'{out_dir}/fig10a_3d_sizes.png',
+                                            {f'{s} per shape': result['curves'][str(s)] for s in per_sizes},
+                                            f'3D, 10-fold x {repeats}')
+        lines = [f'{s} per shape: best mean accuracy {100 * max(p["accuracy_mean"] for p in result["curves"][str(s)]):.1f} %'
+                 for s in per_sizes]
+    else:  # fig10b
+        per = sizes['per_shape_3d']
+        result = experiments.figure_10b(dataset(3, per), sizes['hidden'], repeats, args.seed, bar.update)
+        png = plotting.plot_accuracy_curves(f'{out_dir}/fig10b_3d_components.png', result['curves'],
+                                            f'3D, {per} per shape, 10-fold x {repeats}')
+        lines = [f'{name}: best mean accuracy {100 * max(p["accuracy_mean"] for p in curve):.1f} %'
+                 for name, curve in result['curves'].items()]
+    bar.close()
+    result.update({'png': png, 'quick': bool(args.quick), 'repeats': repeats})
+    lines.append(f'figure: {png}')
+    _emit(args, result, lines)
+    return 0
+
+
 def cmd_demo(args) -> int:
     """Offline 2D demo until the ROS nodes exist: trace the star, write the figure."""
     ns = argparse.Namespace(dims=2, shape='star', seed=args.seed, steps=4000, scale=None,
@@ -205,6 +384,45 @@ def build_parser() -> argparse.ArgumentParser:
     common(p)
     p.set_defaults(func=cmd_robustness, dims=2)
 
+    p = verbs.add_parser('dataset', help='trace random scenes into a shape-recognition dataset (sections 3.1, 3.3)')
+    p.add_argument('--dims', type=int, choices=(2, 3), required=True)
+    p.add_argument('--per-shape', type=_positive_int, required=True, help='scans per class')
+    p.add_argument('--contacts', type=_positive_int, default=35, help='contacts kept per scan (default 35)')
+    p.add_argument('--seed', type=int, default=0)
+    p.add_argument('--workers', type=_positive_int, default=2, help='processes (default 2: both cores)')
+    p.add_argument('-o', '--output', required=True, metavar='FILE.npz')
+    p.add_argument('--no-progress', action='store_true', help='no progress bar on stderr')
+    common(p)
+    p.set_defaults(func=cmd_dataset)
+
+    p = verbs.add_parser('train', help='train the No-Prop-fast shape model on a dataset')
+    p.add_argument('--data', required=True, metavar='FILE.npz')
+    p.add_argument('-o', '--output', required=True, metavar='MODEL.npz')
+    p.add_argument('--hidden', type=_positive_int, default=3000, help='hidden units (default 3000)')
+    p.add_argument('--weight-range', type=_scale, default=0.5, help='hidden weights ~ U(-w, w) (default 0.5)')
+    p.add_argument('--ridge', type=_scale, default=1e-3, help='ridge term (default 1e-3)')
+    p.add_argument('--components', type=_components, default=(0, 1, 2),
+                   help='contact components used, of 0 (xdot), 1 (ydot), 2 (size or distance)')
+    p.add_argument('--seed', type=int, default=0)
+    p.add_argument('--json', action='store_true', help='print one JSON object as the last line')
+    p.set_defaults(func=cmd_train)
+
+    p = verbs.add_parser('evaluate', help="reproduce the paper's classification figures, or score a model")
+    p.add_argument('--experiment', choices=('fig7c', 'fig8', 'fig10a', 'fig10b', 'fig11'),
+                   help='default: fig11 for --dims 3, fig7c for --dims 2')
+    p.add_argument('--dims', type=int, choices=(2, 3), default=3)
+    p.add_argument('--quick', action='store_true', help='small datasets, one repetition, small grids (CI)')
+    p.add_argument('--repeats', type=_positive_int, help='repetitions of 10-fold CV (default 25; --quick 1)')
+    p.add_argument('--data', metavar='FILE.npz', nargs='+',
+                   help='datasets to use instead of tracing new ones (matched by dims, per-shape, phase)')
+    p.add_argument('--model', metavar='MODEL.npz|default', help='score this model on --data instead')
+    p.add_argument('--seed', type=int, default=0)
+    p.add_argument('--workers', type=_positive_int, default=2)
+    p.add_argument('--out-dir', default='out', help='where the PNGs go (default out/)')
+    p.add_argument('--no-progress', action='store_true')
+    p.add_argument('--json', action='store_true', help='print one JSON object as the last line')
+    p.set_defaults(func=cmd_evaluate)
+
     p = verbs.add_parser('demo', help='the demo run by `make demo`')
     p.add_argument('--seed', type=int, default=0)
     p.add_argument('--png', default='out/demo_star.png', help='figure path (default out/demo_star.png)')
@@ -217,7 +435,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
-    except (ParameterError, ParamsFileError, FileNotFoundError) as exc:
+    except (ParameterError, ParamsFileError, FileNotFoundError, NpzFileError) as exc:
         print(f'contour-net {args.verb}: {exc}', file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -93,3 +93,57 @@ def plot_antenna_trace(path, vertices, triangles, head, tip_path, contact_points
     ax.set_title(title, fontsize=9)
     ax.legend(loc='upper left', fontsize=7)
     return _save(fig, path)
+
+
+def plot_accuracy_curves(path, curves: dict, title: str, xlabel: str = 'hidden layer size'):
+    """Figures 7C, 10A, 10B: mean accuracy (line) with the min-max band, per curve."""
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for label, points in curves.items():
+        x = [p['n_hidden'] for p in points]
+        mean = [100 * p['accuracy_mean'] for p in points]
+        ax.plot(x, mean, marker='o', ms=3, label=label)
+        ax.fill_between(x, [100 * p['accuracy_min'] for p in points],
+                        [100 * p['accuracy_max'] for p in points], alpha=0.2)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel('accuracy [%]')
+    ax.set_title(title, fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
+def plot_accuracy_grid(path, weight_ranges, hidden_sizes, accuracy, title: str):
+    """Figure 8: accuracy colour-coded over weight range x hidden layer size."""
+    fig, ax = plt.subplots(figsize=(6, 4))
+    grid = 100 * np.asarray(accuracy)
+    image = ax.imshow(grid, origin='lower', aspect='auto', cmap='viridis')
+    ax.set_xticks(range(len(hidden_sizes)), [str(h) for h in hidden_sizes])
+    ax.set_yticks(range(len(weight_ranges)), [f'±{w:g}' for w in weight_ranges])
+    for i in range(grid.shape[0]):
+        for j in range(grid.shape[1]):
+            ax.text(j, i, f'{grid[i, j]:.0f}', ha='center', va='center', fontsize=7, color='white')
+    ax.set_xlabel('hidden layer size')
+    ax.set_ylabel('hidden weight range')
+    fig.colorbar(image, ax=ax, label='accuracy [%]')
+    ax.set_title(title, fontsize=9)
+    return _save(fig, path)
+
+
+def plot_algorithms(path, results: dict, title: str):
+    """Figure 11: accuracy (median, min-max whiskers) and mean training time per algorithm."""
+    names = list(results)
+    fig, (left, right) = plt.subplots(1, 2, figsize=(8, 3.2))
+    for k, name in enumerate(names):
+        r = results[name]
+        left.errorbar([100 * r['accuracy_median']], [k], xerr=[[100 * (r['accuracy_median'] - r['accuracy_min'])],
+                                                               [100 * (r['accuracy_max'] - r['accuracy_median'])]],
+                      fmt='s', capsize=4)
+    left.set_yticks(range(len(names)), names)
+    left.set_xlabel('accuracy [%] (median, min-max)')
+    left.grid(alpha=0.3)
+    right.barh(range(len(names)), [results[n]['train_s'] for n in names],
+               xerr=[results[n]['train_s_sd'] for n in names], color='tab:orange')
+    right.set_yticks(range(len(names)), names)
+    right.set_xlabel('training time per fit [s]')
+    fig.suptitle(title, fontsize=9)
+    return _save(fig, path)

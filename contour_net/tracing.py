@@ -40,6 +40,17 @@ class ContactEvents:
     def counts(self, n: int) -> np.ndarray:
         return np.bincount(np.asarray(self.antenna, dtype=np.int64), minlength=n)
 
+    def per_antenna(self, n: int):
+        """``for_antenna(i)`` for every i in one pass (for batches of thousands)."""
+        antenna = np.asarray(self.antenna, dtype=np.int64)
+        order = np.argsort(antenna, kind='stable')          # keeps time order within an antenna
+        bounds = np.searchsorted(antenna[order], np.arange(n + 1))
+        step, point = np.asarray(self.step), np.asarray(self.point)
+        derivative, distance = np.asarray(self.derivative), np.asarray(self.distance)
+        for lo, hi in zip(bounds[:-1], bounds[1:]):
+            rows = order[lo:hi]
+            yield step[rows], point[rows], derivative[rows], distance[rows]
+
 
 @dataclass
 class ClosedLoopRun:
@@ -333,24 +344,38 @@ def _merge(parts, offsets) -> tuple[ClosedLoopRun, np.ndarray]:
 
 
 def run_batch(make_world, starts, params: ContourNetParams, steps: int, *, workers: int = 1,
-              record_path: bool = False):
+              record_path: bool = False, chunk_size: int | None = None, progress=None):
     """Trace every start for ``steps`` steps, split over ``workers`` processes.
 
     Antennas are independent, so splitting the batch changes nothing but the speed: the
-    result equals one batch of all starts. Returns (run, phase_forwards per antenna).
+    result equals one batch of all starts. ``chunk_size`` splits the work finer than one
+    chunk per worker, so ``progress(n_antennas_done)`` can report as chunks finish.
+    Returns (run, phase_forwards per antenna).
     """
     starts = list(starts)
     workers = max(1, min(int(workers), len(starts)))
+    chunk_size = chunk_size or -(-len(starts) // workers)
+    bounds = list(range(0, len(starts), chunk_size)) + [len(starts)]
+    chunks = [(lo, hi) for lo, hi in zip(bounds[:-1], bounds[1:])]
     if workers == 1:
-        return _merge([_run_chunk(make_world, starts, params, steps, record_path)], [0])
+        parts = []
+        for lo, hi in chunks:
+            parts.append(_run_chunk(make_world, starts[lo:hi], params, steps, record_path))
+            if progress is not None:
+                progress(hi - lo)
+        return _merge(parts, [lo for lo, _ in chunks])
     import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    bounds = np.linspace(0, len(starts), workers + 1).astype(int)
     methods = multiprocessing.get_all_start_methods()
     context = multiprocessing.get_context('fork' if 'fork' in methods else 'spawn')
     with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
-        futures = [pool.submit(_run_chunk, make_world, starts[lo:hi], params, steps, record_path)
-                   for lo, hi in zip(bounds[:-1], bounds[1:])]
-        parts = [f.result() for f in futures]
-    return _merge(parts, bounds[:-1])
+        futures = {pool.submit(_run_chunk, make_world, starts[lo:hi], params, steps, record_path): k
+                   for k, (lo, hi) in enumerate(chunks)}
+        parts = [None] * len(chunks)
+        for future in as_completed(futures):
+            k = futures[future]
+            parts[k] = future.result()
+            if progress is not None:
+                progress(chunks[k][1] - chunks[k][0])
+    return _merge(parts, [lo for lo, _ in chunks])

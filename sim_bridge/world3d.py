@@ -18,6 +18,7 @@ non-convex torus, and hits from either side).
 """
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -84,7 +85,7 @@ def random_scene(shape: str, rng: np.random.Generator, antenna: AntennaModel = N
     position = np.array([rng.uniform(20, 30), rng.uniform(-5, 5), rng.uniform(-5, 5)])
     spec = dict(shape=shape, scale=scale, rotation=tuple(map(tuple, rotation)), position=tuple(position))
     vertices, triangles = Scene3D(joints=(0.0, 0.0), aim=(0.0, 0.0), **spec).mesh()
-    checker = _ShaftChecker(vertices, triangles, antenna)
+    checker = _ShaftChecker.with_mesh(vertices, triangles, antenna)
     a, b, c = (vertices[triangles[:, k]] for k in range(3))
     outward = np.cross(b - a, c - a)
     outward /= np.linalg.norm(outward, axis=1, keepdims=True)
@@ -94,9 +95,9 @@ def random_scene(shape: str, rng: np.random.Generator, antenna: AntennaModel = N
         bearing = rng.uniform(0, 2 * np.pi)
         joints = antenna.clamp(target + rng.uniform(*START_GAP) * np.array([np.cos(bearing), np.sin(bearing)]))
         if not checker.blocked(joints):
-            checker.close()
+            checker.clear()
             return Scene3D(joints=tuple(joints), aim=tuple(target), **spec)
-    checker.close()
+    checker.clear()
     raise RuntimeError(f'no clear start found for {shape} at {position}')
 
 
@@ -105,20 +106,36 @@ INSIDE_DEPTH = 0.3   # well inside the thinnest part (the torus tube, radius 0.3
 
 
 class _ShaftChecker:
-    """A one-object world to test candidate start angles."""
+    """A one-object world to test candidate start angles, kept per process: opening a
+    PyBullet client per scene would dominate making thousands of scenes."""
 
-    def __init__(self, vertices, triangles, antenna):
-        self.antenna = antenna
+    _shared = None
+
+    def __init__(self):
         self.scenes = ShardedScenes(1, SCENE_SPACING)
-        self.scenes.add_mesh(0, vertices, triangles)
-        self.scenes.prepare()
+        self.body = None
+        self.antenna = None
+
+    @classmethod
+    def with_mesh(cls, vertices, triangles, antenna) -> '_ShaftChecker':
+        if cls._shared is None or cls._shared.pid != os.getpid():
+            cls._shared = cls()
+            cls._shared.pid = os.getpid()
+        checker = cls._shared
+        checker.clear()
+        checker.antenna = antenna
+        checker.body = checker.scenes.add_mesh(0, vertices, triangles)
+        checker.scenes.prepare()
+        return checker
 
     def blocked(self, joints) -> bool:
         tip = self.antenna.tip(np.zeros(3), np.asarray(joints, float)[None])
         return bool(self.scenes.cast(np.zeros(1, int), np.zeros((1, 3)), tip).hit[0])
 
-    def close(self):
-        self.scenes.close()
+    def clear(self):
+        if self.body is not None:
+            self.scenes.remove_body(0, self.body)
+            self.body = None
 
 
 class SilhouetteCull:

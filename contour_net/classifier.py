@@ -1,0 +1,156 @@
+"""No-Prop-fast (paper section 3; Widrow et al. 2013, Krause et al. 2013a) and the shape model.
+
+No-Prop-fast is a single-hidden-layer network whose hidden layer is drawn once, uniformly in
++-weight_range, and never trained; only the output layer is solved, in closed form, as
+regularised least squares on one-out-of-n targets (a special case of an Extreme Learning
+Machine). The normal equations (H'H + ridge I) beta = H'T are solved by Cholesky, ~7x
+faster here than lstsq.
+
+``NoPropFast`` follows scikit-learn's estimator API, so it and the baselines are evaluated
+by the same cross-validation code. ``ShapeModel`` bundles a fitted network with its input
+scaling and class names, and saves to / loads from npz without pickle.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg import cho_factor, cho_solve
+from sklearn.base import BaseEstimator, ClassifierMixin
+from sklearn.utils.multiclass import check_classification_targets
+from sklearn.utils.validation import check_is_fitted, check_random_state, validate_data
+
+from .features import ContactScaler
+from .npzio import NpzFileError, from_json_array, json_array, load_npz, save_npz
+
+MODEL_FORMAT = 1
+
+
+class NoPropFast(ClassifierMixin, BaseEstimator):
+    """Fixed random tanh hidden layer, output layer by ridge regression (Cholesky).
+
+    n_hidden: hidden units (the paper: 600 for 2D, 3000 for 3D).
+    weight_range: hidden weights and biases ~ U(-weight_range, weight_range) (paper: 0.5).
+    ridge: Tikhonov term added to H'H (numerical safety and regularisation).
+    temperature: scales the linear outputs before the softmax of ``predict_proba``.
+    """
+
+    def __init__(self, n_hidden=3000, weight_range=0.5, ridge=1e-3, temperature=0.1,
+                 random_state=None):
+        self.n_hidden = n_hidden
+        self.weight_range = weight_range
+        self.ridge = ridge
+        self.temperature = temperature
+        self.random_state = random_state
+
+    def _hidden(self, X):
+        return np.tanh(X @ self.hidden_weights_ + self.hidden_bias_)
+
+    def fit(self, X, y):
+        X, y = validate_data(self, X, y, dtype=np.float64)
+        check_classification_targets(y)
+        for name in ('n_hidden', 'weight_range', 'ridge', 'temperature'):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value <= 0:
+                raise ValueError(f'{name} must be > 0, got {value!r}')
+        self.classes_, encoded = np.unique(y, return_inverse=True)
+        rng = check_random_state(self.random_state)
+        w = float(self.weight_range)
+        self.hidden_weights_ = rng.uniform(-w, w, (X.shape[1], int(self.n_hidden)))
+        self.hidden_bias_ = rng.uniform(-w, w, int(self.n_hidden))
+        hidden = self._hidden(X)
+        targets = np.zeros((len(X), len(self.classes_)))
+        targets[np.arange(len(X)), encoded] = 1.0          # one-out-of-n coding
+        gram = hidden.T @ hidden
+        gram[np.diag_indices_from(gram)] += self.ridge
+        self.output_weights_ = cho_solve(cho_factor(gram, lower=False, check_finite=False),
+                                         hidden.T @ targets, check_finite=False)
+        return self
+
+    def decision_function(self, X):
+        check_is_fitted(self)
+        X = validate_data(self, X, dtype=np.float64, reset=False)
+        scores = self._hidden(X) @ self.output_weights_
+        return scores[:, 1] - scores[:, 0] if len(self.classes_) == 2 else scores
+
+    def _scores(self, X):
+        check_is_fitted(self)
+        X = validate_data(self, X, dtype=np.float64, reset=False)
+        return self._hidden(X) @ self.output_weights_
+
+    def predict(self, X):
+        scores = self._scores(X)        # checks fitted before classes_ is touched
+        return self.classes_[np.argmax(scores, axis=1)]
+
+    def predict_proba(self, X):
+        scores = self._scores(X) / self.temperature
+        scores -= scores.max(axis=1, keepdims=True)
+        weights = np.exp(scores)
+        return weights / weights.sum(axis=1, keepdims=True)
+
+
+class ShapeModel:
+    """A fitted NoPropFast with the input scaling of its training data and its class names."""
+
+    def __init__(self, network: NoPropFast, scaler: ContactScaler, class_names, meta=None):
+        self.network = network
+        self.scaler = scaler
+        self.class_names = tuple(class_names)
+        self.meta = dict(meta or {})
+
+    @classmethod
+    def train(cls, dataset, components=(0, 1, 2), **network_params) -> 'ShapeModel':
+        scaler = ContactScaler(components, dataset.samples.shape[1]).fit(dataset.samples, dataset.n_contacts)
+        network = NoPropFast(**network_params).fit(scaler.transform(dataset.samples, dataset.n_contacts),
+                                                   dataset.labels)
+        return cls(network, scaler, dataset.class_names,
+                   {'dims': dataset.dims, 'components': [dataset.components[c] for c in scaler.components],
+                    'trained_on': dict(dataset.meta)})
+
+    def probabilities(self, samples, n_contacts) -> np.ndarray:
+        """(N, n_classes) class probabilities for raw contact samples (N, contacts, 3)."""
+        proba = self.network.predict_proba(self.scaler.transform(samples, n_contacts))
+        full = np.zeros((len(proba), len(self.class_names)))
+        full[:, self.network.classes_] = proba
+        return full
+
+    def predict(self, samples, n_contacts) -> np.ndarray:
+        return np.argmax(self.probabilities(samples, n_contacts), axis=1)
+
+    def save(self, path) -> str:
+        net = self.network
+        return save_npz(path, {
+            'format_version': np.array(MODEL_FORMAT),
+            'kind': np.array('contour_net.NoPropFast'),
+            'hidden_weights': net.hidden_weights_, 'hidden_bias': net.hidden_bias_,
+            'output_weights': net.output_weights_, 'classes': net.classes_,
+            'network_params': json_array(net.get_params()),
+            'scaler_low': self.scaler.low, 'scaler_high': self.scaler.high,
+            'scaler_components': np.array(self.scaler.components),
+            'scaler_contacts': np.array(self.scaler.contacts),
+            'class_names': np.array(self.class_names), 'meta': json_array(self.meta),
+        })
+
+    @classmethod
+    def load(cls, path) -> 'ShapeModel':
+        required = ('format_version', 'kind', 'hidden_weights', 'hidden_bias', 'output_weights',
+                    'classes', 'network_params', 'scaler_low', 'scaler_high', 'scaler_components',
+                    'scaler_contacts', 'class_names', 'meta')
+        data = load_npz(path, required=required, kind='contour_net model')
+        version = int(data['format_version'])
+        if version != MODEL_FORMAT:
+            raise NpzFileError(f'{path}: model format {version}, this version reads {MODEL_FORMAT}')
+        if str(data['kind']) != 'contour_net.NoPropFast':
+            raise NpzFileError(f'{path}: model kind {str(data["kind"])!r}, expected contour_net.NoPropFast')
+        weights, bias, output = data['hidden_weights'], data['hidden_bias'], data['output_weights']
+        components = tuple(int(c) for c in data['scaler_components'])
+        contacts = int(data['scaler_contacts'])
+        if (weights.ndim != 2 or weights.shape[0] != contacts * len(components)
+                or bias.shape != (weights.shape[1],) or output.shape != (weights.shape[1], len(data['classes']))):
+            raise NpzFileError(f'{path}: inconsistent shapes: hidden {weights.shape}, bias {bias.shape}, '
+                               f'output {output.shape} for {contacts} x {len(components)} inputs')
+        network = NoPropFast(**from_json_array(data['network_params']))
+        network.hidden_weights_, network.hidden_bias_, network.output_weights_ = weights, bias, output
+        network.classes_ = data['classes']
+        network.n_features_in_ = weights.shape[0]
+        scaler = ContactScaler(components, contacts)
+        scaler.low, scaler.high = data['scaler_low'], data['scaler_high']
+        return cls(network, scaler, [str(c) for c in data['class_names']], from_json_array(data['meta']))

@@ -1,0 +1,66 @@
+"""Cross-validated accuracy of any scikit-learn classifier on contact datasets (section 3.2).
+
+k-fold cross-validation repeated R times (paper: 10 folds, 25 repetitions) with a fresh
+shuffle and a fresh network seed each repetition. The input scaling is fitted on each
+fold's training part only, so the test fold never informs it.
+"""
+from __future__ import annotations
+
+import copy
+import time
+
+import numpy as np
+from sklearn.base import clone
+from sklearn.model_selection import StratifiedKFold
+from sklearn.multiclass import OneVsRestClassifier
+from sklearn.neural_network import MLPClassifier
+from sklearn.svm import SVC
+
+from .classifier import NoPropFast
+from .features import PaperFeatures
+
+SVM_SIGMA = 4.2     # paper section 3.4: Matlab svmtrain rbf_sigma = 4.2, boxconstraint = 10
+
+
+def paper_algorithms(random_state=0) -> dict:
+    """The three classifiers of figure 11, configured as the paper describes."""
+    return {
+        'noprop': NoPropFast(n_hidden=3000, weight_range=0.5, random_state=random_state),
+        # one-against-all RBF SVMs; Matlab's exp(-|u-v|^2 / (2 sigma^2)) is gamma = 1 / (2 sigma^2)
+        'svm': OneVsRestClassifier(SVC(kernel='rbf', gamma=1.0 / (2 * SVM_SIGMA ** 2), C=10.0)),
+        # Matlab patternnet(64) trained by scaled conjugate gradients; sklearn has no SCG, so
+        # the closest default-trained single hidden layer of 64 units (adam, early stopping off)
+        'mlp': MLPClassifier(hidden_layer_sizes=(64,), max_iter=500, random_state=random_state),
+    }
+
+
+def cross_validate(estimator, dataset, components=(0, 1, 2), folds: int = 10, repeats: int = 1,
+                   seed: int = 0, progress=None, features=None) -> dict:
+    """Accuracy of every fold of every repetition, and the training time of each fit.
+
+    features: a fit/transform object on Datasets (default: the paper's, ``PaperFeatures``);
+    it is fitted on each training part only. Training time counts the classifier's fit.
+    """
+    labels = dataset.labels
+    accuracy, train_s = [], []
+    for repeat in range(repeats):
+        splitter = StratifiedKFold(n_splits=folds, shuffle=True, random_state=seed + repeat)
+        for fold, (train, test) in enumerate(splitter.split(labels, labels)):
+            extractor = copy.deepcopy(features) if features is not None else PaperFeatures(components)
+            train_set, test_set = dataset.subset(train), dataset.subset(test)
+            x_train = extractor.fit(train_set).transform(train_set)
+            model = clone(estimator)
+            if 'random_state' in model.get_params():
+                model.set_params(random_state=seed * 1000 + repeat * folds + fold)
+            t0 = time.perf_counter()
+            model.fit(x_train, labels[train])
+            train_s.append(time.perf_counter() - t0)
+            predicted = model.predict(extractor.transform(test_set))
+            accuracy.append(float(np.mean(predicted == labels[test])))
+            if progress is not None:
+                progress(1)
+    accuracy = np.array(accuracy)
+    return {'accuracy_mean': float(accuracy.mean()), 'accuracy_min': float(accuracy.min()),
+            'accuracy_max': float(accuracy.max()), 'accuracy_median': float(np.median(accuracy)),
+            'train_s': float(np.mean(train_s)), 'train_s_sd': float(np.std(train_s)),
+            'folds': folds, 'repeats': repeats, 'accuracies': accuracy.tolist()}

@@ -1,0 +1,134 @@
+"""From raw contact samples to network inputs (paper figure 5).
+
+The paper's features: the contacts' components serialised (35 x 3 = 105 inputs), each
+component rescaled to [-1, 1] with ranges fitted on the training data only, shorter scans
+zero-padded. ``components`` picks a subset (figure 10B drops the contact distance).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+class ContactScaler:
+    """Per-component min/max rescaling to [-1, 1], fitted on real (unpadded) contacts only."""
+
+    def __init__(self, components=(0, 1, 2), contacts: int = 35):
+        self.components = tuple(int(c) for c in components)
+        self.contacts = int(contacts)
+        self.low = self.high = None
+
+    def fit(self, samples: np.ndarray, n_contacts: np.ndarray) -> 'ContactScaler':
+        real = _real_mask(samples, n_contacts, self.contacts)
+        values = samples[:, :self.contacts, self.components][real]
+        if len(values) == 0:
+            raise ValueError('no contacts to fit the feature ranges on')
+        self.low = values.min(axis=0)
+        self.high = values.max(axis=0)
+        return self
+
+    def transform(self, samples: np.ndarray, n_contacts: np.ndarray) -> np.ndarray:
+        """(N, contacts * len(components)) inputs; padded contacts are exactly 0."""
+        if self.low is None:
+            raise RuntimeError('ContactScaler is not fitted')
+        samples = np.asarray(samples, float)
+        if samples.shape[1] < self.contacts:
+            pad = np.zeros((len(samples), self.contacts - samples.shape[1], samples.shape[2]))
+            samples = np.concatenate([samples, pad], axis=1)
+        values = samples[:, :self.contacts, self.components]
+        span = np.where(self.high > self.low, self.high - self.low, 1.0)
+        scaled = 2.0 * (values - self.low) / span - 1.0
+        scaled[~_real_mask(samples, n_contacts, self.contacts)] = 0.0
+        return scaled.reshape(len(samples), -1)
+
+
+def _real_mask(samples, n_contacts, contacts) -> np.ndarray:
+    return np.arange(contacts)[None, :] < np.minimum(np.asarray(n_contacts), contacts)[:, None]
+
+
+class PaperFeatures:
+    """The paper's inputs for a Dataset: serialised, rescaled contact components."""
+
+    def __init__(self, components=(0, 1, 2)):
+        self.components = tuple(components)
+
+    def fit(self, dataset) -> 'PaperFeatures':
+        self.scaler = ContactScaler(self.components, dataset.samples.shape[1]).fit(dataset.samples, dataset.n_contacts)
+        return self
+
+    def transform(self, dataset) -> np.ndarray:
+        return self.scaler.transform(dataset.samples, dataset.n_contacts)
+
+
+def _sorted_padded(values: np.ndarray, count: np.ndarray, width: int) -> np.ndarray:
+    """Per row, the first ``count`` values sorted and resampled to ``width`` quantiles (order-free)."""
+    out = np.zeros((len(values), width))
+    q = np.linspace(0, 1, width)
+    for i, k in enumerate(count):
+        if k > 0:
+            out[i] = np.quantile(values[i, :k], q)
+    return out
+
+
+def contact_descriptors(dataset, quantiles: int = 9) -> np.ndarray:
+    """Descriptors of a scan invariant to the object's position, size and rotation.
+
+    From the paper's conclusion (phase differences between successive contacts, distances
+    between contact points) and the joint angles at contact time that section 3 lists:
+      - successive oscillator phase differences (phase of (x', y')), as quantiles;
+      - the contact poses in joint space, centred and divided by their RMS radius: quantiles
+        of their radii (round silhouettes give equal radii, polygons spread) and of the turning
+        angle between successive pose-to-pose steps (sharp corners turn much);
+      - steps between successive contacts, relative to their median, as quantiles;
+      - contact distance relative to its median, as quantiles (3D; size in 2D is kept as is).
+    """
+    samples, n = dataset.samples, np.minimum(dataset.n_contacts, dataset.samples.shape[1])
+    phase = np.arctan2(samples[:, :, 1], samples[:, :, 0])
+    dphase = np.angle(np.exp(1j * np.diff(phase, axis=1)))
+    k1 = np.maximum(n - 1, 0)
+    if dataset.dims == 3:
+        pts = dataset.points
+        poses = np.stack([np.arctan2(pts[..., 1], pts[..., 0]),
+                          np.arctan2(pts[..., 2], np.hypot(pts[..., 0], pts[..., 1]))], axis=-1)
+    else:
+        poses = dataset.points[..., :2]
+    mask = np.arange(samples.shape[1])[None, :] < n[:, None]
+    count = np.maximum(n, 1)[:, None]
+    centre = (poses * mask[..., None]).sum(axis=1) / count
+    rel = (poses - centre[:, None, :]) * mask[..., None]
+    rms = np.sqrt((rel ** 2).sum(axis=(1, 2)) / count[:, 0])
+    radius = np.linalg.norm(rel, axis=2) / np.where(rms > 0, rms, 1.0)[:, None]
+    step = np.diff(poses, axis=1)
+    heading = np.arctan2(step[..., 1], step[..., 0])
+    turning = np.abs(np.angle(np.exp(1j * np.diff(heading, axis=1))))
+    gaps = np.diff(dataset.event_steps, axis=1).astype(float)
+    median_gap = np.array([np.median(g[:k]) if k > 0 else 1.0 for g, k in zip(gaps, k1)])
+    gaps = gaps / np.where(median_gap > 0, median_gap, 1.0)[:, None]
+    third = samples[:, :, 2]
+    if dataset.dims == 3:
+        median_d = np.array([np.median(t[:k]) if k > 0 else 1.0 for t, k in zip(third, n)])
+        third = third / np.where(median_d > 0, median_d, 1.0)[:, None] - 1.0
+    return np.hstack([
+        _sorted_padded(dphase, k1, quantiles),
+        _sorted_padded(np.abs(dphase), k1, quantiles),
+        _sorted_padded(radius, n, quantiles),
+        _sorted_padded(turning, np.maximum(n - 2, 0), quantiles),
+        _sorted_padded(gaps, k1, quantiles),
+        _sorted_padded(third, n, quantiles),
+    ])
+
+
+class InvariantFeatures:
+    """``contact_descriptors`` rescaled to [-1, 1] with training ranges (beyond the paper)."""
+
+    def __init__(self, quantiles: int = 9):
+        self.quantiles = quantiles
+
+    def fit(self, dataset) -> 'InvariantFeatures':
+        values = contact_descriptors(dataset, self.quantiles)
+        self.low, self.high = values.min(axis=0), values.max(axis=0)
+        return self
+
+    def transform(self, dataset) -> np.ndarray:
+        values = contact_descriptors(dataset, self.quantiles)
+        span = np.where(self.high > self.low, self.high - self.low, 1.0)
+        return 2.0 * (values - self.low) / span - 1.0
