@@ -18,7 +18,7 @@ from sklearn.base import BaseEstimator, ClassifierMixin
 from sklearn.utils.multiclass import check_classification_targets
 from sklearn.utils.validation import check_is_fitted, check_random_state, validate_data
 
-from .features import ContactScaler
+from .features import PaperFeatures, features_from_dict, features_to_dict
 from .npzio import NpzFileError, from_json_array, json_array, load_npz, save_npz
 
 MODEL_FORMAT = 1
@@ -88,32 +88,34 @@ class NoPropFast(ClassifierMixin, BaseEstimator):
 
 
 class ShapeModel:
-    """A fitted NoPropFast with the input scaling of its training data and its class names."""
+    """A fitted NoPropFast with its input features (and their training ranges) and class names.
 
-    def __init__(self, network: NoPropFast, scaler: ContactScaler, class_names, meta=None):
+    features: ``PaperFeatures`` (the paper's 105 inputs) or ``InvariantFeatures`` (beyond
+    the paper, docs/REPRODUCTION.md); either is fitted on the training data only.
+    """
+
+    def __init__(self, network: NoPropFast, features, class_names, meta=None):
         self.network = network
-        self.scaler = scaler
+        self.features = features
         self.class_names = tuple(class_names)
         self.meta = dict(meta or {})
 
     @classmethod
-    def train(cls, dataset, components=(0, 1, 2), **network_params) -> 'ShapeModel':
-        scaler = ContactScaler(components, dataset.samples.shape[1]).fit(dataset.samples, dataset.n_contacts)
-        network = NoPropFast(**network_params).fit(scaler.transform(dataset.samples, dataset.n_contacts),
-                                                   dataset.labels)
-        return cls(network, scaler, dataset.class_names,
-                   {'dims': dataset.dims, 'components': [dataset.components[c] for c in scaler.components],
-                    'trained_on': dict(dataset.meta)})
+    def train(cls, dataset, features=None, **network_params) -> 'ShapeModel':
+        features = (features or PaperFeatures()).fit(dataset)
+        network = NoPropFast(**network_params).fit(features.transform(dataset), dataset.labels)
+        return cls(network, features, dataset.class_names,
+                   {'dims': dataset.dims, 'components': list(dataset.components), 'trained_on': dict(dataset.meta)})
 
-    def probabilities(self, samples, n_contacts) -> np.ndarray:
-        """(N, n_classes) class probabilities for raw contact samples (N, contacts, 3)."""
-        proba = self.network.predict_proba(self.scaler.transform(samples, n_contacts))
+    def probabilities(self, dataset) -> np.ndarray:
+        """(N, n_classes) class probabilities for the scans of a Dataset."""
+        proba = self.network.predict_proba(self.features.transform(dataset))
         full = np.zeros((len(proba), len(self.class_names)))
         full[:, self.network.classes_] = proba
         return full
 
-    def predict(self, samples, n_contacts) -> np.ndarray:
-        return np.argmax(self.probabilities(samples, n_contacts), axis=1)
+    def predict(self, dataset) -> np.ndarray:
+        return np.argmax(self.probabilities(dataset), axis=1)
 
     def save(self, path) -> str:
         net = self.network
@@ -123,34 +125,32 @@ class ShapeModel:
             'hidden_weights': net.hidden_weights_, 'hidden_bias': net.hidden_bias_,
             'output_weights': net.output_weights_, 'classes': net.classes_,
             'network_params': json_array(net.get_params()),
-            'scaler_low': self.scaler.low, 'scaler_high': self.scaler.high,
-            'scaler_components': np.array(self.scaler.components),
-            'scaler_contacts': np.array(self.scaler.contacts),
+            'features': json_array(features_to_dict(self.features)),
             'class_names': np.array(self.class_names), 'meta': json_array(self.meta),
         })
 
     @classmethod
     def load(cls, path) -> 'ShapeModel':
         required = ('format_version', 'kind', 'hidden_weights', 'hidden_bias', 'output_weights',
-                    'classes', 'network_params', 'scaler_low', 'scaler_high', 'scaler_components',
-                    'scaler_contacts', 'class_names', 'meta')
+                    'classes', 'network_params', 'features', 'class_names', 'meta')
         data = load_npz(path, required=required, kind='contour_net model')
         version = int(data['format_version'])
         if version != MODEL_FORMAT:
             raise NpzFileError(f'{path}: model format {version}, this version reads {MODEL_FORMAT}')
         if str(data['kind']) != 'contour_net.NoPropFast':
             raise NpzFileError(f'{path}: model kind {str(data["kind"])!r}, expected contour_net.NoPropFast')
+        try:
+            features = features_from_dict(from_json_array(data['features']))
+            params = from_json_array(data['network_params'])
+        except (ValueError, KeyError, TypeError) as exc:
+            raise NpzFileError(f'{path}: unreadable feature or network description: {exc}') from None
         weights, bias, output = data['hidden_weights'], data['hidden_bias'], data['output_weights']
-        components = tuple(int(c) for c in data['scaler_components'])
-        contacts = int(data['scaler_contacts'])
-        if (weights.ndim != 2 or weights.shape[0] != contacts * len(components)
-                or bias.shape != (weights.shape[1],) or output.shape != (weights.shape[1], len(data['classes']))):
+        if (weights.ndim != 2 or weights.shape[0] != features.n_inputs or bias.shape != (weights.shape[1],)
+                or output.shape != (weights.shape[1], len(data['classes']))):
             raise NpzFileError(f'{path}: inconsistent shapes: hidden {weights.shape}, bias {bias.shape}, '
-                               f'output {output.shape} for {contacts} x {len(components)} inputs')
-        network = NoPropFast(**from_json_array(data['network_params']))
+                               f'output {output.shape} for {features.n_inputs} inputs')
+        network = NoPropFast(**params)
         network.hidden_weights_, network.hidden_bias_, network.output_weights_ = weights, bias, output
         network.classes_ = data['classes']
         network.n_features_in_ = weights.shape[0]
-        scaler = ContactScaler(components, contacts)
-        scaler.low, scaler.high = data['scaler_low'], data['scaler_high']
-        return cls(network, scaler, [str(c) for c in data['class_names']], from_json_array(data['meta']))
+        return cls(network, features, [str(c) for c in data['class_names']], from_json_array(data['meta']))

@@ -203,13 +203,15 @@ def cmd_train(args) -> int:
     from .dataset import Dataset
     dataset = Dataset.load(args.data)
     t0 = time.perf_counter()
-    model = ShapeModel.train(dataset, components=args.components, n_hidden=args.hidden,
+    from .features import InvariantFeatures, PaperFeatures
+    features = PaperFeatures(args.components) if args.features == 'paper' else InvariantFeatures()
+    model = ShapeModel.train(dataset, features=features, n_hidden=args.hidden,
                              weight_range=args.weight_range, ridge=args.ridge, random_state=args.seed)
     train_s = time.perf_counter() - t0
     model.meta['trained_from'] = str(args.data)
     path = model.save(args.output)
-    train_accuracy = float((model.predict(dataset.samples, dataset.n_contacts) == dataset.labels).mean())
-    summary = {'output': path, 'samples': int(len(dataset.labels)), 'n_hidden': args.hidden,
+    train_accuracy = float((model.predict(dataset) == dataset.labels).mean())
+    summary = {'output': path, 'samples': int(len(dataset.labels)), 'n_hidden': args.hidden, 'features': args.features,
                'weight_range': args.weight_range, 'train_s': train_s, 'train_accuracy': train_accuracy,
                'classes': list(dataset.class_names)}
     _emit(args, summary, [f'trained No-Prop-fast ({args.hidden} hidden, ±{args.weight_range:g}) on '
@@ -231,7 +233,7 @@ def _score_model(args) -> int:
         print(f'contour-net evaluate: {args.data} has classes {list(dataset.class_names)}, the model '
               f'{path} knows {list(model.class_names)}', file=sys.stderr)
         return 2
-    predicted = model.predict(dataset.samples, dataset.n_contacts)
+    predicted = model.predict(dataset)
     k = len(model.class_names)
     confusion = np.zeros((k, k), dtype=int)
     np.add.at(confusion, (dataset.labels, predicted), 1)
@@ -322,6 +324,16 @@ def cmd_evaluate(args) -> int:
                                             f'3D, 10-fold x {repeats}')
         lines = [f'{s} per shape: best mean accuracy {100 * max(p["accuracy_mean"] for p in result["curves"][str(s)]):.1f} %'
                  for s in per_sizes]
+    elif experiment == 'beyond':
+        per = sizes['per_shape_3d']
+        small = max(10, per // 10)
+        result = experiments.beyond_the_paper(dataset(3, per), repeats, args.seed, bar.update, small_per_class=small)
+        rows = [k for k in result if isinstance(result[k], dict)]
+        png = plotting.plot_algorithms(f'{out_dir}/beyond_the_paper.png', {k: result[k] for k in rows},
+                                       f'3D, {per} per shape (and {small}), 10-fold x {repeats}')
+        lines = ['classifier / inputs                  accuracy mean (min-max)   train s/fit']
+        lines += [f'{k:36s} {100 * result[k]["accuracy_mean"]:5.1f} % ({100 * result[k]["accuracy_min"]:.1f}-'
+                  f'{100 * result[k]["accuracy_max"]:.1f})     {result[k]["train_s"]:.3f}' for k in rows]
     else:  # fig10b
         per = sizes['per_shape_3d']
         result = experiments.figure_10b(dataset(3, per), sizes['hidden'], repeats, args.seed, bar.update)
@@ -403,13 +415,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--ridge', type=_scale, default=1e-3, help='ridge term (default 1e-3)')
     p.add_argument('--components', type=_components, default=(0, 1, 2),
                    help='contact components used, of 0 (xdot), 1 (ydot), 2 (size or distance)')
+    p.add_argument('--features', choices=('paper', 'invariant'), default='paper',
+                   help="the paper's 105 raw inputs, or position/size/rotation-invariant descriptors")
     p.add_argument('--seed', type=int, default=0)
     p.add_argument('--json', action='store_true', help='print one JSON object as the last line')
     p.set_defaults(func=cmd_train)
 
     p = verbs.add_parser('evaluate', help="reproduce the paper's classification figures, or score a model")
-    p.add_argument('--experiment', choices=('fig7c', 'fig8', 'fig10a', 'fig10b', 'fig11'),
-                   help='default: fig11 for --dims 3, fig7c for --dims 2')
+    p.add_argument('--experiment', choices=('fig7c', 'fig8', 'fig10a', 'fig10b', 'fig11', 'beyond'),
+                   help='default: fig11 for --dims 3, fig7c for --dims 2; beyond: invariant descriptors')
     p.add_argument('--dims', type=int, choices=(2, 3), default=3)
     p.add_argument('--quick', action='store_true', help='small datasets, one repetition, small grids (CI)')
     p.add_argument('--repeats', type=_positive_int, help='repetitions of 10-fold CV (default 25; --quick 1)')

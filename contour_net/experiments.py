@@ -6,10 +6,12 @@ wires them to datasets (generated on the spot unless given) and to PNGs.
 """
 from __future__ import annotations
 
+import numpy as np
 from sklearn.base import clone
 
 from .classifier import NoPropFast
 from .evaluation import cross_validate, paper_algorithms
+from .features import InvariantFeatures
 
 
 def _cv(estimator, dataset, components=(0, 1, 2), repeats=1, seed=0, progress=None):
@@ -62,3 +64,39 @@ def figure_11(dataset, repeats=1, seed=0, progress=None, algorithms=None) -> dic
     algorithms = algorithms or paper_algorithms(seed)
     return {'experiment': 'fig11', **{name: _cv(clone(est), dataset, repeats=repeats, seed=seed, progress=progress)
                                       for name, est in algorithms.items()}}
+
+
+BEYOND_HIDDEN = 400    # hidden units of the beyond-the-paper No-Prop-fast (invariant inputs)
+
+
+def per_class_subset(dataset, per_class: int):
+    """The first ``per_class`` scans of every class (a smaller training set from the same draw)."""
+    rows = np.concatenate([np.flatnonzero(dataset.labels == k)[:per_class] for k in range(len(dataset.class_names))])
+    return dataset.subset(np.sort(rows))
+
+
+def beyond_the_paper(dataset, repeats=1, seed=0, progress=None, small_per_class=300) -> dict:
+    """Invariant descriptors + a small No-Prop-fast against the paper's SVM, in one run.
+
+    Rows: the paper's SVM on the paper's inputs (the figure 11 baseline), the same SVM on the
+    invariant descriptors, and No-Prop-fast on the descriptors with the full data and with
+    ``small_per_class`` scans per class.
+    """
+    invariant = InvariantFeatures()
+    svm = paper_algorithms(seed)['svm']
+    noprop = NoPropFast(n_hidden=BEYOND_HIDDEN, weight_range=0.5, ridge=1e-2)
+    small = per_class_subset(dataset, small_per_class)
+
+    def run(estimator, data, features):
+        result = cross_validate(estimator, data, repeats=repeats, seed=seed, progress=progress, features=features)
+        result.pop('accuracies')
+        return result
+
+    return {
+        'experiment': 'beyond',
+        'svm_paper_inputs': run(svm, dataset, None),
+        'svm_invariant': run(svm, dataset, invariant),
+        'noprop_invariant': run(noprop, dataset, invariant),
+        f'noprop_invariant_{small_per_class}_per_shape': run(noprop, small, invariant),
+        'noprop_hidden': BEYOND_HIDDEN,
+    }

@@ -58,6 +58,10 @@ class PaperFeatures:
     def transform(self, dataset) -> np.ndarray:
         return self.scaler.transform(dataset.samples, dataset.n_contacts)
 
+    @property
+    def n_inputs(self) -> int:
+        return self.scaler.contacts * len(self.components)
+
 
 def _sorted_padded(values: np.ndarray, count: np.ndarray, width: int) -> np.ndarray:
     """Per row, the first ``count`` values sorted and resampled to ``width`` quantiles (order-free)."""
@@ -132,3 +136,34 @@ class InvariantFeatures:
         values = contact_descriptors(dataset, self.quantiles)
         span = np.where(self.high > self.low, self.high - self.low, 1.0)
         return 2.0 * (values - self.low) / span - 1.0
+
+    @property
+    def n_inputs(self) -> int:
+        return len(self.low)
+
+
+def features_to_dict(features) -> dict:
+    """A fitted feature object as plain JSON data (models are saved without pickle)."""
+    if isinstance(features, PaperFeatures):
+        s = features.scaler
+        return {'kind': 'paper', 'components': list(s.components), 'contacts': s.contacts,
+                'low': s.low.tolist(), 'high': s.high.tolist()}
+    if isinstance(features, InvariantFeatures):
+        return {'kind': 'invariant', 'quantiles': features.quantiles,
+                'low': features.low.tolist(), 'high': features.high.tolist()}
+    raise TypeError(f'cannot save features of type {type(features).__name__}')
+
+
+def features_from_dict(data: dict):
+    if data['kind'] == 'paper':
+        features = PaperFeatures(tuple(data['components']))
+        features.scaler = ContactScaler(data['components'], data['contacts'])
+        features.scaler.low, features.scaler.high = np.array(data['low']), np.array(data['high'])
+        if len(features.scaler.low) != len(features.components):
+            raise ValueError('paper feature ranges do not match the components')
+        return features
+    if data['kind'] == 'invariant':
+        features = InvariantFeatures(int(data['quantiles']))
+        features.low, features.high = np.array(data['low']), np.array(data['high'])
+        return features
+    raise ValueError(f'unknown feature kind {data["kind"]!r}')

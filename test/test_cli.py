@@ -85,3 +85,38 @@ def test_trace_3d_json_gives_35_contacts(shape, tmp_path):
 def test_trace_3d_refuses_a_2d_shape():
     proc = run_cli('trace', '--dims', '3', '--shape', 'star', check=False)
     assert proc.returncode == 2 and 'soccer_ball' in proc.stderr
+
+
+def test_evaluate_quick_prints_the_three_algorithms(tmp_path):
+    result = last_json(run_cli('evaluate', '--dims', '3', '--quick', '--json', '--no-progress',
+                               '--out-dir', str(tmp_path)))
+    for name in ('noprop', 'svm', 'mlp'):
+        r = result[name]
+        assert 0.0 <= r['accuracy_min'] <= r['accuracy_mean'] <= r['accuracy_max'] <= 1.0
+        assert r['train_s'] > 0
+    assert result['svm']['accuracy_mean'] > 0.4        # above chance (1/3) even on 150 per shape
+    assert (tmp_path / 'fig11_algorithms.png').is_file()
+
+
+def test_dataset_train_and_score_a_model_on_unseen_data(tmp_path):
+    train, test, model = tmp_path / 'train.npz', tmp_path / 'test.npz', tmp_path / 'model.npz'
+    made = last_json(run_cli('dataset', '--dims', '3', '--per-shape', '10', '--seed', '1', '-o', str(train),
+                             '--no-progress', '--json'))
+    assert made['samples'] == 30 and made['full_scans'] == 1.0
+    run_cli('dataset', '--dims', '3', '--per-shape', '10', '--seed', '2', '-o', str(test), '--no-progress')
+    trained = last_json(run_cli('train', '--data', str(train), '-o', str(model), '--hidden', '50',
+                                '--features', 'invariant', '--json'))
+    assert trained['train_accuracy'] > 0.9
+    scored = last_json(run_cli('evaluate', '--model', str(model), '--data', str(test), '--json'))
+    assert scored['n'] == 30 and sum(map(sum, scored['confusion'])) == 30
+    assert scored['class_names'] == ['soccer_ball', 'cube', 'tetrahedron']
+    assert scored['accuracy'] > 0.6
+
+
+def test_a_corrupt_model_file_is_refused_by_name(tmp_path):
+    bad = tmp_path / 'broken.npz'
+    bad.write_bytes(b'PK\x03\x04 not really a zip')
+    data = tmp_path / 'd.npz'
+    run_cli('dataset', '--dims', '3', '--per-shape', '2', '-o', str(data), '--no-progress')
+    proc = run_cli('evaluate', '--model', str(bad), '--data', str(data), check=False)
+    assert proc.returncode == 2 and 'broken.npz' in proc.stderr
