@@ -15,6 +15,7 @@ setup(
         ('share/' + PACKAGE + '/config', sorted(glob('config/*.yaml'))),
         ('share/' + PACKAGE + '/msg_docs', sorted(glob('msg_docs/*.md'))),
     ],
+    package_data={'contour_net.models': ['*.npz']},
     install_requires=['setuptools'],
     zip_safe=True,
     maintainer='contour_net developers',

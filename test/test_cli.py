@@ -120,3 +120,11 @@ def test_a_corrupt_model_file_is_refused_by_name(tmp_path):
     run_cli('dataset', '--dims', '3', '--per-shape', '2', '-o', str(data), '--no-progress')
     proc = run_cli('evaluate', '--model', str(bad), '--data', str(data), check=False)
     assert proc.returncode == 2 and 'broken.npz' in proc.stderr
+
+
+def test_the_shipped_default_model_recognises_unseen_scans(tmp_path):
+    data = tmp_path / 'unseen.npz'
+    run_cli('dataset', '--dims', '3', '--per-shape', '15', '--seed', '4242', '-o', str(data), '--no-progress')
+    scored = last_json(run_cli('evaluate', '--model', 'default', '--data', str(data), '--json'))
+    assert scored['n'] == 45
+    assert scored['accuracy'] >= 0.9          # 98.7 % on 300 unseen scans (docs/REPRODUCTION.md)
