@@ -28,9 +28,11 @@ def paper_algorithms(random_state=0) -> dict:
         'noprop': NoPropFast(n_hidden=3000, weight_range=0.5, random_state=random_state),
         # one-against-all RBF SVMs; Matlab's exp(-|u-v|^2 / (2 sigma^2)) is gamma = 1 / (2 sigma^2)
         'svm': OneVsRestClassifier(SVC(kernel='rbf', gamma=1.0 / (2 * SVM_SIGMA ** 2), C=10.0)),
-        # Matlab patternnet(64) trained by scaled conjugate gradients; sklearn has no SCG, so
-        # the closest default-trained single hidden layer of 64 units (adam, early stopping off)
-        'mlp': MLPClassifier(hidden_layer_sizes=(64,), max_iter=500, random_state=random_state),
+        # Matlab patternnet(64) with its defaults: scaled conjugate gradients (sklearn has none;
+        # adam stands in), 15 % of the training data held out for validation and training
+        # stopped after 6 validation checks without improvement (max_fail = 6)
+        'mlp': MLPClassifier(hidden_layer_sizes=(64,), early_stopping=True, validation_fraction=0.15,
+                             n_iter_no_change=6, max_iter=1000, random_state=random_state),
     }
 
 
