@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sim_bridge.planar_world import NORMAL_SOURCES, PlanarWorld
+from sim_bridge.planar_world import PlanarWorld
 from sim_bridge.shapes2d import Contour, base_shape, place
 
 from .controller import ContourNetController
@@ -36,9 +36,6 @@ class ContactEvents:
             return np.zeros(0, int), np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0)
         return (np.asarray(self.step)[mask], np.asarray(self.point)[mask],
                 np.asarray(self.derivative)[mask], np.asarray(self.distance)[mask])
-
-    def counts(self, n: int) -> np.ndarray:
-        return np.bincount(np.asarray(self.antenna, dtype=np.int64), minlength=n)
 
     def per_antenna(self, n: int):
         """``for_antenna(i)`` for every i in one pass (for batches of thousands)."""

@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 from matplotlib.path import Path
 
-from contour_net.controller import ContourNetController
 from contour_net.params import default_params
 from contour_net.tracing import random_planar_start, run_closed_loop, start_controller, trace_planar_shape
 from sim_bridge.planar_world import PlanarWorld

@@ -10,7 +10,7 @@ from contour_net.tracing import (antenna_world_for, count_rising_edges, run_batc
                                  start_controller)
 from sim_bridge.antenna import AntennaModel, antenna_direction
 from sim_bridge.pybullet_scene import ShardedScenes
-from sim_bridge.shapes3d import SHAPES_3D, base_mesh, place_mesh, random_rotation, truncated_icosahedron_vertices
+from sim_bridge.shapes3d import SHAPES_3D, base_mesh, random_rotation, truncated_icosahedron_vertices
 from sim_bridge.world3d import AntennaWorld, random_scene
 
 P3 = default_params(3)
