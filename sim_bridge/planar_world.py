@@ -20,7 +20,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .pybullet_scene import OwnsScenes, ShardedScenes
+from .pybullet_scene import OwnsScenes, ShardedScenes, checked_velocity
 from .shapes2d import Contour
 
 NORMAL_SOURCES = ('subsample', 'ray')
@@ -97,12 +97,7 @@ class PlanarWorld(OwnsScenes):
 
     def step(self, velocity) -> PlanarStep:
         """Move every probe by dt * velocity, stopping at the first surface crossed."""
-        velocity = np.asarray(velocity, dtype=float)
-        if velocity.shape != (self.n, 2):
-            raise ValueError(f'velocity must have shape ({self.n}, 2), got {velocity.shape}')
-        if not np.isfinite(velocity).all():
-            raise ValueError('velocity contains NaN or inf')
-        move = self.dt * velocity
+        move = self.dt * checked_velocity(velocity, self.n)
         length = np.linalg.norm(move, axis=1)
         moving = np.flatnonzero(length > 0)
         contact = np.zeros(self.n, dtype=bool)

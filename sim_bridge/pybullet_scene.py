@@ -177,6 +177,16 @@ class ShardedScenes:
             client.close()
 
 
+def checked_velocity(velocity, n: int, what: str = 'velocity') -> np.ndarray:
+    """(n, 2) finite velocity commands, or ValueError: a bad command never moves anything."""
+    velocity = np.asarray(velocity, dtype=float)
+    if velocity.shape != (n, 2):
+        raise ValueError(f'{what} must have shape ({n}, 2), got {velocity.shape}')
+    if not np.isfinite(velocity).all():
+        raise ValueError(f'{what} contains NaN or inf')
+    return velocity
+
+
 class OwnsScenes:
     """Context-manager plumbing for a world that owns a ``ShardedScenes`` as ``self.scenes``."""
 

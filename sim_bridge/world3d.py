@@ -25,7 +25,7 @@ from typing import Sequence
 import numpy as np
 
 from .antenna import AntennaModel
-from .pybullet_scene import OwnsScenes, RayHits, ShardedScenes
+from .pybullet_scene import OwnsScenes, RayHits, ShardedScenes, checked_velocity
 from .shapes3d import base_mesh, place_mesh, random_rotation
 
 SCENE_SPACING = 200.0
@@ -276,11 +276,8 @@ class AntennaWorld(OwnsScenes):
         return self.antenna.tip(self.head, self.joints)
 
     def step(self, joint_velocity) -> AntennaStep:
-        velocity = np.asarray(joint_velocity, dtype=float)
-        if velocity.shape != (self.n, 2):
-            raise ValueError(f'joint velocity must have shape ({self.n}, 2), got {velocity.shape}')
-        if not np.isfinite(velocity).all():
-            raise ValueError('joint velocity contains NaN or inf')
+        """Move every antenna by dt * joint velocity unless its shaft would enter its object."""
+        velocity = checked_velocity(joint_velocity, self.n, 'joint velocity')
         target = self.antenna.clamp(self.joints + self.dt * velocity)
         moving = np.flatnonzero(np.any(target != self.joints, axis=1))
         contact = np.zeros(self.n, dtype=bool)

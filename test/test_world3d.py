@@ -255,3 +255,12 @@ def test_random_scenes_follow_section_3_3():
     # uniform rotations: the rotated x axis has mean ~0 in every direction
     assert np.abs(rotations[:, :, 0].mean(axis=0)).max() < 0.15
     assert random_scene('cube', np.random.default_rng(3)) == random_scene('cube', np.random.default_rng(3))
+
+
+def test_bad_joint_velocity_never_moves_the_antenna():
+    with AntennaWorld([random_scene('cube', np.random.default_rng(1))], dt=0.02) as world:
+        before = world.joints.copy()
+        for bad in (np.array([[np.nan, 0.0]]), np.array([[0.0, -np.inf]]), np.zeros((1, 3))):
+            with pytest.raises(ValueError):
+                world.step(bad)
+        np.testing.assert_array_equal(world.joints, before)
