@@ -3,6 +3,8 @@ PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.contour_net-installed
+COLCON := .venv-colcon
+COLCON_STAMP := $(COLCON)/.installed
 
 .PHONY: demo test bench clean venv
 
@@ -22,11 +24,18 @@ $(STAMP): requirements.txt constraints.txt setup.py setup.cfg package.xml
 demo: $(STAMP)
 	$(PY) -m contour_net demo
 
-test: $(STAMP)
+# colcon in a venv of its own, as a ROS user builds the package (test/test_colcon_build.py)
+$(COLCON_STAMP): requirements-colcon.txt
+	$(PYTHON) -m venv $(COLCON)
+	$(COLCON)/bin/python -m pip install --quiet -r requirements-colcon.txt > $(COLCON)/install.log 2>&1 \
+		|| { cat $(COLCON)/install.log; exit 1; }
+	touch $(COLCON_STAMP)
+
+test: $(STAMP) $(COLCON_STAMP)
 	$(PY) -m pytest -q
 
 bench: $(STAMP)
 	$(PY) bench/bench_batch_2d.py
 
 clean:
-	rm -rf $(VENV) build *.egg-info
+	rm -rf $(VENV) $(COLCON) build *.egg-info

@@ -1,0 +1,36 @@
+"""`colcon build` of a workspace holding this package, as a ROS user would run it."""
+import os
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+COLCON = os.path.join(ROOT, '.venv-colcon', 'bin', 'colcon')
+
+
+@pytest.mark.skipif(not os.path.exists(COLCON), reason='make test installs colcon in .venv-colcon')
+def test_colcon_build_installs_the_ament_python_layout(tmp_path):
+    src = tmp_path / 'ws' / 'src'
+    src.mkdir(parents=True)
+    shutil.copytree(ROOT, src / 'contour_net',
+                    ignore=shutil.ignore_patterns('.venv*', '.git', 'out', 'data', '*.egg-info', 'build',
+                                                  '__pycache__', '.pytest_cache'))
+    env = dict(os.environ, AMENT_PREFIX_PATH=sys.prefix)
+    proc = subprocess.run([COLCON, 'build'], cwd=tmp_path / 'ws', env=env, capture_output=True, text=True,
+                          timeout=600)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    install = tmp_path / 'ws' / 'install' / 'contour_net'
+    assert (install / 'share' / 'ament_index' / 'resource_index' / 'packages' / 'contour_net').is_file()
+    assert (install / 'share' / 'contour_net' / 'package.xml').is_file()
+    assert (install / 'share' / 'contour_net' / 'config' / 'contour_net_3d.yaml').is_file()
+    assert (install / 'lib' / 'contour_net' / 'contour-net').is_file()       # where `ros2 run` looks
+    site = next(install.glob('lib/python3*/site-packages'))
+    assert (site / 'contour_net' / 'models' / 'default_3d.npz').is_file()
+    # The installed package runs and finds its config through the ament index.
+    run_env = dict(os.environ, PYTHONPATH=str(site), AMENT_PREFIX_PATH=f'{install}{os.pathsep}{sys.prefix}')
+    probe = subprocess.run([sys.executable, '-c', 'import contour_net.params as p; print(p.config_dir())'],
+                           cwd=tmp_path, env=run_env, capture_output=True, text=True, timeout=120)
+    assert probe.returncode == 0, probe.stderr
+    assert probe.stdout.strip() == str(install / 'share' / 'contour_net' / 'config')
