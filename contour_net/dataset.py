@@ -97,6 +97,8 @@ def generate_dataset(dims: int, per_shape: int, params: ContourNetParams, contac
         raise ValueError(f'dims must be 2 or 3, got {dims!r}')
     if per_shape < 1 or contacts < 1:
         raise ValueError(f'per_shape and contacts must be >= 1, got {per_shape}, {contacts}')
+    from sim_bridge.world3d import joints_towards, random_scene
+
     classes = CLASSES[dims]
     starts, labels = [], []
     for label, shape in enumerate(classes):
@@ -105,7 +107,6 @@ def generate_dataset(dims: int, per_shape: int, params: ContourNetParams, contac
             if dims == 2:
                 starts.append(random_planar_start(shape, rng))
             else:
-                from sim_bridge.world3d import random_scene
                 starts.append(random_scene(shape, rng))
             labels.append(label)
     make_world = planar_world_for if dims == 2 else antenna_world_for
@@ -127,7 +128,6 @@ def generate_dataset(dims: int, per_shape: int, params: ContourNetParams, contac
             samples[i, :k, 2] = start.scale
             angles = np.arctan2(points[:k, 1], points[:k, 0])          # shapes are centred at 0
         else:
-            from sim_bridge.world3d import joints_towards
             samples[i, :k, 2] = distance[:k]
             centre = joints_towards(start.position)
             poses = np.array([joints_towards(p) for p in points[:k]]).reshape(-1, 2)
