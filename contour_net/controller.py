@@ -89,8 +89,8 @@ class ContourNetController:
         """
         p = self.params
         contact = np.asarray(contact)
-        if contact.shape != (self.n,):
-            contact = np.broadcast_to(contact, (self.n,)) if contact.ndim == 0 else contact
+        if contact.ndim == 0:               # one flag for every antenna
+            contact = np.full(self.n, contact)
         if contact.shape != (self.n,):
             raise ValueError(f'contact must have shape ({self.n},), got {contact.shape}')
         contact = contact.astype(bool)
