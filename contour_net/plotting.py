@@ -132,7 +132,8 @@ def plot_accuracy_grid(path, weight_ranges, hidden_sizes, accuracy, title: str):
 def plot_algorithms(path, results: dict, title: str):
     """Figure 11: accuracy (median, min-max whiskers) and mean training time per algorithm."""
     names = list(results)
-    fig, (left, right) = plt.subplots(1, 2, figsize=(8, 3.2))
+    fig, (left, right) = plt.subplots(1, 2, figsize=(9, 0.6 * len(names) + 1.6), sharey=True,
+                                      gridspec_kw={'wspace': 0.08})
     for k, name in enumerate(names):
         r = results[name]
         left.errorbar([100 * r['accuracy_median']], [k], xerr=[[100 * (r['accuracy_median'] - r['accuracy_min'])],
@@ -143,7 +144,7 @@ def plot_algorithms(path, results: dict, title: str):
     left.grid(alpha=0.3)
     right.barh(range(len(names)), [results[n]['train_s'] for n in names],
                xerr=[results[n]['train_s_sd'] for n in names], color='tab:orange')
-    right.set_yticks(range(len(names)), names)
-    right.set_xlabel('training time per fit [s]')
+    right.tick_params(axis='y', left=False)
+    right.set_xlabel('training time per fit [s] (mean ± SD)')
     fig.suptitle(title, fontsize=9)
     return _save(fig, path)
