@@ -36,6 +36,7 @@ test: $(STAMP) $(COLCON_STAMP)
 
 bench: $(STAMP)
 	$(PY) bench/bench_batch_2d.py
+	$(PY) bench/bench_world_3d.py
 
 clean:
 	rm -rf $(VENV) $(COLCON) build *.egg-info
