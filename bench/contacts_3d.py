@@ -15,6 +15,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
+from contour_net.dataset import turns  # noqa: E402
 from contour_net.params import default_params  # noqa: E402
 from contour_net.tracing import antenna_world_for, count_rising_edges, run_batch  # noqa: E402
 from sim_bridge.shapes3d import SHAPES_3D  # noqa: E402
@@ -34,7 +35,7 @@ def main():
         run, _ = run_batch(antenna_world_for, scenes, params, args.budget, workers=args.workers,
                            record_path=True)
         contacts = count_rising_edges(run.contact[:-1])
-        step35, turns = [], []
+        step35, turn_counts = [], []
         for i, scene in enumerate(scenes):
             steps = run.events.for_antenna(i)[0]
             if len(steps) < 35:
@@ -42,11 +43,10 @@ def main():
             step35.append(steps[34])
             joints = run.path[steps[:35], i]
             centre = joints_towards(scene.position)
-            angle = np.unwrap(np.arctan2(joints[:, 1] - centre[1], joints[:, 0] - centre[0]))
-            turns.append(abs(angle[-1] - angle[0]) / (2 * np.pi))
+            turn_counts.append(turns(np.arctan2(joints[:, 1] - centre[1], joints[:, 0] - centre[0])))
         print(f'{shape:12s} >= 35 contacts: {np.mean(contacts >= 35):5.0%}  (fewest {contacts.min()}), '
               f'35th contact at step median {np.median(step35):.0f} / max {np.max(step35)}, '
-              f'turns in 35 contacts median {np.median(turns):.1f} / min {np.min(turns):.1f}')
+              f'turns in 35 contacts median {np.median(turn_counts):.1f} / min {np.min(turn_counts):.1f}')
 
 
 if __name__ == '__main__':

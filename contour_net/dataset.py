@@ -82,7 +82,7 @@ class Dataset:
                        self.event_steps[rows], self.points[rows])
 
 
-def _turns(angles: np.ndarray) -> float:
+def turns(angles: np.ndarray) -> float:
     """How many times a sequence of polar angles goes round (unwrapped span / 2 pi)."""
     if len(angles) < 2:
         return 0.0
@@ -132,7 +132,7 @@ def generate_dataset(dims: int, per_shape: int, params: ContourNetParams, contac
             centre = joints_towards(start.position)
             poses = np.array([joints_towards(p) for p in points[:k]]).reshape(-1, 2)
             angles = np.arctan2(poses[:, 1] - centre[1], poses[:, 0] - centre[0])
-        encircled[i] = _turns(angles) >= 1.0
+        encircled[i] = turns(angles) >= 1.0
     meta = {
         'dims': dims, 'per_shape': per_shape, 'contacts': contacts, 'seed': seed,
         'step_budget': STEP_BUDGET[dims], 'params': params.as_dict(),

@@ -29,24 +29,28 @@ class ContactEvents:
     derivative: list = field(default_factory=list)  # (2,) oscillator (x', y') at the event
     distance: list = field(default_factory=list)    # contact distance along the antenna (3D), NaN in 2D
 
+    def _columns(self):
+        """(antenna, step, point, derivative, distance) as arrays, correctly shaped when empty."""
+        if not self.antenna:
+            return (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros((0, 2)),
+                    np.zeros(0))
+        return (np.asarray(self.antenna, dtype=np.int64), np.asarray(self.step), np.asarray(self.point),
+                np.asarray(self.derivative), np.asarray(self.distance))
+
     def for_antenna(self, i: int):
         """(steps, points, derivatives, distances) of antenna i's events."""
-        mask = np.asarray(self.antenna, dtype=np.int64) == i
-        if not mask.any():
-            return np.zeros(0, int), np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0)
-        return (np.asarray(self.step)[mask], np.asarray(self.point)[mask],
-                np.asarray(self.derivative)[mask], np.asarray(self.distance)[mask])
+        antenna, *columns = self._columns()
+        mask = antenna == i
+        return tuple(column[mask] for column in columns)
 
     def per_antenna(self, n: int):
         """``for_antenna(i)`` for every i in one pass (for batches of thousands)."""
-        antenna = np.asarray(self.antenna, dtype=np.int64)
+        antenna, *columns = self._columns()
         order = np.argsort(antenna, kind='stable')          # keeps time order within an antenna
         bounds = np.searchsorted(antenna[order], np.arange(n + 1))
-        step, point = np.asarray(self.step), np.asarray(self.point)
-        derivative, distance = np.asarray(self.derivative), np.asarray(self.distance)
         for lo, hi in zip(bounds[:-1], bounds[1:]):
             rows = order[lo:hi]
-            yield step[rows], point[rows], derivative[rows], distance[rows]
+            yield tuple(column[rows] for column in columns)
 
 
 @dataclass

@@ -143,3 +143,11 @@ def test_cross_validation_fits_the_scaling_inside_each_fold(small_3d):
         result = cross_validate(NoPropFast(n_hidden=20), small_3d, folds=4, features=Spy())
     assert calls == [18, 18, 18, 18]          # 3 of 4 folds of 24 scans, never the whole set
     assert len(result['accuracies']) == 4
+
+
+def test_event_columns_keep_their_shapes_when_nothing_touched():
+    from contour_net.tracing import ContactEvents
+    events = ContactEvents()
+    steps, points, derivative, distance = events.for_antenna(0)
+    assert steps.shape == (0,) and points.shape == (0, 2) and derivative.shape == (0, 2)
+    assert [tuple(c.shape) for c in next(events.per_antenna(1))] == [(0,), (0, 2), (0, 2), (0,)]
