@@ -62,6 +62,12 @@ class ContourNetController:
         self.steps = 0
         self._scale = np.array([params.s1, params.s2])
 
+    def set_params(self, params: ContourNetParams) -> None:
+        """New parameters from the next step on; the oscillator state and mode are kept
+        (a node's parameters may change while it runs)."""
+        self.params = params
+        self._scale = np.array([params.s1, params.s2])
+
     # -- parameters of the current mode ------------------------------------------------
     def mode_parameters(self):
         """(mu, omega) arrays for each antenna's current mode."""

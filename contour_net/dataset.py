@@ -155,3 +155,26 @@ def encircling_report(dataset: Dataset) -> list[str]:
     lines.append(f'  all          {len(full):5d} scans: {full.mean():6.1%} full, '
                  f'{dataset.encircled.mean():6.1%} encircled')
     return lines
+
+
+def single_scan(dims: int, derivatives, third, event_steps, points, class_names, contacts: int = 35) -> Dataset:
+    """One unlabelled scan as a 1-row Dataset, laid out exactly like generate_dataset's rows.
+
+    derivatives (k, 2): oscillator (x', y') per event; third (k,): contact distance (3D) or
+    object size (2D); event_steps (k,): control step of each event; points (k, 2 or 3).
+    Only the first ``contacts`` events are kept, as in the datasets.
+    """
+    derivatives = np.asarray(derivatives, float).reshape(-1, 2)
+    k = min(len(derivatives), contacts)
+    samples = np.zeros((1, contacts, 3))
+    steps = np.full((1, contacts), -1, dtype=np.int64)
+    contact_points = np.zeros((1, contacts, 3))
+    samples[0, :k, :2] = derivatives[:k]
+    samples[0, :k, 2] = np.asarray(third, float)[:k]
+    steps[0, :k] = np.asarray(event_steps, dtype=np.int64)[:k]
+    points = np.asarray(points, float).reshape(len(derivatives), -1)
+    contact_points[0, :k, :points.shape[1]] = points[:k]
+    return Dataset(samples=samples, n_contacts=np.array([k]), labels=np.zeros(1, dtype=np.int64),
+                   class_names=tuple(class_names), components=COMPONENT_NAMES[dims],
+                   encircled=np.zeros(1, dtype=bool), scale=np.zeros(1),
+                   meta={'dims': dims, 'contacts': contacts}, event_steps=steps, points=contact_points)

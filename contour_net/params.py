@@ -35,16 +35,22 @@ class ParamsFileError(ValueError):
 
 @dataclass(frozen=True)
 class ParamSpec:
-    """Name, type, open/closed range and meaning of one parameter. Values (Table 1) live in
-    the params files of config/ only, so there is one place to change them."""
+    """Name, type, range and meaning of one parameter.
+
+    The Contour-Net model parameters have no default here: Table 1's values live in the params
+    files of config/ only. Node settings (topics, timeouts, modes) carry a ``default``, which
+    the params files of config/ repeat (a test keeps the two equal).
+    """
 
     name: str
-    kind: type           # float or bool
+    kind: type           # float, bool, int, str or list (of str)
     low: float | None = None
     high: float | None = None
     low_inclusive: bool = False
     unit: str = ''
     description: str = ''
+    default: Any = None
+    choices: tuple = ()
 
     def check(self, value: Any) -> Any:
         """Return the value converted to its type, or raise ParameterError with the reason."""
@@ -52,11 +58,30 @@ class ParamSpec:
             if not isinstance(value, bool):
                 raise ParameterError(self.name, f'must be true or false, got {value!r}')
             return value
+        if self.kind is str:
+            if not isinstance(value, str):
+                raise ParameterError(self.name, f'must be a string, got {value!r}')
+            if self.choices and value not in self.choices:
+                raise ParameterError(self.name, f'must be one of {", ".join(self.choices)}, got {value!r}')
+            return value
+        if self.kind is list:
+            if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) and v for v in value):
+                raise ParameterError(self.name, f'must be a list of non-empty strings, got {value!r}')
+            if self.low is not None and len(value) < self.low:
+                raise ParameterError(self.name, f'needs at least {self.low:g} entries, got {len(value)}')
+            if self.high is not None and len(value) > self.high:
+                raise ParameterError(self.name, f'takes at most {self.high:g} entries, got {len(value)}')
+            return list(value)
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ParameterError(self.name, f'must be a number, got {value!r}')
-        value = float(value)
-        if not math.isfinite(value):
-            raise ParameterError(self.name, f'must be finite, got {value!r}')
+        if self.kind is int:
+            if float(value) != int(value):
+                raise ParameterError(self.name, f'must be an integer, got {value!r}')
+            value = int(value)
+        else:
+            value = float(value)
+            if not math.isfinite(value):
+                raise ParameterError(self.name, f'must be finite, got {value!r}')
         if self.low is not None:
             if self.low_inclusive and value < self.low:
                 raise ParameterError(self.name, f'must be >= {self.low:g}, got {value:g}')
@@ -67,8 +92,12 @@ class ParamSpec:
         return value
 
     def range_text(self) -> str:
+        if self.choices:
+            return '{' + ', '.join(self.choices) + '}'
         if self.low is None and self.high is None:
             return ''
+        if self.kind is list:
+            return f'{self.low:g} to {self.high:g} entries'
         left = '[' if self.low_inclusive else '('
         return f'{left}{self.low:g}, {self.high:g}]'
 

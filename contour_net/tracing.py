@@ -187,7 +187,7 @@ def contour_distance(starts: np.ndarray, ends: np.ndarray, point) -> float:
     return float(np.linalg.norm(starts + t[:, None] * edge - point, axis=1).min())
 
 
-def random_planar_start(shape: str, rng: np.random.Generator, scale=None) -> PlanarStart:
+def random_planar_start(shape: str, rng: np.random.Generator, scale=None, heading=None) -> PlanarStart:
     """Section 3.1 randomisation: size 100-200 %, rotation 0-360 degrees, random first contact.
 
     A point is drawn uniformly along the placed contour (at least VERTEX_CLEARANCE from a
@@ -195,6 +195,11 @@ def random_planar_start(shape: str, rng: np.random.Generator, scale=None) -> Pla
     search circle passes through that point (``start_controller``), so the first contact
     lands there. Starts that would lie inside the shape (possible in the star's notches)
     are drawn again.
+
+    heading: None starts along the outward normal (the datasets); a fixed angle starts the
+    probe START_GAP behind the point along that heading (a CPG at phase 0 heads along +x,
+    so ``heading=0`` runs its first searching circle into the contour without aiming it;
+    sim_node), drawing again where that start would not approach from outside.
     """
     scale = float(rng.uniform(1.0, 2.0)) if scale is None else float(scale)
     rotation = float(rng.uniform(0.0, 2 * np.pi))
@@ -204,10 +209,15 @@ def random_planar_start(shape: str, rng: np.random.Generator, scale=None) -> Pla
     for _attempt in range(1000):
         target, edge = contour.point_at(rng.uniform(0.0, contour.length))
         outward = np.array([edge[1], -edge[0]])  # counter-clockwise polygons: outside is right
-        probe = target + START_GAP * outward
+        if heading is None:
+            back, gap_needed = outward, 0.999 * START_GAP
+        else:
+            back = -np.array([np.cos(heading), np.sin(heading)])
+            gap_needed = 0.5 * START_GAP
+        probe = target + START_GAP * back
         clear = len(corners) == 0 or np.linalg.norm(corners - target, axis=1).min() >= VERTEX_CLEARANCE
-        if clear and not contour.contains(probe)[0] \
-                and contour_distance(starts, ends, probe) >= 0.999 * START_GAP:
+        if clear and back @ outward > 0.5 and not contour.contains(probe)[0] \
+                and contour_distance(starts, ends, probe) >= gap_needed:
             break
     else:
         raise RuntimeError(f'no valid start found on {shape} at scale {scale:g}')

@@ -69,15 +69,21 @@ def joints_towards(point) -> np.ndarray:
 
 
 def random_scene(shape: str, rng: np.random.Generator, antenna: AntennaModel = None,
-                 scale=None) -> Scene3D:
+                 scale=None, bearing=None) -> Scene3D:
     """Section 3.3 randomisation: scale 100-150 %, position x in [20, 30], y, z in [-5, 5],
     a uniformly random rotation, and a random initial antenna location around the object.
 
     The start is drawn near a random point inside the object (a random face's centroid moved
     INSIDE_DEPTH inwards): the antenna points START_GAP (random, radians of joint angle) beside
     that direction, clear of the object, and its first searching circle passes through it
-    (contour_net.tracing.start_controller), so the first contact comes at once and at a random place on the silhouette (aiming at the centre
-    would miss through the torus's hole; aiming at a vertex can graze past it).
+    (contour_net.tracing.start_controller), so the first contact comes at once and at a random
+    place on the silhouette (aiming at the centre would miss through the torus's hole; aiming
+    at a vertex can graze past it).
+
+    bearing: None draws the side of the start at random (the datasets); a fixed angle puts
+    the start on that side of the aimed point. A CPG that starts at phase 0 heads along
+    +alpha, so ``bearing=pi`` makes its first searching circle run into the object without
+    being aimed (sim_node: the CPG node is not told the scene).
     """
     antenna = antenna or AntennaModel()
     scale = float(rng.uniform(1.0, 1.5)) if scale is None else float(scale)
@@ -92,8 +98,8 @@ def random_scene(shape: str, rng: np.random.Generator, antenna: AntennaModel = N
     inside = (a + b + c) / 3 - INSIDE_DEPTH * outward
     for _attempt in range(1000):
         target = joints_towards(inside[rng.integers(len(inside))])
-        bearing = rng.uniform(0, 2 * np.pi)
-        joints = antenna.clamp(target + rng.uniform(*START_GAP) * np.array([np.cos(bearing), np.sin(bearing)]))
+        side = rng.uniform(0, 2 * np.pi) if bearing is None else float(bearing)
+        joints = antenna.clamp(target + rng.uniform(*START_GAP) * np.array([np.cos(side), np.sin(side)]))
         if not checker.blocked(joints):
             checker.clear()
             return Scene3D(joints=tuple(joints), aim=tuple(target), **spec)

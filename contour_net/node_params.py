@@ -1,0 +1,72 @@
+"""Settings of the ROS nodes (besides the model's parameters), ROS-free so tools and tests read them.
+
+Each node declares these with ``ParameterDescriptor`` ranges (contour_net.nodes.ros_params) and
+refuses a bad value with ``ParamSpec.check``'s reason; config/*.yaml repeat the defaults.
+"""
+from __future__ import annotations
+
+import math
+
+from .params import ParamSpec
+
+CPG_NODE_SETTINGS: tuple[ParamSpec, ...] = (
+    ParamSpec('joint_names', list, 2, 2, default=['alpha', 'beta'],
+              description='the two commanded joints, in order: joint 1 moves at s1 * x, joint 2 at s2 * y'),
+    ParamSpec('step_mode', str, default='contact', choices=('contact', 'timer'),
+              description='contact: one core step per contact message (lock-step with the antenna); '
+                          'timer: one step per dt on the node clock with the latest contact'),
+    ParamSpec('contact_timeout', float, 0.0, 60.0, unit='s', default=0.5,
+              description='no contact message for this long (steady clock) -> zero velocity and a warning'),
+    ParamSpec('max_joint_velocity', float, 0.0, 100.0, unit='rad/s', default=2.0,
+              description='each commanded joint velocity is clamped to +-this (above the model\'s own '
+                          'maximum with Table 1, so it only acts on faults)'),
+    ParamSpec('initial_phase', float, -math.pi, math.pi, low_inclusive=True, unit='rad', default=0.0,
+              description='oscillator phase at start; 0 heads along +joint 1'),
+    ParamSpec('normal_wait', float, 0.0, 10.0, unit='s', default=0.05,
+              description='normal_phase only: how long a contact event waits for its surface normal '
+                          'before falling back to the 180 degree forward'),
+)
+
+SIM_NODE_SETTINGS: tuple[ParamSpec, ...] = (
+    ParamSpec('dims', int, 2, 3, low_inclusive=True, default=3, description='2: planar probe, 3: antenna'),
+    ParamSpec('shape', str, default='random',
+              choices=('random', 'triangle', 'square', 'star', 'circle', 'torus', 'octahedron',
+                       'soccer_ball', 'cube', 'tetrahedron'),
+              description='object; random: one of the recognition shapes of dims'),
+    ParamSpec('seed', int, -1, 2 ** 31 - 1, low_inclusive=True, default=-1,
+              description='scene randomisation (paper sections 3.1 / 3.3); -1: a fresh random seed'),
+    ParamSpec('dt', float, 0.0, 1.0, unit='s', default=0.02, description='control period = sim step'),
+    ParamSpec('mode', str, default='lockstep', choices=('lockstep', 'realtime'),
+              description='lockstep: step k+1 waits for the command of step k; realtime: one step per '
+                          'dt of wall time with the latest command'),
+    ParamSpec('joint_names', list, 2, 2, default=['alpha', 'beta'], description='the two joints'),
+    ParamSpec('command_timeout', float, 0.0, 60.0, unit='s', default=0.5,
+              description='realtime: a command older than this is replaced by zero velocity'),
+    ParamSpec('wait_for_subscribers', list, 1, 16, default=['antenna/contact'],
+              description='lockstep: topics that must have a subscriber before step 0 is published'),
+    ParamSpec('max_steps', int, 0, 1e12, low_inclusive=True, default=0,
+              description='stop stepping after this many steps; 0: no limit'),
+    ParamSpec('lockstep_timeout', float, 0.0, 3600.0, unit='s', default=2.0,
+              description='lockstep: warn when no command has come for this long'),
+    ParamSpec('frame_id', str, default='antenna_base', description='frame of joint states and contact data'),
+)
+
+CLASSIFIER_NODE_SETTINGS: tuple[ParamSpec, ...] = (
+    ParamSpec('model', str, default='default',
+              description='path of a model .npz (contour-net train), or default: the model the package ships'),
+    ParamSpec('dims', int, 2, 3, low_inclusive=True, default=3, description='2D or 3D contact samples'),
+    ParamSpec('dt', float, 0.0, 1.0, unit='s', default=0.02,
+              description='control period: readings further apart than 1.5 dt start a new contact'),
+    ParamSpec('contacts', int, 1, 1000, low_inclusive=True, default=35,
+              description='contacts per recognition (the paper: 35)'),
+    ParamSpec('confidence_threshold', float, 0.0, 1.0, default=1.0,
+              description='decide before `contacts` once the label\'s probability reaches this; 1: never early'),
+    ParamSpec('min_contacts', int, 1, 1000, low_inclusive=True, default=10,
+              description='fewest contacts for an early decision'),
+    ParamSpec('object_size', float, 0.0, 1.0e6, low_inclusive=True, default=0.0,
+              description='2D only: the object size, the paper\'s third 2D component (unused in 3D)'),
+)
+
+
+def defaults(specs) -> dict:
+    return {spec.name: spec.default for spec in specs}

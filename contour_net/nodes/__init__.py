@@ -1,0 +1,1 @@
+"""rclpy shells around the ROS-free core: parameters, topics, QoS and timers, nothing else."""

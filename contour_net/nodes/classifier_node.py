@@ -1,0 +1,129 @@
+"""classifier_node: shape recognition from contact samples (contour_net.recognition) on ROS topics.
+
+Subscribes ``antenna/oscillator_event`` (the CPG's (x', y') per contact event),
+``antenna/contact_point`` and, in 3D, ``antenna/contact_distance`` (the antenna's readings);
+pairs them with ``ContactScan``, and once ``contacts`` samples are in (or earlier, when the
+model is confident enough) publishes ``antenna/shape_label`` (std_msgs/String) and
+``antenna/shape_confidence`` (std_msgs/Float32, the label's probability in [0, 1]), both
+latched. The service ``~/reset`` (std_srvs/Trigger) clears the samples for a new object.
+"""
+from __future__ import annotations
+
+import numpy as np
+from geometry_msgs.msg import PointStamped
+from rclpy.node import Node
+from sensor_msgs.msg import JointState, Range
+from std_msgs.msg import Float32, String
+from std_srvs.srv import Trigger
+
+from ..classifier import ShapeModel
+from ..node_params import CLASSIFIER_NODE_SETTINGS, defaults
+from ..params import ParameterError
+from ..recognition import ContactScan, Recognizer
+from .ros_params import CONTROL_QOS, LATCHED_QOS, declare, refuse_or_accept, run, stamp_to_ns
+
+WARN_EVERY_S = 2.0
+RUNTIME_SETTINGS = ('confidence_threshold', 'min_contacts')
+
+
+class ClassifierNode(Node):
+    NODE_NAME = 'classifier_node'
+
+    def __init__(self, **node_options):
+        super().__init__(self.NODE_NAME, **node_options)
+        s = self.settings = declare(self, CLASSIFIER_NODE_SETTINGS, defaults(CLASSIFIER_NODE_SETTINGS))
+        if s['model'] == 'default':
+            from ..models import default_model_path
+            path = default_model_path()
+        else:
+            path = s['model']
+        self.model = ShapeModel.load(path)          # NpzFileError names the file and the problem
+        self.model_path = str(path)
+        if int(self.model.meta.get('dims', s['dims'])) != s['dims']:
+            raise ParameterError('model', f'{path} is a {self.model.meta["dims"]}D model; dims is {s["dims"]}')
+        self.scan = ContactScan(s['dims'], s['dt'], s['contacts'], s['object_size'] or None)
+        self.recognizer = Recognizer(self.model, s['contacts'], s['confidence_threshold'], s['min_contacts'])
+        specs = {spec.name: spec for spec in CLASSIFIER_NODE_SETTINGS}
+        self.add_on_set_parameters_callback(refuse_or_accept(specs, self._check_changes))
+        self.add_post_set_parameters_callback(self._apply_changes)
+
+        self.label_pub = self.create_publisher(String, 'antenna/shape_label', LATCHED_QOS)
+        self.confidence_pub = self.create_publisher(Float32, 'antenna/shape_confidence', LATCHED_QOS)
+        self.create_subscription(JointState, 'antenna/oscillator_event', self._on_event, CONTROL_QOS)
+        self.create_subscription(PointStamped, 'antenna/contact_point', self._on_point, CONTROL_QOS)
+        if s['dims'] == 3:
+            self.create_subscription(Range, 'antenna/contact_distance', self._on_distance, CONTROL_QOS)
+        self.create_service(Trigger, '~/reset', self._on_reset)
+        self.result = None
+        self.dropped = 0
+        self.get_logger().info(f'model {self.model_path}: classes {", ".join(self.model.class_names)}; '
+                               f'deciding after {s["contacts"]} contacts')
+
+    def _check_changes(self, changes: dict) -> None:
+        fixed = [n for n, v in changes.items() if n not in RUNTIME_SETTINGS and v != self.settings[n]]
+        if fixed:
+            raise ParameterError(fixed[0], f'is fixed at start; only {", ".join(RUNTIME_SETTINGS)} change at run time')
+        merged = {**self.settings, **changes}
+        Recognizer(self.model, merged['contacts'], merged['confidence_threshold'], merged['min_contacts'])
+
+    def _apply_changes(self, parameters) -> None:
+        for parameter in parameters:
+            if parameter.name in self.settings:
+                self.settings[parameter.name] = parameter.value
+        s = self.settings
+        self.recognizer = Recognizer(self.model, s['contacts'], s['confidence_threshold'], s['min_contacts'])
+
+    def _drop(self, what: str) -> None:
+        self.dropped += 1
+        self.get_logger().warning(f'dropped {what} ({self.dropped} so far)', throttle_duration_sec=WARN_EVERY_S)
+
+    def _on_event(self, msg: JointState) -> None:
+        derivative = np.array(msg.velocity, float)
+        if derivative.shape != (2,) or not np.all(np.isfinite(derivative)):
+            return self._drop(f'an oscillator event that is not two finite numbers: {derivative.tolist()}')
+        if self.result is None:
+            self.scan.add_event(derivative)
+            self._maybe_decide()
+
+    def _on_point(self, msg: PointStamped) -> None:
+        point = np.array([msg.point.x, msg.point.y, msg.point.z])
+        if not np.all(np.isfinite(point)):
+            return self._drop(f'a contact point that is not finite: {point.tolist()}')
+        if self.result is None:
+            self.scan.add_reading(stamp_to_ns(msg.header.stamp), point=point)
+            self._maybe_decide()
+
+    def _on_distance(self, msg: Range) -> None:
+        if not np.isfinite(msg.range) or msg.range < 0:
+            return self._drop(f'a contact distance that is not a finite length: {msg.range}')
+        if self.result is None:
+            self.scan.add_reading(stamp_to_ns(msg.header.stamp), distance=msg.range)
+            self._maybe_decide()
+
+    def _maybe_decide(self) -> None:
+        result = self.recognizer.decide(self.scan)
+        if result is None:
+            return
+        self.result = result
+        self.label_pub.publish(String(data=result.label))
+        self.confidence_pub.publish(Float32(data=result.confidence))
+        when = 'early, ' if result.early else ''
+        self.get_logger().info(f'recognised {result.label} (confidence {result.confidence:.3f}; '
+                               f'{when}{result.contacts} contacts)')
+
+    def _on_reset(self, request, response):
+        contacts = len(self.scan)
+        self.scan.clear()
+        self.result = None
+        response.success = True
+        response.message = f'cleared {contacts} contact samples; recognising a new object'
+        self.get_logger().info(response.message)
+        return response
+
+
+def main(args=None) -> int:
+    return run(ClassifierNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

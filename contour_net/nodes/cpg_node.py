@@ -1,0 +1,180 @@
+"""cpg_node: the Contour-Net controller (contour_net.controller) on ROS topics.
+
+Subscribes ``antenna/contact`` (std_msgs/Bool, one per control step) and, for the
+surface-normal variant, ``antenna/contact_normal``; publishes ``antenna/joint_commands``
+(sensor_msgs/JointState, velocity field) and, at each contact event, the oscillator's
+(x', y') on ``antenna/oscillator_event`` for the classifier. msg_docs/README.md has the
+contract; this file only moves messages in and out of ``ContourNetController.step``.
+
+Safety for hardware: no contact message for ``contact_timeout`` -> one zero-velocity command
+and a warning, until messages resume; every command is clamped to ``max_joint_velocity`` and
+checked finite; a normal with NaN/inf is dropped with a throttled warning.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from geometry_msgs.msg import Vector3Stamped
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
+
+from ..controller import ContourNetController
+from ..node_params import CPG_NODE_SETTINGS, defaults
+from ..params import CONTOUR_NET_PARAMS, ContourNetParams, ParameterError, default_params
+from .ros_params import CONTROL_QOS, declare, refuse_or_accept, run
+
+OSCILLATOR_NAMES = ['hopf_x', 'hopf_y']
+WARN_EVERY_S = 2.0
+
+
+class CpgNode(Node):
+    NODE_NAME = 'cpg_node'
+
+    def __init__(self, **node_options):
+        super().__init__(self.NODE_NAME, **node_options)
+        model = declare(self, CONTOUR_NET_PARAMS, default_params(3).as_dict())
+        self.params = ContourNetParams(**model)
+        self.settings = declare(self, CPG_NODE_SETTINGS, defaults(CPG_NODE_SETTINGS))
+        self.controller = ContourNetController(self.params, 1, phase=self.settings['initial_phase'])
+        specs = {s.name: s for s in CONTOUR_NET_PARAMS + CPG_NODE_SETTINGS}
+        self.add_on_set_parameters_callback(refuse_or_accept(specs, self._check_changes))
+        self.add_post_set_parameters_callback(self._apply_changes)
+
+        self.command_pub = self.create_publisher(JointState, 'antenna/joint_commands', CONTROL_QOS)
+        self.event_pub = self.create_publisher(JointState, 'antenna/oscillator_event', CONTROL_QOS)
+        # The normal subscription comes first: when both are ready, the executor takes it first.
+        self.create_subscription(Vector3Stamped, 'antenna/contact_normal', self._on_normal, CONTROL_QOS)
+        self.create_subscription(Bool, 'antenna/contact', self._on_contact, CONTROL_QOS)
+
+        self.normal = None               # (2,) latest usable normal of the current contact
+        self.latest_contact = False      # timer mode: the contact flag the next tick uses
+        self.pending_event = False       # a rising edge waiting for its normal
+        self.normal_timer = None
+        self.last_contact_s = None       # steady-clock time of the last contact message
+        self.stopped = False             # the watchdog has zeroed the command
+        self.dropped_normals = 0
+        self.commands_sent = 0
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(min(0.05, self.settings['contact_timeout'] / 4), self._watchdog, clock=steady)
+        if self.settings['step_mode'] == 'timer':
+            self.create_timer(self.params.dt, self._on_tick)
+        self.get_logger().info(
+            f'Contour-Net CPG: {self.settings["step_mode"]} stepping at dt={self.params.dt:g} s, '
+            f'{"surface-normal" if self.params.normal_phase else "180 degree"} phase, '
+            f'joints {self.settings["joint_names"]}')
+
+    # -- parameters ---------------------------------------------------------------------------
+    def _check_changes(self, changes: dict) -> None:
+        if 'step_mode' in changes and changes['step_mode'] != self.settings['step_mode']:
+            raise ParameterError('step_mode', 'is fixed at start; restart the node to change it')
+        if 'dt' in changes and self.settings['step_mode'] == 'timer' and changes['dt'] != self.params.dt:
+            raise ParameterError('dt', 'is the timer period in timer mode; restart the node to change it')
+        model = {**self.params.as_dict(), **{k: v for k, v in changes.items() if k in self.params.as_dict()}}
+        ContourNetParams(**model)        # the cross-parameter checks (omega * dt < 1, ...)
+
+    def _apply_changes(self, parameters) -> None:
+        model = self.params.as_dict()
+        for parameter in parameters:
+            if parameter.name in model:
+                model[parameter.name] = parameter.value
+            elif parameter.name in self.settings:
+                self.settings[parameter.name] = parameter.value
+        self.params = ContourNetParams(**model)
+        self.controller.set_params(self.params)
+
+    # -- inputs -----------------------------------------------------------------------------
+    def _on_normal(self, msg: Vector3Stamped) -> None:
+        normal = np.array([msg.vector.x, msg.vector.y])
+        if not np.all(np.isfinite(normal)) or not np.isfinite(msg.vector.z) or not np.any(normal):
+            self.dropped_normals += 1
+            self.get_logger().warning(f'dropped a contact normal that is not finite and non-zero: '
+                                      f'{normal.tolist()} ({self.dropped_normals} so far)',
+                                      throttle_duration_sec=WARN_EVERY_S)
+            return
+        self.normal = normal
+        if self.pending_event:
+            self._finish_pending()
+
+    def _on_contact(self, msg: Bool) -> None:
+        self.last_contact_s = time.monotonic()
+        if self.stopped:
+            self.stopped = False
+            self.get_logger().info('contact messages resumed')
+        contact = bool(msg.data)
+        if self.settings['step_mode'] == 'timer':
+            self.latest_contact = contact
+            return
+        if self.pending_event:           # the next step came before the normal: forward 180 degrees
+            self._finish_pending()
+        rising = contact and not self.controller.in_contact[0]
+        if rising and self.params.normal_phase and self.normal is None:
+            self.pending_event = True
+            self.normal_timer = self.create_timer(self.settings['normal_wait'], self._normal_missing,
+                                                  clock=Clock(clock_type=ClockType.STEADY_TIME))
+            return
+        self._step(contact)
+
+    def _on_tick(self) -> None:
+        if self.last_contact_s is not None and not self.stopped:
+            self._step(self.latest_contact)
+
+    def _normal_missing(self) -> None:
+        if self.pending_event:
+            self.get_logger().warning(f'no surface normal within {self.settings["normal_wait"]:g} s of a '
+                                      'contact event: 180 degree forward instead',
+                                      throttle_duration_sec=WARN_EVERY_S)
+            self.normal = None
+            self._finish_pending()
+
+    def _finish_pending(self) -> None:
+        self.pending_event = False
+        if self.normal_timer is not None:
+            self.destroy_timer(self.normal_timer)
+            self.normal_timer = None
+        self._step(True)
+
+    # -- the step ---------------------------------------------------------------------------
+    def _step(self, contact: bool) -> None:
+        normal = self.normal[None] if (contact and self.normal is not None) else None
+        out = self.controller.step(contact, normal)
+        self.normal = None               # a normal serves one step; the next edge needs its own
+        now = self.get_clock().now().to_msg()
+        if out.event[0]:
+            event = JointState(name=OSCILLATOR_NAMES, velocity=out.state_derivative[0].tolist())
+            event.header.stamp = now
+            self.event_pub.publish(event)
+        self._publish_command(out.velocity[0], now)
+
+    def _publish_command(self, velocity: np.ndarray, stamp=None) -> None:
+        limit = self.settings['max_joint_velocity']
+        if not np.all(np.isfinite(velocity)):
+            self.get_logger().error(f'the controller produced a non-finite velocity {velocity.tolist()}; '
+                                    'commanding zero', throttle_duration_sec=WARN_EVERY_S)
+            velocity = np.zeros(2)
+        msg = JointState(name=list(self.settings['joint_names']),
+                         velocity=np.clip(velocity, -limit, limit).tolist())
+        msg.header.stamp = stamp if stamp is not None else self.get_clock().now().to_msg()
+        self.command_pub.publish(msg)
+        self.commands_sent += 1
+
+    def _watchdog(self) -> None:
+        if self.last_contact_s is None or self.stopped:
+            return
+        silent = time.monotonic() - self.last_contact_s
+        if silent > self.settings['contact_timeout']:
+            self.stopped = True
+            self.pending_event = False
+            self._publish_command(np.zeros(2))
+            self.get_logger().warning(f'no contact message for {silent:.2f} s (contact_timeout '
+                                      f'{self.settings["contact_timeout"]:g} s): zero velocity commanded')
+
+
+def main(args=None) -> int:
+    return run(CpgNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,106 @@
+"""What every node shell shares: QoS, parameter declaration from ParamSpecs, and ``main``.
+
+Parameters: each ``ParamSpec`` becomes a declared parameter with a ``ParameterDescriptor``
+(description, unit, range), so a params file or ``-p`` override out of range is refused at
+start, and an ``on_set_parameters`` callback refuses bad values at run time with the
+ParamSpec's reason. Open lower bounds (gamma > 0) are checked by the spec, since ROS ranges
+are closed.
+"""
+from __future__ import annotations
+
+import sys
+
+import rclpy
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType,
+                                SetParametersResult)
+from rclpy.executors import ExternalShutdownException
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from ..params import ParameterError, ParamsFileError
+
+# The control loop: every contact and command matters (lock-step counts them), so reliable.
+CONTROL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
+# Results: the last label stays available to late subscribers.
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# /clock, as ros2 bag play and gazebo publish it.
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
+                       durability=DurabilityPolicy.VOLATILE)
+
+_TYPES = {float: ParameterType.PARAMETER_DOUBLE, bool: ParameterType.PARAMETER_BOOL,
+          int: ParameterType.PARAMETER_INTEGER, str: ParameterType.PARAMETER_STRING,
+          list: ParameterType.PARAMETER_STRING_ARRAY}
+
+
+def descriptor_for(spec) -> ParameterDescriptor:
+    text = spec.description + (f' [{spec.unit}]' if spec.unit else '')
+    if spec.choices:
+        text += f'; one of: {", ".join(spec.choices)}'
+    descriptor = ParameterDescriptor(name=spec.name, type=_TYPES[spec.kind], description=text)
+    if spec.kind is float and spec.low is not None and spec.high is not None:
+        descriptor.floating_point_range = [FloatingPointRange(from_value=float(spec.low),
+                                                              to_value=float(spec.high), step=0.0)]
+    elif spec.kind is int and spec.low is not None and spec.high is not None:
+        descriptor.integer_range = [IntegerRange(from_value=int(spec.low), to_value=int(spec.high), step=0)]
+    return descriptor
+
+
+def declare(node, specs, defaults: dict) -> dict:
+    """Declare every spec with its default; return the checked values (raise ParameterError)."""
+    values = {}
+    for spec in specs:
+        try:
+            parameter = node.declare_parameter(spec.name, defaults[spec.name], descriptor_for(spec))
+        except Exception as exc:       # rclpy's InvalidParameterValue/TypeException: keep its reason
+            raise ParameterError(spec.name, str(exc)) from None
+        values[spec.name] = spec.check(parameter.value)
+    return values
+
+
+def refuse_or_accept(specs_by_name: dict, check_all=None):
+    """An on-set-parameters callback: each value checked by its spec, then ``check_all(changes)``."""
+    def callback(parameters):
+        changes = {}
+        for parameter in parameters:
+            spec = specs_by_name.get(parameter.name)
+            if spec is None:
+                continue
+            try:
+                changes[parameter.name] = spec.check(parameter.value)
+            except ParameterError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+        if check_all is not None and changes:
+            try:
+                check_all(changes)
+            except (ParameterError, ValueError) as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+    return callback
+
+
+def stamp_to_ns(stamp) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def run(node_class, args=None) -> int:
+    """The ros2/examples main: init, build the node (a refused parameter or unusable file
+    exits 2 with its reason), spin until Ctrl-C or shutdown, clean up."""
+    rclpy.init(args=args)
+    try:
+        try:
+            node = node_class()
+        except (ParameterError, ParamsFileError, ValueError, OSError) as exc:
+            print(f'[{node_class.NODE_NAME}] refused to start: {exc}', file=sys.stderr, flush=True)
+            return 2
+        try:
+            rclpy.spin(node)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        finally:
+            node.destroy_node()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        rclpy.try_shutdown()
+    return 0

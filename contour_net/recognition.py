@@ -1,0 +1,112 @@
+"""Recognising a shape from contact samples as they arrive: the ROS-free core of classifier_node.
+
+A sample needs the oscillator's (x', y') at the contact event, which the CPG knows, and the
+contact point and distance, which the antenna senses. They come on different topics, and the
+contact flag (std_msgs/Bool) carries no stamp, so ``ContactScan`` pairs them by order: the
+n-th CPG event belongs to the n-th *contact run* of the antenna's stamped readings (a run
+starts where the readings are more than 1.5 control periods apart). Both streams come from
+the same contact sequence, so the pairing is exact whatever order the topics arrive in.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .dataset import single_scan
+
+
+class ContactScan:
+    """The contact samples of one object, from CPG events and stamped antenna readings."""
+
+    def __init__(self, dims: int, dt: float, contacts: int = 35, object_size: float | None = None):
+        if dims not in (2, 3):
+            raise ValueError(f'dims must be 2 or 3, got {dims!r}')
+        if not (np.isfinite(dt) and dt > 0):
+            raise ValueError(f'dt must be > 0, got {dt!r}')
+        if dims == 2 and not (object_size and np.isfinite(object_size) and object_size > 0):
+            raise ValueError('a 2D scan needs the object size (the paper\'s third 2D component)')
+        self.dims, self.dt, self.contacts, self.object_size = dims, float(dt), int(contacts), object_size
+        self.clear()
+
+    def clear(self) -> None:
+        self.events: list[np.ndarray] = []
+        self.readings: dict[int, dict] = {}      # stamp [ns] -> {'point': (3,), 'distance': float}
+
+    def add_event(self, derivative) -> None:
+        """The CPG's (x', y') at a contact event, in event order."""
+        self.events.append(np.asarray(derivative, float).reshape(2))
+
+    def add_reading(self, stamp_ns: int, point=None, distance=None) -> None:
+        """Part or all of one contact step's reading; parts with the same stamp are merged."""
+        reading = self.readings.setdefault(int(stamp_ns), {})
+        if point is not None:
+            reading['point'] = np.asarray(point, float).reshape(3)
+        if distance is not None:
+            reading['distance'] = float(distance)
+
+    def _complete_readings(self) -> list[tuple[int, dict]]:
+        need = ('point',) if self.dims == 2 else ('point', 'distance')
+        return sorted((s, r) for s, r in self.readings.items() if all(k in r for k in need))
+
+    def run_starts(self) -> list[tuple[int, dict]]:
+        """The first complete reading of every contact run, in time order."""
+        starts, previous = [], None
+        gap = int(round(1.5 * self.dt * 1e9))
+        for stamp, reading in self._complete_readings():
+            if previous is None or stamp - previous > gap:
+                starts.append((stamp, reading))
+            previous = stamp
+        return starts
+
+    def __len__(self) -> int:
+        """Contact samples complete on both sides so far."""
+        return min(len(self.events), len(self.run_starts()))
+
+    def dataset(self, class_names):
+        """The paired samples as a 1-row Dataset (first ``contacts`` events), as in training."""
+        starts = self.run_starts()
+        k = min(len(self.events), len(starts), self.contacts)
+        stamps = np.array([s for s, _ in starts[:k]], dtype=np.int64)
+        steps = np.rint((stamps - (stamps[0] if k else 0)) / (self.dt * 1e9)).astype(np.int64)
+        if self.dims == 3:
+            third = [r['distance'] for _, r in starts[:k]]
+        else:
+            third = [self.object_size] * k
+        points = np.array([r['point'] for _, r in starts[:k]]).reshape(k, 3)
+        return single_scan(self.dims, np.array(self.events[:k]).reshape(k, 2), third, steps, points,
+                           class_names, self.contacts)
+
+
+@dataclass
+class Recognition:
+    label: str
+    confidence: float            # the model's probability of the label (softmax score, not calibrated)
+    probabilities: dict
+    contacts: int
+    early: bool                  # decided before the configured number of contacts
+
+
+class Recognizer:
+    """When to decide, and what: the configured number of contacts, or earlier when confident."""
+
+    def __init__(self, model, contacts: int = 35, confidence_threshold: float = 1.0, min_contacts: int = 10):
+        if not 1 <= min_contacts <= contacts:
+            raise ValueError(f'need 1 <= min_contacts <= contacts, got {min_contacts}, {contacts}')
+        if not 0.0 < confidence_threshold <= 1.0:
+            raise ValueError(f'confidence_threshold must be in (0, 1], got {confidence_threshold}')
+        self.model, self.contacts = model, int(contacts)
+        self.confidence_threshold, self.min_contacts = float(confidence_threshold), int(min_contacts)
+
+    def decide(self, scan: ContactScan) -> Recognition | None:
+        count = len(scan)
+        early = count < self.contacts
+        if count < (self.min_contacts if self.confidence_threshold < 1.0 else self.contacts):
+            return None
+        probabilities = self.model.probabilities(scan.dataset(self.model.class_names))[0]
+        best = int(np.argmax(probabilities))
+        if early and probabilities[best] < self.confidence_threshold:
+            return None
+        return Recognition(self.model.class_names[best], float(probabilities[best]),
+                           {n: float(p) for n, p in zip(self.model.class_names, probabilities)},
+                           min(count, self.contacts), early)

@@ -1,0 +1,189 @@
+"""sim_node: a simulated antenna with the topics of a hardware driver (msg_docs/README.md).
+
+Subscribes ``antenna/joint_commands`` (sensor_msgs/JointState, velocity), steps a
+``SimulatedAntenna`` (PyBullet, 2D or 3D scene of the paper) and publishes per step, stamped
+with the sim time k * dt, in this order: ``/clock``, ``antenna/joint_states``, on contact
+steps ``antenna/contact_point``, ``antenna/contact_distance`` (3D) and
+``antenna/contact_normal``, and last ``antenna/contact``.
+
+Modes: ``lockstep`` publishes step 0 once every topic of ``wait_for_subscribers`` has a
+subscriber, then takes exactly one command per step (step k+1 waits for the command of step
+k) and runs as fast as the nodes answer; ``realtime`` steps on a wall timer at dt with the
+latest command, or zero velocity when there is none younger than ``command_timeout``.
+A command with NaN/inf, the wrong length or the wrong joint names is dropped with a
+throttled warning and never moves the antenna.
+"""
+from __future__ import annotations
+
+import os
+import time
+
+import numpy as np
+from geometry_msgs.msg import PointStamped, Vector3Stamped
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.time import Time
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState, Range
+from std_msgs.msg import Bool
+
+from contour_net.node_params import SIM_NODE_SETTINGS, defaults
+from contour_net.nodes.ros_params import CLOCK_QOS, CONTROL_QOS, declare, refuse_or_accept, run
+from contour_net.params import ParameterError
+
+from .simulated_antenna import SimulatedAntenna, command_velocity
+
+WARN_EVERY_S = 2.0
+RUNTIME_SETTINGS = ('command_timeout', 'max_steps', 'lockstep_timeout')
+
+
+class SimNode(Node):
+    NODE_NAME = 'sim_node'
+
+    def __init__(self, **node_options):
+        super().__init__(self.NODE_NAME, **node_options)
+        self.settings = declare(self, SIM_NODE_SETTINGS, defaults(SIM_NODE_SETTINGS))
+        specs = {s.name: s for s in SIM_NODE_SETTINGS}
+        self.add_on_set_parameters_callback(refuse_or_accept(specs, self._check_changes))
+        self.add_post_set_parameters_callback(self._apply_changes)
+        s = self.settings
+        seed = s['seed'] if s['seed'] >= 0 else int.from_bytes(os.urandom(4), 'little') >> 1
+        try:
+            self.antenna = SimulatedAntenna(s['dims'], s['shape'], seed, s['dt'])
+        except ValueError as exc:
+            raise ParameterError('shape', str(exc)) from None
+        self.seed = seed
+
+        self.clock_pub = self.create_publisher(ClockMsg, '/clock', CLOCK_QOS)
+        self.joint_pub = self.create_publisher(JointState, 'antenna/joint_states', CONTROL_QOS)
+        self.point_pub = self.create_publisher(PointStamped, 'antenna/contact_point', CONTROL_QOS)
+        self.distance_pub = self.create_publisher(Range, 'antenna/contact_distance', CONTROL_QOS)
+        self.normal_pub = self.create_publisher(Vector3Stamped, 'antenna/contact_normal', CONTROL_QOS)
+        self.contact_pub = self.create_publisher(Bool, 'antenna/contact', CONTROL_QOS)
+        publishers = {'antenna/joint_states': self.joint_pub, 'antenna/contact_point': self.point_pub,
+                      'antenna/contact_distance': self.distance_pub, 'antenna/contact_normal': self.normal_pub,
+                      'antenna/contact': self.contact_pub}
+        unknown = [t for t in s['wait_for_subscribers'] if t not in publishers]
+        if unknown:
+            raise ParameterError('wait_for_subscribers', f'{unknown} are not topics of sim_node; '
+                                 f'known: {", ".join(publishers)}')
+        self.waited_for = [publishers[t] for t in s['wait_for_subscribers']]
+        self.create_subscription(JointState, 'antenna/joint_commands', self._on_command, CONTROL_QOS)
+
+        self.awaiting_command = False     # lockstep: the current frame is out, its command is not in
+        self.frame_sent_s = None
+        self.latest_command = None        # realtime: (velocity, monotonic time received)
+        self.dropped_commands = 0
+        self.finished = False
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        if s['mode'] == 'lockstep':
+            self.start_timer = self.create_timer(0.02, self._start_when_subscribed, clock=steady)
+            self.create_timer(0.25, self._check_stall, clock=steady)
+        else:
+            self._publish_frame()
+            self.create_timer(s['dt'], self._on_tick, clock=steady)
+        scene = self.antenna.scene
+        where = (f'position {np.round(scene.position, 2).tolist()}' if s['dims'] == 3
+                 else f'rotation {np.degrees(scene.rotation):.0f} deg')
+        self.get_logger().info(f'{s["dims"]}D scene: {self.antenna.shape}, scale {scene.scale:.3f}, {where}, '
+                               f'seed {seed}; {s["mode"]} at dt={s["dt"]:g} s')
+
+    # -- parameters ---------------------------------------------------------------------------
+    def _check_changes(self, changes: dict) -> None:
+        fixed = [name for name, value in changes.items()
+                 if name not in RUNTIME_SETTINGS and value != self.settings[name]]
+        if fixed:
+            raise ParameterError(fixed[0], 'defines the scene or the topics and is fixed at start; '
+                                 f'only {", ".join(RUNTIME_SETTINGS)} change at run time')
+
+    def _apply_changes(self, parameters) -> None:
+        for parameter in parameters:
+            if parameter.name in self.settings:
+                self.settings[parameter.name] = parameter.value
+
+    # -- stepping -----------------------------------------------------------------------------
+    def _start_when_subscribed(self) -> None:
+        if all(pub.get_subscription_count() > 0 for pub in self.waited_for):
+            self.destroy_timer(self.start_timer)
+            self._publish_frame()
+
+    def _on_command(self, msg: JointState) -> None:
+        try:
+            velocity = command_velocity(msg.name, msg.velocity, self.settings['joint_names'])
+        except ValueError as exc:
+            self.dropped_commands += 1
+            self.get_logger().warning(f'dropped a joint command: {exc} ({self.dropped_commands} so far)',
+                                      throttle_duration_sec=WARN_EVERY_S)
+            return
+        if self.settings['mode'] == 'realtime':
+            self.latest_command = (velocity, time.monotonic())
+        elif self.awaiting_command:
+            self._advance(velocity)
+
+    def _on_tick(self) -> None:
+        velocity = np.zeros(2)
+        if self.latest_command is not None:
+            command, received = self.latest_command
+            if time.monotonic() - received <= self.settings['command_timeout']:
+                velocity = command
+        self._advance(velocity)
+
+    def _advance(self, velocity: np.ndarray) -> None:
+        if self.finished:
+            return
+        max_steps = self.settings['max_steps']
+        if max_steps and self.antenna.step_count >= max_steps:
+            self.finished = True
+            self.awaiting_command = False
+            self.get_logger().info(f'max_steps {max_steps} reached; holding still')
+            return
+        self.antenna.step(velocity)
+        self._publish_frame()
+
+    def _publish_frame(self) -> None:
+        frame = self.antenna.frame
+        stamp = Time(nanoseconds=self.antenna.stamp_ns(frame.step)).to_msg()
+        frame_id = self.settings['frame_id']
+        self.clock_pub.publish(ClockMsg(clock=stamp))
+        joints = JointState(name=list(self.settings['joint_names']), position=frame.joints.tolist(),
+                            velocity=frame.velocity.tolist())
+        joints.header.stamp, joints.header.frame_id = stamp, frame_id
+        self.joint_pub.publish(joints)
+        if frame.contact:
+            point = PointStamped()
+            point.header.stamp, point.header.frame_id = stamp, frame_id
+            point.point.x, point.point.y, point.point.z = (float(v) for v in frame.point)
+            self.point_pub.publish(point)
+            if self.antenna.dims == 3:
+                distance = Range(radiation_type=Range.INFRARED, field_of_view=0.0, min_range=0.0,
+                                 max_range=float(self.antenna.world.antenna.length), range=frame.distance)
+                distance.header.stamp, distance.header.frame_id = stamp, frame_id
+                self.distance_pub.publish(distance)
+            if np.all(np.isfinite(frame.normal)):
+                normal = Vector3Stamped()
+                normal.header.stamp, normal.header.frame_id = stamp, 'joint_space'
+                normal.vector.x, normal.vector.y = float(frame.normal[0]), float(frame.normal[1])
+                self.normal_pub.publish(normal)
+        self.contact_pub.publish(Bool(data=frame.contact))
+        self.awaiting_command = self.settings['mode'] == 'lockstep'
+        self.frame_sent_s = time.monotonic()
+
+    def _check_stall(self) -> None:
+        if self.awaiting_command and self.frame_sent_s is not None:
+            waited = time.monotonic() - self.frame_sent_s
+            if waited > self.settings['lockstep_timeout']:
+                self.get_logger().warning(f'lockstep: no joint command for step {self.antenna.step_count} '
+                                          f'after {waited:.1f} s; is cpg_node running?',
+                                          throttle_duration_sec=max(WARN_EVERY_S, self.settings['lockstep_timeout']))
+
+    def destroy_node(self):
+        self.antenna.close()
+        return super().destroy_node()
+
+
+def main(args=None) -> int:
+    return run(SimNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

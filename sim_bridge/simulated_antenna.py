@@ -1,0 +1,129 @@
+"""One simulated antenna, as a hardware driver would present it: the ROS-free core of sim_node.
+
+A ``SimulatedAntenna`` wraps one scene of the batched worlds (``PlanarWorld`` for 2D,
+``AntennaWorld`` for 3D) and turns each world step into a ``SensorFrame``: everything a real
+antenna driver publishes for one control period. sim_node only moves frames onto topics, so
+the offline equality test can run the very same object without ROS.
+
+Scenes are drawn so that a CPG starting at phase 0 runs into the object on its first
+searching circle (``random_scene(bearing=pi)`` / ``random_planar_start(heading=0)``): the CPG
+node is not told where the object is, unlike the offline tracers, which aim the first circle.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .pybullet_scene import checked_velocity
+
+SHAPES = {2: ('triangle', 'square', 'star', 'circle'), 3: ('soccer_ball', 'cube', 'tetrahedron')}
+ALL_SHAPES = {2: ('triangle', 'square', 'star', 'circle'),
+              3: ('torus', 'octahedron', 'soccer_ball', 'cube', 'tetrahedron')}
+UNAIMED_BEARING_3D = np.pi     # start beside the aimed point, opposite the phase-0 heading (+alpha)
+UNAIMED_HEADING_2D = 0.0       # the phase-0 heading in the plane (+x)
+
+
+@dataclass
+class SensorFrame:
+    """What the antenna senses at the end of one control period."""
+
+    step: int                   # control step k; the frame is stamped k * dt
+    contact: bool
+    joints: np.ndarray          # (2,) joint angles [rad] (2D: probe position)
+    velocity: np.ndarray        # (2,) joint velocity applied in the period that ended [rad/s]
+    distance: float             # contact distance along the antenna from its base; NaN without contact or in 2D
+    point: np.ndarray           # (3,) contact point in the antenna base frame; NaN without contact
+    normal: np.ndarray          # (2,) surface normal in joint-velocity space; NaN without contact
+
+
+def pick_shape(dims: int, shape: str, rng: np.random.Generator) -> str:
+    """``shape`` itself, or for 'random' one of the recognition shapes of that dimension."""
+    if dims not in SHAPES:
+        raise ValueError(f'dims must be 2 or 3, got {dims!r}')
+    if shape == 'random':
+        return str(SHAPES[dims][rng.integers(len(SHAPES[dims]))])
+    if shape not in ALL_SHAPES[dims]:
+        raise ValueError(f'unknown {dims}D shape {shape!r}; known: random, {", ".join(ALL_SHAPES[dims])}')
+    return shape
+
+
+class SimulatedAntenna:
+    """One antenna against one object, stepped by joint velocity commands."""
+
+    def __init__(self, dims: int, shape: str, seed: int, dt: float):
+        from contour_net.tracing import random_planar_start
+
+        if not (np.isfinite(dt) and dt > 0):
+            raise ValueError(f'dt must be > 0, got {dt!r}')
+        rng = np.random.default_rng(seed)
+        self.dims = dims
+        self.shape = pick_shape(dims, shape, rng)
+        self.dt = float(dt)
+        self.step_count = 0
+        if dims == 2:
+            from .planar_world import PlanarWorld
+
+            self.scene = random_planar_start(self.shape, rng, heading=UNAIMED_HEADING_2D)
+            self.world = PlanarWorld([[self.scene.contour]], [self.scene.probe], dt=self.dt)
+        else:
+            from .world3d import AntennaWorld, random_scene
+
+            self.scene = random_scene(self.shape, rng, bearing=UNAIMED_BEARING_3D)
+            self.world = AntennaWorld([self.scene], dt=self.dt, scenes_per_client=1)
+        self._frame = SensorFrame(0, False, self.world.state()[0], np.zeros(2), np.nan,
+                                  np.full(3, np.nan), np.full(2, np.nan))
+
+    def stamp_ns(self, step: int) -> int:
+        """Sim time of step k in nanoseconds, exact on the dt grid (k * dt)."""
+        return int(round(step * self.dt * 1e9))
+
+    @property
+    def frame(self) -> SensorFrame:
+        """The latest frame (step 0: the start pose, no contact)."""
+        return self._frame
+
+    def step(self, velocity) -> SensorFrame:
+        """Apply one period of joint velocity (2,) and sense; a bad command raises ValueError."""
+        velocity = checked_velocity(np.asarray(velocity, float).reshape(1, -1), 1, 'joint velocity')[0]
+        result = self.world.step(velocity[None])
+        self.step_count += 1
+        point = np.full(3, np.nan)
+        contact = bool(result.contact[0])
+        if contact:
+            point[:result.point.shape[1]] = result.point[0]
+            if self.dims == 2:
+                point[2] = 0.0
+        distance = float(result.distance[0]) if self.dims == 3 else np.nan
+        normal = self.world.control_normals(result)[0] if contact else np.full(2, np.nan)
+        self._frame = SensorFrame(self.step_count, contact, self.world.state()[0], velocity.copy(),
+                                  distance, point, np.asarray(normal, float).copy())
+        return self._frame
+
+    def close(self) -> None:
+        self.world.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def command_velocity(names, velocity, joint_names) -> np.ndarray:
+    """The (2,) joint velocity of a command, or ValueError saying why it must not be applied.
+
+    names may be empty (velocities in joint order) or must name exactly the antenna's joints,
+    in any order; a velocity that is not two finite numbers is refused.
+    """
+    velocity = np.asarray(list(velocity), dtype=float)
+    if velocity.shape != (len(joint_names),):
+        raise ValueError(f'expected {len(joint_names)} velocities, got {velocity.size}')
+    if not np.all(np.isfinite(velocity)):
+        raise ValueError(f'velocity not finite: {velocity.tolist()}')
+    names = list(names)
+    if names:
+        if sorted(names) != sorted(joint_names) or len(set(names)) != len(names):
+            raise ValueError(f'joint names {names} do not match {list(joint_names)}')
+        velocity = velocity[[names.index(j) for j in joint_names]]
+    return velocity
