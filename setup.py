@@ -26,6 +26,9 @@ setup(
     entry_points={
         'console_scripts': [
             'contour-net = contour_net.cli:main',
+            'cpg_node = contour_net.nodes.cpg_node:main',
+            'classifier_node = contour_net.nodes.classifier_node:main',
+            'sim_node = sim_bridge.sim_node:main',
         ],
     },
 )

@@ -75,6 +75,7 @@ class SimNode(Node):
         self.latest_command = None        # realtime: (velocity, monotonic time received)
         self.dropped_commands = 0
         self.finished = False
+        self.started = False
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         if s['mode'] == 'lockstep':
             self.start_timer = self.create_timer(0.02, self._start_when_subscribed, clock=steady)
@@ -103,8 +104,10 @@ class SimNode(Node):
 
     # -- stepping -----------------------------------------------------------------------------
     def _start_when_subscribed(self) -> None:
-        if all(pub.get_subscription_count() > 0 for pub in self.waited_for):
-            self.destroy_timer(self.start_timer)
+        # A flag, not only destroy_timer: an executor may still hold a queued tick of this timer.
+        if not self.started and all(pub.get_subscription_count() > 0 for pub in self.waited_for):
+            self.started = True
+            self.start_timer.cancel()
             self._publish_frame()
 
     def _on_command(self, msg: JointState) -> None:

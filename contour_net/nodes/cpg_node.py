@@ -49,6 +49,14 @@ class CpgNode(Node):
         self.create_subscription(Vector3Stamped, 'antenna/contact_normal', self._on_normal, CONTROL_QOS)
         self.create_subscription(Bool, 'antenna/contact', self._on_contact, CONTROL_QOS)
 
+        outputs = {'antenna/joint_commands': self.command_pub, 'antenna/oscillator_event': self.event_pub}
+        unknown = [t for t in self.settings['wait_for_subscribers'] if t not in outputs]
+        if unknown:
+            raise ParameterError('wait_for_subscribers', f'{unknown} are not topics cpg_node publishes; '
+                                 f'known: {", ".join(outputs)}')
+        self.waited_for = [outputs[t] for t in self.settings['wait_for_subscribers']]
+        self.held_contact = None         # the first contact message, held until the outputs are matched
+        self.hold_timer = None
         self.normal = None               # (2,) latest usable normal of the current contact
         self.latest_contact = False      # timer mode: the contact flag the next tick uses
         self.pending_event = False       # a rising edge waiting for its normal
@@ -98,7 +106,24 @@ class CpgNode(Node):
         if self.pending_event:
             self._finish_pending()
 
+    def _outputs_matched(self) -> bool:
+        return all(pub.get_subscription_count() > 0 for pub in self.waited_for)
+
+    def _retry_held(self) -> None:
+        if self.held_contact is not None and self._outputs_matched():
+            msg, self.held_contact = self.held_contact, None
+            self.hold_timer.cancel()
+            self._on_contact(msg)
+
     def _on_contact(self, msg: Bool) -> None:
+        if self.waited_for is not None:
+            if not self._outputs_matched():
+                self.held_contact = msg     # keep only the newest until someone listens
+                if self.hold_timer is None:
+                    self.hold_timer = self.create_timer(0.01, self._retry_held,
+                                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
+                return
+            self.waited_for = None          # matched once: from now on every message is answered
         self.last_contact_s = time.monotonic()
         if self.stopped:
             self.stopped = False

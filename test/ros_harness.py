@@ -1,0 +1,53 @@
+"""In-process ROS test harness: own Context per test, a domain id no other run uses."""
+from __future__ import annotations
+
+import os
+import time
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+
+
+def unique_domain_id() -> int:
+    """A ROS_DOMAIN_ID for this test process (FastDDS accepts 0-232; 1-100 avoids the default 0
+    and keeps the ports low), different for test runs that run side by side."""
+    return 1 + os.getpid() % 100
+
+
+class RosHarness:
+    """Nodes on one executor in their own Context, spun until a condition holds."""
+
+    def __init__(self, executor_class=SingleThreadedExecutor):
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=unique_domain_id())
+        self.executor = executor_class(context=self.context)
+        self.nodes = []
+
+    def add(self, node_class, parameters: dict | None = None, **kwargs):
+        from rclpy.parameter import Parameter
+        overrides = [Parameter(k, value=v) for k, v in (parameters or {}).items()]
+        node = node_class(context=self.context, parameter_overrides=overrides, **kwargs)
+        self.nodes.append(node)
+        self.executor.add_node(node)
+        return node
+
+    def spin_until(self, condition, timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if condition():
+                return True
+            self.executor.spin_once(timeout_sec=0.05)
+        return condition()
+
+    def spin_for(self, seconds: float) -> None:
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def close(self) -> None:
+        for node in self.nodes:
+            self.executor.remove_node(node)
+            node.destroy_node()
+        self.executor.shutdown()
+        rclpy.try_shutdown(context=self.context)

@@ -1,0 +1,258 @@
+"""The three nodes in one process, against the offline core run with the same seed.
+
+Independent truth: the offline closed loop (contour_net.tracing.run_closed_loop) with the
+same SimulatedAntenna scene and a controller at the same initial phase; the ROS run is
+observed from the outside, by a probe node subscribed to the topics.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip('rclpy')
+
+from geometry_msgs.msg import Vector3Stamped  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import Bool, Float32, String  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
+
+from contour_net.classifier import ShapeModel  # noqa: E402
+from contour_net.controller import ContourNetController  # noqa: E402
+from contour_net.dataset import single_scan  # noqa: E402
+from contour_net.models import default_model_path  # noqa: E402
+from contour_net.nodes.classifier_node import ClassifierNode  # noqa: E402
+from contour_net.nodes.cpg_node import CpgNode  # noqa: E402
+from contour_net.nodes.ros_params import CONTROL_QOS, LATCHED_QOS, stamp_to_ns  # noqa: E402
+from contour_net.params import ParameterError, default_params  # noqa: E402
+from contour_net.tracing import count_rising_edges, run_closed_loop  # noqa: E402
+from sim_bridge.sim_node import SimNode  # noqa: E402
+from sim_bridge.simulated_antenna import SimulatedAntenna  # noqa: E402
+
+from ros_harness import RosHarness  # noqa: E402
+
+
+class Probe(Node):
+    """Records what crosses the topics, as any other subscriber would see it."""
+
+    def __init__(self, context):
+        super().__init__('probe', context=context)
+        self.joint_states, self.contacts, self.commands, self.labels, self.confidences = [], [], [], [], []
+        self.create_subscription(JointState, 'antenna/joint_states', self.joint_states.append, CONTROL_QOS)
+        self.create_subscription(Bool, 'antenna/contact', lambda m: self.contacts.append(m.data), CONTROL_QOS)
+        self.create_subscription(JointState, 'antenna/joint_commands', self.commands.append, CONTROL_QOS)
+        self.create_subscription(String, 'antenna/shape_label', lambda m: self.labels.append(m.data), LATCHED_QOS)
+        self.create_subscription(Float32, 'antenna/shape_confidence',
+                                 lambda m: self.confidences.append(m.data), LATCHED_QOS)
+        self.contact_pub = self.create_publisher(Bool, 'antenna/contact', CONTROL_QOS)
+        self.command_pub = self.create_publisher(JointState, 'antenna/joint_commands', CONTROL_QOS)
+        self.normal_pub = self.create_publisher(Vector3Stamped, 'antenna/contact_normal', CONTROL_QOS)
+
+
+@pytest.fixture
+def ros():
+    harness = RosHarness()
+    yield harness
+    harness.close()
+
+
+def offline_run(dims, seed, steps, params, phase=0.0):
+    with SimulatedAntenna(dims, 'random', seed, params.dt) as antenna:
+        controller = ContourNetController(params, 1, phase=phase)
+        return antenna.shape, run_closed_loop(controller, antenna.world, steps)
+
+
+def lockstep_system(ros, dims, seed, steps, model_params=None, classifier=True):
+    model_params = model_params or {}
+    sim = ros.add(SimNode, {'dims': dims, 'seed': seed, 'max_steps': steps,
+                            'joint_names': ['j1', 'j2'],
+                            'wait_for_subscribers': ['antenna/contact', 'antenna/joint_states']
+                            + (['antenna/contact_point'] if classifier else [])})
+    cpg = ros.add(CpgNode, {**model_params, 'joint_names': ['j1', 'j2'], 'contact_timeout': 30.0,
+                            'wait_for_subscribers': ['antenna/joint_commands']
+                            + (['antenna/oscillator_event'] if classifier else [])})
+    cls = ros.add(ClassifierNode) if classifier else None
+    probe = Probe(ros.context)
+    ros.nodes.append(probe)
+    ros.executor.add_node(probe)
+    return sim, cpg, cls, probe
+
+
+@pytest.mark.parametrize('dims, seed, normal_phase', [(3, 3, False), (3, 5, True), (2, 1, True)])
+def test_lockstep_ros_run_equals_offline_core_run(ros, dims, seed, normal_phase):
+    params = default_params(dims)
+    model = {**params.as_dict(), 'normal_phase': normal_phase}
+    steps = 1500
+    sim, cpg, _, probe = lockstep_system(ros, dims, seed, steps, model, classifier=False)
+    assert ros.spin_until(lambda: len(probe.joint_states) == steps + 1, timeout=120)
+    ros.spin_for(0.2)                                        # nothing more may come
+
+    from contour_net.params import ContourNetParams
+    shape, run = offline_run(dims, seed, steps, ContourNetParams(**model))
+    assert sim.antenna.shape == shape
+    ros_path = np.array([m.position for m in probe.joint_states])
+    stamps = np.array([stamp_to_ns(m.header.stamp) for m in probe.joint_states])
+    assert len(ros_path) == steps + 1
+    np.testing.assert_array_equal(np.diff(stamps), int(round(params.dt * 1e9)))
+    assert np.max(np.abs(ros_path - run.path[:, 0, :])) <= 1e-9
+    ros_contact = np.array(probe.contacts[1:])               # frame 0 is the start, no contact
+    np.testing.assert_array_equal(ros_contact, run.contact[:, 0])
+    # The ROS contact flags of frames 0..steps-1 feed controller steps 0..steps-1: their rising
+    # edges are the core's event steps.
+    ros_edges = np.flatnonzero(np.diff(np.concatenate([[False], probe.contacts[:steps]]).astype(int)) == 1)
+    offline_steps, *_ = run.events.for_antenna(0)
+    np.testing.assert_array_equal(ros_edges, offline_steps)
+    assert len(offline_steps) >= 8
+    all_edges = np.sum(np.diff(np.concatenate([[False], probe.contacts]).astype(int)) == 1)
+    assert cpg.controller.phase_forwards[0] == all_edges     # one forward per event, in the node too
+    velocity = np.array([m.velocity for m in probe.commands])
+    assert len(velocity) == steps + 1                        # one command per frame; the sim stops after `steps`
+    free = ~run.contact[:, 0]                                # steps the antenna was not stopped by the object
+    np.testing.assert_allclose(ros_path[1:][free], (ros_path[:-1] + params.dt * velocity[:-1])[free], atol=1e-12)
+
+
+def test_classifier_label_equals_offline_classifier_on_same_samples(ros):
+    sim, cpg, cls, probe = lockstep_system(ros, 3, 3, 0)
+    assert ros.spin_until(lambda: probe.labels and probe.confidences, timeout=120), 'no label published'
+    shape, run = offline_run(3, 3, sim.antenna.step_count, default_params(3))
+    steps, points, derivatives, distances = run.events.for_antenna(0)
+    assert len(steps) >= 35
+    model = ShapeModel.load(default_model_path())
+    on_the_wire = distances.astype(np.float32).astype(float)    # sensor_msgs/Range.range is float32
+    probabilities = model.probabilities(single_scan(3, derivatives, on_the_wire, steps, points, model.class_names))[0]
+    expected = model.class_names[int(np.argmax(probabilities))]
+    assert probe.labels == [expected] == [cls.result.label]
+    assert cls.result.confidence == pytest.approx(float(probabilities.max()), abs=1e-12)
+    assert probe.confidences[0] == pytest.approx(probabilities.max(), abs=1e-6)   # Float32 on the wire
+    assert expected == shape            # and the shipped model recognises this tetrahedron
+
+
+def test_classifier_reset_service_clears_the_scan(ros):
+    cls = ros.add(ClassifierNode)
+    client_node = Node('client', context=ros.context)
+    ros.nodes.append(client_node)
+    ros.executor.add_node(client_node)
+    cls.scan.add_event([0.1, 0.2])
+    cls.scan.add_reading(0, point=[1.0, 2.0, 3.0], distance=4.0)
+    client = client_node.create_client(Trigger, 'classifier_node/reset')
+    assert ros.spin_until(client.service_is_ready, timeout=10)
+    future = client.call_async(Trigger.Request())
+    assert ros.spin_until(future.done, timeout=10)
+    assert future.result().success and 'cleared 1 contact samples' in future.result().message
+    assert len(cls.scan) == 0 and cls.scan.events == []
+
+
+# -- refusals --------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize('overrides, name', [
+    ({'gamma': -1.0}, 'gamma'),
+    ({'gamma': 0.0}, 'gamma'),                      # inside the ROS range, refused by the open bound
+    ({'omega_searching': 60.0}, 'omega_searching'),  # omega * dt >= 1
+    ({'step_mode': 'sometimes'}, 'step_mode'),
+    ({'joint_names': ['only_one']}, 'joint_names'),
+    ({'wait_for_subscribers': ['antenna/nowhere']}, 'wait_for_subscribers'),
+])
+def test_cpg_refuses_bad_parameters_at_start(ros, overrides, name):
+    with pytest.raises(ParameterError) as info:
+        ros.add(CpgNode, overrides)
+    assert info.value.name == name and str(info.value)
+
+
+def test_cpg_refuses_bad_parameters_at_run_time(ros):
+    cpg = ros.add(CpgNode)
+    for parameter, words in [(Parameter('gamma', value=-2.0), 'gamma out of range Min: 0.0'),
+                             (Parameter('dt', value=0.5), 'must be < 1'),
+                             (Parameter('step_mode', value='timer'), 'fixed at start'),
+                             (Parameter('max_joint_velocity', value=float('nan')), 'max_joint_velocity out of range')]:
+        result = cpg.set_parameters([parameter])[0]
+        assert not result.successful and words in result.reason, result.reason
+    assert cpg.params.gamma == 4.0 and cpg.params.dt == 0.02
+    assert cpg.set_parameters([Parameter('mu_searching', value=0.4)])[0].successful
+    assert cpg.params.mu_searching == 0.4 and cpg.controller.params.mu_searching == 0.4
+
+
+def test_sim_and_classifier_refuse_bad_parameters(ros, tmp_path):
+    with pytest.raises(ParameterError, match='shape'):
+        ros.add(SimNode, {'shape': 'banana'})
+    with pytest.raises(ParameterError, match='dims'):
+        ros.add(SimNode, {'dims': 4})
+    bad = tmp_path / 'model.npz'
+    bad.write_bytes(b'not a zip file')
+    with pytest.raises(ValueError, match=str(bad)):
+        ros.add(ClassifierNode, {'model': str(bad)})
+
+
+def test_bad_commands_never_reach_the_simulated_antenna(ros, capfd):
+    sim = ros.add(SimNode, {'dims': 3, 'seed': 0, 'mode': 'lockstep'})
+    probe = Probe(ros.context)
+    ros.nodes.append(probe)
+    ros.executor.add_node(probe)
+    assert ros.spin_until(lambda: len(probe.joint_states) == 1, timeout=10)   # frame 0, awaiting a command
+    start = sim.antenna.frame.joints.copy()
+    bad = [JointState(name=['alpha', 'beta'], velocity=[float('nan'), 0.0]),
+           JointState(name=['alpha', 'beta'], velocity=[0.0, float('inf')]),
+           JointState(name=['alpha', 'beta'], velocity=[0.1]),
+           JointState(name=['alpha', 'gamma'], velocity=[0.1, 0.1]),
+           JointState(velocity=[0.1, 0.1, 0.1])] * 3
+    for msg in bad:
+        probe.command_pub.publish(msg)
+    assert ros.spin_until(lambda: sim.dropped_commands == len(bad), timeout=10)
+    assert sim.antenna.step_count == 0 and np.array_equal(sim.antenna.frame.joints, start)
+    assert len(probe.joint_states) == 1
+    probe.command_pub.publish(JointState(name=['beta', 'alpha'], velocity=[0.0, 0.5]))   # names in any order
+    assert ros.spin_until(lambda: len(probe.joint_states) == 2, timeout=10)
+    np.testing.assert_allclose(probe.joint_states[1].position, start + [0.5 * 0.02, 0.0], atol=1e-15)
+    warnings = [line for line in capfd.readouterr().err.splitlines() if 'dropped a joint command' in line]
+    assert 1 <= len(warnings) < len(bad)                  # throttled
+
+
+def test_bad_normals_are_dropped_and_the_command_stays_finite(ros, capfd):
+    cpg = ros.add(CpgNode, {'normal_phase': True, 'normal_wait': 0.05})
+    probe = Probe(ros.context)
+    ros.nodes.append(probe)
+    ros.executor.add_node(probe)
+    assert ros.spin_until(lambda: probe.contact_pub.get_subscription_count() and cpg.command_pub.get_subscription_count(), 10)
+    for value in (float('nan'), float('inf'), 0.0):
+        normal = Vector3Stamped()
+        normal.vector.x = normal.vector.y = value
+        probe.normal_pub.publish(normal)
+    assert ros.spin_until(lambda: cpg.dropped_normals == 3, timeout=10)
+    probe.contact_pub.publish(Bool(data=False))
+    probe.contact_pub.publish(Bool(data=True))            # an event with no usable normal
+    assert ros.spin_until(lambda: len(probe.commands) == 2, timeout=10)
+    v0, v1 = (np.array(c.velocity) for c in probe.commands)
+    assert np.all(np.isfinite(v1)) and cpg.controller.phase_forwards[0] == 1
+    assert np.dot(v0, v1) < 0                             # fell back to the 180 degree forward
+    assert 'no surface normal within' in capfd.readouterr().err
+
+
+def test_watchdog_zeroes_the_command_when_contact_messages_stop(ros, capfd):
+    cpg = ros.add(CpgNode, {'contact_timeout': 0.2})
+    probe = Probe(ros.context)
+    ros.nodes.append(probe)
+    ros.executor.add_node(probe)
+    assert ros.spin_until(lambda: cpg.command_pub.get_subscription_count() > 0, 10)
+    for _ in range(5):
+        probe.contact_pub.publish(Bool(data=False))
+    assert ros.spin_until(lambda: len(probe.commands) == 5, timeout=10)
+    assert np.linalg.norm(probe.commands[-1].velocity) > 0.1
+    ros.spin_for(0.5)
+    assert len(probe.commands) == 6 and probe.commands[-1].velocity.tolist() == [0.0, 0.0]
+    assert cpg.stopped and 'zero velocity commanded' in capfd.readouterr().err
+    probe.contact_pub.publish(Bool(data=False))           # messages resume: so does the oscillator
+    assert ros.spin_until(lambda: len(probe.commands) == 7, timeout=10)
+    assert np.linalg.norm(probe.commands[-1].velocity) > 0.1 and not cpg.stopped
+
+
+def test_commands_are_clamped_to_max_joint_velocity(ros):
+    cpg = ros.add(CpgNode, {'max_joint_velocity': 0.05})
+    probe = Probe(ros.context)
+    ros.nodes.append(probe)
+    ros.executor.add_node(probe)
+    assert ros.spin_until(lambda: cpg.command_pub.get_subscription_count() > 0, 10)
+    for i in range(40):
+        probe.contact_pub.publish(Bool(data=False))
+        assert ros.spin_until(lambda: len(probe.commands) == i + 1, timeout=10)
+    velocity = np.array([c.velocity for c in probe.commands])
+    assert np.abs(velocity).max() == pytest.approx(0.05)   # the unclamped searching command reaches 0.25
