@@ -10,7 +10,8 @@ import importlib.abc, sys
 
 class BlockROS(importlib.abc.MetaPathFinder):
     def find_spec(self, name, path=None, target=None):
-        if name.split('.')[0] in ('rclpy', 'rosidl_runtime_py', 'std_msgs', 'sensor_msgs'):
+        if name.split('.')[0] in ('rclpy', 'rosidl_runtime_py', 'std_msgs', 'sensor_msgs', 'geometry_msgs', 'std_srvs',
+                                  'rosgraph_msgs', 'rcl_interfaces'):
             raise ImportError(f'{name} is blocked in this test')
         return None
 
@@ -18,10 +19,13 @@ sys.meta_path.insert(0, BlockROS())
 import contour_net, contour_net.hopf, contour_net.controller, contour_net.params
 import contour_net.tracing, contour_net.robustness, contour_net.cli
 import sim_bridge.planar_world, sim_bridge.shapes2d
+import contour_net.recognition, contour_net.node_params, sim_bridge.simulated_antenna
 from contour_net.params import default_params
 from contour_net.tracing import trace_planar_shape
 summary, _, _ = trace_planar_shape('circle', default_params(2), seed=1, steps=800)
 assert summary['contacts'] > 3, summary
+for module in list(sys.modules):                  # the node shells are the only ROS users
+    assert not module.startswith(('contour_net.nodes', 'sim_bridge.sim_node')), module
 try:
     import rclpy
 except ImportError:

@@ -1,0 +1,10 @@
+# classifier_node: the 3D model the package ships, deciding after the paper's 35 contacts.
+classifier_node:
+  ros__parameters:
+    model: default                              # path of a model .npz
+    dims: 3                                     # 2D or 3D contact samples
+    dt: 0.02                                    # control period: readings further apart than 1.5 dt start a new contact [s]
+    contacts: 35                                # contacts per recognition
+    confidence_threshold: 1.0                   # decide before `contacts` once the label's probability reaches this
+    min_contacts: 10                            # fewest contacts for an early decision
+    object_size: 0.0                            # 2D only: the object size, the paper's third 2D component

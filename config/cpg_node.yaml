@@ -1,0 +1,11 @@
+# cpg_node settings besides the model (Table 1 is in contour_net_{2d,3d}.yaml). Defaults of
+# contour_net/node_params.py; msg_docs/README.md explains each.
+cpg_node:
+  ros__parameters:
+    joint_names: [alpha, beta]                  # the two commanded joints, in order: joint 1 moves at s1 * x, joint 2 at s2 * y
+    step_mode: contact                          # contact: one core step per contact message
+    contact_timeout: 0.5                        # no contact message for this long [s]
+    max_joint_velocity: 2.0                     # each commanded joint velocity is clamped to +-this [rad/s]
+    initial_phase: 0.0                          # oscillator phase at start [rad]
+    wait_for_subscribers: [antenna/joint_commands]  # the first contact message is answered only once each of these topics has a subscriber
+    normal_wait: 0.05                           # normal_phase only: how long a contact event waits for its surface normal before falling back to the 180 degree forward [s]

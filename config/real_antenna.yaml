@@ -1,0 +1,25 @@
+# A real antenna: cpg_node and classifier_node without sim_node (system_real_antenna.yaml).
+# The hardware driver publishes what sim_node would (msg_docs/README.md, "Replacing sim_node"):
+# antenna/contact every control period, antenna/contact_point and antenna/contact_distance on
+# contact periods, antenna/contact_normal for the surface-normal phase, stamped with the time
+# the period was sensed, and applies antenna/joint_commands (velocity) at once.
+# Use it after contour_net_3d.yaml (Table 1), which it does not repeat:
+#   --ros-args --params-file contour_net_3d.yaml --params-file real_antenna.yaml
+cpg_node:
+  ros__parameters:
+    joint_names: [alpha, beta]      # the driver's joint names, in the order of Table 1's s1, s2
+    step_mode: contact              # one step per contact message: the driver's period is the control period
+    contact_timeout: 0.2            # 10 periods at 50 Hz without a contact message: stop the antenna
+    max_joint_velocity: 0.5         # the joints' safe speed [rad/s]; Table 1 (3D) commands at most 0.25
+    initial_phase: 0.0
+    wait_for_subscribers: [antenna/joint_commands, antenna/oscillator_event]
+    normal_wait: 0.01               # half a period at 50 Hz
+classifier_node:
+  ros__parameters:
+    model: default
+    dims: 3
+    dt: 0.02                        # the driver's control period [s]
+    contacts: 35
+    confidence_threshold: 1.0
+    min_contacts: 10
+    object_size: 0.0

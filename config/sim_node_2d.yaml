@@ -1,0 +1,15 @@
+# sim_node, the 2D scene of paper section 3.1 (triangle, square, star, circle), lock-step.
+# The planar probe's "joints" are its x and y position.
+sim_node:
+  ros__parameters:
+    dims: 2                                     # 2: planar probe, 3: antenna
+    shape: random                               # object
+    seed: -1                                    # scene randomisation
+    dt: 0.02                                    # control period = sim step [s]
+    mode: lockstep                              # lockstep: step k+1 waits for the command of step k
+    joint_names: [x, y]                         # the two joints
+    command_timeout: 0.5                        # realtime: a command older than this is replaced by zero velocity [s]
+    wait_for_subscribers: [antenna/contact]     # lockstep: topics that must have a subscriber before step 0 is published
+    max_steps: 0                                # stop stepping after this many steps
+    lockstep_timeout: 2.0                       # lockstep: warn when no command has come for this long [s]
+    frame_id: antenna_base                      # frame of joint states and contact data

@@ -1,0 +1,14 @@
+# sim_node, the 3D scene of paper section 3.3 (soccer ball, cube, tetrahedron), lock-step.
+sim_node:
+  ros__parameters:
+    dims: 3                                     # 2: planar probe, 3: antenna
+    shape: random                               # object
+    seed: -1                                    # scene randomisation
+    dt: 0.02                                    # control period = sim step [s]
+    mode: lockstep                              # lockstep: step k+1 waits for the command of step k
+    joint_names: [alpha, beta]                  # the two joints
+    command_timeout: 0.5                        # realtime: a command older than this is replaced by zero velocity [s]
+    wait_for_subscribers: [antenna/contact]     # lockstep: topics that must have a subscriber before step 0 is published
+    max_steps: 0                                # stop stepping after this many steps
+    lockstep_timeout: 2.0                       # lockstep: warn when no command has come for this long [s]
+    frame_id: antenna_base                      # frame of joint states and contact data
