@@ -70,8 +70,13 @@ class ContourNetController:
 
     # -- parameters of the current mode ------------------------------------------------
     def mode_parameters(self):
-        """(mu, omega) arrays for each antenna's current mode."""
+        """(mu, omega) for each antenna's current mode: scalars when all antennas share a mode
+        (always for the ROS node's one antenna, where every numpy call saved counts), else arrays."""
         p = self.params
+        if not self.sampling.any():
+            return p.mu_searching, p.omega_searching
+        if self.sampling.all():
+            return p.mu_sampling, p.omega_sampling
         mu = np.where(self.sampling, p.mu_sampling, p.mu_searching)
         omega = np.where(self.sampling, p.omega_sampling, p.omega_searching)
         return mu, omega
@@ -86,40 +91,53 @@ class ContourNetController:
 
     # -- the step -----------------------------------------------------------------------
     def step(self, contact, normal=None) -> StepOutput:
-        """Advance every antenna by one control period.
+        """Advance every antenna by one control period: ``respond`` then ``advance``.
 
         contact: (N,) booleans, the binary contact signal sensed this period.
         normal: optional (N, 2) surface normals in command (joint-velocity) space, used
             only where ``params.normal_phase`` is set and an event occurs; a row of NaN or
             zeros means "unknown" and falls back to the 180 degree forward.
         """
+        out = self.respond(contact, normal)
+        self.advance()
+        return out
+
+    def respond(self, contact, normal=None) -> StepOutput:
+        """Steps 1-5 of the module docstring up to the velocity command; the oscillator is
+        not yet advanced. A node publishes the command, then calls ``advance``, so the
+        Euler step is not on the contact-to-command path."""
         p = self.params
         contact = np.asarray(contact)
         if contact.ndim == 0:               # one flag for every antenna
-            contact = np.full(self.n, contact)
+            contact = np.full(self.n, contact, dtype=bool)
         if contact.shape != (self.n,):
             raise ValueError(f'contact must have shape ({self.n},), got {contact.shape}')
-        contact = contact.astype(bool)
+        contact = contact.astype(bool)      # a copy: the caller's array stays theirs
 
         event = contact & ~self.in_contact
-        self.in_contact = contact.copy()
+        self.in_contact = contact
 
-        mu, omega = self.mode_parameters()
-        dx, dy = hopf_derivative(self.x, self.y, p.gamma, mu, omega)
-        state_derivative = np.where(event[:, None], np.stack([dx, dy], axis=1), np.nan)
+        state_derivative = np.full((self.n, 2), np.nan)
+        if event.any():
+            mu, omega = self.mode_parameters()
+            dx, dy = hopf_derivative(self.x, self.y, p.gamma, mu, omega)
+            state_derivative[event, 0] = dx[event]
+            state_derivative[event, 1] = dy[event]
 
         self.time_since_contact = np.where(contact, 0.0, self.time_since_contact + p.dt)
         self.sampling = contact | (self.sampling & (self.time_since_contact < p.t_sampling))
 
         if event.any():
             self._forward_phase(event, normal)
+        return StepOutput(velocity=self.velocity_command(), event=event, state_derivative=state_derivative,
+                          sampling=self.sampling.copy())
 
-        velocity = self.velocity_command()
+    def advance(self) -> None:
+        """One forward-Euler step of every oscillator with its current mode's parameters."""
+        p = self.params
         mu, omega = self.mode_parameters()
         self.x, self.y = hopf_euler_step(self.x, self.y, p.gamma, mu, omega, p.dt)
         self.steps += 1
-        return StepOutput(velocity=velocity, event=event, state_derivative=state_derivative,
-                          sampling=self.sampling.copy())
 
     def _forward_phase(self, event: np.ndarray, normal) -> None:
         new_x = np.where(event, -self.x, self.x)

@@ -12,6 +12,7 @@ checked finite; a normal with NaN/inf is dropped with a throttled warning.
 """
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -164,23 +165,24 @@ class CpgNode(Node):
     # -- the step ---------------------------------------------------------------------------
     def _step(self, contact: bool) -> None:
         normal = self.normal[None] if (contact and self.normal is not None) else None
-        out = self.controller.step(contact, normal)
+        out = self.controller.respond(contact, normal)
         self.normal = None               # a normal serves one step; the next edge needs its own
         now = self.get_clock().now().to_msg()
+        self._publish_command(out.velocity[0], now)
         if out.event[0]:
             event = JointState(name=OSCILLATOR_NAMES, velocity=out.state_derivative[0].tolist())
             event.header.stamp = now
             self.event_pub.publish(event)
-        self._publish_command(out.velocity[0], now)
+        self.controller.advance()        # off the contact-to-command path
 
     def _publish_command(self, velocity: np.ndarray, stamp=None) -> None:
         limit = self.settings['max_joint_velocity']
-        if not np.all(np.isfinite(velocity)):
-            self.get_logger().error(f'the controller produced a non-finite velocity {velocity.tolist()}; '
+        values = velocity.tolist()       # plain floats: two numbers need no numpy calls on this path
+        if not all(math.isfinite(v) for v in values):
+            self.get_logger().error(f'the controller produced a non-finite velocity {values}; '
                                     'commanding zero', throttle_duration_sec=WARN_EVERY_S)
-            velocity = np.zeros(2)
-        msg = JointState(name=list(self.settings['joint_names']),
-                         velocity=np.clip(velocity, -limit, limit).tolist())
+            values = [0.0] * len(values)
+        msg = JointState(name=self.settings['joint_names'], velocity=[min(max(v, -limit), limit) for v in values])
         msg.header.stamp = stamp if stamp is not None else self.get_clock().now().to_msg()
         self.command_pub.publish(msg)
         self.commands_sent += 1
