@@ -37,6 +37,8 @@ test: $(STAMP) $(COLCON_STAMP)
 bench: $(STAMP)
 	$(PY) bench/bench_batch_2d.py
 	$(PY) bench/bench_world_3d.py
+	$(PY) bench/bench_ros_latency.py
+	$(PY) bench/bench_lockstep.py
 
 clean:
 	rm -rf $(VENV) $(COLCON) build *.egg-info

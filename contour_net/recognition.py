@@ -9,6 +9,7 @@ the same contact sequence, so the pairing is exact whatever order the topics arr
 """
 from __future__ import annotations
 
+import bisect
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,6 +33,8 @@ class ContactScan:
     def clear(self) -> None:
         self.events: list[np.ndarray] = []
         self.readings: dict[int, dict] = {}      # stamp [ns] -> {'point': (3,), 'distance': float}
+        self._complete: list[int] = []           # stamps of complete readings, sorted
+        self._starts: list[int] = []             # stamps that start a contact run
 
     def add_event(self, derivative) -> None:
         """The CPG's (x', y') at a contact event, in event order."""
@@ -39,29 +42,38 @@ class ContactScan:
 
     def add_reading(self, stamp_ns: int, point=None, distance=None) -> None:
         """Part or all of one contact step's reading; parts with the same stamp are merged."""
-        reading = self.readings.setdefault(int(stamp_ns), {})
+        stamp = int(stamp_ns)
+        reading = self.readings.setdefault(stamp, {})
+        was_complete = self._is_complete(reading)
         if point is not None:
             reading['point'] = np.asarray(point, float).reshape(3)
         if distance is not None:
             reading['distance'] = float(distance)
+        if not was_complete and self._is_complete(reading):
+            self._completed(stamp)
 
-    def _complete_readings(self) -> list[tuple[int, dict]]:
-        need = ('point',) if self.dims == 2 else ('point', 'distance')
-        return sorted((s, r) for s, r in self.readings.items() if all(k in r for k in need))
+    def _is_complete(self, reading: dict) -> bool:
+        return 'point' in reading and (self.dims == 2 or 'distance' in reading)
+
+    def _completed(self, stamp: int) -> None:
+        """Keep the run starts up to date: O(1) for readings in time order (the usual case)."""
+        gap = int(round(1.5 * self.dt * 1e9))
+        if not self._complete or stamp > self._complete[-1]:
+            if not self._complete or stamp - self._complete[-1] > gap:
+                self._starts.append(stamp)
+            self._complete.append(stamp)
+            return
+        bisect.insort(self._complete, stamp)
+        self._starts = [s for i, s in enumerate(self._complete)
+                        if i == 0 or s - self._complete[i - 1] > gap]
 
     def run_starts(self) -> list[tuple[int, dict]]:
         """The first complete reading of every contact run, in time order."""
-        starts, previous = [], None
-        gap = int(round(1.5 * self.dt * 1e9))
-        for stamp, reading in self._complete_readings():
-            if previous is None or stamp - previous > gap:
-                starts.append((stamp, reading))
-            previous = stamp
-        return starts
+        return [(s, self.readings[s]) for s in self._starts]
 
     def __len__(self) -> int:
         """Contact samples complete on both sides so far."""
-        return min(len(self.events), len(self.run_starts()))
+        return min(len(self.events), len(self._starts))
 
     def dataset(self, class_names):
         """The paired samples as a 1-row Dataset (first ``contacts`` events), as in training."""

@@ -7,6 +7,7 @@ the robustness sweep (figure 3B) and the datasets.
 """
 from __future__ import annotations
 
+import sys
 import time
 from dataclasses import dataclass, field
 
@@ -354,6 +355,17 @@ def _merge(parts, offsets) -> tuple[ClosedLoopRun, np.ndarray]:
     return merged, np.concatenate([forwards for _, forwards in parts])
 
 
+def _start_method() -> str:
+    """fork where it is safe (fast: workers inherit the imports); forkserver once rclpy is
+    loaded in this process, since a forked copy of its DDS threads and handles can crash the
+    worker (seen as a segfault in the child's garbage collection)."""
+    import multiprocessing
+    methods = multiprocessing.get_all_start_methods()
+    if 'fork' in methods and 'rclpy' not in sys.modules:
+        return 'fork'
+    return 'forkserver' if 'forkserver' in methods else 'spawn'
+
+
 def run_batch(make_world, starts, params: ContourNetParams, steps: int, *, workers: int = 1,
               record_path: bool = False, chunk_size: int | None = None, progress=None):
     """Trace every start for ``steps`` steps, split over ``workers`` processes.
@@ -378,8 +390,7 @@ def run_batch(make_world, starts, params: ContourNetParams, steps: int, *, worke
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    methods = multiprocessing.get_all_start_methods()
-    context = multiprocessing.get_context('fork' if 'fork' in methods else 'spawn')
+    context = multiprocessing.get_context(_start_method())
     with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
         futures = {pool.submit(_run_chunk, make_world, starts[lo:hi], params, steps, record_path): k
                    for k, (lo, hi) in enumerate(chunks)}

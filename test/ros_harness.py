@@ -18,9 +18,9 @@ def unique_domain_id() -> int:
 class RosHarness:
     """Nodes on one executor in their own Context, spun until a condition holds."""
 
-    def __init__(self, executor_class=SingleThreadedExecutor):
+    def __init__(self, executor_class=SingleThreadedExecutor, domain_id: int | None = None):
         self.context = Context()
-        rclpy.init(context=self.context, domain_id=unique_domain_id())
+        rclpy.init(context=self.context, domain_id=unique_domain_id() if domain_id is None else domain_id)
         self.executor = executor_class(context=self.context)
         self.nodes = []
 
