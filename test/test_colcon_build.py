@@ -25,7 +25,10 @@ def test_colcon_build_installs_the_ament_python_layout(tmp_path):
     assert (install / 'share' / 'ament_index' / 'resource_index' / 'packages' / 'contour_net').is_file()
     assert (install / 'share' / 'contour_net' / 'package.xml').is_file()
     assert (install / 'share' / 'contour_net' / 'config' / 'contour_net_3d.yaml').is_file()
-    assert (install / 'lib' / 'contour_net' / 'contour-net').is_file()       # where `ros2 run` looks
+    for executable in ('contour-net', 'cpg_node', 'sim_node', 'classifier_node'):   # where `ros2 run` looks
+        assert (install / 'lib' / 'contour_net' / executable).is_file(), executable
+    assert (install / 'share' / 'contour_net' / 'config' / 'real_antenna.yaml').is_file()
+    assert (install / 'share' / 'contour_net' / 'msg_docs' / 'README.md').is_file()
     site = next(install.glob('lib/python3*/site-packages'))
     assert (site / 'contour_net' / 'models' / 'default_3d.npz').is_file()
     # The installed package runs and finds its config through the ament index.
@@ -34,3 +37,9 @@ def test_colcon_build_installs_the_ament_python_layout(tmp_path):
                            cwd=tmp_path, env=run_env, capture_output=True, text=True, timeout=120)
     assert probe.returncode == 0, probe.stderr
     assert probe.stdout.strip() == str(install / 'share' / 'contour_net' / 'config')
+    # The installed cpg_node executable starts, and refuses a bad parameter with its reason (run
+    # by the project's interpreter: its shebang is colcon's, which has no numpy or rclpy).
+    refused = subprocess.run([sys.executable, str(install / 'lib' / 'contour_net' / 'cpg_node'),
+                              '--ros-args', '-p', 'gamma:=-1.0'],
+                             cwd=tmp_path, env=run_env, capture_output=True, text=True, timeout=120)
+    assert refused.returncode == 2 and 'gamma' in refused.stderr, refused.stderr

@@ -256,3 +256,42 @@ def test_commands_are_clamped_to_max_joint_velocity(ros):
         assert ros.spin_until(lambda: len(probe.commands) == i + 1, timeout=10)
     velocity = np.array([c.velocity for c in probe.commands])
     assert np.abs(velocity).max() == pytest.approx(0.05)   # the unclamped searching command reaches 0.25
+
+
+def test_timer_mode_steps_the_oscillator_on_the_node_clock(ros):
+    params = default_params(3)
+    cpg = ros.add(CpgNode, {'step_mode': 'timer', 'contact_timeout': 30.0})
+    probe = Probe(ros.context)
+    ros.nodes.append(probe)
+    ros.executor.add_node(probe)
+    assert ros.spin_until(lambda: probe.contact_pub.get_subscription_count() > 0, 10)
+    probe.contact_pub.publish(Bool(data=False))            # one message; the timer keeps stepping
+    assert ros.spin_until(lambda: len(probe.commands) >= 12, timeout=20)
+    velocity = np.array([c.velocity for c in probe.commands[:12]])
+    turn = np.diff(np.unwrap(np.arctan2(velocity[:, 1], velocity[:, 0])))
+    # each tick is one Euler step of the searching oscillator, which turns the state by
+    # atan(omega dt / (1 + dt gamma (mu^2 - r^2))) at radius r = |velocity| / s
+    r = np.linalg.norm(velocity[:-1], axis=1) / params.s1
+    expected = np.arctan(params.omega_searching * params.dt
+                         / (1 + params.dt * params.gamma * (params.mu_searching ** 2 - r ** 2)))
+    np.testing.assert_allclose(turn, expected, rtol=1e-9)
+    assert cpg.controller.steps >= 12
+
+
+def test_realtime_sim_holds_still_without_commands_and_moves_with_them(ros):
+    sim = ros.add(SimNode, {'dims': 3, 'seed': 0, 'mode': 'realtime', 'command_timeout': 0.2})
+    probe = Probe(ros.context)
+    ros.nodes.append(probe)
+    ros.executor.add_node(probe)
+    assert ros.spin_until(lambda: len(probe.joint_states) >= 10, timeout=20)
+    positions = np.array([m.position for m in probe.joint_states])
+    assert np.all(positions == positions[0])               # no CPG: it holds still
+    stamps = [stamp_to_ns(m.header.stamp) for m in probe.joint_states]
+    assert np.all(np.diff(stamps) > 0)
+    count = len(probe.joint_states)
+    for _ in range(3):
+        probe.command_pub.publish(JointState(name=['alpha', 'beta'], velocity=[0.0, 0.1]))
+        ros.spin_for(0.05)
+    assert ros.spin_until(lambda: len(probe.joint_states) >= count + 10, timeout=20)
+    assert probe.joint_states[-1].position[1] > positions[0][1]   # it moved along beta
+    assert sim.antenna.step_count >= 10
