@@ -100,22 +100,12 @@ def _trace_3d(args) -> int:
     summary, scene, run = trace_antenna_shape(args.shape, params, seed=args.seed, steps=args.steps,
                                               scale=args.scale)
     if args.png:
-        import numpy as np
-
-        from sim_bridge.antenna import AntennaModel
-        from .plotting import plot_antenna_trace
-        antenna = AntennaModel()
+        from .plotting import plot_antenna_scan
         _, points, _, distances = run.events.for_antenna(0)
-        directions = antenna.direction(run.path[:, 0])
-        depth = float(np.mean(distances)) if len(distances) else antenna.length
-        vertices, triangles = scene.mesh()
         title = (f'{args.shape}, scale {scene.scale:.2f}, seed {args.seed}, '
                  f'{"surface-normal" if params.normal_phase else "fixed 180°"} phase: '
                  f'{summary["contacts"]} contacts')
-        summary['png'] = plot_antenna_trace(args.png, vertices, triangles, np.zeros(3),
-                                            antenna.length * directions, points,
-                                            depth_path=depth * directions,
-                                            antenna_end=depth * directions[-1], title=title)
+        summary['png'] = plot_antenna_scan(args.png, scene, run.path[:, 0], points, distances, title)
     d = summary['contact_distance']
     lines = [
         f'traced {args.shape} (3D, scale {scene.scale:.2f}, centre '
@@ -349,11 +339,15 @@ def cmd_evaluate(args) -> int:
 
 
 def cmd_demo(args) -> int:
-    """Offline 2D demo until the ROS nodes exist: trace the star, write the figure."""
-    ns = argparse.Namespace(dims=2, shape='star', seed=args.seed, steps=4000, scale=None,
-                            normal_phase=False, normal_source='subsample', params_file=None,
-                            png=args.png, json=False)
-    return cmd_trace(ns)
+    """The whole simulated system under the supervisor on a random object (``make demo``)."""
+    from .demo import run_demo
+    return run_demo(seed=args.seed, out_dir=args.out_dir, timeout=args.timeout)
+
+
+def cmd_up(args) -> int:
+    """Run a system file under the supervisor until Ctrl-C (``ros2 launch`` for contour_net)."""
+    from .supervisor import run_system
+    return run_system(args.system)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -437,10 +431,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--json', action='store_true', help='print one JSON object as the last line')
     p.set_defaults(func=cmd_evaluate)
 
-    p = verbs.add_parser('demo', help='the demo run by `make demo`')
-    p.add_argument('--seed', type=int, default=0)
-    p.add_argument('--png', default='out/demo_star.png', help='figure path (default out/demo_star.png)')
+    p = verbs.add_parser('demo', help='the demo run by `make demo`: the simulated 3D system on a random object')
+    p.add_argument('--seed', type=int, default=None, help='picks the object and its scene (default: random)')
+    p.add_argument('--out-dir', default='out', help='where the trace figure goes (default out/)')
+    p.add_argument('--timeout', type=float, default=120.0, help='give up after this many seconds (default 120)')
     p.set_defaults(func=cmd_demo)
+
+    p = verbs.add_parser('up', help='run a system of nodes under the supervisor (config/system_*.yaml)')
+    p.add_argument('system', help='system file, e.g. config/system_3d.yaml')
+    p.set_defaults(func=cmd_up)
     return parser
 
 

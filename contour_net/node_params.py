@@ -50,7 +50,8 @@ SIM_NODE_SETTINGS: tuple[ParamSpec, ...] = (
     ParamSpec('max_steps', int, 0, 1e12, low_inclusive=True, default=0,
               description='stop stepping after this many steps; 0: no limit'),
     ParamSpec('lockstep_timeout', float, 0.0, 3600.0, unit='s', default=2.0,
-              description='lockstep: warn when no command has come for this long'),
+              description='lockstep: warn when no command has come for this long; re-send the frame if a '
+                          'new contact subscriber (a respawned cpg_node) appeared meanwhile'),
     ParamSpec('frame_id', str, default='antenna_base', description='frame of joint states and contact data'),
 )
 

@@ -95,6 +95,20 @@ def plot_antenna_trace(path, vertices, triangles, head, tip_path, contact_points
     return _save(fig, path)
 
 
+def plot_antenna_scan(path, scene, joint_path, contact_points, distances, title=''):
+    """Figure 4 for a 3D scene from what the antenna senses: the joint-angle path, the contact
+    points and distances (the offline trace and the ROS demo both draw it this way)."""
+    from sim_bridge.antenna import AntennaModel
+
+    antenna = AntennaModel()
+    directions = antenna.direction(np.asarray(joint_path, float).reshape(-1, 2))
+    depth = float(np.mean(distances)) if len(distances) else antenna.length
+    vertices, triangles = scene.mesh()
+    return plot_antenna_trace(path, vertices, triangles, np.zeros(3), antenna.length * directions,
+                              contact_points, depth_path=depth * directions,
+                              antenna_end=depth * directions[-1], title=title)
+
+
 def plot_accuracy_curves(path, curves: dict, title: str, xlabel: str = 'hidden layer size'):
     """Figures 7C, 10A, 10B: mean accuracy (line) with the min-max band, per curve."""
     fig, ax = plt.subplots(figsize=(6, 4))

@@ -8,7 +8,8 @@ steps ``antenna/contact_point``, ``antenna/contact_distance`` (3D) and
 
 Modes: ``lockstep`` publishes step 0 once every topic of ``wait_for_subscribers`` has a
 subscriber, then takes exactly one command per step (step k+1 waits for the command of step
-k) and runs as fast as the nodes answer; ``realtime`` steps on a wall timer at dt with the
+k) and runs as fast as the nodes answer (a new contact subscriber that gets no answer for
+``lockstep_timeout``, such as a respawned cpg_node, is sent the frame again); ``realtime`` steps on a wall timer at dt with the
 latest command, or zero velocity when there is none younger than ``command_timeout``.
 A command with NaN/inf, the wrong length or the wrong joint names is dropped with a
 throttled warning and never moves the antenna.
@@ -21,6 +22,7 @@ import time
 import numpy as np
 from geometry_msgs.msg import PointStamped, Vector3Stamped
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.node import Node
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -59,7 +61,9 @@ class SimNode(Node):
         self.point_pub = self.create_publisher(PointStamped, 'antenna/contact_point', CONTROL_QOS)
         self.distance_pub = self.create_publisher(Range, 'antenna/contact_distance', CONTROL_QOS)
         self.normal_pub = self.create_publisher(Vector3Stamped, 'antenna/contact_normal', CONTROL_QOS)
-        self.contact_pub = self.create_publisher(Bool, 'antenna/contact', CONTROL_QOS)
+        self.contact_pub = self.create_publisher(
+            Bool, 'antenna/contact', CONTROL_QOS,
+            event_callbacks=PublisherEventCallbacks(matched=self._on_contact_matched))
         publishers = {'antenna/joint_states': self.joint_pub, 'antenna/contact_point': self.point_pub,
                       'antenna/contact_distance': self.distance_pub, 'antenna/contact_normal': self.normal_pub,
                       'antenna/contact': self.contact_pub}
@@ -76,6 +80,7 @@ class SimNode(Node):
         self.dropped_commands = 0
         self.finished = False
         self.started = False
+        self.new_listener = False         # a contact subscriber matched since the current frame went out
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         if s['mode'] == 'lockstep':
             self.start_timer = self.create_timer(0.02, self._start_when_subscribed, clock=steady)
@@ -170,11 +175,23 @@ class SimNode(Node):
         self.contact_pub.publish(Bool(data=frame.contact))
         self.awaiting_command = self.settings['mode'] == 'lockstep'
         self.frame_sent_s = time.monotonic()
+        self.new_listener = False
+
+    def _on_contact_matched(self, status) -> None:
+        if status.current_count_change > 0:
+            self.new_listener = True
 
     def _check_stall(self) -> None:
         if self.awaiting_command and self.frame_sent_s is not None:
             waited = time.monotonic() - self.frame_sent_s
-            if waited > self.settings['lockstep_timeout']:
+            if waited > self.settings['lockstep_timeout'] and self.new_listener:
+                # A new contact subscriber (e.g. a respawned cpg_node) never saw this frame, and
+                # no command came for it: send it again. Without a new subscriber a re-send could
+                # make a slow CPG step twice, so then sim_node only warns.
+                self.get_logger().warning(f'lockstep: re-sending step {self.antenna.step_count} to a new '
+                                          f'subscriber after {waited:.1f} s without a command')
+                self._publish_frame()
+            elif waited > self.settings['lockstep_timeout']:
                 self.get_logger().warning(f'lockstep: no joint command for step {self.antenna.step_count} '
                                           f'after {waited:.1f} s; is cpg_node running?',
                                           throttle_duration_sec=max(WARN_EVERY_S, self.settings['lockstep_timeout']))

@@ -48,28 +48,34 @@ def pick_shape(dims: int, shape: str, rng: np.random.Generator) -> str:
     return shape
 
 
+def scene_for(dims: int, shape: str, seed: int):
+    """(shape, scene) that sim_node builds for these parameters: the paper's randomisation,
+    with the start beside the object on the phase-0 heading (module docstring)."""
+    from contour_net.tracing import random_planar_start
+    from .world3d import random_scene
+
+    rng = np.random.default_rng(seed)
+    shape = pick_shape(dims, shape, rng)
+    if dims == 2:
+        return shape, random_planar_start(shape, rng, heading=UNAIMED_HEADING_2D)
+    return shape, random_scene(shape, rng, bearing=UNAIMED_BEARING_3D)
+
+
 class SimulatedAntenna:
     """One antenna against one object, stepped by joint velocity commands."""
 
     def __init__(self, dims: int, shape: str, seed: int, dt: float):
-        from contour_net.tracing import random_planar_start
-
         if not (np.isfinite(dt) and dt > 0):
             raise ValueError(f'dt must be > 0, got {dt!r}')
-        rng = np.random.default_rng(seed)
         self.dims = dims
-        self.shape = pick_shape(dims, shape, rng)
+        self.shape, self.scene = scene_for(dims, shape, seed)
         self.dt = float(dt)
         self.step_count = 0
         if dims == 2:
             from .planar_world import PlanarWorld
-
-            self.scene = random_planar_start(self.shape, rng, heading=UNAIMED_HEADING_2D)
             self.world = PlanarWorld([[self.scene.contour]], [self.scene.probe], dt=self.dt)
         else:
-            from .world3d import AntennaWorld, random_scene
-
-            self.scene = random_scene(self.shape, rng, bearing=UNAIMED_BEARING_3D)
+            from .world3d import AntennaWorld
             self.world = AntennaWorld([self.scene], dt=self.dt, scenes_per_client=1)
         self._frame = SensorFrame(0, False, self.world.state()[0], np.zeros(2), np.nan,
                                   np.full(3, np.nan), np.full(2, np.nan))

@@ -21,6 +21,10 @@ from ..params import ParameterError, ParamsFileError
 # The control loop: every contact and command matters (lock-step counts them), so reliable.
 CONTROL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
+# Observers (the demo, recorders): a deep reader cache, so a subscriber whose callbacks fall
+# behind a lock-step run loses nothing (DDS acknowledges into the cache, not the callback).
+OBSERVER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100000, reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.VOLATILE)
 # Results: the last label stays available to late subscribers.
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)

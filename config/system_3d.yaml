@@ -1,0 +1,33 @@
+# The simulated 3D system of the paper (sections 2.4, 3.3): sim_node, cpg_node, classifier_node.
+#   contour-net up config/system_3d.yaml          (Ctrl-C stops it)
+# Paths of params files are relative to this file. Node keys: name, executable | module,
+# namespace, params_files, parameters, remappings, environment, respawn, respawn_delay,
+# max_respawns, required, after, ready_timeout (docs/SUPERVISOR.md).
+system:
+  name: contour_net_3d
+  log_dir: out/logs
+  ready_timeout: 30.0
+  sigint_timeout: 5.0
+  sigterm_timeout: 5.0
+nodes:
+  - name: classifier_node
+    module: contour_net.nodes.classifier_node
+    params_files: [classifier_node.yaml]
+    required: true
+  - name: cpg_node
+    module: contour_net.nodes.cpg_node
+    params_files: [contour_net_3d.yaml, cpg_node.yaml]
+    parameters:
+      # hold the first step until the classifier listens, so it sees every contact
+      wait_for_subscribers: [antenna/joint_commands, antenna/oscillator_event]
+    after: [classifier_node]
+    respawn: true
+    respawn_delay: 1.0
+    max_respawns: 3
+  - name: sim_node
+    module: sim_bridge.sim_node
+    params_files: [sim_node_3d.yaml]
+    parameters:
+      wait_for_subscribers: [antenna/contact, antenna/contact_point, antenna/contact_distance]
+    after: [cpg_node]
+    required: true

@@ -1,0 +1,40 @@
+"""Exec a node so that it dies with its supervisor: ``python -m contour_net.supervised_child PID -- CMD...``.
+
+The supervisor starts every child through this shim. On Linux it asks the kernel for
+SIGTERM when the parent dies (prctl PR_SET_PDEATHSIG), checks that the parent is still the
+supervisor (it may have died before the request took effect), then replaces itself with
+the node's command, which keeps the request. So even a supervisor killed with SIGKILL leaves
+no orphan: each node gets SIGTERM, which rclpy turns into a clean shutdown.
+"""
+from __future__ import annotations
+
+import ctypes
+import os
+import signal
+import sys
+
+PR_SET_PDEATHSIG = 1
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if len(argv) < 3 or argv[1] != '--':
+        print('usage: python -m contour_net.supervised_child SUPERVISOR_PID -- COMMAND [ARGS...]', file=sys.stderr)
+        return 2
+    supervisor, command = int(argv[0]), argv[2:]
+    if sys.platform.startswith('linux'):
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0) != 0:
+            print(f'supervised_child: prctl failed: {os.strerror(ctypes.get_errno())}', file=sys.stderr)
+            return 1
+    if os.getppid() != supervisor:
+        return 1                       # the supervisor is already gone: do not start at all
+    try:
+        os.execvp(command[0], command)
+    except OSError as exc:
+        print(f'supervised_child: cannot run {command[0]}: {exc.strerror}', file=sys.stderr)
+        return 127
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
