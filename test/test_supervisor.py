@@ -1,0 +1,264 @@
+"""The supervisor with real processes: respawn, required nodes, signals, no orphans, refusals."""
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+from contour_net.supervisor import SystemFileError, load_system
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+CONFIG = os.path.join(ROOT, 'config')
+
+
+def alive(pid: int) -> bool:
+    """Running (not gone and not a zombie waiting to be reaped)."""
+    try:
+        with open(f'/proc/{pid}/stat') as stat:
+            return stat.read().rsplit(')', 1)[1].split()[0] != 'Z'
+    except FileNotFoundError:
+        return False
+
+
+def write_system(tmp_path, cpg_extra=(), sim_extra=(), name='system.yaml'):
+    """A two-node lock-step system (no classifier) using the params files of config/."""
+    lines = [
+        'system:',
+        '  name: test_system',
+        f'  log_dir: {tmp_path}/logs',
+        '  ready_timeout: 60.0',
+        '  sigint_timeout: 5.0',
+        '  sigterm_timeout: 3.0',
+        'nodes:',
+        '  - name: cpg_node',
+        '    module: contour_net.nodes.cpg_node',
+        f'    params_files: [{CONFIG}/contour_net_3d.yaml, {CONFIG}/cpg_node.yaml]',
+        '    parameters:',
+        '      contact_timeout: 30.0',
+        *[f'    {line}' for line in cpg_extra],
+        '  - name: sim_node',
+        '    module: sim_bridge.sim_node',
+        f'    params_files: [{CONFIG}/sim_node_3d.yaml]',
+        '    parameters:',
+        '      seed: 3',
+        '      lockstep_timeout: 0.5',
+        '      wait_for_subscribers: [antenna/contact, antenna/joint_states]',
+        '    after: [cpg_node]',
+        *[f'    {line}' for line in sim_extra],
+    ]
+    path = tmp_path / name
+    path.write_text('\n'.join(lines) + '\n')
+    return path
+
+
+def line_of(text: str, needle: str) -> int:
+    return next(i for i, line in enumerate(text.splitlines(), 1) if needle in line)
+
+
+class Running:
+    """`python -m contour_net.supervisor FILE` with its output collected line by line."""
+
+    def __init__(self, system_file, env):
+        self.proc = subprocess.Popen([sys.executable, '-m', 'contour_net.supervisor', str(system_file)],
+                                     cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                     text=True)
+        self.lines = []
+        self.reader = threading.Thread(target=self._read, daemon=True)
+        self.reader.start()
+
+    def _read(self):
+        for line in self.proc.stdout:
+            self.lines.append(line.rstrip('\n'))
+
+    def wait_for(self, pattern, timeout=60.0, start=0):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            for i, line in enumerate(self.lines[start:], start):
+                match = re.search(pattern, line)
+                if match:
+                    return match, i
+            time.sleep(0.02)
+        raise AssertionError(f'no line matching {pattern!r} within {timeout} s:\n' + '\n'.join(self.lines[-40:]))
+
+    def pids(self):
+        return [int(m) for line in self.lines for m in re.findall(r'started \S+ \(pid (\d+)\)', line)]
+
+    def close(self):
+        if self.proc.poll() is None:
+            self.proc.kill()
+        self.proc.wait(timeout=10)
+        for pid in self.pids():
+            if alive(pid):
+                os.kill(pid, signal.SIGKILL)
+
+
+@pytest.fixture
+def env():
+    from ros_harness import unique_domain_id
+    return {**os.environ, 'ROS_DOMAIN_ID': str(unique_domain_id()), 'PYTHONUNBUFFERED': '1'}
+
+
+def frames_counter(domain):
+    """A probe in the test process counting sim_node's frames."""
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+
+    from contour_net.nodes.ros_params import OBSERVER_QOS
+    from ros_harness import RosHarness
+
+    harness = RosHarness(domain_id=domain)
+    frames = []
+    probe = Node('frame_probe', context=harness.context)
+    probe.create_subscription(JointState, 'antenna/joint_states', frames.append, OBSERVER_QOS)
+    harness.nodes.append(probe)
+    harness.executor.add_node(probe)
+    return harness, frames
+
+
+def test_a_killed_child_is_respawned_and_tracing_goes_on(tmp_path, env):
+    system = write_system(tmp_path, cpg_extra=['respawn: true', 'respawn_delay: 0.5', 'max_respawns: 2'])
+    harness, frames = frames_counter(int(env['ROS_DOMAIN_ID']))
+    run = Running(system, env)
+    try:
+        run.wait_for(r'sim_node is up')
+        assert harness.spin_until(lambda: len(frames) > 200, timeout=60)
+        (match, _), = [run.wait_for(r'started cpg_node \(pid (\d+)\)')]
+        old = int(match.group(1))
+        os.kill(old, signal.SIGKILL)
+        killed = time.monotonic()
+        _, after = run.wait_for(r'cpg_node \(pid \d+\) exited with signal SIGKILL', timeout=10)
+        match, _ = run.wait_for(r'started cpg_node \(pid (\d+)\) \(respawn 1\)', timeout=10, start=after)
+        assert time.monotonic() - killed <= 0.5 + 1.0                      # respawn_delay + 1 s
+        new = int(match.group(1))
+        assert new != old and alive(new)
+        count = len(frames)
+        assert harness.spin_until(lambda: len(frames) > count + 200, timeout=60), 'tracing stopped'
+        run.proc.send_signal(signal.SIGINT)
+        assert run.proc.wait(timeout=20) == 0
+    finally:
+        run.close()
+        harness.close()
+
+
+def test_the_exit_of_a_required_node_stops_the_system(tmp_path, env):
+    system = write_system(tmp_path, sim_extra=['required: true'])
+    run = Running(system, env)
+    try:
+        match, _ = run.wait_for(r'started sim_node \(pid (\d+)\)')
+        run.wait_for(r'sim_node is up')
+        os.kill(int(match.group(1)), signal.SIGKILL)
+        assert run.proc.wait(timeout=30) == 1                               # a failure, said so
+        run.wait_for(r'sim_node is required: shutting the system down', timeout=5)
+        assert not any(alive(pid) for pid in run.pids())
+    finally:
+        run.close()
+
+
+def test_sigint_to_the_supervisor_leaves_no_child_alive(tmp_path, env):
+    run = Running(write_system(tmp_path), env)
+    try:
+        run.wait_for(r'sim_node is up')
+        pids = run.pids()
+        assert len(pids) == 2 and all(alive(pid) for pid in pids)
+        run.proc.send_signal(signal.SIGINT)
+        assert run.proc.wait(timeout=10) == 0
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline and any(alive(pid) for pid in pids):
+            time.sleep(0.05)
+        assert not [pid for pid in pids if alive(pid)]
+        run.wait_for(r'stopped cleanly', timeout=5)
+        logs = tmp_path / 'logs'
+        run_dir, = logs.iterdir()
+        assert 'Contour-Net CPG' in (run_dir / 'cpg_node.log').read_text()   # per-run log folder
+    finally:
+        run.close()
+
+
+def test_sigkill_to_the_supervisor_leaves_no_child_behind(tmp_path, env):
+    run = Running(write_system(tmp_path), env)
+    try:
+        run.wait_for(r'sim_node is up')
+        pids = run.pids()
+        assert len(pids) == 2
+        run.proc.kill()
+        run.proc.wait(timeout=5)
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline and any(alive(pid) for pid in pids):
+            time.sleep(0.05)
+        assert not [pid for pid in pids if alive(pid)], 'orphans left behind'
+    finally:
+        run.close()
+
+
+# -- refusals, before anything starts --------------------------------------------------------------
+
+@pytest.mark.parametrize('old, new, needle, message', [
+    ('  name: test_system', '  name: test_system\n  colour: blue', 'colour', "system: unknown key 'colour'"),
+    ('    after: [cpg_node]', '    after: [cpg_node]\n    respawns: 3', 'respawns', "node: unknown key 'respawns'"),
+    ('module: sim_bridge.sim_node', 'executable: no_such_program_anywhere', 'no_such_program',
+     "node 'sim_node': executable 'no_such_program_anywhere' not found"),
+    ('module: sim_bridge.sim_node', 'module: sim_bridge.no_such_node', 'no_such_node',
+     "node 'sim_node': no Python module 'sim_bridge.no_such_node'"),
+    ('- name: sim_node', '- name: cpg_node', None, 'duplicate node name'),
+    ('sim_node_3d.yaml]', 'no_such_params.yaml]', 'no_such_params', "node 'sim_node': bad params file: .*cannot read"),
+    ('sim_node_3d.yaml]', 'cpg_node.yaml]\n', 'cpg_node.yaml]\n', "node 'sim_node': .* has no section for this node"),
+    ('    after: [cpg_node]', '    after: [cpg_node]\n    respawn_delay: -1', 'respawn_delay',
+     "node 'sim_node': respawn_delay must be a number >= 0"),
+    ('      contact_timeout: 30.0', '      contact_timeout: 30.0\n    after: [sim_node]', '- name: cpg_node',
+     'after forms a cycle'),
+    ('nodes:', 'nodes:\n  - [not, a, mapping', '[not, a', 'not valid YAML'),
+])
+def test_bad_system_files_are_refused_with_file_and_line(tmp_path, old, new, needle, message):
+    path = write_system(tmp_path)
+    text = path.read_text()
+    assert old in text
+    text = text.replace(old, new, 1) if needle != '- name: cpg_node' else text.replace(old, new)
+    path.write_text(text)
+    if needle is None:                                   # the duplicate: the second cpg_node's line
+        line = [i for i, l in enumerate(text.splitlines(), 1) if '- name: cpg_node' in l][1]
+    elif needle.endswith('\n'):
+        line = line_of(text, 'params_files: [' + CONFIG + '/cpg_node.yaml]')
+    else:
+        line = line_of(text, needle)
+    where = re.escape(f'{path}:{line}: ') if message != 'not valid YAML' else re.escape(f'{path}:') + r'\d+: '
+    with pytest.raises(SystemFileError, match=where + message):     # the parser reports where it noticed
+        load_system(path)
+
+
+def test_a_bad_system_file_starts_no_process(tmp_path, env):
+    path = write_system(tmp_path)
+    path.write_text(path.read_text().replace('- name: sim_node', '- name: cpg_node'))
+    proc = subprocess.run([sys.executable, '-m', 'contour_net', 'up', str(path)], cwd=ROOT, env=env,
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    assert re.search(re.escape(str(path)) + r':\d+: duplicate node name', proc.stderr), proc.stderr
+    assert 'started' not in proc.stdout and not (tmp_path / 'logs').exists()
+
+
+def test_the_shipped_system_files_load():
+    for name in ('system_3d.yaml', 'system_2d.yaml', 'system_real_antenna.yaml'):
+        system = load_system(os.path.join(CONFIG, name))
+        assert system.nodes and all(node.command for node in system.nodes)
+    real = load_system(os.path.join(CONFIG, 'system_real_antenna.yaml'))
+    assert {n.name for n in real.nodes} == {'cpg_node', 'classifier_node'}      # no simulator
+
+
+def test_a_node_that_does_not_come_up_in_time_is_an_error_naming_it(tmp_path, env):
+    path = write_system(tmp_path)
+    text = path.read_text().replace('  - name: sim_node\n    module: sim_bridge.sim_node',
+                                    f'  - name: sim_node\n    executable: {ROOT}/test/never_joins_the_graph.py\n'
+                                    '    ready_timeout: 2.0')
+    path.write_text(text)
+    run = Running(path, env)
+    try:
+        assert run.proc.wait(timeout=60) == 1
+        run.wait_for(r'ERROR: sim_node did not appear in the ROS graph within 2 s', timeout=5)
+        assert not any(alive(pid) for pid in run.pids())
+    finally:
+        run.close()
