@@ -94,8 +94,11 @@ def run_demo(seed=None, out_dir='out', timeout=120.0) -> int:
     shape = str(rng.choice(SHAPES[3]))
     scene_seed = int(rng.integers(0, 2 ** 31 - 1))
     try:
-        system = load_system(config_dir() / 'system_3d.yaml',
-                             overrides={'sim_node': {'shape': shape, 'seed': scene_seed}})
+        path = config_dir() / 'system_3d.yaml'
+        waits = system_parameter(load_system(path), 'sim_node', 'wait_for_subscribers', [])
+        # the observer subscribes joint_states (no node does): sim_node then waits for it too
+        system = load_system(path, overrides={'sim_node': {
+            'shape': shape, 'seed': scene_seed, 'wait_for_subscribers': waits + ['antenna/joint_states']}})
     except SystemFileError as exc:
         print(f'demo: {exc}', file=sys.stderr)
         return 2

@@ -51,7 +51,7 @@ def test_robustness_small_sweep_json(tmp_path):
     assert png.is_file()
 
 
-@pytest.mark.parametrize('verb', ['trace', 'robustness', 'demo'])
+@pytest.mark.parametrize('verb', ['trace', 'robustness', 'dataset', 'train', 'evaluate', 'demo', 'up'])
 def test_every_verb_has_help(verb):
     proc = run_cli(verb, '--help')
     assert 'usage: contour-net ' + verb in proc.stdout

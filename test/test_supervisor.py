@@ -262,3 +262,16 @@ def test_a_node_that_does_not_come_up_in_time_is_an_error_naming_it(tmp_path, en
         assert not any(alive(pid) for pid in run.pids())
     finally:
         run.close()
+
+
+def test_the_demo_recognises_its_object_and_exits_cleanly(tmp_path, env):
+    proc = subprocess.run([sys.executable, '-m', 'contour_net', 'demo', '--seed', '7', '--out-dir', str(tmp_path)],
+                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=180)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    truth = re.search(r'true object:\s+(\w+)', proc.stdout).group(1)
+    label = re.search(r'recognised:\s+(\w+), confidence ([\d.]+)', proc.stdout)
+    assert truth in ('soccer_ball', 'cube', 'tetrahedron')
+    assert label.group(1) == truth and 0.5 < float(label.group(2)) <= 1.0
+    assert re.search(r'the classifier decided at the 35th', proc.stdout)
+    assert (tmp_path / 'demo_trace.png').stat().st_size > 10_000
+    assert 'stopped cleanly' in proc.stdout
