@@ -10,9 +10,13 @@ system:
   sigint_timeout: 5.0
   sigterm_timeout: 5.0
 nodes:
+  - name: recorder               # every topic into ./rosbag2_<date-time>/ (make demo: out/bags/)
+    module: contour_net.bag
+    arguments: [record, --all]
   - name: classifier_node
     module: contour_net.nodes.classifier_node
     params_files: [classifier_node.yaml]
+    after: [recorder]
     required: true
   - name: cpg_node
     module: contour_net.nodes.cpg_node
@@ -28,6 +32,7 @@ nodes:
     module: sim_bridge.sim_node
     params_files: [sim_node_3d.yaml]
     parameters:
-      wait_for_subscribers: [antenna/contact, antenna/contact_point, antenna/contact_distance]
+      # joint_states: only the recorder subscribes it, so the bag holds the run from step 0
+      wait_for_subscribers: [antenna/contact, antenna/contact_point, antenna/contact_distance, antenna/joint_states]
     after: [cpg_node]
     required: true

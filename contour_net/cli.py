@@ -437,6 +437,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--timeout', type=float, default=120.0, help='give up after this many seconds (default 120)')
     p.set_defaults(func=cmd_demo)
 
+    p = verbs.add_parser('bag', help='record, play, inspect and recover MCAP bags (rosbag2 layout)')
+    from .bag.cli import add_bag_verbs, run as run_bag
+    add_bag_verbs(p)
+    p.set_defaults(func=run_bag)
+
     p = verbs.add_parser('up', help='run a system of nodes under the supervisor (config/system_*.yaml)')
     p.add_argument('system', help='system file, e.g. config/system_3d.yaml')
     p.set_defaults(func=cmd_up)

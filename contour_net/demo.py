@@ -1,9 +1,9 @@
 """``make demo``: the whole system under the supervisor, on a random object of section 3.3.
 
 config/system_3d.yaml runs with sim_node told a random object (soccer ball, cube or
-tetrahedron) and seed; a small observer node in this process listens to the label and to
-what the antenna senses, stops the system once the classifier has decided, prints the true
-object beside the recognised one and draws the trace (figure 4).
+tetrahedron) and seed, and its recorder writing the run to out/bags/; a small observer node
+in this process waits for the label, stops the system, then the demo reads the bag, prints
+the true object beside the recognised one and draws the trace (figure 4).
 """
 from __future__ import annotations
 
@@ -20,30 +20,19 @@ from .supervisor import GraphWatcher, Supervisor, SystemFileError, load_system
 
 
 def _observer(context):
-    from geometry_msgs.msg import PointStamped
     from rclpy.node import Node
-    from sensor_msgs.msg import JointState, Range
-    from std_msgs.msg import Bool, Float32, String
+    from std_msgs.msg import Float32, String
 
-    from .nodes.ros_params import LATCHED_QOS, OBSERVER_QOS as CONTROL_QOS
+    from .nodes.ros_params import LATCHED_QOS
 
     class DemoObserver(Node):
-        """What a user would watch: the label, and the antenna's path and contacts for the figure."""
+        """What a user would watch: the label and its confidence (the rest is in the bag)."""
 
         def __init__(self):
             super().__init__('demo_observer', context=context, start_parameter_services=False)
             self.label = self.confidence = None
-            self.joints, self.points, self.distances = [], [], []
-            self.contact_flags = []
             self.create_subscription(String, 'antenna/shape_label', self._label, LATCHED_QOS)
             self.create_subscription(Float32, 'antenna/shape_confidence', self._confidence, LATCHED_QOS)
-            self.create_subscription(JointState, 'antenna/joint_states', lambda m: self.joints.append(m.position),
-                                     CONTROL_QOS)
-            self.create_subscription(PointStamped, 'antenna/contact_point',
-                                     lambda m: self.points.append((m.point.x, m.point.y, m.point.z)), CONTROL_QOS)
-            self.create_subscription(Bool, 'antenna/contact', self._contact, CONTROL_QOS)
-            self.create_subscription(Range, 'antenna/contact_distance', lambda m: self.distances.append(m.range),
-                                     CONTROL_QOS)
 
         def _label(self, msg):
             self.label = msg.data
@@ -51,23 +40,33 @@ def _observer(context):
         def _confidence(self, msg):
             self.confidence = msg.data
 
-        def _contact(self, msg):
-            self.contact_flags.append(msg.data)
-
     return DemoObserver()
 
 
-def _drain(observer, quiet_s: float = 0.3, limit_s: float = 10.0) -> None:
-    """Let the observer's thread work through what is still in its reader cache."""
-    deadline = time.monotonic() + limit_s
-    seen, since = -1, time.monotonic()
-    while time.monotonic() < deadline:
-        count = len(observer.joints) + len(observer.contact_flags)
-        if count != seen:
-            seen, since = count, time.monotonic()
-        elif time.monotonic() - since > quiet_s:
-            return
-        time.sleep(0.05)
+def read_run(bag) -> dict:
+    """The antenna's run from the bag: joint path, contact flags, contact points and distances."""
+    from rclpy.serialization import deserialize_message
+
+    from .bag.msgdefs import message_class
+    from .bag.storage import read_bag
+
+    wanted = {'/antenna/joint_states': 'joints', '/antenna/contact': 'contact',
+              '/antenna/contact_point': 'points', '/antenna/contact_distance': 'distances'}
+    run = {key: [] for key in wanted.values()}
+    classes = {}
+    for message in read_bag(bag, topics=set(wanted)):
+        cls = classes.setdefault(message.type, message_class(message.type))
+        msg = deserialize_message(message.data, cls)
+        key = wanted[message.topic]
+        if key == 'joints':
+            run[key].append(list(msg.position))
+        elif key == 'contact':
+            run[key].append(bool(msg.data))
+        elif key == 'points':
+            run[key].append((msg.point.x, msg.point.y, msg.point.z))
+        else:
+            run[key].append(msg.range)
+    return run
 
 
 def system_parameter(system, node: str, name: str, default):
@@ -94,14 +93,15 @@ def run_demo(seed=None, out_dir='out', timeout=120.0) -> int:
     shape = str(rng.choice(SHAPES[3]))
     scene_seed = int(rng.integers(0, 2 ** 31 - 1))
     try:
-        path = config_dir() / 'system_3d.yaml'
-        waits = system_parameter(load_system(path), 'sim_node', 'wait_for_subscribers', [])
-        # the observer subscribes joint_states (no node does): sim_node then waits for it too
-        system = load_system(path, overrides={'sim_node': {
-            'shape': shape, 'seed': scene_seed, 'wait_for_subscribers': waits + ['antenna/joint_states']}})
+        system = load_system(config_dir() / 'system_3d.yaml',
+                             overrides={'sim_node': {'shape': shape, 'seed': scene_seed}})
     except SystemFileError as exc:
         print(f'demo: {exc}', file=sys.stderr)
         return 2
+    bag = os.path.join(out_dir, 'bags', time.strftime('demo_%Y_%m_%d-%H_%M_%S'))
+    recorder = next((n for n in system.nodes if n.name == 'recorder'), None)
+    if recorder is not None:
+        recorder.arguments = ['record', '-o', os.path.abspath(bag), '--all']
     stop = threading.Event()
     previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
     graph = GraphWatcher()
@@ -122,7 +122,6 @@ def run_demo(seed=None, out_dir='out', timeout=120.0) -> int:
             stop.wait(Supervisor.POLL_S)
     finally:
         supervisor.shutdown()
-        _drain(observer)
         executor.shutdown()
         spinner.join(timeout=5)
         executor.remove_node(observer)
@@ -136,7 +135,11 @@ def run_demo(seed=None, out_dir='out', timeout=120.0) -> int:
         print(f'demo: {reason}; logs in {supervisor.log_dir}', file=sys.stderr)
         return 1
     dt = 0.02
-    flags = np.array(observer.contact_flags, dtype=bool)
+    if recorder is None:
+        print(f'\ntrue object:  {shape}\nrecognised:   {observer.label}, confidence {observer.confidence:.3f}')
+        return supervisor.exit_code
+    run = read_run(bag)
+    flags = np.array(run['contact'], dtype=bool)
     edges = np.flatnonzero(flags & ~np.concatenate([[False], flags[:-1]]))    # contact events
     needed = int(system_parameter(system, 'classifier_node', 'contacts', 35))
     decided_at = edges[needed - 1] * dt if len(edges) >= needed else None
@@ -145,8 +148,8 @@ def run_demo(seed=None, out_dir='out', timeout=120.0) -> int:
         from .plotting import plot_antenna_scan
         os.makedirs(out_dir, exist_ok=True)
         _, scene = scene_for(3, shape, scene_seed)
-        png = plot_antenna_scan(os.path.join(out_dir, 'demo_trace.png'), scene, np.array(observer.joints),
-                                np.array(observer.points).reshape(-1, 3), np.array(observer.distances),
+        png = plot_antenna_scan(os.path.join(out_dir, 'demo_trace.png'), scene, np.array(run['joints']),
+                                np.array(run['points']).reshape(-1, 3), np.array(run['distances']),
                                 f'{shape}, seed {scene_seed}: recognised {observer.label} '
                                 f'({observer.confidence:.3f})')
     except (OSError, ValueError) as exc:
@@ -160,5 +163,6 @@ def run_demo(seed=None, out_dir='out', timeout=120.0) -> int:
     print(f'wall time:    {wall:.1f} s with start-up and shutdown')
     if png:
         print(f'trace:        {png}')
+    print(f'bag:          {bag} (contour-net bag info {bag})')
     print(f'logs:         {supervisor.log_dir}')
     return supervisor.exit_code

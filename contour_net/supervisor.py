@@ -35,7 +35,7 @@ import yaml
 from .params import PACKAGE, ParamsFileError, read_params_file
 
 SYSTEM_KEYS = {'name', 'log_dir', 'ready_timeout', 'sigint_timeout', 'sigterm_timeout', 'environment'}
-NODE_KEYS = {'name', 'executable', 'module', 'namespace', 'params_files', 'parameters', 'remappings',
+NODE_KEYS = {'name', 'executable', 'module', 'arguments', 'namespace', 'params_files', 'parameters', 'remappings',
              'environment', 'respawn', 'respawn_delay', 'max_respawns', 'required', 'after', 'ready_timeout'}
 CHILD_ENVIRONMENT = {'PYTHONUNBUFFERED': '1', 'RCUTILS_LOGGING_BUFFERED_STREAM': '0',
                      'RCUTILS_COLORIZED_OUTPUT': '0'}
@@ -75,9 +75,10 @@ _LineLoader.add_constructor('tag:yaml.org,2002:map', _construct_line_mapping)
 @dataclass
 class NodeSpec:
     name: str
-    command: list            # the node's command line without --ros-args
+    command: list            # the program: [python, -m, module] or [executable]
     ros_args: list           # everything after --ros-args
     environment: dict
+    arguments: list = field(default_factory=list)   # the program's own arguments, before --ros-args
     respawn: bool = False
     respawn_delay: float = 1.0
     max_respawns: int = 3
@@ -224,6 +225,7 @@ def _node_spec(entry, path, system, base_env, seen, overrides) -> NodeSpec:
             _fail(path, entry.lines['executable'], f'{what}: executable {executable!r} not found in '
                   f'<AMENT_PREFIX_PATH>/lib/{PACKAGE} or on PATH')
         command = [found]
+    arguments = list(_get(entry, 'arguments', list, [], path, what))      # before --ros-args
     namespace = _get(entry, 'namespace', str, '/', path, what)
     if not namespace.startswith('/'):
         _fail(path, entry.lines['namespace'], f'{what}: namespace must start with /, got {namespace!r}')
@@ -247,7 +249,7 @@ def _node_spec(entry, path, system, base_env, seen, overrides) -> NodeSpec:
         ros_args += ['-r', f'{source}:={target}']
     environment = {**base_env, **{str(k): str(v) for k, v in _get(entry, 'environment', dict, {}, path, what).items()}}
     return NodeSpec(
-        name=name, command=command, ros_args=ros_args, environment=environment,
+        name=name, command=command, ros_args=ros_args, arguments=arguments, environment=environment,
         respawn=_get(entry, 'respawn', bool, False, path, what),
         respawn_delay=_get(entry, 'respawn_delay', float, 1.0, path, what),
         max_respawns=_get(entry, 'max_respawns', int, 3, path, what),
@@ -354,7 +356,7 @@ class Supervisor:
     def _spawn(self, child: Child) -> None:
         spec = child.spec
         command = [sys.executable, '-m', 'contour_net.supervised_child', str(os.getpid()), '--',
-                   *spec.command, '--ros-args', *spec.ros_args]
+                   *spec.command, *spec.arguments, '--ros-args', *spec.ros_args]
         env = {**os.environ, **CHILD_ENVIRONMENT, **spec.environment}
         proc = subprocess.Popen(command, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                                 stderr=subprocess.STDOUT, text=True, errors='replace', start_new_session=True)
@@ -405,6 +407,7 @@ class Supervisor:
     def _exited(self, child: Child, code: int) -> None:
         child.exit_codes.append(code)
         spec = child.spec
+        was_starting = child.state == 'starting'
         self.say(f'{spec.name} (pid {child.proc.pid}) exited with {_describe(code)}')
         child.proc = None
         if spec.required:
@@ -428,6 +431,11 @@ class Supervisor:
             child.state = 'stopped'
             if code != 0:
                 self.failed = True
+        waiting = [c.spec.name for c in self.children.values() if c.state == 'waiting' and spec.name in c.spec.after]
+        if was_starting and child.state in ('stopped', 'failed') and waiting and not self.stopping:
+            self.say(f'ERROR: {spec.name} exited before it came up; {", ".join(waiting)} cannot start: shutting down')
+            self.failed = True
+            self.shutdown()
 
     def running(self) -> list:
         return [c for c in self.children.values() if c.proc is not None and c.proc.poll() is None]

@@ -68,6 +68,17 @@ def _field_types(text: str, package: str) -> list[str]:
     return used
 
 
+def message_class(type_name: str):
+    """The Python class of a message type ('pkg/msg/Type'), from the package's generated module."""
+    import importlib
+
+    package, kind, name = normalise(type_name).split('/')
+    try:
+        return getattr(importlib.import_module(f'{package}.{kind}'), name)
+    except (ImportError, AttributeError) as exc:
+        raise UnknownMessageType(f'{type_name}: no Python message class ({exc})') from None
+
+
 def message_definition(type_name: str) -> str:
     """The full definition rosbag2 writes for ``type_name`` (see the module docstring)."""
     root = normalise(type_name)

@@ -1,0 +1,87 @@
+"""``contour-net bag record | play | info | recover`` (also ``python -m contour_net.bag``): rosbag2's verbs and flags."""
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def _size(text: str) -> int:
+    value = int(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f'must be >= 0, got {text}')
+    return value
+
+
+def _seconds(text: str) -> float:
+    value = float(text)
+    if not value >= 0:
+        raise argparse.ArgumentTypeError(f'must be >= 0, got {text}')
+    return value
+
+
+def add_bag_verbs(parser: argparse.ArgumentParser) -> None:
+    verbs = parser.add_subparsers(dest='bag_verb', metavar='BAG_VERB')
+    verbs.required = True
+
+    p = verbs.add_parser('record', help='record topics into a new MCAP bag folder (Ctrl-C finishes it)')
+    p.add_argument('-o', '--output', metavar='PATH',
+                   help='bag folder to create (default: rosbag2_YYYY_MM_DD-HH_MM_SS, as ros2 bag names it)')
+    p.add_argument('--topics', nargs='+', metavar='T', help='topics to record')
+    p.add_argument('--all', action='store_true', help='every topic (except /rosout, /parameter_events, hidden ones)')
+    p.add_argument('--regex', metavar='RE', help='topics matching this regular expression')
+    p.add_argument('--exclude-regex', metavar='RE', help='leave out topics matching this')
+    p.add_argument('--max-bag-size', type=_size, default=0, metavar='BYTES', help='split files at this size (0: never)')
+    p.add_argument('--max-bag-duration', type=_seconds, default=0.0, metavar='S',
+                   help='split files after this long (0: never)')
+    p.add_argument('--compression', choices=('zstd', 'lz4', 'none'), default='zstd', help='chunk compression')
+    p.add_argument('--flush-interval', type=float, default=1.0, metavar='S',
+                   help='write a chunk at least this often; a crash loses at most this much (default 1 s)')
+    p.set_defaults(bag_func='record')
+
+    p = verbs.add_parser('play', help='publish a bag with its recorded timing')
+    p.add_argument('path', help='bag folder or .mcap file')
+    p.add_argument('--rate', type=float, default=1.0, help='playback speed factor (default 1)')
+    p.add_argument('--loop', action='store_true', help='start again at the end')
+    p.add_argument('--start-offset', type=_seconds, default=0.0, metavar='S', help='skip the first S seconds')
+    p.add_argument('--topics', nargs='+', metavar='T', help='play only these topics')
+    p.add_argument('--remap', nargs='+', metavar='FROM:=TO', help='publish a topic under another name')
+    p.add_argument('--clock', type=float, nargs='?', const=40.0, default=None, metavar='HZ',
+                   help='publish /clock from the bag time (default 40 Hz)')
+    p.add_argument('--delay', type=_seconds, default=0.0, metavar='S', help='wait before playing')
+    p.set_defaults(bag_func='play')
+
+    p = verbs.add_parser('info', help='duration, start, end, size and per topic type, count and rate')
+    p.add_argument('path', help='bag folder or .mcap file')
+    p.set_defaults(bag_func='info')
+
+    p = verbs.add_parser('recover', help='copy every complete chunk of a truncated bag into a new one')
+    p.add_argument('input', help='damaged bag folder or .mcap file')
+    p.add_argument('output', help='new bag folder')
+    p.set_defaults(bag_func='recover')
+
+
+def run(args) -> int:
+    if args.bag_func == 'record':
+        from .record import main_record
+        return main_record(args)
+    if args.bag_func == 'play':
+        from .play import main_play
+        return main_play(args)
+    from .info import main_info, main_recover
+    return main_info(args) if args.bag_func == 'info' else main_recover(args)
+
+
+def main(argv=None) -> int:
+    """Arguments after ``--ros-args`` (the supervisor's node name and namespace) go to rclpy."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    ros_args = argv[argv.index('--ros-args'):] if '--ros-args' in argv else []
+    argv = argv[:len(argv) - len(ros_args)]
+    parser = argparse.ArgumentParser(prog='contour-net bag', description=__doc__.splitlines()[0])
+    add_bag_verbs(parser)
+    args = parser.parse_args(argv)
+    args.ros_args = ros_args
+    return run(args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
