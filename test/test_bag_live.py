@@ -1,0 +1,204 @@
+"""Recording live topics and playing them back, with real processes and an independent reader."""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+pytest.importorskip('rclpy')
+
+from mcap.reader import make_reader  # noqa: E402
+from mcap_ros2.decoder import DecoderFactory  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from rclpy.serialization import serialize_message  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import Bool, String  # noqa: E402
+
+from contour_net.bag.msgdefs import message_definition  # noqa: E402
+from contour_net.bag.play import play  # noqa: E402
+from contour_net.bag.storage import BagError, BagWriter, TopicInfo, read_bag  # noqa: E402
+from contour_net.nodes.cpg_node import CpgNode  # noqa: E402
+from contour_net.nodes.ros_params import CONTROL_QOS, OBSERVER_QOS  # noqa: E402
+from sim_bridge.sim_node import SimNode  # noqa: E402
+
+from ros_harness import RosHarness, unique_domain_id  # noqa: E402
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def start_recorder(output, *args, env):
+    return subprocess.Popen([sys.executable, '-m', 'contour_net.bag', 'record', '-o', str(output), *args],
+                            cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+@pytest.fixture
+def env():
+    return {**os.environ, 'ROS_DOMAIN_ID': str(unique_domain_id()), 'PYTHONUNBUFFERED': '1'}
+
+
+def test_a_live_run_recorded_is_read_back_byte_exact_by_another_reader(tmp_path, env):
+    steps = 600
+    harness = RosHarness()
+    raw = {'/antenna/contact': [], '/antenna/joint_commands': []}
+    probe = Node('raw_probe', context=harness.context)
+    for topic, kind in (('/antenna/contact', Bool), ('/antenna/joint_commands', JointState)):
+        probe.create_subscription(kind, topic, lambda data, info, t=topic: raw[t].append((data, info['source_timestamp'])),
+                                  OBSERVER_QOS, raw=True)
+    harness.nodes.append(probe)
+    harness.executor.add_node(probe)
+    recorder = start_recorder(tmp_path / 'live', '--topics', '/antenna/contact', '/antenna/joint_commands',
+                              '/antenna/joint_states', '--flush-interval', '0.2', env=env)
+    try:
+        # joint_states has no subscriber but the recorder: sim_node starts once the recorder listens
+        harness.add(CpgNode, {'contact_timeout': 30.0})
+        sim = harness.add(SimNode, {'seed': 3, 'max_steps': steps,
+                                    'wait_for_subscribers': ['antenna/contact', 'antenna/joint_states']})
+        assert harness.spin_until(lambda: sim.finished or sim.antenna.step_count >= steps, timeout=120)
+        assert harness.spin_until(lambda: len(raw['/antenna/contact']) == steps + 1, timeout=20)
+        harness.spin_for(1.0)
+        recorder.send_signal(signal.SIGINT)
+        out, _ = recorder.communicate(timeout=30)
+    finally:
+        if recorder.poll() is None:
+            recorder.kill()
+        harness.close()
+    assert recorder.returncode == 0, out
+    files = sorted((tmp_path / 'live').glob('*.mcap'))
+    got = {}
+    with open(files[0], 'rb') as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        for schema, channel, message, decoded in reader.iter_decoded_messages(log_time_order=False):
+            got.setdefault(channel.topic, []).append((message, decoded))
+    for topic, expected in raw.items():
+        assert len(got[topic]) == len(expected), topic
+        for (message, _), (data, source_time) in zip(got[topic], expected):
+            # the bytes as DDS delivered them across processes: the probe's (same participant as the
+            # publisher) plus the wire's zero padding to a 4-byte boundary
+            assert message.data[:len(data)] == bytes(data) and not any(message.data[len(data):])
+            assert len(message.data) % 4 == 0 and len(message.data) - len(data) < 4
+            assert message.publish_time == source_time, topic
+    joint_states = got['/antenna/joint_states']
+    assert len(joint_states) == steps + 1                                 # every frame, from step 0
+    stamps = [d.header.stamp.sec * 10**9 + d.header.stamp.nanosec for _, d in joint_states]
+    assert stamps == [k * 20_000_000 for k in range(steps + 1)]
+    log_times = [m.log_time for m, _ in joint_states]
+    assert all(b >= a for a, b in zip(log_times, log_times[1:]))
+    assert abs(log_times[0] / 1e9 - time.time()) < 600                    # receive time, wall clock
+
+
+def write_timed_bag(path, count, period_ns, topic='/timed', type_name='std_msgs/msg/String'):
+    t0 = 1_800_000_000_000_000_000
+    with BagWriter(path, definitions=message_definition) as writer:
+        writer.add_topic(TopicInfo(topic, type_name, '- history: 1\n  depth: 10\n  reliability: 1\n  durability: 2\n'))
+        for i in range(count):
+            writer.write(topic, serialize_message(String(data=str(i))), t0 + i * period_ns)
+
+
+def test_playback_keeps_the_recorded_timing(tmp_path):
+    count, period = 400, 10_000_000
+    write_timed_bag(tmp_path / 'timed', count, period)
+    harness = RosHarness()
+    received = []
+    node = Node('timing_probe', context=harness.context)
+    node.create_subscription(String, '/timed', lambda m: received.append((int(m.data), time.perf_counter_ns())),
+                             OBSERVER_QOS)
+    harness.nodes.append(node)
+    harness.executor.add_node(node)
+    stop = threading.Event()
+    result = {}
+    player = threading.Thread(target=lambda: result.update(play(
+        tmp_path / 'timed', domain_id=unique_domain_id(), stop=stop, wait_for_subscribers=10.0)))
+    player.start()
+    try:
+        assert harness.spin_until(lambda: len(received) == count, timeout=60)
+    finally:
+        stop.set()
+        player.join(timeout=10)
+        harness.close()
+    index = np.array([i for i, _ in received])
+    assert np.array_equal(index, np.arange(count))
+    t = np.array([r for _, r in received], dtype=np.int64)
+    error_ms = np.abs((t - t[0]) - index * period) / 1e6
+    p99 = float(np.percentile(error_ms, 99))
+    print(f'playback timing error p50 {np.median(error_ms):.3f} ms, p99 {p99:.3f} ms')
+    assert p99 <= 2.0
+    assert result['messages'] == count
+
+
+def test_playback_at_double_rate_and_from_an_offset_with_remapping(tmp_path):
+    write_timed_bag(tmp_path / 'timed', 200, 10_000_000)
+    harness = RosHarness()
+    received = []
+    node = Node('rate_probe', context=harness.context)
+    node.create_subscription(String, '/elsewhere', lambda m: received.append((int(m.data), time.perf_counter_ns())),
+                             OBSERVER_QOS)
+    harness.nodes.append(node)
+    harness.executor.add_node(node)
+    player = threading.Thread(target=play, args=(tmp_path / 'timed',), kwargs=dict(
+        rate=2.0, start_offset=1.0, remap={'/timed': '/elsewhere'}, domain_id=unique_domain_id(),
+        wait_for_subscribers=10.0))
+    player.start()
+    try:
+        assert harness.spin_until(lambda: len(received) == 100, timeout=60)
+    finally:
+        player.join(timeout=20)
+        harness.close()
+    assert [i for i, _ in received] == list(range(100, 200))              # the first second skipped
+    span = (received[-1][1] - received[0][1]) / 1e9
+    assert span == pytest.approx(99 * 0.010 / 2, abs=0.05)                # twice as fast
+
+
+def test_a_recorder_killed_with_sigkill_loses_at_most_one_flush_interval(tmp_path, env):
+    flush, rate = 0.5, 200.0
+    harness = RosHarness()
+    node = Node('publisher', context=harness.context)
+    pub = node.create_publisher(String, '/counter', CONTROL_QOS)
+    harness.nodes.append(node)
+    harness.executor.add_node(node)
+    recorder = start_recorder(tmp_path / 'crash', '--topics', '/counter', '--flush-interval', str(flush), env=env)
+    try:
+        assert harness.spin_until(lambda: pub.get_subscription_count() > 0, timeout=30)
+        sent = 0
+        t_end = time.monotonic() + 3.0
+        while time.monotonic() < t_end:
+            pub.publish(String(data=str(sent)))
+            sent += 1
+            harness.executor.spin_once(timeout_sec=1 / rate)
+        recorder.kill()                                                   # SIGKILL, mid-run
+        recorder.wait(timeout=10)
+    finally:
+        if recorder.poll() is None:
+            recorder.kill()
+        harness.close()
+    files = sorted((tmp_path / 'crash').glob('*.mcap'))
+    assert files and not (tmp_path / 'crash' / 'metadata.yaml').exists()   # it never finished
+    with pytest.raises(BagError, match='recover'):
+        list(read_bag(files[0]))
+    proc = subprocess.run([sys.executable, '-m', 'contour_net', 'bag', 'recover', str(files[0]), str(tmp_path / 'saved')],
+                          cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    kept = [int(m.data[8:].split(b'\x00')[0]) for m in read_bag(tmp_path / 'saved')]
+    assert kept == list(range(len(kept)))                                 # a complete prefix
+    lost = sent - len(kept)
+    print(f'sent {sent}, recovered {len(kept)}, lost {lost} (one flush interval = {rate * flush:.0f} messages)')
+    assert lost <= rate * flush * 1.5 + 10    # one interval, with slack for this shared machine's timing
+
+
+def test_unknown_message_types_and_bad_bags_are_refused_clearly(tmp_path):
+    with BagWriter(tmp_path / 'odd') as writer:
+        writer.add_topic(TopicInfo('/odd', 'nosuch_msgs/msg/Thing'))
+        writer.write('/odd', b'\x00\x01\x00\x00', 1)
+    with pytest.raises(BagError, match="unknown message type 'nosuch_msgs/msg/Thing'"):
+        play(tmp_path / 'odd', domain_id=unique_domain_id())
+    proc = subprocess.run([sys.executable, '-m', 'contour_net', 'bag', 'play', str(tmp_path / 'nothing')],
+                          cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and 'no such bag' in proc.stderr
+    proc = subprocess.run([sys.executable, '-m', 'contour_net', 'bag', 'record', '-o', str(tmp_path / 'x')],
+                          cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and 'nothing to record' in proc.stderr

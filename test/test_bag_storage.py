@@ -1,0 +1,146 @@
+"""Bag files as other readers see them: the mcap library's reader and the mcap-ros2 decoder."""
+from __future__ import annotations
+
+import os
+import shutil
+
+import numpy as np
+import pytest
+import yaml
+
+pytest.importorskip('rclpy')
+
+from mcap.reader import make_reader  # noqa: E402
+from mcap.records import Chunk, Message  # noqa: E402
+from mcap.stream_reader import StreamReader, breakup_chunk  # noqa: E402
+from mcap_ros2.decoder import DecoderFactory  # noqa: E402
+from rclpy.serialization import serialize_message  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import Bool  # noqa: E402
+
+from contour_net.bag.info import bag_info  # noqa: E402
+from contour_net.bag.msgdefs import UnknownMessageType, message_definition  # noqa: E402
+from contour_net.bag.storage import BagError, BagWriter, TopicInfo, read_bag, recover  # noqa: E402
+
+QOS = '- history: 1\n  depth: 50\n  reliability: 1\n  durability: 2\n'
+
+
+def joint_state(i):
+    msg = JointState(name=['alpha', 'beta'], position=[0.001 * i, -0.002 * i], velocity=[float(i), 0.5])
+    msg.header.stamp.sec, msg.header.stamp.nanosec = i // 50, (i % 50) * 20_000_000
+    return msg
+
+
+def write_bag(path, count=2000, **options):
+    sent = []
+    with BagWriter(path, definitions=message_definition, **options) as writer:
+        writer.add_topic(TopicInfo('/antenna/joint_states', 'sensor_msgs/msg/JointState', QOS))
+        writer.add_topic(TopicInfo('/antenna/contact', 'std_msgs/msg/Bool', QOS))
+        for i in range(count):
+            t = 1_700_000_000_000_000_000 + i * 20_000_000
+            for topic, msg in (('/antenna/joint_states', joint_state(i)), ('/antenna/contact', Bool(data=i % 7 == 0))):
+                data = serialize_message(msg)
+                writer.write(topic, data, t, t - 5000)
+                sent.append((topic, data, t, t - 5000))
+    return sent
+
+
+def test_an_independent_reader_sees_every_message_byte_exact_with_its_times(tmp_path):
+    sent = write_bag(tmp_path / 'run', chunk_size=32_000)
+    mcap_file = tmp_path / 'run' / 'run_0.mcap'
+    with open(mcap_file, 'rb') as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        assert reader.get_header().profile == 'ros2'
+        summary = reader.get_summary()
+        assert summary.statistics.message_count == len(sent)
+        assert {s.name for s in summary.schemas.values()} == {'sensor_msgs/msg/JointState', 'std_msgs/msg/Bool'}
+        assert all(s.encoding == 'ros2msg' for s in summary.schemas.values())
+        joint_schema = next(s for s in summary.schemas.values() if s.name == 'sensor_msgs/msg/JointState')
+        assert b'MSG: std_msgs/Header' in joint_schema.data and b'MSG: builtin_interfaces/Time' in joint_schema.data
+        assert all(c.message_encoding == 'cdr' and c.metadata['offered_qos_profiles'] == QOS
+                   for c in summary.channels.values())
+        got = list(reader.iter_decoded_messages(log_time_order=False))
+    assert len(got) == len(sent)
+    for (topic, data, log_time, publish_time), (schema, channel, message, decoded) in zip(sent, got):
+        assert (channel.topic, message.data, message.log_time, message.publish_time) == (topic, data, log_time,
+                                                                                         publish_time)
+    i = 1234
+    decoded = got[2 * i][3]
+    assert list(decoded.position) == [0.001 * i, -0.002 * i] and decoded.header.stamp.nanosec == (i % 50) * 20_000_000
+    with open(mcap_file, 'rb') as stream:
+        records = list(make_reader(stream).iter_metadata())
+    info = yaml.safe_load(records[0].metadata['serialized_metadata'])['rosbag2_bagfile_information']
+    assert records[0].name == 'rosbag2' and info['message_count'] == len(sent)
+    folder = yaml.safe_load((tmp_path / 'run' / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert folder['storage_identifier'] == 'mcap' and folder['relative_file_paths'] == ['run_0.mcap']
+    assert {t['topic_metadata']['name']: t['message_count'] for t in folder['topics_with_message_count']} == {
+        '/antenna/joint_states': 2000, '/antenna/contact': 2000}
+
+
+def test_splitting_by_size_gives_a_sequence_of_files_in_the_metadata(tmp_path):
+    sent = write_bag(tmp_path / 'split', chunk_size=8_000, max_bag_size=40_000)
+    folder = yaml.safe_load((tmp_path / 'split' / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    files = folder['relative_file_paths']
+    assert len(files) >= 3 and files[0] == 'split_0.mcap' and files[1] == 'split_1.mcap'
+    assert sum(f['message_count'] for f in folder['files']) == len(sent)
+    assert [(m.topic, m.data, m.log_time) for m in read_bag(tmp_path / 'split')] == [s[:3] for s in sent]
+    info = bag_info(tmp_path / 'split')
+    assert info['messages'] == len(sent) and info['topics']['/antenna/contact']['count'] == 2000
+    assert info['topics']['/antenna/contact']['rate_hz'] == pytest.approx(50.0, rel=0.01)
+
+
+def test_splitting_by_duration(tmp_path):
+    write_bag(tmp_path / 'd', count=1000, max_bag_duration=5.0)     # 1000 x 20 ms = 20 s
+    files = yaml.safe_load((tmp_path / 'd' / 'metadata.yaml').read_text())['rosbag2_bagfile_information']['files']
+    assert len(files) == 4 and all(f['duration']['nanoseconds'] < 5e9 for f in files)
+
+
+def complete_chunks(path):
+    """(end offset, messages inside) of every chunk, from the mcap library's own record reader."""
+    chunks = []
+    with open(path, 'rb') as stream:
+        for record in StreamReader(stream, emit_chunks=True).records:
+            if isinstance(record, Chunk):
+                inside = sum(isinstance(r, Message) for r in breakup_chunk(record))
+                chunks.append((stream.tell(), inside))
+    return chunks
+
+
+def test_a_file_cut_at_random_offsets_recovers_every_complete_chunk(tmp_path):
+    sent = write_bag(tmp_path / 'full', count=1500, chunk_size=6_000)
+    source = tmp_path / 'full' / 'full_0.mcap'
+    data = source.read_bytes()
+    chunks = complete_chunks(source)
+    assert len(chunks) > 10 and sum(n for _, n in chunks) == len(sent)
+    rng = np.random.default_rng(0)
+    for cut in sorted(rng.integers(200, len(data) - 1, 12)):
+        cut_file = tmp_path / f'cut_{cut}.mcap'
+        cut_file.write_bytes(data[:cut])
+        with pytest.raises(BagError, match=str(cut_file) + '.*recover'):
+            list(read_bag(cut_file))
+        out = tmp_path / f'recovered_{cut}'
+        result = recover(cut_file, out)
+        kept = [(m.topic, m.data, m.log_time) for m in read_bag(out)]
+        whole = [n for end, n in chunks if end <= cut]                # chunks entirely before the cut
+        assert result['chunks'] == len(whole) and result['messages'] == sum(whole)
+        assert kept == [s[:3] for s in sent[:sum(whole)]]            # every one of them, byte-exact
+
+
+def test_bad_paths_and_corrupt_files_give_clear_errors(tmp_path):
+    with pytest.raises(BagError, match='no such bag'):
+        list(read_bag(tmp_path / 'missing'))
+    garbage = tmp_path / 'garbage.mcap'
+    garbage.write_bytes(b'this is not an mcap file at all' * 10)
+    with pytest.raises(BagError, match=f'{garbage}: damaged or truncated MCAP'):
+        list(read_bag(garbage))
+    (tmp_path / 'exists').mkdir()
+    with pytest.raises(BagError, match='already exists'):
+        BagWriter(tmp_path / 'exists')
+    with pytest.raises(UnknownMessageType, match='no definition of nosuch_msgs/msg/Thing'):
+        message_definition('nosuch_msgs/msg/Thing')
+    bad_meta = tmp_path / 'badmeta'
+    shutil.copytree(tmp_path / 'exists', bad_meta)
+    (bad_meta / 'metadata.yaml').write_text('rosbag2_bagfile_information: {relative_file_paths: [gone.mcap]}')
+    with pytest.raises(BagError, match='lists files that do not exist'):
+        list(read_bag(bad_meta))
+    assert os.path.isdir(tmp_path / 'exists')
