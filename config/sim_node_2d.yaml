@@ -9,7 +9,7 @@ sim_node:
     mode: lockstep                              # lockstep: step k+1 waits for the command of step k
     joint_names: [x, y]                         # the two joints
     command_timeout: 0.5                        # realtime: a command older than this is replaced by zero velocity [s]
-    wait_for_subscribers: [antenna/contact]     # lockstep: topics that must have a subscriber before step 0 is published
+    wait_for_subscribers: [antenna/contact]     # topics that must have a subscriber before step 0 is published
     max_steps: 0                                # stop stepping after this many steps
     lockstep_timeout: 2.0                       # lockstep: warn when no command has come for this long; re-send the frame to a new contact subscriber [s]
     frame_id: antenna_base                      # frame of joint states and contact data

@@ -46,7 +46,7 @@ SIM_NODE_SETTINGS: tuple[ParamSpec, ...] = (
     ParamSpec('command_timeout', float, 0.0, 60.0, unit='s', default=0.5,
               description='realtime: a command older than this is replaced by zero velocity'),
     ParamSpec('wait_for_subscribers', list, 1, 16, default=['antenna/contact'],
-              description='lockstep: topics that must have a subscriber before step 0 is published'),
+              description='topics that must have a subscriber before step 0 is published'),
     ParamSpec('max_steps', int, 0, 1e12, low_inclusive=True, default=0,
               description='stop stepping after this many steps; 0: no limit'),
     ParamSpec('lockstep_timeout', float, 0.0, 3600.0, unit='s', default=2.0,

@@ -6,8 +6,8 @@ with the sim time k * dt, in this order: ``/clock``, ``antenna/joint_states``, o
 steps ``antenna/contact_point``, ``antenna/contact_distance`` (3D) and
 ``antenna/contact_normal``, and last ``antenna/contact``.
 
-Modes: ``lockstep`` publishes step 0 once every topic of ``wait_for_subscribers`` has a
-subscriber, then takes exactly one command per step (step k+1 waits for the command of step
+Both modes publish step 0 once every topic of ``wait_for_subscribers`` has a subscriber.
+Modes: ``lockstep`` then takes exactly one command per step (step k+1 waits for the command of step
 k) and runs as fast as the nodes answer (a new contact subscriber that gets no answer for
 ``lockstep_timeout``, such as a respawned cpg_node, is sent the frame again); ``realtime`` steps on a wall timer at dt with the
 latest command, or zero velocity when there is none younger than ``command_timeout``.
@@ -82,12 +82,9 @@ class SimNode(Node):
         self.started = False
         self.new_listener = False         # a contact subscriber matched since the current frame went out
         steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.start_timer = self.create_timer(0.02, self._start_when_subscribed, clock=steady)
         if s['mode'] == 'lockstep':
-            self.start_timer = self.create_timer(0.02, self._start_when_subscribed, clock=steady)
             self.create_timer(0.25, self._check_stall, clock=steady)
-        else:
-            self._publish_frame()
-            self.create_timer(s['dt'], self._on_tick, clock=steady)
         scene = self.antenna.scene
         where = (f'position {np.round(scene.position, 2).tolist()}' if s['dims'] == 3
                  else f'rotation {np.degrees(scene.rotation):.0f} deg')
@@ -114,6 +111,8 @@ class SimNode(Node):
             self.started = True
             self.start_timer.cancel()
             self._publish_frame()
+            if self.settings['mode'] == 'realtime':
+                self.create_timer(self.settings['dt'], self._on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def _on_command(self, msg: JointState) -> None:
         try:
@@ -197,6 +196,7 @@ class SimNode(Node):
                                           throttle_duration_sec=max(WARN_EVERY_S, self.settings['lockstep_timeout']))
 
     def destroy_node(self):
+        self.get_logger().info(f'stopped after {self.antenna.step_count} steps')
         self.antenna.close()
         return super().destroy_node()
 

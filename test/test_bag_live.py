@@ -124,10 +124,11 @@ def test_playback_keeps_the_recorded_timing(tmp_path):
     index = np.array([i for i, _ in received])
     assert np.array_equal(index, np.arange(count))
     t = np.array([r for _, r in received], dtype=np.int64)
-    error_ms = np.abs((t - t[0]) - index * period) / 1e6
+    error_ms = np.abs(np.diff(t) - period) / 1e6                          # inter-message timing error
     p99 = float(np.percentile(error_ms, 99))
-    print(f'playback timing error p50 {np.median(error_ms):.3f} ms, p99 {p99:.3f} ms')
-    assert p99 <= 2.0
+    slope = np.polyfit(index * period, t - t[0], 1)[0]                    # no drift: the bag's clock rate
+    print(f'playback timing error p50 {np.median(error_ms):.3f} ms, p99 {p99:.3f} ms, clock rate {slope:.5f}')
+    assert p99 <= 2.0 and abs(slope - 1.0) < 1e-3
     assert result['messages'] == count
 
 

@@ -199,6 +199,11 @@ class CpgNode(Node):
                                       f'{self.settings["contact_timeout"]:g} s): zero velocity commanded')
 
 
+    def destroy_node(self):
+        self.get_logger().info(f'stopped after {self.controller.steps} steps, {self.commands_sent} commands')
+        return super().destroy_node()
+
+
 def main(args=None) -> int:
     return run(CpgNode, args)
 
