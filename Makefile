@@ -39,6 +39,7 @@ bench: $(STAMP)
 	$(PY) bench/bench_world_3d.py
 	$(PY) bench/bench_ros_latency.py
 	$(PY) bench/bench_lockstep.py
+	$(PY) bench/bench_bag.py
 
 clean:
 	rm -rf $(VENV) $(COLCON) build *.egg-info
