@@ -203,3 +203,39 @@ def test_unknown_message_types_and_bad_bags_are_refused_clearly(tmp_path):
     proc = subprocess.run([sys.executable, '-m', 'contour_net', 'bag', 'record', '-o', str(tmp_path / 'x')],
                           cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and 'nothing to record' in proc.stderr
+
+
+def test_a_bag_written_by_another_writer_plays_with_clock_and_loop(tmp_path):
+    """mcap-ros2's own Writer (its own CDR encoder, no metadata.yaml, no QoS metadata)."""
+    from mcap_ros2.writer import Writer as Ros2Writer
+
+    path = tmp_path / 'foreign.mcap'
+    t0 = 1_900_000_000_000_000_000
+    with open(path, 'wb') as stream:
+        writer = Ros2Writer(stream)
+        schema = writer.register_msgdef('std_msgs/msg/String', 'string data\n')
+        for i in range(50):
+            writer.write_message('/foreign', schema, {'data': f'm{i}'}, log_time=t0 + i * 10_000_000)
+        writer.finish()
+    harness = RosHarness()
+    received, clocks = [], []
+    node = Node('foreign_probe', context=harness.context)
+    node.create_subscription(String, '/foreign', lambda m: received.append(m.data), OBSERVER_QOS)
+    from rosgraph_msgs.msg import Clock
+    node.create_subscription(Clock, '/clock', lambda m: clocks.append(m.clock.sec * 10**9 + m.clock.nanosec), 10)
+    harness.nodes.append(node)
+    harness.executor.add_node(node)
+    stop = threading.Event()
+    result = {}
+    player = threading.Thread(target=lambda: result.update(play(
+        path, loop=True, clock_hz=100.0, domain_id=unique_domain_id(), stop=stop, wait_for_subscribers=10.0)))
+    player.start()
+    try:
+        assert harness.spin_until(lambda: len(received) >= 100, timeout=60)     # twice round the loop
+    finally:
+        stop.set()
+        player.join(timeout=10)
+        harness.close()
+    assert received[:100] == [f'm{i}' for i in range(50)] * 2
+    assert result['loops'] >= 2
+    assert len(clocks) >= 20 and all(t0 <= c <= t0 + 600_000_000 for c in clocks)   # bag time, not wall time

@@ -35,6 +35,7 @@ def play(path, rate: float = 1.0, loop: bool = False, start_offset: float = 0.0,
     """
     import rclpy
     from rclpy.context import Context
+    from builtin_interfaces.msg import Time
     from rosgraph_msgs.msg import Clock
 
     if not rate > 0:
@@ -80,7 +81,7 @@ def play(path, rate: float = 1.0, loop: bool = False, start_offset: float = 0.0,
                     now = time.perf_counter_ns()
                     if clock_pub is not None and now >= next_clock:
                         bag_now = start_ns + int((now - t0) * rate)
-                        clock_pub.publish(Clock(clock={'sec': bag_now // 10**9, 'nanosec': bag_now % 10**9}))
+                        clock_pub.publish(Clock(clock=Time(sec=bag_now // 10**9, nanosec=bag_now % 10**9)))
                         next_clock = now + 1e9 / clock_hz
                     wait = planned - now
                     if wait <= 0 or stop.is_set():
