@@ -144,7 +144,8 @@ def replay(workdir, domain, count, period_ns):
     harness = RosHarness(domain_id=domain)
     received = []
     node = Node('timing', context=harness.context)
-    node.create_subscription(String, '/timed', lambda m: received.append((int(m.data), time.perf_counter_ns())),
+    # the arrival time DDS stamps on each message, not when this process's callback ran
+    node.create_subscription(String, '/timed', lambda m, info: received.append((int(m.data), info['received_timestamp'])),
                              OBSERVER_QOS)
     harness.nodes.append(node)
     harness.executor.add_node(node)

@@ -18,6 +18,11 @@ from .qos import parse_profiles, playback_qos
 from .storage import BagError, bag_files, read_file
 
 
+# A sleeping process wakes up to about a millisecond late on a busy machine, so the player
+# sleeps until SPIN_NS before each message and spins the rest (docs/BAGS.md).
+SPIN_NS = 2_000_000
+
+
 def _ordered(path, topics):
     """The bag's messages in log-time order (files are merged; each is mostly in order already)."""
     messages = [m for file in bag_files(path) for m in read_file(file, topics)]
@@ -86,9 +91,9 @@ def play(path, rate: float = 1.0, loop: bool = False, start_offset: float = 0.0,
                     wait = planned - now
                     if wait <= 0 or stop.is_set():
                         break
-                    if wait > 1_000_000:          # sleep most of the wait, spin the last 0.5 ms
+                    if wait > SPIN_NS:            # sleep most of the wait, spin the last SPIN_NS
                         cap = 1e9 / clock_hz if clock_hz else 5e7
-                        time.sleep(min(wait - 500_000, cap) / 1e9)
+                        time.sleep(min(wait - SPIN_NS, cap) / 1e9)
                 if stop.is_set():
                     break
                 publishers[message.topic].publish(message.data)
