@@ -22,7 +22,6 @@ import signal
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 
 import numpy as np
@@ -38,9 +37,8 @@ from std_msgs.msg import String  # noqa: E402
 
 from contour_net.bag.info import bag_info  # noqa: E402
 from contour_net.bag.msgdefs import message_definition  # noqa: E402
-from contour_net.bag.play import play  # noqa: E402
 from contour_net.bag.storage import BagWriter, TopicInfo  # noqa: E402
-from contour_net.nodes.ros_params import CONTROL_QOS, OBSERVER_QOS  # noqa: E402
+from contour_net.nodes.ros_params import OBSERVER_QOS  # noqa: E402
 from ros_harness import RosHarness  # noqa: E402
 
 

@@ -26,7 +26,7 @@ from contour_net.nodes.classifier_node import ClassifierNode  # noqa: E402
 from contour_net.nodes.cpg_node import CpgNode  # noqa: E402
 from contour_net.nodes.ros_params import CONTROL_QOS, LATCHED_QOS, stamp_to_ns  # noqa: E402
 from contour_net.params import ParameterError, default_params  # noqa: E402
-from contour_net.tracing import count_rising_edges, run_closed_loop  # noqa: E402
+from contour_net.tracing import run_closed_loop  # noqa: E402
 from sim_bridge.sim_node import SimNode  # noqa: E402
 from sim_bridge.simulated_antenna import SimulatedAntenna  # noqa: E402
 
