@@ -145,8 +145,7 @@ def replay(workdir, domain, count, period_ns):
     # the arrival time DDS stamps on each message, not when this process's callback ran
     node.create_subscription(String, '/timed', lambda m, info: received.append((int(m.data), info['received_timestamp'])),
                              OBSERVER_QOS)
-    harness.nodes.append(node)
-    harness.executor.add_node(node)
+    harness.add_node(node)
     env = {**os.environ, 'ROS_DOMAIN_ID': str(domain), 'PYTHONPATH': ROOT}
     player = subprocess.Popen([sys.executable, '-m', 'contour_net.bag', 'play', path, '--delay', '3'], cwd=ROOT,
                               env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)

@@ -61,9 +61,7 @@ def in_process(executor_class, steps, seed) -> float:
         harness.add(ClassifierNode)
         harness.add(CpgNode, {'wait_for_subscribers': CPG_WAIT, 'contact_timeout': 30.0})
         harness.add(SimNode, {'seed': seed, 'max_steps': steps, 'wait_for_subscribers': SIM_WAIT})
-        clock = FrameClock(steps, context=harness.context)
-        harness.nodes.append(clock)
-        harness.executor.add_node(clock)
+        clock = harness.add_node(FrameClock(steps, context=harness.context))
         if not harness.spin_until(lambda: clock.t_last is not None, timeout=600):
             raise SystemExit(f'{executor_class.__name__}: only {clock.count} frames')
         return (steps - 1) / (clock.t_last - clock.t_first)
@@ -84,9 +82,7 @@ def processes(steps, seed) -> float:
                    '-p', f'wait_for_subscribers:={SIM_WAIT}'.replace("'", ''))]
     harness = RosHarness(domain_id=int(domain))
     try:
-        clock = FrameClock(steps, context=harness.context)
-        harness.nodes.append(clock)
-        harness.executor.add_node(clock)
+        clock = harness.add_node(FrameClock(steps, context=harness.context))
         if not harness.spin_until(lambda: clock.t_last is not None, timeout=600):
             raise SystemExit(f'processes: only {clock.count} frames')
         return (steps - 1) / (clock.t_last - clock.t_first)

@@ -3,18 +3,18 @@
 It does nothing cpg_node's shell would not also have to do (subscribe, build a 2-joint
 JointState, publish), so the latency ratio shows what the Contour-Net step adds.
 """
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 
-from contour_net.nodes.ros_params import CONTROL_QOS
+from contour_net.nodes.ros_params import CONTROL_QOS, run
 
 
 class EchoNode(Node):
-    def __init__(self):
-        super().__init__('echo_node')
+    NODE_NAME = 'echo_node'
+
+    def __init__(self, **node_options):
+        super().__init__(self.NODE_NAME, **node_options)
         self.pub = self.create_publisher(JointState, 'antenna/joint_commands', CONTROL_QOS)
         self.create_subscription(Bool, 'antenna/contact', self.echo, CONTROL_QOS)
 
@@ -24,17 +24,9 @@ class EchoNode(Node):
         self.pub.publish(out)
 
 
-def main():
-    rclpy.init()
-    node = EchoNode()
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+def main() -> int:
+    return run(EchoNode)          # the same main as the package's nodes
 
 
 if __name__ == '__main__':
-    main()
+    raise SystemExit(main())

@@ -32,6 +32,12 @@ class RosHarness:
         self.executor.add_node(node)
         return node
 
+    def add_node(self, node):
+        """A node made elsewhere (in this harness's context), spun and destroyed with the others."""
+        self.nodes.append(node)
+        self.executor.add_node(node)
+        return node
+
     def spin_until(self, condition, timeout: float) -> bool:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:

@@ -50,8 +50,7 @@ def test_a_live_run_recorded_is_read_back_byte_exact_by_another_reader(tmp_path,
     for topic, kind in (('/antenna/contact', Bool), ('/antenna/joint_commands', JointState)):
         probe.create_subscription(kind, topic, lambda data, info, t=topic: raw[t].append((data, info['source_timestamp'])),
                                   OBSERVER_QOS, raw=True)
-    harness.nodes.append(probe)
-    harness.executor.add_node(probe)
+    harness.add_node(probe)
     recorder = start_recorder(tmp_path / 'live', '--topics', '/antenna/contact', '/antenna/joint_commands',
                               '/antenna/joint_states', '--flush-interval', '0.2', env=env)
     try:
@@ -111,8 +110,7 @@ def test_playback_keeps_the_recorded_timing(tmp_path, env):
     node = Node('timing_probe', context=harness.context)
     node.create_subscription(String, '/timed', lambda m, info: received.append((int(m.data), info['received_timestamp'])),
                              OBSERVER_QOS)
-    harness.nodes.append(node)
-    harness.executor.add_node(node)
+    harness.add_node(node)
     player = subprocess.Popen([sys.executable, '-m', 'contour_net', 'bag', 'play', str(tmp_path / 'timed'),
                                '--delay', '2'], cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                               text=True)
@@ -144,8 +142,7 @@ def test_playback_at_double_rate_and_from_an_offset_with_remapping(tmp_path):
     node = Node('rate_probe', context=harness.context)
     node.create_subscription(String, '/elsewhere', lambda m: received.append((int(m.data), time.perf_counter_ns())),
                              OBSERVER_QOS)
-    harness.nodes.append(node)
-    harness.executor.add_node(node)
+    harness.add_node(node)
     player = threading.Thread(target=play, args=(tmp_path / 'timed',), kwargs=dict(
         rate=2.0, start_offset=1.0, remap={'/timed': '/elsewhere'}, domain_id=unique_domain_id(),
         wait_for_subscribers=10.0))
@@ -165,8 +162,7 @@ def test_a_recorder_killed_with_sigkill_loses_at_most_one_flush_interval(tmp_pat
     harness = RosHarness()
     node = Node('publisher', context=harness.context)
     pub = node.create_publisher(String, '/counter', CONTROL_QOS)
-    harness.nodes.append(node)
-    harness.executor.add_node(node)
+    harness.add_node(node)
     recorder = start_recorder(tmp_path / 'crash', '--topics', '/counter', '--flush-interval', str(flush), env=env)
     try:
         assert harness.spin_until(lambda: pub.get_subscription_count() > 0, timeout=30)
@@ -228,8 +224,7 @@ def test_a_bag_written_by_another_writer_plays_with_clock_and_loop(tmp_path):
     node.create_subscription(String, '/foreign', lambda m: received.append(m.data), OBSERVER_QOS)
     from rosgraph_msgs.msg import Clock
     node.create_subscription(Clock, '/clock', lambda m: clocks.append(m.clock.sec * 10**9 + m.clock.nanosec), 10)
-    harness.nodes.append(node)
-    harness.executor.add_node(node)
+    harness.add_node(node)
     stop = threading.Event()
     result = {}
     player = threading.Thread(target=lambda: result.update(play(

@@ -74,8 +74,7 @@ def lockstep_system(ros, dims, seed, steps, model_params=None, classifier=True):
                             + (['antenna/oscillator_event'] if classifier else [])})
     cls = ros.add(ClassifierNode) if classifier else None
     probe = Probe(ros.context)
-    ros.nodes.append(probe)
-    ros.executor.add_node(probe)
+    ros.add_node(probe)
     return sim, cpg, cls, probe
 
 
@@ -130,9 +129,7 @@ def test_classifier_label_equals_offline_classifier_on_same_samples(ros):
 
 def test_classifier_reset_service_clears_the_scan(ros):
     cls = ros.add(ClassifierNode)
-    client_node = Node('client', context=ros.context)
-    ros.nodes.append(client_node)
-    ros.executor.add_node(client_node)
+    client_node = ros.add_node(Node('client', context=ros.context))
     cls.scan.add_event([0.1, 0.2])
     cls.scan.add_reading(0, point=[1.0, 2.0, 3.0], distance=4.0)
     client = client_node.create_client(Trigger, 'classifier_node/reset')
@@ -186,8 +183,7 @@ def test_sim_and_classifier_refuse_bad_parameters(ros, tmp_path):
 def test_bad_commands_never_reach_the_simulated_antenna(ros, capfd):
     sim = ros.add(SimNode, {'dims': 3, 'seed': 0, 'mode': 'lockstep'})
     probe = Probe(ros.context)
-    ros.nodes.append(probe)
-    ros.executor.add_node(probe)
+    ros.add_node(probe)
     assert ros.spin_until(lambda: len(probe.joint_states) == 1, timeout=10)   # frame 0, awaiting a command
     start = sim.antenna.frame.joints.copy()
     bad = [JointState(name=['alpha', 'beta'], velocity=[float('nan'), 0.0]),
@@ -210,8 +206,7 @@ def test_bad_commands_never_reach_the_simulated_antenna(ros, capfd):
 def test_bad_normals_are_dropped_and_the_command_stays_finite(ros, capfd):
     cpg = ros.add(CpgNode, {'normal_phase': True, 'normal_wait': 0.05})
     probe = Probe(ros.context)
-    ros.nodes.append(probe)
-    ros.executor.add_node(probe)
+    ros.add_node(probe)
     assert ros.spin_until(lambda: probe.contact_pub.get_subscription_count() and cpg.command_pub.get_subscription_count(), 10)
     for value in (float('nan'), float('inf'), 0.0):
         normal = Vector3Stamped()
@@ -230,8 +225,7 @@ def test_bad_normals_are_dropped_and_the_command_stays_finite(ros, capfd):
 def test_watchdog_zeroes_the_command_when_contact_messages_stop(ros, capfd):
     cpg = ros.add(CpgNode, {'contact_timeout': 0.2})
     probe = Probe(ros.context)
-    ros.nodes.append(probe)
-    ros.executor.add_node(probe)
+    ros.add_node(probe)
     assert ros.spin_until(lambda: cpg.command_pub.get_subscription_count() > 0, 10)
     for _ in range(5):
         probe.contact_pub.publish(Bool(data=False))
@@ -248,8 +242,7 @@ def test_watchdog_zeroes_the_command_when_contact_messages_stop(ros, capfd):
 def test_commands_are_clamped_to_max_joint_velocity(ros):
     cpg = ros.add(CpgNode, {'max_joint_velocity': 0.05})
     probe = Probe(ros.context)
-    ros.nodes.append(probe)
-    ros.executor.add_node(probe)
+    ros.add_node(probe)
     assert ros.spin_until(lambda: cpg.command_pub.get_subscription_count() > 0, 10)
     for i in range(40):
         probe.contact_pub.publish(Bool(data=False))
@@ -262,8 +255,7 @@ def test_timer_mode_steps_the_oscillator_on_the_node_clock(ros):
     params = default_params(3)
     cpg = ros.add(CpgNode, {'step_mode': 'timer', 'contact_timeout': 30.0})
     probe = Probe(ros.context)
-    ros.nodes.append(probe)
-    ros.executor.add_node(probe)
+    ros.add_node(probe)
     assert ros.spin_until(lambda: probe.contact_pub.get_subscription_count() > 0, 10)
     probe.contact_pub.publish(Bool(data=False))            # one message; the timer keeps stepping
     assert ros.spin_until(lambda: len(probe.commands) >= 12, timeout=20)
@@ -281,8 +273,7 @@ def test_timer_mode_steps_the_oscillator_on_the_node_clock(ros):
 def test_realtime_sim_holds_still_without_commands_and_moves_with_them(ros):
     sim = ros.add(SimNode, {'dims': 3, 'seed': 0, 'mode': 'realtime', 'command_timeout': 0.2})
     probe = Probe(ros.context)
-    ros.nodes.append(probe)
-    ros.executor.add_node(probe)
+    ros.add_node(probe)
     assert ros.spin_until(lambda: len(probe.joint_states) >= 10, timeout=20)
     positions = np.array([m.position for m in probe.joint_states])
     assert np.all(positions == positions[0])               # no CPG: it holds still

@@ -53,9 +53,7 @@ def test_three_node_processes_trace_until_the_classifier_publishes_a_label():
     env = {**os.environ, 'ROS_DOMAIN_ID': str(domain), 'PYTHONUNBUFFERED': '1', 'RCUTILS_LOGGING_BUFFERED_STREAM': '0'}
     harness = RosHarness()          # the probe, in the same domain
     labels, confidences, frames = [], [], []
-    probe = Node('probe', context=harness.context)
-    harness.nodes.append(probe)
-    harness.executor.add_node(probe)
+    probe = harness.add_node(Node('probe', context=harness.context))
     probe.create_subscription(String, 'antenna/shape_label', lambda m: labels.append(m.data), LATCHED_QOS)
     probe.create_subscription(Float32, 'antenna/shape_confidence', lambda m: confidences.append(m.data), LATCHED_QOS)
     probe.create_subscription(JointState, 'antenna/joint_states', lambda m: frames.append(m.header.stamp), CONTROL_QOS)

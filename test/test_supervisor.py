@@ -26,6 +26,14 @@ def alive(pid: int) -> bool:
         return False
 
 
+def still_alive_after(pids, seconds: float) -> list:
+    """The pids still running once ``seconds`` have passed (or earlier, when none is)."""
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline and any(alive(pid) for pid in pids):
+        time.sleep(0.05)
+    return [pid for pid in pids if alive(pid)]
+
+
 def write_system(tmp_path, cpg_extra=(), sim_extra=(), name='system.yaml'):
     """A two-node lock-step system (no classifier) using the params files of config/."""
     lines = [
@@ -116,8 +124,7 @@ def frames_counter(domain):
     frames = []
     probe = Node('frame_probe', context=harness.context)
     probe.create_subscription(JointState, 'antenna/joint_states', frames.append, OBSERVER_QOS)
-    harness.nodes.append(probe)
-    harness.executor.add_node(probe)
+    harness.add_node(probe)
     return harness, frames
 
 
@@ -168,10 +175,7 @@ def test_sigint_to_the_supervisor_leaves_no_child_alive(tmp_path, env):
         assert len(pids) == 2 and all(alive(pid) for pid in pids)
         run.proc.send_signal(signal.SIGINT)
         assert run.proc.wait(timeout=10) == 0
-        deadline = time.monotonic() + 10
-        while time.monotonic() < deadline and any(alive(pid) for pid in pids):
-            time.sleep(0.05)
-        assert not [pid for pid in pids if alive(pid)]
+        assert not still_alive_after(pids, 10)
         run.wait_for(r'stopped cleanly', timeout=5)
         logs = tmp_path / 'logs'
         run_dir, = logs.iterdir()
@@ -188,10 +192,7 @@ def test_sigkill_to_the_supervisor_leaves_no_child_behind(tmp_path, env):
         assert len(pids) == 2
         run.proc.kill()
         run.proc.wait(timeout=5)
-        deadline = time.monotonic() + 10
-        while time.monotonic() < deadline and any(alive(pid) for pid in pids):
-            time.sleep(0.05)
-        assert not [pid for pid in pids if alive(pid)], 'orphans left behind'
+        assert not still_alive_after(pids, 10), 'orphans left behind'
     finally:
         run.close()
 
