@@ -6,7 +6,8 @@ with the sim time k * dt, in this order: ``/clock``, ``antenna/joint_states``, o
 steps ``antenna/contact_point``, ``antenna/contact_distance`` (3D) and
 ``antenna/contact_normal``, and last ``antenna/contact``.
 
-Both modes publish step 0 once every topic of ``wait_for_subscribers`` has a subscriber.
+Both modes publish step 0 once every topic of ``wait_for_subscribers`` has a subscriber (and,
+in lockstep, once a publisher of joint commands is matched).
 Modes: ``lockstep`` then takes exactly one command per step (step k+1 waits for the command of step
 k) and runs as fast as the nodes answer (a new contact subscriber that gets no answer for
 ``lockstep_timeout``, such as a respawned cpg_node, is sent the frame again); ``realtime`` steps on a wall timer at dt with the
@@ -30,7 +31,7 @@ from sensor_msgs.msg import JointState, Range
 from std_msgs.msg import Bool
 
 from contour_net.node_params import SIM_NODE_SETTINGS, defaults
-from contour_net.nodes.ros_params import CLOCK_QOS, CONTROL_QOS, declare, refuse_or_accept, run
+from contour_net.nodes.ros_params import CLOCK_QOS, CONTROL_QOS, declare, refuse_or_accept, run, say_on_exit
 from contour_net.params import ParameterError
 
 from .simulated_antenna import SimulatedAntenna, command_velocity
@@ -72,7 +73,8 @@ class SimNode(Node):
             raise ParameterError('wait_for_subscribers', f'{unknown} are not topics of sim_node; '
                                  f'known: {", ".join(publishers)}')
         self.waited_for = [publishers[t] for t in s['wait_for_subscribers']]
-        self.create_subscription(JointState, 'antenna/joint_commands', self._on_command, CONTROL_QOS)
+        self.command_sub = self.create_subscription(JointState, 'antenna/joint_commands', self._on_command,
+                                                    CONTROL_QOS)
 
         self.awaiting_command = False     # lockstep: the current frame is out, its command is not in
         self.frame_sent_s = None
@@ -107,7 +109,10 @@ class SimNode(Node):
     # -- stepping -----------------------------------------------------------------------------
     def _start_when_subscribed(self) -> None:
         # A flag, not only destroy_timer: an executor may still hold a queued tick of this timer.
-        if not self.started and all(pub.get_subscription_count() > 0 for pub in self.waited_for):
+        # In lock-step a commander must be matched too: a recorder alone can satisfy the topic
+        # counts, and the CPG's first command would then find no reader here.
+        commander = self.settings['mode'] != 'lockstep' or self.command_sub.get_publisher_count() > 0
+        if not self.started and commander and all(pub.get_subscription_count() > 0 for pub in self.waited_for):
             self.started = True
             self.start_timer.cancel()
             self._publish_frame()
@@ -196,7 +201,7 @@ class SimNode(Node):
                                           throttle_duration_sec=max(WARN_EVERY_S, self.settings['lockstep_timeout']))
 
     def destroy_node(self):
-        self.get_logger().info(f'stopped after {self.antenna.step_count} steps')
+        say_on_exit(self, f'stopped after {self.antenna.step_count} steps')
         self.antenna.close()
         return super().destroy_node()
 

@@ -25,7 +25,7 @@ from std_msgs.msg import Bool
 from ..controller import ContourNetController
 from ..node_params import CPG_NODE_SETTINGS, defaults
 from ..params import CONTOUR_NET_PARAMS, ContourNetParams, ParameterError, default_params
-from .ros_params import CONTROL_QOS, declare, refuse_or_accept, run
+from .ros_params import CONTROL_QOS, declare, refuse_or_accept, run, say_on_exit
 
 OSCILLATOR_NAMES = ['hopf_x', 'hopf_y']
 WARN_EVERY_S = 2.0
@@ -200,7 +200,7 @@ class CpgNode(Node):
 
 
     def destroy_node(self):
-        self.get_logger().info(f'stopped after {self.controller.steps} steps, {self.commands_sent} commands')
+        say_on_exit(self, f'stopped after {self.controller.steps} steps, {self.commands_sent} commands')
         return super().destroy_node()
 
 

@@ -83,6 +83,15 @@ def refuse_or_accept(specs_by_name: dict, check_all=None):
     return callback
 
 
+def say_on_exit(node, text: str) -> None:
+    """A last log line: through the node's logger while its context lives, else on stderr (after
+    Ctrl-C the context is already shut down, and logging would fail to reach /rosout)."""
+    if node.context.ok():
+        node.get_logger().info(text)
+    else:
+        print(f'[{node.get_name()}] {text}', file=sys.stderr, flush=True)
+
+
 def stamp_to_ns(stamp) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
