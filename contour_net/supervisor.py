@@ -49,8 +49,11 @@ class SystemFileError(ValueError):
 
 class _LineDict(dict):
     """A mapping that remembers the line of each key (for messages that point at the file)."""
-    line = 0
-    lines: dict
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.line = 0
+        self.lines = {}
 
 
 class _LineLoader(yaml.SafeLoader):
@@ -61,7 +64,6 @@ def _construct_line_mapping(loader, node):
     loader.flatten_mapping(node)
     mapping = _LineDict()
     mapping.line = node.start_mark.line + 1
-    mapping.lines = {}
     for key_node, value_node in node.value:
         key = loader.construct_object(key_node, deep=True)
         mapping[key] = loader.construct_object(value_node, deep=True)

@@ -242,6 +242,14 @@ def test_a_bad_system_file_starts_no_process(tmp_path, env):
     assert 'started' not in proc.stdout and not (tmp_path / 'logs').exists()
 
 
+def test_a_file_with_nodes_only_takes_the_defaults(tmp_path):
+    path = tmp_path / 'minimal.yaml'
+    path.write_text('nodes:\n  - name: cpg_node\n    module: contour_net.nodes.cpg_node\n')
+    system = load_system(path)
+    assert system.name == 'minimal' and system.ready_timeout == 30.0 and system.nodes[0].respawn is False
+    assert system.nodes[0].ros_args == ['-r', '__node:=cpg_node', '-r', '__ns:=/']
+
+
 def test_the_shipped_system_files_load():
     for name in ('system_3d.yaml', 'system_2d.yaml', 'system_real_antenna.yaml'):
         system = load_system(os.path.join(CONFIG, name))
