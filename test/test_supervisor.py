@@ -284,3 +284,22 @@ def test_the_demo_recognises_its_object_and_exits_cleanly(tmp_path, env):
     assert re.search(r'the classifier decided at the 35th', proc.stdout)
     assert (tmp_path / 'demo_trace.png').stat().st_size > 10_000
     assert 'stopped cleanly' in proc.stdout
+
+
+def test_respawn_backs_off_and_gives_up_after_max_respawns(tmp_path, env):
+    system = write_system(tmp_path, cpg_extra=['respawn: true', 'respawn_delay: 0.3', 'max_respawns: 2'])
+    run = Running(system, env)
+    try:
+        start = 0
+        for delay, count in ((0.3, 1), (0.6, 2)):
+            match, start = run.wait_for(r'started cpg_node \(pid (\d+)\)', start=start)
+            os.kill(int(match.group(1)), signal.SIGKILL)
+            _, start = run.wait_for(rf'respawning cpg_node in {delay:g} s \({count} of 2\)', timeout=10, start=start)
+        match, start = run.wait_for(r'started cpg_node \(pid (\d+)\) \(respawn 2\)', start=start)
+        os.kill(int(match.group(1)), signal.SIGKILL)
+        run.wait_for(r'ERROR: cpg_node exited 3 times; giving up \(max_respawns 2\)', timeout=10, start=start)
+        run.proc.send_signal(signal.SIGINT)
+        assert run.proc.wait(timeout=20) == 1                 # giving up is a failure
+        assert not still_alive_after(run.pids(), 10)
+    finally:
+        run.close()
