@@ -286,3 +286,31 @@ def test_realtime_sim_holds_still_without_commands_and_moves_with_them(ros):
     assert ros.spin_until(lambda: len(probe.joint_states) >= count + 10, timeout=20)
     assert probe.joint_states[-1].position[1] > positions[0][1]   # it moved along beta
     assert sim.antenna.step_count >= 10
+
+
+def test_run_takes_a_failure_under_shutdown_for_the_requested_stop():
+    """Ctrl-C shuts the context down under a callback; rclpy then fails inside take_message. The
+    node's main must exit 0 for that (the supervisor counts a non-zero exit as a failure), and
+    still raise a real error."""
+    import rclpy
+
+    from contour_net.nodes.ros_params import run
+
+    class Stopper(Node):
+        NODE_NAME = 'stopper'
+
+        def __init__(self):
+            super().__init__(self.NODE_NAME)
+            self.create_timer(0.01, self.tick)
+
+        def tick(self):
+            rclpy.try_shutdown()
+            raise RuntimeError('Unable to convert call argument (take after shutdown)')
+
+    class Broken(Stopper):
+        def tick(self):
+            raise RuntimeError('a real bug')
+
+    assert run(Stopper, args=[]) == 0
+    with pytest.raises(RuntimeError, match='a real bug'):
+        run(Broken, args=[])

@@ -110,6 +110,12 @@ def run(node_class, args=None) -> int:
             rclpy.spin(node)
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
+        except Exception:
+            # Ctrl-C shuts the context down from the signal handler; an executor in the middle
+            # of taking a message then fails inside rclpy (RuntimeError from take_message). That
+            # is the requested stop, not a failure of the node; anything else is re-raised.
+            if node.context.ok():
+                raise
         finally:
             node.destroy_node()
     except KeyboardInterrupt:
