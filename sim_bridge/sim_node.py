@@ -37,6 +37,7 @@ from contour_net.params import ParameterError
 from .simulated_antenna import SimulatedAntenna, command_velocity
 
 WARN_EVERY_S = 2.0
+FIRST_FRAME_RESEND_S = 0.5
 RUNTIME_SETTINGS = ('command_timeout', 'max_steps', 'lockstep_timeout')
 
 
@@ -80,6 +81,7 @@ class SimNode(Node):
         self.frame_sent_s = None
         self.latest_command = None        # realtime: (velocity, monotonic time received)
         self.dropped_commands = 0
+        self.commands_received = 0
         self.finished = False
         self.started = False
         self.new_listener = False         # a contact subscriber matched since the current frame went out
@@ -127,6 +129,7 @@ class SimNode(Node):
             self.get_logger().warning(f'dropped a joint command: {exc} ({self.dropped_commands} so far)',
                                       throttle_duration_sec=WARN_EVERY_S)
             return
+        self.commands_received += 1
         if self.settings['mode'] == 'realtime':
             self.latest_command = (velocity, time.monotonic())
         elif self.awaiting_command:
@@ -186,19 +189,25 @@ class SimNode(Node):
             self.new_listener = True
 
     def _check_stall(self) -> None:
-        if self.awaiting_command and self.frame_sent_s is not None:
-            waited = time.monotonic() - self.frame_sent_s
-            if waited > self.settings['lockstep_timeout'] and self.new_listener:
-                # A new contact subscriber (e.g. a respawned cpg_node) never saw this frame, and
-                # no command came for it: send it again. Without a new subscriber a re-send could
-                # make a slow CPG step twice, so then sim_node only warns.
-                self.get_logger().warning(f'lockstep: re-sending step {self.antenna.step_count} to a new '
-                                          f'subscriber after {waited:.1f} s without a command')
-                self._publish_frame()
-            elif waited > self.settings['lockstep_timeout']:
-                self.get_logger().warning(f'lockstep: no joint command for step {self.antenna.step_count} '
-                                          f'after {waited:.1f} s; is cpg_node running?',
-                                          throttle_duration_sec=max(WARN_EVERY_S, self.settings['lockstep_timeout']))
+        if not (self.awaiting_command and self.frame_sent_s is not None):
+            return
+        waited = time.monotonic() - self.frame_sent_s
+        # Step 0 can go out while a subscriber's match is still under way (a recorder's
+        # subscription can complete the counts first); it is re-sent sooner than a lost step.
+        first = self.antenna.step_count == 0 and not self.commands_received
+        limit = min(FIRST_FRAME_RESEND_S, self.settings['lockstep_timeout']) if first else self.settings['lockstep_timeout']
+        if waited > limit and self.new_listener:
+            # A new contact subscriber (e.g. a respawned cpg_node) never saw this frame, and no
+            # command came for it: send it again. Without a new subscriber a re-send could make a
+            # slow CPG step twice, so then sim_node only warns.
+            log = self.get_logger().info if first else self.get_logger().warning
+            log(f'lockstep: re-sending step {self.antenna.step_count} to a subscriber that matched after it '
+                f'went out ({waited:.1f} s without a command)')
+            self._publish_frame()
+        elif waited > self.settings['lockstep_timeout']:
+            self.get_logger().warning(f'lockstep: no joint command for step {self.antenna.step_count} '
+                                      f'after {waited:.1f} s; is cpg_node running?',
+                                      throttle_duration_sec=max(WARN_EVERY_S, self.settings['lockstep_timeout']))
 
     def destroy_node(self):
         say_on_exit(self, f'stopped after {self.antenna.step_count} steps')

@@ -84,12 +84,10 @@ def refuse_or_accept(specs_by_name: dict, check_all=None):
 
 
 def say_on_exit(node, text: str) -> None:
-    """A last log line: through the node's logger while its context lives, else on stderr (after
-    Ctrl-C the context is already shut down, and logging would fail to reach /rosout)."""
-    if node.context.ok():
-        node.get_logger().info(text)
-    else:
-        print(f'[{node.get_name()}] {text}', file=sys.stderr, flush=True)
+    """A last line on stderr, shaped like a log line. Not through the logger: during Ctrl-C the
+    context is being shut down from the signal handler, and logging would race its /rosout
+    publisher ("publisher's context is invalid")."""
+    print(f'[INFO] [{node.get_name()}]: {text}', file=sys.stderr, flush=True)
 
 
 def stamp_to_ns(stamp) -> int:
