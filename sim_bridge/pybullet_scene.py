@@ -187,16 +187,23 @@ def checked_velocity(velocity, n: int, what: str = 'velocity') -> np.ndarray:
     return velocity
 
 
-class OwnsScenes:
-    """Context-manager plumbing for a world that owns a ``ShardedScenes`` as ``self.scenes``."""
-
-    scenes: ShardedScenes
+class ClosesOnExit:
+    """Context-manager plumbing for anything with a ``close``: ``with X(...) as x:``."""
 
     def close(self) -> None:
-        self.scenes.close()
+        raise NotImplementedError
 
     def __enter__(self):
         return self
 
     def __exit__(self, *exc):
         self.close()
+
+
+class OwnsScenes(ClosesOnExit):
+    """A world that owns a ``ShardedScenes`` as ``self.scenes``."""
+
+    scenes: ShardedScenes
+
+    def close(self) -> None:
+        self.scenes.close()

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .pybullet_scene import checked_velocity
+from .pybullet_scene import ClosesOnExit, checked_velocity
 
 SHAPES = {2: ('triangle', 'square', 'star', 'circle'), 3: ('soccer_ball', 'cube', 'tetrahedron')}
 ALL_SHAPES = {2: ('triangle', 'square', 'star', 'circle'),
@@ -61,7 +61,7 @@ def scene_for(dims: int, shape: str, seed: int):
     return shape, random_scene(shape, rng, bearing=UNAIMED_BEARING_3D)
 
 
-class SimulatedAntenna:
+class SimulatedAntenna(ClosesOnExit):
     """One antenna against one object, stepped by joint velocity commands."""
 
     def __init__(self, dims: int, shape: str, seed: int, dt: float):
@@ -108,12 +108,6 @@ class SimulatedAntenna:
 
     def close(self) -> None:
         self.world.close()
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
 
 
 def command_velocity(names, velocity, joint_names) -> np.ndarray:
