@@ -147,7 +147,8 @@ def replay(workdir, domain, count, period_ns):
                              OBSERVER_QOS)
     harness.add_node(node)
     env = {**os.environ, 'ROS_DOMAIN_ID': str(domain), 'PYTHONPATH': ROOT}
-    player = subprocess.Popen([sys.executable, '-m', 'contour_net.bag', 'play', path, '--delay', '3'], cwd=ROOT,
+    player = subprocess.Popen([sys.executable, '-m', 'contour_net.bag', 'play', path, '--wait-for-subscribers', '30'],
+                              cwd=ROOT,
                               env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     harness.spin_until(lambda: len(received) == count, timeout=120)
     player.wait(timeout=60)

@@ -48,6 +48,9 @@ def add_bag_verbs(parser: argparse.ArgumentParser) -> None:
     p.add_argument('--clock', type=float, nargs='?', const=40.0, default=None, metavar='HZ',
                    help='publish /clock from the bag time (default 40 Hz)')
     p.add_argument('--delay', type=_seconds, default=0.0, metavar='S', help='wait before playing')
+    p.add_argument('--wait-for-subscribers', type=_seconds, default=0.0, metavar='S',
+                   help='first wait up to S seconds until every played topic has a subscriber '
+                        '(not in ros2 bag play: volatile topics lose what goes out before discovery)')
     p.set_defaults(bag_func='play')
 
     p = verbs.add_parser('info', help='duration, start, end, size and per topic type, count and rate')

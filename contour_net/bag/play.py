@@ -121,7 +121,7 @@ def main_play(args) -> int:
         remap[source] = target
     try:
         summary = play(Path(args.path), args.rate, args.loop, args.start_offset, args.topics, remap,
-                       args.clock, args.delay)
+                       args.clock, args.delay, wait_for_subscribers=args.wait_for_subscribers)
     except BagError as exc:
         print(f'contour-net bag play: {exc}', file=sys.stderr)
         return 2
