@@ -144,3 +144,41 @@ def test_bad_paths_and_corrupt_files_give_clear_errors(tmp_path):
     with pytest.raises(BagError, match='lists files that do not exist'):
         list(read_bag(bad_meta))
     assert os.path.isdir(tmp_path / 'exists')
+
+
+TOPICS = ['/antenna/contact', '/antenna/joint_states', '/antenna/contact_normal', '/rosout', '/parameter_events',
+          '/antenna/_debug', '/_hidden/contact', '/clock']
+
+
+@pytest.mark.parametrize('flags, expected', [
+    (['--topics', '/antenna/contact', '/clock'], ['/antenna/contact', '/clock']),
+    (['--all'], ['/antenna/contact', '/antenna/joint_states', '/antenna/contact_normal', '/clock']),
+    (['--all', '--include-hidden-topics'],
+     ['/antenna/contact', '/antenna/joint_states', '/antenna/contact_normal', '/antenna/_debug', '/_hidden/contact',
+      '/clock']),
+    (['--regex', 'contact'], ['/antenna/contact', '/antenna/contact_normal']),
+    (['--regex', 'contact', '--include-hidden-topics'], ['/antenna/contact', '/antenna/contact_normal',
+                                                          '/_hidden/contact']),
+    (['--regex', '^/antenna/', '--exclude-regex', 'normal'], ['/antenna/contact', '/antenna/joint_states']),
+    # a topic named explicitly is recorded even when hidden or excluded, as rosbag2 does
+    (['--topics', '/antenna/_debug', '/rosout', '--exclude-regex', 'debug'], ['/rosout', '/antenna/_debug']),
+])
+def test_record_selects_topics_by_rosbag2s_rules(flags, expected):
+    import argparse
+    from contour_net.bag.cli import add_bag_verbs
+    from contour_net.bag.record import TopicFilter
+    parser = argparse.ArgumentParser()
+    add_bag_verbs(parser)
+    args = parser.parse_args(['record', *flags])
+    select = TopicFilter(args.topics or (), args.all, args.regex, args.exclude_regex,
+                          include_hidden=args.include_hidden_topics)
+    assert [t for t in TOPICS if select(t)] == expected
+
+
+def test_record_refuses_an_empty_selection_and_a_bad_regex():
+    import re
+    from contour_net.bag.record import TopicFilter
+    with pytest.raises(ValueError, match='nothing to record'):
+        TopicFilter()
+    with pytest.raises(re.error):
+        TopicFilter(regex='(')

@@ -30,6 +30,8 @@ def add_bag_verbs(parser: argparse.ArgumentParser) -> None:
     p.add_argument('--all', action='store_true', help='every topic (except /rosout, /parameter_events, hidden ones)')
     p.add_argument('--regex', metavar='RE', help='topics matching this regular expression')
     p.add_argument('--exclude-regex', metavar='RE', help='leave out topics matching this')
+    p.add_argument('--include-hidden-topics', action='store_true',
+                   help='let --all and --regex take hidden topics too (a name part starting with _)')
     p.add_argument('--max-bag-size', type=_size, default=0, metavar='BYTES', help='split files at this size (0: never)')
     p.add_argument('--max-bag-duration', type=_seconds, default=0.0, metavar='S',
                    help='split files after this long (0: never)')

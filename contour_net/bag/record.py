@@ -140,7 +140,8 @@ def record(output, select: TopicFilter, compression='zstd', max_bag_size=0, max_
 
 def main_record(args) -> int:
     try:
-        select = TopicFilter(args.topics or (), args.all, args.regex, args.exclude_regex)
+        select = TopicFilter(args.topics or (), args.all, args.regex, args.exclude_regex,
+                             include_hidden=args.include_hidden_topics)
     except (ValueError, re.error) as exc:
         print(f'contour-net bag record: {exc}', file=sys.stderr)
         return 2
