@@ -8,9 +8,12 @@
   rate     - one publisher here at rising rates to a recorder process: the highest rate with
              nothing lost;
   replay   - `bag play` (a process) of messages 10 ms and 1 ms apart into a subscriber here:
-             inter-message timing error (arrival intervals against recorded intervals), p50/p99.
+             inter-message timing error (arrival intervals against recorded intervals), p50/p99;
+  readahead - the player's own publish lateness (publish call against its planned time) fed by
+             its read-ahead thread from the file, against the same loop fed from a list already
+             in memory (the baseline: no reading at all), one after the other in one run.
 
-    .venv/bin/python bench/bench_bag.py [--seconds 10]
+    .venv/bin/python bench/bench_bag.py [--seconds 10] [--parts offline system rate replay]
 """
 from __future__ import annotations
 
@@ -133,17 +136,22 @@ def highest_rate(workdir, domain, rates=(1000, 2000, 5000, 10000, 20000), second
 
 
 def replay(workdir, domain, count, period_ns):
-    """`contour-net bag play` as a process of its own; the subscriber here times the arrivals."""
+    """`contour-net bag play` as a process of its own; the subscriber here times the arrivals.
+
+    The messages carry 150 bytes of padding and the chunks are 64 KiB (a recorder's are about a
+    flush interval of data), so playback crosses a chunk every ~400 messages, as in a real run.
+    """
     path = os.path.join(workdir, f'replay_{period_ns}')
-    with BagWriter(path, definitions=message_definition) as writer:
+    with BagWriter(path, definitions=message_definition, chunk_size=64 * 1024) as writer:
         writer.add_topic(TopicInfo('/timed', 'std_msgs/msg/String', '- history: 1\n  depth: 10\n  reliability: 1\n  durability: 2\n'))
         for i in range(count):
-            writer.write('/timed', serialize_message(String(data=str(i))), i * period_ns)
+            writer.write('/timed', serialize_message(String(data=f'{i} ' + 'x' * 150)), i * period_ns)
     harness = RosHarness(domain_id=domain)
     received = []
     node = Node('timing', context=harness.context)
     # the arrival time DDS stamps on each message, not when this process's callback ran
-    node.create_subscription(String, '/timed', lambda m, info: received.append((int(m.data), info['received_timestamp'])),
+    node.create_subscription(String, '/timed', lambda m, info: received.append((int(m.data.split()[0]),
+                                                                                 info['received_timestamp'])),
                              OBSERVER_QOS)
     harness.add_node(node)
     env = {**os.environ, 'ROS_DOMAIN_ID': str(domain), 'PYTHONPATH': ROOT}
@@ -160,32 +168,84 @@ def replay(workdir, domain, count, period_ns):
     return len(received), float(np.median(error)), float(np.percentile(error, 99))
 
 
+def publish_lateness(workdir, domain, count=5000, period_ns=1_000_000, rounds=3):
+    """p50/p99 publish lateness (ms) of the player loop: streamed from the bag vs from a list."""
+    import threading
+    import rclpy
+    from rclpy.context import Context
+    from contour_net.bag.play import _ReadAhead, _publish_on_time
+    from contour_net.bag.storage import iter_log_time_order
+    path = os.path.join(workdir, 'readahead')
+    with BagWriter(path, definitions=message_definition, chunk_size=64 * 1024) as writer:
+        writer.add_topic(TopicInfo('/timed', 'std_msgs/msg/String', '- history: 1\n  depth: 10\n  reliability: 1\n  durability: 2\n'))
+        for i in range(count):
+            writer.write('/timed', serialize_message(String(data=f'{i} ' + 'x' * 150)), i * period_ns)
+    context = Context()
+    rclpy.init(context=context, domain_id=domain)
+    node = rclpy.create_node('readahead_bench', context=context)
+    publishers = {'/timed': node.create_publisher(String, '/timed', 10)}
+    results = {'streamed': [], 'in memory': []}
+    try:
+        for _ in range(rounds):
+            for name in results:
+                late = []
+                def on_publish(topic, data, planned, actual):
+                    late.append((actual - planned) / 1e6)
+                if name == 'streamed':
+                    # depth 500 < count: the thread reads chunks (every ~400 messages) while playing
+                    source = _ReadAhead(iter_log_time_order(path), depth=500)
+                    _publish_on_time(iter(source), publishers, 0, 1.0, None, None, threading.Event(), on_publish)
+                    source.close()
+                else:
+                    messages = list(iter_log_time_order(path))
+                    _publish_on_time(messages, publishers, 0, 1.0, None, None, threading.Event(), on_publish)
+                results[name].extend(late)
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    return {name: (float(np.median(v)), float(np.percentile(v, 99))) for name, v in results.items()}
+
+
+PARTS = ('offline', 'system', 'rate', 'replay', 'readahead')
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--seconds', type=float, default=10.0, help='stepping time of the 1 kHz system run')
+    parser.add_argument('--parts', nargs='+', choices=PARTS, default=list(PARTS), help='which measurements to run')
     args = parser.parse_args()
     domain = 150 + os.getpid() % 80
     workdir = tempfile.mkdtemp(prefix='bench_bag_')
     try:
-        ours, bare = offline(workdir)
-        info, frames, published = system_at_1khz(workdir, args.seconds, domain)
-        rates = highest_rate(workdir, domain)
+        offline_rates = offline(workdir) if 'offline' in args.parts else None
+        system = system_at_1khz(workdir, args.seconds, domain) if 'system' in args.parts else None
+        rates = highest_rate(workdir, domain) if 'rate' in args.parts else []
         replays = [(period, *replay(workdir, domain, count, period)) for period, count in
-                   ((10_000_000, 1000), (1_000_000, 3000))]
+                   ((10_000_000, 1000), (1_000_000, 3000))] if 'replay' in args.parts else []
+        lateness = publish_lateness(workdir, domain) if 'readahead' in args.parts else None
     finally:
         shutil.rmtree(workdir, ignore_errors=True)
     print(f'# {time.strftime("%Y-%m-%d")} {platform.node()} {platform.machine()}, {os.cpu_count()} cores, '
           f'Python {platform.python_version()}')
-    print(f'offline write: BagWriter {ours:,.0f} msg/s, bare mcap Writer {bare:,.0f} msg/s, ratio {ours / bare:.2f}')
-    print(f'system at 1 kHz ({args.seconds:g} s): {frames} of {published} frames sim_node published recorded '
-          f'({"none lost" if frames == published else f"{(published or 0) - frames} lost"}); per topic:')
-    for name, entry in sorted(info['topics'].items()):
-        print(f'    {name:28s} {entry["count"]:7d}  {entry["rate_hz"]:8.1f} Hz')
+    if offline_rates:
+        ours, bare = offline_rates
+        print(f'offline write: BagWriter {ours:,.0f} msg/s, bare mcap Writer {bare:,.0f} msg/s, ratio {ours / bare:.2f}')
+    if system:
+        info, frames, published = system
+        print(f'system at 1 kHz ({args.seconds:g} s): {frames} of {published} frames sim_node published recorded '
+              f'({"none lost" if frames == published else f"{(published or 0) - frames} lost"}); per topic:')
+        for name, entry in sorted(info['topics'].items()):
+            print(f'    {name:28s} {entry["count"]:7d}  {entry["rate_hz"]:8.1f} Hz')
     for rate, achieved, sent, got in rates:
         print(f'rate {rate:6d}/s (achieved {achieved:8.0f}/s): sent {sent:6d}, recorded {got:6d}, lost {sent - got}')
     for period, received, p50, p99 in replays:
         print(f'replay, messages {period / 1e6:g} ms apart: {received} received, inter-message timing error '
               f'p50 {p50:.3f} ms, p99 {p99:.3f} ms')
+    if lateness:
+        (s50, s99), (m50, m99) = lateness['streamed'], lateness['in memory']
+        print(f'player publish lateness, 1 ms apart, 3 x 5000: streamed (read-ahead 500 deep) p50 {s50:.3f} ms, '
+              f'p99 {s99:.3f} ms; from a list in memory p50 {m50:.3f} ms, p99 {m99:.3f} ms; '
+              f'p99 ratio {s99 / m99:.2f}')
 
 
 if __name__ == '__main__':

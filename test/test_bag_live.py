@@ -115,8 +115,10 @@ def test_playback_keeps_the_recorded_timing(tmp_path, env):
                                '--wait-for-subscribers', '30'], cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                               text=True)
     try:
-        assert harness.spin_until(lambda: len(received) == count, timeout=60)
+        arrived = harness.spin_until(lambda: len(received) == count, timeout=60)
         out, _ = player.communicate(timeout=30)
+        missing = sorted(set(range(count)) - {i for i, _ in received})
+        assert arrived, f'{len(received)} of {count} arrived, missing {missing[:20]}; player: {out}'
     finally:
         if player.poll() is None:
             player.kill()
@@ -134,11 +136,11 @@ def test_playback_keeps_the_recorded_timing(tmp_path, env):
           f'clock rate {slope:.5f}')
     # The 2 ms p99 target is measured by bench/bench_bag.py (docs/BENCHMARKS.md) on a quiet machine;
     # this test runs on shared ones, so it asks what holds under any load that still lets the test
-    # run: the bag's clock rate, and 99 % of the messages nearer their own 10 ms slot than a
-    # neighbour's (with two busy loops hogging both cores, p99 stayed under 5 ms: 2.7-4.8 ms; a
-    # player that bursts, sleeps whole periods or drifts fails).
+    # run: the bag's clock rate, most messages nearer their own 10 ms slot than a neighbour's and
+    # 99 % within a slot of it (with three busy loops on the two cores: median 1.0-1.8 ms, p99
+    # 3.0-6.3 ms). A player that bursts, sleeps whole periods or drifts fails.
     assert abs(slope - 1.0) < 1e-3
-    assert np.percentile(lateness_ms, 99) < period / 2e6
+    assert np.median(lateness_ms) < period / 2e6 and np.percentile(lateness_ms, 99) < period / 1e6
 
 
 def test_playback_at_double_rate_and_from_an_offset_with_remapping(tmp_path):

@@ -182,3 +182,66 @@ def test_record_refuses_an_empty_selection_and_a_bad_regex():
         TopicFilter()
     with pytest.raises(re.error):
         TopicFilter(regex='(')
+
+
+def test_playback_order_is_log_time_across_files_and_chunks(tmp_path):
+    """Messages written out of log-time order (two topics with their own delays, as a recorder
+    sees them), in small chunks and split over files: the player's reader gives them back sorted
+    by log time, each exactly once; topics and start time come from the summaries."""
+    from contour_net.bag.storage import bag_contents, iter_log_time_order
+    rng = np.random.default_rng(7)
+    written = []
+    with BagWriter(tmp_path / 'shuffled', definitions=message_definition, chunk_size=4096,
+                   max_bag_size=60_000) as writer:
+        writer.add_topic(TopicInfo('/antenna/joint_states', 'sensor_msgs/msg/JointState', QOS))
+        writer.add_topic(TopicInfo('/antenna/contact', 'std_msgs/msg/Bool', QOS))
+        writer.add_topic(TopicInfo('/antenna/unused', 'std_msgs/msg/Bool', QOS))
+        for i in range(3000):
+            topic = '/antenna/contact' if i % 3 == 0 else '/antenna/joint_states'
+            data = serialize_message(Bool(data=bool(i % 2)) if i % 3 == 0 else joint_state(i))
+            t = 10**18 + i * 1_000_000 + int(rng.integers(-40, 40)) * 1_000_000    # up to ±40 ms late/early
+            writer.write(topic, data, t)
+            written.append((t, topic, data))
+    assert len(list((tmp_path / 'shuffled').glob('*.mcap'))) >= 3
+    got = [(m.log_time, m.topic, m.data) for m in iter_log_time_order(tmp_path / 'shuffled')]
+    assert [t for t, _, _ in got] == sorted(t for t, _, _ in written)
+    assert sorted(got) == sorted(written)
+    contents = bag_contents(tmp_path / 'shuffled')
+    assert sorted(contents.topics) == ['/antenna/contact', '/antenna/joint_states']   # no messages: left out
+    assert contents.topics['/antenna/contact'].type == 'std_msgs/msg/Bool'
+    assert contents.topics['/antenna/contact'].offered_qos_profiles == QOS
+    assert contents.start == min(t for t, _, _ in written)
+    later = contents.start + 1_000_000_000
+    only_contact = [m.log_time for m in iter_log_time_order(tmp_path / 'shuffled', {'/antenna/contact'}, later)]
+    assert only_contact == sorted(t for t, topic, _ in written if topic == '/antenna/contact' and t >= later)
+
+
+def test_playback_reads_a_long_bag_a_chunk_at_a_time(tmp_path):
+    """Peak memory while reading a 100 000-message bag for playback, against holding it in a list."""
+    import tracemalloc
+    from contour_net.bag.storage import iter_log_time_order
+    with BagWriter(tmp_path / 'long', definitions=message_definition) as writer:
+        writer.add_topic(TopicInfo('/antenna/contact', 'std_msgs/msg/Bool', QOS))
+        for i in range(100_000):
+            writer.write('/antenna/contact', bytes(100), i * 1_000_000)
+    tracemalloc.start()
+    try:
+        count = sum(1 for _ in iter_log_time_order(tmp_path / 'long'))
+        streaming_peak = tracemalloc.get_traced_memory()[1]
+        tracemalloc.reset_peak()
+        held = list(read_bag(tmp_path / 'long'))
+        list_peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert count == len(held) == 100_000
+    assert streaming_peak < list_peak / 4, (streaming_peak, list_peak)
+
+
+def test_playing_an_unfinished_file_names_it_and_recover(tmp_path):
+    from contour_net.bag.storage import bag_contents
+    write_bag(tmp_path / 'whole', count=500)
+    source = next((tmp_path / 'whole').glob('*.mcap'))
+    cut = tmp_path / 'cut.mcap'
+    cut.write_bytes(source.read_bytes()[:source.stat().st_size // 2])
+    with pytest.raises(BagError, match=r'cut\.mcap: not a finished, indexed MCAP file .*bag recover'):
+        bag_contents(cut)

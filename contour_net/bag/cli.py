@@ -53,6 +53,9 @@ def add_bag_verbs(parser: argparse.ArgumentParser) -> None:
     p.add_argument('--wait-for-subscribers', type=_seconds, default=0.0, metavar='S',
                    help='first wait up to S seconds until every played topic has a subscriber '
                         '(not in ros2 bag play: volatile topics lose what goes out before discovery)')
+    p.add_argument('--wait-for-all-acked', type=_seconds, default=2000.0, metavar='MS',
+                   help='at the end, wait up to MS milliseconds until the subscribers of reliable topics have '
+                        'acknowledged every message (0: no limit; default 2000)')
     p.set_defaults(bag_func='play')
 
     p = verbs.add_parser('info', help='duration, start, end, size and per topic type, count and rate')

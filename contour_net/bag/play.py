@@ -7,6 +7,8 @@ time, and ``--loop`` starts again at the end. Any rosbag2-layout MCAP bag plays,
 """
 from __future__ import annotations
 
+import itertools
+import queue
 import signal
 import sys
 import threading
@@ -15,43 +17,97 @@ from pathlib import Path
 
 from .msgdefs import UnknownMessageType, message_class
 from .qos import parse_profiles, playback_qos
-from .storage import BagError, bag_files, read_file
+from .storage import BagError, bag_contents, iter_log_time_order
 
 
 # A sleeping process wakes up to about a millisecond late on a busy machine, so the player
 # sleeps until SPIN_NS before each message and spins the rest (docs/BAGS.md).
 SPIN_NS = 2_000_000
 
+# A publisher sees a subscriber when its side of discovery is done; the subscriber drops what
+# arrives before its own side is (volatile: nothing from before it matched). That lagged by up to
+# 40 ms with both cores busy here, so after the subscribers appear the player waits this long more.
+DISCOVERY_SETTLE_S = 0.5
 
-def _ordered(path, topics):
-    """The bag's messages in log-time order (files are merged; each is mostly in order already)."""
-    messages = [m for file in bag_files(path) for m in read_file(file, topics)]
-    messages.sort(key=lambda m: m.log_time)
-    return messages
+# The last messages may still be on their way (or due a resend) when playing ends; a player that
+# exited at once lost the last of 400 in about half the runs here. It waits for the reliable
+# subscribers' acknowledgements first, this long at most (rosbag2's --wait-for-all-acked).
+ACK_TIMEOUT_S = 2.0
+
+
+class _ReadAhead:
+    """A bag's messages read by a background thread, at most ``depth`` ahead of the player.
+
+    Unpacking a chunk is Python work of milliseconds; done in line it would delay the publish
+    that needed it. The thread keeps the next messages ready while the player waits for their
+    time, and memory stays at ``depth`` messages however long the bag is.
+    """
+
+    _END = object()
+
+    def __init__(self, messages, depth: int = 20_000):
+        self._queue = queue.Queue(maxsize=depth)
+        self._closed = threading.Event()
+        self._error = None
+        self._thread = threading.Thread(target=self._fill, args=(messages,), name='bag-read-ahead', daemon=True)
+        self._thread.start()
+
+    def _put(self, item) -> bool:
+        while not self._closed.is_set():
+            try:
+                self._queue.put(item, timeout=0.1)
+                return True
+            except queue.Full:
+                pass
+        return False
+
+    def _fill(self, messages):
+        try:
+            for message in messages:
+                if not self._put(message):
+                    return
+        except BagError as exc:
+            self._error = exc
+        finally:
+            messages.close()                      # closes the bag's files if the player stopped early
+        self._put(self._END)
+
+    def __iter__(self):
+        while True:
+            item = self._queue.get()
+            if item is self._END:
+                if self._error is not None:
+                    raise self._error
+                return
+            yield item
+
+    def close(self):
+        self._closed.set()
+        self._thread.join()
 
 
 def play(path, rate: float = 1.0, loop: bool = False, start_offset: float = 0.0, topics=None, remap=None,
          clock_hz: float | None = None, delay: float = 0.0, stop: threading.Event | None = None,
-         domain_id: int | None = None, on_publish=None, wait_for_subscribers: float = 0.0) -> dict:
+         domain_id: int | None = None, on_publish=None, wait_for_subscribers: float = 0.0,
+         ack_timeout: float = ACK_TIMEOUT_S) -> dict:
     """Play until the end (or forever with ``loop``, until SIGINT/SIGTERM or ``stop``).
 
     on_publish(topic, data, planned_ns, actual_ns): called after each publish (for timing tests).
     wait_for_subscribers: wait up to this long for every topic to have a subscriber first.
+    ack_timeout: at the end, wait up to this long (0: no limit) until the subscribers of the
+    reliable topics acknowledged everything, so the last messages are not lost with the player.
     """
     import rclpy
     from rclpy.context import Context
-    from builtin_interfaces.msg import Time
+    from rclpy.duration import Duration
     from rosgraph_msgs.msg import Clock
 
     if not rate > 0:
         raise BagError(f'rate must be > 0, got {rate}')
     remap = dict(remap or {})
-    messages = _ordered(path, set(topics) if topics else None)
-    if not messages:
-        raise BagError(f'{path}: no messages to play' + (f' on {", ".join(topics)}' if topics else ''))
-    first = messages[0].log_time
-    start_ns = first + int(start_offset * 1e9)
-    messages = [m for m in messages if m.log_time >= start_ns]
+    topics = set(topics) if topics else None
+    contents = bag_contents(path, topics)               # types and QoS from the summaries
+    start_ns = contents.start + int(start_offset * 1e9)
     stop = stop or threading.Event()
     previous = {}
     if threading.current_thread() is threading.main_thread():
@@ -60,55 +116,78 @@ def play(path, rate: float = 1.0, loop: bool = False, start_offset: float = 0.0,
     rclpy.init(context=context, args=[], domain_id=domain_id, signal_handler_options=rclpy.SignalHandlerOptions.NO)
     node = rclpy.create_node('contour_net_player', context=context, start_parameter_services=False)
     publishers = {}
+    switch_interval = sys.getswitchinterval()
     try:
-        for message in messages:
-            if message.topic not in publishers:
-                try:
-                    msg_class = message_class(message.type)
-                except UnknownMessageType as exc:
-                    raise BagError(f'{path}: topic {message.topic} has unknown message type {message.type!r} '
-                                   f'({exc})') from None
-                publishers[message.topic] = node.create_publisher(
-                    msg_class, remap.get(message.topic, message.topic), playback_qos(parse_profiles(message.qos)))
+        for name, topic in sorted(contents.topics.items()):
+            try:
+                msg_class = message_class(topic.type)
+            except UnknownMessageType as exc:
+                raise BagError(f'{path}: topic {name} has unknown message type {topic.type!r} ({exc})') from None
+            publishers[name] = node.create_publisher(
+                msg_class, remap.get(name, name), playback_qos(parse_profiles(topic.offered_qos_profiles)))
         clock_pub = node.create_publisher(Clock, '/clock', 10) if clock_hz else None
-        deadline = time.monotonic() + wait_for_subscribers
-        while time.monotonic() < deadline and any(p.get_subscription_count() == 0 for p in publishers.values()):
-            time.sleep(0.01)
+        if wait_for_subscribers > 0:
+            deadline = time.monotonic() + wait_for_subscribers
+            while time.monotonic() < deadline and any(p.get_subscription_count() == 0 for p in publishers.values()):
+                time.sleep(0.01)
+            stop.wait(DISCOVERY_SETTLE_S)
         if delay > 0:
             stop.wait(delay)
         sent = loops = 0
+        sys.setswitchinterval(1e-4)                 # the read-ahead thread yields the GIL within 0.1 ms
         while not stop.is_set():
-            t0 = time.perf_counter_ns()
-            next_clock = 0.0
-            for message in messages:
-                planned = t0 + int((message.log_time - start_ns) / rate)
-                while True:
-                    now = time.perf_counter_ns()
-                    if clock_pub is not None and now >= next_clock:
-                        bag_now = start_ns + int((now - t0) * rate)
-                        clock_pub.publish(Clock(clock=Time(sec=bag_now // 10**9, nanosec=bag_now % 10**9)))
-                        next_clock = now + 1e9 / clock_hz
-                    wait = planned - now
-                    if wait <= 0 or stop.is_set():
-                        break
-                    if wait > SPIN_NS:            # sleep most of the wait, spin the last SPIN_NS
-                        cap = 1e9 / clock_hz if clock_hz else 5e7
-                        time.sleep(min(wait - SPIN_NS, cap) / 1e9)
-                if stop.is_set():
-                    break
-                publishers[message.topic].publish(message.data)
-                sent += 1
-                if on_publish is not None:
-                    on_publish(message.topic, message.data, planned, time.perf_counter_ns())
+            reader = _ReadAhead(iter_log_time_order(path, topics, start_ns))
+            try:
+                messages = iter(reader)
+                first = next(messages, None)            # files opened and a chunk unpacked before t0
+                if first is not None:
+                    sent += _publish_on_time(itertools.chain([first], messages), publishers, start_ns, rate,
+                                             clock_pub, clock_hz, stop, on_publish)
+            finally:
+                reader.close()
             loops += 1
             if not loop:
                 break
+        for publisher in publishers.values():
+            publisher.wait_for_all_acked(Duration(seconds=-1 if ack_timeout == 0 else ack_timeout))
     finally:
+        sys.setswitchinterval(switch_interval)
         node.destroy_node()
         rclpy.try_shutdown(context=context)
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     return {'messages': sent, 'loops': loops, 'topics': sorted(publishers)}
+
+
+def _publish_on_time(messages, publishers, start_ns, rate, clock_pub, clock_hz, stop, on_publish) -> int:
+    """Publish each message at its recorded offset from now (divided by rate); returns how many went out."""
+    from builtin_interfaces.msg import Time
+    from rosgraph_msgs.msg import Clock
+
+    sent = 0
+    t0 = time.perf_counter_ns()
+    next_clock = 0.0
+    for message in messages:
+        planned = t0 + int((message.log_time - start_ns) / rate)
+        while True:
+            now = time.perf_counter_ns()
+            if clock_pub is not None and now >= next_clock:
+                bag_now = start_ns + int((now - t0) * rate)
+                clock_pub.publish(Clock(clock=Time(sec=bag_now // 10**9, nanosec=bag_now % 10**9)))
+                next_clock = now + 1e9 / clock_hz
+            wait = planned - now
+            if wait <= 0 or stop.is_set():
+                break
+            if wait > SPIN_NS:                    # sleep most of the wait, spin the last SPIN_NS
+                cap = 1e9 / clock_hz if clock_hz else 5e7
+                time.sleep(min(wait - SPIN_NS, cap) / 1e9)
+        if stop.is_set():
+            break
+        publishers[message.topic].publish(message.data)
+        sent += 1
+        if on_publish is not None:
+            on_publish(message.topic, message.data, planned, time.perf_counter_ns())
+    return sent
 
 
 def main_play(args) -> int:
@@ -121,7 +200,8 @@ def main_play(args) -> int:
         remap[source] = target
     try:
         summary = play(Path(args.path), args.rate, args.loop, args.start_offset, args.topics, remap,
-                       args.clock, args.delay, wait_for_subscribers=args.wait_for_subscribers)
+                       args.clock, args.delay, wait_for_subscribers=args.wait_for_subscribers,
+                       ack_timeout=args.wait_for_all_acked / 1000)
     except BagError as exc:
         print(f'contour-net bag play: {exc}', file=sys.stderr)
         return 2

@@ -341,3 +341,74 @@ def recover(source, target) -> dict:
     return {'messages': sum(r.messages for r in reports), 'chunks': sum(r.chunks for r in reports),
             'truncated': [str(r.path) for r in reports if r.truncated],
             'problems': [r.problem for r in reports if r.truncated], 'output': str(Path(target))}
+
+
+# -- playing --------------------------------------------------------------------------------------
+
+@dataclass
+class BagContents:
+    """What a player needs before the first message: the topics with types and QoS, and the start."""
+
+    topics: dict                         # name -> TopicInfo, topics with at least one message
+    start: int                           # log time of the first message (ns)
+
+
+def _indexed_reader(path: Path, stream):
+    from mcap.exceptions import McapError
+    from mcap.reader import SeekingReader
+    reader = SeekingReader(stream)
+    try:
+        summary = reader.get_summary()
+    except (McapError, struct.error, EOFError, ValueError, OSError) as exc:
+        summary, problem = None, f'{type(exc).__name__}: {exc}'
+    else:
+        problem = 'no summary section'
+    if summary is None or not summary.chunk_indexes or summary.statistics is None:
+        raise BagError(f'{path}: not a finished, indexed MCAP file ({problem}); '
+                       f'`contour-net bag recover` makes a complete copy')
+    return reader, summary
+
+
+def bag_contents(path, topics=None) -> BagContents:
+    """The bag's topics and start time from each file's summary, without reading a message."""
+    found, start = {}, None
+    for file in bag_files(path):
+        with open(file, 'rb') as stream:
+            _, summary = _indexed_reader(file, stream)
+        counts = summary.statistics.channel_message_counts
+        for channel_id, channel in summary.channels.items():
+            if not counts.get(channel_id) or (topics is not None and channel.topic not in topics):
+                continue
+            schema = summary.schemas.get(channel.schema_id)
+            found.setdefault(channel.topic, TopicInfo(channel.topic, schema.name if schema else '',
+                                                      channel.metadata.get('offered_qos_profiles', '')))
+            first = summary.statistics.message_start_time
+            start = first if start is None else min(start, first)
+    if not found:
+        raise BagError(f'{path}: no messages to play' + (f' on {", ".join(sorted(topics))}' if topics else ''))
+    return BagContents(found, start)
+
+
+def _file_in_log_time_order(path: Path, topics, starting_at: int):
+    from mcap.exceptions import McapError
+    with open(path, 'rb') as stream:
+        reader, summary = _indexed_reader(path, stream)
+        try:
+            for schema, channel, record in reader.iter_messages(topics=topics, starting_at=starting_at,
+                                                                log_time_order=True):
+                yield BagMessage(channel.topic, schema.name if schema else '', record.data, record.log_time,
+                                 record.publish_time, channel.metadata.get('offered_qos_profiles', ''))
+        except (McapError, struct.error, EOFError, ValueError, OSError) as exc:
+            raise BagError(f'{path}: damaged MCAP ({type(exc).__name__}: {exc})') from None
+
+
+def iter_log_time_order(path, topics=None, starting_at: int = 0):
+    """A bag's messages in log-time order across all its files, read a chunk at a time.
+
+    Memory stays at a few chunks per file however long the bag is (mcap's index-driven reader,
+    merged over the files), so an hours-long run plays as well as a short one.
+    """
+    import heapq
+    topics = sorted(topics) if topics is not None else None
+    streams = [_file_in_log_time_order(file, topics, starting_at) for file in bag_files(path)]
+    yield from heapq.merge(*streams, key=lambda message: message.log_time)
