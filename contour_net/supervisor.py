@@ -345,9 +345,11 @@ class Supervisor:
         self._emit('supervisor', text, self._supervisor_log)
 
     def _emit(self, name: str, line: str, log) -> None:
+        """To the terminal as ``[name] line``; to the log file with the wall time it was seen
+        (seconds since the epoch, as launch's log files have it), for reading a run later."""
         with self._lock:
             print(f'[{name}] {line}', file=self.out, flush=True)
-            log.write(line + '\n')
+            log.write(f'{time.time():.6f} {line}\n')
 
     def _pump(self, child: Child, proc) -> None:
         with open(self.log_dir / f'{child.spec.name}.log', 'a', buffering=1) as log:

@@ -288,13 +288,18 @@ def test_realtime_sim_holds_still_without_commands_and_moves_with_them(ros):
     assert sim.antenna.step_count >= 10
 
 
-def test_run_takes_a_failure_under_shutdown_for_the_requested_stop():
+@pytest.mark.parametrize('executor_name', ['EventsExecutor', 'SingleThreadedExecutor'])
+def test_run_takes_a_failure_under_shutdown_for_the_requested_stop(executor_name):
     """Ctrl-C shuts the context down under a callback; rclpy then fails inside take_message. The
     node's main must exit 0 for that (the supervisor counts a non-zero exit as a failure), and
     still raise a real error."""
     import rclpy
 
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.experimental import EventsExecutor
+
     from contour_net.nodes.ros_params import run
+    executor_class = {'EventsExecutor': EventsExecutor, 'SingleThreadedExecutor': SingleThreadedExecutor}[executor_name]
 
     class Stopper(Node):
         NODE_NAME = 'stopper'
@@ -311,6 +316,6 @@ def test_run_takes_a_failure_under_shutdown_for_the_requested_stop():
         def tick(self):
             raise RuntimeError('a real bug')
 
-    assert run(Stopper, args=[]) == 0
+    assert run(Stopper, args=[], executor_class=executor_class) == 0
     with pytest.raises(RuntimeError, match='a real bug'):
-        run(Broken, args=[])
+        run(Broken, args=[], executor_class=executor_class)

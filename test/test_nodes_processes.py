@@ -10,6 +10,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 
 pytest.importorskip('rclpy')
@@ -82,3 +83,75 @@ def test_three_node_processes_trace_until_the_classifier_publishes_a_label():
     assert codes == [0, 0, 0], log            # SIGINT ends every node cleanly
     assert 'recognised cube' in output[0], output[0]
     print(f'cross-process: label after {len(frames)} frames in {elapsed:.1f} s')
+
+
+def search_turns(velocity, params):
+    """Measured turn per tick against one Euler step of the searching oscillator at radius r."""
+    turn = np.diff(np.unwrap(np.arctan2(velocity[:, 1], velocity[:, 0])))
+    r = np.linalg.norm(velocity[:-1], axis=1) / params.s1
+    expected = np.arctan(params.omega_searching * params.dt
+                         / (1 + params.dt * params.gamma * (params.mu_searching ** 2 - r ** 2)))
+    return turn, expected
+
+
+@pytest.mark.parametrize('clock', ['wall', 'sim'])
+def test_cpg_process_in_timer_mode_steps_on_its_clock_and_stops_on_sigterm(clock):
+    """cpg_node as a process on the executor node processes spin (ros_params.run), timer mode:
+    each command is one oscillator step; on sim time it steps only while /clock advances."""
+    from builtin_interfaces.msg import Time
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Bool
+
+    from contour_net.nodes.ros_params import CLOCK_QOS
+    from contour_net.params import default_params
+    params = default_params(3)
+    env = {**os.environ, 'ROS_DOMAIN_ID': str(unique_domain_id()), 'PYTHONUNBUFFERED': '1'}
+    harness = RosHarness()
+    commands = []
+    probe = harness.add_node(Node('timer_probe', context=harness.context))
+    probe.create_subscription(JointState, 'antenna/joint_commands', lambda m: commands.append(list(m.velocity)),
+                              CONTROL_QOS)
+    contact = probe.create_publisher(Bool, 'antenna/contact', CONTROL_QOS)
+    clock_pub = probe.create_publisher(Clock, '/clock', CLOCK_QOS)
+    sim_ns = [1_000_000_000]
+
+    def tick_clock(steps=1):
+        for _ in range(steps):
+            sim_ns[0] += int(params.dt * 1e9) // 4
+            clock_pub.publish(Clock(clock=Time(sec=sim_ns[0] // 10**9, nanosec=sim_ns[0] % 10**9)))
+            harness.spin_for(0.005)
+
+    cpg = start('contour_net.nodes.cpg_node', '--params-file', f'{CONFIG}/contour_net_3d.yaml',
+                '-p', 'step_mode:=timer', '-p', 'contact_timeout:=30.0',
+                *(['-p', 'use_sim_time:=true'] if clock == 'sim' else []), env=env)
+    try:
+        assert harness.spin_until(lambda: contact.get_subscription_count() > 0, timeout=30)
+        if clock == 'sim':
+            tick_clock(4)                                  # the node's clock starts at the first /clock
+        harness.spin_for(0.3)
+        contact.publish(Bool(data=False))
+        if clock == 'wall':
+            assert harness.spin_until(lambda: len(commands) >= 15, timeout=30)
+        else:
+            # the node's clock stands still without /clock: nothing beyond what one tick may give
+            harness.spin_for(1.0)
+            assert len(commands) <= 1
+            deadline = time.monotonic() + 60
+            while len(commands) < 15 and time.monotonic() < deadline:
+                tick_clock()
+            assert len(commands) >= 15
+            ticks = (sim_ns[0] - 1_000_000_000) / 1e9 / params.dt
+            assert len(commands) <= ticks + 1              # no more steps than sim time allows
+        turn, expected = search_turns(np.array(commands[:15]), params)
+        np.testing.assert_allclose(turn, expected, rtol=1e-9)
+    finally:
+        if cpg.poll() is None:
+            cpg.send_signal(signal.SIGTERM)
+        try:
+            out, _ = cpg.communicate(timeout=10)
+        except subprocess.TimeoutExpired:
+            cpg.kill()
+            out, _ = cpg.communicate()
+        harness.close()
+    assert cpg.returncode == 0, out                        # SIGTERM is a clean stop too
+    assert 'stopped after' in out, out

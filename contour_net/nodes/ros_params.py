@@ -8,7 +8,9 @@ are closed.
 """
 from __future__ import annotations
 
+import signal
 import sys
+import threading
 
 import rclpy
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType,
@@ -50,6 +52,11 @@ def descriptor_for(spec) -> ParameterDescriptor:
     return descriptor
 
 
+def _from_ros(spec, value):
+    """ROS cannot type an empty list: `-p topics:=[]` or `topics: []` arrives as 'not set' (None)."""
+    return [] if value is None and spec.kind is list else value
+
+
 def declare(node, specs, defaults: dict) -> dict:
     """Declare every spec with its default; return the checked values (raise ParameterError)."""
     values = {}
@@ -58,7 +65,7 @@ def declare(node, specs, defaults: dict) -> dict:
             parameter = node.declare_parameter(spec.name, defaults[spec.name], descriptor_for(spec))
         except Exception as exc:       # rclpy's InvalidParameterValue/TypeException: keep its reason
             raise ParameterError(spec.name, str(exc)) from None
-        values[spec.name] = spec.check(parameter.value)
+        values[spec.name] = spec.check(_from_ros(spec, parameter.value))
     return values
 
 
@@ -71,7 +78,7 @@ def refuse_or_accept(specs_by_name: dict, check_all=None):
             if spec is None:
                 continue
             try:
-                changes[parameter.name] = spec.check(parameter.value)
+                changes[parameter.name] = spec.check(_from_ros(spec, parameter.value))
             except ParameterError as exc:
                 return SetParametersResult(successful=False, reason=str(exc))
         if check_all is not None and changes:
@@ -94,30 +101,57 @@ def stamp_to_ns(stamp) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
-def run(node_class, args=None) -> int:
-    """The ros2/examples main: init, build the node (a refused parameter or unusable file
-    exits 2 with its reason), spin until Ctrl-C or shutdown, clean up."""
-    rclpy.init(args=args)
+def node_executor_class():
+    """The executor a node process spins: rclpy's EventsExecutor where this rclpy has it.
+
+    Across processes it runs the lock-step loop about twice as fast as SingleThreadedExecutor
+    (docs/BENCHMARKS.md); an rclpy without it gets the SingleThreadedExecutor.
+    """
+    try:
+        from rclpy.experimental import EventsExecutor
+    except ImportError:
+        from rclpy.executors import SingleThreadedExecutor
+        return SingleThreadedExecutor
+    return EventsExecutor
+
+
+def run(node_class, args=None, executor_class=None) -> int:
+    """The node process's main: init, build the node (a refused parameter or unusable file
+    exits 2 with its reason), spin until SIGINT/SIGTERM or shutdown, clean up, exit 0.
+
+    The executor is spun one callback at a time from this loop, with Python signal handlers
+    that only set a flag: EventsExecutor.spin() never returns to Python, so neither rclpy's
+    Ctrl-C handling nor a handler of ours would run under it.
+    """
+    stop = threading.Event()
+    rclpy.init(args=args, signal_handler_options=rclpy.SignalHandlerOptions.NO)
+    previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         try:
             node = node_class()
         except (ParameterError, ParamsFileError, ValueError, OSError) as exc:
             print(f'[{node_class.NODE_NAME}] refused to start: {exc}', file=sys.stderr, flush=True)
             return 2
+        executor = (executor_class or node_executor_class())(context=node.context)
+        executor.add_node(node)
         try:
-            rclpy.spin(node)
-        except (KeyboardInterrupt, ExternalShutdownException):
+            while not stop.is_set() and node.context.ok():
+                executor.spin_once(timeout_sec=0.1)
+        except ExternalShutdownException:
             pass
         except Exception:
-            # Ctrl-C shuts the context down from the signal handler; an executor in the middle
-            # of taking a message then fails inside rclpy (RuntimeError from take_message). That
-            # is the requested stop, not a failure of the node; anything else is re-raised.
+            # A shutdown from elsewhere (rclpy.shutdown in a callback, the context torn down)
+            # can make rclpy fail inside take_message; that is a stop, not a failure of the
+            # node. Anything else is re-raised.
             if node.context.ok():
                 raise
         finally:
+            executor.shutdown()
             node.destroy_node()
     except KeyboardInterrupt:
         pass
     finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
         rclpy.try_shutdown()
     return 0
