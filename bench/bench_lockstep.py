@@ -1,10 +1,11 @@
 """Lock-step speed of the whole system (sim_node, cpg_node, classifier_node), one run.
 
-Three set-ups trace the same scene for --steps steps and are timed side by side:
+Four set-ups trace the same scene for --steps steps and are timed side by side:
   in-process, SingleThreadedExecutor - the three nodes on rclpy's default executor;
   in-process, EventsExecutor         - the same nodes on rclpy.experimental.EventsExecutor;
-  processes                          - each node a process of its own, talking over DDS
-                                       (rclpy.spin, the default executor).
+  processes, SingleThreadedExecutor  - each node a process of its own, talking over DDS,
+                                       with CONTOUR_NET_EXECUTOR=single_threaded (the baseline);
+  processes, EventsExecutor          - the same, as the node processes run by default.
 Figures: steps per second of wall time and the multiple of real time at dt (0.02 s: real
 time is 50 steps/s). Set-up (imports, discovery) is excluded: timing starts at frame 1.
 
@@ -69,9 +70,9 @@ def in_process(executor_class, steps, seed) -> float:
         harness.close()
 
 
-def processes(steps, seed) -> float:
+def processes(steps, seed, executor='events') -> float:
     domain = str(150 + os.getpid() % 80)
-    env = {**os.environ, 'ROS_DOMAIN_ID': domain, 'PYTHONPATH': ROOT}
+    env = {**os.environ, 'ROS_DOMAIN_ID': domain, 'PYTHONPATH': ROOT, 'CONTOUR_NET_EXECUTOR': executor}
     def start(module, *args):
         return subprocess.Popen([sys.executable, '-m', module, '--ros-args', *args], env=env, cwd=ROOT,
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -102,11 +103,14 @@ def main() -> None:
     args = parser.parse_args()
     results = [('in-process, SingleThreadedExecutor', in_process(SingleThreadedExecutor, args.steps, args.seed)),
                ('in-process, EventsExecutor', in_process(EventsExecutor, args.steps, args.seed)),
-               ('processes over DDS', processes(args.steps, args.seed))]
+               ('processes, SingleThreadedExecutor', processes(args.steps, args.seed, 'single_threaded')),
+               ('processes, EventsExecutor (default)', processes(args.steps, args.seed, 'events'))]
     print(f'# {time.strftime("%Y-%m-%d")} {platform.node()} {platform.machine()}, {os.cpu_count()} cores, '
           f'Python {platform.python_version()}; {args.steps} lock-step steps, seed {args.seed}, dt {args.dt:g} s')
     for name, rate in results:
         print(f'{name:36s} {rate:8.0f} steps/s  = {rate * args.dt:6.1f} x real time')
+    print(f'EventsExecutor / SingleThreadedExecutor: in-process {results[1][1] / results[0][1]:.2f}, '
+          f'processes {results[3][1] / results[2][1]:.2f}')
 
 
 if __name__ == '__main__':

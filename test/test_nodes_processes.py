@@ -94,8 +94,9 @@ def search_turns(velocity, params):
     return turn, expected
 
 
+@pytest.mark.parametrize('executor', ['events', 'single_threaded'])
 @pytest.mark.parametrize('clock', ['wall', 'sim'])
-def test_cpg_process_in_timer_mode_steps_on_its_clock_and_stops_on_sigterm(clock):
+def test_cpg_process_in_timer_mode_steps_on_its_clock_and_stops_on_sigterm(clock, executor):
     """cpg_node as a process on the executor node processes spin (ros_params.run), timer mode:
     each command is one oscillator step; on sim time it steps only while /clock advances."""
     from builtin_interfaces.msg import Time
@@ -105,7 +106,8 @@ def test_cpg_process_in_timer_mode_steps_on_its_clock_and_stops_on_sigterm(clock
     from contour_net.nodes.ros_params import CLOCK_QOS
     from contour_net.params import default_params
     params = default_params(3)
-    env = {**os.environ, 'ROS_DOMAIN_ID': str(unique_domain_id()), 'PYTHONUNBUFFERED': '1'}
+    env = {**os.environ, 'ROS_DOMAIN_ID': str(unique_domain_id()), 'PYTHONUNBUFFERED': '1',
+           'CONTOUR_NET_EXECUTOR': executor}
     harness = RosHarness()
     commands = []
     probe = harness.add_node(Node('timer_probe', context=harness.context))
@@ -155,3 +157,11 @@ def test_cpg_process_in_timer_mode_steps_on_its_clock_and_stops_on_sigterm(clock
         harness.close()
     assert cpg.returncode == 0, out                        # SIGTERM is a clean stop too
     assert 'stopped after' in out, out
+
+
+def test_an_unknown_executor_is_refused_at_start():
+    env = {**os.environ, 'ROS_DOMAIN_ID': str(unique_domain_id()), 'CONTOUR_NET_EXECUTOR': 'multi'}
+    proc = subprocess.run([sys.executable, '-m', 'contour_net.nodes.cpg_node'], cwd=ROOT, env=env,
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    assert "CONTOUR_NET_EXECUTOR must be events or single_threaded, got 'multi'" in proc.stderr

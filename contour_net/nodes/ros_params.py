@@ -8,6 +8,7 @@ are closed.
 """
 from __future__ import annotations
 
+import os
 import signal
 import sys
 import threading
@@ -101,16 +102,26 @@ def stamp_to_ns(stamp) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
+EXECUTOR_VARIABLE = 'CONTOUR_NET_EXECUTOR'
+
+
 def node_executor_class():
     """The executor a node process spins: rclpy's EventsExecutor where this rclpy has it.
 
     Across processes it runs the lock-step loop about twice as fast as SingleThreadedExecutor
-    (docs/BENCHMARKS.md); an rclpy without it gets the SingleThreadedExecutor.
+    (docs/BENCHMARKS.md). ``CONTOUR_NET_EXECUTOR=single_threaded`` in the environment picks
+    the SingleThreadedExecutor instead (the baseline of bench/bench_lockstep.py, and a way out
+    should the experimental executor misbehave somewhere); an rclpy without it gets that too.
     """
+    from rclpy.executors import SingleThreadedExecutor
+    choice = os.environ.get(EXECUTOR_VARIABLE, 'events')
+    if choice not in ('events', 'single_threaded'):
+        raise ValueError(f'{EXECUTOR_VARIABLE} must be events or single_threaded, got {choice!r}')
+    if choice == 'single_threaded':
+        return SingleThreadedExecutor
     try:
         from rclpy.experimental import EventsExecutor
     except ImportError:
-        from rclpy.executors import SingleThreadedExecutor
         return SingleThreadedExecutor
     return EventsExecutor
 
@@ -128,11 +139,12 @@ def run(node_class, args=None, executor_class=None) -> int:
     previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         try:
+            executor_class = executor_class or node_executor_class()
             node = node_class()
         except (ParameterError, ParamsFileError, ValueError, OSError) as exc:
             print(f'[{node_class.NODE_NAME}] refused to start: {exc}', file=sys.stderr, flush=True)
             return 2
-        executor = (executor_class or node_executor_class())(context=node.context)
+        executor = executor_class(context=node.context)
         executor.add_node(node)
         try:
             while not stop.is_set() and node.context.ok():
