@@ -31,7 +31,6 @@ import numpy as np
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
-sys.path.insert(0, os.path.join(ROOT, 'test'))
 
 from rclpy.node import Node  # noqa: E402
 from rclpy.serialization import serialize_message  # noqa: E402
@@ -42,7 +41,7 @@ from contour_net.bag.info import bag_info  # noqa: E402
 from contour_net.bag.msgdefs import message_definition  # noqa: E402
 from contour_net.bag.storage import BagWriter, TopicInfo  # noqa: E402
 from contour_net.nodes.ros_params import OBSERVER_QOS  # noqa: E402
-from ros_harness import RosHarness  # noqa: E402
+from contour_net.testing import RosHarness  # noqa: E402
 
 
 def offline(workdir, count=200_000):

@@ -23,7 +23,6 @@ import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
-sys.path.insert(0, os.path.join(ROOT, 'test'))
 
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.experimental import EventsExecutor  # noqa: E402
@@ -33,7 +32,7 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from contour_net.nodes.classifier_node import ClassifierNode  # noqa: E402
 from contour_net.nodes.cpg_node import CpgNode  # noqa: E402
 from contour_net.nodes.ros_params import CONTROL_QOS  # noqa: E402
-from ros_harness import RosHarness  # noqa: E402
+from contour_net.testing import RosHarness  # noqa: E402
 from sim_bridge.sim_node import SimNode  # noqa: E402
 
 SIM_WAIT = ['antenna/contact', 'antenna/contact_point', 'antenna/joint_states']

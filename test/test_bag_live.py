@@ -27,7 +27,7 @@ from contour_net.nodes.cpg_node import CpgNode  # noqa: E402
 from contour_net.nodes.ros_params import CONTROL_QOS, OBSERVER_QOS  # noqa: E402
 from sim_bridge.sim_node import SimNode  # noqa: E402
 
-from ros_harness import RosHarness, unique_domain_id  # noqa: E402
+from contour_net.testing import RosHarness, unique_domain_id  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 

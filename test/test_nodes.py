@@ -6,6 +6,8 @@ observed from the outside, by a probe node subscribed to the topics.
 """
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 
@@ -30,7 +32,7 @@ from contour_net.tracing import run_closed_loop  # noqa: E402
 from sim_bridge.sim_node import SimNode  # noqa: E402
 from sim_bridge.simulated_antenna import SimulatedAntenna  # noqa: E402
 
-from ros_harness import RosHarness  # noqa: E402
+from contour_net.testing import RosHarness  # noqa: E402
 
 
 class Probe(Node):
@@ -319,3 +321,11 @@ def test_run_takes_a_failure_under_shutdown_for_the_requested_stop(executor_name
     assert run(Stopper, args=[], executor_class=executor_class) == 0
     with pytest.raises(RuntimeError, match='a real bug'):
         run(Broken, args=[], executor_class=executor_class)
+
+
+def test_the_readmes_harness_example_runs_as_written():
+    """The README shows users how to spin the nodes in their own tests; it must stay true."""
+    import re
+    with open(os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'README.md')) as f:
+        example = re.search(r'```python\n(from contour_net\.nodes\.cpg_node.*?)```', f.read(), re.S).group(1)
+    exec(compile(example, 'README.md', 'exec'), {})

@@ -21,7 +21,7 @@ from std_msgs.msg import Float32, String  # noqa: E402
 
 from contour_net.nodes.ros_params import CONTROL_QOS, LATCHED_QOS  # noqa: E402
 
-from ros_harness import RosHarness, unique_domain_id  # noqa: E402
+from contour_net.testing import RosHarness, unique_domain_id  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CONFIG = os.path.join(ROOT, 'config')

@@ -108,7 +108,7 @@ class Running:
 
 @pytest.fixture
 def env():
-    from ros_harness import unique_domain_id
+    from contour_net.testing import unique_domain_id
     return {**os.environ, 'ROS_DOMAIN_ID': str(unique_domain_id()), 'PYTHONUNBUFFERED': '1'}
 
 
@@ -118,7 +118,7 @@ def frames_counter(domain):
     from sensor_msgs.msg import JointState
 
     from contour_net.nodes.ros_params import OBSERVER_QOS
-    from ros_harness import RosHarness
+    from contour_net.testing import RosHarness
 
     harness = RosHarness(domain_id=domain)
     frames = []

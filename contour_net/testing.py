@@ -1,4 +1,17 @@
-"""In-process ROS test harness: own Context per test, a domain id no other run uses."""
+"""Spinning the nodes in-process, for integration tests (ours and yours).
+
+    from contour_net.nodes.cpg_node import CpgNode
+    from sim_bridge.sim_node import SimNode
+    from contour_net.testing import RosHarness
+
+    with RosHarness() as ros:                      # own Context, a domain id of this process
+        cpg = ros.add(CpgNode, {'contact_timeout': 30.0})
+        sim = ros.add(SimNode, {'seed': 3, 'max_steps': 500})
+        assert ros.spin_until(lambda: sim.antenna.step_count >= 500, timeout=60)
+
+Each harness has a Context of its own, so tests do not share ROS state, and a ROS_DOMAIN_ID
+derived from the pid, so test runs side by side do not hear each other.
+"""
 from __future__ import annotations
 
 import os
@@ -50,6 +63,12 @@ class RosHarness:
         deadline = time.monotonic() + seconds
         while time.monotonic() < deadline:
             self.executor.spin_once(timeout_sec=0.02)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
 
     def close(self) -> None:
         for node in self.nodes:
