@@ -137,17 +137,19 @@ def test_a_killed_child_is_respawned_and_tracing_goes_on(tmp_path, env):
         assert harness.spin_until(lambda: len(frames) > 200, timeout=60)
         (match, _), = [run.wait_for(r'started cpg_node \(pid (\d+)\)')]
         old = int(match.group(1))
+        killed = time.time()                                                # wall clock, as the log's
         os.kill(old, signal.SIGKILL)
-        killed = time.monotonic()
         _, after = run.wait_for(r'cpg_node \(pid \d+\) exited with signal SIGKILL', timeout=10)
         match, _ = run.wait_for(r'started cpg_node \(pid (\d+)\) \(respawn 1\)', timeout=10, start=after)
-        assert time.monotonic() - killed <= 0.5 + 5.0                      # respawn_delay, not its doubling
-        # the delay by the supervisor's own clock (its log's times): respawn_delay was waited
+        # by the times the supervisor logged (not when this test got round to reading its lines):
+        # respawned within respawn_delay + 1 s of the kill, and not before respawn_delay had passed
         run_dir, = (tmp_path / 'logs').iterdir()
         stamped = [line.split(' ', 1) for line in (run_dir / 'supervisor.log').read_text().splitlines()]
         exited = next(float(t) for t, line in stamped if 'exited with signal SIGKILL' in line)
         respawned = next(float(t) for t, line in stamped if '(respawn 1)' in line)
-        assert 0.5 <= respawned - exited < 0.5 + 5.0
+        print(f'respawned {respawned - killed:.3f} s after the kill ({respawned - exited:.3f} s after the exit was seen)')
+        assert respawned - killed <= 0.5 + 1.0
+        assert respawned - exited >= 0.5
         new = int(match.group(1))
         assert new != old and alive(new)
         count = len(frames)
