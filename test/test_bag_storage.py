@@ -243,5 +243,26 @@ def test_playing_an_unfinished_file_names_it_and_recover(tmp_path):
     source = next((tmp_path / 'whole').glob('*.mcap'))
     cut = tmp_path / 'cut.mcap'
     cut.write_bytes(source.read_bytes()[:source.stat().st_size // 2])
-    with pytest.raises(BagError, match=r'cut\.mcap: not a finished, indexed MCAP file .*bag recover'):
+    with pytest.raises(BagError, match=r'cut\.mcap: not a finished MCAP file .*bag recover'):
         bag_contents(cut)
+
+
+def test_an_unchunked_file_without_statistics_plays_in_log_time_order(tmp_path):
+    """Other writers may keep no chunks and no statistics: the topics and the start come from
+    reading the file once, and the messages still come in log-time order."""
+    from mcap.writer import Writer
+
+    from contour_net.bag.storage import bag_contents, iter_log_time_order
+    times = [5, 3, 9, 1, 7]
+    with open(tmp_path / 'plain.mcap', 'wb') as stream:
+        writer = Writer(stream, use_chunking=False, use_statistics=False)
+        writer.start('ros2', 'test')
+        schema = writer.register_schema('std_msgs/msg/Bool', 'ros2msg', b'bool data\n')
+        channel = writer.register_channel('/plain', 'cdr', schema)
+        writer.register_channel('/silent', 'cdr', schema)
+        for i, t in enumerate(times):
+            writer.add_message(channel, t, serialize_message(Bool(data=bool(i % 2))), t)
+        writer.finish()
+    contents = bag_contents(tmp_path / 'plain.mcap')
+    assert list(contents.topics) == ['/plain'] and contents.start == 1
+    assert [m.log_time for m in iter_log_time_order(tmp_path / 'plain.mcap')] == sorted(times)

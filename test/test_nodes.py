@@ -233,7 +233,8 @@ def test_watchdog_zeroes_the_command_when_contact_messages_stop(ros, capfd):
         probe.contact_pub.publish(Bool(data=False))
     assert ros.spin_until(lambda: len(probe.commands) == 5, timeout=10)
     assert np.linalg.norm(probe.commands[-1].velocity) > 0.1
-    ros.spin_for(0.5)
+    assert ros.spin_until(lambda: len(probe.commands) == 6, timeout=10)   # after contact_timeout 0.2 s
+    ros.spin_for(0.5)                                                      # one zero command, not a stream
     assert len(probe.commands) == 6 and probe.commands[-1].velocity.tolist() == [0.0, 0.0]
     assert cpg.stopped and 'zero velocity commanded' in capfd.readouterr().err
     probe.contact_pub.publish(Bool(data=False))           # messages resume: so does the oscillator

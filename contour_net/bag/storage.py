@@ -353,7 +353,8 @@ class BagContents:
     start: int                           # log time of the first message (ns)
 
 
-def _indexed_reader(path: Path, stream):
+def _summarised_reader(path: Path, stream):
+    """mcap's seeking reader and the file's summary; a file without one was never finished."""
     from mcap.exceptions import McapError
     from mcap.reader import SeekingReader
     reader = SeekingReader(stream)
@@ -363,26 +364,42 @@ def _indexed_reader(path: Path, stream):
         summary, problem = None, f'{type(exc).__name__}: {exc}'
     else:
         problem = 'no summary section'
-    if summary is None or not summary.chunk_indexes or summary.statistics is None:
-        raise BagError(f'{path}: not a finished, indexed MCAP file ({problem}); '
+    if summary is None:
+        raise BagError(f'{path}: not a finished MCAP file ({problem}); '
                        f'`contour-net bag recover` makes a complete copy')
     return reader, summary
 
 
+def _message_counts(path: Path, reader, summary) -> tuple[dict, int | None]:
+    """Messages per channel id and the first log time: from the statistics, or (a writer that
+    kept none) by reading the file once."""
+    if summary.statistics is not None:
+        return dict(summary.statistics.channel_message_counts), summary.statistics.message_start_time
+    from mcap.exceptions import McapError
+    counts, start = {}, None
+    try:
+        for _, channel, record in reader.iter_messages(log_time_order=False):
+            counts[channel.id] = counts.get(channel.id, 0) + 1
+            start = record.log_time if start is None else min(start, record.log_time)
+    except (McapError, struct.error, EOFError, ValueError, OSError) as exc:
+        raise BagError(f'{path}: damaged MCAP ({type(exc).__name__}: {exc})') from None
+    return counts, start
+
+
 def bag_contents(path, topics=None) -> BagContents:
-    """The bag's topics and start time from each file's summary, without reading a message."""
+    """The bag's topics and start time from each file's summary, without reading a message
+    (unless a file has no statistics)."""
     found, start = {}, None
     for file in bag_files(path):
         with open(file, 'rb') as stream:
-            _, summary = _indexed_reader(file, stream)
-        counts = summary.statistics.channel_message_counts
+            reader, summary = _summarised_reader(file, stream)
+            counts, first = _message_counts(file, reader, summary)
         for channel_id, channel in summary.channels.items():
             if not counts.get(channel_id) or (topics is not None and channel.topic not in topics):
                 continue
             schema = summary.schemas.get(channel.schema_id)
             found.setdefault(channel.topic, TopicInfo(channel.topic, schema.name if schema else '',
                                                       channel.metadata.get('offered_qos_profiles', '')))
-            first = summary.statistics.message_start_time
             start = first if start is None else min(start, first)
     if not found:
         raise BagError(f'{path}: no messages to play' + (f' on {", ".join(sorted(topics))}' if topics else ''))
@@ -392,7 +409,7 @@ def bag_contents(path, topics=None) -> BagContents:
 def _file_in_log_time_order(path: Path, topics, starting_at: int):
     from mcap.exceptions import McapError
     with open(path, 'rb') as stream:
-        reader, summary = _indexed_reader(path, stream)
+        reader, _ = _summarised_reader(path, stream)      # unchunked files: mcap reads them linearly
         try:
             for schema, channel, record in reader.iter_messages(topics=topics, starting_at=starting_at,
                                                                 log_time_order=True):
