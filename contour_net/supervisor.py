@@ -6,8 +6,10 @@ What ``ros2 launch`` does for a list of nodes, with what its users miss:
   so it gets SIGTERM when the supervisor dies, even by SIGKILL: no orphans;
 - SIGINT or SIGTERM to the supervisor: SIGINT to every child, SIGTERM after
   ``sigint_timeout``, SIGKILL after ``sigterm_timeout``, and every child is reaped;
-- a node counts as up when it appears in the ROS graph; nodes listed in ``after`` start only
-  then, and a node that is not up within ``ready_timeout`` stops the system with its name;
+- a node counts as up when it appears in the ROS graph (a respawned one: as a new instance,
+  by its /rosout publisher's GID, since a killed one lingers under its name); nodes listed in
+  ``after`` start only then, and a node that is not up within ``ready_timeout`` stops the
+  system with its name; one still starting when the system stops is not counted a failure;
 - respawn with ``respawn_delay`` doubling after each exit, up to ``max_respawns``; the exit
   of a ``required`` node shuts the whole system down;
 - each output line is printed with a ``[name]`` prefix and written to ``<log_dir>/<run>/<name>.log``;
@@ -282,6 +284,10 @@ def _check_acyclic(spec: SystemSpec, path) -> None:
 
 # -- running it -----------------------------------------------------------------------------------
 
+def _fqn(namespace: str, name: str) -> str:
+    return (namespace if namespace.endswith('/') else namespace + '/') + name
+
+
 class GraphWatcher:
     """Which nodes the ROS graph knows: a small rclpy node of the supervisor's own."""
 
@@ -295,7 +301,16 @@ class GraphWatcher:
                                       start_parameter_services=False)
 
     def present(self) -> set:
-        return {(ns if ns.endswith('/') else ns + '/') + n for n, ns in self.node.get_node_names_and_namespaces()}
+        return {_fqn(ns, n) for n, ns in self.node.get_node_names_and_namespaces()}
+
+    def instances(self, fqn: str) -> set:
+        """The /rosout publisher GIDs of the nodes called ``fqn``: one per running instance.
+
+        A node killed with SIGKILL stays in the graph under its name until its DDS lease runs
+        out (seconds), so a respawned node's name proves nothing; its new GID does.
+        """
+        return {bytes(info.endpoint_gid) for info in self.node.get_publishers_info_by_topic('/rosout')
+                if _fqn(info.node_namespace, info.node_name) == fqn}
 
     def close(self) -> None:
         self.node.destroy_node()
@@ -314,6 +329,7 @@ class Child:
         self.respawn_at = None
         self.pids = []                # every pid it ever had, for the tests' process-table check
         self.exit_codes = []
+        self.stale = set()            # instances (GIDs) of this name already in the graph at spawn
 
     @property
     def fqn(self) -> str:
@@ -368,11 +384,18 @@ class Supervisor:
         child.pids.append(proc.pid)
         child.state = 'starting'
         child.started_at = time.monotonic()
+        child.stale = self.graph.instances(child.fqn) if self.graph is not None else set()
         thread = threading.Thread(target=self._pump, args=(child, proc), daemon=True)
         thread.start()
         self._threads.append(thread)
         again = f' (respawn {child.respawns})' if child.respawns else ''
         self.say(f'started {spec.name} (pid {proc.pid}){again}')
+
+    def _came_up(self, child: Child, present: set) -> bool:
+        """In the graph, and (after a SIGKILL its old instance may linger) as a new instance."""
+        if child.fqn not in present:
+            return False
+        return not child.stale or bool(self.graph.instances(child.fqn) - child.stale)
 
     def _ready_to_start(self, child: Child) -> bool:
         return all(self.children[name].state == 'up' for name in child.spec.after)
@@ -394,7 +417,7 @@ class Supervisor:
             if child.state == 'starting':
                 if present is None:
                     present = self.graph.present() if self.graph is not None else set()
-                if self.graph is None or child.fqn in present:
+                if self.graph is None or self._came_up(child, present):
                     child.state = 'up'
                     self.say(f'{child.spec.name} is up ({now - child.started_at:.1f} s)')
                 elif now - child.started_at > child.spec.ready_timeout:
@@ -466,9 +489,15 @@ class Supervisor:
             if child.proc is not None:
                 code = child.proc.wait()
                 child.exit_codes.append(code)
-                if code not in (0, -signal.SIGINT):
-                    self.failed = True
-                self.say(f'{child.spec.name} (pid {child.proc.pid}) stopped: {_describe(code)}')
+                if child.state == 'starting' and code != 0:
+                    # SIGINT can land in Python's start-up, before the node has a handler: a
+                    # traceback and exit 1 then mean "stopped before it came up", not a fault
+                    self.say(f'{child.spec.name} (pid {child.proc.pid}) stopped before it came up: '
+                             f'{_describe(code)}')
+                else:
+                    if code not in (0, -signal.SIGINT):
+                        self.failed = True
+                    self.say(f'{child.spec.name} (pid {child.proc.pid}) stopped: {_describe(code)}')
                 child.proc = None
                 child.state = 'stopped'
         for thread in self._threads:

@@ -128,6 +128,10 @@ def frames_counter(domain):
     return harness, frames
 
 
+def frame_step(frame, dt=0.02) -> int:
+    return round((frame.header.stamp.sec + frame.header.stamp.nanosec * 1e-9) / dt)
+
+
 def test_a_killed_child_is_respawned_and_tracing_goes_on(tmp_path, env):
     system = write_system(tmp_path, cpg_extra=['respawn: true', 'respawn_delay: 0.5', 'max_respawns: 2'])
     harness, frames = frames_counter(int(env['ROS_DOMAIN_ID']))
@@ -139,8 +143,10 @@ def test_a_killed_child_is_respawned_and_tracing_goes_on(tmp_path, env):
         old = int(match.group(1))
         killed = time.time()                                                # wall clock, as the log's
         os.kill(old, signal.SIGKILL)
-        _, after = run.wait_for(r'cpg_node \(pid \d+\) exited with signal SIGKILL', timeout=10)
-        match, _ = run.wait_for(r'started cpg_node \(pid (\d+)\) \(respawn 1\)', timeout=10, start=after)
+        # keep the probe spinning meanwhile, so the frames queued before the kill are counted as such
+        assert harness.spin_until(lambda: any('(respawn 1)' in line for line in run.lines), timeout=10)
+        _, after = run.wait_for(r'cpg_node \(pid \d+\) exited with signal SIGKILL', timeout=1)
+        match, started = run.wait_for(r'started cpg_node \(pid (\d+)\) \(respawn 1\)', timeout=1, start=after)
         # by the times the supervisor logged (not when this test got round to reading its lines):
         # respawned within respawn_delay + 1 s of the kill, and not before respawn_delay had passed
         run_dir, = (tmp_path / 'logs').iterdir()
@@ -152,8 +158,13 @@ def test_a_killed_child_is_respawned_and_tracing_goes_on(tmp_path, env):
         assert respawned - exited >= 0.5
         new = int(match.group(1))
         assert new != old and alive(new)
-        count = len(frames)
-        assert harness.spin_until(lambda: len(frames) > count + 200, timeout=60), 'tracing stopped'
+        # tracing goes on: sim_node steps again (frame stamps, not a count a backlog could fill),
+        # and the new cpg_node is seen up as a new instance, not the killed one's lingering name
+        last_before = max(frame_step(f) for f in frames)
+        assert harness.spin_until(lambda: max(frame_step(f) for f in frames) > last_before + 200, timeout=60), \
+            'tracing stopped'
+        up, _ = run.wait_for(r'cpg_node is up \((\d+\.\d) s\)', timeout=10, start=started)
+        assert float(up.group(1)) > 0.0
         run.proc.send_signal(signal.SIGINT)
         assert run.proc.wait(timeout=20) == 0
     finally:
@@ -276,6 +287,27 @@ def test_a_node_that_does_not_come_up_in_time_is_an_error_naming_it(tmp_path, en
     try:
         assert run.proc.wait(timeout=60) == 1
         run.wait_for(r'ERROR: sim_node did not appear in the ROS graph within 2 s', timeout=5)
+        assert not any(alive(pid) for pid in run.pids())
+    finally:
+        run.close()
+
+
+def test_a_node_still_starting_when_the_system_stops_is_no_failure(tmp_path, env):
+    """Ctrl-C can land while a node is still starting (in Python's start-up a KeyboardInterrupt
+    traceback and exit 1); that node stopped before it came up, and the stop is still clean."""
+    path = write_system(tmp_path)
+    text = path.read_text().replace('  - name: sim_node\n    module: sim_bridge.sim_node',
+                                    f'  - name: sim_node\n    executable: {ROOT}/test/never_joins_the_graph.py\n'
+                                    '    ready_timeout: 60.0')
+    path.write_text(text)
+    run = Running(path, env)
+    try:
+        run.wait_for(r'started sim_node')
+        time.sleep(0.5)
+        run.proc.send_signal(signal.SIGINT)
+        assert run.proc.wait(timeout=30) == 0
+        run.wait_for(r'sim_node \(pid \d+\) stopped before it came up: (code 1|signal SIGINT)', timeout=5)
+        run.wait_for(r'stopped cleanly', timeout=5)
         assert not any(alive(pid) for pid in run.pids())
     finally:
         run.close()
