@@ -266,3 +266,18 @@ def test_an_unchunked_file_without_statistics_plays_in_log_time_order(tmp_path):
     contents = bag_contents(tmp_path / 'plain.mcap')
     assert list(contents.topics) == ['/plain'] and contents.start == 1
     assert [m.log_time for m in iter_log_time_order(tmp_path / 'plain.mcap')] == sorted(times)
+
+
+def test_a_damaged_chunk_in_a_finished_file_stops_playback_naming_the_file(tmp_path):
+    """The summary is intact, a chunk is not: its CRC catches it (no garbage messages played)."""
+    from contour_net.bag.storage import iter_log_time_order
+    with BagWriter(tmp_path / 'hurt', definitions=message_definition, chunk_size=4096) as writer:
+        writer.add_topic(TopicInfo('/antenna/contact', 'std_msgs/msg/Bool', QOS))
+        for i in range(5000):
+            writer.write('/antenna/contact', bytes(range(100)), i * 1_000_000)
+    file = next((tmp_path / 'hurt').glob('*.mcap'))
+    data = bytearray(file.read_bytes())
+    data[len(data) // 3:len(data) // 3 + 64] = bytes(64)
+    file.write_bytes(bytes(data))
+    with pytest.raises(BagError, match=r'hurt_0\.mcap: damaged MCAP'):
+        sum(1 for _ in iter_log_time_order(tmp_path / 'hurt'))

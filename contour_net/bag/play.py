@@ -66,7 +66,7 @@ class _ReadAhead:
             for message in messages:
                 if not self._put(message):
                     return
-        except BagError as exc:
+        except Exception as exc:                  # handed to the player, which raises it
             self._error = exc
         finally:
             messages.close()                      # closes the bag's files if the player stopped early

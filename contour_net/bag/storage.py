@@ -357,7 +357,7 @@ def _summarised_reader(path: Path, stream):
     """mcap's seeking reader and the file's summary; a file without one was never finished."""
     from mcap.exceptions import McapError
     from mcap.reader import SeekingReader
-    reader = SeekingReader(stream)
+    reader = SeekingReader(stream, validate_crcs=True)       # a damaged chunk is an error, not garbage
     try:
         summary = reader.get_summary()
     except (McapError, struct.error, EOFError, ValueError, OSError) as exc:
@@ -407,7 +407,6 @@ def bag_contents(path, topics=None) -> BagContents:
 
 
 def _file_in_log_time_order(path: Path, topics, starting_at: int):
-    from mcap.exceptions import McapError
     with open(path, 'rb') as stream:
         reader, _ = _summarised_reader(path, stream)      # unchunked files: mcap reads them linearly
         try:
@@ -415,7 +414,7 @@ def _file_in_log_time_order(path: Path, topics, starting_at: int):
                                                                 log_time_order=True):
                 yield BagMessage(channel.topic, schema.name if schema else '', record.data, record.log_time,
                                  record.publish_time, channel.metadata.get('offered_qos_profiles', ''))
-        except (McapError, struct.error, EOFError, ValueError, OSError) as exc:
+        except Exception as exc:                  # CRC, decompression, structure: all name the file
             raise BagError(f'{path}: damaged MCAP ({type(exc).__name__}: {exc})') from None
 
 
