@@ -277,13 +277,17 @@ def test_the_shipped_system_files_load():
     assert {n.name for n in real.nodes} == {'cpg_node', 'classifier_node'}      # no simulator
 
 
-def test_a_node_that_does_not_come_up_in_time_is_an_error_naming_it(tmp_path, env):
+def system_whose_sim_node_never_joins(tmp_path, ready_timeout):
+    """The test system with sim_node replaced by a process that runs but never joins the graph."""
     path = write_system(tmp_path)
-    text = path.read_text().replace('  - name: sim_node\n    module: sim_bridge.sim_node',
-                                    f'  - name: sim_node\n    executable: {ROOT}/test/never_joins_the_graph.py\n'
-                                    '    ready_timeout: 2.0')
-    path.write_text(text)
-    run = Running(path, env)
+    path.write_text(path.read_text().replace(
+        '  - name: sim_node\n    module: sim_bridge.sim_node',
+        f'  - name: sim_node\n    executable: {ROOT}/test/never_joins_the_graph.py\n    ready_timeout: {ready_timeout}'))
+    return path
+
+
+def test_a_node_that_does_not_come_up_in_time_is_an_error_naming_it(tmp_path, env):
+    run = Running(system_whose_sim_node_never_joins(tmp_path, ready_timeout=2.0), env)
     try:
         assert run.proc.wait(timeout=60) == 1
         run.wait_for(r'ERROR: sim_node did not appear in the ROS graph within 2 s', timeout=5)
@@ -295,12 +299,7 @@ def test_a_node_that_does_not_come_up_in_time_is_an_error_naming_it(tmp_path, en
 def test_a_node_still_starting_when_the_system_stops_is_no_failure(tmp_path, env):
     """Ctrl-C can land while a node is still starting (in Python's start-up a KeyboardInterrupt
     traceback and exit 1); that node stopped before it came up, and the stop is still clean."""
-    path = write_system(tmp_path)
-    text = path.read_text().replace('  - name: sim_node\n    module: sim_bridge.sim_node',
-                                    f'  - name: sim_node\n    executable: {ROOT}/test/never_joins_the_graph.py\n'
-                                    '    ready_timeout: 60.0')
-    path.write_text(text)
-    run = Running(path, env)
+    run = Running(system_whose_sim_node_never_joins(tmp_path, ready_timeout=60.0), env)
     try:
         run.wait_for(r'started sim_node')
         time.sleep(0.5)
