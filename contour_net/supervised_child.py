@@ -4,7 +4,8 @@ The supervisor starts every child through this shim. On Linux it asks the kernel
 SIGTERM when the parent dies (prctl PR_SET_PDEATHSIG), checks that the parent is still the
 supervisor (it may have died before the request took effect), then replaces itself with
 the node's command, which keeps the request. So even a supervisor killed with SIGKILL leaves
-no orphan: each node gets SIGTERM, which rclpy turns into a clean shutdown.
+no orphan: each node gets SIGTERM, which rclpy turns into a clean shutdown (the node's main,
+``ros_params.run``, ends when rclpy has shut its context down).
 """
 from __future__ import annotations
 

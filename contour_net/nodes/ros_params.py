@@ -9,9 +9,7 @@ are closed.
 from __future__ import annotations
 
 import os
-import signal
 import sys
-import threading
 
 import rclpy
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType,
@@ -95,7 +93,10 @@ def say_on_exit(node, text: str) -> None:
     """A last line on stderr, shaped like a log line. Not through the logger: during Ctrl-C the
     context is being shut down from the signal handler, and logging would race its /rosout
     publisher ("publisher's context is invalid")."""
-    print(f'[INFO] [{node.get_name()}]: {text}', file=sys.stderr, flush=True)
+    try:
+        print(f'[INFO] [{node.get_name()}]: {text}', file=sys.stderr, flush=True)
+    except OSError:
+        pass     # nobody reads the pipe (a supervisor killed): the node must still be destroyed
 
 
 def stamp_to_ns(stamp) -> int:
@@ -130,13 +131,12 @@ def run(node_class, args=None, executor_class=None) -> int:
     """The node process's main: init, build the node (a refused parameter or unusable file
     exits 2 with its reason), spin until SIGINT/SIGTERM or shutdown, clean up, exit 0.
 
-    The executor is spun one callback at a time from this loop, with Python signal handlers
-    that only set a flag: EventsExecutor.spin() never returns to Python, so neither rclpy's
-    Ctrl-C handling nor a handler of ours would run under it.
+    rclpy's own signal handling stays: on SIGINT or SIGTERM it shuts the context down from the
+    signal handler, whatever the main thread is doing (a supervisor's death signal can land in
+    the middle of the node's construction). The executor is spun one callback at a time and
+    the loop ends when the context is down: EventsExecutor.spin() would never return to Python.
     """
-    stop = threading.Event()
-    rclpy.init(args=args, signal_handler_options=rclpy.SignalHandlerOptions.NO)
-    previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
+    rclpy.init(args=args)
     try:
         try:
             executor_class = executor_class or node_executor_class()
@@ -147,14 +147,14 @@ def run(node_class, args=None, executor_class=None) -> int:
         executor = executor_class(context=node.context)
         executor.add_node(node)
         try:
-            while not stop.is_set() and node.context.ok():
+            while node.context.ok():
                 executor.spin_once(timeout_sec=0.1)
-        except ExternalShutdownException:
+        except (KeyboardInterrupt, ExternalShutdownException):
             pass
         except Exception:
-            # A shutdown from elsewhere (rclpy.shutdown in a callback, the context torn down)
-            # can make rclpy fail inside take_message; that is a stop, not a failure of the
-            # node. Anything else is re-raised.
+            # Ctrl-C shuts the context down from the signal handler; an executor in the middle
+            # of taking a message then fails inside rclpy (RuntimeError from take_message). That
+            # is the requested stop, not a failure of the node; anything else is re-raised.
             if node.context.ok():
                 raise
         finally:
@@ -163,7 +163,5 @@ def run(node_class, args=None, executor_class=None) -> int:
     except KeyboardInterrupt:
         pass
     finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
         rclpy.try_shutdown()
     return 0
