@@ -247,3 +247,30 @@ def test_a_bag_written_by_another_writer_plays_with_clock_and_loop(tmp_path):
     assert received[:100] == [f'm{i}' for i in range(50)] * 2
     assert result['loops'] >= 2
     assert len(clocks) >= 20 and all(t0 <= c <= t0 + 600_000_000 for c in clocks)   # bag time, not wall time
+
+
+def test_the_recorder_writes_its_whole_backlog_when_stopped(tmp_path, env):
+    """SIGINT right after a burst: every message the recorder's subscription had acknowledged
+    (DDS holds it in the reader cache, the callbacks behind) is in the finished bag."""
+    count = 5000
+    harness = RosHarness()
+    node = Node('burst', context=harness.context)
+    pub = node.create_publisher(String, '/burst', OBSERVER_QOS)
+    harness.add_node(node)
+    recorder = start_recorder(tmp_path / 'burst', '--topics', '/burst', env=env)
+    try:
+        assert harness.spin_until(lambda: pub.get_subscription_count() > 0, timeout=30)
+        time.sleep(0.5)                                   # the recorder's side of discovery too
+        for i in range(count):
+            pub.publish(String(data=str(i)))
+        from rclpy.duration import Duration
+        assert pub.wait_for_all_acked(Duration(seconds=30))
+        recorder.send_signal(signal.SIGINT)
+        out, _ = recorder.communicate(timeout=30)
+    finally:
+        if recorder.poll() is None:
+            recorder.kill()
+        harness.close()
+    assert recorder.returncode == 0, out
+    kept = [int(m.data[8:].split(b'\x00')[0]) for m in read_bag(tmp_path / 'burst')]
+    assert kept == list(range(count)), f'{len(kept)} of {count} in the bag; {out}'

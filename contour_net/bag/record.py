@@ -19,6 +19,7 @@ from .qos import parse_profiles, profiles_to_yaml, recording_qos
 from .storage import BagError, BagWriter, TopicInfo
 
 ALWAYS_EXCLUDED = ('/rosout', '/parameter_events')
+DRAIN_S = 3.0       # at most this long to write what had arrived (a supervisor waits 5 s, then SIGTERM)
 
 
 class TopicFilter:
@@ -124,8 +125,14 @@ def record(output, select: TopicFilter, compression='zstd', max_bag_size=0, max_
         while not stop.is_set():
             executor.spin_once(timeout_sec=0.05)
     finally:
-        for _ in range(200):                      # what has already arrived still goes in
-            executor.spin_once(timeout_sec=0.0)
+        # What has already arrived still goes in: DDS holds it in the subscriptions' caches (a
+        # recorder behind on a loaded machine can have thousands waiting), so take messages
+        # until a few turns bring nothing, within DRAIN_S.
+        deadline, idle = time.monotonic() + DRAIN_S, 0
+        while idle < 5 and time.monotonic() < deadline:
+            before = node.received
+            executor.spin_once(timeout_sec=0.01)
+            idle = idle + 1 if node.received == before else 0
         executor.remove_node(node)
         node.destroy_node()
         executor.shutdown()
