@@ -32,6 +32,14 @@ from contour_net.testing import RosHarness, unique_domain_id  # noqa: E402
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
+def stop_recording(recorder) -> str:
+    """SIGINT, as Ctrl-C: the recorder must finish its bag and exit 0; returns its output."""
+    recorder.send_signal(signal.SIGINT)
+    out, _ = recorder.communicate(timeout=30)
+    assert recorder.returncode == 0, out
+    return out
+
+
 def start_recorder(output, *args, env):
     return subprocess.Popen([sys.executable, '-m', 'contour_net.bag', 'record', '-o', str(output), *args],
                             cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -61,13 +69,11 @@ def test_a_live_run_recorded_is_read_back_byte_exact_by_another_reader(tmp_path,
         assert harness.spin_until(lambda: sim.finished or sim.antenna.step_count >= steps, timeout=120)
         assert harness.spin_until(lambda: len(raw['/antenna/contact']) == steps + 1, timeout=20)
         harness.spin_for(1.0)
-        recorder.send_signal(signal.SIGINT)
-        out, _ = recorder.communicate(timeout=30)
+        stop_recording(recorder)
     finally:
         if recorder.poll() is None:
             recorder.kill()
         harness.close()
-    assert recorder.returncode == 0, out
     files = sorted((tmp_path / 'live').glob('*.mcap'))
     got = {}
     with open(files[0], 'rb') as stream:
@@ -265,12 +271,10 @@ def test_the_recorder_writes_its_whole_backlog_when_stopped(tmp_path, env):
             pub.publish(String(data=str(i)))
         from rclpy.duration import Duration
         assert pub.wait_for_all_acked(Duration(seconds=30))
-        recorder.send_signal(signal.SIGINT)
-        out, _ = recorder.communicate(timeout=30)
+        out = stop_recording(recorder)
     finally:
         if recorder.poll() is None:
             recorder.kill()
         harness.close()
-    assert recorder.returncode == 0, out
     kept = [int(m.data[8:].split(b'\x00')[0]) for m in read_bag(tmp_path / 'burst')]
     assert kept == list(range(count)), f'{len(kept)} of {count} in the bag; {out}'
