@@ -211,6 +211,8 @@ def test_playback_order_is_log_time_across_files_and_chunks(tmp_path):
     assert contents.topics['/antenna/contact'].type == 'std_msgs/msg/Bool'
     assert contents.topics['/antenna/contact'].offered_qos_profiles == QOS
     assert contents.start == min(t for t, _, _ in written)
+    assert bag_contents(tmp_path / 'shuffled', {'/antenna/contact'}).start == \
+        min(t for t, topic, _ in written if topic == '/antenna/contact')   # playback starts at its first
     later = contents.start + 1_000_000_000
     only_contact = [m.log_time for m in iter_log_time_order(tmp_path / 'shuffled', {'/antenna/contact'}, later)]
     assert only_contact == sorted(t for t, topic, _ in written if topic == '/antenna/contact' and t >= later)

@@ -17,6 +17,7 @@ from __future__ import annotations
 import os
 import struct
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -350,7 +351,7 @@ class BagContents:
     """What a player needs before the first message: the topics with types and QoS, and the start."""
 
     topics: dict                         # name -> TopicInfo, topics with at least one message
-    start: int                           # log time of the first message (ns)
+    start: int                           # log time of the first message of those topics (ns)
 
 
 def _summarised_reader(path: Path, stream):
@@ -370,52 +371,55 @@ def _summarised_reader(path: Path, stream):
     return reader, summary
 
 
-def _message_counts(path: Path, reader, summary) -> tuple[dict, int | None]:
-    """Messages per channel id and the first log time: from the statistics, or (a writer that
-    kept none) by reading the file once."""
-    if summary.statistics is not None:
-        return dict(summary.statistics.channel_message_counts), summary.statistics.message_start_time
-    from mcap.exceptions import McapError
-    counts, start = {}, None
+@contextmanager
+def _damage_named(path: Path):
+    """Any failure while reading messages (CRC, decompression, structure) names the file."""
     try:
-        for _, channel, record in reader.iter_messages(log_time_order=False):
-            counts[channel.id] = counts.get(channel.id, 0) + 1
-            start = record.log_time if start is None else min(start, record.log_time)
-    except (McapError, struct.error, EOFError, ValueError, OSError) as exc:
+        yield
+    except BagError:
+        raise
+    except Exception as exc:
         raise BagError(f'{path}: damaged MCAP ({type(exc).__name__}: {exc})') from None
-    return counts, start
+
+
+def _message_counts(path: Path, reader, summary) -> dict:
+    """Messages per channel id: from the statistics, or (a writer that kept none) by reading the file once."""
+    if summary.statistics is not None:
+        return dict(summary.statistics.channel_message_counts)
+    counts = {}
+    with _damage_named(path):
+        for _, channel, _ in reader.iter_messages(log_time_order=False):
+            counts[channel.id] = counts.get(channel.id, 0) + 1
+    return counts
 
 
 def bag_contents(path, topics=None) -> BagContents:
-    """The bag's topics and start time from each file's summary, without reading a message
-    (unless a file has no statistics)."""
-    found, start = {}, None
+    """The bag's topics from each file's summary, and the log time of its first (selected) message."""
+    found = {}
     for file in bag_files(path):
         with open(file, 'rb') as stream:
             reader, summary = _summarised_reader(file, stream)
-            counts, first = _message_counts(file, reader, summary)
+            counts = _message_counts(file, reader, summary)
         for channel_id, channel in summary.channels.items():
             if not counts.get(channel_id) or (topics is not None and channel.topic not in topics):
                 continue
             schema = summary.schemas.get(channel.schema_id)
             found.setdefault(channel.topic, TopicInfo(channel.topic, schema.name if schema else '',
                                                       channel.metadata.get('offered_qos_profiles', '')))
-            start = first if start is None else min(start, first)
-    if not found:
+    first = next(iter_log_time_order(path, topics), None) if found else None     # one chunk per file
+    if first is None:
         raise BagError(f'{path}: no messages to play' + (f' on {", ".join(sorted(topics))}' if topics else ''))
-    return BagContents(found, start)
+    return BagContents(found, first.log_time)
 
 
 def _file_in_log_time_order(path: Path, topics, starting_at: int):
     with open(path, 'rb') as stream:
         reader, _ = _summarised_reader(path, stream)      # unchunked files: mcap reads them linearly
-        try:
+        with _damage_named(path):
             for schema, channel, record in reader.iter_messages(topics=topics, starting_at=starting_at,
                                                                 log_time_order=True):
                 yield BagMessage(channel.topic, schema.name if schema else '', record.data, record.log_time,
                                  record.publish_time, channel.metadata.get('offered_qos_profiles', ''))
-        except Exception as exc:                  # CRC, decompression, structure: all name the file
-            raise BagError(f'{path}: damaged MCAP ({type(exc).__name__}: {exc})') from None
 
 
 def iter_log_time_order(path, topics=None, starting_at: int = 0):
