@@ -254,6 +254,16 @@ def test_commands_are_clamped_to_max_joint_velocity(ros):
     assert np.abs(velocity).max() == pytest.approx(0.05)   # the unclamped searching command reaches 0.25
 
 
+def search_turns(velocity, params):
+    """Measured turn per tick against one Euler step of the searching oscillator, which turns
+    the state by atan(omega dt / (1 + dt gamma (mu^2 - r^2))) at radius r = |velocity| / s."""
+    turn = np.diff(np.unwrap(np.arctan2(velocity[:, 1], velocity[:, 0])))
+    r = np.linalg.norm(velocity[:-1], axis=1) / params.s1
+    expected = np.arctan(params.omega_searching * params.dt
+                         / (1 + params.dt * params.gamma * (params.mu_searching ** 2 - r ** 2)))
+    return turn, expected
+
+
 def test_timer_mode_steps_the_oscillator_on_the_node_clock(ros):
     params = default_params(3)
     cpg = ros.add(CpgNode, {'step_mode': 'timer', 'contact_timeout': 30.0})
@@ -262,13 +272,7 @@ def test_timer_mode_steps_the_oscillator_on_the_node_clock(ros):
     assert ros.spin_until(lambda: probe.contact_pub.get_subscription_count() > 0, 10)
     probe.contact_pub.publish(Bool(data=False))            # one message; the timer keeps stepping
     assert ros.spin_until(lambda: len(probe.commands) >= 12, timeout=20)
-    velocity = np.array([c.velocity for c in probe.commands[:12]])
-    turn = np.diff(np.unwrap(np.arctan2(velocity[:, 1], velocity[:, 0])))
-    # each tick is one Euler step of the searching oscillator, which turns the state by
-    # atan(omega dt / (1 + dt gamma (mu^2 - r^2))) at radius r = |velocity| / s
-    r = np.linalg.norm(velocity[:-1], axis=1) / params.s1
-    expected = np.arctan(params.omega_searching * params.dt
-                         / (1 + params.dt * params.gamma * (params.mu_searching ** 2 - r ** 2)))
+    turn, expected = search_turns(np.array([c.velocity for c in probe.commands[:12]]), params)
     np.testing.assert_allclose(turn, expected, rtol=1e-9)
     assert cpg.controller.steps >= 12
 

@@ -22,6 +22,7 @@ from std_msgs.msg import Float32, String  # noqa: E402
 from contour_net.nodes.ros_params import CONTROL_QOS, LATCHED_QOS  # noqa: E402
 
 from contour_net.testing import RosHarness, unique_domain_id  # noqa: E402
+from test_nodes import search_turns  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CONFIG = os.path.join(ROOT, 'config')
@@ -83,15 +84,6 @@ def test_three_node_processes_trace_until_the_classifier_publishes_a_label():
     assert codes == [0, 0, 0], log            # SIGINT ends every node cleanly
     assert 'recognised cube' in output[0], output[0]
     print(f'cross-process: label after {len(frames)} frames in {elapsed:.1f} s')
-
-
-def search_turns(velocity, params):
-    """Measured turn per tick against one Euler step of the searching oscillator at radius r."""
-    turn = np.diff(np.unwrap(np.arctan2(velocity[:, 1], velocity[:, 0])))
-    r = np.linalg.norm(velocity[:-1], axis=1) / params.s1
-    expected = np.arctan(params.omega_searching * params.dt
-                         / (1 + params.dt * params.gamma * (params.mu_searching ** 2 - r ** 2)))
-    return turn, expected
 
 
 @pytest.mark.parametrize('executor', ['events', 'single_threaded'])
