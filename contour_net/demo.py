@@ -8,7 +8,6 @@ the true object beside the recognised one and draws the trace (figure 4).
 from __future__ import annotations
 
 import os
-import signal
 import sys
 import threading
 import time
@@ -16,6 +15,7 @@ import time
 import numpy as np
 
 from .params import config_dir
+from .stop_signals import StopSignals
 from .supervisor import GraphWatcher, Supervisor, SystemFileError, load_system
 
 
@@ -85,9 +85,7 @@ def system_parameter(system, node: str, name: str, default):
 
 
 def run_demo(seed=None, out_dir='out', timeout=120.0) -> int:
-    from rclpy.executors import SingleThreadedExecutor
-
-    from sim_bridge.simulated_antenna import SHAPES, scene_for
+    from sim_bridge.simulated_antenna import SHAPES
 
     rng = np.random.default_rng(seed)
     shape = str(rng.choice(SHAPES[3]))
@@ -102,8 +100,14 @@ def run_demo(seed=None, out_dir='out', timeout=120.0) -> int:
     recorder = next((n for n in system.nodes if n.name == 'recorder'), None)
     if recorder is not None:
         recorder.arguments = ['record', '-o', os.path.abspath(bag), '--all']
-    stop = threading.Event()
-    previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
+    with StopSignals() as stop:
+        return _run(system, shape, scene_seed, bag, recorder, stop, out_dir, timeout)
+
+
+def _run(system, shape, scene_seed, bag, recorder, stop, out_dir, timeout) -> int:
+    from rclpy.executors import SingleThreadedExecutor
+
+    from sim_bridge.simulated_antenna import scene_for
     graph = GraphWatcher()
     observer = _observer(graph.context)
     executor = SingleThreadedExecutor(context=graph.context)
@@ -114,7 +118,7 @@ def run_demo(seed=None, out_dir='out', timeout=120.0) -> int:
     supervisor.say(f'demo: a {shape} (seed {scene_seed}) for the antenna to find; system {system.path}')
     t0 = time.monotonic()
     try:
-        while not supervisor.finished and not stop.is_set() and time.monotonic() - t0 < timeout:
+        while not supervisor.finished and not stop.requested and time.monotonic() - t0 < timeout:
             supervisor.poll()
             if observer.label is not None and observer.confidence is not None:
                 time.sleep(0.3)          # the classifier logs its result just after publishing it
@@ -127,11 +131,9 @@ def run_demo(seed=None, out_dir='out', timeout=120.0) -> int:
         executor.remove_node(observer)
         observer.destroy_node()
         graph.close()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
     wall = time.monotonic() - t0
     if observer.label is None:
-        reason = 'interrupted' if stop.is_set() else f'no label within {timeout:g} s'
+        reason = 'interrupted' if stop.requested else f'no label within {timeout:g} s'
         print(f'demo: {reason}; logs in {supervisor.log_dir}', file=sys.stderr)
         return 1
     dt = 0.02

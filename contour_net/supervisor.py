@@ -35,10 +35,13 @@ from pathlib import Path
 import yaml
 
 from .params import PACKAGE, ParamsFileError, read_params_file
+from .stop_signals import StopSignals, held_stop_signals
 
 SYSTEM_KEYS = {'name', 'log_dir', 'ready_timeout', 'sigint_timeout', 'sigterm_timeout', 'environment'}
 NODE_KEYS = {'name', 'executable', 'module', 'arguments', 'namespace', 'params_files', 'parameters', 'remappings',
              'environment', 'respawn', 'respawn_delay', 'max_respawns', 'required', 'after', 'ready_timeout'}
+# Top-level packages whose programs enter stop_signals.StopSignals (so may start with signals held).
+OWN_PACKAGES = ('contour_net', 'sim_bridge')
 CHILD_ENVIRONMENT = {'PYTHONUNBUFFERED': '1', 'RCUTILS_LOGGING_BUFFERED_STREAM': '0',
                      'RCUTILS_COLORIZED_OUTPUT': '0'}
 
@@ -91,6 +94,7 @@ class NodeSpec:
     ready_timeout: float = 30.0
     namespace: str = '/'
     line: int = 0
+    enters_stop_signals: bool = False   # one of this package's programs: start it with stop signals held
 
 
 @dataclass
@@ -222,6 +226,7 @@ def _node_spec(entry, path, system, base_env, seen, overrides) -> NodeSpec:
         if found is None:
             _fail(path, entry.lines['module'], f'{what}: no Python module {module!r}')
         command = [sys.executable, '-m', module]
+        ours = module.split('.')[0] in OWN_PACKAGES
     else:
         executable = _get(entry, 'executable', str, None, path, what)
         found = _find_executable(executable)
@@ -229,6 +234,7 @@ def _node_spec(entry, path, system, base_env, seen, overrides) -> NodeSpec:
             _fail(path, entry.lines['executable'], f'{what}: executable {executable!r} not found in '
                   f'<AMENT_PREFIX_PATH>/lib/{PACKAGE} or on PATH')
         command = [found]
+        ours = Path(found).parent.name == PACKAGE and Path(found).parent.parent.name == 'lib'
     arguments = list(_get(entry, 'arguments', list, [], path, what))      # before --ros-args
     namespace = _get(entry, 'namespace', str, '/', path, what)
     if not namespace.startswith('/'):
@@ -260,7 +266,7 @@ def _node_spec(entry, path, system, base_env, seen, overrides) -> NodeSpec:
         required=_get(entry, 'required', bool, False, path, what),
         after=list(_get(entry, 'after', list, [], path, what)),
         ready_timeout=_get(entry, 'ready_timeout', float, system.ready_timeout, path, what),
-        namespace=namespace, line=line)
+        namespace=namespace, line=line, enters_stop_signals=ours)
 
 
 def _check_acyclic(spec: SystemSpec, path) -> None:
@@ -375,11 +381,13 @@ class Supervisor:
     # -- starting -------------------------------------------------------------------------------
     def _spawn(self, child: Child) -> None:
         spec = child.spec
-        command = [sys.executable, '-m', 'contour_net.supervised_child', str(os.getpid()), '--',
+        hold = ['--keep-signals-held'] if spec.enters_stop_signals else []
+        command = [sys.executable, '-m', 'contour_net.supervised_child', str(os.getpid()), *hold, '--',
                    *spec.command, *spec.arguments, '--ros-args', *spec.ros_args]
         env = {**os.environ, **CHILD_ENVIRONMENT, **spec.environment}
-        proc = subprocess.Popen(command, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                                stderr=subprocess.STDOUT, text=True, errors='replace', start_new_session=True)
+        with held_stop_signals():      # a stop while the child starts up waits until it can act on it
+            proc = subprocess.Popen(command, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                                    stderr=subprocess.STDOUT, text=True, errors='replace', start_new_session=True)
         child.proc = proc
         child.pids.append(proc.pid)
         child.state = 'starting'
@@ -530,14 +538,17 @@ def run_system(path, overrides=None, out=None) -> int:
     except SystemFileError as exc:
         print(f'[supervisor] refused: {exc}', file=sys.stderr)
         return 2
-    stop = threading.Event()
-    previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
+    with StopSignals() as stop:
+        return _supervise(system, stop, out)
+
+
+def _supervise(system: SystemSpec, stop: StopSignals, out) -> int:
     graph = GraphWatcher()
     supervisor = Supervisor(system, out=out, graph=graph)
     supervisor.say(f'system {system.name} from {system.path}: {", ".join(n.name for n in system.nodes)}')
     try:
         while not supervisor.finished:
-            if stop.is_set():
+            if stop.requested:
                 supervisor.say('stop requested: shutting down')
                 supervisor.shutdown()
                 break
@@ -551,8 +562,6 @@ def run_system(path, overrides=None, out=None) -> int:
         if not supervisor.finished:
             supervisor.shutdown()
         graph.close()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
     return supervisor.exit_code
 
 

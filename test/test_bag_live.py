@@ -149,6 +149,42 @@ def test_playback_keeps_the_recorded_timing(tmp_path, env):
     assert np.median(lateness_ms) < period / 2e6 and np.percentile(lateness_ms, 99) < period / 1e6
 
 
+def test_a_subscriber_already_running_gets_every_message_of_a_bag_played_with_no_flags(tmp_path, env):
+    """What a user does: a node listening, then `contour-net bag play BAG`. Without the default
+    wait for discovery, the first ~2 s of a 100 Hz bag went out before the player had matched
+    the subscriber (8 of 200 arrived). The bag is written by mcap-ros2-support's own writer."""
+    from mcap_ros2.writer import Writer as McapRos2Writer
+    count, period = 200, 10_000_000
+    bag = tmp_path / 'other_writer'
+    bag.mkdir()
+    t0 = 1_800_000_000_000_000_000
+    with open(bag / 'other_writer_0.mcap', 'wb') as stream:
+        writer = McapRos2Writer(stream)
+        schema = writer.register_msgdef('std_msgs/msg/String', 'string data')
+        for i in range(count):
+            writer.write_message('/chatter', schema, {'data': str(i)}, log_time=t0 + i * period)
+        writer.finish()
+    harness = RosHarness()
+    received = []
+    node = Node('listener', context=harness.context)
+    node.create_subscription(String, '/chatter', lambda m: received.append(int(m.data)), OBSERVER_QOS)
+    harness.add_node(node)
+    harness.executor.spin_once(timeout_sec=0.1)          # the listener exists before the player starts
+    player = subprocess.Popen([sys.executable, '-m', 'contour_net', 'bag', 'play', str(bag)], cwd=ROOT, env=env,
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        assert harness.spin_until(lambda: player.poll() is not None, timeout=120)
+        harness.spin_until(lambda: len(received) == count, timeout=10)
+        out, _ = player.communicate(timeout=30)
+    finally:
+        if player.poll() is None:
+            player.kill()
+        harness.close()
+    assert player.returncode == 0, out
+    assert received == list(range(count)), f'{len(received)} of {count} arrived; player: {out}'
+    assert 'discovery: every played topic (1) has a subscriber' in out, out
+
+
 def test_playback_at_double_rate_and_from_an_offset_with_remapping(tmp_path):
     write_timed_bag(tmp_path / 'timed', 200, 10_000_000)
     harness = RosHarness()

@@ -4,6 +4,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from .play import DISCOVERY_WAIT_S
+
 
 def _size(text: str) -> int:
     value = int(text)
@@ -50,9 +52,10 @@ def add_bag_verbs(parser: argparse.ArgumentParser) -> None:
     p.add_argument('--clock', type=float, nargs='?', const=40.0, default=None, metavar='HZ',
                    help='publish /clock from the bag time (default 40 Hz)')
     p.add_argument('--delay', type=_seconds, default=0.0, metavar='S', help='wait before playing')
-    p.add_argument('--wait-for-subscribers', type=_seconds, default=0.0, metavar='S',
-                   help='first wait up to S seconds until every played topic has a subscriber '
-                        '(not in ros2 bag play: volatile topics lose what goes out before discovery)')
+    p.add_argument('--wait-for-subscribers', type=_seconds, default=DISCOVERY_WAIT_S, metavar='S',
+                   help='first wait up to S seconds until every played topic has a subscriber, so subscribers '
+                        'that already run get every message (default %(default)g; 0: start at once, as '
+                        'ros2 bag play does)')
     p.add_argument('--wait-for-all-acked', type=_seconds, default=2000.0, metavar='MS',
                    help='at the end, wait up to MS milliseconds until the subscribers of reliable topics have '
                         'acknowledged every message (0: no limit; default 2000)')

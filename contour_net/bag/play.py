@@ -9,12 +9,12 @@ from __future__ import annotations
 
 import itertools
 import queue
-import signal
 import sys
 import threading
 import time
 from pathlib import Path
 
+from ..stop_signals import signals_set
 from .msgdefs import UnknownMessageType, message_class
 from .qos import parse_profiles, playback_qos
 from .storage import BagError, bag_contents, iter_log_time_order
@@ -28,6 +28,10 @@ SPIN_NS = 2_000_000
 # arrives before its own side is (volatile: nothing from before it matched). That lagged by up to
 # 40 ms with both cores busy here, so after the subscribers appear the player waits this long more.
 DISCOVERY_SETTLE_S = 0.5
+# The default wait for subscribers. A participant that already runs is found when it announces
+# itself, and FastDDS's default announcement period is 3 s (seen here: 0.0-2.6 s to match an
+# existing subscriber); the bound covers one period and some load.
+DISCOVERY_WAIT_S = 5.0
 
 # The last messages may still be on their way (or due a resend) when playing ends; a player that
 # exited at once lost the last of 400 in about half the runs here. It waits for the reliable
@@ -88,12 +92,13 @@ class _ReadAhead:
 
 def play(path, rate: float = 1.0, loop: bool = False, start_offset: float = 0.0, topics=None, remap=None,
          clock_hz: float | None = None, delay: float = 0.0, stop: threading.Event | None = None,
-         domain_id: int | None = None, on_publish=None, wait_for_subscribers: float = 0.0,
-         ack_timeout: float = ACK_TIMEOUT_S) -> dict:
+         domain_id: int | None = None, on_publish=None, wait_for_subscribers: float = DISCOVERY_WAIT_S,
+         ack_timeout: float = ACK_TIMEOUT_S, report=None) -> dict:
     """Play until the end (or forever with ``loop``, until SIGINT/SIGTERM or ``stop``).
 
     on_publish(topic, data, planned_ns, actual_ns): called after each publish (for timing tests).
-    wait_for_subscribers: wait up to this long for every topic to have a subscriber first.
+    wait_for_subscribers: wait up to this long for every topic to have a subscriber first
+    (0: start at once, as ros2 bag play does); ``report(line)`` is told what it waited for.
     ack_timeout: at the end, wait up to this long (0: no limit) until the subscribers of the
     reliable topics acknowledged everything, so the last messages are not lost with the player.
     """
@@ -109,53 +114,48 @@ def play(path, rate: float = 1.0, loop: bool = False, start_offset: float = 0.0,
     contents = bag_contents(path, topics)               # types and QoS from the summaries
     start_ns = contents.start + int(start_offset * 1e9)
     stop = stop or threading.Event()
-    previous = {}
-    if threading.current_thread() is threading.main_thread():
-        previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
-    context = Context()
-    rclpy.init(context=context, args=[], domain_id=domain_id, signal_handler_options=rclpy.SignalHandlerOptions.NO)
-    node = rclpy.create_node('contour_net_player', context=context, start_parameter_services=False)
-    publishers = {}
-    switch_interval = sys.getswitchinterval()
-    try:
-        for name, topic in sorted(contents.topics.items()):
-            try:
-                msg_class = message_class(topic.type)
-            except UnknownMessageType as exc:
-                raise BagError(f'{path}: topic {name} has unknown message type {topic.type!r} ({exc})') from None
-            publishers[name] = node.create_publisher(
-                msg_class, remap.get(name, name), playback_qos(parse_profiles(topic.offered_qos_profiles)))
-        clock_pub = node.create_publisher(Clock, '/clock', 10) if clock_hz else None
-        if wait_for_subscribers > 0:
-            deadline = time.monotonic() + wait_for_subscribers
-            while time.monotonic() < deadline and any(p.get_subscription_count() == 0 for p in publishers.values()):
-                time.sleep(0.01)
-            stop.wait(DISCOVERY_SETTLE_S)
-        if delay > 0:
-            stop.wait(delay)
-        sent = loops = 0
-        sys.setswitchinterval(1e-4)                 # the read-ahead thread yields the GIL within 0.1 ms
-        while not stop.is_set():
-            reader = _ReadAhead(iter_log_time_order(path, topics, start_ns))
-            try:
-                messages = iter(reader)
-                first = next(messages, None)            # files opened and a chunk unpacked before t0
-                if first is not None:
-                    sent += _publish_on_time(itertools.chain([first], messages), publishers, start_ns, rate,
-                                             clock_pub, clock_hz, stop, on_publish)
-            finally:
-                reader.close()
-            loops += 1
-            if not loop:
-                break
-        for publisher in publishers.values():
-            publisher.wait_for_all_acked(Duration(seconds=-1 if ack_timeout == 0 else ack_timeout))
-    finally:
-        sys.setswitchinterval(switch_interval)
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+    with signals_set(stop):
+        context = Context()
+        rclpy.init(context=context, args=[], domain_id=domain_id, signal_handler_options=rclpy.SignalHandlerOptions.NO)
+        node = rclpy.create_node('contour_net_player', context=context, start_parameter_services=False)
+        publishers = {}
+        switch_interval = sys.getswitchinterval()
+        try:
+            for name, topic in sorted(contents.topics.items()):
+                try:
+                    msg_class = message_class(topic.type)
+                except UnknownMessageType as exc:
+                    raise BagError(f'{path}: topic {name} has unknown message type {topic.type!r} ({exc})') from None
+                publishers[name] = node.create_publisher(
+                    msg_class, remap.get(name, name), playback_qos(parse_profiles(topic.offered_qos_profiles)))
+            clock_pub = node.create_publisher(Clock, '/clock', 10) if clock_hz else None
+            if wait_for_subscribers > 0:
+                line = _wait_for_subscribers(publishers, wait_for_subscribers, stop)
+                if report is not None:
+                    report(line)
+            if delay > 0:
+                stop.wait(delay)
+            sent = loops = 0
+            sys.setswitchinterval(1e-4)                 # the read-ahead thread yields the GIL within 0.1 ms
+            while not stop.is_set():
+                reader = _ReadAhead(iter_log_time_order(path, topics, start_ns))
+                try:
+                    messages = iter(reader)
+                    first = next(messages, None)            # files opened and a chunk unpacked before t0
+                    if first is not None:
+                        sent += _publish_on_time(itertools.chain([first], messages), publishers, start_ns, rate,
+                                                 clock_pub, clock_hz, stop, on_publish)
+                finally:
+                    reader.close()
+                loops += 1
+                if not loop:
+                    break
+            for publisher in publishers.values():
+                publisher.wait_for_all_acked(Duration(seconds=-1 if ack_timeout == 0 else ack_timeout))
+        finally:
+            sys.setswitchinterval(switch_interval)
+            node.destroy_node()
+            rclpy.try_shutdown(context=context)
     return {'messages': sent, 'loops': loops, 'topics': sorted(publishers)}
 
 
@@ -190,6 +190,27 @@ def _publish_on_time(messages, publishers, start_ns, rate, clock_pub, clock_hz, 
     return sent
 
 
+def _wait_for_subscribers(publishers: dict, timeout: float, stop) -> str:
+    """Until every topic has a matched subscriber (then DISCOVERY_SETTLE_S more: the subscriber's
+    side of matching can finish later than ours), or ``timeout``; returns what it waited for."""
+    started = time.monotonic()
+    deadline = started + timeout
+    while not stop.is_set() and time.monotonic() < deadline and any(
+            p.get_subscription_count() == 0 for p in publishers.values()):
+        time.sleep(0.01)
+    waited = time.monotonic() - started
+    missing = sorted(name for name, p in publishers.items() if p.get_subscription_count() == 0)
+    if stop.is_set():
+        return f'discovery: stopped after {waited:.1f} s'
+    stop.wait(DISCOVERY_SETTLE_S)
+    if not missing:
+        return (f'discovery: every played topic ({len(publishers)}) has a subscriber after {waited:.1f} s '
+                f'(+{DISCOVERY_SETTLE_S:g} s to settle)')
+    shown = ', '.join(missing[:3]) + (f' and {len(missing) - 3} more' if len(missing) > 3 else '')
+    return (f'discovery: waited {waited:.1f} s; no subscriber on {shown} ({len(missing)} of {len(publishers)} '
+            f'topics); playing (--wait-for-subscribers 0 starts at once)')
+
+
 def main_play(args) -> int:
     remap = {}
     for item in args.remap or ():
@@ -201,7 +222,7 @@ def main_play(args) -> int:
     try:
         summary = play(Path(args.path), args.rate, args.loop, args.start_offset, args.topics, remap,
                        args.clock, args.delay, wait_for_subscribers=args.wait_for_subscribers,
-                       ack_timeout=args.wait_for_all_acked / 1000)
+                       ack_timeout=args.wait_for_all_acked / 1000, report=lambda line: print(line, flush=True))
     except BagError as exc:
         print(f'contour-net bag play: {exc}', file=sys.stderr)
         return 2

@@ -9,11 +9,11 @@ the open file is finished (chunk, summary, metadata record) and metadata.yaml wr
 from __future__ import annotations
 
 import re
-import signal
 import sys
 import threading
 import time
 
+from ..stop_signals import signals_set
 from .msgdefs import UnknownMessageType, message_class, message_definition
 from .qos import parse_profiles, profiles_to_yaml, recording_qos
 from .storage import BagError, BagWriter, TopicInfo
@@ -110,37 +110,33 @@ def record(output, select: TopicFilter, compression='zstd', max_bag_size=0, max_
                        max_bag_duration=max_bag_duration, flush_interval=flush_interval,
                        definitions=message_definition)
     stop = stop or threading.Event()
-    previous = {}
-    if threading.current_thread() is threading.main_thread():
-        previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
-    context = Context()
-    rclpy.init(context=context, args=['contour_net_bag', *ros_args], domain_id=domain_id,
-               signal_handler_options=rclpy.SignalHandlerOptions.NO)
-    executor = SingleThreadedExecutor(context=context)
-    node = make_recorder_node(context, writer, select, discovery_period)
-    executor.add_node(node)
-    if on_ready is not None:
-        on_ready(node)
-    try:
-        while not stop.is_set():
-            executor.spin_once(timeout_sec=0.05)
-    finally:
-        # What has already arrived still goes in: DDS holds it in the subscriptions' caches (a
-        # recorder behind on a loaded machine can have thousands waiting), so take messages
-        # until a few turns bring nothing, within DRAIN_S.
-        deadline, idle = time.monotonic() + DRAIN_S, 0
-        while idle < 5 and time.monotonic() < deadline:
-            before = node.received
-            executor.spin_once(timeout_sec=0.01)
-            idle = idle + 1 if node.received == before else 0
-        executor.remove_node(node)
-        node.destroy_node()
-        executor.shutdown()
-        rclpy.try_shutdown(context=context)
-        with node.lock:
-            path = writer.close()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+    with signals_set(stop):
+        context = Context()
+        rclpy.init(context=context, args=['contour_net_bag', *ros_args], domain_id=domain_id,
+                   signal_handler_options=rclpy.SignalHandlerOptions.NO)
+        executor = SingleThreadedExecutor(context=context)
+        node = make_recorder_node(context, writer, select, discovery_period)
+        executor.add_node(node)
+        if on_ready is not None:
+            on_ready(node)
+        try:
+            while not stop.is_set():
+                executor.spin_once(timeout_sec=0.05)
+        finally:
+            # What has already arrived still goes in: DDS holds it in the subscriptions' caches (a
+            # recorder behind on a loaded machine can have thousands waiting), so take messages
+            # until a few turns bring nothing, within DRAIN_S.
+            deadline, idle = time.monotonic() + DRAIN_S, 0
+            while idle < 5 and time.monotonic() < deadline:
+                before = node.received
+                executor.spin_once(timeout_sec=0.01)
+                idle = idle + 1 if node.received == before else 0
+            executor.remove_node(node)
+            node.destroy_node()
+            executor.shutdown()
+            rclpy.try_shutdown(context=context)
+            with node.lock:
+                path = writer.close()
     return {'bag': str(path), 'messages': node.received, 'topics': sorted(writer.topics),
             'files': [f.path for f in writer.files]}
 

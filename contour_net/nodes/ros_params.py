@@ -18,6 +18,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from ..params import ParameterError, ParamsFileError
+from ..stop_signals import StopSignals
 
 # The control loop: every contact and command matters (lock-step counts them), so reliable.
 CONTROL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.RELIABLE,
@@ -90,9 +91,9 @@ def refuse_or_accept(specs_by_name: dict, check_all=None):
 
 
 def say_on_exit(node, text: str) -> None:
-    """A last line on stderr, shaped like a log line. Not through the logger: during Ctrl-C the
-    context is being shut down from the signal handler, and logging would race its /rosout
-    publisher ("publisher's context is invalid")."""
+    """A last line on stderr, shaped like a log line, written straight to the stream: the node may
+    be stopping because its supervisor died, and then nobody reads the pipe (the node must still
+    be destroyed, so a write error is ignored)."""
     try:
         print(f'[INFO] [{node.get_name()}]: {text}', file=sys.stderr, flush=True)
     except OSError:
@@ -104,6 +105,8 @@ def stamp_to_ns(stamp) -> int:
 
 
 EXECUTOR_VARIABLE = 'CONTOUR_NET_EXECUTOR'
+# How often a spinning node process looks at its stop flag, at the longest.
+STOP_POLL_S = 0.1
 
 
 def node_executor_class():
@@ -129,39 +132,37 @@ def node_executor_class():
 
 def run(node_class, args=None, executor_class=None) -> int:
     """The node process's main: init, build the node (a refused parameter or unusable file
-    exits 2 with its reason), spin until SIGINT/SIGTERM or shutdown, clean up, exit 0.
+    exits 2 with its reason), spin until SIGINT/SIGTERM, clean up, exit 0.
 
-    rclpy's own signal handling stays: on SIGINT or SIGTERM it shuts the context down from the
-    signal handler, whatever the main thread is doing (a supervisor's death signal can land in
-    the middle of the node's construction). The executor is spun one callback at a time and
-    the loop ends when the context is down: EventsExecutor.spin() would never return to Python.
+    Signals only set a flag (``StopSignals``); everything else happens in this thread, in
+    order. rclpy's own handlers stay out (``SignalHandlerOptions.NO``): they shut the context
+    down from rclpy's signal thread while this thread may be inside the executor, and the
+    EventsExecutor then failed inside a callback ("Unable to convert call argument",
+    issue 11). ``spin_once`` returns at least every ``STOP_POLL_S``, so a stop is acted on
+    within that, whatever the executor is waiting for. A stop that lands during construction
+    is acted on when the node is built.
     """
-    rclpy.init(args=args)
-    try:
+    with StopSignals(restore=False) as stop:
+        if stop.requested:                  # held during start-up and imports: never started
+            return 0
+        rclpy.init(args=args, signal_handler_options=rclpy.SignalHandlerOptions.NO)
         try:
-            executor_class = executor_class or node_executor_class()
-            node = node_class()
-        except (ParameterError, ParamsFileError, ValueError, OSError) as exc:
-            print(f'[{node_class.NODE_NAME}] refused to start: {exc}', file=sys.stderr, flush=True)
-            return 2
-        executor = executor_class(context=node.context)
-        executor.add_node(node)
-        try:
-            while node.context.ok():
-                executor.spin_once(timeout_sec=0.1)
-        except (KeyboardInterrupt, ExternalShutdownException):
-            pass
-        except Exception:
-            # Ctrl-C shuts the context down from the signal handler; an executor in the middle
-            # of taking a message then fails inside rclpy (RuntimeError from take_message). That
-            # is the requested stop, not a failure of the node; anything else is re-raised.
-            if node.context.ok():
-                raise
+            try:
+                executor_class = executor_class or node_executor_class()
+                node = node_class()
+            except (ParameterError, ParamsFileError, ValueError, OSError) as exc:
+                print(f'[{node_class.NODE_NAME}] refused to start: {exc}', file=sys.stderr, flush=True)
+                return 2
+            executor = executor_class(context=node.context)
+            executor.add_node(node)
+            try:
+                while not stop.requested and node.context.ok():
+                    executor.spin_once(timeout_sec=STOP_POLL_S)
+            except ExternalShutdownException:
+                pass                        # the context was shut down from inside (a node's own stop)
+            finally:
+                executor.shutdown()
+                node.destroy_node()
         finally:
-            executor.shutdown()
-            node.destroy_node()
-    except KeyboardInterrupt:
-        pass
-    finally:
-        rclpy.try_shutdown()
+            rclpy.try_shutdown()
     return 0

@@ -1,0 +1,92 @@
+"""SIGINT and SIGTERM as a request to stop, never as an exception thrown into the middle of a call.
+
+Why not Python's default: SIGINT raises KeyboardInterrupt wherever the main thread happens to
+be (an import, a C++ executor converting a message for a callback, a file write), and rclpy's
+own handler shuts the context down from its signal thread while the main thread may be using
+it: both turn a requested stop into a traceback now and then (issue 11). With ``StopSignals``
+a signal only sets a flag, and its owner stops where stopping is safe.
+
+Held signals: the supervisor starts this package's processes with SIGINT and SIGTERM blocked
+(``held_stop_signals`` around the spawn; a blocked mask survives fork and exec), so a stop that
+arrives while Python starts and imports stays pending. Entering ``StopSignals`` unblocks them,
+and a pending one is delivered to its handler at once. Stdlib only: the core may use it.
+"""
+from __future__ import annotations
+
+import contextlib
+import signal
+import threading
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+class StopSignals:
+    """While entered, SIGINT/SIGTERM set ``requested`` (and call ``on_stop``) instead of raising.
+
+    Must be entered in the main thread (Python's rule for handlers). The previous handlers come
+    back on exit; a process's main can keep them to the end with ``restore=False``.
+    """
+
+    def __init__(self, on_stop=None, restore: bool = True):
+        self._event = threading.Event()
+        self._on_stop = on_stop
+        self._restore = restore
+        self._previous = {}
+        self.received = None            # the first signal, as signal.Signals
+
+    def _handle(self, signum, _frame) -> None:
+        if self.received is None:
+            self.received = signal.Signals(signum)
+        self._event.set()
+        if self._on_stop is not None:
+            self._on_stop()
+
+    def __enter__(self) -> 'StopSignals':
+        self._previous = {sig: signal.signal(sig, self._handle) for sig in STOP_SIGNALS}
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)   # a held, pending stop arrives now
+        return self
+
+    def __exit__(self, *_exc) -> None:
+        if self._restore:
+            for sig, handler in self._previous.items():
+                signal.signal(sig, handler)
+
+    @property
+    def requested(self) -> bool:
+        return self._event.is_set()
+
+    def wait(self, timeout: float | None = None) -> bool:
+        """Sleep until a stop is requested or ``timeout`` passes; True if requested."""
+        return self._event.wait(timeout)
+
+    def request(self) -> None:
+        """Ask for the stop from code (a finished job, a failed child), as a signal would."""
+        self._event.set()
+
+
+@contextlib.contextmanager
+def held_stop_signals():
+    """Block SIGINT/SIGTERM in this thread for the block: a child spawned inside starts with them
+    held. A signal to this process meanwhile stays pending and arrives when the block ends."""
+    before = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, before)
+
+
+def release_held_stop_signals() -> None:
+    """For a process about to exec a program that does not enter StopSignals: unblock, so the
+    program gets its stop signals as usual."""
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
+
+
+@contextlib.contextmanager
+def signals_set(event: threading.Event):
+    """For a job that also runs in-process (bag record, bag play): in the main thread, SIGINT and
+    SIGTERM set ``event`` while the block runs; in another thread (a test's), nothing changes."""
+    if threading.current_thread() is not threading.main_thread():
+        yield None
+        return
+    with StopSignals(on_stop=event.set) as signals:
+        yield signals
