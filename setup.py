@@ -25,7 +25,7 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'contour-net = contour_net.cli:main',
+            'contour-net = contour_net.__main__:main',
             'cpg_node = contour_net.nodes.cpg_node:main',
             'classifier_node = contour_net.nodes.classifier_node:main',
             'sim_node = sim_bridge.sim_node:main',

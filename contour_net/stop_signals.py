@@ -90,3 +90,27 @@ def signals_set(event: threading.Event):
         return
     with StopSignals(on_stop=event.set) as signals:
         yield signals
+
+
+def _leave(_signum, _frame):
+    raise SystemExit(0)
+
+
+def leave_quietly_on_stop() -> None:
+    """Until a StopSignals takes over: SIGINT/SIGTERM end the process at once, exit 0, no traceback.
+    For a node process's start-up (its imports), which holds nothing a stop could lose."""
+    for sig in STOP_SIGNALS:
+        signal.signal(sig, _leave)
+
+
+@contextlib.contextmanager
+def leaving_quietly_on_stop():
+    """``leave_quietly_on_stop`` for the block only (the command line's imports); the previous
+    handlers come back after it, so a long job's Ctrl-C still ends it the way it expects."""
+    previous = {sig: signal.getsignal(sig) for sig in STOP_SIGNALS}
+    leave_quietly_on_stop()
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)

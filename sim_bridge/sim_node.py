@@ -17,6 +17,10 @@ throttled warning and never moves the antenna.
 """
 from __future__ import annotations
 
+if __name__ == '__main__':        # run as a program: a stop during the imports below ends it quietly
+    from contour_net.stop_signals import leave_quietly_on_stop
+    leave_quietly_on_stop()
+
 import os
 import time
 

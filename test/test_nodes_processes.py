@@ -5,6 +5,7 @@ Each run uses a ROS_DOMAIN_ID of its own (from the pid), so parallel runs do not
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -157,3 +158,40 @@ def test_an_unknown_executor_is_refused_at_start():
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2
     assert "CONTOUR_NET_EXECUTOR must be events or single_threaded, got 'multi'" in proc.stderr
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_a_node_process_stopped_at_any_moment_of_its_life_exits_0_without_a_traceback(sig):
+    """sim_node in real time at 500 Hz (the main thread is in a timer callback most of the time)
+    stopped at moments that fall in its start-up and imports, its construction, its stepping and
+    just after its last step. Spawned as the supervisor spawns it, with the stop signals held
+    until the node's handler is in place (contour_net.stop_signals)."""
+    from contour_net.stop_signals import held_stop_signals
+    from std_msgs.msg import Bool
+    env = {**os.environ, 'ROS_DOMAIN_ID': str(unique_domain_id()), 'PYTHONUNBUFFERED': '1'}
+    harness = RosHarness()                   # a contact subscriber, so the sim starts stepping
+    probe = harness.add_node(Node('contact_probe', context=harness.context))
+    probe.create_subscription(Bool, 'antenna/contact', lambda _m: None, CONTROL_QOS)
+    phases = set()
+    for delay in (0.0, 0.05, 0.2, 0.5, 1.0, 2.0, 3.0, 4.5):
+        with held_stop_signals():
+            proc = start('sim_bridge.sim_node', '-p', 'mode:=realtime', '-p', 'dt:=0.002', '-p', 'max_steps:=400',
+                         '-p', 'seed:=3', env=env)
+        harness.spin_until(lambda: proc.poll() is not None, timeout=delay)   # the moment is the stimulus
+        proc.send_signal(sig)
+        try:
+            out, _ = proc.communicate(timeout=30)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            out, _ = proc.communicate()
+        if proc.returncode != 0 or 'Traceback' in out:
+            harness.close()
+        assert proc.returncode == 0 and 'Traceback' not in out, f'{sig.name} after {delay} s:\n{out}'
+        steps = [int(s) for s in re.findall(r'stopped after (\d+) steps', out)]
+        phases.add('before the node was built' if 'scene:' not in out else
+                   'after the last step' if 'max_steps 400 reached' in out else
+                   'stepping' if steps and steps[0] > 0 else 'built, not stepping yet')
+    harness.close()
+    print(f'{sig.name}: phases hit {sorted(phases)}')
+    assert {'before the node was built', 'stepping'} <= phases or {'before the node was built',
+                                                                     'after the last step'} <= phases, phases

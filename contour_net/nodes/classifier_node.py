@@ -9,6 +9,10 @@ latched. The service ``~/reset`` (std_srvs/Trigger) clears the samples for a new
 """
 from __future__ import annotations
 
+if __name__ == '__main__':        # run as a program: a stop during the imports below ends it quietly
+    from contour_net.stop_signals import leave_quietly_on_stop
+    leave_quietly_on_stop()
+
 import numpy as np
 from geometry_msgs.msg import PointStamped
 from rclpy.node import Node

@@ -12,6 +12,10 @@ checked finite; a normal with NaN/inf is dropped with a throttled warning.
 """
 from __future__ import annotations
 
+if __name__ == '__main__':        # run as a program: a stop during the imports below ends it quietly
+    from contour_net.stop_signals import leave_quietly_on_stop
+    leave_quietly_on_stop()
+
 import math
 import time
 

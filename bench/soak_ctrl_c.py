@@ -1,0 +1,221 @@
+"""Ctrl-C soak: `contour-net up config/system_3d.yaml`, SIGINT at a random moment, many times.
+
+Each cycle starts the supervisor as a terminal user would, sends SIGINT at a moment drawn
+uniformly from the first --window seconds (so it lands in Python's start-up, in the imports,
+in a node's construction, in discovery, while tracing or just after the decision), and checks
+what a user must see: exit 0, every node "stopped: code 0" or never started, no traceback
+anywhere in the output, and every bag the recorder started finished (read back with mcap's
+own reader). --busy N runs N CPU-hogging processes beside it for the whole soak.
+
+    .venv/bin/python bench/soak_ctrl_c.py [--cycles 100] [--window 15] [--busy 2] [--seed 1] [--png F]
+
+test/test_soak.py runs the short form (10 cycles) in `make test`.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+SYSTEM = ROOT / 'config' / 'system_3d.yaml'
+STOPPED = re.compile(r'^\[supervisor\] (\w+) \(pid \d+\) (stopped|stopped before it came up|exited with): (.*)$')
+STARTED = re.compile(r'^\[supervisor\] started (\w+) ')
+UP = re.compile(r'^\[supervisor\] (\w+) is up ')
+
+
+@dataclass
+class Cycle:
+    """One start and Ctrl-C, and what came of it."""
+    index: int
+    sigint_at: float                 # s after the supervisor was started
+    exit_code: int | None = None
+    stop_s: float | None = None      # SIGINT to the supervisor's exit
+    started: list = field(default_factory=list)
+    up: list = field(default_factory=list)
+    endings: dict = field(default_factory=dict)    # node -> "code 0", "signal SIGKILL", ...
+    problems: list = field(default_factory=list)
+    output: str = ''
+
+    @property
+    def clean(self) -> bool:
+        return not self.problems
+
+
+def _bag_problems(workdir: Path) -> list:
+    """Every bag folder the recorder made must be finished: metadata.yaml and readable summaries."""
+    from mcap.reader import make_reader
+    problems = []
+    for folder in sorted(workdir.glob('rosbag2_*')):
+        if not (folder / 'metadata.yaml').is_file():
+            problems.append(f'{folder.name}: no metadata.yaml (bag not finished)')
+        for file in sorted(folder.glob('*.mcap')):
+            try:
+                with open(file, 'rb') as stream:
+                    if make_reader(stream).get_summary() is None:
+                        problems.append(f'{file.name}: no summary (file not finished)')
+            except Exception as exc:       # any reader failure is the finding, named
+                problems.append(f'{file.name}: unreadable: {exc}')
+    return problems
+
+
+def run_cycle(index: int, sigint_at: float, domain_id: int, workdir: Path, timeout: float = 90.0) -> Cycle:
+    cycle = Cycle(index, sigint_at)
+    env = {**os.environ, 'ROS_DOMAIN_ID': str(domain_id), 'PYTHONUNBUFFERED': '1'}
+    lines = []
+    started = time.monotonic()
+    proc = subprocess.Popen([sys.executable, '-m', 'contour_net', 'up', str(SYSTEM)], cwd=workdir, env=env,
+                            stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, errors='replace')
+    reader = threading.Thread(target=lambda: lines.extend(proc.stdout), daemon=True)
+    reader.start()
+    # The stimulus is the moment itself, so this waits on the clock (not on an event) by design.
+    remaining = sigint_at - (time.monotonic() - started)
+    if remaining > 0 and proc.poll() is None:
+        try:
+            proc.wait(timeout=remaining)
+        except subprocess.TimeoutExpired:
+            pass
+    sent = time.monotonic()
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+    else:
+        cycle.problems.append(f'the supervisor had exited before the SIGINT (code {proc.returncode})')
+    try:
+        cycle.exit_code = proc.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        cycle.exit_code = proc.wait()
+        cycle.problems.append(f'the supervisor did not exit within {timeout:g} s of the SIGINT')
+    cycle.stop_s = time.monotonic() - sent
+    reader.join(timeout=10)
+    cycle.output = ''.join(lines)
+    for line in cycle.output.splitlines():
+        if match := STARTED.match(line):
+            cycle.started.append(match.group(1))
+        elif match := UP.match(line):
+            cycle.up.append(match.group(1))
+        elif match := STOPPED.match(line):
+            cycle.endings[match.group(1)] = f'{match.group(2)}: {match.group(3)}'
+    if cycle.exit_code != 0:
+        cycle.problems.append(f'exit code {cycle.exit_code}')
+    if 'Traceback' in cycle.output:
+        cycle.problems.append('a traceback in the output')
+    for name in cycle.started:
+        ending = cycle.endings.get(name)
+        if ending != 'stopped: code 0':
+            cycle.problems.append(f'{name}: {ending or "no stop reported"}')
+    cycle.problems += _bag_problems(workdir)
+    return cycle
+
+
+class BusyLoops:
+    """N processes that keep a core each busy (the CI machine is loaded like this)."""
+
+    def __init__(self, count: int):
+        self.procs = [subprocess.Popen([sys.executable, '-c', 'while True: pass']) for _ in range(count)]
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *_exc):
+        for proc in self.procs:
+            proc.kill()
+            proc.wait()
+
+
+def soak(cycles: int, window: float, seed: int, domain_base: int = 101, progress=None) -> list:
+    """``cycles`` cycles, SIGINT moments uniform in [0, window) s; each in an empty folder."""
+    import numpy as np
+    rng = np.random.default_rng(seed)
+    results = []
+    for index in range(cycles):
+        workdir = Path(tempfile.mkdtemp(prefix='soak_'))
+        try:
+            cycle = run_cycle(index, float(rng.uniform(0.0, window)), domain_base + index % 100, workdir)
+        finally:
+            shutil.rmtree(workdir, ignore_errors=True)
+        results.append(cycle)
+        if progress is not None:
+            progress(cycle)
+    return results
+
+
+def plot(results: list, path: Path, title: str) -> None:
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(8, 4.2))
+    order = ['recorder', 'classifier_node', 'cpg_node', 'sim_node']
+    for clean, colour, label in ((True, 'tab:green', 'clean stop'), (False, 'tab:red', 'problem')):
+        chosen = [c for c in results if c.clean == clean]
+        if chosen:
+            ax.scatter([c.sigint_at for c in chosen], [c.stop_s for c in chosen], c=colour, s=22, label=label,
+                       edgecolors='none')
+    for c in results:
+        ax.annotate(str(sum(name in c.up for name in order)), (c.sigint_at, c.stop_s), fontsize=6,
+                    xytext=(2, 2), textcoords='offset points', color='0.35')
+    ax.set_xlabel('SIGINT sent at (s after `contour-net up` started)')
+    ax.set_ylabel('SIGINT to supervisor exit (s)')
+    ax.set_title(title, fontsize=9)
+    ax.legend(loc='upper right', fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.text(0.01, 0.01, 'small numbers: nodes up (of 4) when the SIGINT came', fontsize=7, color='0.35')
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    parser.add_argument('--cycles', type=int, default=100)
+    parser.add_argument('--window', type=float, default=15.0, help='SIGINT within the first S seconds')
+    parser.add_argument('--busy', type=int, default=2, help='CPU-hogging processes beside the soak')
+    parser.add_argument('--seed', type=int, default=1)
+    parser.add_argument('--png', default=str(ROOT / 'docs' / 'figures' / 'soak_ctrl_c.png'))
+    args = parser.parse_args()
+    print(f'{args.cycles} cycles of contour-net up {SYSTEM.relative_to(ROOT)} + SIGINT in [0, {args.window:g}) s, '
+          f'{args.busy} busy loops; {platform.processor() or platform.machine()}, {os.cpu_count()} cores, '
+          f'{time.strftime("%Y-%m-%d")}', flush=True)
+
+    def progress(cycle):
+        state = 'ok' if cycle.clean else 'PROBLEM: ' + '; '.join(cycle.problems)
+        print(f'[{cycle.index + 1:3d}/{args.cycles}] SIGINT at {cycle.sigint_at:5.2f} s, up: '
+              f'{",".join(cycle.up) or "-"}; exit {cycle.exit_code} after {cycle.stop_s:.2f} s: {state}', flush=True)
+        if not cycle.clean:
+            print(cycle.output[-4000:], flush=True)
+
+    t0 = time.monotonic()
+    with BusyLoops(args.busy):
+        results = soak(args.cycles, args.window, args.seed, progress=progress)
+    clean = sum(c.clean for c in results)
+    stops = sorted(c.stop_s for c in results)
+    print(f'{clean} of {len(results)} cycles clean; stop time median {stops[len(stops) // 2]:.2f} s, '
+          f'max {stops[-1]:.2f} s; {time.monotonic() - t0:.0f} s in all')
+    by_phase = {}
+    for c in results:
+        key = len(c.up)
+        by_phase.setdefault(key, [0, 0])
+        by_phase[key][0] += 1
+        by_phase[key][1] += c.clean
+    for key in sorted(by_phase):
+        total, ok = by_phase[key]
+        print(f'  SIGINT with {key} of 4 nodes up: {ok} of {total} clean')
+    plot(results, Path(args.png), f'Ctrl-C soak: {clean} of {len(results)} clean, {args.busy} busy loops, '
+         f'{time.strftime("%Y-%m-%d")}')
+    print(f'figure: {args.png}')
+    return 0 if clean == len(results) else 1
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

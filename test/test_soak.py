@@ -1,0 +1,31 @@
+"""Ctrl-C at random moments: the short form of bench/soak_ctrl_c.py (docs/BENCHMARKS.md has the long one)."""
+from __future__ import annotations
+
+import importlib.util
+import os
+
+import pytest
+
+pytest.importorskip('rclpy')
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def load_soak():
+    spec = importlib.util.spec_from_file_location('soak_ctrl_c', os.path.join(ROOT, 'bench', 'soak_ctrl_c.py'))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_ctrl_c_at_random_moments_of_the_3d_system_always_stops_it_cleanly():
+    """Ten cycles of `contour-net up config/system_3d.yaml` + SIGINT in the first 15 s, with two
+    busy loops beside it: exit 0, every started node 'stopped: code 0', no traceback, every bag
+    finished (read back by mcap's reader). Before issue 11's fix, 1 cycle in 3 to 10 failed so."""
+    soak = load_soak()
+    with soak.BusyLoops(2):
+        cycles = soak.soak(cycles=10, window=15.0, seed=11)
+    problems = [f'cycle {c.index} (SIGINT at {c.sigint_at:.2f} s, up: {c.up}): {c.problems}\n{c.output[-3000:]}'
+                for c in cycles if not c.clean]
+    assert not problems, '\n\n'.join(problems)
+    assert any(len(c.up) == 4 for c in cycles) and any(len(c.up) < 4 for c in cycles)   # both phases hit
