@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.contour_net-installed
 COLCON := .venv-colcon
 COLCON_STAMP := $(COLCON)/.installed
 
-.PHONY: demo test bench clean venv
+.PHONY: demo test test-stress bench clean venv
 
 venv: $(STAMP)
 
@@ -33,6 +33,17 @@ $(COLCON_STAMP): requirements-colcon.txt
 
 test: $(STAMP) $(COLCON_STAMP)
 	$(PY) -m pytest -q
+
+# The suite as CI's loaded machine runs it: two CPU-hogging processes beside it, RUNS times in a
+# row (default 1), stopping at the first failure. `make test-stress RUNS=5` is issue 11's check.
+RUNS ?= 1
+test-stress: $(STAMP) $(COLCON_STAMP)
+	@$(PY) -c 'while True: pass' & a=$$!; $(PY) -c 'while True: pass' & b=$$!; \
+	trap 'kill $$a $$b 2>/dev/null' EXIT INT TERM; \
+	for run in $$(seq 1 $(RUNS)); do \
+		echo "test-stress: run $$run of $(RUNS), two busy loops beside it"; \
+		$(PY) -m pytest -q -p no:cacheprovider || exit 1; \
+	done
 
 bench: $(STAMP)
 	$(PY) bench/bench_batch_2d.py

@@ -40,8 +40,8 @@ from std_msgs.msg import String  # noqa: E402
 from contour_net.bag.info import bag_info  # noqa: E402
 from contour_net.bag.msgdefs import message_definition  # noqa: E402
 from contour_net.bag.storage import BagWriter, TopicInfo  # noqa: E402
-from contour_net.nodes.ros_params import OBSERVER_QOS  # noqa: E402
-from contour_net.testing import RosHarness  # noqa: E402
+from contour_net.nodes.node_shell import OBSERVER_QOS  # noqa: E402
+from contour_net.nodes.testing import RosHarness  # noqa: E402
 
 
 def offline(workdir, count=200_000):

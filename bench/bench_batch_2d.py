@@ -19,15 +19,16 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from contour_net.params import default_params  # noqa: E402
-from contour_net.tracing import random_planar_start, run_closed_loop, start_controller  # noqa: E402
+from contour_net.tracing import run_closed_loop, start_controller  # noqa: E402
+from sim_bridge.planar_world import random_planar_start  # noqa: E402
 from sim_bridge.planar_world import PlanarWorld  # noqa: E402
-from sim_bridge.shapes2d import SHAPES_2D  # noqa: E402
+from contour_net.shapes import WORLD_SHAPES  # noqa: E402
 
 
 def antenna_steps_per_second(n: int, steps: int, seed: int) -> float:
     params = default_params(2)
     rng = np.random.default_rng(seed)
-    starts = [random_planar_start(SHAPES_2D[i % 4], rng) for i in range(n)]
+    starts = [random_planar_start(WORLD_SHAPES[2][i % 4], rng) for i in range(n)]
     controller = start_controller(params, starts)
     with PlanarWorld([[s.contour] for s in starts], [s.probe for s in starts], dt=params.dt) as world:
         t0 = time.perf_counter()

@@ -31,8 +31,8 @@ from sensor_msgs.msg import JointState  # noqa: E402
 
 from contour_net.nodes.classifier_node import ClassifierNode  # noqa: E402
 from contour_net.nodes.cpg_node import CpgNode  # noqa: E402
-from contour_net.nodes.ros_params import CONTROL_QOS  # noqa: E402
-from contour_net.testing import RosHarness  # noqa: E402
+from contour_net.nodes.node_shell import CONTROL_QOS  # noqa: E402
+from contour_net.nodes.testing import RosHarness  # noqa: E402
 from sim_bridge.sim_node import SimNode  # noqa: E402
 
 SIM_WAIT = ['antenna/contact', 'antenna/contact_point', 'antenna/joint_states']

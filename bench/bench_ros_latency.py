@@ -28,7 +28,7 @@ from rclpy.node import Node  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Bool  # noqa: E402
 
-from contour_net.nodes.ros_params import CONTROL_QOS  # noqa: E402
+from contour_net.nodes.node_shell import CONTROL_QOS  # noqa: E402
 
 
 def main() -> None:

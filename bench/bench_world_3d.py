@@ -27,7 +27,7 @@ from contour_net.hopf import hopf_euler_step  # noqa: E402
 from contour_net.params import default_params  # noqa: E402
 from contour_net.tracing import antenna_world_for, run_batch, run_closed_loop, start_controller  # noqa: E402
 from sim_bridge.antenna import AntennaModel  # noqa: E402
-from sim_bridge.shapes3d import SHAPES_3D  # noqa: E402
+from contour_net.shapes import WORLD_SHAPES  # noqa: E402
 from sim_bridge.world3d import AntennaWorld, random_scene  # noqa: E402
 
 
@@ -87,7 +87,7 @@ def main():
     parser.add_argument('--steps', type=int, default=1500)
     args = parser.parse_args()
     params = default_params(3)
-    scenes = [random_scene(SHAPES_3D[i % 5], np.random.default_rng([42, i])) for i in range(args.antennas)]
+    scenes = [random_scene(WORLD_SHAPES[3][i % 5], np.random.default_rng([42, i])) for i in range(args.antennas)]
     plain = plain_loop(scenes[0], params, args.steps)
     single = engine_single(scenes[0], params, args.steps)
     fast, total, contacts = batched(scenes, params, args.steps, args.workers)

@@ -18,7 +18,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from contour_net.dataset import turns  # noqa: E402
 from contour_net.params import default_params  # noqa: E402
 from contour_net.tracing import antenna_world_for, count_rising_edges, run_batch  # noqa: E402
-from sim_bridge.shapes3d import SHAPES_3D  # noqa: E402
+from contour_net.shapes import WORLD_SHAPES  # noqa: E402
 from sim_bridge.world3d import joints_towards, random_scene  # noqa: E402
 
 
@@ -30,7 +30,7 @@ def main():
     parser.add_argument('--workers', type=int, default=2)
     args = parser.parse_args()
     params = default_params(3)
-    for shape in SHAPES_3D:
+    for shape in WORLD_SHAPES[3]:
         scenes = [random_scene(shape, np.random.default_rng([args.seed, t])) for t in range(args.trials)]
         run, _ = run_batch(antenna_world_for, scenes, params, args.budget, workers=args.workers,
                            record_path=True)

@@ -7,7 +7,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 
-from contour_net.nodes.ros_params import CONTROL_QOS, run
+from contour_net.nodes.node_shell import CONTROL_QOS, run
 
 
 class EchoNode(Node):

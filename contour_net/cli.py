@@ -11,8 +11,7 @@ import sys
 
 from .npzio import NpzFileError
 from .params import ContourNetParams, ParameterError, ParamsFileError, default_params
-
-SHAPES_2D = ('triangle', 'square', 'star', 'circle')
+from .shapes import RECOGNITION_SHAPES, WORLD_SHAPES
 
 
 def _params(args) -> ContourNetParams:
@@ -55,8 +54,8 @@ def _scale(text: str) -> float:
 def cmd_trace(args) -> int:
     if args.dims == 3:
         return _trace_3d(args)
-    if args.shape not in SHAPES_2D:
-        print(f'contour-net trace: 2D shapes are {", ".join(SHAPES_2D)}; got {args.shape!r}',
+    if args.shape not in WORLD_SHAPES[2]:
+        print(f'contour-net trace: 2D shapes are {", ".join(WORLD_SHAPES[2])}; got {args.shape!r}',
               file=sys.stderr)
         return 2
     from .tracing import trace_planar_shape
@@ -85,10 +84,8 @@ def cmd_trace(args) -> int:
 
 
 def _trace_3d(args) -> int:
-    from sim_bridge.shapes3d import SHAPES_3D
-
-    if args.shape not in SHAPES_3D:
-        print(f'contour-net trace: 3D shapes are {", ".join(SHAPES_3D)}; got {args.shape!r}',
+    if args.shape not in WORLD_SHAPES[3]:
+        print(f'contour-net trace: 3D shapes are {", ".join(WORLD_SHAPES[3])}; got {args.shape!r}',
               file=sys.stderr)
         return 2
     if args.scale is not None and not 1.0 <= args.scale <= 1.5:
@@ -153,9 +150,9 @@ def cmd_dataset(args) -> int:
 
     from tqdm import tqdm
 
-    from .dataset import CLASSES, encircling_report, generate_dataset
+    from .dataset import encircling_report, generate_dataset
     params = _params(args)
-    total = args.per_shape * len(CLASSES[args.dims])
+    total = args.per_shape * len(RECOGNITION_SHAPES[args.dims])
     t0 = time.perf_counter()
     with tqdm(total=total, desc=f'tracing {args.dims}D scans', unit='scan', file=sys.stderr,
               disable=args.no_progress) as bar:
@@ -190,7 +187,7 @@ def cmd_train(args) -> int:
     import time
 
     from .classifier import ShapeModel
-    from .dataset import Dataset
+    from .scans import Dataset
     dataset = Dataset.load(args.data)
     t0 = time.perf_counter()
     from .features import InvariantFeatures, PaperFeatures
@@ -214,7 +211,7 @@ def _score_model(args) -> int:
     import numpy as np
 
     from .classifier import ShapeModel
-    from .dataset import Dataset
+    from .scans import Dataset
     from .models import default_model_path
     path = default_model_path() if args.model == 'default' else args.model
     model = ShapeModel.load(path)
@@ -256,7 +253,8 @@ def cmd_evaluate(args) -> int:
     from tqdm import tqdm
 
     from . import experiments, plotting
-    from .dataset import Dataset, generate_dataset
+    from .dataset import generate_dataset
+    from .scans import Dataset
     warnings.filterwarnings('ignore', category=ConvergenceWarning)
     sizes = QUICK if args.quick else PAPER
     repeats = args.repeats or (1 if args.quick else 25)
@@ -271,7 +269,7 @@ def cmd_evaluate(args) -> int:
             if (m['dims'], m['per_shape'], bool(m['params']['normal_phase'])) == (dims, per_shape, normal_phase):
                 return ds
         params = dataclasses.replace(default_params(dims), normal_phase=normal_phase)
-        with tqdm(total=per_shape * (4 if dims == 2 else 3), desc=f'tracing {dims}D scans', unit='scan',
+        with tqdm(total=per_shape * len(RECOGNITION_SHAPES[dims]), desc=f'tracing {dims}D scans', unit='scan',
                   file=sys.stderr, disable=args.no_progress) as bar:
             return generate_dataset(dims, per_shape, params, seed=seed, workers=args.workers, progress=bar.update)
 
@@ -364,8 +362,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = verbs.add_parser('trace', help='trace one object and summarise the contacts (figure 2B)')
     p.add_argument('--dims', type=int, choices=(2, 3), default=2)
-    p.add_argument('--shape', default='star', help='2D: ' + ', '.join(SHAPES_2D) + '; 3D: torus, '
-                   'octahedron, soccer_ball, cube, tetrahedron')
+    p.add_argument('--shape', default='star', help=f'2D: {", ".join(WORLD_SHAPES[2])}; 3D: {", ".join(WORLD_SHAPES[3])}')
     p.add_argument('--seed', type=int, default=0, help='seeds the pose and the start (default 0)')
     p.add_argument('--steps', type=_positive_int, default=4000,
                    help='control steps of dt to run (default 4000 = 80 s)')

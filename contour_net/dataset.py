@@ -8,78 +8,21 @@ contact (x', y') and the contact distance along the antenna.
 Every trace runs for a fixed step budget and keeps its first ``contacts`` events; a scan
 with fewer keeps what it has (``n_contacts``) and is zero-padded later by the features.
 Each sample's scene comes from its own seeded stream ([seed, class, index]), so the file
-for a seed is the same whatever the number of workers.
+for a seed is the same whatever the number of workers. The data type, ``Dataset``, lives in
+contour_net.scans (numpy only), so recognising a scan never loads the simulator.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
-from sim_bridge.shapes2d import SHAPES_2D
-from sim_bridge.shapes3d import RECOGNITION_SHAPES_3D
+from sim_bridge.planar_world import random_planar_start
 
-from .npzio import NpzFileError, from_json_array, json_array, load_npz, save_npz
 from .params import ContourNetParams
-from .tracing import antenna_world_for, planar_world_for, random_planar_start, run_batch
+from .scans import COMPONENT_NAMES, Dataset
+from .shapes import RECOGNITION_SHAPES
+from .tracing import antenna_world_for, planar_world_for, run_batch
 
-DATASET_FORMAT = 1
 STEP_BUDGET = {2: 6000, 3: 6000}     # 35 contacts take ~3000-3500 steps (docs/MODEL.md)
-COMPONENT_NAMES = {2: ('xdot', 'ydot', 'size'), 3: ('xdot', 'ydot', 'distance')}
-CLASSES = {2: SHAPES_2D, 3: RECOGNITION_SHAPES_3D}
-
-
-@dataclass
-class Dataset:
-    """Raw contact samples with labels and everything needed to regenerate them."""
-
-    samples: np.ndarray      # (N, contacts, 3) float: per contact the three raw components
-    n_contacts: np.ndarray   # (N,) int: real contacts per sample (the rest is zero)
-    labels: np.ndarray       # (N,) int index into class_names
-    class_names: tuple
-    components: tuple        # names of the three components
-    encircled: np.ndarray    # (N,) bool: the kept contacts went once round the object
-    scale: np.ndarray        # (N,) object scale
-    meta: dict               # generation parameters (dims, per_shape, seed, ...)
-    event_steps: np.ndarray = None   # (N, contacts) control step of each contact event, -1 padding
-    points: np.ndarray = None        # (N, contacts, 3) contact points in the scene frame, 0 padding
-
-    @property
-    def dims(self) -> int:
-        return int(self.meta['dims'])
-
-    def save(self, path) -> str:
-        return save_npz(path, {
-            'format_version': np.array(DATASET_FORMAT),
-            'samples': self.samples, 'n_contacts': self.n_contacts, 'labels': self.labels,
-            'class_names': np.array(self.class_names), 'components': np.array(self.components),
-            'encircled': self.encircled, 'scale': self.scale, 'meta': json_array(self.meta),
-            'event_steps': self.event_steps, 'points': self.points,
-        })
-
-    @classmethod
-    def load(cls, path) -> 'Dataset':
-        data = load_npz(path, required=('format_version', 'samples', 'n_contacts', 'labels', 'class_names',
-                                        'components', 'encircled', 'scale', 'meta', 'event_steps', 'points'),
-                        kind='contour_net dataset')
-        version = int(data['format_version'])
-        if version != DATASET_FORMAT:
-            raise NpzFileError(f'{path}: dataset format {version}, this version reads {DATASET_FORMAT}')
-        samples = data['samples']
-        if samples.ndim != 3 or samples.shape[2] != 3 or len(data['labels']) != len(samples):
-            raise NpzFileError(f'{path}: samples of shape {samples.shape} do not fit '
-                               f'{len(data["labels"])} labels of 3 components')
-        return cls(samples=samples, n_contacts=data['n_contacts'], labels=data['labels'],
-                   class_names=tuple(str(c) for c in data['class_names']),
-                   components=tuple(str(c) for c in data['components']),
-                   encircled=data['encircled'], scale=data['scale'], meta=from_json_array(data['meta']),
-                   event_steps=data['event_steps'], points=data['points'])
-
-    def subset(self, rows) -> 'Dataset':
-        rows = np.asarray(rows)
-        return Dataset(self.samples[rows], self.n_contacts[rows], self.labels[rows], self.class_names,
-                       self.components, self.encircled[rows], self.scale[rows], dict(self.meta),
-                       self.event_steps[rows], self.points[rows])
 
 
 def turns(angles: np.ndarray) -> float:
@@ -99,7 +42,7 @@ def generate_dataset(dims: int, per_shape: int, params: ContourNetParams, contac
         raise ValueError(f'per_shape and contacts must be >= 1, got {per_shape}, {contacts}')
     from sim_bridge.world3d import joints_towards, random_scene
 
-    classes = CLASSES[dims]
+    classes = RECOGNITION_SHAPES[dims]
     starts, labels = [], []
     for label, shape in enumerate(classes):
         for k in range(per_shape):
@@ -155,26 +98,3 @@ def encircling_report(dataset: Dataset) -> list[str]:
     lines.append(f'  all          {len(full):5d} scans: {full.mean():6.1%} full, '
                  f'{dataset.encircled.mean():6.1%} encircled')
     return lines
-
-
-def single_scan(dims: int, derivatives, third, event_steps, points, class_names, contacts: int = 35) -> Dataset:
-    """One unlabelled scan as a 1-row Dataset, laid out exactly like generate_dataset's rows.
-
-    derivatives (k, 2): oscillator (x', y') per event; third (k,): contact distance (3D) or
-    object size (2D); event_steps (k,): control step of each event; points (k, 2 or 3).
-    Only the first ``contacts`` events are kept, as in the datasets.
-    """
-    derivatives = np.asarray(derivatives, float).reshape(-1, 2)
-    k = min(len(derivatives), contacts)
-    samples = np.zeros((1, contacts, 3))
-    steps = np.full((1, contacts), -1, dtype=np.int64)
-    contact_points = np.zeros((1, contacts, 3))
-    samples[0, :k, :2] = derivatives[:k]
-    samples[0, :k, 2] = np.asarray(third, float)[:k]
-    steps[0, :k] = np.asarray(event_steps, dtype=np.int64)[:k]
-    points = np.asarray(points, float).reshape(len(derivatives), -1)
-    contact_points[0, :k, :points.shape[1]] = points[:k]
-    return Dataset(samples=samples, n_contacts=np.array([k]), labels=np.zeros(1, dtype=np.int64),
-                   class_names=tuple(class_names), components=COMPONENT_NAMES[dims],
-                   encircled=np.zeros(1, dtype=bool), scale=np.zeros(1),
-                   meta={'dims': dims, 'contacts': contacts}, event_steps=steps, points=contact_points)

@@ -14,16 +14,19 @@ import time
 
 import numpy as np
 
+from .node_settings import CLASSIFIER_NODE_SETTINGS, SIM_NODE_SETTINGS, defaults
 from .params import config_dir
+from .shapes import RECOGNITION_SHAPES
 from .stop_signals import StopSignals
-from .supervisor import GraphWatcher, Supervisor, SystemFileError, load_system
+from .supervisor import GraphWatcher, Supervisor
+from .system_file import SystemFileError, load_system
 
 
 def _observer(context):
     from rclpy.node import Node
     from std_msgs.msg import Float32, String
 
-    from .nodes.ros_params import LATCHED_QOS
+    from .nodes.node_shell import LATCHED_QOS
 
     class DemoObserver(Node):
         """What a user would watch: the label and its confidence (the rest is in the bag)."""
@@ -69,26 +72,14 @@ def read_run(bag) -> dict:
     return run
 
 
-def system_parameter(system, node: str, name: str, default):
-    """A parameter's value as the system gives it to a node: its -p override, else its params files."""
-    from .params import read_params_file
-    spec = next(n for n in system.nodes if n.name == node)
-    value = default
-    args = spec.ros_args
-    for flag, arg in zip(args, args[1:]):
-        if flag == '--params-file':
-            value = read_params_file(arg).get(node, {}).get(name, value)
-        elif flag == '-p' and arg.startswith(f'{name}:='):
-            import yaml
-            value = yaml.safe_load(arg.split(':=', 1)[1])
-    return value
+def _node(system, name: str):
+    return next(n for n in system.nodes if n.name == name)
 
 
 def run_demo(seed=None, out_dir='out', timeout=120.0) -> int:
-    from sim_bridge.simulated_antenna import SHAPES
 
     rng = np.random.default_rng(seed)
-    shape = str(rng.choice(SHAPES[3]))
+    shape = str(rng.choice(RECOGNITION_SHAPES[3]))
     scene_seed = int(rng.integers(0, 2 ** 31 - 1))
     try:
         system = load_system(config_dir() / 'system_3d.yaml',
@@ -121,8 +112,7 @@ def _run(system, shape, scene_seed, bag, recorder, stop, out_dir, timeout) -> in
         while not supervisor.finished and not stop.requested and time.monotonic() - t0 < timeout:
             supervisor.poll()
             if observer.label is not None and observer.confidence is not None:
-                time.sleep(0.3)          # the classifier logs its result just after publishing it
-                break
+                break       # the classifier's log line comes too: it stops between callbacks
             stop.wait(Supervisor.POLL_S)
     finally:
         supervisor.shutdown()
@@ -136,14 +126,14 @@ def _run(system, shape, scene_seed, bag, recorder, stop, out_dir, timeout) -> in
         reason = 'interrupted' if stop.requested else f'no label within {timeout:g} s'
         print(f'demo: {reason}; logs in {supervisor.log_dir}', file=sys.stderr)
         return 1
-    dt = 0.02
+    dt = float(_node(system, 'sim_node').parameter('dt', defaults(SIM_NODE_SETTINGS)['dt']))   # the control period
     if recorder is None:
         print(f'\ntrue object:  {shape}\nrecognised:   {observer.label}, confidence {observer.confidence:.3f}')
         return supervisor.exit_code
     run = read_run(bag)
     flags = np.array(run['contact'], dtype=bool)
     edges = np.flatnonzero(flags & ~np.concatenate([[False], flags[:-1]]))    # contact events
-    needed = int(system_parameter(system, 'classifier_node', 'contacts', 35))
+    needed = int(_node(system, 'classifier_node').parameter('contacts', defaults(CLASSIFIER_NODE_SETTINGS)['contacts']))
     decided_at = edges[needed - 1] * dt if len(edges) >= needed else None
     png = None
     try:

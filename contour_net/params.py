@@ -181,7 +181,7 @@ class ContourNetParams:
 
     @classmethod
     def from_file(cls, path: str | os.PathLike, node: str = 'cpg_node') -> 'ContourNetParams':
-        values = read_node_params(path, node)
+        values = read_node_settings(path, node)
         try:
             return cls.from_mapping(values, source=str(path))
         except ParameterError as exc:
@@ -219,7 +219,7 @@ def read_params_file(path: str | os.PathLike) -> dict[str, dict[str, Any]]:
     return nodes
 
 
-def read_node_params(path: str | os.PathLike, node: str) -> dict[str, Any]:
+def read_node_settings(path: str | os.PathLike, node: str) -> dict[str, Any]:
     nodes = read_params_file(path)
     if node not in nodes:
         raise ParamsFileError(f'{path}: no section for node {node!r} (found: {", ".join(nodes) or "none"})')

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .dataset import single_scan
+from .scans import single_scan
 
 
 class ContactScan:

@@ -24,13 +24,12 @@ class StopSignals:
     """While entered, SIGINT/SIGTERM set ``requested`` (and call ``on_stop``) instead of raising.
 
     Must be entered in the main thread (Python's rule for handlers). The previous handlers come
-    back on exit; a process's main can keep them to the end with ``restore=False``.
+    back on exit, so in-process callers (tests) keep their Ctrl-C.
     """
 
-    def __init__(self, on_stop=None, restore: bool = True):
+    def __init__(self, on_stop=None):
         self._event = threading.Event()
         self._on_stop = on_stop
-        self._restore = restore
         self._previous = {}
         self.received = None            # the first signal, as signal.Signals
 
@@ -47,9 +46,8 @@ class StopSignals:
         return self
 
     def __exit__(self, *_exc) -> None:
-        if self._restore:
-            for sig, handler in self._previous.items():
-                signal.signal(sig, handler)
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
 
     @property
     def requested(self) -> bool:

@@ -6,7 +6,7 @@ SIGTERM when the parent dies (prctl PR_SET_PDEATHSIG), checks that the parent is
 supervisor (it may have died before the request took effect), then replaces itself with
 the node's command, which keeps the request. So even a supervisor killed with SIGKILL leaves
 no orphan: each node gets SIGTERM, which rclpy turns into a clean shutdown (the node's main,
-``ros_params.run``, stops on it).
+``node_shell.run``, stops on it).
 
 The supervisor spawns this shim with SIGINT and SIGTERM blocked (``stop_signals``), so a stop
 during its start-up waits. With ``--keep-signals-held`` (this package's own programs, which

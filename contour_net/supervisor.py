@@ -13,7 +13,8 @@ What ``ros2 launch`` does for a list of nodes, with what its users miss:
 - respawn with ``respawn_delay`` doubling after each exit, up to ``max_respawns``; the exit
   of a ``required`` node shuts the whole system down;
 - each output line is printed with a ``[name]`` prefix and written to ``<log_dir>/<run>/<name>.log``;
-- a bad system file is refused, naming the file and the line, before anything starts.
+- a bad system file is refused, naming the file and the line, before anything starts
+  (contour_net.system_file reads and checks it).
 
 The exit status is 0 when the system was stopped on request and every child ended cleanly,
 1 when anything failed (a required node exited, a node did not come up, gave up respawning,
@@ -21,278 +22,23 @@ or had to be killed), 2 for a bad system file.
 """
 from __future__ import annotations
 
-import importlib.util
+import enum
 import os
-import shutil
 import signal
 import subprocess
 import sys
 import threading
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 
-import yaml
-
-from .params import PACKAGE, ParamsFileError, read_params_file
 from .stop_signals import StopSignals, held_stop_signals
+from .system_file import NodeSpec, SystemFileError, SystemSpec, load_system, node_fqn
 
-SYSTEM_KEYS = {'name', 'log_dir', 'ready_timeout', 'sigint_timeout', 'sigterm_timeout', 'environment'}
-NODE_KEYS = {'name', 'executable', 'module', 'arguments', 'namespace', 'params_files', 'parameters', 'remappings',
-             'environment', 'respawn', 'respawn_delay', 'max_respawns', 'required', 'after', 'ready_timeout'}
-# Top-level packages whose programs enter stop_signals.StopSignals (so may start with signals held).
-OWN_PACKAGES = ('contour_net', 'sim_bridge')
 CHILD_ENVIRONMENT = {'PYTHONUNBUFFERED': '1', 'RCUTILS_LOGGING_BUFFERED_STREAM': '0',
                      'RCUTILS_COLORIZED_OUTPUT': '0'}
 
 
-class SystemFileError(ValueError):
-    """A system file that cannot be run; the message names the file and the line."""
-
-
-# -- the system file ------------------------------------------------------------------------------
-
-class _LineDict(dict):
-    """A mapping that remembers the line of each key (for messages that point at the file)."""
-
-    def __init__(self, *args, **kwargs):
-        super().__init__(*args, **kwargs)
-        self.line = 0
-        self.lines = {}
-
-
-class _LineLoader(yaml.SafeLoader):
-    """yaml.SafeLoader whose mappings remember their lines; it constructs nothing but plain data."""
-
-
-def _construct_line_mapping(loader, node):
-    loader.flatten_mapping(node)
-    mapping = _LineDict()
-    mapping.line = node.start_mark.line + 1
-    for key_node, value_node in node.value:
-        key = loader.construct_object(key_node, deep=True)
-        mapping[key] = loader.construct_object(value_node, deep=True)
-        mapping.lines[key] = key_node.start_mark.line + 1
-    return mapping
-
-
-_LineLoader.add_constructor('tag:yaml.org,2002:map', _construct_line_mapping)
-
-
-@dataclass
-class NodeSpec:
-    name: str
-    command: list            # the program: [python, -m, module] or [executable]
-    ros_args: list           # everything after --ros-args
-    environment: dict
-    arguments: list = field(default_factory=list)   # the program's own arguments, before --ros-args
-    respawn: bool = False
-    respawn_delay: float = 1.0
-    max_respawns: int = 3
-    required: bool = False
-    after: list = field(default_factory=list)
-    ready_timeout: float = 30.0
-    namespace: str = '/'
-    line: int = 0
-    enters_stop_signals: bool = False   # one of this package's programs: start it with stop signals held
-
-
-@dataclass
-class SystemSpec:
-    path: Path
-    name: str
-    nodes: list
-    log_dir: Path
-    ready_timeout: float = 30.0
-    sigint_timeout: float = 5.0
-    sigterm_timeout: float = 5.0
-
-
-def _fail(path, line, message):
-    raise SystemFileError(f'{path}:{line}: {message}')
-
-
-def _get(mapping, key, kind, default, path, what):
-    if key not in mapping:
-        return default
-    value = mapping[key]
-    line = mapping.lines.get(key, mapping.line)
-    if kind is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0:
-            _fail(path, line, f'{what}: {key} must be a number >= 0, got {value!r}')
-        return float(value)
-    if kind is int:
-        if isinstance(value, bool) or not isinstance(value, int) or value < -1:
-            _fail(path, line, f'{what}: {key} must be an integer >= -1 (-1: no limit), got {value!r}')
-        return value
-    if kind is bool and not isinstance(value, bool):
-        _fail(path, line, f'{what}: {key} must be true or false, got {value!r}')
-    if kind is str and not (isinstance(value, str) and value):
-        _fail(path, line, f'{what}: {key} must be a non-empty string, got {value!r}')
-    if kind is list and not (isinstance(value, list) and all(isinstance(v, str) and v for v in value)):
-        _fail(path, line, f'{what}: {key} must be a list of strings, got {value!r}')
-    if kind is dict and not isinstance(value, dict):
-        _fail(path, line, f'{what}: {key} must be a mapping, got {value!r}')
-    return value
-
-
-def _find_executable(name: str):
-    """``ros2 run`` order: <prefix>/lib/contour_net/<name> for each AMENT_PREFIX_PATH prefix, then PATH."""
-    for prefix in [p for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p] + [sys.prefix]:
-        candidate = Path(prefix) / 'lib' / PACKAGE / name
-        if candidate.is_file() and os.access(candidate, os.X_OK):
-            return str(candidate)
-    return shutil.which(name)
-
-
-def _ros_value(value) -> str:
-    return yaml.safe_dump(value, default_flow_style=True, width=1 << 20).strip().removesuffix('...').strip()
-
-
-def load_system(path, overrides: dict | None = None) -> SystemSpec:
-    """Parse and check a system file completely; nothing is started.
-
-    overrides: {node name: {parameter: value}} added after the file's own (the demo picks the
-    object this way).
-    """
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise SystemFileError(f'{path}: cannot read: {exc.strerror or exc}') from None
-    try:
-        data = yaml.load(text, Loader=_LineLoader)     # a SafeLoader: plain data only
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, 'problem_mark', None)
-        raise SystemFileError(f'{path}:{mark.line + 1 if mark else 1}: not valid YAML: '
-                              f'{getattr(exc, "problem", exc)}') from None
-    if not isinstance(data, dict):
-        raise SystemFileError(f'{path}:1: expected a mapping with "system" and "nodes"')
-    for key in data:
-        if key not in ('system', 'nodes'):
-            _fail(path, data.lines[key], f'unknown key {key!r} (known: system, nodes)')
-    system = data.get('system') or _LineDict()
-    if not isinstance(system, dict):
-        _fail(path, data.lines['system'], 'system must be a mapping')
-    for key in system:
-        if key not in SYSTEM_KEYS:
-            _fail(path, system.lines[key], f'system: unknown key {key!r} (known: {", ".join(sorted(SYSTEM_KEYS))})')
-    base_env = {str(k): str(v) for k, v in _get(system, 'environment', dict, {}, path, 'system').items()}
-    spec = SystemSpec(
-        path=path, name=_get(system, 'name', str, path.stem, path, 'system'), nodes=[],
-        log_dir=Path(_get(system, 'log_dir', str, 'out/logs', path, 'system')),
-        ready_timeout=_get(system, 'ready_timeout', float, 30.0, path, 'system'),
-        sigint_timeout=_get(system, 'sigint_timeout', float, 5.0, path, 'system'),
-        sigterm_timeout=_get(system, 'sigterm_timeout', float, 5.0, path, 'system'))
-    nodes = data.get('nodes')
-    if not isinstance(nodes, list) or not nodes:
-        _fail(path, data.lines.get('nodes', 1), 'nodes must be a non-empty list of node entries')
-    seen = {}
-    for entry in nodes:
-        if not isinstance(entry, dict):
-            _fail(path, data.lines['nodes'], f'each node must be a mapping, got {entry!r}')
-        spec.nodes.append(_node_spec(entry, path, spec, base_env, seen, (overrides or {})))
-    unknown_overrides = set(overrides or {}) - set(seen)
-    if unknown_overrides:
-        raise SystemFileError(f'{path}: overrides for nodes not in the system: {sorted(unknown_overrides)}')
-    for node in spec.nodes:
-        for name in node.after:
-            if name not in seen:
-                _fail(path, node.line, f'node {node.name!r}: after names unknown node {name!r}')
-    _check_acyclic(spec, path)
-    return spec
-
-
-def _node_spec(entry, path, system, base_env, seen, overrides) -> NodeSpec:
-    line = entry.line
-    for key in entry:
-        if key not in NODE_KEYS:
-            _fail(path, entry.lines[key], f'node: unknown key {key!r} (known: {", ".join(sorted(NODE_KEYS))})')
-    if 'name' not in entry:
-        _fail(path, line, 'node without a name')
-    name = _get(entry, 'name', str, None, path, 'node')
-    what = f'node {name!r}'
-    if name in seen:
-        _fail(path, entry.lines['name'], f'duplicate node name {name!r} (first at line {seen[name]})')
-    seen[name] = entry.lines['name']
-    if ('executable' in entry) == ('module' in entry):
-        _fail(path, line, f'{what}: give exactly one of executable and module')
-    if 'module' in entry:
-        module = _get(entry, 'module', str, None, path, what)
-        try:
-            found = importlib.util.find_spec(module)
-        except (ImportError, ValueError):
-            found = None
-        if found is None:
-            _fail(path, entry.lines['module'], f'{what}: no Python module {module!r}')
-        command = [sys.executable, '-m', module]
-        ours = module.split('.')[0] in OWN_PACKAGES
-    else:
-        executable = _get(entry, 'executable', str, None, path, what)
-        found = _find_executable(executable)
-        if found is None:
-            _fail(path, entry.lines['executable'], f'{what}: executable {executable!r} not found in '
-                  f'<AMENT_PREFIX_PATH>/lib/{PACKAGE} or on PATH')
-        command = [found]
-        ours = Path(found).parent.name == PACKAGE and Path(found).parent.parent.name == 'lib'
-    arguments = list(_get(entry, 'arguments', list, [], path, what))      # before --ros-args
-    namespace = _get(entry, 'namespace', str, '/', path, what)
-    if not namespace.startswith('/'):
-        _fail(path, entry.lines['namespace'], f'{what}: namespace must start with /, got {namespace!r}')
-    ros_args = ['-r', f'__node:={name}', '-r', f'__ns:={namespace}']
-    for params_file in _get(entry, 'params_files', list, [], path, what):
-        file = (path.parent / params_file).resolve()
-        try:
-            sections = read_params_file(file)
-        except ParamsFileError as exc:
-            _fail(path, entry.lines['params_files'], f'{what}: bad params file: {exc}')
-        full = (namespace.rstrip('/') + '/' + name).lstrip('/')
-        if not ({name, full, '**'} & set(sections)):
-            _fail(path, entry.lines['params_files'], f'{what}: {file} has no section for this node '
-                  f'(sections: {", ".join(sections)})')
-        ros_args += ['--params-file', str(file)]
-    parameters = dict(_get(entry, 'parameters', dict, {}, path, what))
-    parameters.update(overrides.get(name, {}))
-    for key, value in parameters.items():
-        ros_args += ['-p', f'{key}:={_ros_value(value)}']
-    for source, target in _get(entry, 'remappings', dict, {}, path, what).items():
-        ros_args += ['-r', f'{source}:={target}']
-    environment = {**base_env, **{str(k): str(v) for k, v in _get(entry, 'environment', dict, {}, path, what).items()}}
-    return NodeSpec(
-        name=name, command=command, ros_args=ros_args, arguments=arguments, environment=environment,
-        respawn=_get(entry, 'respawn', bool, False, path, what),
-        respawn_delay=_get(entry, 'respawn_delay', float, 1.0, path, what),
-        max_respawns=_get(entry, 'max_respawns', int, 3, path, what),
-        required=_get(entry, 'required', bool, False, path, what),
-        after=list(_get(entry, 'after', list, [], path, what)),
-        ready_timeout=_get(entry, 'ready_timeout', float, system.ready_timeout, path, what),
-        namespace=namespace, line=line, enters_stop_signals=ours)
-
-
-def _check_acyclic(spec: SystemSpec, path) -> None:
-    after = {n.name: n.after for n in spec.nodes}
-    state = {}
-
-    def visit(name, chain):
-        if state.get(name) == 'done':
-            return
-        if state.get(name) == 'visiting':
-            line = next(n.line for n in spec.nodes if n.name == name)
-            _fail(path, line, f'after forms a cycle: {" -> ".join(chain + [name])}')
-        state[name] = 'visiting'
-        for other in after[name]:
-            visit(other, chain + [name])
-        state[name] = 'done'
-
-    for node in spec.nodes:
-        visit(node.name, [])
-
-
 # -- running it -----------------------------------------------------------------------------------
-
-def _fqn(namespace: str, name: str) -> str:
-    return (namespace if namespace.endswith('/') else namespace + '/') + name
-
 
 class GraphWatcher:
     """Which nodes the ROS graph knows: a small rclpy node of the supervisor's own."""
@@ -307,7 +53,7 @@ class GraphWatcher:
                                       start_parameter_services=False)
 
     def present(self) -> set:
-        return {_fqn(ns, n) for n, ns in self.node.get_node_names_and_namespaces()}
+        return {node_fqn(ns, n) for n, ns in self.node.get_node_names_and_namespaces()}
 
     def instances(self, fqn: str) -> set:
         """The /rosout publisher GIDs of the nodes called ``fqn``: one per running instance.
@@ -316,11 +62,21 @@ class GraphWatcher:
         out (seconds), so a respawned node's name proves nothing; its new GID does.
         """
         return {bytes(info.endpoint_gid) for info in self.node.get_publishers_info_by_topic('/rosout')
-                if _fqn(info.node_namespace, info.node_name) == fqn}
+                if node_fqn(info.node_namespace, info.node_name) == fqn}
 
     def close(self) -> None:
         self.node.destroy_node()
         self._rclpy.try_shutdown(context=self.context)
+
+
+class ChildState(enum.Enum):
+    """Where a node is in its life under the supervisor."""
+    WAITING = 'waiting'                  # for the nodes in its ``after`` to come up
+    STARTING = 'starting'                # spawned, not yet in the ROS graph
+    UP = 'up'
+    RESPAWN_PENDING = 'respawn pending'  # exited; spawned again at ``respawn_at``
+    STOPPED = 'stopped'
+    FAILED = 'failed'                    # a required node exited, or respawning gave up
 
 
 class Child:
@@ -329,17 +85,13 @@ class Child:
     def __init__(self, spec: NodeSpec):
         self.spec = spec
         self.proc = None
-        self.state = 'waiting'        # waiting, starting, up, respawn_pending, stopped, failed
+        self.state = ChildState.WAITING
         self.started_at = None
         self.respawns = 0
         self.respawn_at = None
         self.pids = []                # every pid it ever had, for the tests' process-table check
         self.exit_codes = []
         self.stale = set()            # instances (GIDs) of this name already in the graph at spawn
-
-    @property
-    def fqn(self) -> str:
-        return self.spec.namespace.rstrip('/') + '/' + self.spec.name
 
 
 class Supervisor:
@@ -390,9 +142,9 @@ class Supervisor:
                                     stderr=subprocess.STDOUT, text=True, errors='replace', start_new_session=True)
         child.proc = proc
         child.pids.append(proc.pid)
-        child.state = 'starting'
+        child.state = ChildState.STARTING
         child.started_at = time.monotonic()
-        child.stale = self.graph.instances(child.fqn) if self.graph is not None else set()
+        child.stale = self.graph.instances(child.spec.fqn) if self.graph is not None else set()
         thread = threading.Thread(target=self._pump, args=(child, proc), daemon=True)
         thread.start()
         self._threads.append(thread)
@@ -401,12 +153,12 @@ class Supervisor:
 
     def _came_up(self, child: Child, present: set) -> bool:
         """In the graph, and (after a SIGKILL its old instance may linger) as a new instance."""
-        if child.fqn not in present:
+        if child.spec.fqn not in present:
             return False
-        return not child.stale or bool(self.graph.instances(child.fqn) - child.stale)
+        return not child.stale or bool(self.graph.instances(child.spec.fqn) - child.stale)
 
     def _ready_to_start(self, child: Child) -> bool:
-        return all(self.children[name].state == 'up' for name in child.spec.after)
+        return all(self.children[name].state is ChildState.UP for name in child.spec.after)
 
     # -- the loop -------------------------------------------------------------------------------
     def poll(self) -> None:
@@ -418,15 +170,15 @@ class Supervisor:
         for child in self.children.values():
             if self.stopping:
                 break
-            if child.state == 'waiting' and self._ready_to_start(child):
+            if child.state is ChildState.WAITING and self._ready_to_start(child):
                 self._spawn(child)
-            elif child.state == 'respawn_pending' and now >= child.respawn_at:
+            elif child.state is ChildState.RESPAWN_PENDING and now >= child.respawn_at:
                 self._spawn(child)
-            if child.state == 'starting':
+            if child.state is ChildState.STARTING:
                 if present is None:
                     present = self.graph.present() if self.graph is not None else set()
                 if self.graph is None or self._came_up(child, present):
-                    child.state = 'up'
+                    child.state = ChildState.UP
                     self.say(f'{child.spec.name} is up ({now - child.started_at:.1f} s)')
                 elif now - child.started_at > child.spec.ready_timeout:
                     self.say(f'ERROR: {child.spec.name} did not appear in the ROS graph within '
@@ -434,7 +186,7 @@ class Supervisor:
                     self.failed = True
                     self.shutdown()
                     return
-            if child.proc is not None and child.state in ('starting', 'up'):
+            if child.proc is not None and child.state in (ChildState.STARTING, ChildState.UP):
                 code = child.proc.poll()
                 if code is not None:
                     self._exited(child, code)
@@ -442,32 +194,32 @@ class Supervisor:
     def _exited(self, child: Child, code: int) -> None:
         child.exit_codes.append(code)
         spec = child.spec
-        was_starting = child.state == 'starting'
+        was_starting = child.state is ChildState.STARTING
         self.say(f'{spec.name} (pid {child.proc.pid}) exited with {_describe(code)}')
         child.proc = None
         if spec.required:
             self.say(f'{spec.name} is required: shutting the system down')
             self.failed = True
-            child.state = 'failed'
+            child.state = ChildState.FAILED
             self.shutdown()
         elif spec.respawn and (spec.max_respawns < 0 or child.respawns < spec.max_respawns):
             delay = spec.respawn_delay * 2 ** child.respawns
             child.respawns += 1
             child.respawn_at = time.monotonic() + delay
-            child.state = 'respawn_pending'
+            child.state = ChildState.RESPAWN_PENDING
             self.say(f'respawning {spec.name} in {delay:g} s ({child.respawns} of '
                      f'{"unlimited" if spec.max_respawns < 0 else spec.max_respawns})')
         elif spec.respawn:
             self.say(f'ERROR: {spec.name} exited {child.respawns + 1} times; giving up '
                      f'(max_respawns {spec.max_respawns})')
             self.failed = True
-            child.state = 'failed'
+            child.state = ChildState.FAILED
         else:
-            child.state = 'stopped'
+            child.state = ChildState.STOPPED
             if code != 0:
                 self.failed = True
-        waiting = [c.spec.name for c in self.children.values() if c.state == 'waiting' and spec.name in c.spec.after]
-        if was_starting and child.state in ('stopped', 'failed') and waiting and not self.stopping:
+        waiting = [c.spec.name for c in self.children.values() if c.state is ChildState.WAITING and spec.name in c.spec.after]
+        if was_starting and child.state in (ChildState.STOPPED, ChildState.FAILED) and waiting and not self.stopping:
             self.say(f'ERROR: {spec.name} exited before it came up; {", ".join(waiting)} cannot start: shutting down')
             self.failed = True
             self.shutdown()
@@ -497,7 +249,7 @@ class Supervisor:
             if child.proc is not None:
                 code = child.proc.wait()
                 child.exit_codes.append(code)
-                if child.state == 'starting' and code != 0:
+                if child.state is ChildState.STARTING and code != 0:
                     # SIGINT can land in Python's start-up, before the node has a handler: a
                     # traceback and exit 1 then mean "stopped before it came up", not a fault
                     self.say(f'{child.spec.name} (pid {child.proc.pid}) stopped before it came up: '
@@ -507,7 +259,7 @@ class Supervisor:
                         self.failed = True
                     self.say(f'{child.spec.name} (pid {child.proc.pid}) stopped: {_describe(code)}')
                 child.proc = None
-                child.state = 'stopped'
+                child.state = ChildState.STOPPED
         for thread in self._threads:
             thread.join(timeout=2.0)
         self.finished = True
@@ -554,7 +306,7 @@ def _supervise(system: SystemSpec, stop: StopSignals, out) -> int:
                 break
             supervisor.poll()
             if not supervisor.finished and not supervisor.running() and not any(
-                    c.state in ('waiting', 'respawn_pending') for c in supervisor.children.values()):
+                    c.state in (ChildState.WAITING, ChildState.RESPAWN_PENDING) for c in supervisor.children.values()):
                 supervisor.say('every node has exited')
                 supervisor.shutdown()
             stop.wait(Supervisor.POLL_S)

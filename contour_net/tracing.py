@@ -13,8 +13,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sim_bridge.planar_world import PlanarWorld
-from sim_bridge.shapes2d import Contour, base_shape, place
+from sim_bridge.planar_world import PlanarWorld, random_planar_start
+from sim_bridge.shapes2d import Contour
 
 from .controller import ContourNetController
 from .params import ContourNetParams
@@ -144,86 +144,6 @@ def perimeter_coverage(contour: Contour, contact_points: np.ndarray, tolerance: 
         d = np.linalg.norm(samples[:, None, :] - points[None, lo:lo + 256, :], axis=2)
         nearest = np.minimum(nearest, d.min(axis=1))
     return float(np.mean(nearest <= tolerance))
-
-
-@dataclass(frozen=True)
-class PlanarStart:
-    """A randomised 2D trial: object pose, the probe's start and the point it first aims at."""
-
-    shape: str
-    scale: float
-    rotation: float
-    probe: tuple[float, float]
-    aim: tuple[float, float]
-
-    @property
-    def origin(self):
-        return self.probe
-
-    @property
-    def contour(self) -> Contour:
-        return Contour(place(base_shape(self.shape), self.scale, self.rotation))
-
-
-START_GAP = 0.15  # distance of the probe's start from the contour, along the outward normal
-
-
-VERTEX_CLEARANCE = 0.05
-
-
-def sharp_corners(contour: Contour, min_turn_deg: float = 15.0) -> np.ndarray:
-    """Vertices where the contour turns by more than ``min_turn_deg`` (not a circle's facets)."""
-    pts = np.asarray(contour.points, float)
-    incoming = pts - np.roll(pts, 1, axis=0)
-    outgoing = np.roll(pts, -1, axis=0) - pts
-    cross = incoming[:, 0] * outgoing[:, 1] - incoming[:, 1] * outgoing[:, 0]
-    turn = np.abs(np.arctan2(cross, np.einsum('ij,ij->i', incoming, outgoing)))
-    return pts[turn > np.radians(min_turn_deg)]
-
-
-def contour_distance(starts: np.ndarray, ends: np.ndarray, point) -> float:
-    """Distance from a point to the nearest of the given segments."""
-    edge = ends - starts
-    t = np.clip(np.einsum('ij,ij->i', point - starts, edge) / np.einsum('ij,ij->i', edge, edge), 0, 1)
-    return float(np.linalg.norm(starts + t[:, None] * edge - point, axis=1).min())
-
-
-def random_planar_start(shape: str, rng: np.random.Generator, scale=None, heading=None) -> PlanarStart:
-    """Section 3.1 randomisation: size 100-200 %, rotation 0-360 degrees, random first contact.
-
-    A point is drawn uniformly along the placed contour (at least VERTEX_CLEARANCE from a
-    vertex); the probe starts START_GAP outside it along the outward normal and its first
-    search circle passes through that point (``start_controller``), so the first contact
-    lands there. Starts that would lie inside the shape (possible in the star's notches)
-    are drawn again.
-
-    heading: None starts along the outward normal (the datasets); a fixed angle starts the
-    probe START_GAP behind the point along that heading (a CPG at phase 0 heads along +x,
-    so ``heading=0`` runs its first searching circle into the contour without aiming it;
-    sim_node), drawing again where that start would not approach from outside.
-    """
-    scale = float(rng.uniform(1.0, 2.0)) if scale is None else float(scale)
-    rotation = float(rng.uniform(0.0, 2 * np.pi))
-    contour = Contour(place(base_shape(shape), scale, rotation))
-    starts, ends = contour.segments()
-    corners = sharp_corners(contour)
-    for _attempt in range(1000):
-        target, edge = contour.point_at(rng.uniform(0.0, contour.length))
-        outward = np.array([edge[1], -edge[0]])  # counter-clockwise polygons: outside is right
-        if heading is None:
-            back, gap_needed = outward, 0.999 * START_GAP
-        else:
-            back = -np.array([np.cos(heading), np.sin(heading)])
-            gap_needed = 0.5 * START_GAP
-        probe = target + START_GAP * back
-        clear = len(corners) == 0 or np.linalg.norm(corners - target, axis=1).min() >= VERTEX_CLEARANCE
-        if clear and back @ outward > 0.5 and not contour.contains(probe)[0] \
-                and contour_distance(starts, ends, probe) >= gap_needed:
-            break
-    else:
-        raise RuntimeError(f'no valid start found on {shape} at scale {scale:g}')
-    return PlanarStart(shape, scale, rotation, (float(probe[0]), float(probe[1])),
-                       (float(target[0]), float(target[1])))
 
 
 def start_controller(params: ContourNetParams, starts) -> ContourNetController:

@@ -2,7 +2,7 @@
 
 Shared by the planar world and the 3D antenna world: one place that knows PyBullet's
 rayTestBatch limits (16383 rays a call; single-threaded batches of a few hundred rays are
-fastest on this machine, shared/DESIGN.md) and that concave bodies need
+fastest on this machine, docs/BENCHMARKS.md) and that concave bodies need
 GEOM_FORCE_CONCAVE_TRIMESH.
 """
 from __future__ import annotations
@@ -11,6 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import pybullet
+
+from contour_net.resources import ClosesOnExit
 
 MAX_RAYS_PER_CALL = 16383
 
@@ -175,29 +177,6 @@ class ShardedScenes:
     def close(self) -> None:
         for client in self.clients:
             client.close()
-
-
-def checked_velocity(velocity, n: int, what: str = 'velocity') -> np.ndarray:
-    """(n, 2) finite velocity commands, or ValueError: a bad command never moves anything."""
-    velocity = np.asarray(velocity, dtype=float)
-    if velocity.shape != (n, 2):
-        raise ValueError(f'{what} must have shape ({n}, 2), got {velocity.shape}')
-    if not np.isfinite(velocity).all():
-        raise ValueError(f'{what} contains NaN or inf')
-    return velocity
-
-
-class ClosesOnExit:
-    """Context-manager plumbing for anything with a ``close``: ``with X(...) as x:``."""
-
-    def close(self) -> None:
-        raise NotImplementedError
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
 
 
 class OwnsScenes(ClosesOnExit):

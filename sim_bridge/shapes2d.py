@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-SHAPES_2D = ('triangle', 'square', 'star', 'circle')
+from contour_net.shapes import WORLD_SHAPES
 
 
 def regular_polygon(n_vertices: int, radius: float = 1.0, start_angle: float = np.pi / 2) -> np.ndarray:
@@ -36,7 +36,7 @@ def base_shape(name: str) -> np.ndarray:
         return star_polygon(5, 0.4, 0.2)
     if name == 'circle':
         return regular_polygon(64, 0.35)
-    raise ValueError(f'unknown 2D shape {name!r}; choose one of {", ".join(SHAPES_2D)}')
+    raise ValueError(f'unknown 2D shape {name!r}; choose one of {", ".join(WORLD_SHAPES[2])}')
 
 
 def place(points: np.ndarray, scale: float = 1.0, rotation: float = 0.0, position=(0.0, 0.0)) -> np.ndarray:

@@ -12,8 +12,8 @@ import itertools
 import numpy as np
 from scipy.spatial import ConvexHull
 
-SHAPES_3D = ('torus', 'octahedron', 'soccer_ball', 'cube', 'tetrahedron')
-RECOGNITION_SHAPES_3D = ('soccer_ball', 'cube', 'tetrahedron')   # section 3.3
+from contour_net.shapes import WORLD_SHAPES
+
 GOLDEN = (1 + 5 ** 0.5) / 2
 
 
@@ -80,7 +80,7 @@ def base_mesh(name: str):
         return _hull(np.array([[1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]], float))
     if name == 'soccer_ball':
         return _hull(truncated_icosahedron_vertices())
-    raise ValueError(f'unknown 3D shape {name!r}; choose one of {", ".join(SHAPES_3D)}')
+    raise ValueError(f'unknown 3D shape {name!r}; choose one of {", ".join(WORLD_SHAPES[3])}')
 
 
 def random_rotation(rng: np.random.Generator) -> np.ndarray:

@@ -34,8 +34,9 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState, Range
 from std_msgs.msg import Bool
 
-from contour_net.node_params import SIM_NODE_SETTINGS, defaults
-from contour_net.nodes.ros_params import CLOCK_QOS, CONTROL_QOS, declare, refuse_or_accept, run, say_on_exit
+from contour_net.node_settings import SIM_NODE_SETTINGS, defaults
+from contour_net.nodes.node_shell import (CLOCK_QOS, CONTROL_QOS, declare, refuse_fixed_changes, refuse_or_accept, run,
+                                         say_on_exit)
 from contour_net.params import ParameterError
 
 from .simulated_antenna import SimulatedAntenna, command_velocity
@@ -101,11 +102,7 @@ class SimNode(Node):
 
     # -- parameters ---------------------------------------------------------------------------
     def _check_changes(self, changes: dict) -> None:
-        fixed = [name for name, value in changes.items()
-                 if name not in RUNTIME_SETTINGS and value != self.settings[name]]
-        if fixed:
-            raise ParameterError(fixed[0], 'defines the scene or the topics and is fixed at start; '
-                                 f'only {", ".join(RUNTIME_SETTINGS)} change at run time')
+        refuse_fixed_changes(changes, self.settings, RUNTIME_SETTINGS, 'defines the scene or the topics and ')
 
     def _apply_changes(self, parameters) -> None:
         for parameter in parameters:

@@ -15,11 +15,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .pybullet_scene import ClosesOnExit, checked_velocity
+from contour_net.actuation import checked_velocity
+from contour_net.resources import ClosesOnExit
+from contour_net.shapes import RECOGNITION_SHAPES, WORLD_SHAPES, check_dims
 
-SHAPES = {2: ('triangle', 'square', 'star', 'circle'), 3: ('soccer_ball', 'cube', 'tetrahedron')}
-ALL_SHAPES = {2: ('triangle', 'square', 'star', 'circle'),
-              3: ('torus', 'octahedron', 'soccer_ball', 'cube', 'tetrahedron')}
+from .planar_world import random_planar_start
+from .world3d import random_scene
+
 UNAIMED_BEARING_3D = np.pi     # start beside the aimed point, opposite the phase-0 heading (+alpha)
 UNAIMED_HEADING_2D = 0.0       # the phase-0 heading in the plane (+x)
 
@@ -39,21 +41,17 @@ class SensorFrame:
 
 def pick_shape(dims: int, shape: str, rng: np.random.Generator) -> str:
     """``shape`` itself, or for 'random' one of the recognition shapes of that dimension."""
-    if dims not in SHAPES:
-        raise ValueError(f'dims must be 2 or 3, got {dims!r}')
+    check_dims(dims)
     if shape == 'random':
-        return str(SHAPES[dims][rng.integers(len(SHAPES[dims]))])
-    if shape not in ALL_SHAPES[dims]:
-        raise ValueError(f'unknown {dims}D shape {shape!r}; known: random, {", ".join(ALL_SHAPES[dims])}')
+        return str(RECOGNITION_SHAPES[dims][rng.integers(len(RECOGNITION_SHAPES[dims]))])
+    if shape not in WORLD_SHAPES[dims]:
+        raise ValueError(f'unknown {dims}D shape {shape!r}; known: random, {", ".join(WORLD_SHAPES[dims])}')
     return shape
 
 
 def scene_for(dims: int, shape: str, seed: int):
     """(shape, scene) that sim_node builds for these parameters: the paper's randomisation,
     with the start beside the object on the phase-0 heading (module docstring)."""
-    from contour_net.tracing import random_planar_start
-    from .world3d import random_scene
-
     rng = np.random.default_rng(seed)
     shape = pick_shape(dims, shape, rng)
     if dims == 2:

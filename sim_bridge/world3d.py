@@ -24,8 +24,10 @@ from typing import Sequence
 
 import numpy as np
 
+from contour_net.actuation import checked_velocity
+
 from .antenna import AntennaModel
-from .pybullet_scene import OwnsScenes, RayHits, ShardedScenes, checked_velocity
+from .pybullet_scene import OwnsScenes, RayHits, ShardedScenes
 from .shapes3d import base_mesh, place_mesh, random_rotation
 
 SCENE_SPACING = 200.0

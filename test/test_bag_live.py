@@ -15,6 +15,7 @@ pytest.importorskip('rclpy')
 
 from mcap.reader import make_reader  # noqa: E402
 from mcap_ros2.decoder import DecoderFactory  # noqa: E402
+from rclpy.duration import Duration  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.serialization import serialize_message  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
@@ -24,10 +25,10 @@ from contour_net.bag.msgdefs import message_definition  # noqa: E402
 from contour_net.bag.play import play  # noqa: E402
 from contour_net.bag.storage import BagError, BagWriter, TopicInfo, read_bag  # noqa: E402
 from contour_net.nodes.cpg_node import CpgNode  # noqa: E402
-from contour_net.nodes.ros_params import CONTROL_QOS, OBSERVER_QOS  # noqa: E402
+from contour_net.nodes.node_shell import CONTROL_QOS, OBSERVER_QOS  # noqa: E402
 from sim_bridge.sim_node import SimNode  # noqa: E402
 
-from contour_net.testing import RosHarness, unique_domain_id  # noqa: E402
+from contour_net.nodes.testing import RosHarness, unique_domain_id  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -68,7 +69,9 @@ def test_a_live_run_recorded_is_read_back_byte_exact_by_another_reader(tmp_path,
                                     'wait_for_subscribers': ['antenna/contact', 'antenna/joint_states']})
         assert harness.spin_until(lambda: sim.finished or sim.antenna.step_count >= steps, timeout=120)
         assert harness.spin_until(lambda: len(raw['/antenna/contact']) == steps + 1, timeout=20)
-        harness.spin_for(1.0)
+        for node in harness.nodes:             # everything sent is in the recorder's reader cache
+            for publisher in node.publishers:
+                assert publisher.wait_for_all_acked(Duration(seconds=30)), publisher.topic_name
         stop_recording(recorder)
     finally:
         if recorder.poll() is None:
@@ -302,10 +305,10 @@ def test_the_recorder_writes_its_whole_backlog_when_stopped(tmp_path, env):
     recorder = start_recorder(tmp_path / 'burst', '--topics', '/burst', env=env)
     try:
         assert harness.spin_until(lambda: pub.get_subscription_count() > 0, timeout=30)
-        time.sleep(0.5)                                   # the recorder's side of discovery too
+        # no wait for the recorder's side of matching: a reliable writer keeps every sample for a
+        # matched reader until that reader acknowledges it (wait_for_all_acked below)
         for i in range(count):
             pub.publish(String(data=str(i)))
-        from rclpy.duration import Duration
         assert pub.wait_for_all_acked(Duration(seconds=30))
         out = stop_recording(recorder)
     finally:

@@ -1,9 +1,9 @@
-"""config/ stays true to the parameters the nodes declare (contour_net.node_params)."""
+"""config/ stays true to the parameters the nodes declare (contour_net.node_settings)."""
 import os
 
 import pytest
 
-from contour_net.node_params import CLASSIFIER_NODE_SETTINGS, CPG_NODE_SETTINGS, SIM_NODE_SETTINGS, defaults
+from contour_net.node_settings import CLASSIFIER_NODE_SETTINGS, CPG_NODE_SETTINGS, SIM_NODE_SETTINGS, defaults
 from contour_net.params import CONTOUR_NET_PARAMS, ContourNetParams, read_params_file
 
 CONFIG = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'config')
@@ -13,7 +13,7 @@ MODEL_NAMES = {spec.name for spec in CONTOUR_NET_PARAMS}
 
 @pytest.mark.parametrize('name', ['cpg_node.yaml', 'sim_node_3d.yaml', 'sim_node_2d.yaml',
                                   'classifier_node.yaml', 'real_antenna.yaml'])
-def test_node_params_files_hold_declared_parameters_with_valid_values(name):
+def test_node_settings_files_hold_declared_parameters_with_valid_values(name):
     for node, values in read_params_file(os.path.join(CONFIG, name)).items():
         specs = {spec.name: spec for spec in SPECS[node]}
         assert set(values) == set(specs), f'{name}: {node} keys differ from the declared settings'

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from contour_net.controller import ContourNetController
-from contour_net.dataset import single_scan
+from contour_net.scans import single_scan
 from contour_net.params import default_params
 from contour_net.recognition import ContactScan, Recognizer
 from contour_net.tracing import run_closed_loop

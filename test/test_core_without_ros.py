@@ -19,7 +19,7 @@ sys.meta_path.insert(0, BlockROS())
 import contour_net, contour_net.hopf, contour_net.controller, contour_net.params
 import contour_net.tracing, contour_net.robustness, contour_net.cli
 import sim_bridge.planar_world, sim_bridge.shapes2d
-import contour_net.recognition, contour_net.node_params, sim_bridge.simulated_antenna
+import contour_net.recognition, contour_net.node_settings, sim_bridge.simulated_antenna
 import contour_net.bag.storage, contour_net.bag.msgdefs, contour_net.bag.info, contour_net.supervisor
 from contour_net.params import default_params
 from contour_net.tracing import trace_planar_shape

@@ -7,6 +7,7 @@ observed from the outside, by a probe node subscribed to the topics.
 from __future__ import annotations
 
 import os
+import time
 
 import numpy as np
 import pytest
@@ -22,17 +23,17 @@ from std_srvs.srv import Trigger  # noqa: E402
 
 from contour_net.classifier import ShapeModel  # noqa: E402
 from contour_net.controller import ContourNetController  # noqa: E402
-from contour_net.dataset import single_scan  # noqa: E402
+from contour_net.scans import single_scan  # noqa: E402
 from contour_net.models import default_model_path  # noqa: E402
 from contour_net.nodes.classifier_node import ClassifierNode  # noqa: E402
 from contour_net.nodes.cpg_node import CpgNode  # noqa: E402
-from contour_net.nodes.ros_params import CONTROL_QOS, LATCHED_QOS, stamp_to_ns  # noqa: E402
+from contour_net.nodes.node_shell import CONTROL_QOS, LATCHED_QOS, stamp_to_ns  # noqa: E402
 from contour_net.params import ParameterError, default_params  # noqa: E402
 from contour_net.tracing import run_closed_loop  # noqa: E402
 from sim_bridge.sim_node import SimNode  # noqa: E402
 from sim_bridge.simulated_antenna import SimulatedAntenna  # noqa: E402
 
-from contour_net.testing import RosHarness  # noqa: E402
+from contour_net.nodes.testing import RosHarness  # noqa: E402
 
 
 class Probe(Node):
@@ -296,36 +297,50 @@ def test_realtime_sim_holds_still_without_commands_and_moves_with_them(ros):
 
 
 @pytest.mark.parametrize('executor_name', ['EventsExecutor', 'SingleThreadedExecutor'])
-def test_run_takes_a_failure_under_shutdown_for_the_requested_stop(executor_name):
-    """Ctrl-C shuts the context down under a callback; rclpy then fails inside take_message. The
-    node's main must exit 0 for that (the supervisor counts a non-zero exit as a failure), and
-    still raise a real error."""
-    import rclpy
+def test_a_stop_that_lands_inside_a_callback_lets_the_callback_finish_and_exits_0(executor_name):
+    """SIGINT arrives while the executor runs a callback that goes on using rclpy. rclpy's own
+    handler shut the context down from its signal thread right then, and the callback's next
+    publish failed inside the executor (issue 11: exit 1 with "Unable to convert call
+    argument"); the node's main must let the callback finish, stop, and exit 0. A real error
+    in a callback still ends the node with that error."""
+    import signal
 
+    import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.experimental import EventsExecutor
+    from std_msgs.msg import String
 
-    from contour_net.nodes.ros_params import run
+    from contour_net.nodes.node_shell import run
     executor_class = {'EventsExecutor': EventsExecutor, 'SingleThreadedExecutor': SingleThreadedExecutor}[executor_name]
+    published = []
 
-    class Stopper(Node):
-        NODE_NAME = 'stopper'
+    class SignalledMidCallback(Node):
+        NODE_NAME = 'signalled_mid_callback'
 
         def __init__(self):
             super().__init__(self.NODE_NAME)
+            self.publisher = self.create_publisher(String, 'chatter', 10)
             self.create_timer(0.01, self.tick)
 
         def tick(self):
-            rclpy.try_shutdown()
-            raise RuntimeError('Unable to convert call argument (take after shutdown)')
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.2)                      # rclpy's signal thread had shut the context down by now
+            for i in range(50):
+                self.publisher.publish(String(data=str(i)))
+                published.append(i)
+            assert self.context.ok()
 
-    class Broken(Stopper):
+    class Broken(SignalledMidCallback):
         def tick(self):
             raise RuntimeError('a real bug')
 
-    assert run(Stopper, args=[], executor_class=executor_class) == 0
+    before = signal.getsignal(signal.SIGINT)
+    assert run(SignalledMidCallback, args=[], executor_class=executor_class) == 0
+    assert published == list(range(50))                    # the callback ran to its end, once
+    assert signal.getsignal(signal.SIGINT) is before        # the caller's Ctrl-C is back
     with pytest.raises(RuntimeError, match='a real bug'):
         run(Broken, args=[], executor_class=executor_class)
+    assert not rclpy.ok()
 
 
 def test_the_readmes_harness_example_runs_as_written():

@@ -20,9 +20,9 @@ from rclpy.node import Node  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float32, String  # noqa: E402
 
-from contour_net.nodes.ros_params import CONTROL_QOS, LATCHED_QOS  # noqa: E402
+from contour_net.nodes.node_shell import CONTROL_QOS, LATCHED_QOS  # noqa: E402
 
-from contour_net.testing import RosHarness, unique_domain_id  # noqa: E402
+from contour_net.nodes.testing import RosHarness, unique_domain_id  # noqa: E402
 from test_nodes import search_turns  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -73,7 +73,8 @@ def test_three_node_processes_trace_until_the_classifier_publishes_a_label():
         t0 = time.monotonic()
         got = harness.spin_until(lambda: labels and confidences, timeout=180)
         elapsed = time.monotonic() - t0
-        harness.spin_for(1.0)       # the classifier logs its result just after publishing it
+        # no wait for the classifier's log line: a stop is acted on between callbacks, so the
+        # callback that published the label has logged it before the node exits
     finally:
         codes, output = stop(processes)
         harness.close()
@@ -90,13 +91,13 @@ def test_three_node_processes_trace_until_the_classifier_publishes_a_label():
 @pytest.mark.parametrize('executor', ['events', 'single_threaded'])
 @pytest.mark.parametrize('clock', ['wall', 'sim'])
 def test_cpg_process_in_timer_mode_steps_on_its_clock_and_stops_on_sigterm(clock, executor):
-    """cpg_node as a process on the executor node processes spin (ros_params.run), timer mode:
+    """cpg_node as a process on the executor node processes spin (node_shell.run), timer mode:
     each command is one oscillator step; on sim time it steps only while /clock advances."""
     from builtin_interfaces.msg import Time
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import Bool
 
-    from contour_net.nodes.ros_params import CLOCK_QOS
+    from contour_net.nodes.node_shell import CLOCK_QOS
     from contour_net.params import default_params
     params = default_params(3)
     env = {**os.environ, 'ROS_DOMAIN_ID': str(unique_domain_id()), 'PYTHONUNBUFFERED': '1',

@@ -7,7 +7,7 @@ from contour_net.params import (CONTOUR_NET_PARAMS, ContourNetParams, ParamsFile
 FULL = (config_dir() / 'contour_net_2d.yaml').read_text()
 
 
-def test_config_files_are_ros_params_files_with_every_parameter():
+def test_config_files_are_node_shell_files_with_every_parameter():
     for dims in (2, 3):
         nodes = read_params_file(config_dir() / f'contour_net_{dims}d.yaml')
         assert set(nodes['cpg_node']) == {spec.name for spec in CONTOUR_NET_PARAMS}

@@ -11,9 +11,11 @@ import pytest
 from matplotlib.path import Path
 
 from contour_net.params import default_params
-from contour_net.tracing import random_planar_start, run_closed_loop, start_controller, trace_planar_shape
+from contour_net.tracing import run_closed_loop, start_controller, trace_planar_shape
+from sim_bridge.planar_world import random_planar_start
 from sim_bridge.planar_world import PlanarWorld
-from sim_bridge.shapes2d import SHAPES_2D, Contour, base_shape, place, rough_surface
+from contour_net.shapes import WORLD_SHAPES  # noqa: E402
+from sim_bridge.shapes2d import Contour, base_shape, place, rough_surface
 
 P2 = default_params(2)
 
@@ -33,7 +35,7 @@ def oracle_first_hit(p, q, a, b):
 
 def scenes_for_oracle(rng):
     contours = [Contour(place(base_shape(s), rng.uniform(1, 2), rng.uniform(0, 6.3)))
-                for s in SHAPES_2D]
+                for s in WORLD_SHAPES[2]]
     contours.append(Contour(place(rough_surface(2.0, rng), 0.2, 0.0, (-1, 0)), closed=False))
     return contours
 
@@ -68,7 +70,7 @@ def test_ray_contacts_equal_the_exact_segment_polygon_oracle():
 def test_the_probe_never_ends_a_step_inside_a_shape(normal_phase):
     params = dataclasses.replace(P2, normal_phase=normal_phase)
     rng = np.random.default_rng(5)
-    starts = [random_planar_start(SHAPES_2D[i % 4], rng) for i in range(12)]
+    starts = [random_planar_start(WORLD_SHAPES[2][i % 4], rng) for i in range(12)]
     controller = start_controller(params, starts)
     with PlanarWorld([[s.contour] for s in starts], [s.probe for s in starts], dt=params.dt) as world:
         run = run_closed_loop(controller, world, 6000)
@@ -139,7 +141,7 @@ def test_the_same_seed_gives_the_same_trace_and_another_seed_another():
 
 def test_batch_of_traces_equals_single_traces():
     rng = np.random.default_rng(9)
-    starts = [random_planar_start(SHAPES_2D[i % 4], rng) for i in range(6)]
+    starts = [random_planar_start(WORLD_SHAPES[2][i % 4], rng) for i in range(6)]
     controller = start_controller(P2, starts)
     with PlanarWorld([[s.contour] for s in starts], [s.probe for s in starts], dt=P2.dt) as world:
         batch = run_closed_loop(controller, world, 1500)

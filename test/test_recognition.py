@@ -8,7 +8,8 @@ import pytest
 from sklearn.utils.estimator_checks import check_estimator
 
 from contour_net.classifier import MODEL_FORMAT, NoPropFast, ShapeModel
-from contour_net.dataset import Dataset, generate_dataset
+from contour_net.dataset import generate_dataset
+from contour_net.scans import Dataset
 from contour_net.evaluation import cross_validate
 from contour_net.features import ContactScaler, InvariantFeatures, PaperFeatures
 from contour_net.npzio import NpzFileError, save_npz

@@ -11,7 +11,7 @@ import time
 
 import pytest
 
-from contour_net.supervisor import SystemFileError, load_system
+from contour_net.system_file import SystemFileError, load_system
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CONFIG = os.path.join(ROOT, 'config')
@@ -108,7 +108,7 @@ class Running:
 
 @pytest.fixture
 def env():
-    from contour_net.testing import unique_domain_id
+    from contour_net.nodes.testing import unique_domain_id
     return {**os.environ, 'ROS_DOMAIN_ID': str(unique_domain_id()), 'PYTHONUNBUFFERED': '1'}
 
 
@@ -117,8 +117,8 @@ def frames_counter(domain):
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
 
-    from contour_net.nodes.ros_params import OBSERVER_QOS
-    from contour_net.testing import RosHarness
+    from contour_net.nodes.node_shell import OBSERVER_QOS
+    from contour_net.nodes.testing import RosHarness
 
     harness = RosHarness(domain_id=domain)
     frames = []
@@ -275,6 +275,22 @@ def test_the_shipped_system_files_load():
         assert system.nodes and all(node.command for node in system.nodes)
     real = load_system(os.path.join(CONFIG, 'system_real_antenna.yaml'))
     assert {n.name for n in real.nodes} == {'cpg_node', 'classifier_node'}      # no simulator
+
+
+def test_a_node_spec_tells_the_value_each_parameter_gets_as_ros_would(tmp_path):
+    """-p overrides win over params files, a later file over an earlier one, a section for the
+    node or /** alike; checked against the files read with yaml directly."""
+    import yaml
+    (tmp_path / 'a.yaml').write_text('/**:\n  ros__parameters:\n    dt: 0.01\n    contacts: 20\n')
+    (tmp_path / 'b.yaml').write_text('cpg_node:\n  ros__parameters:\n    dt: 0.04\n')
+    (tmp_path / 's.yaml').write_text('nodes:\n  - name: cpg_node\n    module: contour_net.nodes.cpg_node\n'
+                                    '    params_files: [a.yaml, b.yaml]\n    parameters: {contacts: 7}\n')
+    node = load_system(tmp_path / 's.yaml', overrides={'cpg_node': {'gamma': 2.5}}).nodes[0]
+    assert node.parameter('dt') == yaml.safe_load((tmp_path / 'b.yaml').read_text())['cpg_node']['ros__parameters']['dt']
+    assert node.parameter('contacts') == 7 and node.parameter('gamma') == 2.5
+    assert node.parameter('mu', 'unset') == 'unset'
+    assert node.ros_args[4:] == ['--params-file', str(tmp_path / 'a.yaml'), '--params-file', str(tmp_path / 'b.yaml'),
+                                 '-p', 'contacts:=7', '-p', 'gamma:=2.5']
 
 
 def system_whose_sim_node_never_joins(tmp_path, ready_timeout):

@@ -10,7 +10,8 @@ from contour_net.tracing import (antenna_world_for, count_rising_edges, run_batc
                                  start_controller)
 from sim_bridge.antenna import AntennaModel, antenna_direction
 from sim_bridge.pybullet_scene import ShardedScenes
-from sim_bridge.shapes3d import SHAPES_3D, base_mesh, random_rotation, truncated_icosahedron_vertices
+from contour_net.shapes import WORLD_SHAPES
+from sim_bridge.shapes3d import base_mesh, random_rotation, truncated_icosahedron_vertices
 from sim_bridge.world3d import AntennaWorld, random_scene
 
 P3 = default_params(3)
@@ -189,7 +190,7 @@ def shaft_meets_torus(scene, direction, length, samples=4000):
     return inside
 
 
-@pytest.mark.parametrize('shape', SHAPES_3D)
+@pytest.mark.parametrize('shape', WORLD_SHAPES[3])
 def test_the_antenna_never_passes_through_an_object(shape):
     scenes = [random_scene(shape, np.random.default_rng([77, t])) for t in range(6)]
     controller = start_controller(P3, scenes)
@@ -206,7 +207,7 @@ def test_the_antenna_never_passes_through_an_object(shape):
 
 
 def test_silhouette_culling_changes_nothing():
-    scenes = [random_scene(SHAPES_3D[t % 5], np.random.default_rng([5, t])) for t in range(20)]
+    scenes = [random_scene(WORLD_SHAPES[3][t % 5], np.random.default_rng([5, t])) for t in range(20)]
     runs = []
     for cull in (True, False):
         controller = start_controller(P3, scenes)
@@ -223,7 +224,7 @@ def test_silhouette_culling_changes_nothing():
 STEP_BUDGET_3D = 6000   # 120 s of model time; docs/MODEL.md
 
 
-@pytest.mark.parametrize('shape', SHAPES_3D)
+@pytest.mark.parametrize('shape', WORLD_SHAPES[3])
 def test_35_contacts_within_the_budget_in_95_percent_of_100_trials(shape):
     scenes = [random_scene(shape, np.random.default_rng([2024, t])) for t in range(100)]
     run, forwards = run_batch(antenna_world_for, scenes, P3, STEP_BUDGET_3D, workers=2)
@@ -233,7 +234,7 @@ def test_35_contacts_within_the_budget_in_95_percent_of_100_trials(shape):
 
 
 def test_a_batch_equals_single_runs_with_the_same_seeds():
-    scenes = [random_scene(SHAPES_3D[t % 5], np.random.default_rng([31, t])) for t in range(5)]
+    scenes = [random_scene(WORLD_SHAPES[3][t % 5], np.random.default_rng([31, t])) for t in range(5)]
     params = dataclasses.replace(P3, normal_phase=True)
     batch, _ = run_batch(antenna_world_for, scenes, params, 1500, workers=2, record_path=True)
     for i, scene in enumerate(scenes):

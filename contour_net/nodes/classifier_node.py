@@ -21,10 +21,10 @@ from std_msgs.msg import Float32, String
 from std_srvs.srv import Trigger
 
 from ..classifier import ShapeModel
-from ..node_params import CLASSIFIER_NODE_SETTINGS, defaults
+from ..node_settings import CLASSIFIER_NODE_SETTINGS, defaults
 from ..params import ParameterError
 from ..recognition import ContactScan, Recognizer
-from .ros_params import CONTROL_QOS, LATCHED_QOS, declare, refuse_or_accept, run, stamp_to_ns
+from .node_shell import CONTROL_QOS, LATCHED_QOS, declare, refuse_fixed_changes, refuse_or_accept, run, stamp_to_ns
 
 WARN_EVERY_S = 2.0
 RUNTIME_SETTINGS = ('confidence_threshold', 'min_contacts')
@@ -64,9 +64,7 @@ class ClassifierNode(Node):
                                f'deciding after {s["contacts"]} contacts')
 
     def _check_changes(self, changes: dict) -> None:
-        fixed = [n for n, v in changes.items() if n not in RUNTIME_SETTINGS and v != self.settings[n]]
-        if fixed:
-            raise ParameterError(fixed[0], f'is fixed at start; only {", ".join(RUNTIME_SETTINGS)} change at run time')
+        refuse_fixed_changes(changes, self.settings, RUNTIME_SETTINGS)
         merged = {**self.settings, **changes}
         Recognizer(self.model, merged['contacts'], merged['confidence_threshold'], merged['min_contacts'])
 

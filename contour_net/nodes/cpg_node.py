@@ -27,9 +27,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 
 from ..controller import ContourNetController
-from ..node_params import CPG_NODE_SETTINGS, defaults
+from ..node_settings import CPG_NODE_SETTINGS, defaults
 from ..params import CONTOUR_NET_PARAMS, ContourNetParams, ParameterError, default_params
-from .ros_params import CONTROL_QOS, declare, refuse_or_accept, run, say_on_exit
+from .node_shell import CONTROL_QOS, declare, refuse_or_accept, run, say_on_exit
 
 OSCILLATOR_NAMES = ['hopf_x', 'hopf_y']
 WARN_EVERY_S = 2.0

@@ -2,7 +2,7 @@
 
     from contour_net.nodes.cpg_node import CpgNode
     from sim_bridge.sim_node import SimNode
-    from contour_net.testing import RosHarness
+    from contour_net.nodes.testing import RosHarness
 
     with RosHarness() as ros:                      # own Context, a domain id of this process
         cpg = ros.add(CpgNode, {'contact_timeout': 30.0})

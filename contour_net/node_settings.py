@@ -1,6 +1,6 @@
 """Settings of the ROS nodes (besides the model's parameters), ROS-free so tools and tests read them.
 
-Each node declares these with ``ParameterDescriptor`` ranges (contour_net.nodes.ros_params) and
+Each node declares these with ``ParameterDescriptor`` ranges (contour_net.nodes.node_shell) and
 refuses a bad value with ``ParamSpec.check``'s reason; config/*.yaml repeat the defaults.
 """
 from __future__ import annotations
@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 
 from .params import ParamSpec
+from .shapes import WORLD_SHAPES
 
 CPG_NODE_SETTINGS: tuple[ParamSpec, ...] = (
     ParamSpec('joint_names', list, 2, 2, default=['alpha', 'beta'],
@@ -33,8 +34,7 @@ CPG_NODE_SETTINGS: tuple[ParamSpec, ...] = (
 SIM_NODE_SETTINGS: tuple[ParamSpec, ...] = (
     ParamSpec('dims', int, 2, 3, low_inclusive=True, default=3, description='2: planar probe, 3: antenna'),
     ParamSpec('shape', str, default='random',
-              choices=('random', 'triangle', 'square', 'star', 'circle', 'torus', 'octahedron',
-                       'soccer_ball', 'cube', 'tetrahedron'),
+              choices=('random', *WORLD_SHAPES[2], *WORLD_SHAPES[3]),
               description='object; random: one of the recognition shapes of dims'),
     ParamSpec('seed', int, -1, 2 ** 31 - 1, low_inclusive=True, default=-1,
               description='scene randomisation (paper sections 3.1 / 3.3); -1: a fresh random seed'),

@@ -90,6 +90,14 @@ def refuse_or_accept(specs_by_name: dict, check_all=None):
     return callback
 
 
+def refuse_fixed_changes(changes: dict, current: dict, runtime_names, what: str = '') -> None:
+    """Settings outside ``runtime_names`` are fixed at start: a change to another value raises
+    ParameterError naming the first (``what`` says why they are fixed)."""
+    fixed = [name for name, value in changes.items() if name not in runtime_names and value != current[name]]
+    if fixed:
+        raise ParameterError(fixed[0], f'{what}is fixed at start; only {", ".join(runtime_names)} change at run time')
+
+
 def say_on_exit(node, text: str) -> None:
     """A last line on stderr, shaped like a log line, written straight to the stream: the node may
     be stopping because its supervisor died, and then nobody reads the pipe (the node must still
@@ -142,7 +150,7 @@ def run(node_class, args=None, executor_class=None) -> int:
     within that, whatever the executor is waiting for. A stop that lands during construction
     is acted on when the node is built.
     """
-    with StopSignals(restore=False) as stop:
+    with StopSignals() as stop:
         if stop.requested:                  # held during start-up and imports: never started
             return 0
         rclpy.init(args=args, signal_handler_options=rclpy.SignalHandlerOptions.NO)

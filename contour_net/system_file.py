@@ -1,0 +1,302 @@
+"""System files (config/system_*.yaml): what to run, checked completely before anything runs.
+
+The frontend half of ``contour-net up``, kept apart from running processes the way ros2/launch
+keeps its frontends apart from execution: ``load_system`` reads a file with a line-aware
+SafeLoader and returns a ``SystemSpec`` of ``NodeSpec``s, or raises ``SystemFileError``
+with ``FILE:LINE: reason``. The keys are listed in docs/SUPERVISOR.md.
+"""
+from __future__ import annotations
+
+import importlib.util
+import os
+import shutil
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+from .params import PACKAGE, ParamsFileError, read_params_file
+
+SYSTEM_KEYS = {'name', 'log_dir', 'ready_timeout', 'sigint_timeout', 'sigterm_timeout', 'environment'}
+NODE_KEYS = {'name', 'executable', 'module', 'arguments', 'namespace', 'params_files', 'parameters', 'remappings',
+             'environment', 'respawn', 'respawn_delay', 'max_respawns', 'required', 'after', 'ready_timeout'}
+# Top-level packages whose programs enter stop_signals.StopSignals (so may start with signals held).
+OWN_PACKAGES = ('contour_net', 'sim_bridge')
+
+
+def node_fqn(namespace: str, name: str) -> str:
+    """The fully qualified node name, ``/ns/name`` (``/name`` in the root namespace)."""
+    return namespace.rstrip('/') + '/' + name
+
+
+class SystemFileError(ValueError):
+    """A system file that cannot be run; the message names the file and the line."""
+
+
+# -- the system file ------------------------------------------------------------------------------
+
+class _LineDict(dict):
+    """A mapping that remembers the line of each key (for messages that point at the file)."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.line = 0
+        self.lines = {}
+
+
+class _LineLoader(yaml.SafeLoader):
+    """yaml.SafeLoader whose mappings remember their lines; it constructs nothing but plain data."""
+
+
+def _construct_line_mapping(loader, node):
+    loader.flatten_mapping(node)
+    mapping = _LineDict()
+    mapping.line = node.start_mark.line + 1
+    for key_node, value_node in node.value:
+        key = loader.construct_object(key_node, deep=True)
+        mapping[key] = loader.construct_object(value_node, deep=True)
+        mapping.lines[key] = key_node.start_mark.line + 1
+    return mapping
+
+
+_LineLoader.add_constructor('tag:yaml.org,2002:map', _construct_line_mapping)
+
+
+@dataclass
+class NodeSpec:
+    name: str
+    command: list            # the program: [python, -m, module] or [executable]
+    environment: dict
+    params_files: list = field(default_factory=list)   # absolute Paths, in the file's order
+    parameters: dict = field(default_factory=dict)      # -p overrides, after the params files
+    remappings: dict = field(default_factory=dict)
+    arguments: list = field(default_factory=list)   # the program's own arguments, before --ros-args
+    respawn: bool = False
+    respawn_delay: float = 1.0
+    max_respawns: int = 3
+    required: bool = False
+    after: list = field(default_factory=list)
+    ready_timeout: float = 30.0
+    namespace: str = '/'
+    line: int = 0
+    enters_stop_signals: bool = False   # one of this package's programs: start it with stop signals held
+
+    @property
+    def fqn(self) -> str:
+        return node_fqn(self.namespace, self.name)
+
+    @property
+    def ros_args(self) -> list:
+        """Everything after ``--ros-args``: name, namespace, params files, -p, remappings."""
+        args = ['-r', f'__node:={self.name}', '-r', f'__ns:={self.namespace}']
+        for file in self.params_files:
+            args += ['--params-file', str(file)]
+        for key, value in self.parameters.items():
+            args += ['-p', f'{key}:={_ros_value(value)}']
+        for source, target in self.remappings.items():
+            args += ['-r', f'{source}:={target}']
+        return args
+
+    def parameter(self, name: str, default=None):
+        """The value the node gets for ``name``: its -p override, else the last params file that
+        sets it (in a section for this node or ``/**``), else ``default``."""
+        if name in self.parameters:
+            return self.parameters[name]
+        value = default
+        for file in self.params_files:
+            sections = read_params_file(file)
+            for section in ('**', self.name, self.fqn.lstrip('/')):
+                value = sections.get(section, {}).get(name, value)
+        return value
+
+
+@dataclass
+class SystemSpec:
+    path: Path
+    name: str
+    nodes: list
+    log_dir: Path
+    ready_timeout: float = 30.0
+    sigint_timeout: float = 5.0
+    sigterm_timeout: float = 5.0
+
+
+def _fail(path, line, message):
+    raise SystemFileError(f'{path}:{line}: {message}')
+
+
+def _get(mapping, key, kind, default, path, what):
+    if key not in mapping:
+        return default
+    value = mapping[key]
+    line = mapping.lines.get(key, mapping.line)
+    if kind is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0:
+            _fail(path, line, f'{what}: {key} must be a number >= 0, got {value!r}')
+        return float(value)
+    if kind is int:
+        if isinstance(value, bool) or not isinstance(value, int) or value < -1:
+            _fail(path, line, f'{what}: {key} must be an integer >= -1 (-1: no limit), got {value!r}')
+        return value
+    if kind is bool and not isinstance(value, bool):
+        _fail(path, line, f'{what}: {key} must be true or false, got {value!r}')
+    if kind is str and not (isinstance(value, str) and value):
+        _fail(path, line, f'{what}: {key} must be a non-empty string, got {value!r}')
+    if kind is list and not (isinstance(value, list) and all(isinstance(v, str) and v for v in value)):
+        _fail(path, line, f'{what}: {key} must be a list of strings, got {value!r}')
+    if kind is dict and not isinstance(value, dict):
+        _fail(path, line, f'{what}: {key} must be a mapping, got {value!r}')
+    return value
+
+
+def _find_executable(name: str):
+    """``ros2 run`` order: <prefix>/lib/contour_net/<name> for each AMENT_PREFIX_PATH prefix, then PATH."""
+    for prefix in [p for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p] + [sys.prefix]:
+        candidate = Path(prefix) / 'lib' / PACKAGE / name
+        if candidate.is_file() and os.access(candidate, os.X_OK):
+            return str(candidate)
+    return shutil.which(name)
+
+
+def _ros_value(value) -> str:
+    return yaml.safe_dump(value, default_flow_style=True, width=1 << 20).strip().removesuffix('...').strip()
+
+
+def load_system(path, overrides: dict | None = None) -> SystemSpec:
+    """Parse and check a system file completely; nothing is started.
+
+    overrides: {node name: {parameter: value}} added after the file's own (the demo picks the
+    object this way).
+    """
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise SystemFileError(f'{path}: cannot read: {exc.strerror or exc}') from None
+    try:
+        data = yaml.load(text, Loader=_LineLoader)     # a SafeLoader: plain data only
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, 'problem_mark', None)
+        raise SystemFileError(f'{path}:{mark.line + 1 if mark else 1}: not valid YAML: '
+                              f'{getattr(exc, "problem", exc)}') from None
+    if not isinstance(data, dict):
+        raise SystemFileError(f'{path}:1: expected a mapping with "system" and "nodes"')
+    for key in data:
+        if key not in ('system', 'nodes'):
+            _fail(path, data.lines[key], f'unknown key {key!r} (known: system, nodes)')
+    system = data.get('system') or _LineDict()
+    if not isinstance(system, dict):
+        _fail(path, data.lines['system'], 'system must be a mapping')
+    for key in system:
+        if key not in SYSTEM_KEYS:
+            _fail(path, system.lines[key], f'system: unknown key {key!r} (known: {", ".join(sorted(SYSTEM_KEYS))})')
+    base_env = {str(k): str(v) for k, v in _get(system, 'environment', dict, {}, path, 'system').items()}
+    spec = SystemSpec(
+        path=path, name=_get(system, 'name', str, path.stem, path, 'system'), nodes=[],
+        log_dir=Path(_get(system, 'log_dir', str, 'out/logs', path, 'system')),
+        ready_timeout=_get(system, 'ready_timeout', float, 30.0, path, 'system'),
+        sigint_timeout=_get(system, 'sigint_timeout', float, 5.0, path, 'system'),
+        sigterm_timeout=_get(system, 'sigterm_timeout', float, 5.0, path, 'system'))
+    nodes = data.get('nodes')
+    if not isinstance(nodes, list) or not nodes:
+        _fail(path, data.lines.get('nodes', 1), 'nodes must be a non-empty list of node entries')
+    seen = {}
+    for entry in nodes:
+        if not isinstance(entry, dict):
+            _fail(path, data.lines['nodes'], f'each node must be a mapping, got {entry!r}')
+        spec.nodes.append(_node_spec(entry, path, spec, base_env, seen, (overrides or {})))
+    unknown_overrides = set(overrides or {}) - set(seen)
+    if unknown_overrides:
+        raise SystemFileError(f'{path}: overrides for nodes not in the system: {sorted(unknown_overrides)}')
+    for node in spec.nodes:
+        for name in node.after:
+            if name not in seen:
+                _fail(path, node.line, f'node {node.name!r}: after names unknown node {name!r}')
+    _check_acyclic(spec, path)
+    return spec
+
+
+def _node_spec(entry, path, system, base_env, seen, overrides) -> NodeSpec:
+    line = entry.line
+    for key in entry:
+        if key not in NODE_KEYS:
+            _fail(path, entry.lines[key], f'node: unknown key {key!r} (known: {", ".join(sorted(NODE_KEYS))})')
+    if 'name' not in entry:
+        _fail(path, line, 'node without a name')
+    name = _get(entry, 'name', str, None, path, 'node')
+    what = f'node {name!r}'
+    if name in seen:
+        _fail(path, entry.lines['name'], f'duplicate node name {name!r} (first at line {seen[name]})')
+    seen[name] = entry.lines['name']
+    if ('executable' in entry) == ('module' in entry):
+        _fail(path, line, f'{what}: give exactly one of executable and module')
+    if 'module' in entry:
+        module = _get(entry, 'module', str, None, path, what)
+        try:
+            found = importlib.util.find_spec(module)
+        except (ImportError, ValueError):
+            found = None
+        if found is None:
+            _fail(path, entry.lines['module'], f'{what}: no Python module {module!r}')
+        command = [sys.executable, '-m', module]
+        ours = module.split('.')[0] in OWN_PACKAGES
+    else:
+        executable = _get(entry, 'executable', str, None, path, what)
+        found = _find_executable(executable)
+        if found is None:
+            _fail(path, entry.lines['executable'], f'{what}: executable {executable!r} not found in '
+                  f'<AMENT_PREFIX_PATH>/lib/{PACKAGE} or on PATH')
+        command = [found]
+        ours = Path(found).parent.name == PACKAGE and Path(found).parent.parent.name == 'lib'
+    arguments = list(_get(entry, 'arguments', list, [], path, what))      # before --ros-args
+    namespace = _get(entry, 'namespace', str, '/', path, what)
+    if not namespace.startswith('/'):
+        _fail(path, entry.lines['namespace'], f'{what}: namespace must start with /, got {namespace!r}')
+    params_files = []
+    for params_file in _get(entry, 'params_files', list, [], path, what):
+        file = (path.parent / params_file).resolve()
+        try:
+            sections = read_params_file(file)
+        except ParamsFileError as exc:
+            _fail(path, entry.lines['params_files'], f'{what}: bad params file: {exc}')
+        full = node_fqn(namespace, name).lstrip('/')
+        if not ({name, full, '**'} & set(sections)):
+            _fail(path, entry.lines['params_files'], f'{what}: {file} has no section for this node '
+                  f'(sections: {", ".join(sections)})')
+        params_files.append(file)
+    parameters = dict(_get(entry, 'parameters', dict, {}, path, what))
+    parameters.update(overrides.get(name, {}))
+    remappings = {str(k): str(v) for k, v in _get(entry, 'remappings', dict, {}, path, what).items()}
+    environment = {**base_env, **{str(k): str(v) for k, v in _get(entry, 'environment', dict, {}, path, what).items()}}
+    return NodeSpec(
+        name=name, command=command, params_files=params_files, parameters=parameters, remappings=remappings,
+        arguments=arguments, environment=environment,
+        respawn=_get(entry, 'respawn', bool, False, path, what),
+        respawn_delay=_get(entry, 'respawn_delay', float, 1.0, path, what),
+        max_respawns=_get(entry, 'max_respawns', int, 3, path, what),
+        required=_get(entry, 'required', bool, False, path, what),
+        after=list(_get(entry, 'after', list, [], path, what)),
+        ready_timeout=_get(entry, 'ready_timeout', float, system.ready_timeout, path, what),
+        namespace=namespace, line=line, enters_stop_signals=ours)
+
+
+def _check_acyclic(spec: SystemSpec, path) -> None:
+    after = {n.name: n.after for n in spec.nodes}
+    state = {}
+
+    def visit(name, chain):
+        if state.get(name) == 'done':
+            return
+        if state.get(name) == 'visiting':
+            line = next(n.line for n in spec.nodes if n.name == name)
+            _fail(path, line, f'after forms a cycle: {" -> ".join(chain + [name])}')
+        state[name] = 'visiting'
+        for other in after[name]:
+            visit(other, chain + [name])
+        state[name] = 'done'
+
+    for node in spec.nodes:
+        visit(node.name, [])
+
+
