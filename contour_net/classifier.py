@@ -65,16 +65,15 @@ class NoPropFast(ClassifierMixin, BaseEstimator):
                                          hidden.T @ targets, check_finite=False)
         return self
 
-    def decision_function(self, X):
-        check_is_fitted(self)
-        X = validate_data(self, X, dtype=np.float64, reset=False)
-        scores = self._hidden(X) @ self.output_weights_
-        return scores[:, 1] - scores[:, 0] if len(self.classes_) == 2 else scores
-
     def _scores(self, X):
+        """The linear outputs, one column per class (fitted and input shape checked)."""
         check_is_fitted(self)
         X = validate_data(self, X, dtype=np.float64, reset=False)
         return self._hidden(X) @ self.output_weights_
+
+    def decision_function(self, X):
+        scores = self._scores(X)
+        return scores[:, 1] - scores[:, 0] if len(self.classes_) == 2 else scores    # scikit-learn's shape
 
     def predict(self, X):
         scores = self._scores(X)        # checks fitted before classes_ is touched
@@ -115,6 +114,11 @@ class ShapeModel:
         return full
 
     def predict(self, dataset) -> np.ndarray:
+        """The class name of each scan (labels, as scikit-learn's ``predict`` returns them)."""
+        return np.array(self.class_names)[self.predict_index(dataset)]
+
+    def predict_index(self, dataset) -> np.ndarray:
+        """The index into ``class_names`` of each scan's class (the datasets' label coding)."""
         return np.argmax(self.probabilities(dataset), axis=1)
 
     def save(self, path) -> str:

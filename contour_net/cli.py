@@ -197,7 +197,7 @@ def cmd_train(args) -> int:
     train_s = time.perf_counter() - t0
     model.meta['trained_from'] = str(args.data)
     path = model.save(args.output)
-    train_accuracy = float((model.predict(dataset) == dataset.labels).mean())
+    train_accuracy = float((model.predict_index(dataset) == dataset.labels).mean())
     summary = {'output': path, 'samples': int(len(dataset.labels)), 'n_hidden': args.hidden, 'features': args.features,
                'weight_range': args.weight_range, 'train_s': train_s, 'train_accuracy': train_accuracy,
                'classes': list(dataset.class_names)}
@@ -207,7 +207,8 @@ def cmd_train(args) -> int:
     return 0
 
 
-def _score_model(args) -> int:
+def cmd_score(args) -> int:
+    """Accuracy and confusion matrix of a trained model on a dataset."""
     import numpy as np
 
     from .classifier import ShapeModel
@@ -217,10 +218,10 @@ def _score_model(args) -> int:
     model = ShapeModel.load(path)
     dataset = Dataset.load(args.data)
     if tuple(dataset.class_names) != tuple(model.class_names):
-        print(f'contour-net evaluate: {args.data} has classes {list(dataset.class_names)}, the model '
+        print(f'contour-net score: {args.data} has classes {list(dataset.class_names)}, the model '
               f'{path} knows {list(model.class_names)}', file=sys.stderr)
         return 2
-    predicted = model.predict(dataset)
+    predicted = model.predict_index(dataset)
     k = len(model.class_names)
     confusion = np.zeros((k, k), dtype=int)
     np.add.at(confusion, (dataset.labels, predicted), 1)
@@ -234,35 +235,24 @@ def _score_model(args) -> int:
     return 0
 
 
-QUICK = {'per_shape_3d': 150, 'per_shape_2d': 60, 'hidden': (100, 300, 600), 'weights': (0.1, 0.5, 2.0)}
-PAPER = {'per_shape_3d': 3000, 'per_shape_2d': 400, 'hidden': (100, 200, 400, 600, 800, 1000, 1500, 2000, 3000),
-         'weights': (0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0)}
-
-
 def cmd_evaluate(args) -> int:
-    if args.model:
-        if not args.data or len(args.data) != 1:
-            print('contour-net evaluate: --model needs one --data FILE.npz', file=sys.stderr)
-            return 2
-        args.data = args.data[0]
-        return _score_model(args)
+    """One experiment of the table in contour_net.experiments: run it, draw it, print it."""
     import dataclasses
+    import os
     import warnings
 
     from sklearn.exceptions import ConvergenceWarning
     from tqdm import tqdm
 
-    from . import experiments, plotting
     from .dataset import generate_dataset
+    from .experiments import EXPERIMENTS, PAPER, QUICK
     from .scans import Dataset
     warnings.filterwarnings('ignore', category=ConvergenceWarning)
     sizes = QUICK if args.quick else PAPER
     repeats = args.repeats or (1 if args.quick else 25)
-    out_dir = args.out_dir
-
     given = [Dataset.load(path) for path in (args.data or [])]
 
-    def dataset(dims, per_shape, normal_phase=False, seed=0):
+    def scans(dims, per_shape, normal_phase=False, seed=0):
         """A --data file made with these settings, else a freshly traced one."""
         for ds in given:
             m = ds.meta
@@ -273,66 +263,17 @@ def cmd_evaluate(args) -> int:
                   file=sys.stderr, disable=args.no_progress) as bar:
             return generate_dataset(dims, per_shape, params, seed=seed, workers=args.workers, progress=bar.update)
 
-    experiment = args.experiment or ('fig7c' if args.dims == 2 else 'fig11')
-    bar = tqdm(desc=f'{experiment}: cross-validation fits', unit='fit', file=sys.stderr, disable=args.no_progress)
-    if experiment == 'fig11':
-        result = experiments.figure_11(dataset(3, sizes['per_shape_3d']), repeats, args.seed, bar.update)
-        png = plotting.plot_algorithms(f'{out_dir}/fig11_algorithms.png', {k: result[k] for k in ('noprop', 'svm', 'mlp')},
-                                       f'3D, {sizes["per_shape_3d"]} per shape, 10-fold x {repeats}')
-        lines = ['algorithm  accuracy mean (min-max)   train s/fit']
-        lines += [f'{k:9s}  {100 * result[k]["accuracy_mean"]:5.1f} % ({100 * result[k]["accuracy_min"]:.1f}-'
-                  f'{100 * result[k]["accuracy_max"]:.1f})      {result[k]["train_s"]:.3f}' for k in ('noprop', 'svm', 'mlp')]
-    elif experiment == 'fig7c':
-        per = sizes['per_shape_2d']
-        result = experiments.figure_7c(dataset(2, per), dataset(2, per, normal_phase=True), sizes['hidden'],
-                                       repeats, args.seed, bar.update)
-        png = plotting.plot_accuracy_curves(f'{out_dir}/fig7c_2d_hidden.png',
-                                            {'fixed 180° phase': result['fixed_phase'],
-                                             'surface-normal phase': result['normal_phase']},
-                                            f'2D, {per} per shape, 10-fold x {repeats}')
-        lines = ['hidden   fixed phase   normal phase']
-        lines += [f'{f["n_hidden"]:6d}   {100 * f["accuracy_mean"]:6.1f} %     {100 * n["accuracy_mean"]:6.1f} %'
-                  for f, n in zip(result['fixed_phase'], result['normal_phase'])]
-    elif experiment == 'fig8':
-        per = 100 if args.quick else 1000
-        result = experiments.figure_8(dataset(3, per, seed=1), sizes['weights'], sizes['hidden'], repeats,
-                                      args.seed, bar.update)
-        png = plotting.plot_accuracy_grid(f'{out_dir}/fig8_weight_range.png', result['weight_ranges'],
-                                          result['hidden_sizes'], result['accuracy_mean'],
-                                          f'3D, {per} per shape, 10-fold x {repeats}')
-        lines = ['weight range x hidden size: mean accuracy %']
-        lines += [f'±{w:<5g} ' + ' '.join(f'{100 * a:5.1f}' for a in row)
-                  for w, row in zip(result['weight_ranges'], result['accuracy_mean'])]
-    elif experiment == 'fig10a':
-        per_sizes = (50, 100, 150) if args.quick else (400, 1000, 3000)
-        result = experiments.figure_10a({s: dataset(3, s, seed=s) for s in per_sizes}, sizes['hidden'], repeats,
-                                        args.seed, bar.update)
-        png = plotting.plot_accuracy_curves(f'{out_dir}/fig10a_3d_sizes.png',
-                                            {f'{s} per shape': result['curves'][str(s)] for s in per_sizes},
-                                            f'3D, 10-fold x {repeats}')
-        lines = [f'{s} per shape: best mean accuracy {100 * max(p["accuracy_mean"] for p in result["curves"][str(s)]):.1f} %'
-                 for s in per_sizes]
-    elif experiment == 'beyond':
-        per = sizes['per_shape_3d']
-        small = max(10, per // 10)
-        result = experiments.beyond_the_paper(dataset(3, per), repeats, args.seed, bar.update, small_per_class=small)
-        rows = [k for k in result if isinstance(result[k], dict)]
-        png = plotting.plot_algorithms(f'{out_dir}/beyond_the_paper.png', {k: result[k] for k in rows},
-                                       f'3D, {per} per shape (and {small}), 10-fold x {repeats}')
-        lines = ['classifier / inputs                  accuracy mean (min-max)   train s/fit']
-        lines += [f'{k:36s} {100 * result[k]["accuracy_mean"]:5.1f} % ({100 * result[k]["accuracy_min"]:.1f}-'
-                  f'{100 * result[k]["accuracy_max"]:.1f})     {result[k]["train_s"]:.3f}' for k in rows]
-    else:  # fig10b
-        per = sizes['per_shape_3d']
-        result = experiments.figure_10b(dataset(3, per), sizes['hidden'], repeats, args.seed, bar.update)
-        png = plotting.plot_accuracy_curves(f'{out_dir}/fig10b_3d_components.png', result['curves'],
-                                            f'3D, {per} per shape, 10-fold x {repeats}')
-        lines = [f'{name}: best mean accuracy {100 * max(p["accuracy_mean"] for p in curve):.1f} %'
-                 for name, curve in result['curves'].items()]
-    bar.close()
+    name = args.experiment or ('fig7c' if args.dims == 2 else 'fig11')
+    if name not in EXPERIMENTS:
+        print(f'contour-net evaluate: no experiment {name!r}; one of {", ".join(EXPERIMENTS)}', file=sys.stderr)
+        return 2
+    experiment = EXPERIMENTS[name]
+    with tqdm(desc=f'{experiment.name}: cross-validation fits', unit='fit', file=sys.stderr,
+              disable=args.no_progress) as bar:
+        result, title = experiment.run(scans, sizes, args.quick, repeats, args.seed, bar.update)
+    png = experiment.plot(os.path.join(args.out_dir, experiment.png), result, title)
     result.update({'png': png, 'quick': bool(args.quick), 'repeats': repeats})
-    lines.append(f'figure: {png}')
-    _emit(args, result, lines)
+    _emit(args, result, experiment.lines(result) + [f'figure: {png}'])
     return 0
 
 
@@ -412,21 +353,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--json', action='store_true', help='print one JSON object as the last line')
     p.set_defaults(func=cmd_train)
 
-    p = verbs.add_parser('evaluate', help="reproduce the paper's classification figures, or score a model")
-    p.add_argument('--experiment', choices=('fig7c', 'fig8', 'fig10a', 'fig10b', 'fig11', 'beyond'),
-                   help='default: fig11 for --dims 3, fig7c for --dims 2; beyond: invariant descriptors')
+    p = verbs.add_parser('evaluate', help="reproduce the paper's classification figures (10-fold CV)")
+    p.add_argument('--experiment', metavar='NAME',
+                   help='a figure of docs/REPRODUCTION.md (fig7c, fig8, ..., fig11; beyond: invariant descriptors); '
+                        'default: fig11 for --dims 3, fig7c for --dims 2')
     p.add_argument('--dims', type=int, choices=(2, 3), default=3)
     p.add_argument('--quick', action='store_true', help='small datasets, one repetition, small grids (CI)')
     p.add_argument('--repeats', type=_positive_int, help='repetitions of 10-fold CV (default 25; --quick 1)')
     p.add_argument('--data', metavar='FILE.npz', nargs='+',
                    help='datasets to use instead of tracing new ones (matched by dims, per-shape, phase)')
-    p.add_argument('--model', metavar='MODEL.npz|default', help='score this model on --data instead')
     p.add_argument('--seed', type=int, default=0)
     p.add_argument('--workers', type=_positive_int, default=2)
     p.add_argument('--out-dir', default='out', help='where the PNGs go (default out/)')
     p.add_argument('--no-progress', action='store_true')
     p.add_argument('--json', action='store_true', help='print one JSON object as the last line')
     p.set_defaults(func=cmd_evaluate)
+
+    p = verbs.add_parser('score', help='accuracy and confusion matrix of a trained model on a dataset')
+    p.add_argument('--model', required=True, metavar='MODEL.npz|default', help='a trained model, or the shipped one')
+    p.add_argument('--data', required=True, metavar='FILE.npz', help='a dataset (contour-net dataset)')
+    p.add_argument('--json', action='store_true', help='print one JSON object as the last line')
+    p.set_defaults(func=cmd_score)
 
     p = verbs.add_parser('demo', help='the demo run by `make demo`: the simulated 3D system on a random object')
     p.add_argument('--seed', type=int, default=None, help='picks the object and its scene (default: random)')

@@ -1,10 +1,14 @@
 """The paper's classification experiments (figures 7C, 8, 10A, 10B, 11) as functions.
 
 Each takes datasets, runs ``cross_validate`` over its grid and returns a JSON-ready dict;
-``plot_*`` in contour_net.plotting draws the figure. `contour-net evaluate --experiment X`
-wires them to datasets (generated on the spot unless given) and to PNGs.
+``plot_*`` in contour_net.plotting draws the figure. ``EXPERIMENTS`` is the table
+`contour-net evaluate --experiment X` runs: for each figure, how to run it on datasets
+(generated on the spot unless given), draw it and print its table.
 """
 from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 from sklearn.base import clone
@@ -100,3 +104,137 @@ def beyond_the_paper(dataset, repeats=1, seed=0, progress=None, small_per_class=
         f'noprop_invariant_{small_per_class}_per_shape': run(noprop, small, invariant),
         'noprop_hidden': BEYOND_HIDDEN,
     }
+
+
+# -- the table `contour-net evaluate --experiment NAME` runs ----------------------------------------
+
+# Grid sizes: the paper's, and small ones for CI and a first look (--quick).
+QUICK = {'per_shape_3d': 150, 'per_shape_2d': 60, 'hidden': (100, 300, 600), 'weights': (0.1, 0.5, 2.0)}
+PAPER = {'per_shape_3d': 3000, 'per_shape_2d': 400, 'hidden': (100, 200, 400, 600, 800, 1000, 1500, 2000, 3000),
+         'weights': (0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0)}
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """One figure: ``run(scans, sizes, quick, repeats, seed, progress) -> (result, title)`` where
+    ``scans(dims, per_shape, normal_phase=False, seed=0)`` returns a Dataset; ``plot(path, result,
+    title) -> png``; ``lines(result) -> list`` of the table printed with it."""
+    name: str
+    png: str
+    run: Callable
+    plot: Callable
+    lines: Callable
+
+
+def _accuracy_line(name, r, width):
+    return (f'{name:{width}s} {100 * r["accuracy_mean"]:5.1f} % ({100 * r["accuracy_min"]:.1f}-'
+            f'{100 * r["accuracy_max"]:.1f})      {r["train_s"]:.3f}')
+
+
+def _run_fig11(scans, sizes, quick, repeats, seed, progress):
+    per = sizes['per_shape_3d']
+    return figure_11(scans(3, per), repeats, seed, progress), f'3D, {per} per shape, 10-fold x {repeats}'
+
+
+def _plot_fig11(path, result, title):
+    from .plotting import plot_algorithms
+    return plot_algorithms(path, {k: result[k] for k in ('noprop', 'svm', 'mlp')}, title)
+
+
+def _lines_fig11(result):
+    return (['algorithm  accuracy mean (min-max)   train s/fit']
+            + [_accuracy_line(k, result[k], 9) for k in ('noprop', 'svm', 'mlp')])
+
+
+def _run_fig7c(scans, sizes, quick, repeats, seed, progress):
+    per = sizes['per_shape_2d']
+    result = figure_7c(scans(2, per), scans(2, per, normal_phase=True), sizes['hidden'], repeats, seed, progress)
+    return result, f'2D, {per} per shape, 10-fold x {repeats}'
+
+
+def _plot_fig7c(path, result, title):
+    from .plotting import plot_accuracy_curves
+    return plot_accuracy_curves(path, {'fixed 180° phase': result['fixed_phase'],
+                                       'surface-normal phase': result['normal_phase']}, title)
+
+
+def _lines_fig7c(result):
+    return (['hidden   fixed phase   normal phase']
+            + [f'{f["n_hidden"]:6d}   {100 * f["accuracy_mean"]:6.1f} %     {100 * n["accuracy_mean"]:6.1f} %'
+               for f, n in zip(result['fixed_phase'], result['normal_phase'])])
+
+
+def _run_fig8(scans, sizes, quick, repeats, seed, progress):
+    per = 100 if quick else 1000
+    result = figure_8(scans(3, per, seed=1), sizes['weights'], sizes['hidden'], repeats, seed, progress)
+    return result, f'3D, {per} per shape, 10-fold x {repeats}'
+
+
+def _plot_fig8(path, result, title):
+    from .plotting import plot_accuracy_grid
+    return plot_accuracy_grid(path, result['weight_ranges'], result['hidden_sizes'], result['accuracy_mean'], title)
+
+
+def _lines_fig8(result):
+    return (['weight range x hidden size: mean accuracy %']
+            + [f'±{w:<5g} ' + ' '.join(f'{100 * a:5.1f}' for a in row)
+               for w, row in zip(result['weight_ranges'], result['accuracy_mean'])])
+
+
+def _run_fig10a(scans, sizes, quick, repeats, seed, progress):
+    per_sizes = (50, 100, 150) if quick else (400, 1000, 3000)
+    result = figure_10a({s: scans(3, s, seed=s) for s in per_sizes}, sizes['hidden'], repeats, seed, progress)
+    return result, f'3D, 10-fold x {repeats}'
+
+
+def _plot_fig10a(path, result, title):
+    from .plotting import plot_accuracy_curves
+    return plot_accuracy_curves(path, {f'{s} per shape': curve for s, curve in result['curves'].items()}, title)
+
+
+def _best_lines(curves, label):
+    return [f'{label(name)}: best mean accuracy {100 * max(p["accuracy_mean"] for p in curve):.1f} %'
+            for name, curve in curves.items()]
+
+
+def _run_fig10b(scans, sizes, quick, repeats, seed, progress):
+    per = sizes['per_shape_3d']
+    return figure_10b(scans(3, per), sizes['hidden'], repeats, seed, progress), f'3D, {per} per shape, 10-fold x {repeats}'
+
+
+def _plot_fig10b(path, result, title):
+    from .plotting import plot_accuracy_curves
+    return plot_accuracy_curves(path, result['curves'], title)
+
+
+def _run_beyond(scans, sizes, quick, repeats, seed, progress):
+    per = sizes['per_shape_3d']
+    small = max(10, per // 10)
+    result = beyond_the_paper(scans(3, per), repeats, seed, progress, small_per_class=small)
+    return result, f'3D, {per} per shape (and {small}), 10-fold x {repeats}'
+
+
+def _beyond_rows(result):
+    return [k for k in result if isinstance(result[k], dict)]
+
+
+def _plot_beyond(path, result, title):
+    from .plotting import plot_algorithms
+    return plot_algorithms(path, {k: result[k] for k in _beyond_rows(result)}, title)
+
+
+def _lines_beyond(result):
+    return (['classifier / inputs                  accuracy mean (min-max)   train s/fit']
+            + [_accuracy_line(k, result[k], 36) for k in _beyond_rows(result)])
+
+
+EXPERIMENTS = {e.name: e for e in (
+    Experiment('fig7c', 'fig7c_2d_hidden.png', _run_fig7c, _plot_fig7c, _lines_fig7c),
+    Experiment('fig8', 'fig8_weight_range.png', _run_fig8, _plot_fig8, _lines_fig8),
+    Experiment('fig10a', 'fig10a_3d_sizes.png', _run_fig10a, _plot_fig10a,
+               lambda result: _best_lines(result['curves'], lambda s: f'{s} per shape')),
+    Experiment('fig10b', 'fig10b_3d_components.png', _run_fig10b, _plot_fig10b,
+               lambda result: _best_lines(result['curves'], str)),
+    Experiment('fig11', 'fig11_algorithms.png', _run_fig11, _plot_fig11, _lines_fig11),
+    Experiment('beyond', 'beyond_the_paper.png', _run_beyond, _plot_beyond, _lines_beyond),
+)}

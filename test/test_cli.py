@@ -32,13 +32,15 @@ def test_trace_star_json_meets_the_issue_figures(tmp_path):
     assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
 
 
-def test_trace_with_normal_phase_runs_and_differs():
+def test_trace_with_normal_phase_traces_the_same_scene_another_way():
     plain = last_json(run_cli('trace', '--shape', 'square', '--seed', '3', '--steps', '2000', '--json'))
     normal = last_json(run_cli('trace', '--shape', 'square', '--seed', '3', '--steps', '2000',
                                '--normal-phase', '--json'))
     assert normal['normal_phase'] and not plain['normal_phase']
-    assert normal['contacts'] > 10 and plain['contacts'] > 10
-    assert normal['contacts'] == normal['phase_forwards']
+    assert (normal['scale'], normal['rotation_deg']) == (plain['scale'], plain['rotation_deg'])    # one scene
+    assert (normal['contacts'], normal['perimeter_coverage']) != (plain['contacts'], plain['perimeter_coverage'])
+    for run in (plain, normal):
+        assert run['contacts'] > 10 and run['contacts'] == run['phase_forwards'] and run['perimeter_coverage'] > 0.8
 
 
 def test_robustness_small_sweep_json(tmp_path):
@@ -51,7 +53,7 @@ def test_robustness_small_sweep_json(tmp_path):
     assert png.is_file()
 
 
-@pytest.mark.parametrize('verb', ['trace', 'robustness', 'dataset', 'train', 'evaluate', 'demo', 'up'])
+@pytest.mark.parametrize('verb', ['trace', 'robustness', 'dataset', 'train', 'score', 'evaluate', 'demo', 'up', 'bag'])
 def test_every_verb_has_help(verb):
     proc = run_cli(verb, '--help')
     assert 'usage: contour-net ' + verb in proc.stdout
@@ -107,7 +109,7 @@ def test_dataset_train_and_score_a_model_on_unseen_data(tmp_path):
     trained = last_json(run_cli('train', '--data', str(train), '-o', str(model), '--hidden', '50',
                                 '--features', 'invariant', '--json'))
     assert trained['train_accuracy'] > 0.9
-    scored = last_json(run_cli('evaluate', '--model', str(model), '--data', str(test), '--json'))
+    scored = last_json(run_cli('score', '--model', str(model), '--data', str(test), '--json'))
     assert scored['n'] == 30 and sum(map(sum, scored['confusion'])) == 30
     assert scored['class_names'] == ['soccer_ball', 'cube', 'tetrahedron']
     assert scored['accuracy'] > 0.6
@@ -118,13 +120,13 @@ def test_a_corrupt_model_file_is_refused_by_name(tmp_path):
     bad.write_bytes(b'PK\x03\x04 not really a zip')
     data = tmp_path / 'd.npz'
     run_cli('dataset', '--dims', '3', '--per-shape', '2', '-o', str(data), '--no-progress')
-    proc = run_cli('evaluate', '--model', str(bad), '--data', str(data), check=False)
+    proc = run_cli('score', '--model', str(bad), '--data', str(data), check=False)
     assert proc.returncode == 2 and 'broken.npz' in proc.stderr
 
 
 def test_the_shipped_default_model_recognises_unseen_scans(tmp_path):
     data = tmp_path / 'unseen.npz'
     run_cli('dataset', '--dims', '3', '--per-shape', '15', '--seed', '4242', '-o', str(data), '--no-progress')
-    scored = last_json(run_cli('evaluate', '--model', 'default', '--data', str(data), '--json'))
+    scored = last_json(run_cli('score', '--model', 'default', '--data', str(data), '--json'))
     assert scored['n'] == 45
     assert scored['accuracy'] >= 0.9          # 98.7 % on 300 unseen scans (docs/REPRODUCTION.md)
