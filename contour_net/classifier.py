@@ -3,8 +3,8 @@
 No-Prop-fast is a single-hidden-layer network whose hidden layer is drawn once, uniformly in
 +-weight_range, and never trained; only the output layer is solved, in closed form, as
 regularised least squares on one-out-of-n targets (a special case of an Extreme Learning
-Machine). The normal equations (H'H + ridge I) beta = H'T are solved by Cholesky, ~7x
-faster here than lstsq.
+Machine). The normal equations (H'H + ridge I) beta = H'T are solved by Cholesky, which is
+several times faster than lstsq (docs/BENCHMARKS.md, "measured facts").
 
 ``NoPropFast`` follows scikit-learn's estimator API, so it and the baselines are evaluated
 by the same cross-validation code. ``ShapeModel`` bundles a fitted network with its input

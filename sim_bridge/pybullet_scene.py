@@ -76,7 +76,7 @@ class BulletScene:
                                         physicsClientId=self.client)
 
     def prepare(self) -> None:
-        """Build the broadphase once all bodies are in: ray tests are ~3x faster after it."""
+        """Build the broadphase once all bodies are in: ray tests are much faster after it."""
         pybullet.performCollisionDetection(physicsClientId=self.client)
 
     def cast(self, starts: np.ndarray, ends: np.ndarray) -> RayHits:
@@ -130,8 +130,8 @@ class ShardedScenes:
 
     Scene i lives in client i // per_client at a world offset ``spacing`` apart from its
     neighbours; callers use local coordinates only. PyBullet's ray cost grows with the
-    number of bodies in a client (measured here: 0.4 us a ray with 1 body, 0.65 us with
-    128, 3.2 us with 1024), so many small clients beat one big one.
+    number of bodies in a client (docs/BENCHMARKS.md, "measured facts"), so many small
+    clients beat one big one.
     """
 
     def __init__(self, n: int, spacing: float, per_client: int = 64, ray_batch: int = 256):

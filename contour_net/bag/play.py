@@ -25,12 +25,11 @@ from .storage import BagError, bag_contents, iter_log_time_order
 SPIN_NS = 2_000_000
 
 # A publisher sees a subscriber when its side of discovery is done; the subscriber drops what
-# arrives before its own side is (volatile: nothing from before it matched). That lagged by up to
-# 40 ms with both cores busy here, so after the subscribers appear the player waits this long more.
+# arrives before its own side is (volatile: nothing from before it matched), which lags behind
+# (docs/BENCHMARKS.md, "measured facts"), so after the subscribers appear the player waits this long more.
 DISCOVERY_SETTLE_S = 0.5
 # The default wait for subscribers. A participant that already runs is found when it announces
-# itself, and FastDDS's default announcement period is 3 s (seen here: 0.0-2.6 s to match an
-# existing subscriber); the bound covers one period and some load.
+# itself, and FastDDS's default announcement period is 3 s; the bound covers one period and load.
 DISCOVERY_WAIT_S = 5.0
 
 # The last messages may still be on their way (or due a resend) when playing ends; a player that

@@ -1,0 +1,58 @@
+"""No-Prop-fast and the shape model: the estimator, its least-squares solution, model files."""
+import numpy as np
+import pytest
+from sklearn.utils.estimator_checks import check_estimator
+
+from contour_net.classifier import MODEL_FORMAT, NoPropFast, ShapeModel
+from contour_net.features import InvariantFeatures, PaperFeatures
+from contour_net.npzio import NpzFileError, save_npz
+
+
+def test_no_prop_fast_passes_scikit_learns_estimator_checks():
+    """All checks of check_estimator; only those sklearn itself skips (array API without
+    SCIPY_ARRAY_API, pandas not installed) do not run."""
+    results = check_estimator(NoPropFast(n_hidden=40, random_state=0), on_fail=None)
+    failed = [(r['check_name'], str(r['exception'])[:200]) for r in results if r['status'] == 'failed']
+    assert not failed
+    assert sum(r['status'] == 'passed' for r in results) >= 50
+
+
+def test_no_prop_fast_solves_the_regularised_least_squares_problem():
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(200, 5))
+    y = (x[:, 0] + x[:, 1] > 0).astype(int)
+    net = NoPropFast(n_hidden=30, ridge=0.5, random_state=1).fit(x, y)
+    hidden = np.tanh(x @ net.hidden_weights_ + net.hidden_bias_)
+    targets = np.eye(2)[y]
+    expected = np.linalg.solve(hidden.T @ hidden + 0.5 * np.eye(30), hidden.T @ targets)
+    np.testing.assert_allclose(net.output_weights_, expected, rtol=1e-8, atol=1e-10)
+    assert np.abs(net.hidden_weights_).max() <= 0.5 and np.abs(net.hidden_bias_).max() <= 0.5
+    assert net.score(x, y) > 0.9
+
+
+def test_model_save_load_gives_identical_predictions(small_3d, tmp_path):
+    for features in (PaperFeatures(), InvariantFeatures()):
+        model = ShapeModel.train(small_3d, features=features, n_hidden=60, random_state=3)
+        loaded = ShapeModel.load(model.save(tmp_path / 'm.npz'))
+        assert np.array_equal(loaded.probabilities(small_3d), model.probabilities(small_3d))
+        assert loaded.class_names == small_3d.class_names
+
+
+def test_a_truncated_or_wrong_version_model_is_refused_by_name(small_3d, tmp_path):
+    model = ShapeModel.train(small_3d, n_hidden=20, random_state=0)
+    path = model.save(tmp_path / 'good.npz')
+    cut = tmp_path / 'truncated.npz'
+    cut.write_bytes(open(path, 'rb').read()[:1000])
+    with pytest.raises(NpzFileError, match='truncated.npz.*(truncated|corrupt)'):
+        ShapeModel.load(cut)
+    with np.load(path) as data:
+        arrays = {k: data[k] for k in data.files}
+    arrays['format_version'] = np.array(MODEL_FORMAT + 1)
+    with pytest.raises(NpzFileError, match='future.npz: model format'):
+        ShapeModel.load(save_npz(tmp_path / 'future.npz', arrays))
+    arrays['format_version'] = np.array(MODEL_FORMAT)
+    arrays['hidden_bias'] = arrays['hidden_bias'][:-1]
+    with pytest.raises(NpzFileError, match='mismatch.npz: inconsistent shapes'):
+        ShapeModel.load(save_npz(tmp_path / 'mismatch.npz', arrays))
+    with pytest.raises(NpzFileError, match='dataset.npz: not a contour_net model'):
+        ShapeModel.load(small_3d.save(tmp_path / 'dataset.npz'))

@@ -1,0 +1,53 @@
+"""Datasets: generation by tracing, their contents, the file format (contour_net.scans)."""
+import hashlib
+import zipfile
+
+import numpy as np
+import pytest
+
+from contour_net.dataset import generate_dataset
+from contour_net.npzio import NpzFileError
+from contour_net.params import default_params
+from contour_net.scans import Dataset
+
+
+def test_the_dataset_for_a_seed_is_byte_identical_twice(small_2d, tmp_path):
+    again = generate_dataset(2, 5, default_params(2), seed=5, workers=2)
+    a, b = small_2d.save(tmp_path / 'a.npz'), again.save(tmp_path / 'b.npz')
+    digest = [hashlib.sha256(open(p, 'rb').read()).hexdigest() for p in (a, b)]
+    assert digest[0] == digest[1]
+    other = generate_dataset(2, 5, default_params(2), seed=6, workers=1)
+    assert not np.array_equal(other.samples, small_2d.samples)
+
+
+def test_dataset_contents_follow_the_paper(small_2d, small_3d):
+    assert small_2d.samples.shape == (20, 35, 3) and small_3d.samples.shape == (24, 35, 3)
+    assert small_2d.class_names == ('triangle', 'square', 'star', 'circle')
+    assert small_3d.class_names == ('soccer_ball', 'cube', 'tetrahedron')
+    full = small_2d.n_contacts == 35
+    # 2D third component: the object size (100-200 %) on every real contact
+    assert np.all((small_2d.samples[full, :, 2] >= 1.0) & (small_2d.samples[full, :, 2] <= 2.0))
+    # 3D third component: contact distance along the 38-unit antenna to objects 14.75-36.5 away
+    real = np.arange(35)[None, :] < small_3d.n_contacts[:, None]
+    assert np.all((small_3d.samples[..., 2][real] > 14) & (small_3d.samples[..., 2][real] < 37))
+    assert small_3d.encircled.mean() > 0.9
+
+
+def test_dataset_round_trip_and_refusals(small_3d, tmp_path):
+    path = small_3d.save(tmp_path / 'd.npz')
+    loaded = Dataset.load(path)
+    assert np.array_equal(loaded.samples, small_3d.samples) and loaded.meta == small_3d.meta
+    with zipfile.ZipFile(path) as z:
+        assert all(not name.endswith('.pkl') for name in z.namelist())
+    truncated = tmp_path / 'cut.npz'
+    truncated.write_bytes(open(path, 'rb').read()[:300])
+    with pytest.raises(NpzFileError, match='cut.npz'):
+        Dataset.load(truncated)
+
+
+def test_event_columns_keep_their_shapes_when_nothing_touched():
+    from contour_net.tracing import ContactEvents
+    events = ContactEvents()
+    steps, points, derivative, distance = events.for_antenna(0)
+    assert steps.shape == (0,) and points.shape == (0, 2) and derivative.shape == (0, 2)
+    assert [tuple(c.shape) for c in next(events.per_antenna(1))] == [(0,), (0, 2), (0, 2), (0,)]
