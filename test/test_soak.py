@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import importlib.util
 import os
+import sys
 
 import pytest
 
@@ -14,6 +15,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 def load_soak():
     spec = importlib.util.spec_from_file_location('soak_ctrl_c', os.path.join(ROOT, 'bench', 'soak_ctrl_c.py'))
     module = importlib.util.module_from_spec(spec)
+    sys.modules['soak_ctrl_c'] = module              # dataclasses look their module up there
     spec.loader.exec_module(module)
     return module
 
@@ -21,7 +23,8 @@ def load_soak():
 def test_ctrl_c_at_random_moments_of_the_3d_system_always_stops_it_cleanly():
     """Ten cycles of `contour-net up config/system_3d.yaml` + SIGINT in the first 15 s, with two
     busy loops beside it: exit 0, every started node 'stopped: code 0', no traceback, every bag
-    finished (read back by mcap's reader). Before issue 11's fix, 1 cycle in 3 to 10 failed so."""
+    finished (read back by mcap's reader). Before issue 11's fix, 4 of 30 cycles failed so
+    (a KeyboardInterrupt traceback or exit 1 from a node stopped while it started)."""
     soak = load_soak()
     with soak.BusyLoops(2):
         cycles = soak.soak(cycles=10, window=15.0, seed=11)
