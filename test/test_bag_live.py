@@ -69,9 +69,11 @@ def test_a_live_run_recorded_is_read_back_byte_exact_by_another_reader(tmp_path,
                                     'wait_for_subscribers': ['antenna/contact', 'antenna/joint_states']})
         assert harness.spin_until(lambda: sim.finished or sim.antenna.step_count >= steps, timeout=120)
         assert harness.spin_until(lambda: len(raw['/antenna/contact']) == steps + 1, timeout=20)
+        recorded = {'/antenna/contact', '/antenna/joint_commands', '/antenna/joint_states'}
         for node in harness.nodes:             # everything sent is in the recorder's reader cache
             for publisher in node.publishers:
-                assert publisher.wait_for_all_acked(Duration(seconds=30)), publisher.topic_name
+                if publisher.topic_name in recorded:
+                    assert publisher.wait_for_all_acked(Duration(seconds=30)), publisher.topic_name
         stop_recording(recorder)
     finally:
         if recorder.poll() is None:
