@@ -31,7 +31,7 @@ from sensor_msgs.msg import JointState  # noqa: E402
 
 from contour_net.nodes.classifier_node import ClassifierNode  # noqa: E402
 from contour_net.nodes.cpg_node import CpgNode  # noqa: E402
-from contour_net.nodes.node_shell import CONTROL_QOS  # noqa: E402
+from contour_net.nodes.node_shell import OBSERVER_QOS  # noqa: E402
 from contour_net.nodes.testing import RosHarness  # noqa: E402
 from sim_bridge.sim_node import SimNode  # noqa: E402
 
@@ -45,7 +45,7 @@ class FrameClock(Node):
     def __init__(self, steps, **kwargs):
         super().__init__('frame_clock', **kwargs)
         self.steps, self.count, self.t_first, self.t_last = steps, 0, None, None
-        self.create_subscription(JointState, 'antenna/joint_states', self.on_frame, CONTROL_QOS)
+        self.create_subscription(JointState, 'antenna/joint_states', self.on_frame, OBSERVER_QOS)   # a deep cache: a slow bench loses no frame
 
     def on_frame(self, _msg):
         self.count += 1
