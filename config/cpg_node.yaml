@@ -9,3 +9,5 @@ cpg_node:
     initial_phase: 0.0                          # oscillator phase at start [rad]
     wait_for_subscribers: [antenna/joint_commands]  # the first contact message is answered only once each of these topics has a subscriber
     normal_wait: 0.05                           # normal_phase only: how long a contact event waits for its surface normal before falling back to the 180 degree forward [s]
+    command_interface: joint_state              # joint_state: JointState on antenna/joint_commands; ros2_control: Float64MultiArray on command_topic
+    command_topic: velocity_controller/commands # ros2_control only: the velocity controller's command topic

@@ -14,6 +14,8 @@ cpg_node:
     initial_phase: 0.0
     wait_for_subscribers: [antenna/joint_commands, antenna/oscillator_event]
     normal_wait: 0.01               # half a period at 50 Hz
+    command_interface: joint_state  # ros2_control: Float64MultiArray to a JointGroupVelocityController (msg_docs)
+    command_topic: velocity_controller/commands
 classifier_node:
   ros__parameters:
     model: default

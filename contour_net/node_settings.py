@@ -10,6 +10,10 @@ import math
 from .params import ParamSpec
 from .shapes import WORLD_SHAPES
 
+# How cpg_node hands its joint velocities on: its own JointState topic, or a ros2_control
+# velocity controller's Float64MultiArray (msg_docs/README.md, "ros2_control").
+COMMAND_INTERFACES = ('joint_state', 'ros2_control')
+
 CPG_NODE_SETTINGS: tuple[ParamSpec, ...] = (
     ParamSpec('joint_names', list, 2, 2, default=['alpha', 'beta'],
               description='the two commanded joints, in order: joint 1 moves at s1 * x, joint 2 at s2 * y'),
@@ -29,6 +33,12 @@ CPG_NODE_SETTINGS: tuple[ParamSpec, ...] = (
     ParamSpec('normal_wait', float, 0.0, 10.0, unit='s', default=0.05,
               description='normal_phase only: how long a contact event waits for its surface normal '
                           'before falling back to the 180 degree forward'),
+    ParamSpec('command_interface', str, default='joint_state', choices=COMMAND_INTERFACES,
+              description='joint_state: sensor_msgs/JointState velocities on antenna/joint_commands; '
+                          'ros2_control: std_msgs/Float64MultiArray of the velocities in joint_names order '
+                          'on command_topic (a JointGroupVelocityController); fixed at start'),
+    ParamSpec('command_topic', str, default='velocity_controller/commands',
+              description='ros2_control only: the velocity controller\'s command topic; fixed at start'),
 )
 
 SIM_NODE_SETTINGS: tuple[ParamSpec, ...] = (

@@ -255,6 +255,32 @@ def test_commands_are_clamped_to_max_joint_velocity(ros):
     assert np.abs(velocity).max() == pytest.approx(0.05)   # the unclamped searching command reaches 0.25
 
 
+def test_the_ros2_control_interface_commands_the_same_velocities_as_joint_state(ros):
+    """Two CPGs fed one contact sequence (searching, events, the clamp at 0.2 rad/s): the
+    ros2_control one's Float64MultiArray data equal the JointState one's velocities, number for
+    number, in joint_names order, on the velocity controller's topic."""
+    from std_msgs.msg import Float64MultiArray
+    ros.add(CpgNode, {'max_joint_velocity': 0.2})
+    ros.add(CpgNode, {'max_joint_velocity': 0.2, 'command_interface': 'ros2_control',
+                      'joint_names': ['alpha', 'beta']}, namespace='r2c')
+    probe = Probe(ros.context)
+    ros.add_node(probe)
+    arrays = []
+    probe.create_subscription(Float64MultiArray, '/r2c/velocity_controller/commands', arrays.append, CONTROL_QOS)
+    r2c_contact = probe.create_publisher(Bool, '/r2c/antenna/contact', CONTROL_QOS)
+    assert ros.spin_until(lambda: probe.contact_pub.get_subscription_count() and r2c_contact.get_subscription_count()
+                          and len(probe.commands) == 0, timeout=10)
+    sequence = [False] * 40 + [True] * 3 + [False] * 25 + [True] * 2 + [False] * 30
+    for i, contact in enumerate(sequence):
+        probe.contact_pub.publish(Bool(data=contact))
+        r2c_contact.publish(Bool(data=contact))
+        assert ros.spin_until(lambda: len(probe.commands) == len(arrays) == i + 1, timeout=10)
+    joint_state = [list(c.velocity) for c in probe.commands]
+    assert [list(a.data) for a in arrays] == joint_state
+    assert max(abs(v) for row in joint_state for v in row) == pytest.approx(0.2)     # the clamp acted
+    assert len({tuple(row) for row in joint_state}) > 50                              # real, changing commands
+
+
 def search_turns(velocity, params):
     """Measured turn per tick against one Euler step of the searching oscillator, which turns
     the state by atan(omega dt / (1 + dt gamma (mu^2 - r^2))) at radius r = |velocity| / s."""

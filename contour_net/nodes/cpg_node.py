@@ -24,7 +24,7 @@ from geometry_msgs.msg import Vector3Stamped
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Bool
+from std_msgs.msg import Bool, Float64MultiArray
 
 from ..controller import ContourNetController
 from ..node_settings import CPG_NODE_SETTINGS, defaults
@@ -48,13 +48,18 @@ class CpgNode(Node):
         self.add_on_set_parameters_callback(refuse_or_accept(specs, self._check_changes))
         self.add_post_set_parameters_callback(self._apply_changes)
 
-        self.command_pub = self.create_publisher(JointState, 'antenna/joint_commands', CONTROL_QOS)
+        if self.settings['command_interface'] == 'ros2_control':
+            self.command_pub = self.create_publisher(Float64MultiArray, self.settings['command_topic'], CONTROL_QOS)
+        else:
+            self.command_pub = self.create_publisher(JointState, 'antenna/joint_commands', CONTROL_QOS)
         self.event_pub = self.create_publisher(JointState, 'antenna/oscillator_event', CONTROL_QOS)
         # The normal subscription comes first: when both are ready, the executor takes it first.
         self.create_subscription(Vector3Stamped, 'antenna/contact_normal', self._on_normal, CONTROL_QOS)
         self.create_subscription(Bool, 'antenna/contact', self._on_contact, CONTROL_QOS)
 
-        outputs = {'antenna/joint_commands': self.command_pub, 'antenna/oscillator_event': self.event_pub}
+        # 'antenna/joint_commands' names the commands whichever the interface (the default waits for it)
+        outputs = {'antenna/joint_commands': self.command_pub, self.settings['command_topic']: self.command_pub,
+                   'antenna/oscillator_event': self.event_pub}
         unknown = [t for t in self.settings['wait_for_subscribers'] if t not in outputs]
         if unknown:
             raise ParameterError('wait_for_subscribers', f'{unknown} are not topics cpg_node publishes; '
@@ -81,8 +86,9 @@ class CpgNode(Node):
 
     # -- parameters ---------------------------------------------------------------------------
     def _check_changes(self, changes: dict) -> None:
-        if 'step_mode' in changes and changes['step_mode'] != self.settings['step_mode']:
-            raise ParameterError('step_mode', 'is fixed at start; restart the node to change it')
+        for name in ('step_mode', 'command_interface', 'command_topic'):
+            if name in changes and changes[name] != self.settings[name]:
+                raise ParameterError(name, 'is fixed at start; restart the node to change it')
         if 'dt' in changes and self.settings['step_mode'] == 'timer' and changes['dt'] != self.params.dt:
             raise ParameterError('dt', 'is the timer period in timer mode; restart the node to change it')
         model = {**self.params.as_dict(), **{k: v for k, v in changes.items() if k in self.params.as_dict()}}
@@ -186,8 +192,12 @@ class CpgNode(Node):
             self.get_logger().error(f'the controller produced a non-finite velocity {values}; '
                                     'commanding zero', throttle_duration_sec=WARN_EVERY_S)
             values = [0.0] * len(values)
-        msg = JointState(name=self.settings['joint_names'], velocity=[min(max(v, -limit), limit) for v in values])
-        msg.header.stamp = stamp if stamp is not None else self.get_clock().now().to_msg()
+        clamped = [min(max(v, -limit), limit) for v in values]
+        if self.settings['command_interface'] == 'ros2_control':
+            msg = Float64MultiArray(data=clamped)      # joint_names order, as the controller's joints list
+        else:
+            msg = JointState(name=self.settings['joint_names'], velocity=clamped)
+            msg.header.stamp = stamp if stamp is not None else self.get_clock().now().to_msg()
         self.command_pub.publish(msg)
         self.commands_sent += 1
 
