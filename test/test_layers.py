@@ -32,7 +32,7 @@ import importlib.abc, sys
 
 class BlockSimulator(importlib.abc.MetaPathFinder):
     def find_spec(self, name, path=None, target=None):
-        if name.split('.')[0] in ('pybullet', 'pybullet_data', 'sim_bridge'):
+        if name.split('.')[0] in ('pybullet', 'pybullet_data', 'sim_bridge', 'matplotlib'):
             raise ImportError(f'{name} is blocked in this test')
         return None
 
@@ -50,14 +50,15 @@ rng = np.random.default_rng(0)
 scan = single_scan(3, rng.normal(size=(35, 2)), rng.uniform(0.5, 1.0, 35), np.arange(35) * 90, rng.normal(size=(35, 3)),
                    model.class_names)
 assert model.predict(scan)[0] in model.class_names
-assert not [m for m in sys.modules if m.split('.')[0] in ('pybullet', 'sim_bridge')]
+assert not [m for m in sys.modules if m.split('.')[0] in ('pybullet', 'sim_bridge', 'matplotlib')]
 print('RECOGNITION-WITHOUT-SIMULATOR-OK')
 '''
 
 
 def test_the_recognition_path_and_the_node_shells_import_and_classify_with_pybullet_blocked():
     """What runs on the real antenna: recognition, classifier, features, controller, params and
-    the cpg/classifier node shells, in a fresh interpreter that cannot import the simulator."""
+    the cpg/classifier node shells, in a fresh interpreter that cannot import the simulator (nor
+    matplotlib, which a robot need not have)."""
     proc = subprocess.run([sys.executable, '-c', PYBULLET_BLOCKED], cwd=ROOT, capture_output=True, text=True,
                           timeout=120)
     assert proc.returncode == 0, proc.stderr
