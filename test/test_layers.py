@@ -50,6 +50,13 @@ rng = np.random.default_rng(0)
 scan = single_scan(3, rng.normal(size=(35, 2)), rng.uniform(0.5, 1.0, 35), np.arange(35) * 90, rng.normal(size=(35, 3)),
                    model.class_names)
 assert model.predict(scan)[0] in model.class_names
+import rclpy
+from contour_net.nodes.classifier_node import ClassifierNode
+from contour_net.nodes.cpg_node import CpgNode
+rclpy.init(args=[], domain_id=DOMAIN)
+for node_class in (ClassifierNode, CpgNode):         # built as on the robot, then destroyed
+    node_class().destroy_node()
+rclpy.shutdown()
 assert not [m for m in sys.modules if m.split('.')[0] in ('pybullet', 'sim_bridge', 'matplotlib')]
 print('RECOGNITION-WITHOUT-SIMULATOR-OK')
 '''
@@ -57,9 +64,10 @@ print('RECOGNITION-WITHOUT-SIMULATOR-OK')
 
 def test_the_recognition_path_and_the_node_shells_import_and_classify_with_pybullet_blocked():
     """What runs on the real antenna: recognition, classifier, features, controller, params and
-    the cpg/classifier node shells, in a fresh interpreter that cannot import the simulator (nor
+    the cpg/classifier node shells (imported, and built as nodes), in a fresh interpreter that cannot import the simulator (nor
     matplotlib, which a robot need not have)."""
-    proc = subprocess.run([sys.executable, '-c', PYBULLET_BLOCKED], cwd=ROOT, capture_output=True, text=True,
-                          timeout=120)
+    from contour_net.nodes.testing import unique_domain_id
+    program = PYBULLET_BLOCKED.replace('DOMAIN', str(unique_domain_id()))
+    proc = subprocess.run([sys.executable, '-c', program], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert 'RECOGNITION-WITHOUT-SIMULATOR-OK' in proc.stdout
