@@ -1,0 +1,203 @@
+"""Contact from the antenna's own signals: the ROS-free core of a contact node (issue 13, item 3).
+
+A real antenna has no simulator to say "contact". Two signals it does have:
+
+- **motor current** (a Dynamixel's Present Current): in free motion it follows the commanded
+  motion (viscous and Coulomb friction, inertia); pushing against an object adds a load the
+  free-motion model does not explain. ``FreeMotionModel`` is fitted by least squares on a
+  stretch of free motion; ``CurrentResidualDetector`` reports contact while the residual
+  stays out of the free-motion band.
+- **a tip accelerometer**: touching an object sets the rod vibrating; ``VibrationDetector``
+  reports contact while the signal's energy in a frequency band stays high.
+
+Both decide with hysteresis (an ``on`` level to enter contact, a lower ``off`` level to leave)
+and minimum durations (``min_on`` periods above to enter, ``min_off`` below to leave), so noise
+neither makes nor breaks a contact. Both take one sample per control period (``update``) and
+also whole recorded signals (``run``), with the same arithmetic.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Hysteresis:
+    """Enter at ``on`` for ``min_on`` periods in a row, leave below ``off`` for ``min_off``."""
+
+    on: float
+    off: float
+    min_on: int = 2
+    min_off: int = 3
+
+    def __post_init__(self):
+        if not (math.isfinite(self.on) and math.isfinite(self.off) and 0 <= self.off < self.on):
+            raise ValueError(f'need 0 <= off < on, got on={self.on!r}, off={self.off!r}')
+        if self.min_on < 1 or self.min_off < 1:
+            raise ValueError(f'min_on and min_off must be >= 1, got {self.min_on}, {self.min_off}')
+
+
+class _Decider:
+    """The hysteresis state machine over a level per period."""
+
+    def __init__(self, rule: Hysteresis):
+        self.rule = rule
+        self.contact = False
+        self._count = 0
+
+    def update(self, level: float) -> bool:
+        if not math.isfinite(level):
+            return self.contact              # a lost sample changes nothing
+        crossing = level >= self.rule.on if not self.contact else level < self.rule.off
+        self._count = self._count + 1 if crossing else 0
+        if self._count >= (self.rule.min_off if self.contact else self.rule.min_on):
+            self.contact = not self.contact
+            self._count = 0
+        return self.contact
+
+    def reset(self) -> None:
+        self.contact, self._count = False, 0
+
+
+class FreeMotionModel:
+    """Current of each joint in free motion: i = kv v + kc sign(v) + ka a + i0, per joint.
+
+    Fitted by least squares (``fit``) on free motion, where v is the joint velocity and a its
+    change per second; ``residual`` is what a contact adds.
+    """
+
+    def __init__(self, coefficients: np.ndarray, noise: np.ndarray):
+        self.coefficients = np.asarray(coefficients, float)    # (joints, 4): kv, kc, ka, i0
+        self.noise = np.asarray(noise, float)                  # (joints,) residual std in free motion
+
+    @staticmethod
+    def _design(velocity: np.ndarray, acceleration: np.ndarray) -> np.ndarray:
+        return np.stack([velocity, np.sign(velocity), acceleration, np.ones_like(velocity)], axis=-1)
+
+    @classmethod
+    def fit(cls, velocity, acceleration, current) -> 'FreeMotionModel':
+        """velocity, acceleration, current: (T, joints) of free motion (no contact)."""
+        velocity, acceleration, current = (np.asarray(x, float) for x in (velocity, acceleration, current))
+        if velocity.ndim != 2 or velocity.shape != acceleration.shape or velocity.shape != current.shape:
+            raise ValueError('velocity, acceleration and current must all be (T, joints)')
+        if len(velocity) < 10:
+            raise ValueError(f'need at least 10 samples of free motion, got {len(velocity)}')
+        coefficients, noise = [], []
+        for j in range(velocity.shape[1]):
+            design = cls._design(velocity[:, j], acceleration[:, j])
+            solution, *_ = np.linalg.lstsq(design, current[:, j], rcond=None)
+            coefficients.append(solution)
+            noise.append(float(np.std(current[:, j] - design @ solution)))
+        return cls(np.array(coefficients), np.array(noise))
+
+    def residual(self, velocity, acceleration, current) -> np.ndarray:
+        """Measured minus modelled current, per joint (any leading shape)."""
+        design = self._design(np.asarray(velocity, float), np.asarray(acceleration, float))
+        return np.asarray(current, float) - np.einsum('...jk,jk->...j', design, self.coefficients)
+
+
+class CurrentResidualDetector:
+    """Contact while the largest joint residual, in units of its free-motion noise, stays high.
+
+    on/off are in noise standard deviations (e.g. 5 and 2.5): a threshold that means the same
+    on any servo once its free motion has been fitted.
+    """
+
+    def __init__(self, model: FreeMotionModel, rule: Hysteresis = Hysteresis(on=5.0, off=2.5)):
+        self.model = model
+        self._decider = _Decider(rule)
+        self._noise = np.maximum(model.noise, 1e-12)
+
+    def level(self, velocity, acceleration, current) -> np.ndarray:
+        """The decision variable: max over joints of |residual| / noise."""
+        return np.max(np.abs(self.model.residual(velocity, acceleration, current)) / self._noise, axis=-1)
+
+    def update(self, velocity, acceleration, current) -> bool:
+        return self._decider.update(float(self.level(velocity, acceleration, current)))
+
+    def run(self, velocity, acceleration, current) -> np.ndarray:
+        """Contact flags for whole recorded (T, joints) signals, from a fresh state."""
+        self._decider.reset()
+        return np.array([self._decider.update(float(x)) for x in self.level(velocity, acceleration, current)])
+
+
+class BandEnergy:
+    """Energy of a signal in a frequency band: a second-order band-pass (RBJ's biquad, constant
+    0 dB peak gain) followed by an exponential mean of the squared output."""
+
+    def __init__(self, rate_hz: float, low_hz: float, high_hz: float, smoothing_s: float):
+        if not 0 < low_hz < high_hz < rate_hz / 2:
+            raise ValueError(f'need 0 < low < high < rate/2, got {low_hz}, {high_hz} at {rate_hz} Hz')
+        centre = math.sqrt(low_hz * high_hz)
+        w0 = 2 * math.pi * centre / rate_hz
+        q = centre / (high_hz - low_hz)
+        alpha = math.sin(w0) / (2 * q)
+        a0 = 1 + alpha
+        self.b = (alpha / a0, 0.0, -alpha / a0)
+        self.a = (-2 * math.cos(w0) / a0, (1 - alpha) / a0)
+        self.smoothing = 1 - math.exp(-1 / (smoothing_s * rate_hz))
+        self.reset()
+
+    def reset(self) -> None:
+        self._x1 = self._x2 = self._y1 = self._y2 = 0.0
+        self.energy = 0.0
+
+    def update(self, x: float) -> float:
+        b0, b1, b2 = self.b
+        a1, a2 = self.a
+        y = b0 * x + b1 * self._x1 + b2 * self._x2 - a1 * self._y1 - a2 * self._y2
+        self._x2, self._x1, self._y2, self._y1 = self._x1, x, self._y1, y
+        self.energy += self.smoothing * (y * y - self.energy)
+        return self.energy
+
+
+class VibrationDetector:
+    """Contact while the tip accelerometer's band energy stays above its quiet level.
+
+    Calibrated on a quiet stretch (``calibrate``: the band energy's mean there), on/off are
+    multiples of it (e.g. 8 and 3).
+    """
+
+    def __init__(self, rate_hz: float, band=(20.0, 80.0), smoothing_s: float = 0.02,
+                 rule: Hysteresis = Hysteresis(on=8.0, off=3.0)):
+        self.filter = BandEnergy(rate_hz, band[0], band[1], smoothing_s)
+        self._decider = _Decider(rule)
+        self.quiet = None
+
+    def calibrate(self, quiet_signal) -> float:
+        self.filter.reset()
+        energies = [self.filter.update(float(x)) for x in np.asarray(quiet_signal, float)]
+        self.quiet = max(float(np.mean(energies[len(energies) // 4:])), 1e-18)   # past the filter's start-up
+        self.filter.reset()
+        return self.quiet
+
+    def update(self, sample: float) -> bool:
+        if self.quiet is None:
+            raise RuntimeError('calibrate on a quiet stretch first')
+        return self._decider.update(self.filter.update(float(sample)) / self.quiet)
+
+    def run(self, signal) -> np.ndarray:
+        self.filter.reset()
+        self._decider.reset()
+        return np.array([self.update(x) for x in np.asarray(signal, float)])
+
+
+def detection_figures(truth: np.ndarray, detected: np.ndarray, rate_hz: float) -> dict:
+    """Latency of each true contact's detection (periods and s; None when missed) and false
+    positives: detected contacts that start outside every true contact, per minute."""
+    truth, detected = np.asarray(truth, bool), np.asarray(detected, bool)
+    starts = np.flatnonzero(truth & ~np.r_[False, truth[:-1]])
+    ends = np.flatnonzero(truth & ~np.r_[truth[1:], False])
+    latencies = []
+    for start, end in zip(starts, ends):
+        hits = np.flatnonzero(detected[start:end + 1])
+        latencies.append(int(hits[0]) if len(hits) else None)
+    onsets = np.flatnonzero(detected & ~np.r_[False, detected[:-1]])
+    false = [k for k in onsets if not truth[k] and not any(s <= k <= e + 1 for s, e in zip(starts, ends))]
+    minutes = len(truth) / rate_hz / 60
+    found = [x for x in latencies if x is not None]
+    return {'contacts': len(starts), 'missed': latencies.count(None),
+            'latency_periods': latencies, 'latency_max_s': (max(found) / rate_hz) if found else None,
+            'false_positives': len(false), 'false_per_minute': len(false) / minutes if minutes else 0.0}
