@@ -57,10 +57,6 @@ class StopSignals:
         """Sleep until a stop is requested or ``timeout`` passes; True if requested."""
         return self._event.wait(timeout)
 
-    def request(self) -> None:
-        """Ask for the stop from code (a finished job, a failed child), as a signal would."""
-        self._event.set()
-
 
 @contextlib.contextmanager
 def held_stop_signals():

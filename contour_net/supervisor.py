@@ -301,7 +301,7 @@ def _supervise(system: SystemSpec, stop: StopSignals, out) -> int:
     try:
         while not supervisor.finished:
             if stop.requested:
-                supervisor.say('stop requested: shutting down')
+                supervisor.say(f'stop requested ({stop.received.name}): shutting down')
                 supervisor.shutdown()
                 break
             supervisor.poll()
