@@ -28,6 +28,7 @@ setup(
             'contour-net = contour_net.__main__:main',
             'cpg_node = contour_net.nodes.cpg_node:main',
             'classifier_node = contour_net.nodes.classifier_node:main',
+            'contact_node = contour_net.nodes.contact_node:main',
             'sim_node = sim_bridge.sim_node:main',
         ],
     },

@@ -201,3 +201,42 @@ def detection_figures(truth: np.ndarray, detected: np.ndarray, rate_hz: float) -
     return {'contacts': len(starts), 'missed': latencies.count(None),
             'latency_periods': latencies, 'latency_max_s': (max(found) / rate_hz) if found else None,
             'false_positives': len(false), 'false_per_minute': len(false) / minutes if minutes else 0.0}
+
+
+class CurrentContactSensor:
+    """The contact node's core: joint states in, one contact decision per period out.
+
+    The first ``calibration_periods`` periods are taken as free motion (the antenna searching
+    in the air, as it does when started away from objects): they report no contact and fit the
+    ``FreeMotionModel``; from then on ``CurrentResidualDetector`` decides. The acceleration is
+    the velocity's change over the stamps' time step.
+    """
+
+    def __init__(self, calibration_periods: int = 250, rule: Hysteresis = Hysteresis(on=5.0, off=2.5)):
+        if calibration_periods < 10:
+            raise ValueError(f'calibration_periods must be >= 10, got {calibration_periods}')
+        self.calibration_periods = int(calibration_periods)
+        self.rule = rule
+        self.detector = None
+        self._samples = []
+        self._last = None                  # (time s, velocity) of the previous period
+
+    @property
+    def calibrated(self) -> bool:
+        return self.detector is not None
+
+    def update(self, time_s: float, velocity, current) -> bool:
+        velocity, current = np.asarray(velocity, float), np.asarray(current, float)
+        if self._last is None or not time_s > self._last[0]:
+            acceleration = np.zeros_like(velocity)
+        else:
+            acceleration = (velocity - self._last[1]) / (time_s - self._last[0])
+        self._last = (time_s, velocity)
+        if self.detector is not None:
+            return self.detector.update(velocity, acceleration, current)
+        self._samples.append((velocity, acceleration, current))
+        if len(self._samples) >= self.calibration_periods:
+            v, a, i = (np.array(x) for x in zip(*self._samples))
+            self.detector = CurrentResidualDetector(FreeMotionModel.fit(v, a, i), self.rule)
+            self._samples = []
+        return False

@@ -81,6 +81,27 @@ CLASSIFIER_NODE_SETTINGS: tuple[ParamSpec, ...] = (
               description='2D only: the object size, the paper\'s third 2D component (unused in 3D)'),
 )
 
+CONTACT_NODE_SETTINGS: tuple[ParamSpec, ...] = (
+    ParamSpec('joint_names', list, 2, 2, default=['alpha', 'beta'],
+              description='the two joints, in Table 1 order, as named in antenna/joint_states'),
+    ParamSpec('calibration_periods', int, 10, 100000, low_inclusive=True, default=250,
+              description='the first this many joint states are free motion: they fit the free-motion '
+                          'current model and report no contact (start the antenna away from objects)'),
+    ParamSpec('on_sigma', float, 0.0, 1000.0, default=5.0,
+              description='contact when a joint\'s current departs from its free-motion model by this many '
+                          'noise standard deviations'),
+    ParamSpec('off_sigma', float, 0.0, 1000.0, default=2.5,
+              description='contact ends below this many standard deviations (hysteresis; < on_sigma)'),
+    ParamSpec('min_on', int, 1, 1000, low_inclusive=True, default=2,
+              description='periods in a row above on_sigma to enter contact'),
+    ParamSpec('min_off', int, 1, 1000, low_inclusive=True, default=3,
+              description='periods in a row below off_sigma to leave contact'),
+    ParamSpec('antenna_length', float, 0.0, 1.0e6, unit='m', default=38.0,
+              description='from the base to the tip; motor current cannot tell where along the antenna the '
+                          'contact is, so the contact point and distance reported are the tip\'s'),
+    ParamSpec('frame_id', str, default='antenna_base', description='frame of the contact point'),
+)
+
 
 def defaults(specs) -> dict:
     return {spec.name: spec.default for spec in specs}

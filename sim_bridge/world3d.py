@@ -25,8 +25,8 @@ from typing import Sequence
 import numpy as np
 
 from contour_net.actuation import checked_velocity
+from contour_net.antenna import AntennaModel
 
-from .antenna import AntennaModel
 from .pybullet_scene import OwnsScenes, RayHits, ShardedScenes
 from .shapes3d import base_mesh, place_mesh, random_rotation
 

@@ -41,6 +41,7 @@ import numpy as np
 import contour_net.recognition, contour_net.classifier, contour_net.features, contour_net.controller
 import contour_net.params, contour_net.node_settings, contour_net.scans, contour_net.shapes
 import contour_net.nodes.node_shell, contour_net.nodes.cpg_node, contour_net.nodes.classifier_node
+import contour_net.contact_sensing, contour_net.nodes.contact_node
 from contour_net.classifier import ShapeModel
 from contour_net.models import default_model_path
 from contour_net.recognition import Recognizer
@@ -52,9 +53,10 @@ scan = single_scan(3, rng.normal(size=(35, 2)), rng.uniform(0.5, 1.0, 35), np.ar
 assert model.predict(scan)[0] in model.class_names
 import rclpy
 from contour_net.nodes.classifier_node import ClassifierNode
+from contour_net.nodes.contact_node import ContactNode
 from contour_net.nodes.cpg_node import CpgNode
 rclpy.init(args=[], domain_id=DOMAIN)
-for node_class in (ClassifierNode, CpgNode):         # built as on the robot, then destroyed
+for node_class in (ClassifierNode, CpgNode, ContactNode):   # built as on the robot, then destroyed
     node_class().destroy_node()
 rclpy.shutdown()
 assert not [m for m in sys.modules if m.split('.')[0] in ('pybullet', 'sim_bridge', 'matplotlib')]

@@ -281,6 +281,48 @@ def test_the_ros2_control_interface_commands_the_same_velocities_as_joint_state(
     assert len({tuple(row) for row in joint_state}) > 50                              # real, changing commands
 
 
+def test_contact_node_turns_motor_currents_into_the_contacts_the_core_finds_with_the_tip_as_point(ros):
+    """Joint states of a servo driver (synthetic: known contacts load the motors) in; the Bool
+    contacts out equal contact_sensing's on the same samples, one per message; on contact
+    periods the point is the tip, L (cos b cos a, cos b sin a, sin b), and the distance L."""
+    from geometry_msgs.msg import PointStamped
+    from sensor_msgs.msg import Range
+
+    from contour_net.contact_sensing import CurrentContactSensor, Hysteresis
+    from contour_net.nodes.contact_node import ContactNode
+    from test_contact_sensing import RATE, antenna_signals
+    velocity, _, current, truth = antenna_signals(seed=5, minutes=0.75, contacts=8)
+    position = np.cumsum(velocity, axis=0) / RATE
+    length = 2.5
+    ros.add(ContactNode, {'calibration_periods': 400, 'antenna_length': length})
+    probe = Probe(ros.context)
+    ros.add_node(probe)
+    points, distances = [], []
+    probe.create_subscription(PointStamped, 'antenna/contact_point', points.append, CONTROL_QOS)
+    probe.create_subscription(Range, 'antenna/contact_distance', distances.append, CONTROL_QOS)
+    joints_pub = probe.create_publisher(JointState, 'antenna/joint_states', CONTROL_QOS)
+    assert ros.spin_until(lambda: joints_pub.get_subscription_count() > 0, timeout=10)
+    core = CurrentContactSensor(400, Hysteresis(on=5.0, off=2.5, min_on=2, min_off=3))
+    expected = []
+    for k in range(len(truth)):
+        msg = JointState(name=['beta', 'alpha'], position=position[k, ::-1].tolist(),       # any name order
+                         velocity=velocity[k, ::-1].tolist(), effort=current[k, ::-1].tolist())
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(round(k * 1e9 / RATE)), 10**9)
+        joints_pub.publish(msg)
+        expected.append(core.update(k / RATE, velocity[k], current[k]))
+        assert ros.spin_until(lambda: len(probe.contacts) == k + 1, timeout=10)
+    assert probe.contacts == expected
+    assert sum(expected) > 20 and not any(expected[:400])                     # contacts found, none while calibrating
+    on = np.flatnonzero(expected)
+    assert len(points) == len(distances) == len(on)
+    a, b = position[on, 0], position[on, 1]
+    tip = length * np.stack([np.cos(b) * np.cos(a), np.cos(b) * np.sin(a), np.sin(b)], axis=1)
+    np.testing.assert_allclose([[p.point.x, p.point.y, p.point.z] for p in points], tip, atol=1e-12)
+    assert all(d.range == length for d in distances)
+    stamps = [p.header.stamp.sec * 10**9 + p.header.stamp.nanosec for p in points]
+    assert stamps == [int(round(k * 1e9 / RATE)) for k in on]                  # the period's sensing time
+
+
 def search_turns(velocity, params):
     """Measured turn per tick against one Euler step of the searching oscillator, which turns
     the state by atan(omega dt / (1 + dt gamma (mu^2 - r^2))) at radius r = |velocity| / s."""

@@ -1,0 +1,12 @@
+# contact_node: contact from the antenna's own motor currents (a servo driver's antenna/joint_states,
+# effort = current). Defaults of contour_net/node_settings.py; msg_docs/README.md explains each.
+contact_node:
+  ros__parameters:
+    joint_names: [alpha, beta]                  # the two joints, in Table 1 order, as named in antenna/joint_states
+    calibration_periods: 250                    # the first 250 joint states (5 s at 50 Hz) are free motion: fit the current model
+    on_sigma: 5.0                               # contact when a joint's current departs from its model by this many noise std
+    off_sigma: 2.5                              # contact ends below this many std (hysteresis; < on_sigma)
+    min_on: 2                                   # periods in a row above on_sigma to enter contact
+    min_off: 3                                  # periods in a row below off_sigma to leave contact
+    antenna_length: 38.0                        # base to tip [m]; the reported contact point and distance are the tip's
+    frame_id: antenna_base                      # frame of the contact point

@@ -1,0 +1,100 @@
+"""contact_node: contact sensed from the antenna's own motor currents (contour_net.contact_sensing).
+
+Subscribes ``antenna/joint_states`` (sensor_msgs/JointState from the servo driver: position
+[rad], velocity [rad/s], effort = motor current [A], one message per control period) and, for
+each, publishes what sim_node publishes for the CPG and the classifier: on contact periods
+``antenna/contact_point`` and ``antenna/contact_distance`` (the tip's: current cannot tell where
+along the antenna the contact is), then ``antenna/contact`` (std_msgs/Bool) every period,
+stamped with the joint state's time. The first ``calibration_periods`` periods fit the
+free-motion current model and report no contact. msg_docs/README.md has the contract.
+"""
+from __future__ import annotations
+
+if __name__ == '__main__':        # run as a program: a stop during the imports below ends it quietly
+    from contour_net.stop_signals import leave_quietly_on_stop
+    leave_quietly_on_stop()
+
+import numpy as np
+from geometry_msgs.msg import PointStamped
+from rclpy.node import Node
+from sensor_msgs.msg import JointState, Range
+from std_msgs.msg import Bool
+
+from ..antenna import AntennaModel
+from ..contact_sensing import CurrentContactSensor, Hysteresis
+from ..node_settings import CONTACT_NODE_SETTINGS, defaults
+from ..params import ParameterError
+from .node_shell import CONTROL_QOS, declare, run, say_on_exit, stamp_to_ns
+
+WARN_EVERY_S = 2.0
+
+
+class ContactNode(Node):
+    NODE_NAME = 'contact_node'
+
+    def __init__(self, **node_options):
+        super().__init__(self.NODE_NAME, **node_options)
+        s = self.settings = declare(self, CONTACT_NODE_SETTINGS, defaults(CONTACT_NODE_SETTINGS))
+        try:
+            rule = Hysteresis(on=s['on_sigma'], off=s['off_sigma'], min_on=s['min_on'], min_off=s['min_off'])
+            self.antenna = AntennaModel(length=s['antenna_length'])
+        except ValueError as exc:
+            raise ParameterError('on_sigma', str(exc)) from None
+        self.sensor = CurrentContactSensor(s['calibration_periods'], rule)
+        self.point_pub = self.create_publisher(PointStamped, 'antenna/contact_point', CONTROL_QOS)
+        self.distance_pub = self.create_publisher(Range, 'antenna/contact_distance', CONTROL_QOS)
+        self.contact_pub = self.create_publisher(Bool, 'antenna/contact', CONTROL_QOS)
+        self.create_subscription(JointState, 'antenna/joint_states', self._on_joint_states, CONTROL_QOS)
+        self.periods = self.contact_periods = self.dropped = 0
+        self.get_logger().info(f'contact from motor current: calibrating on the first {s["calibration_periods"]} '
+                               f'periods, then contact beyond {s["on_sigma"]:g} sigma')
+
+    def _ordered(self, msg: JointState):
+        """(position, velocity, current) in joint_names order, or None when the message lacks them."""
+        names = list(msg.name)
+        try:
+            index = [names.index(n) for n in self.settings['joint_names']]
+            values = [np.array([field[i] for i in index], float) for field in (msg.position, msg.velocity, msg.effort)]
+        except (ValueError, IndexError):
+            return None
+        return values if all(np.all(np.isfinite(v)) for v in values) else None
+
+    def _on_joint_states(self, msg: JointState) -> None:
+        values = self._ordered(msg)
+        if values is None:
+            self.dropped += 1
+            self.get_logger().warning(f'dropped a joint state without finite position, velocity and effort for '
+                                      f'{self.settings["joint_names"]} ({self.dropped} so far)',
+                                      throttle_duration_sec=WARN_EVERY_S)
+            return
+        position, velocity, current = values
+        was_calibrated = self.sensor.calibrated
+        contact = self.sensor.update(stamp_to_ns(msg.header.stamp) * 1e-9, velocity, current)
+        if self.sensor.calibrated and not was_calibrated:
+            noise = ', '.join(f'{n:.3g}' for n in self.sensor.detector.model.noise)
+            self.get_logger().info(f'free-motion current model fitted; noise {noise} A')
+        self.periods += 1
+        if contact:
+            self.contact_periods += 1
+            tip = self.antenna.tip(np.zeros(3), position)
+            point = PointStamped()
+            point.header.stamp, point.header.frame_id = msg.header.stamp, self.settings['frame_id']
+            point.point.x, point.point.y, point.point.z = (float(c) for c in tip)
+            distance = Range(radiation_type=Range.INFRARED, field_of_view=0.0, min_range=0.0,
+                             max_range=float(self.antenna.length), range=float(self.antenna.length))
+            distance.header = point.header
+            self.point_pub.publish(point)
+            self.distance_pub.publish(distance)
+        self.contact_pub.publish(Bool(data=contact))        # last: the period's other messages are out
+
+    def destroy_node(self):
+        say_on_exit(self, f'stopped after {self.periods} periods, {self.contact_periods} in contact')
+        return super().destroy_node()
+
+
+def main(args=None) -> int:
+    return run(ContactNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
