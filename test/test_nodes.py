@@ -319,6 +319,10 @@ def test_contact_node_turns_motor_currents_into_the_contacts_the_core_finds_with
     tip = length * np.stack([np.cos(b) * np.cos(a), np.cos(b) * np.sin(a), np.sin(b)], axis=1)
     np.testing.assert_allclose([[p.point.x, p.point.y, p.point.z] for p in points], tip, atol=1e-12)
     assert all(d.range == length for d in distances)
+    from rclpy.parameter import Parameter
+    node = ros.nodes[0]
+    refused = node.set_parameters([Parameter('on_sigma', value=9.0)])[0]
+    assert not refused.successful and 'fixed at start' in refused.reason
     stamps = [p.header.stamp.sec * 10**9 + p.header.stamp.nanosec for p in points]
     assert stamps == [int(round(k * 1e9 / RATE)) for k in on]                  # the period's sensing time
 

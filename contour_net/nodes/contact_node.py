@@ -24,7 +24,7 @@ from ..antenna import AntennaModel
 from ..contact_sensing import CurrentContactSensor, Hysteresis
 from ..node_settings import CONTACT_NODE_SETTINGS, defaults
 from ..params import ParameterError
-from .node_shell import CONTROL_QOS, declare, run, say_on_exit, stamp_to_ns
+from .node_shell import CONTROL_QOS, declare, refuse_fixed_changes, refuse_or_accept, run, say_on_exit, stamp_to_ns
 
 WARN_EVERY_S = 2.0
 
@@ -41,6 +41,9 @@ class ContactNode(Node):
         except ValueError as exc:
             raise ParameterError('on_sigma', str(exc)) from None
         self.sensor = CurrentContactSensor(s['calibration_periods'], rule)
+        specs = {spec.name: spec for spec in CONTACT_NODE_SETTINGS}
+        self.add_on_set_parameters_callback(
+            refuse_or_accept(specs, lambda changes: refuse_fixed_changes(changes, self.settings, ())))
         self.point_pub = self.create_publisher(PointStamped, 'antenna/contact_point', CONTROL_QOS)
         self.distance_pub = self.create_publisher(Range, 'antenna/contact_distance', CONTROL_QOS)
         self.contact_pub = self.create_publisher(Bool, 'antenna/contact', CONTROL_QOS)

@@ -95,7 +95,8 @@ def refuse_fixed_changes(changes: dict, current: dict, runtime_names, what: str 
     ParameterError naming the first (``what`` says why they are fixed)."""
     fixed = [name for name, value in changes.items() if name not in runtime_names and value != current[name]]
     if fixed:
-        raise ParameterError(fixed[0], f'{what}is fixed at start; only {", ".join(runtime_names)} change at run time')
+        others = f'; only {", ".join(runtime_names)} change at run time' if runtime_names else ''
+        raise ParameterError(fixed[0], f'{what}is fixed at start{others}')
 
 
 def say_on_exit(node, text: str) -> None:
