@@ -96,9 +96,10 @@ CONTACT_NODE_SETTINGS: tuple[ParamSpec, ...] = (
               description='periods in a row above on_sigma to enter contact'),
     ParamSpec('min_off', int, 1, 1000, low_inclusive=True, default=3,
               description='periods in a row below off_sigma to leave contact'),
-    ParamSpec('antenna_length', float, 0.0, 1.0e6, unit='m', default=38.0,
-              description='from the base to the tip; motor current cannot tell where along the antenna the '
-                          'contact is, so the contact point and distance reported are the tip\'s'),
+    ParamSpec('antenna_length', float, 0.0, 1.0e6, default=38.0,
+              description='from the base to the tip, in the length units the classifier\'s model was trained '
+                          'in (the simulator\'s antenna: 38); motor current cannot tell where along the antenna '
+                          'the contact is, so the contact point and distance reported are the tip\'s'),
     ParamSpec('frame_id', str, default='antenna_base', description='frame of the contact point'),
 )
 
