@@ -29,6 +29,7 @@ setup(
             'cpg_node = contour_net.nodes.cpg_node:main',
             'classifier_node = contour_net.nodes.classifier_node:main',
             'contact_node = contour_net.nodes.contact_node:main',
+            'marker_node = contour_net.nodes.marker_node:main',
             'sim_node = sim_bridge.sim_node:main',
         ],
     },

@@ -103,6 +103,16 @@ CONTACT_NODE_SETTINGS: tuple[ParamSpec, ...] = (
     ParamSpec('frame_id', str, default='antenna_base', description='frame of the contact point'),
 )
 
+MARKER_NODE_SETTINGS: tuple[ParamSpec, ...] = (
+    ParamSpec('joint_names', list, 2, 2, default=['alpha', 'beta'], description='the two joints, Table 1 order'),
+    ParamSpec('rate', float, 0.0, 50.0, unit='Hz', default=5.0, description='MarkerArrays per second'),
+    ParamSpec('max_contacts', int, 1, 100000, low_inclusive=True, default=500,
+              description='the newest this many contact points are drawn'),
+    ParamSpec('antenna_length', float, 0.0, 1.0e6, default=38.0,
+              description='base to tip, in the contact points\' units (the simulator\'s antenna: 38)'),
+    ParamSpec('frame_id', str, default='antenna_base', description='frame of the markers'),
+)
+
 
 def defaults(specs) -> dict:
     return {spec.name: spec.default for spec in specs}

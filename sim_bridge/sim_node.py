@@ -33,10 +33,12 @@ from rclpy.time import Time
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState, Range
 from std_msgs.msg import Bool
+from visualization_msgs.msg import Marker
 
 from contour_net.node_settings import SIM_NODE_SETTINGS, defaults
-from contour_net.nodes.node_shell import (CLOCK_QOS, CONTROL_QOS, declare, refuse_fixed_changes, refuse_or_accept, run,
-                                         say_on_exit)
+from contour_net.nodes.markers import mesh_marker, outline_marker
+from contour_net.nodes.node_shell import (CLOCK_QOS, CONTROL_QOS, LATCHED_QOS, declare, refuse_fixed_changes,
+                                         refuse_or_accept, run, say_on_exit)
 from contour_net.params import ParameterError
 
 from .simulated_antenna import SimulatedAntenna, command_velocity
@@ -81,6 +83,8 @@ class SimNode(Node):
         self.waited_for = [publishers[t] for t in s['wait_for_subscribers']]
         self.command_sub = self.create_subscription(JointState, 'antenna/joint_commands', self._on_command,
                                                     CONTROL_QOS)
+        self.object_pub = self.create_publisher(Marker, 'antenna/object_marker', LATCHED_QOS)
+        self.object_pub.publish(self._object_marker())      # latched: viewers and marker_node get it later
 
         self.awaiting_command = False     # lockstep: the current frame is out, its command is not in
         self.frame_sent_s = None
@@ -99,6 +103,13 @@ class SimNode(Node):
                  else f'rotation {np.degrees(scene.rotation):.0f} deg')
         self.get_logger().info(f'{s["dims"]}D scene: {self.antenna.shape}, scale {scene.scale:.3f}, {where}, '
                                f'seed {seed}; {s["mode"]} at dt={s["dt"]:g} s')
+
+    def _object_marker(self) -> Marker:
+        scene, stamp, frame = self.antenna.scene, Time().to_msg(), self.settings['frame_id']
+        if self.settings['dims'] == 3:
+            vertices, triangles = scene.mesh()
+            return mesh_marker(vertices, triangles, frame, stamp)
+        return outline_marker(scene.contour.points, 0.01, frame, stamp)
 
     # -- parameters ---------------------------------------------------------------------------
     def _check_changes(self, changes: dict) -> None:

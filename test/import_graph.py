@@ -24,7 +24,7 @@ RECOGNITION_PATH = ('contour_net.recognition', 'contour_net.classifier', 'contou
                     'contour_net.scans', 'contour_net.controller', 'contour_net.params', 'contour_net.node_settings',
                     'contour_net.shapes', 'contour_net.nodes.node_shell', 'contour_net.nodes.cpg_node',
                     'contour_net.nodes.classifier_node', 'contour_net.contact_sensing', 'contour_net.antenna',
-                    'contour_net.nodes.contact_node')
+                    'contour_net.nodes.contact_node', 'contour_net.nodes.marker_node')
 SIMULATOR = ('pybullet', 'sim_bridge')
 ROS = ('rclpy', 'std_msgs', 'sensor_msgs', 'geometry_msgs', 'std_srvs', 'rosgraph_msgs', 'rcl_interfaces',
        'builtin_interfaces', 'rosidl_runtime_py')

@@ -41,7 +41,7 @@ import numpy as np
 import contour_net.recognition, contour_net.classifier, contour_net.features, contour_net.controller
 import contour_net.params, contour_net.node_settings, contour_net.scans, contour_net.shapes
 import contour_net.nodes.node_shell, contour_net.nodes.cpg_node, contour_net.nodes.classifier_node
-import contour_net.contact_sensing, contour_net.nodes.contact_node
+import contour_net.contact_sensing, contour_net.nodes.contact_node, contour_net.nodes.marker_node
 from contour_net.classifier import ShapeModel
 from contour_net.models import default_model_path
 from contour_net.recognition import Recognizer
@@ -55,8 +55,9 @@ import rclpy
 from contour_net.nodes.classifier_node import ClassifierNode
 from contour_net.nodes.contact_node import ContactNode
 from contour_net.nodes.cpg_node import CpgNode
+from contour_net.nodes.marker_node import MarkerNode
 rclpy.init(args=[], domain_id=DOMAIN)
-for node_class in (ClassifierNode, CpgNode, ContactNode):   # built as on the robot, then destroyed
+for node_class in (ClassifierNode, CpgNode, ContactNode, MarkerNode):   # built as on the robot, then destroyed
     node_class().destroy_node()
 rclpy.shutdown()
 assert not [m for m in sys.modules if m.split('.')[0] in ('pybullet', 'sim_bridge', 'matplotlib')]

@@ -327,6 +327,40 @@ def test_contact_node_turns_motor_currents_into_the_contacts_the_core_finds_with
     assert stamps == [int(round(k * 1e9 / RATE)) for k in on]                  # the period's sensing time
 
 
+def test_the_live_view_draws_the_antenna_its_contacts_and_the_object_where_they_are(ros):
+    """sim_node + cpg_node tracing, marker_node at 20 Hz: the last MarkerArray's antenna ends at
+    L u(alpha, beta) of the last joint state, its contact spheres are the contact points sent,
+    and the object is the scene's mesh (every vertex on its circumsphere)."""
+    from geometry_msgs.msg import PointStamped
+    from visualization_msgs.msg import Marker, MarkerArray
+
+    from contour_net.antenna import DEFAULT_LENGTH
+    from contour_net.nodes.marker_node import MarkerNode
+    ros.add(CpgNode, {'contact_timeout': 30.0})
+    sim = ros.add(SimNode, {'seed': 3, 'max_steps': 1500})
+    ros.add(MarkerNode, {'rate': 20.0})
+    probe = Probe(ros.context)
+    ros.add_node(probe)
+    arrays, points = [], []
+    probe.create_subscription(MarkerArray, 'antenna/markers', arrays.append, CONTROL_QOS)
+    probe.create_subscription(PointStamped, 'antenna/contact_point', points.append, CONTROL_QOS)
+    assert ros.spin_until(lambda: sim.finished or sim.antenna.step_count >= 1500, timeout=120)
+    count = len(arrays)
+    assert ros.spin_until(lambda: len(arrays) >= count + 3, timeout=10)      # drawn after the last step
+    antenna, contacts, mesh = arrays[-1].markers
+    a, b = probe.joint_states[-1].position
+    tip = DEFAULT_LENGTH * np.array([np.cos(b) * np.cos(a), np.cos(b) * np.sin(a), np.sin(b)])
+    np.testing.assert_allclose([[p.x, p.y, p.z] for p in antenna.points], [np.zeros(3), tip], atol=1e-9)
+    assert contacts.type == Marker.SPHERE_LIST and len(points) > 10
+    np.testing.assert_allclose([[p.x, p.y, p.z] for p in contacts.points],
+                               [[p.point.x, p.point.y, p.point.z] for p in points], atol=1e-12)
+    scene = sim.antenna.scene
+    vertices, triangles = scene.mesh()
+    assert mesh.type == Marker.TRIANGLE_LIST and len(mesh.points) == 3 * len(triangles)
+    drawn = np.array([[p.x, p.y, p.z] for p in mesh.points]) - np.array(scene.position)
+    np.testing.assert_allclose(np.linalg.norm(drawn, axis=1), scene.radius, rtol=1e-9)
+
+
 def search_turns(velocity, params):
     """Measured turn per tick against one Euler step of the searching oscillator, which turns
     the state by atan(omega dt / (1 + dt gamma (mu^2 - r^2))) at radius r = |velocity| / s."""

@@ -1,0 +1,77 @@
+"""marker_node: a live view of a run as ``antenna/markers`` (visualization_msgs/MarkerArray).
+
+Subscribes ``antenna/joint_states``, ``antenna/contact_point`` and, when a simulator draws
+its object, ``antenna/object_marker`` (latched); publishes at ``rate`` (a few Hz: a viewer
+needs no more) one MarkerArray with the antenna (base to tip at the latest joint angles),
+the last ``max_contacts`` contact points and the object. RViz2 and Foxglove show it live,
+and from a bag of the run. Works the same on the real antenna (no object then).
+"""
+from __future__ import annotations
+
+if __name__ == '__main__':        # run as a program: a stop during the imports below ends it quietly
+    from contour_net.stop_signals import leave_quietly_on_stop
+    leave_quietly_on_stop()
+
+from collections import deque
+
+import numpy as np
+from geometry_msgs.msg import PointStamped
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from visualization_msgs.msg import Marker, MarkerArray
+
+from ..antenna import AntennaModel
+from ..node_settings import MARKER_NODE_SETTINGS, defaults
+from .markers import antenna_marker, contacts_marker
+from .node_shell import CONTROL_QOS, LATCHED_QOS, OBSERVER_QOS, declare, run
+
+
+class MarkerNode(Node):
+    NODE_NAME = 'marker_node'
+
+    def __init__(self, **node_options):
+        super().__init__(self.NODE_NAME, **node_options)
+        s = self.settings = declare(self, MARKER_NODE_SETTINGS, defaults(MARKER_NODE_SETTINGS))
+        self.antenna = AntennaModel(length=s['antenna_length'])
+        self.joints = None
+        self.contacts = deque(maxlen=s['max_contacts'])
+        self.object = None
+        self.create_subscription(JointState, 'antenna/joint_states', self._on_joints, OBSERVER_QOS)
+        self.create_subscription(PointStamped, 'antenna/contact_point', self._on_point, OBSERVER_QOS)
+        self.create_subscription(Marker, 'antenna/object_marker', self._on_object, LATCHED_QOS)
+        self.markers_pub = self.create_publisher(MarkerArray, 'antenna/markers', CONTROL_QOS)
+        self.create_timer(1.0 / s['rate'], self._publish)
+
+    def _on_joints(self, msg: JointState) -> None:
+        names = list(msg.name)
+        try:
+            joints = np.array([msg.position[names.index(n)] for n in self.settings['joint_names']], float)
+        except (ValueError, IndexError):
+            return
+        if np.all(np.isfinite(joints)):
+            self.joints = joints
+
+    def _on_point(self, msg: PointStamped) -> None:
+        self.contacts.append((msg.point.x, msg.point.y, msg.point.z))
+
+    def _on_object(self, msg: Marker) -> None:
+        self.object = msg
+
+    def _publish(self) -> None:
+        if self.joints is None:
+            return
+        stamp, frame = self.get_clock().now().to_msg(), self.settings['frame_id']
+        width = 0.005 * self.antenna.length
+        markers = [antenna_marker(np.zeros(3), self.antenna.tip(np.zeros(3), self.joints), width, frame, stamp),
+                   contacts_marker(list(self.contacts), 3 * width, frame, stamp)]
+        if self.object is not None:
+            markers.append(self.object)
+        self.markers_pub.publish(MarkerArray(markers=markers))
+
+
+def main(args=None) -> int:
+    return run(MarkerNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
