@@ -64,11 +64,13 @@ def test_a_live_run_recorded_is_read_back_byte_exact_by_another_reader(tmp_path,
                               '/antenna/joint_states', '--flush-interval', '0.2', env=env)
     try:
         # joint_states has no subscriber but the recorder: sim_node starts once the recorder listens
-        harness.add(CpgNode, {'contact_timeout': 30.0})
+        cpg = harness.add(CpgNode, {'contact_timeout': 30.0})
         sim = harness.add(SimNode, {'seed': 3, 'max_steps': steps,
                                     'wait_for_subscribers': ['antenna/contact', 'antenna/joint_states']})
         assert harness.spin_until(lambda: sim.finished or sim.antenna.step_count >= steps, timeout=120)
-        assert harness.spin_until(lambda: len(raw['/antenna/contact']) == steps + 1, timeout=20)
+        # lock-step: one command answers each of the steps + 1 frames; the probe has them all
+        assert harness.spin_until(lambda: len(raw['/antenna/contact']) == cpg.commands_sent == steps + 1
+                                  and len(raw['/antenna/joint_commands']) == steps + 1, timeout=20)
         recorded = {'/antenna/contact', '/antenna/joint_commands', '/antenna/joint_states'}
         for node in harness.nodes:             # everything sent is in the recorder's reader cache
             for publisher in node.publishers:

@@ -36,3 +36,23 @@ def test_model_files_hold_exactly_table_1(dims):
     values = read_params_file(os.path.join(CONFIG, f'contour_net_{dims}d.yaml'))['cpg_node']
     assert set(values) == MODEL_NAMES
     ContourNetParams(**values)
+
+
+def test_the_foxglove_layout_shows_the_topics_the_nodes_publish():
+    """config/foxglove_layout.json: every panel its layout tree names is configured, the 3D panel
+    shows marker_node's topic in the markers' frame, the message panels the classifier's results."""
+    import json
+
+    from contour_net.node_settings import MARKER_NODE_SETTINGS
+    with open(os.path.join(CONFIG, 'foxglove_layout.json')) as f:
+        layout = json.load(f)
+
+    def panels(tree):
+        return [tree] if isinstance(tree, str) else panels(tree['first']) + panels(tree['second'])
+
+    assert set(panels(layout['layout'])) == set(layout['configById'])
+    view = layout['configById']['3D!contournet']
+    assert list(view['topics']) == ['/antenna/markers']
+    assert view['followTf'] == defaults(MARKER_NODE_SETTINGS)['frame_id']
+    shown = {c['topicPath'] for k, c in layout['configById'].items() if k.startswith('RawMessages')}
+    assert shown == {'/antenna/shape_label', '/antenna/shape_confidence'}
