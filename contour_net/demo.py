@@ -72,10 +72,6 @@ def read_run(bag) -> dict:
     return run
 
 
-def _node(system, name: str):
-    return next(n for n in system.nodes if n.name == name)
-
-
 def run_demo(seed=None, out_dir='out', timeout=120.0) -> int:
 
     rng = np.random.default_rng(seed)
@@ -88,7 +84,7 @@ def run_demo(seed=None, out_dir='out', timeout=120.0) -> int:
         print(f'demo: {exc}', file=sys.stderr)
         return 2
     bag = os.path.join(out_dir, 'bags', time.strftime('demo_%Y_%m_%d-%H_%M_%S'))
-    recorder = next((n for n in system.nodes if n.name == 'recorder'), None)
+    recorder = system.node('recorder')
     if recorder is not None:
         recorder.arguments = ['record', '-o', os.path.abspath(bag), '--all']
     with StopSignals() as stop:
@@ -126,14 +122,14 @@ def _run(system, shape, scene_seed, bag, recorder, stop, out_dir, timeout) -> in
         reason = 'interrupted' if stop.requested else f'no label within {timeout:g} s'
         print(f'demo: {reason}; logs in {supervisor.log_dir}', file=sys.stderr)
         return 1
-    dt = float(_node(system, 'sim_node').parameter('dt', defaults(SIM_NODE_SETTINGS)['dt']))   # the control period
+    dt = float(system.node('sim_node').parameter('dt', defaults(SIM_NODE_SETTINGS)['dt']))   # the control period
     if recorder is None:
         print(f'\ntrue object:  {shape}\nrecognised:   {observer.label}, confidence {observer.confidence:.3f}')
         return supervisor.exit_code
     run = read_run(bag)
     flags = np.array(run['contact'], dtype=bool)
     edges = np.flatnonzero(flags & ~np.concatenate([[False], flags[:-1]]))    # contact events
-    needed = int(_node(system, 'classifier_node').parameter('contacts', defaults(CLASSIFIER_NODE_SETTINGS)['contacts']))
+    needed = int(system.node('classifier_node').parameter('contacts', defaults(CLASSIFIER_NODE_SETTINGS)['contacts']))
     decided_at = edges[needed - 1] * dt if len(edges) >= needed else None
     png = None
     try:

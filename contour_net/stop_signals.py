@@ -20,6 +20,16 @@ import threading
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
+def _install(handler) -> dict:
+    """``handler`` for both stop signals; returns the previous ones, for ``_restore``."""
+    return {sig: signal.signal(sig, handler) for sig in STOP_SIGNALS}
+
+
+def _restore(previous: dict) -> None:
+    for sig, handler in previous.items():
+        signal.signal(sig, handler)
+
+
 class StopSignals:
     """While entered, SIGINT/SIGTERM set ``requested`` (and call ``on_stop``) instead of raising.
 
@@ -41,13 +51,12 @@ class StopSignals:
             self._on_stop()
 
     def __enter__(self) -> 'StopSignals':
-        self._previous = {sig: signal.signal(sig, self._handle) for sig in STOP_SIGNALS}
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)   # a held, pending stop arrives now
+        self._previous = _install(self._handle)
+        release_held_stop_signals()                # a held, pending stop arrives now
         return self
 
     def __exit__(self, *_exc) -> None:
-        for sig, handler in self._previous.items():
-            signal.signal(sig, handler)
+        _restore(self._previous)
 
     @property
     def requested(self) -> bool:
@@ -70,8 +79,8 @@ def held_stop_signals():
 
 
 def release_held_stop_signals() -> None:
-    """For a process about to exec a program that does not enter StopSignals: unblock, so the
-    program gets its stop signals as usual."""
+    """Unblock the stop signals: on entering StopSignals, and in a process about to exec a
+    program that does not enter it, so the program gets them as usual."""
     signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
 
 
@@ -90,21 +99,18 @@ def _leave(_signum, _frame):
     raise SystemExit(0)
 
 
-def leave_quietly_on_stop() -> None:
+def leave_quietly_on_stop() -> dict:
     """Until a StopSignals takes over: SIGINT/SIGTERM end the process at once, exit 0, no traceback.
     For a node process's start-up (its imports), which holds nothing a stop could lose."""
-    for sig in STOP_SIGNALS:
-        signal.signal(sig, _leave)
+    return _install(_leave)
 
 
 @contextlib.contextmanager
 def leaving_quietly_on_stop():
     """``leave_quietly_on_stop`` for the block only (the command line's imports); the previous
     handlers come back after it, so a long job's Ctrl-C still ends it the way it expects."""
-    previous = {sig: signal.getsignal(sig) for sig in STOP_SIGNALS}
-    leave_quietly_on_stop()
+    previous = leave_quietly_on_stop()
     try:
         yield
     finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+        _restore(previous)

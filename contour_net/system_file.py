@@ -121,6 +121,10 @@ class SystemSpec:
     sigint_timeout: float = 5.0
     sigterm_timeout: float = 5.0
 
+    def node(self, name: str) -> NodeSpec | None:
+        """The node called ``name``, or None."""
+        return next((node for node in self.nodes if node.name == name), None)
+
 
 def _fail(path, line, message):
     raise SystemFileError(f'{path}:{line}: {message}')

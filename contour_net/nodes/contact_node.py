@@ -24,7 +24,8 @@ from ..antenna import AntennaModel
 from ..contact_sensing import CurrentContactSensor, Hysteresis
 from ..node_settings import CONTACT_NODE_SETTINGS, defaults
 from ..params import ParameterError
-from .node_shell import CONTROL_QOS, declare, refuse_fixed_changes, refuse_or_accept, run, say_on_exit, stamp_to_ns
+from .node_shell import (CONTROL_QOS, declare, joint_values, refuse_fixed_changes, refuse_or_accept, run, say_on_exit,
+                         stamp_to_ns)
 
 WARN_EVERY_S = 2.0
 
@@ -52,18 +53,8 @@ class ContactNode(Node):
         self.get_logger().info(f'contact from motor current: calibrating on the first {s["calibration_periods"]} '
                                f'periods, then contact beyond {s["on_sigma"]:g} sigma')
 
-    def _ordered(self, msg: JointState):
-        """(position, velocity, current) in joint_names order, or None when the message lacks them."""
-        names = list(msg.name)
-        try:
-            index = [names.index(n) for n in self.settings['joint_names']]
-            values = [np.array([field[i] for i in index], float) for field in (msg.position, msg.velocity, msg.effort)]
-        except (ValueError, IndexError):
-            return None
-        return values if all(np.all(np.isfinite(v)) for v in values) else None
-
     def _on_joint_states(self, msg: JointState) -> None:
-        values = self._ordered(msg)
+        values = joint_values(msg, self.settings['joint_names'], 'position', 'velocity', 'effort')
         if values is None:
             self.dropped += 1
             self.get_logger().warning(f'dropped a joint state without finite position, velocity and effort for '

@@ -23,7 +23,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from ..antenna import AntennaModel
 from ..node_settings import MARKER_NODE_SETTINGS, defaults
 from .markers import antenna_marker, contacts_marker
-from .node_shell import CONTROL_QOS, LATCHED_QOS, OBSERVER_QOS, declare, run
+from .node_shell import CONTROL_QOS, LATCHED_QOS, OBSERVER_QOS, declare, joint_values, run
 
 
 class MarkerNode(Node):
@@ -43,13 +43,9 @@ class MarkerNode(Node):
         self.create_timer(1.0 / s['rate'], self._publish)
 
     def _on_joints(self, msg: JointState) -> None:
-        names = list(msg.name)
-        try:
-            joints = np.array([msg.position[names.index(n)] for n in self.settings['joint_names']], float)
-        except (ValueError, IndexError):
-            return
-        if np.all(np.isfinite(joints)):
-            self.joints = joints
+        values = joint_values(msg, self.settings['joint_names'], 'position')
+        if values is not None:
+            self.joints = values[0]
 
     def _on_point(self, msg: PointStamped) -> None:
         self.contacts.append((msg.point.x, msg.point.y, msg.point.z))

@@ -11,6 +11,7 @@ from __future__ import annotations
 import os
 import sys
 
+import numpy as np
 import rclpy
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType,
                                 SetParametersResult)
@@ -107,6 +108,18 @@ def say_on_exit(node, text: str) -> None:
         print(f'[INFO] [{node.get_name()}]: {text}', file=sys.stderr, flush=True)
     except OSError:
         pass     # nobody reads the pipe (a supervisor killed): the node must still be destroyed
+
+
+def joint_values(msg, joint_names, *fields):
+    """The named fields of a JointState (e.g. 'position', 'effort') as arrays in ``joint_names``
+    order, whatever the message's own order; None when a joint or a value is missing or not finite."""
+    names = list(msg.name)
+    try:
+        index = [names.index(name) for name in joint_names]
+        values = [np.array([getattr(msg, field)[i] for i in index], float) for field in fields]
+    except (ValueError, IndexError):
+        return None
+    return values if all(np.all(np.isfinite(v)) for v in values) else None
 
 
 def stamp_to_ns(stamp) -> int:
