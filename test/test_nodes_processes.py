@@ -71,7 +71,10 @@ def test_three_node_processes_trace_until_the_classifier_publishes_a_label():
     ]
     try:
         t0 = time.monotonic()
-        got = harness.spin_until(lambda: labels and confidences, timeout=180)
+        # and a frame: the probe may be discovered late (up to one 3 s announcement period), when
+        # the lock-stepped sim is already tens of seconds of sim time in, so it counts no frames
+        # but reads the sim time off the newest one
+        got = harness.spin_until(lambda: labels and confidences and frames, timeout=180)
         elapsed = time.monotonic() - t0
         # no wait for the classifier's log line: a stop is acted on between callbacks, so the
         # callback that published the label has logged it before the node exits
@@ -82,10 +85,11 @@ def test_three_node_processes_trace_until_the_classifier_publishes_a_label():
     assert got, f'no label within 180 s; output:\n{log}'
     assert labels == ['cube'], log
     assert 0.5 < confidences[0] <= 1.0
-    assert len(frames) > 35 * 20, 'fewer frames than 35 contacts need'
+    traced_s = frames[-1].sec + frames[-1].nanosec * 1e-9
+    assert traced_s > 35 * 20 * 0.02, 'less sim time than 35 contacts of 20 frames of 20 ms need'
     assert codes == [0, 0, 0], log            # SIGINT ends every node cleanly
     assert 'recognised cube' in output[0], output[0]
-    print(f'cross-process: label after {len(frames)} frames in {elapsed:.1f} s')
+    print(f'cross-process: label by {traced_s:.1f} s of sim time, in {elapsed:.1f} s')
 
 
 @pytest.mark.parametrize('executor', ['events', 'single_threaded'])
