@@ -22,6 +22,7 @@
   <exec_depend>python3-sklearn</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
+  <exec_depend>dynamixel_sdk</exec_depend>
   <!-- Not in rosdep's base keys on every platform; installed from PyPI (requirements.txt). -->
   <exec_depend>python3-pybullet-pip</exec_depend>
   <exec_depend>python3-mcap-pip</exec_depend>

@@ -30,7 +30,9 @@ setup(
             'classifier_node = contour_net.nodes.classifier_node:main',
             'contact_node = contour_net.nodes.contact_node:main',
             'marker_node = contour_net.nodes.marker_node:main',
+            'dynamixel_node = contour_net.hardware.dynamixel_node:main',
             'sim_node = sim_bridge.sim_node:main',
+            'dynamixel_emulator = sim_bridge.emulator_node:main',
         ],
     },
 )

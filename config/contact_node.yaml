@@ -8,5 +8,6 @@ contact_node:
     off_sigma: 2.5                              # contact ends below this many std (hysteresis; < on_sigma)
     min_on: 2                                   # periods in a row above on_sigma to enter contact
     min_off: 3                                  # periods in a row below off_sigma to leave contact
+    velocity_deadband: 0.03                     # at or below this joint speed the friction's sign is unknown (Dynamixel X: 0.024 rad/s steps) [rad/s]
     antenna_length: 38.0                        # base to tip, in the model's length units (the simulator's: 38); reported as the contact distance
     frame_id: antenna_base                      # frame of the contact point

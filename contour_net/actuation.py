@@ -1,7 +1,8 @@
 """What may reach an actuator: velocity commands checked for shape and finiteness.
 
-One check for every mover (the simulated worlds now, a hardware driver too): a command with
-the wrong length, NaN or inf raises before anything moves, and the caller drops it.
+One check for every mover (the simulated worlds, sim_node, dynamixel_node): a command with
+the wrong length, NaN or inf, or naming the wrong joints, raises before anything moves, and
+the caller drops it.
 """
 from __future__ import annotations
 
@@ -15,4 +16,23 @@ def checked_velocity(velocity, n: int, what: str = 'velocity') -> np.ndarray:
         raise ValueError(f'{what} must have shape ({n}, 2), got {velocity.shape}')
     if not np.isfinite(velocity).all():
         raise ValueError(f'{what} contains NaN or inf')
+    return velocity
+
+
+def command_velocity(names, velocity, joint_names) -> np.ndarray:
+    """The (2,) joint velocity of a command, or ValueError saying why it must not be applied.
+
+    names may be empty (velocities in joint order) or must name exactly the antenna's joints,
+    in any order; a velocity that is not two finite numbers is refused.
+    """
+    velocity = np.asarray(list(velocity), dtype=float)
+    if velocity.shape != (len(joint_names),):
+        raise ValueError(f'expected {len(joint_names)} velocities, got {velocity.size}')
+    if not np.all(np.isfinite(velocity)):
+        raise ValueError(f'velocity not finite: {velocity.tolist()}')
+    names = list(names)
+    if names:
+        if sorted(names) != sorted(joint_names) or len(set(names)) != len(names):
+            raise ValueError(f'joint names {names} do not match {list(joint_names)}')
+        velocity = velocity[[names.index(j) for j in joint_names]]
     return velocity

@@ -61,41 +61,67 @@ class _Decider:
         self.contact, self._count = False, 0
 
 
+MIN_EACH_WAY = 10      # samples moving each way a joint needs before its current offset is fitted
+
+
 class FreeMotionModel:
     """Current of each joint in free motion: i = kv v + kc sign(v) + ka a + i0, per joint.
 
     Fitted by least squares (``fit``) on free motion, where v is the joint velocity and a its
     change per second; ``residual`` is what a contact adds.
+
+    ``deadband``: a servo reports its velocity in steps (a Dynamixel X: 0.024 rad/s), so near
+    zero the sign of the motion, and with it the Coulomb friction, is unknown; the joint may
+    also be sticking. There the friction may be anything in [-|kc|, |kc|] and the residual is
+    the distance of the current from that band. Samples inside it are not used for the fit.
+    A joint seen moving one way only has its offset i0 taken as 0 (with one sign, kc and i0
+    are the same column).
     """
 
-    def __init__(self, coefficients: np.ndarray, noise: np.ndarray):
+    def __init__(self, coefficients: np.ndarray, noise: np.ndarray, deadband: float = 0.0):
         self.coefficients = np.asarray(coefficients, float)    # (joints, 4): kv, kc, ka, i0
         self.noise = np.asarray(noise, float)                  # (joints,) residual std in free motion
+        self.deadband = float(deadband)                        # |v| at or below this: sign unknown [rad/s]
 
     @staticmethod
     def _design(velocity: np.ndarray, acceleration: np.ndarray) -> np.ndarray:
         return np.stack([velocity, np.sign(velocity), acceleration, np.ones_like(velocity)], axis=-1)
 
     @classmethod
-    def fit(cls, velocity, acceleration, current) -> 'FreeMotionModel':
+    def fit(cls, velocity, acceleration, current, deadband: float = 0.0) -> 'FreeMotionModel':
         """velocity, acceleration, current: (T, joints) of free motion (no contact)."""
         velocity, acceleration, current = (np.asarray(x, float) for x in (velocity, acceleration, current))
         if velocity.ndim != 2 or velocity.shape != acceleration.shape or velocity.shape != current.shape:
             raise ValueError('velocity, acceleration and current must all be (T, joints)')
-        if len(velocity) < 10:
-            raise ValueError(f'need at least 10 samples of free motion, got {len(velocity)}')
+        if not (math.isfinite(deadband) and deadband >= 0):
+            raise ValueError(f'deadband must be >= 0, got {deadband!r}')
         coefficients, noise = [], []
         for j in range(velocity.shape[1]):
-            design = cls._design(velocity[:, j], acceleration[:, j])
-            solution, *_ = np.linalg.lstsq(design, current[:, j], rcond=None)
+            moving = np.abs(velocity[:, j]) > deadband
+            if moving.sum() < 10:
+                raise ValueError(f'need at least 10 samples of free motion with |velocity| > {deadband:g} for '
+                                 f'joint {j}, got {int(moving.sum())}')
+            design = cls._design(velocity[moving, j], acceleration[moving, j])
+            both_ways = min((velocity[moving, j] > 0).sum(), (velocity[moving, j] < 0).sum()) >= MIN_EACH_WAY
+            if not both_ways:          # friction and offset cannot be told apart: take the offset as 0
+                design[:, 3] = 0.0
+            solution, *_ = np.linalg.lstsq(design, current[moving, j], rcond=None)
             coefficients.append(solution)
-            noise.append(float(np.std(current[:, j] - design @ solution)))
-        return cls(np.array(coefficients), np.array(noise))
+            noise.append(float(np.std(current[moving, j] - design @ solution)))
+        return cls(np.array(coefficients), np.array(noise), deadband)
 
     def residual(self, velocity, acceleration, current) -> np.ndarray:
         """Measured minus modelled current, per joint (any leading shape)."""
-        design = self._design(np.asarray(velocity, float), np.asarray(acceleration, float))
-        return np.asarray(current, float) - np.einsum('...jk,jk->...j', design, self.coefficients)
+        velocity, acceleration = np.asarray(velocity, float), np.asarray(acceleration, float)
+        design = self._design(velocity, acceleration)
+        residual = np.asarray(current, float) - np.einsum('...jk,jk->...j', design, self.coefficients)
+        if self.deadband > 0:
+            unknown = np.abs(velocity) <= self.deadband
+            friction = np.abs(self.coefficients[:, 1])
+            without = residual + np.sign(velocity) * self.coefficients[:, 1]      # the friction term taken out
+            band = np.sign(without) * np.maximum(np.abs(without) - friction, 0.0)
+            residual = np.where(unknown, band, residual)
+        return residual
 
 
 class CurrentResidualDetector:
@@ -212,12 +238,15 @@ class CurrentContactSensor:
     the velocity's change over the stamps' time step.
     """
 
-    def __init__(self, calibration_periods: int = 250, rule: Hysteresis = Hysteresis(on=5.0, off=2.5)):
+    def __init__(self, calibration_periods: int = 250, rule: Hysteresis = Hysteresis(on=5.0, off=2.5),
+                 deadband: float = 0.0):
         if calibration_periods < 10:
             raise ValueError(f'calibration_periods must be >= 10, got {calibration_periods}')
         self.calibration_periods = int(calibration_periods)
         self.rule = rule
+        self.deadband = float(deadband)
         self.detector = None
+        self.calibration_problem = None        # why the fit is still waiting, if it had enough periods
         self._samples = []
         self._last = None                  # (time s, velocity) of the previous period
 
@@ -237,6 +266,11 @@ class CurrentContactSensor:
         self._samples.append((velocity, acceleration, current))
         if len(self._samples) >= self.calibration_periods:
             v, a, i = (np.array(x) for x in zip(*self._samples))
-            self.detector = CurrentResidualDetector(FreeMotionModel.fit(v, a, i), self.rule)
+            try:
+                model = FreeMotionModel.fit(v, a, i, self.deadband)
+            except ValueError as exc:          # a joint barely moved: calibrate on, and say why
+                self.calibration_problem = str(exc)
+                return False
+            self.detector = CurrentResidualDetector(model, self.rule)
             self._samples = []
         return False

@@ -96,11 +96,72 @@ CONTACT_NODE_SETTINGS: tuple[ParamSpec, ...] = (
               description='periods in a row above on_sigma to enter contact'),
     ParamSpec('min_off', int, 1, 1000, low_inclusive=True, default=3,
               description='periods in a row below off_sigma to leave contact'),
+    ParamSpec('velocity_deadband', float, 0.0, 10.0, low_inclusive=True, unit='rad/s', default=0.03,
+              description='at or below this joint speed the direction of motion, and so the friction, is '
+                          'unknown (a Dynamixel X reports velocity in 0.024 rad/s steps)'),
     ParamSpec('antenna_length', float, 0.0, 1.0e6, default=38.0,
               description='from the base to the tip, in the length units the classifier\'s model was trained '
                           'in (the simulator\'s antenna: 38); motor current cannot tell where along the antenna '
                           'the contact is, so the contact point and distance reported are the tip\'s'),
     ParamSpec('frame_id', str, default='antenna_base', description='frame of the contact point'),
+)
+
+DYNAMIXEL_NODE_SETTINGS: tuple[ParamSpec, ...] = (
+    ParamSpec('port', str, default='/dev/ttyUSB0', description='the serial port of the servo bus (U2D2 or similar)'),
+    ParamSpec('baud_rate', int, 9600, 4_500_000, low_inclusive=True, default=1_000_000, unit='baud',
+              description='the servos\' Baud Rate setting (1000000: code 3)'),
+    ParamSpec('ids', list, 2, 2, element=int, default=[1, 2],
+              description='the servo ids of the two joints, in joint_names order'),
+    ParamSpec('joint_names', list, 2, 2, default=['alpha', 'beta'], description='the two joints, Table 1 order'),
+    ParamSpec('rate', float, 1.0, 500.0, low_inclusive=True, unit='Hz', default=50.0,
+              description='control periods per second: one sync read, one joint state'),
+    ParamSpec('zero_offsets', list, 2, 2, element=int, default=[2048, 2048],
+              description='Present Position of each servo at joint angle 0 [position units, 4096 per turn]'),
+    ParamSpec('directions', list, 2, 2, element=int, default=[1, 1],
+              description='+1 or -1 per servo: the sign from servo ticks to joint angle'),
+    ParamSpec('joint_lower', list, 2, 2, element=float, default=[-1.0, -1.0], unit='rad',
+              description='lower joint limits: a joint there is not driven further down (torque off)'),
+    ParamSpec('joint_upper', list, 2, 2, element=float, default=[1.0, 1.0], unit='rad',
+              description='upper joint limits: a joint there is not driven further up (torque off)'),
+    ParamSpec('max_joint_velocity', float, 0.0, 10.0, unit='rad/s', default=0.5,
+              description='each commanded joint velocity is clamped to +-this'),
+    ParamSpec('command_timeout', float, 0.0, 10.0, unit='s', default=0.2,
+              description='no command for this long: zero velocity and torque off until commands resume'),
+    ParamSpec('command_interface', str, default='joint_state', choices=COMMAND_INTERFACES,
+              description='joint_state: JointState on antenna/joint_commands; ros2_control: '
+                          'Float64MultiArray on command_topic, in joint_names order'),
+    ParamSpec('command_topic', str, default='velocity_controller/commands',
+              description='ros2_control only: the velocity command topic'),
+    ParamSpec('max_missed_reads', int, 1, 100, low_inclusive=True, default=3,
+              description='sync reads in a row a servo may miss before it counts as lost (torque off, exit 1)'),
+    ParamSpec('frame_id', str, default='antenna_base', description='frame of the joint states'),
+)
+
+EMULATOR_NODE_SETTINGS: tuple[ParamSpec, ...] = (
+    ParamSpec('shape', str, default='random', choices=('random', *WORLD_SHAPES[3]),
+              description='object; random: one of the 3D recognition shapes'),
+    ParamSpec('seed', int, -1, 2 ** 31 - 1, low_inclusive=True, default=-1,
+              description='scene randomisation; -1: a fresh random seed'),
+    ParamSpec('free_start', float, 0.0, 60.0, low_inclusive=True, unit='s', default=4.0,
+              description='about this long of free motion before the first contact (a current sensor '
+                          'learns the free-motion current meanwhile); 0: start beside the object'),
+    ParamSpec('link', str, default='out/dynamixel_bus',
+              description='path of a symlink to the pseudo-terminal: the port dynamixel_node opens'),
+    ParamSpec('ids', list, 2, 2, element=int, default=[1, 2], description='the two servos\' ids, alpha then beta'),
+    ParamSpec('zero_offsets', list, 2, 2, element=int, default=[2048, 1024],
+              description='Present Position at joint angle 0, per servo (how the horns are mounted)'),
+    ParamSpec('directions', list, 2, 2, element=int, default=[1, -1],
+              description='+1 or -1 per servo: the sign from servo ticks to joint angle'),
+    ParamSpec('write_log', str, default='', description='a file to log every write on the bus to (JSON lines); empty: none'),
+    ParamSpec('silent_servo', int, 0, 252, low_inclusive=True, default=0,
+              description='fault: this servo stops answering silent_after s after torque on; 0: none'),
+    ParamSpec('silent_after', float, 0.0, 3600.0, low_inclusive=True, unit='s', default=0.0,
+              description='when silent_servo goes silent'),
+    ParamSpec('overload_servo', int, 0, 252, low_inclusive=True, default=0,
+              description='fault: this servo latches an overload error overload_after s after torque on; 0: none'),
+    ParamSpec('overload_after', float, 0.0, 3600.0, low_inclusive=True, unit='s', default=0.0,
+              description='when overload_servo fails'),
+    ParamSpec('frame_id', str, default='antenna_base', description='frame of the object marker'),
 )
 
 MARKER_NODE_SETTINGS: tuple[ParamSpec, ...] = (

@@ -51,6 +51,7 @@ class ParamSpec:
     description: str = ''
     default: Any = None
     choices: tuple = ()
+    element: type = str  # list only: str (names), int or float (one number per joint)
 
     def check(self, value: Any) -> Any:
         """Return the value converted to its type, or raise ParameterError with the reason."""
@@ -65,8 +66,11 @@ class ParamSpec:
                 raise ParameterError(self.name, f'must be one of {", ".join(self.choices)}, got {value!r}')
             return value
         if self.kind is list:
-            if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) and v for v in value):
-                raise ParameterError(self.name, f'must be a list of non-empty strings, got {value!r}')
+            if self.element is str:
+                if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) and v for v in value):
+                    raise ParameterError(self.name, f'must be a list of non-empty strings, got {value!r}')
+            else:
+                value = self._numbers(value)
             if self.low is not None and len(value) < self.low:
                 raise ParameterError(self.name, f'needs at least {self.low:g} entries, got {len(value)}')
             if self.high is not None and len(value) > self.high:
@@ -90,6 +94,15 @@ class ParamSpec:
         if self.high is not None and value > self.high:
             raise ParameterError(self.name, f'must be <= {self.high:g}, got {value:g}')
         return value
+
+    def _numbers(self, value) -> list:
+        what = 'integers' if self.element is int else 'finite numbers'
+        if not isinstance(value, (list, tuple)) or not all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value):
+            raise ParameterError(self.name, f'must be a list of {what}, got {value!r}')
+        if self.element is int and any(float(v) != int(v) for v in value):
+            raise ParameterError(self.name, f'must be a list of {what}, got {value!r}')
+        return [self.element(v) for v in value]
 
     def range_text(self) -> str:
         if self.choices:

@@ -35,13 +35,14 @@ from sensor_msgs.msg import JointState, Range
 from std_msgs.msg import Bool
 from visualization_msgs.msg import Marker
 
+from contour_net.actuation import command_velocity
 from contour_net.node_settings import SIM_NODE_SETTINGS, defaults
 from contour_net.nodes.markers import mesh_marker, outline_marker
 from contour_net.nodes.node_shell import (CLOCK_QOS, CONTROL_QOS, LATCHED_QOS, declare, refuse_fixed_changes,
                                          refuse_or_accept, run, say_on_exit)
 from contour_net.params import ParameterError
 
-from .simulated_antenna import SimulatedAntenna, command_velocity
+from .simulated_antenna import SimulatedAntenna
 
 WARN_EVERY_S = 2.0
 FIRST_FRAME_RESEND_S = 0.5

@@ -11,11 +11,13 @@ node is not told where the object is, unlike the offline tracers, which aim the 
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 
 from contour_net.actuation import checked_velocity
+from contour_net.antenna import AntennaModel
 from contour_net.resources import ClosesOnExit
 from contour_net.shapes import RECOGNITION_SHAPES, WORLD_SHAPES, check_dims
 
@@ -49,24 +51,66 @@ def pick_shape(dims: int, shape: str, rng: np.random.Generator) -> str:
     return shape
 
 
-def scene_for(dims: int, shape: str, seed: int):
+def scene_for(dims: int, shape: str, seed: int, free_start_s: float = 0.0):
     """(shape, scene) that sim_node builds for these parameters: the paper's randomisation,
-    with the start beside the object on the phase-0 heading (module docstring)."""
+    with the start beside the object on the phase-0 heading (module docstring).
+
+    free_start_s > 0 (3D): the start is moved back along the path a phase-0 CPG with Table 1's
+    parameters takes in free space, so the first contact comes after about that many seconds of
+    free motion, as a real antenna started away from the object has (a contact sensor that
+    learns the free-motion current needs them)."""
     rng = np.random.default_rng(seed)
     shape = pick_shape(dims, shape, rng)
     if dims == 2:
         return shape, random_planar_start(shape, rng, heading=UNAIMED_HEADING_2D)
+    if free_start_s > 0:
+        return shape, _free_start_scene(shape, rng, free_start_s)
     return shape, random_scene(shape, rng, bearing=UNAIMED_BEARING_3D)
+
+
+def _free_start_scene(shape: str, rng: np.random.Generator, free_start_s: float, attempts: int = 200):
+    """A paper scene whose aimed point the free CPG path reaches after ``free_start_s``; drawn
+    again until the first contact on that path comes between 0.7 and 1.3 times that."""
+    from contour_net.controller import ContourNetController
+    from contour_net.params import default_params
+
+    from .world3d import AntennaWorld
+    params = default_params(3)
+    steps = int(round(1.3 * free_start_s / params.dt))
+    controller = ContourNetController(params, 1)
+    path = [np.zeros(2)]
+    for _ in range(steps):
+        path.append(path[-1] + params.dt * controller.step(np.zeros(1, bool)).velocity[0])
+    reach = path[int(round(free_start_s / params.dt))]
+    for _attempt in range(attempts):
+        scene = random_scene(shape, rng)
+        start = np.asarray(scene.aim) - reach
+        if np.any(np.abs(start) > 0.9 * AntennaModel().joint_limit):
+            continue
+        candidate = dataclasses.replace(scene, joints=tuple(start))
+        world = None
+        try:
+            world = AntennaWorld([candidate], dt=params.dt, scenes_per_client=1)
+            hits = world.shaft_hits(np.zeros(len(path), int), start + np.array(path))
+        except ValueError:                          # the start itself is blocked
+            continue
+        finally:
+            if world is not None:
+                world.close()
+        first = int(np.argmax(hits.hit)) if hits.hit.any() else None
+        if first is not None and 0.7 * free_start_s <= first * params.dt:
+            return candidate
+    raise RuntimeError(f'no {shape} scene with {free_start_s} s of free motion found in {attempts} draws')
 
 
 class SimulatedAntenna(ClosesOnExit):
     """One antenna against one object, stepped by joint velocity commands."""
 
-    def __init__(self, dims: int, shape: str, seed: int, dt: float):
+    def __init__(self, dims: int, shape: str, seed: int, dt: float, free_start_s: float = 0.0):
         if not (np.isfinite(dt) and dt > 0):
             raise ValueError(f'dt must be > 0, got {dt!r}')
         self.dims = dims
-        self.shape, self.scene = scene_for(dims, shape, seed)
+        self.shape, self.scene = scene_for(dims, shape, seed, free_start_s)
         self.dt = float(dt)
         self.step_count = 0
         if dims == 2:
@@ -107,21 +151,3 @@ class SimulatedAntenna(ClosesOnExit):
     def close(self) -> None:
         self.world.close()
 
-
-def command_velocity(names, velocity, joint_names) -> np.ndarray:
-    """The (2,) joint velocity of a command, or ValueError saying why it must not be applied.
-
-    names may be empty (velocities in joint order) or must name exactly the antenna's joints,
-    in any order; a velocity that is not two finite numbers is refused.
-    """
-    velocity = np.asarray(list(velocity), dtype=float)
-    if velocity.shape != (len(joint_names),):
-        raise ValueError(f'expected {len(joint_names)} velocities, got {velocity.size}')
-    if not np.all(np.isfinite(velocity)):
-        raise ValueError(f'velocity not finite: {velocity.tolist()}')
-    names = list(names)
-    if names:
-        if sorted(names) != sorted(joint_names) or len(set(names)) != len(names):
-            raise ValueError(f'joint names {names} do not match {list(joint_names)}')
-        velocity = velocity[[names.index(j) for j in joint_names]]
-    return velocity

@@ -41,7 +41,7 @@ class ContactNode(Node):
             self.antenna = AntennaModel(length=s['antenna_length'])
         except ValueError as exc:
             raise ParameterError('on_sigma', str(exc)) from None
-        self.sensor = CurrentContactSensor(s['calibration_periods'], rule)
+        self.sensor = CurrentContactSensor(s['calibration_periods'], rule, s['velocity_deadband'])
         specs = {spec.name: spec for spec in CONTACT_NODE_SETTINGS}
         self.add_on_set_parameters_callback(
             refuse_or_accept(specs, lambda changes: refuse_fixed_changes(changes, self.settings, ())))
@@ -64,6 +64,9 @@ class ContactNode(Node):
         position, velocity, current = values
         was_calibrated = self.sensor.calibrated
         contact = self.sensor.update(stamp_to_ns(msg.header.stamp) * 1e-9, velocity, current)
+        if self.sensor.calibration_problem and not self.sensor.calibrated:
+            self.get_logger().warning(f'still calibrating: {self.sensor.calibration_problem}',
+                                      throttle_duration_sec=WARN_EVERY_S)
         if self.sensor.calibrated and not was_calibrated:
             noise = ', '.join(f'{n:.3g}' for n in self.sensor.detector.model.noise)
             self.get_logger().info(f'free-motion current model fitted; noise {noise} A')

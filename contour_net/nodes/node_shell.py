@@ -38,13 +38,16 @@ CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=Rel
 _TYPES = {float: ParameterType.PARAMETER_DOUBLE, bool: ParameterType.PARAMETER_BOOL,
           int: ParameterType.PARAMETER_INTEGER, str: ParameterType.PARAMETER_STRING,
           list: ParameterType.PARAMETER_STRING_ARRAY}
+_ARRAY_TYPES = {str: ParameterType.PARAMETER_STRING_ARRAY, int: ParameterType.PARAMETER_INTEGER_ARRAY,
+                float: ParameterType.PARAMETER_DOUBLE_ARRAY}
 
 
 def descriptor_for(spec) -> ParameterDescriptor:
     text = spec.description + (f' [{spec.unit}]' if spec.unit else '')
     if spec.choices:
         text += f'; one of: {", ".join(spec.choices)}'
-    descriptor = ParameterDescriptor(name=spec.name, type=_TYPES[spec.kind], description=text)
+    kind = _ARRAY_TYPES[spec.element] if spec.kind is list else _TYPES[spec.kind]
+    descriptor = ParameterDescriptor(name=spec.name, type=kind, description=text)
     if spec.kind is float and spec.low is not None and spec.high is not None:
         descriptor.floating_point_range = [FloatingPointRange(from_value=float(spec.low),
                                                               to_value=float(spec.high), step=0.0)]
@@ -55,7 +58,9 @@ def descriptor_for(spec) -> ParameterDescriptor:
 
 def _from_ros(spec, value):
     """ROS cannot type an empty list: `-p topics:=[]` or `topics: []` arrives as 'not set' (None)."""
-    return [] if value is None and spec.kind is list else value
+    if spec.kind is list:
+        return [] if value is None else list(value)       # numeric arrays arrive as array.array
+    return value
 
 
 def declare(node, specs, defaults: dict) -> dict:
@@ -163,6 +168,9 @@ def run(node_class, args=None, executor_class=None) -> int:
     issue 11). ``spin_once`` returns at least every ``STOP_POLL_S``, so a stop is acted on
     within that, whatever the executor is waiting for. A stop that lands during construction
     is acted on when the node is built.
+
+    A node ends itself by setting ``exit_code`` (a driver that lost its hardware: 1); a node
+    class lists the errors that mean "cannot start here" in ``START_REFUSALS`` (exit 2 too).
     """
     with StopSignals() as stop:
         if stop.requested:                  # held during start-up and imports: never started
@@ -172,13 +180,14 @@ def run(node_class, args=None, executor_class=None) -> int:
             try:
                 executor_class = executor_class or node_executor_class()
                 node = node_class()
-            except (ParameterError, ParamsFileError, ValueError, OSError) as exc:
+            except (ParameterError, ParamsFileError, ValueError, OSError,
+                    *getattr(node_class, 'START_REFUSALS', ())) as exc:
                 print(f'[{node_class.NODE_NAME}] refused to start: {exc}', file=sys.stderr, flush=True)
                 return 2
             executor = executor_class(context=node.context)
             executor.add_node(node)
             try:
-                while not stop.requested and node.context.ok():
+                while not stop.requested and node.context.ok() and getattr(node, 'exit_code', None) is None:
                     executor.spin_once(timeout_sec=STOP_POLL_S)
             except ExternalShutdownException:
                 pass                        # the context was shut down from inside (a node's own stop)
@@ -187,4 +196,4 @@ def run(node_class, args=None, executor_class=None) -> int:
                 node.destroy_node()
         finally:
             rclpy.try_shutdown()
-    return 0
+    return getattr(node, 'exit_code', None) or 0

@@ -1,0 +1,18 @@
+# dynamixel_emulator (sim_bridge.emulator_node): two emulated X-series servos on a pseudo-terminal,
+# moving the PyBullet 3D antenna. Test equipment for dynamixel_node. Defaults of
+# contour_net/node_settings.py; msg_docs/README.md ("Hardware in the loop") explains each.
+dynamixel_emulator:
+  ros__parameters:
+    shape: random                               # object; random: one of the 3D recognition shapes
+    seed: -1                                    # scene randomisation; -1: a fresh random seed
+    free_start: 4.0                             # about this long of free motion before the first contact [s]
+    link: out/dynamixel_bus                     # symlink to the pseudo-terminal: the port dynamixel_node opens
+    ids: [1, 2]                                 # the two servos' ids, alpha then beta
+    zero_offsets: [2048, 1024]                  # Present Position at joint angle 0, per servo (how the horns are mounted)
+    directions: [1, -1]                         # +1 or -1 per servo: the sign from servo ticks to joint angle
+    write_log: ''                               # a file to log every write on the bus to (JSON lines); empty: none
+    silent_servo: 0                             # fault: this servo stops answering silent_after s after torque on; 0: none
+    silent_after: 0.0                           # when silent_servo goes silent [s]
+    overload_servo: 0                           # fault: this servo latches an overload error overload_after s after torque on; 0: none
+    overload_after: 0.0                         # when overload_servo fails [s]
+    frame_id: antenna_base                      # frame of the object marker

@@ -1,0 +1,19 @@
+# dynamixel_node: the antenna's two Dynamixel X-series servos (protocol 2.0, velocity mode).
+# Defaults of contour_net/node_settings.py; msg_docs/README.md ("Real antenna") explains each.
+dynamixel_node:
+  ros__parameters:
+    port: /dev/ttyUSB0                          # the serial port of the servo bus (U2D2 or similar)
+    baud_rate: 1000000                          # the servos' Baud Rate setting (1000000: code 3)
+    ids: [1, 2]                                 # the servo ids of the two joints, in joint_names order
+    joint_names: [alpha, beta]                  # the two joints, Table 1 order
+    rate: 50.0                                  # control periods per second: one sync read, one joint state [Hz]
+    zero_offsets: [2048, 2048]                  # Present Position of each servo at joint angle 0 [4096 per turn]
+    directions: [1, 1]                          # +1 or -1 per servo: the sign from servo ticks to joint angle
+    joint_lower: [-1.0, -1.0]                   # lower joint limits [rad]: not driven further down there (torque off)
+    joint_upper: [1.0, 1.0]                     # upper joint limits [rad]: not driven further up there (torque off)
+    max_joint_velocity: 0.5                     # each commanded joint velocity is clamped to +-this [rad/s]
+    command_timeout: 0.2                        # no command for this long: zero velocity, torque off until commands resume [s]
+    command_interface: joint_state              # joint_state: JointState on antenna/joint_commands; ros2_control: Float64MultiArray on command_topic
+    command_topic: velocity_controller/commands # ros2_control only: the velocity command topic
+    max_missed_reads: 3                         # sync reads in a row a servo may miss before it counts as lost (torque off, exit 1)
+    frame_id: antenna_base                      # frame of the joint states

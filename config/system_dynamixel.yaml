@@ -1,0 +1,32 @@
+# A real antenna on two Dynamixel X-series servos: dynamixel_node, contact from the motor
+# currents (contact_node), the CPG and the classifier. Set port, ids, zero_offsets, directions
+# and joint limits in dynamixel_node.yaml (README, "Real antenna"); start with the antenna
+# pointing away from any object (contact_node learns the free-motion current in the first 5 s):
+#   contour-net up config/system_dynamixel.yaml      (Ctrl-C stops it; torque goes off)
+# The same system on an emulated bus, without hardware: system_dynamixel_emulated.yaml.
+system:
+  name: contour_net_dynamixel
+  log_dir: out/logs
+  ready_timeout: 30.0
+  sigint_timeout: 5.0
+  sigterm_timeout: 5.0
+nodes:
+  - name: classifier_node
+    module: contour_net.nodes.classifier_node
+    params_files: [real_antenna.yaml]
+    required: true
+  - name: contact_node
+    module: contour_net.nodes.contact_node
+    params_files: [contact_node.yaml]
+    after: [classifier_node]
+    required: true
+  - name: cpg_node
+    module: contour_net.nodes.cpg_node
+    params_files: [contour_net_3d.yaml, real_antenna.yaml]
+    after: [classifier_node, contact_node]
+    required: true
+  - name: dynamixel_node
+    module: contour_net.hardware.dynamixel_node
+    params_files: [dynamixel_node.yaml]
+    after: [cpg_node]
+    required: true

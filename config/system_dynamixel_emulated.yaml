@@ -1,0 +1,43 @@
+# Hardware in the loop without hardware: the real driver (dynamixel_node, dynamixel-sdk) on an
+# emulated Dynamixel bus (a pseudo-terminal) whose servos move the PyBullet 3D antenna, contact
+# sensed from the motor currents (contact_node), the CPG and the classifier, all at real time:
+#   contour-net up config/system_dynamixel_emulated.yaml      (Ctrl-C stops it)
+# The same system on a real port: system_dynamixel.yaml.
+system:
+  name: contour_net_dynamixel_emulated
+  log_dir: out/logs
+  ready_timeout: 30.0
+  sigint_timeout: 5.0
+  sigterm_timeout: 5.0
+nodes:
+  - name: dynamixel_emulator
+    module: sim_bridge.emulator_node
+    params_files: [dynamixel_emulator.yaml]
+    required: true
+  - name: classifier_node
+    module: contour_net.nodes.classifier_node
+    params_files: [real_antenna.yaml]
+    parameters:
+      model: default
+    required: true
+  - name: contact_node
+    module: contour_net.nodes.contact_node
+    params_files: [contact_node.yaml]
+    parameters:
+      calibration_periods: 150                  # 3 s of the ~4 s of free motion the emulator starts with
+    after: [classifier_node]
+    required: true
+  - name: cpg_node
+    module: contour_net.nodes.cpg_node
+    params_files: [contour_net_3d.yaml, real_antenna.yaml]
+    after: [classifier_node, contact_node]
+    required: true
+  - name: dynamixel_node
+    module: contour_net.hardware.dynamixel_node
+    params_files: [dynamixel_node.yaml]
+    parameters:
+      port: out/dynamixel_bus                   # the emulator's link (relative to where contour-net up runs)
+      zero_offsets: [2048, 1024]                # as the emulator mounts its servos
+      directions: [1, -1]
+    after: [dynamixel_emulator, cpg_node]
+    required: true

@@ -1,0 +1,265 @@
+"""Two Dynamixel X-series servos as the antenna's joints, through the vendor's dynamixel-sdk (protocol 2.0).
+
+The ROS-free core of dynamixel_node: joint angles, velocities and currents in SI units out,
+joint velocities in, and the safety rules that keep the servos from hurting the antenna
+(``JointGuard``). Per control period the driver sends one SYNC_READ (Present Current, Velocity
+and Position of both servos: 10 bytes each from address 126) and one SYNC_WRITE (Goal Velocity).
+
+Mounting: joint angle = direction * (Present Position - zero) * 2 pi / 4096, so the servo's
+horn may sit at any tick for the antenna's straight-ahead pose and turn either way.
+"""
+from __future__ import annotations
+
+import math
+import termios
+from contextlib import contextmanager
+from dataclasses import dataclass
+
+import numpy as np
+
+# X-series control table (protocol 2.0; XM430/XL430/XH430 share these addresses)
+ADDR_MODEL_NUMBER, ADDR_OPERATING_MODE, ADDR_VELOCITY_LIMIT = 0, 11, 44
+ADDR_TORQUE_ENABLE, ADDR_HARDWARE_ERROR = 64, 70
+ADDR_GOAL_VELOCITY = 104
+ADDR_PRESENT = 126                      # Present Current (2), Present Velocity (4), Present Position (4)
+PRESENT_LENGTH = 10
+VELOCITY_MODE = 1
+VELOCITY_UNIT = 0.229 * 2 * math.pi / 60    # rad/s per velocity unit (0.229 rev/min)
+POSITION_UNIT = 2 * math.pi / 4096          # rad per position unit
+CURRENT_UNIT = 2.69e-3                      # A per current unit (XM430; the XL430 reports load instead)
+ALERT_BIT = 0x80                             # status error field: a hardware error is latched
+HARDWARE_ERROR_BITS = {0: 'input voltage', 2: 'overheating', 3: 'motor encoder', 4: 'electrical shock',
+                       5: 'overload'}
+STATUS_ERRORS = {1: 'result fail', 2: 'instruction error', 3: 'CRC error', 4: 'data range error',
+                 5: 'data length error', 6: 'data limit error', 7: 'access error'}
+X_SERIES_MODELS = {1020: 'XM430-W350', 1030: 'XM430-W210', 1060: 'XL430-W250', 1010: 'XH430-W350',
+                   1000: 'XH430-W210', 1120: 'XM540-W270', 1130: 'XM540-W150', 1200: 'XL330-M288',
+                   1190: 'XL330-M077', 1090: '2XL430-W250', 1160: '2XC430-W250', 1070: 'XC430-W150'}
+
+
+class DynamixelError(RuntimeError):
+    """The bus or a servo cannot be used; the message says which and why."""
+
+
+class PortLost(DynamixelError):
+    """The serial port failed under the driver (unplugged adapter, closed pseudo-terminal)."""
+
+
+class ServoSilent(DynamixelError):
+    def __init__(self, servo_id: int, detail: str):
+        super().__init__(f'servo {servo_id} stopped answering ({detail})')
+        self.servo_id = servo_id
+
+
+class ServoHardwareError(DynamixelError):
+    def __init__(self, servo_id: int, bits: int):
+        names = [name for bit, name in HARDWARE_ERROR_BITS.items() if bits & (1 << bit)] or ['unknown']
+        super().__init__(f'servo {servo_id} reports a hardware error: {", ".join(names)} (status 0x{bits:02x})')
+        self.servo_id, self.bits = servo_id, bits
+
+
+@dataclass(frozen=True)
+class ServoMount:
+    """Which servo is a joint and how its horn is mounted."""
+
+    servo_id: int
+    zero: int            # Present Position at joint angle 0 [position units]
+    direction: int       # +1 or -1
+
+    def __post_init__(self):
+        if not 0 <= self.servo_id <= 252:
+            raise ValueError(f'servo id must be 0-252, got {self.servo_id}')
+        if self.direction not in (1, -1):
+            raise ValueError(f'direction must be 1 or -1, got {self.direction}')
+
+
+@dataclass
+class JointReading:
+    position: np.ndarray     # rad
+    velocity: np.ndarray     # rad/s
+    current: np.ndarray      # A
+    alerts: list             # ids whose status had the hardware-error alert bit
+
+
+def _signed(value: int, bits: int) -> int:
+    return value - (1 << bits) if value >= 1 << (bits - 1) else value
+
+
+class DynamixelAntenna:
+    """The two joint servos on one port. Every failure raises DynamixelError naming the servo."""
+
+    def __init__(self, port: str, baud_rate: int, mounts: list):
+        import dynamixel_sdk as sdk      # the vendor's SDK (pyserial underneath)
+        self.sdk = sdk
+        if len(mounts) != 2 or len({m.servo_id for m in mounts}) != 2:
+            raise ValueError(f'the antenna needs two servos with different ids, got {[m.servo_id for m in mounts]}')
+        self.mounts = list(mounts)
+        self.ids = [m.servo_id for m in mounts]
+        self.port_name, self.baud_rate = port, int(baud_rate)
+        self.port = sdk.PortHandler(port)
+        self.packets = sdk.PacketHandler(2.0)
+        self.reader = sdk.GroupSyncRead(self.port, self.packets, ADDR_PRESENT, PRESENT_LENGTH)
+        self.writer = sdk.GroupSyncWrite(self.port, self.packets, ADDR_GOAL_VELOCITY, 4)
+        for servo_id in self.ids:
+            self.reader.addParam(servo_id)
+            self.writer.addParam(servo_id, bytes(4))
+        self.velocity_limit = {}            # id -> velocity units
+        self.models = {}
+        self.torque = {servo_id: False for servo_id in self.ids}
+        self.is_open = False
+
+    # --- start ---------------------------------------------------------------------------------
+    def open(self) -> None:
+        """Open the port and find both servos; refuse with the reason if anything is missing."""
+        try:
+            opened = self.port.openPort()
+        except Exception as exc:                              # pyserial's SerialException, OSError
+            raise DynamixelError(f'cannot open port {self.port_name}: {exc}') from None
+        if not opened or not self.port.setBaudRate(self.baud_rate):
+            raise DynamixelError(f'cannot open port {self.port_name} at {self.baud_rate} baud '
+                                 f'(a Dynamixel rate such as 57600 or 1000000 is needed)')
+        self.is_open = True
+        for servo_id in self.ids:
+            with self._port():
+                model, result, error = self.packets.ping(self.port, servo_id)
+            if result != self.sdk.COMM_SUCCESS:
+                raise DynamixelError(f'servo {servo_id} does not answer on {self.port_name} at {self.baud_rate} baud '
+                                     f'({self.packets.getTxRxResult(result)}): check its id, baud rate and power')
+            self.models[servo_id] = X_SERIES_MODELS.get(model, f'model {model}')
+            if model not in X_SERIES_MODELS:
+                raise DynamixelError(f'servo {servo_id} is a model {model}, not an X-series servo this driver knows')
+            if error & ALERT_BIT:
+                raise ServoHardwareError(servo_id, self._read(servo_id, ADDR_HARDWARE_ERROR, 1))
+
+    def configure(self) -> None:
+        """Torque off, velocity operating mode, and the servos' own velocity limits read back."""
+        for servo_id in self.ids:
+            self._write(servo_id, ADDR_TORQUE_ENABLE, 1, 0)
+            self.torque[servo_id] = False
+            self._write(servo_id, ADDR_OPERATING_MODE, 1, VELOCITY_MODE)
+            self.velocity_limit[servo_id] = self._read(servo_id, ADDR_VELOCITY_LIMIT, 4)
+
+    # --- each period ---------------------------------------------------------------------------
+    @contextmanager
+    def _port(self):
+        """The serial layer's own errors (pyserial's, termios's) as PortLost naming the port."""
+        try:
+            yield
+        except (OSError, termios.error) as exc:
+            raise PortLost(f'port {self.port_name} failed: {exc}') from None
+
+    def read(self) -> JointReading:
+        """One SYNC_READ of both servos; ServoSilent names the first one that did not answer."""
+        with self._port():
+            return self._read_present()
+
+    def _read_present(self) -> JointReading:
+        result = self.reader.txPacket()
+        if result != self.sdk.COMM_SUCCESS:
+            raise DynamixelError(f'sync read not sent on {self.port_name}: {self.packets.getTxRxResult(result)}')
+        position, velocity, current, alerts = np.zeros(2), np.zeros(2), np.zeros(2), []
+        for j, mount in enumerate(self.mounts):
+            data, result, error = self.packets.readRx(self.port, mount.servo_id, PRESENT_LENGTH)
+            if result != self.sdk.COMM_SUCCESS:
+                raise ServoSilent(mount.servo_id, self.packets.getTxRxResult(result))
+            raw = bytes(data)
+            current[j] = mount.direction * _signed(int.from_bytes(raw[0:2], 'little'), 16) * CURRENT_UNIT
+            velocity[j] = mount.direction * _signed(int.from_bytes(raw[2:6], 'little'), 32) * VELOCITY_UNIT
+            ticks = _signed(int.from_bytes(raw[6:10], 'little'), 32)
+            position[j] = mount.direction * (ticks - mount.zero) * POSITION_UNIT
+            if error & ALERT_BIT:
+                alerts.append(mount.servo_id)
+        return JointReading(position, velocity, current, alerts)
+
+    def goal_units(self, velocity) -> list:
+        """Joint velocities [rad/s] as Goal Velocity units, each within its servo's Velocity Limit."""
+        units = []
+        for mount, v in zip(self.mounts, velocity):
+            limit = self.velocity_limit.get(mount.servo_id, 0)
+            units.append(int(np.clip(round(mount.direction * float(v) / VELOCITY_UNIT), -limit, limit)))
+        return units
+
+    def write_velocity(self, velocity) -> None:
+        """One SYNC_WRITE of Goal Velocity (no answer comes: a sync write has no status)."""
+        velocity = np.asarray(velocity, float)
+        if velocity.shape != (2,) or not np.all(np.isfinite(velocity)):
+            raise ValueError(f'joint velocity must be two finite numbers, got {velocity.tolist()}')
+        for servo_id, units in zip(self.ids, self.goal_units(velocity)):
+            self.writer.changeParam(servo_id, (units % (1 << 32)).to_bytes(4, 'little'))
+        with self._port():
+            result = self.writer.txPacket()
+        if result != self.sdk.COMM_SUCCESS:
+            raise DynamixelError(f'sync write not sent on {self.port_name}: {self.packets.getTxRxResult(result)}')
+
+    def set_torque(self, servo_id: int, on: bool) -> None:
+        self._write(servo_id, ADDR_TORQUE_ENABLE, 1, int(on))
+        self.torque[servo_id] = bool(on)
+
+    def hardware_error(self, servo_id: int) -> ServoHardwareError:
+        return ServoHardwareError(servo_id, self._read(servo_id, ADDR_HARDWARE_ERROR, 1))
+
+    # --- stop ----------------------------------------------------------------------------------
+    def torque_off_all(self, skip=()) -> list:
+        """Best effort, servo by servo: zero velocity and torque off; the ids that confirmed it."""
+        done = []
+        for servo_id in self.ids:
+            if servo_id in skip or not self.is_open:
+                continue
+            try:
+                self._write(servo_id, ADDR_TORQUE_ENABLE, 1, 0)
+                self.torque[servo_id] = False
+                done.append(servo_id)
+            except DynamixelError:
+                pass
+        return done
+
+    def close(self) -> None:
+        if self.is_open:
+            self.is_open = False
+            try:
+                self.port.closePort()
+            except (OSError, termios.error):
+                pass                        # the port is gone already: nothing left to close
+
+    # --- one servo -----------------------------------------------------------------------------
+    def _write(self, servo_id: int, address: int, size: int, value: int) -> None:
+        write = {1: self.packets.write1ByteTxRx, 2: self.packets.write2ByteTxRx, 4: self.packets.write4ByteTxRx}[size]
+        with self._port():
+            result, error = write(self.port, servo_id, address, value % (1 << (8 * size)))
+        self._check(servo_id, f'write of {value} at address {address}', result, error)
+
+    def _read(self, servo_id: int, address: int, size: int) -> int:
+        read = {1: self.packets.read1ByteTxRx, 2: self.packets.read2ByteTxRx, 4: self.packets.read4ByteTxRx}[size]
+        with self._port():
+            value, result, error = read(self.port, servo_id, address)
+        self._check(servo_id, f'read at address {address}', result, error & ~ALERT_BIT)
+        return _signed(int(value), 8 * size)
+
+    def _check(self, servo_id: int, what: str, result: int, error: int) -> None:
+        if result != self.sdk.COMM_SUCCESS:
+            raise ServoSilent(servo_id, f'{what}: {self.packets.getTxRxResult(result)}')
+        number = error & ~ALERT_BIT
+        if number:
+            raise DynamixelError(f'servo {servo_id} refused the {what}: {STATUS_ERRORS.get(number, number)}')
+
+
+class JointGuard:
+    """The command rules between the CPG and the servos: clamp to +-max velocity, and no motion
+    past a joint limit: a joint at its limit commanded further out gets zero velocity and its
+    torque off (``allowed`` False) until a command moves it back inside."""
+
+    def __init__(self, lower, upper, max_velocity: float):
+        self.lower, self.upper = np.asarray(lower, float), np.asarray(upper, float)
+        if self.lower.shape != (2,) or self.upper.shape != (2,) or not np.all(self.lower < self.upper):
+            raise ValueError(f'joint limits need lower < upper for both joints, got {self.lower.tolist()}, '
+                             f'{self.upper.tolist()}')
+        if not (math.isfinite(max_velocity) and max_velocity > 0):
+            raise ValueError(f'max_joint_velocity must be > 0, got {max_velocity!r}')
+        self.max_velocity = float(max_velocity)
+
+    def apply(self, position, velocity):
+        """(velocity to send, per-joint torque allowed) for a checked command at ``position``."""
+        velocity = np.clip(np.asarray(velocity, float), -self.max_velocity, self.max_velocity)
+        position = np.asarray(position, float)
+        outward = ((position >= self.upper) & (velocity > 0)) | ((position <= self.lower) & (velocity < 0))
+        return np.where(outward, 0.0, velocity), ~outward

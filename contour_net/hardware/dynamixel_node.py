@@ -1,0 +1,204 @@
+"""dynamixel_node: the antenna's two Dynamixel X-series servos as a ROS driver (protocol 2.0, velocity mode).
+
+Each period (``rate``, 50 Hz by default) one sync read of Present Current, Velocity and
+Position, published as ``antenna/joint_states`` (position [rad], velocity [rad/s], effort =
+motor current [A]). Commands (``antenna/joint_commands`` JointState, or with
+``command_interface: ros2_control`` a Float64MultiArray on ``command_topic``) go to the bus at
+once as one sync write of Goal Velocity, after the checks: NaN/inf, wrong length or wrong
+joint names are dropped; each velocity is clamped to ``max_joint_velocity``; a joint at its
+limit commanded further out gets zero and its torque off.
+
+Torque is on only while the node runs and commands come: on with the first command, off on
+SIGINT/SIGTERM and on any exit, off after ``command_timeout`` without a command (on again
+with the next one), and off on
+the others when a servo stops answering or reports a hardware error; then the node logs an
+error naming the servo (and the error bits) and exits 1. A missing port or servo is refused at
+start (exit 2). contour_net.hardware.dynamixel has the bus; msg_docs/README.md the topics.
+"""
+from __future__ import annotations
+
+if __name__ == '__main__':        # run as a program: a stop during the imports below ends it quietly
+    from contour_net.stop_signals import leave_quietly_on_stop
+    leave_quietly_on_stop()
+
+import time
+
+import numpy as np
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from ..actuation import command_velocity
+from ..node_settings import DYNAMIXEL_NODE_SETTINGS, defaults
+from ..nodes.node_shell import CONTROL_QOS, declare, refuse_fixed_changes, refuse_or_accept, run, say_on_exit
+from ..params import ParameterError
+from .dynamixel import DynamixelAntenna, DynamixelError, JointGuard, ServoMount, ServoSilent
+
+WARN_EVERY_S = 2.0
+
+
+class DynamixelNode(Node):
+    NODE_NAME = 'dynamixel_node'
+    START_REFUSALS = (DynamixelError,)
+
+    def __init__(self, **node_options):
+        super().__init__(self.NODE_NAME, **node_options)
+        s = self.settings = declare(self, DYNAMIXEL_NODE_SETTINGS, defaults(DYNAMIXEL_NODE_SETTINGS))
+        try:
+            mounts = [ServoMount(i, z, d) for i, z, d in zip(s['ids'], s['zero_offsets'], s['directions'])]
+            self.guard = JointGuard(s['joint_lower'], s['joint_upper'], s['max_joint_velocity'])
+        except ValueError as exc:
+            raise ParameterError('ids' if 'id' in str(exc) else 'joint_lower', str(exc)) from None
+        specs = {spec.name: spec for spec in DYNAMIXEL_NODE_SETTINGS}
+        self.add_on_set_parameters_callback(
+            refuse_or_accept(specs, lambda changes: refuse_fixed_changes(changes, self.settings, ())))
+        self.exit_code = None
+        self.bus = DynamixelAntenna(s['port'], s['baud_rate'], mounts)
+        try:
+            self.bus.open()
+            self.bus.configure()
+            self.reading = self.bus.read()
+            self.bus.write_velocity(np.zeros(2))      # torque comes on with the first command
+        except BaseException:
+            self._release_bus()
+            raise
+        self.state_pub = self.create_publisher(JointState, 'antenna/joint_states', CONTROL_QOS)
+        if s['command_interface'] == 'ros2_control':
+            self.create_subscription(Float64MultiArray, s['command_topic'], self._on_array_command, CONTROL_QOS)
+        else:
+            self.create_subscription(JointState, 'antenna/joint_commands', self._on_joint_command, CONTROL_QOS)
+        self.command = np.zeros(2)
+        self.last_command_s = time.monotonic()
+        self.sent = np.zeros(2)
+        self.idle = True                        # torque off: no command yet, or the watchdog fired
+        self.missed = {servo_id: 0 for servo_id in self.bus.ids}
+        self.periods, self.commands, self.dropped = 0, 0, 0
+        self.tick_times = []
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.timer = self.create_timer(1.0 / s['rate'], self._on_period, clock=steady)
+        models = ', '.join(f'{i}: {self.bus.models[i]}' for i in self.bus.ids)
+        self.get_logger().info(f'servos {models} on {s["port"]} at {s["baud_rate"]} baud, velocity mode, '
+                               f'{s["rate"]:g} Hz; torque off until the first command')
+
+    # -- commands -----------------------------------------------------------------------------
+    def _on_joint_command(self, msg: JointState) -> None:
+        self._apply(lambda: command_velocity(msg.name, msg.velocity, self.settings['joint_names']))
+
+    def _on_array_command(self, msg: Float64MultiArray) -> None:
+        self._apply(lambda: command_velocity((), msg.data, self.settings['joint_names']))
+
+    def _apply(self, checked) -> None:
+        if self.exit_code is not None:
+            return
+        try:
+            velocity = checked()
+        except ValueError as exc:
+            self.dropped += 1
+            self.get_logger().warning(f'dropped a command: {exc} ({self.dropped} so far)',
+                                      throttle_duration_sec=WARN_EVERY_S)
+            return
+        self.command, self.last_command_s = velocity, time.monotonic()
+        self.commands += 1
+        if self.idle:
+            self.idle = False
+            self.get_logger().info('commands resumed: torque on' if self.commands > 1 else 'first command: torque on')
+        self._drive()
+
+    def _drive(self) -> None:
+        """Send the command through the guard, with each servo's torque as the guard allows."""
+        try:
+            velocity, allowed = self.guard.apply(self.reading.position, self.command)
+            for servo_id, ok in zip(self.bus.ids, allowed):
+                if self.bus.torque[servo_id] != bool(ok):
+                    self.bus.set_torque(servo_id, bool(ok))
+                    if not ok:
+                        self.get_logger().warning(f'servo {servo_id} at its joint limit: torque off until '
+                                                  'commanded back', throttle_duration_sec=WARN_EVERY_S)
+            self.bus.write_velocity(velocity)
+            self.sent = velocity
+        except DynamixelError as exc:
+            self._fail(exc)
+
+    # -- the period -----------------------------------------------------------------------------
+    def _on_period(self) -> None:
+        if self.exit_code is not None:
+            return
+        self.tick_times.append(time.monotonic())
+        try:
+            reading = self.bus.read()
+        except ServoSilent as exc:
+            self.missed[exc.servo_id] += 1
+            if self.missed[exc.servo_id] >= self.settings['max_missed_reads']:
+                self._fail(exc)
+            return
+        except DynamixelError as exc:
+            self._fail(exc)
+            return
+        self.missed = dict.fromkeys(self.missed, 0)
+        if reading.alerts:
+            try:
+                error = self.bus.hardware_error(reading.alerts[0])
+            except DynamixelError as exc:
+                error = exc
+            self._fail(error)
+            return
+        self.reading = reading
+        self.periods += 1
+        msg = JointState(name=self.settings['joint_names'], position=reading.position.tolist(),
+                         velocity=reading.velocity.tolist(), effort=reading.current.tolist())
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.frame_id = self.settings['frame_id']
+        self.state_pub.publish(msg)
+        silent = time.monotonic() - self.last_command_s
+        if not self.idle and silent > self.settings['command_timeout']:
+            self.idle = True
+            self.command = np.zeros(2)
+            self.bus.write_velocity(np.zeros(2))
+            off = self.bus.torque_off_all()
+            self.get_logger().warning(f'no command for {silent:.2f} s (command_timeout '
+                                      f'{self.settings["command_timeout"]:g} s): torque off on servos {off}')
+        elif not self.idle:
+            _, allowed = self.guard.apply(reading.position, self.command)
+            if not np.all(allowed) or any(not self.bus.torque[i] for i in self.bus.ids):
+                self._drive()                   # a limit reached or left since the last command
+
+    def _fail(self, error: Exception) -> None:
+        """Torque off every servo that still answers, say which failed and why, and end with exit 1."""
+        lost = getattr(error, 'servo_id', None)
+        off = self.bus.torque_off_all(skip=() if lost is None else (lost,))
+        self.get_logger().error(f'{error}; torque off on servos {off}; stopping')
+        self.exit_code = 1
+
+    # -- the end ----------------------------------------------------------------------------------
+    def period_stats(self) -> dict:
+        """Control period statistics from the timer's start times (p50, p99, max in s)."""
+        if len(self.tick_times) < 3:
+            return {}
+        periods = np.diff(self.tick_times)
+        return {'periods': len(periods), 'p50': float(np.percentile(periods, 50)),
+                'p99': float(np.percentile(periods, 99)), 'max': float(periods.max())}
+
+    def _release_bus(self) -> list:
+        off = []
+        if self.bus.is_open:
+            off = self.bus.torque_off_all()
+            self.bus.close()
+        return off
+
+    def destroy_node(self):
+        off = self._release_bus()
+        stats = self.period_stats()
+        timing = (f'; period p50 {stats["p50"] * 1e3:.1f} ms, p99 {stats["p99"] * 1e3:.1f} ms, '
+                  f'max {stats["max"] * 1e3:.1f} ms') if stats else ''
+        say_on_exit(self, f'torque off on servos {off}; {self.periods} periods, {self.commands} commands, '
+                          f'{self.dropped} dropped{timing}')
+        return super().destroy_node()
+
+
+def main(args=None) -> int:
+    return run(DynamixelNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

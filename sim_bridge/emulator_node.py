@@ -1,0 +1,100 @@
+"""dynamixel_emulator: hardware in the loop without hardware: an emulated Dynamixel bus as a ROS process.
+
+Opens a pseudo-terminal, links it at ``link`` (``out/dynamixel_bus``), and serves protocol 2.0
+for two X-series servos that move the PyBullet 3D antenna in real time
+(sim_bridge.dynamixel_emulator, test equipment that shares no code with the driver). Start
+dynamixel_node on ``port: <link>`` once this node is up (the supervisor's ``after``): the link
+exists before the node joins the ROS graph.
+
+Publishes the object (``antenna/object_marker``, latched, as sim_node does) and, for
+measurements only, ``emulator/true_contact`` (std_msgs/Bool at 50 Hz: did the world report a
+contact since the last message); nothing on the robot's path may use the latter.
+"""
+from __future__ import annotations
+
+if __name__ == '__main__':        # run as a program: a stop during the imports below ends it quietly
+    from contour_net.stop_signals import leave_quietly_on_stop
+    leave_quietly_on_stop()
+
+import os
+
+import numpy as np
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.time import Time
+from std_msgs.msg import Bool
+from visualization_msgs.msg import Marker
+
+from contour_net.node_settings import EMULATOR_NODE_SETTINGS, defaults
+from contour_net.nodes.markers import mesh_marker
+from contour_net.nodes.node_shell import (CONTROL_QOS, LATCHED_QOS, declare, refuse_fixed_changes, refuse_or_accept,
+                                          run, say_on_exit)
+from contour_net.params import ParameterError
+
+from .dynamixel_emulator import TICK_S, EmulatedAntennaBus, EmulatedServo, Faults, WriteLog
+from .simulated_antenna import SimulatedAntenna
+
+TRUE_CONTACT_PERIOD_S = 0.02
+# On a stop, serve on until the driver has closed the port (its torque-off writes land), at most this.
+DRIVER_CLOSE_WAIT_S = 3.0
+
+
+class EmulatorNode(Node):
+    NODE_NAME = 'dynamixel_emulator'
+
+    def __init__(self, **node_options):
+        super().__init__(self.NODE_NAME, **node_options)
+        s = self.settings = declare(self, EMULATOR_NODE_SETTINGS, defaults(EMULATOR_NODE_SETTINGS))
+        specs = {spec.name: spec for spec in EMULATOR_NODE_SETTINGS}
+        self.add_on_set_parameters_callback(
+            refuse_or_accept(specs, lambda changes: refuse_fixed_changes(changes, self.settings, ())))
+        if any(d not in (1, -1) for d in s['directions']) or len(set(s['ids'])) != 2:
+            raise ParameterError('directions', f'need two different ids and directions of +-1, got ids {s["ids"]}, '
+                                 f'directions {s["directions"]}')
+        seed = s['seed'] if s['seed'] >= 0 else int.from_bytes(os.urandom(4), 'little') >> 1
+        try:
+            self.antenna = SimulatedAntenna(3, s['shape'], seed, TICK_S, free_start_s=s['free_start'])
+        except (ValueError, RuntimeError) as exc:
+            raise ParameterError('shape', str(exc)) from None
+        faults = Faults(silent_after={s['silent_servo']: s['silent_after']} if s['silent_servo'] else {},
+                        overload_after={s['overload_servo']: s['overload_after']} if s['overload_servo'] else {})
+        servos = [EmulatedServo(i, z, d) for i, z, d in zip(s['ids'], s['zero_offsets'], s['directions'])]
+        self.bus = EmulatedAntennaBus(self.antenna, servos, faults=faults, log=WriteLog(s['write_log'] or None),
+                                      seed=seed)
+        link = s['link']
+        if os.path.dirname(link):
+            os.makedirs(os.path.dirname(link), exist_ok=True)
+        port = self.bus.open(link)
+        self.bus.start()
+        self.object_pub = self.create_publisher(Marker, 'antenna/object_marker', LATCHED_QOS)
+        vertices, triangles = self.antenna.scene.mesh()
+        self.object_pub.publish(mesh_marker(vertices, triangles, s['frame_id'], Time().to_msg()))
+        self.contact_pub = self.create_publisher(Bool, 'emulator/true_contact', CONTROL_QOS)
+        self.contact_ticks_seen = 0
+        self.create_timer(TRUE_CONTACT_PERIOD_S, self._publish_true_contact,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        scene = self.antenna.scene
+        self.get_logger().info(f'emulated servos {s["ids"]} on {port} ({self.bus.slave_path}); '
+                               f'scene: {self.antenna.shape}, scale {scene.scale:.3f}, position '
+                               f'{np.round(scene.position, 2).tolist()}, seed {seed}')
+
+    def _publish_true_contact(self) -> None:
+        ticks = self.bus.contact_ticks
+        self.contact_pub.publish(Bool(data=ticks > self.contact_ticks_seen))
+        self.contact_ticks_seen = ticks
+
+    def destroy_node(self):
+        self.bus.stop(linger_s=DRIVER_CLOSE_WAIT_S)
+        writes = len(self.bus.log.entries)
+        self.antenna.close()
+        say_on_exit(self, f'bus closed after {self.bus.ticks} ticks, {writes} writes, '
+                          f'{self.bus.contact_ticks} contact ticks')
+        return super().destroy_node()
+
+
+def main(args=None) -> int:
+    return run(EmulatorNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
