@@ -9,6 +9,8 @@ import dataclasses
 import json
 import sys
 
+import yaml
+
 from .npzio import NpzFileError
 from .params import ContourNetParams, ParameterError, ParamsFileError, default_params
 from .shapes import RECOGNITION_SHAPES, WORLD_SHAPES
@@ -283,10 +285,31 @@ def cmd_demo(args) -> int:
     return run_demo(seed=args.seed, out_dir=args.out_dir, timeout=args.timeout)
 
 
+def parameter_overrides(settings) -> dict:
+    """``NODE.NAME:=VALUE`` strings as {node: {name: value}}; VALUE is YAML, as after ``-p``."""
+    overrides = {}
+    for setting in settings or ():
+        target, sep, text = setting.partition(':=')
+        node, dot, name = target.partition('.')
+        if not sep or not dot or not node or not name:
+            raise ValueError(f'expected NODE.PARAMETER:=VALUE, got {setting!r}')
+        try:
+            value = yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            raise ValueError(f'{setting!r}: the value is not YAML: {exc}') from None
+        overrides.setdefault(node, {})[name] = value
+    return overrides
+
+
 def cmd_up(args) -> int:
     """Run a system file under the supervisor until Ctrl-C (``ros2 launch`` for contour_net)."""
     from .supervisor import run_system
-    return run_system(args.system)
+    try:
+        overrides = parameter_overrides(args.param)
+    except ValueError as exc:
+        print(f'contour-net up: {exc}', file=sys.stderr)
+        return 2
+    return run_system(args.system, overrides)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -388,6 +411,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = verbs.add_parser('up', help='run a system of nodes under the supervisor (config/system_*.yaml)')
     p.add_argument('system', help='system file, e.g. config/system_3d.yaml')
+    p.add_argument('-p', '--param', action='append', metavar='NODE.NAME:=VALUE',
+                   help='set a node\'s parameter after its files, e.g. -p dynamixel_emulator.seed:=3 (repeatable)')
     p.set_defaults(func=cmd_up)
     return parser
 
