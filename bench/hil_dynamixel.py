@@ -58,7 +58,9 @@ def one_run(index: int, shape: str, seed: int, timeout: float, workdir: Path) ->
 
     reader = threading.Thread(target=read, daemon=True)
     reader.start()
-    found.wait(timeout)
+    deadline = time.monotonic() + timeout
+    while not found.wait(0.5) and proc.poll() is None and time.monotonic() < deadline:
+        pass
     proc.send_signal(signal.SIGINT)
     try:
         result['exit_code'] = proc.wait(timeout=30)

@@ -1,0 +1,321 @@
+"""dynamixel_node (the real driver, dynamixel-sdk) against the emulated Dynamixel bus on a pseudo-terminal.
+
+The emulator (sim_bridge.dynamixel_emulator) is the test equipment: its framing, stuffing and
+CRC are its own, checked here against the packets printed in the ROBOTIS protocol 2.0 manual,
+and it logs every write that reaches a servo. It runs in this process (a thread, reading its
+world and log is reading the equipment); the driver runs as its own process, as on a robot.
+"""
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from contextlib import contextmanager
+
+import numpy as np
+import pytest
+
+from sim_bridge.dynamixel_emulator import (ACCESS_ERROR, ALERT, CRC_ERROR, DATA_LIMIT_ERROR, PING, READ, STATUS, WRITE,
+                                           TICK_S, VELOCITY_UNIT, EmulatedAntennaBus, EmulatedServo, Faults,
+                                           PacketReader, WriteLog, crc16, packet, status_packet, stuff, unstuff)
+from sim_bridge.simulated_antenna import SimulatedAntenna
+
+pytest.importorskip('rclpy')
+pytest.importorskip('dynamixel_sdk')
+
+from rclpy.node import Node  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+
+from contour_net.nodes.node_shell import CONTROL_QOS  # noqa: E402
+from contour_net.nodes.testing import RosHarness, unique_domain_id  # noqa: E402
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+MOUNTS = [(1, 2048, 1), (2, 1024, -1)]          # id, zero, direction: the emulator's and the driver's
+DRIVER_MOUNT_ARGS = ['-p', 'zero_offsets:=[2048, 1024]', '-p', 'directions:=[1, -1]']
+
+
+# --- the test equipment itself, against the manual ---------------------------------------------
+
+def test_emulator_packets_are_the_ones_the_protocol_manual_prints():
+    # ROBOTIS e-Manual, protocol 2.0, "Ping": instruction to ID 1 and the status of an XM430-W210
+    assert packet(1, PING) == bytes.fromhex('ff ff fd 00 01 03 00 01 19 4e')
+    assert status_packet(1, 0, bytes([0x06, 0x04, 0x26])) == bytes.fromhex('ff ff fd 00 01 07 00 55 00 06 04 26 65 5d')
+    assert crc16(bytes.fromhex('ff ff fd 00 01 03 00 01')) == 0x4E19
+    # byte stuffing: FF FF FD in the parameters gets an FD, counted in the length, and comes out again
+    params = bytes([0x74, 0x00, 0xFF, 0xFF, 0xFD, 0x01])
+    raw = packet(1, WRITE, params)
+    assert stuff(params) == bytes([0x74, 0x00, 0xFF, 0xFF, 0xFD, 0xFD, 0x01]) and unstuff(stuff(params)) == params
+    assert int.from_bytes(raw[5:7], 'little') == 1 + 7 + 2
+    [got] = PacketReader().feed(b'\x00\xff' + raw)             # garbage before the header is skipped
+    assert (got.servo_id, got.instruction, got.params, got.crc_ok) == (1, WRITE, params, True)
+
+
+def test_emulated_servo_answers_as_an_x_series_does():
+    with SimulatedAntenna(3, 'cube', 1, TICK_S) as antenna:
+        bus = EmulatedAntennaBus(antenna, [EmulatedServo(*m) for m in MOUNTS])
+
+        def ask(servo_id, instruction, params=b''):
+            [received] = PacketReader().feed(packet(servo_id, instruction, params))
+            replies = bus.handle(received)
+            return [PacketReader().feed(r)[0] for r in replies]
+
+        [ping] = ask(1, PING)
+        assert ping.instruction == STATUS and ping.params == bytes([0, 0xFC, 0x03, 48])   # XM430-W350 = 1020
+        assert ask(3, PING) == []                                                       # nobody there
+        [mode] = ask(1, READ, bytes([11, 0, 1, 0]))
+        assert mode.params == bytes([0, 3])                                             # position mode at power-up
+        assert ask(1, WRITE, bytes([64, 0, 1]))[0].params == bytes([0])                 # torque on
+        assert ask(1, WRITE, bytes([11, 0, 1]))[0].params == bytes([ACCESS_ERROR])      # EEPROM locked with torque on
+        too_fast = (201).to_bytes(4, 'little')                                          # Velocity Limit is 200
+        assert ask(1, WRITE, bytes([104, 0]) + too_fast)[0].params == bytes([DATA_LIMIT_ERROR])
+        corrupt = bytearray(packet(1, PING))
+        corrupt[-1] ^= 0xFF
+        [bad] = PacketReader().feed(bytes(corrupt))
+        assert PacketReader().feed(bus.handle(bad)[0])[0].params == bytes([CRC_ERROR])
+        servo = bus.servos[1]
+        servo.set('hardware_error_status', 0x20)
+        assert ask(1, PING)[0].params[0] == ALERT                                       # the alert bit on every status
+
+
+# --- the driver on the emulated bus -------------------------------------------------------------
+
+@contextmanager
+def emulated_bus(tmp_path, faults=Faults(), shape='cube', seed=1):
+    antenna = SimulatedAntenna(3, shape, seed, TICK_S, free_start_s=4.0)
+    bus = EmulatedAntennaBus(antenna, [EmulatedServo(*m) for m in MOUNTS], faults=faults, log=WriteLog(None), seed=seed)
+    port = bus.open(str(tmp_path / 'bus'))
+    bus.start()
+    try:
+        yield bus, port
+    finally:
+        bus.stop(linger_s=3.0)
+        antenna.close()
+
+
+def start_driver(port, *params, domain):
+    env = {**os.environ, 'ROS_DOMAIN_ID': str(domain), 'PYTHONUNBUFFERED': '1', 'RCUTILS_LOGGING_BUFFERED_STREAM': '0'}
+    return subprocess.Popen([sys.executable, '-m', 'contour_net.hardware.dynamixel_node', '--ros-args',
+                             '-p', f'port:={port}', *DRIVER_MOUNT_ARGS, *params],
+                            cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+class Commander(Node):
+    """Sends joint velocity commands at 50 Hz while ``velocity`` is set; records joint states."""
+
+    def __init__(self, context):
+        super().__init__('commander', context=context)
+        self.velocity = None
+        self.states = []
+        self.pub = self.create_publisher(JointState, 'antenna/joint_commands', CONTROL_QOS)
+        self.create_subscription(JointState, 'antenna/joint_states', self.states.append, CONTROL_QOS)
+        self.create_timer(0.02, self._send)
+
+    def send(self, velocity, names=('alpha', 'beta')):
+        self.pub.publish(JointState(name=list(names), velocity=list(velocity)))
+
+    def _send(self):
+        if self.velocity is not None:
+            self.send(self.velocity)
+
+
+@pytest.fixture
+def ros():
+    harness = RosHarness(domain_id=unique_domain_id())
+    commander = harness.add_node(Commander(harness.context))
+    yield harness, commander
+    harness.close()
+
+
+def finish(proc, timeout=15.0):
+    try:
+        out, _ = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, _ = proc.communicate()
+    return proc.returncode, out
+
+
+def torque_writes(bus, servo_id, value, after=0.0):
+    return [e for e in bus.log.entries if e['id'] == servo_id and e['values'].get('torque_enable') == value
+            and e['t'] >= after and e['error'] == 0]
+
+
+def goal_writes(bus, servo_id, after=0.0):
+    return [e for e in bus.log.entries if e['id'] == servo_id and 'goal_velocity' in e['values'] and e['t'] >= after]
+
+
+def test_joint_states_are_the_worlds_joints_and_a_command_moves_them_its_way(tmp_path, ros):
+    harness, commander = ros
+    with emulated_bus(tmp_path) as (bus, port):
+        proc = start_driver(port, domain=harness.context.get_domain_id())
+        try:
+            assert harness.spin_until(lambda: len(commander.states) >= 5, timeout=60), finish(proc)[1]
+            msg = commander.states[-1]
+            assert list(msg.name) == ['alpha', 'beta']
+            truth = bus.antenna.frame.joints                       # the world's angles, independently
+            assert np.allclose(msg.position, truth, atol=0.01), (list(msg.position), truth)
+            commander.velocity = [0.2, -0.1]
+            assert harness.spin_until(lambda: bus.servos[1].torque_on and bus.servos[2].torque_on, timeout=30)
+            start = bus.antenna.frame.joints.copy()
+            assert harness.spin_until(lambda: abs(bus.antenna.frame.joints[0] - start[0]) > 0.1, timeout=30)
+            moved = bus.antenna.frame.joints - start
+            assert moved[0] > 0 and moved[1] < 0 and abs(moved[1] / moved[0] + 0.5) < 0.2   # alpha up, beta down, 2:1
+            late = commander.states[-1]
+            assert np.allclose(late.velocity, [0.2, -0.1], atol=2.5 * VELOCITY_UNIT), list(late.velocity)
+            assert np.allclose(late.position, bus.antenna.frame.joints, atol=0.02)
+            # servo 2 turns the other way: its Goal Velocity is positive for a negative beta
+            assert goal_writes(bus, 2)[-1]['values']['goal_velocity'] == round(0.1 / VELOCITY_UNIT)
+        finally:
+            commander.velocity = None
+            proc.send_signal(signal.SIGINT)
+            code, out = finish(proc)
+    assert code == 0, out
+
+
+def test_sigint_turns_torque_off_on_both_servos_within_100_ms(tmp_path, ros):
+    harness, commander = ros
+    with emulated_bus(tmp_path) as (bus, port):
+        proc = start_driver(port, domain=harness.context.get_domain_id())
+        commander.velocity = [0.1, 0.1]
+        assert harness.spin_until(lambda: bus.servos[1].torque_on and bus.servos[2].torque_on, timeout=60), \
+            finish(proc)[1]
+        harness.spin_for(0.3)
+        sent = time.monotonic()
+        proc.send_signal(signal.SIGINT)
+        harness.spin_until(lambda: proc.poll() is not None, timeout=10)
+        code, out = finish(proc)
+        commander.velocity = None
+    assert code == 0, out
+    for servo_id in (1, 2):
+        off = torque_writes(bus, servo_id, 0, after=sent)
+        assert off, f'no torque off on servo {servo_id}:\n{out}'
+        assert off[0]['t'] - sent <= 0.100, f'servo {servo_id} torque off {off[0]["t"] - sent:.3f} s after SIGINT'
+        assert not bus.servos[servo_id].torque_on
+    assert 'torque off on servos [1, 2]' in out
+
+
+def test_the_command_watchdog_turns_torque_off_and_the_next_command_turns_it_on(tmp_path, ros):
+    harness, commander = ros
+    with emulated_bus(tmp_path) as (bus, port):
+        proc = start_driver(port, '-p', 'command_timeout:=0.2', domain=harness.context.get_domain_id())
+        try:
+            commander.velocity = [0.1, 0.0]
+            assert harness.spin_until(lambda: bus.servos[1].torque_on, timeout=60), finish(proc)[1]
+            harness.spin_for(0.3)
+            commander.velocity = None
+            last = time.monotonic()                 # no command after this (the timer sends no more)
+            assert harness.spin_until(lambda: not bus.servos[1].torque_on and not bus.servos[2].torque_on, timeout=10)
+            for servo_id in (1, 2):
+                off = torque_writes(bus, servo_id, 0, after=last)[0]['t']
+                assert off - (last + 0.2) <= 0.100, f'torque off {off - last:.3f} s after the last command'
+            assert goal_writes(bus, 1)[-1]['values']['goal_velocity'] == 0
+            commander.velocity = [0.1, 0.0]
+            assert harness.spin_until(lambda: bus.servos[1].torque_on, timeout=10)
+        finally:
+            commander.velocity = None
+            proc.send_signal(signal.SIGINT)
+            code, out = finish(proc)
+    assert code == 0, out
+    assert 'no command for' in out and 'commands resumed: torque on' in out
+
+
+def test_nan_wrong_and_excessive_commands_never_reach_the_bus(tmp_path, ros):
+    harness, commander = ros
+    with emulated_bus(tmp_path) as (bus, port):
+        proc = start_driver(port, '-p', 'max_joint_velocity:=0.3', domain=harness.context.get_domain_id())
+        try:
+            assert harness.spin_until(lambda: len(commander.states) >= 2, timeout=60), finish(proc)[1]
+            start, before_bad = len(bus.log.entries), time.monotonic()
+            bad = [([math.nan, 0.1], ('alpha', 'beta')), ([math.inf, 0.1], ('alpha', 'beta')),
+                   ([0.1], ('alpha',)), ([0.1, 0.1, 0.1], ('alpha', 'beta', 'gamma')),
+                   ([0.1, 0.1], ('alpha', 'delta'))]
+            for velocity, names in bad:
+                commander.send(velocity, names)
+            commander.send([0.05, 0.05])            # a good one after them: everything before it has been handled
+            assert harness.spin_until(lambda: goal_writes(bus, 1, after=before_bad), timeout=10)
+            first = goal_writes(bus, 1, after=before_bad)[0]['values']['goal_velocity']
+            assert first == round(0.05 / VELOCITY_UNIT)          # the good command was the first to reach the bus
+            commander.send([50.0, -50.0])           # clamped to 0.3 rad/s
+            harness.spin_for(0.3)
+        finally:
+            proc.send_signal(signal.SIGINT)
+            code, out = finish(proc)
+    assert code == 0, out
+    limit = round(0.3 / VELOCITY_UNIT)
+    writes = [e for e in bus.log.entries[start:] if 'goal_velocity' in e['values']]
+    assert writes and all(abs(e['values']['goal_velocity']) <= limit for e in writes)
+    assert any(abs(e['values']['goal_velocity']) == limit for e in writes)                   # the clamp, not a drop
+    assert all(e['error'] == 0 for e in bus.log.entries)                                      # nothing refused either
+    assert out.count('dropped a command') >= 1 and '5 dropped' in out, out
+
+
+def test_a_joint_at_its_limit_is_not_driven_further_and_loses_torque(tmp_path, ros):
+    harness, commander = ros
+    with emulated_bus(tmp_path) as (bus, port):
+        upper = float(bus.antenna.frame.joints[0]) + 0.08
+        proc = start_driver(port, '-p', f'joint_upper:=[{upper}, 1.0]', domain=harness.context.get_domain_id())
+        try:
+            commander.velocity = [0.3, 0.0]
+            assert harness.spin_until(lambda: bus.servos[1].torque_on, timeout=60), finish(proc)[1]
+            assert harness.spin_until(lambda: not bus.servos[1].torque_on, timeout=10)
+            stopped = torque_writes(bus, 1, 0)[-1]['t']
+            harness.spin_for(0.5)                   # commands keep pushing outward
+            assert not bus.servos[1].torque_on
+            assert bus.antenna.frame.joints[0] < upper + 0.03                     # one period's travel at most
+            assert all(e['values']['goal_velocity'] == 0 for e in goal_writes(bus, 1, after=stopped))
+            commander.velocity = [-0.3, 0.0]        # back inside: torque on, motion allowed
+            assert harness.spin_until(lambda: bus.servos[1].torque_on and bus.antenna.frame.joints[0] < upper - 0.05,
+                                      timeout=10)
+        finally:
+            commander.velocity = None
+            proc.send_signal(signal.SIGINT)
+            code, out = finish(proc)
+    assert code == 0, out
+    assert 'servo 1 at its joint limit' in out
+
+
+def test_a_servo_that_stops_answering_ends_the_driver_with_the_others_torque_off(tmp_path, ros):
+    harness, commander = ros
+    with emulated_bus(tmp_path, faults=Faults(silent_after={2: 0.5})) as (bus, port):
+        proc = start_driver(port, domain=harness.context.get_domain_id())
+        commander.velocity = [0.1, 0.1]
+        assert harness.spin_until(lambda: proc.poll() is not None, timeout=60), finish(proc)[1]
+        code, out = finish(proc)
+        commander.velocity = None
+        silent_since = bus.first_torque_on + 0.5
+    assert code == 1, out
+    assert 'servo 2 stopped answering' in out, out
+    assert torque_writes(bus, 1, 0, after=silent_since), 'servo 1 was left with torque on'
+    assert not bus.servos[1].torque_on
+
+
+def test_a_hardware_error_names_the_servo_and_its_bits_and_turns_the_other_off(tmp_path, ros):
+    harness, commander = ros
+    with emulated_bus(tmp_path, faults=Faults(overload_after={1: 0.5})) as (bus, port):
+        proc = start_driver(port, domain=harness.context.get_domain_id())
+        commander.velocity = [0.1, 0.1]
+        assert harness.spin_until(lambda: proc.poll() is not None, timeout=60), finish(proc)[1]
+        code, out = finish(proc)
+        commander.velocity = None
+    assert code == 1, out
+    assert 'servo 1 reports a hardware error: overload (status 0x20)' in out, out
+    assert torque_writes(bus, 2, 0, after=bus.first_torque_on + 0.5) and not bus.servos[2].torque_on
+
+
+@pytest.mark.parametrize('case', ['no port', 'no servo'])
+def test_a_missing_port_or_servo_is_refused_at_start(tmp_path, case):
+    with emulated_bus(tmp_path) as (bus, port):
+        if case == 'no port':
+            proc = start_driver(str(tmp_path / 'nothing_here'), domain=unique_domain_id())
+            expected = f'cannot open port {tmp_path / "nothing_here"}'
+        else:
+            proc = start_driver(port, '-p', 'ids:=[1, 3]', domain=unique_domain_id())
+            expected = 'servo 3 does not answer'
+        code, out = finish(proc, timeout=60)
+        if case == 'no servo':
+            assert not bus.servos[1].torque_on                 # servo 1 was found, configured, left off
+    assert code == 2, out
+    assert 'refused to start' in out and expected in out, out
