@@ -24,7 +24,11 @@ RECOGNITION_PATH = ('contour_net.recognition', 'contour_net.classifier', 'contou
                     'contour_net.scans', 'contour_net.controller', 'contour_net.params', 'contour_net.node_settings',
                     'contour_net.shapes', 'contour_net.nodes.node_shell', 'contour_net.nodes.cpg_node',
                     'contour_net.nodes.classifier_node', 'contour_net.contact_sensing', 'contour_net.antenna',
-                    'contour_net.nodes.contact_node', 'contour_net.nodes.marker_node')
+                    'contour_net.nodes.contact_node', 'contour_net.nodes.marker_node', 'contour_net.actuation',
+                    'contour_net.hardware.dynamixel', 'contour_net.hardware.dynamixel_node')
+# The emulated servo bus is test equipment for the driver: it must share none of the driver's code.
+TEST_EQUIPMENT = ('sim_bridge.dynamixel_emulator', 'sim_bridge.emulator_node')
+DRIVER = ('contour_net.hardware', 'dynamixel_sdk', 'serial')
 SIMULATOR = ('pybullet', 'sim_bridge')
 ROS = ('rclpy', 'std_msgs', 'sensor_msgs', 'geometry_msgs', 'std_srvs', 'rosgraph_msgs', 'rcl_interfaces',
        'builtin_interfaces', 'rosidl_runtime_py')
@@ -33,7 +37,7 @@ ROS = ('rclpy', 'std_msgs', 'sensor_msgs', 'geometry_msgs', 'std_srvs', 'rosgrap
 # the tools (command line, supervisor, bag record/play, demo). Imports may only point down.
 ENGINE_LAYER = ('contour_net.tracing', 'contour_net.dataset', 'contour_net.robustness', 'contour_net.evaluation',
                 'contour_net.experiments', 'contour_net.plotting')
-SHELLS = ('contour_net.nodes', 'sim_bridge.sim_node')
+SHELLS = ('contour_net.nodes', 'contour_net.hardware.dynamixel_node', 'sim_bridge.sim_node', 'sim_bridge.emulator_node')
 TOOLS = ('contour_net.cli', 'contour_net.__main__', 'contour_net.supervisor', 'contour_net.supervised_child',
          'contour_net.demo', 'contour_net.bag.cli', 'contour_net.bag.__main__', 'contour_net.bag.record',
          'contour_net.bag.play', 'contour_net.bag.qos')
@@ -115,6 +119,10 @@ def violations(graph: dict) -> list:
         for module in sorted(reachable(graph, start)):
             found += [f'{start} loads {module}, which imports {name} (the recognition path must not load '
                       f'the simulator)' for name in sorted(graph[module]) if _within(name, SIMULATOR)]
+    for start in TEST_EQUIPMENT:
+        for module in sorted(reachable(graph, start)):
+            found += [f'{start} loads {module}, which imports {name} (the emulator must not share the driver\'s '
+                      f'code)' for name in sorted(graph[module]) if _within(name, DRIVER)]
     for start in graph:
         if _rank(start) in (0, 1, 2):
             for module in sorted(reachable(graph, start)):

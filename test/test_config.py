@@ -4,18 +4,20 @@ import os
 import pytest
 
 from contour_net.node_settings import (CLASSIFIER_NODE_SETTINGS, CONTACT_NODE_SETTINGS, CPG_NODE_SETTINGS,
-                                       MARKER_NODE_SETTINGS, SIM_NODE_SETTINGS, defaults)
+                                       DYNAMIXEL_NODE_SETTINGS, EMULATOR_NODE_SETTINGS, MARKER_NODE_SETTINGS,
+                                       SIM_NODE_SETTINGS, defaults)
 from contour_net.params import CONTOUR_NET_PARAMS, ContourNetParams, read_params_file
 
 CONFIG = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'config')
 SPECS = {'cpg_node': CPG_NODE_SETTINGS, 'sim_node': SIM_NODE_SETTINGS, 'classifier_node': CLASSIFIER_NODE_SETTINGS,
-         'contact_node': CONTACT_NODE_SETTINGS, 'marker_node': MARKER_NODE_SETTINGS}
+         'contact_node': CONTACT_NODE_SETTINGS, 'marker_node': MARKER_NODE_SETTINGS,
+         'dynamixel_node': DYNAMIXEL_NODE_SETTINGS, 'dynamixel_emulator': EMULATOR_NODE_SETTINGS}
 MODEL_NAMES = {spec.name for spec in CONTOUR_NET_PARAMS}
 
 
 @pytest.mark.parametrize('name', ['cpg_node.yaml', 'sim_node_3d.yaml', 'sim_node_2d.yaml',
                                   'classifier_node.yaml', 'real_antenna.yaml', 'contact_node.yaml',
-                                  'marker_node.yaml'])
+                                  'marker_node.yaml', 'dynamixel_node.yaml', 'dynamixel_emulator.yaml'])
 def test_node_settings_files_hold_declared_parameters_with_valid_values(name):
     for node, values in read_params_file(os.path.join(CONFIG, name)).items():
         specs = {spec.name: spec for spec in SPECS[node]}
@@ -26,7 +28,8 @@ def test_node_settings_files_hold_declared_parameters_with_valid_values(name):
 
 @pytest.mark.parametrize('name, node', [('cpg_node.yaml', 'cpg_node'), ('sim_node_3d.yaml', 'sim_node'),
                                         ('classifier_node.yaml', 'classifier_node'), ('contact_node.yaml', 'contact_node'),
-                                        ('marker_node.yaml', 'marker_node')])
+                                        ('marker_node.yaml', 'marker_node'), ('dynamixel_node.yaml', 'dynamixel_node'),
+                                        ('dynamixel_emulator.yaml', 'dynamixel_emulator')])
 def test_default_files_repeat_the_declared_defaults(name, node):
     assert read_params_file(os.path.join(CONFIG, name))[node] == defaults(SPECS[node])
 

@@ -20,7 +20,10 @@ def test_the_rules_catch_each_kind_of_wrong_import():
     graph['sim_bridge.world3d'] = graph['sim_bridge.world3d'] | {'contour_net.tracing'}
     graph['contour_net.scans'] = graph['contour_net.scans'] | {'sim_bridge.shapes3d'}
     graph['contour_net.hopf'] = graph['contour_net.hopf'] | {'rclpy'}
+    graph['sim_bridge.simulated_antenna'] = graph['sim_bridge.simulated_antenna'] | {'dynamixel_sdk'}
     found = '\n'.join(import_graph.violations(graph))
+    assert ('sim_bridge.dynamixel_emulator loads sim_bridge.simulated_antenna, which imports dynamixel_sdk '
+            "(the emulator must not share the driver's code)") in found
     assert 'sim_bridge.world3d imports contour_net.tracing' in found
     assert 'contour_net.recognition loads contour_net.scans, which imports sim_bridge.shapes3d' in found
     assert 'contour_net.hopf loads contour_net.hopf, which imports rclpy' in found
@@ -42,6 +45,7 @@ import contour_net.recognition, contour_net.classifier, contour_net.features, co
 import contour_net.params, contour_net.node_settings, contour_net.scans, contour_net.shapes
 import contour_net.nodes.node_shell, contour_net.nodes.cpg_node, contour_net.nodes.classifier_node
 import contour_net.contact_sensing, contour_net.nodes.contact_node, contour_net.nodes.marker_node
+import contour_net.hardware.dynamixel, contour_net.hardware.dynamixel_node
 from contour_net.classifier import ShapeModel
 from contour_net.models import default_model_path
 from contour_net.recognition import Recognizer
@@ -52,6 +56,7 @@ scan = single_scan(3, rng.normal(size=(35, 2)), rng.uniform(0.5, 1.0, 35), np.ar
                    model.class_names)
 assert model.predict(scan)[0] in model.class_names
 import rclpy
+import rclpy.parameter
 from contour_net.nodes.classifier_node import ClassifierNode
 from contour_net.nodes.contact_node import ContactNode
 from contour_net.nodes.cpg_node import CpgNode
@@ -59,6 +64,13 @@ from contour_net.nodes.marker_node import MarkerNode
 rclpy.init(args=[], domain_id=DOMAIN)
 for node_class in (ClassifierNode, CpgNode, ContactNode, MarkerNode):   # built as on the robot, then destroyed
     node_class().destroy_node()
+from contour_net.hardware.dynamixel import DynamixelError
+from contour_net.hardware.dynamixel_node import DynamixelNode
+try:                                        # the driver gets as far as the port: there is none here
+    DynamixelNode(parameter_overrides=[rclpy.parameter.Parameter('port', value='/nonexistent/ttyUSB9')])
+    raise AssertionError('dynamixel_node started without a port')
+except DynamixelError as exc:
+    assert 'cannot open port /nonexistent/ttyUSB9' in str(exc), exc
 rclpy.shutdown()
 assert not [m for m in sys.modules if m.split('.')[0] in ('pybullet', 'sim_bridge', 'matplotlib')]
 print('RECOGNITION-WITHOUT-SIMULATOR-OK')

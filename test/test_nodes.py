@@ -243,6 +243,30 @@ def test_watchdog_zeroes_the_command_when_contact_messages_stop(ros, capfd):
     assert np.linalg.norm(probe.commands[-1].velocity) > 0.1 and not cpg.stopped
 
 
+def test_a_contact_that_comes_once_the_outputs_match_supersedes_the_held_one(ros):
+    """Real time (a driver at 50 Hz): the first contact is held until every output is matched;
+    the next one may then arrive before the hold timer retries. It is answered, the held one
+    dropped, and the timer gone (it once fired on and crashed the node)."""
+    cpg = ros.add(CpgNode, {'wait_for_subscribers': ['antenna/joint_commands', 'antenna/oscillator_event']})
+    probe = Probe(ros.context)                       # subscribes the commands, not the events
+    ros.add_node(probe)
+    assert ros.spin_until(lambda: cpg.command_pub.get_subscription_count() > 0, 10)
+    probe.contact_pub.publish(Bool(data=False))
+    assert ros.spin_until(lambda: cpg.held_contact is not None, 10)
+    events = Node('events', context=ros.context)
+    events.create_subscription(JointState, 'antenna/oscillator_event', lambda m: None, CONTROL_QOS)
+    deadline = time.monotonic() + 10                 # matched: discovery runs without spinning
+    while cpg.event_pub.get_subscription_count() == 0 and time.monotonic() < deadline:
+        time.sleep(0.01)
+    cpg._on_contact(Bool(data=False))                # the next period's message, before the timer retries
+    assert cpg.held_contact is None and cpg.hold_timer is None and cpg.commands_sent == 1
+    ros.add_node(events)
+    for i in range(5):                               # and on it goes, one command per contact
+        probe.contact_pub.publish(Bool(data=False))
+        assert ros.spin_until(lambda: len(probe.commands) == i + 2, timeout=10)
+    assert cpg.commands_sent == 6
+
+
 def test_commands_are_clamped_to_max_joint_velocity(ros):
     cpg = ros.add(CpgNode, {'max_joint_velocity': 0.05})
     probe = Probe(ros.context)

@@ -270,11 +270,20 @@ def test_a_file_with_nodes_only_takes_the_defaults(tmp_path):
 
 
 def test_the_shipped_system_files_load():
-    for name in ('system_3d.yaml', 'system_2d.yaml', 'system_real_antenna.yaml'):
+    for name in ('system_3d.yaml', 'system_2d.yaml', 'system_real_antenna.yaml', 'system_dynamixel.yaml',
+                 'system_dynamixel_emulated.yaml'):
         system = load_system(os.path.join(CONFIG, name))
         assert system.nodes and all(node.command for node in system.nodes)
     real = load_system(os.path.join(CONFIG, 'system_real_antenna.yaml'))
     assert {n.name for n in real.nodes} == {'cpg_node', 'classifier_node'}      # no simulator
+    robot = load_system(os.path.join(CONFIG, 'system_dynamixel.yaml'))
+    emulated = load_system(os.path.join(CONFIG, 'system_dynamixel_emulated.yaml'))
+    assert not any('sim_bridge' in ' '.join(n.command) for n in robot.nodes)      # nothing of the simulator
+    assert {n.name for n in emulated.nodes} == {n.name for n in robot.nodes} | {'dynamixel_emulator'}
+    driver = emulated.node('dynamixel_node')
+    assert driver.parameter('port') == emulated.node('dynamixel_emulator').parameter('link')   # the driver finds the bus
+    for name in ('zero_offsets', 'directions', 'ids'):                                       # and mounts it as it is
+        assert driver.parameter(name) == emulated.node('dynamixel_emulator').parameter(name), name
 
 
 def test_a_node_spec_tells_the_value_each_parameter_gets_as_ros_would(tmp_path):

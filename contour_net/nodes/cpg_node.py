@@ -122,9 +122,15 @@ class CpgNode(Node):
 
     def _retry_held(self) -> None:
         if self.held_contact is not None and self._outputs_matched():
-            msg, self.held_contact = self.held_contact, None
-            self.hold_timer.cancel()
+            msg = self.held_contact
+            self._drop_held()
             self._on_contact(msg)
+
+    def _drop_held(self) -> None:
+        self.held_contact = None
+        if self.hold_timer is not None:
+            self.destroy_timer(self.hold_timer)
+            self.hold_timer = None
 
     def _on_contact(self, msg: Bool) -> None:
         if self.waited_for is not None:
@@ -135,6 +141,7 @@ class CpgNode(Node):
                                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
                 return
             self.waited_for = None          # matched once: from now on every message is answered
+            self._drop_held()               # this newer message supersedes the one held
         self.last_contact_s = time.monotonic()
         if self.stopped:
             self.stopped = False
