@@ -3,7 +3,7 @@
 contact_node:
   ros__parameters:
     joint_names: [alpha, beta]                  # the two joints, in Table 1 order, as named in antenna/joint_states
-    calibration_periods: 250                    # the first 250 joint states (5 s at 50 Hz) are free motion: fit the current model
+    calibration_periods: 250                    # the first 250 joint states in motion (5 s at 50 Hz) are free motion: fit the current model
     on_sigma: 5.0                               # contact when a joint's current departs from its model by this many noise std
     off_sigma: 2.5                              # contact ends below this many std (hysteresis; < on_sigma)
     min_on: 2                                   # periods in a row above on_sigma to enter contact

@@ -232,9 +232,11 @@ def detection_figures(truth: np.ndarray, detected: np.ndarray, rate_hz: float) -
 class CurrentContactSensor:
     """The contact node's core: joint states in, one contact decision per period out.
 
-    The first ``calibration_periods`` periods are taken as free motion (the antenna searching
-    in the air, as it does when started away from objects): they report no contact and fit the
-    ``FreeMotionModel``; from then on ``CurrentResidualDetector`` decides. The acceleration is
+    The first ``calibration_periods`` periods in motion (some joint faster than ``deadband``)
+    are taken as free motion (the antenna searching in the air, as it does when started away
+    from objects): they report no contact and fit the ``FreeMotionModel``; from then on
+    ``CurrentResidualDetector`` decides. Periods standing still before the motion starts
+    report no contact and are not counted. The acceleration is
     the velocity's change over the stamps' time step.
     """
 
@@ -263,7 +265,8 @@ class CurrentContactSensor:
         self._last = (time_s, velocity)
         if self.detector is not None:
             return self.detector.update(velocity, acceleration, current)
-        self._samples.append((velocity, acceleration, current))
+        if np.any(np.abs(velocity) > self.deadband):       # standing still teaches nothing about friction
+            self._samples.append((velocity, acceleration, current))
         if len(self._samples) >= self.calibration_periods:
             v, a, i = (np.array(x) for x in zip(*self._samples))
             try:

@@ -85,7 +85,7 @@ CONTACT_NODE_SETTINGS: tuple[ParamSpec, ...] = (
     ParamSpec('joint_names', list, 2, 2, default=['alpha', 'beta'],
               description='the two joints, in Table 1 order, as named in antenna/joint_states'),
     ParamSpec('calibration_periods', int, 10, 100000, low_inclusive=True, default=250,
-              description='the first this many joint states are free motion: they fit the free-motion '
+              description='the first this many joint states in motion are free motion: they fit the free-motion '
                           'current model and report no contact (start the antenna away from objects)'),
     ParamSpec('on_sigma', float, 0.0, 1000.0, default=5.0,
               description='contact when a joint\'s current departs from its free-motion model by this many '
