@@ -59,9 +59,11 @@ def one_run(index: int, shape: str, seed: int, timeout: float, workdir: Path) ->
     reader = threading.Thread(target=read, daemon=True)
     reader.start()
     deadline = time.monotonic() + timeout
-    while not found.wait(0.5) and proc.poll() is None and time.monotonic() < deadline:
-        pass
-    proc.send_signal(signal.SIGINT)
+    try:
+        while not found.wait(0.5) and proc.poll() is None and time.monotonic() < deadline:
+            pass
+    finally:                                   # also on Ctrl-C of the bench: the system stops with it
+        proc.send_signal(signal.SIGINT)
     try:
         result['exit_code'] = proc.wait(timeout=30)
     except subprocess.TimeoutExpired:

@@ -10,4 +10,5 @@ contact_node:
     min_off: 3                                  # periods in a row below off_sigma to leave contact
     velocity_deadband: 0.03                     # at or below this joint speed the friction's sign is unknown (Dynamixel X: 0.024 rad/s steps) [rad/s]
     antenna_length: 38.0                        # base to tip, in the model's length units (the simulator's: 38); reported as the contact distance
+    publish_normal: true                        # antenna/contact_normal from the contact history, for the surface-normal phase
     frame_id: antenna_base                      # frame of the contact point

@@ -154,12 +154,16 @@ def cmd_dataset(args) -> int:
 
     from .dataset import encircling_report, generate_dataset
     params = _params(args)
+    if args.normal_from_contacts and not params.normal_phase:
+        print('contour-net dataset: --normal-from-contacts needs --normal-phase', file=sys.stderr)
+        return 2
     total = args.per_shape * len(RECOGNITION_SHAPES[args.dims])
     t0 = time.perf_counter()
     with tqdm(total=total, desc=f'tracing {args.dims}D scans', unit='scan', file=sys.stderr,
               disable=args.no_progress) as bar:
         dataset = generate_dataset(args.dims, args.per_shape, params, contacts=args.contacts,
-                                   seed=args.seed, workers=args.workers, progress=bar.update)
+                                   seed=args.seed, workers=args.workers, progress=bar.update,
+                                   normal_from_contacts=args.normal_from_contacts)
     path = dataset.save(args.output)
     wall = time.perf_counter() - t0
     full = float((dataset.n_contacts >= args.contacts).mean())
@@ -359,6 +363,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--workers', type=_positive_int, default=2, help='processes (default 2: both cores)')
     p.add_argument('-o', '--output', required=True, metavar='FILE.npz')
     p.add_argument('--no-progress', action='store_true', help='no progress bar on stderr')
+    p.add_argument('--normal-from-contacts', action='store_true',
+                   help='with --normal-phase: estimate the surface normal from the contact history, as on '
+                        'hardware, instead of taking the simulator\'s')
     common(p)
     p.set_defaults(func=cmd_dataset)
 

@@ -13,6 +13,8 @@ contour_net.scans (numpy only), so recognising a scan never loads the simulator.
 """
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from sim_bridge.planar_world import random_planar_start
@@ -20,7 +22,7 @@ from sim_bridge.planar_world import random_planar_start
 from .params import ContourNetParams
 from .scans import COMPONENT_NAMES, Dataset
 from .shapes import RECOGNITION_SHAPES
-from .tracing import antenna_world_for, planar_world_for, run_batch
+from .tracing import antenna_world_for, contact_history_normals, planar_world_for, run_batch
 
 STEP_BUDGET = {2: 6000, 3: 6000}     # 35 contacts take ~3000-3500 steps (docs/MODEL.md)
 
@@ -34,8 +36,11 @@ def turns(angles: np.ndarray) -> float:
 
 
 def generate_dataset(dims: int, per_shape: int, params: ContourNetParams, contacts: int = 35,
-                     seed: int = 0, workers: int = 2, progress=None) -> Dataset:
-    """Trace ``per_shape`` random scenes of every class and collect their contact samples."""
+                     seed: int = 0, workers: int = 2, progress=None, normal_from_contacts: bool = False) -> Dataset:
+    """Trace ``per_shape`` random scenes of every class and collect their contact samples.
+
+    normal_from_contacts: with ``params.normal_phase``, the surface normal comes from the
+    contact history (contour_net.surface_normal, as on hardware) instead of the simulator."""
     if dims not in (2, 3):
         raise ValueError(f'dims must be 2 or 3, got {dims!r}')
     if per_shape < 1 or contacts < 1:
@@ -53,6 +58,8 @@ def generate_dataset(dims: int, per_shape: int, params: ContourNetParams, contac
                 starts.append(random_scene(shape, rng))
             labels.append(label)
     make_world = planar_world_for if dims == 2 else antenna_world_for
+    if normal_from_contacts:
+        make_world = functools.partial(contact_history_normals, make_world)
     run, _ = run_batch(make_world, starts, params, STEP_BUDGET[dims], workers=workers,
                        chunk_size=128 if dims == 2 else 512, progress=progress)
     n = len(starts)
@@ -79,6 +86,7 @@ def generate_dataset(dims: int, per_shape: int, params: ContourNetParams, contac
     meta = {
         'dims': dims, 'per_shape': per_shape, 'contacts': contacts, 'seed': seed,
         'step_budget': STEP_BUDGET[dims], 'params': params.as_dict(),
+        'normal_source': 'contact history' if normal_from_contacts else 'simulator',
     }
     return Dataset(samples=samples, n_contacts=n_contacts, labels=np.array(labels, dtype=np.int64),
                    class_names=tuple(classes), components=COMPONENT_NAMES[dims], encircled=encircled,

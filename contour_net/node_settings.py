@@ -103,6 +103,9 @@ CONTACT_NODE_SETTINGS: tuple[ParamSpec, ...] = (
               description='from the base to the tip, in the length units the classifier\'s model was trained '
                           'in (the simulator\'s antenna: 38); motor current cannot tell where along the antenna '
                           'the contact is, so the contact point and distance reported are the tip\'s'),
+    ParamSpec('publish_normal', bool, default=True,
+              description='publish antenna/contact_normal estimated from the contact history (the chord from the '
+                          'previous contact), for cpg_node\'s surface-normal phase'),
     ParamSpec('frame_id', str, default='antenna_base', description='frame of the contact point'),
 )
 

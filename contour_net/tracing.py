@@ -241,6 +241,13 @@ def antenna_world_for(scenes, params: ContourNetParams):
     return AntennaWorld(scenes, dt=params.dt)
 
 
+def contact_history_normals(make_world, starts, params: ContourNetParams):
+    """World factory for ``run_batch`` (with functools.partial): ``make_world``'s worlds with
+    their surface normals estimated from the contact history, as on hardware."""
+    from .surface_normal import EstimatedNormals
+    return EstimatedNormals(make_world(starts, params))
+
+
 def _run_chunk(make_world, starts, params, steps, record_path):
     controller = start_controller(params, starts)
     world = make_world(starts, params)

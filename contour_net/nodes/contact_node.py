@@ -4,7 +4,9 @@ Subscribes ``antenna/joint_states`` (sensor_msgs/JointState from the servo drive
 [rad], velocity [rad/s], effort = motor current [A], one message per control period) and, for
 each, publishes what sim_node publishes for the CPG and the classifier: on contact periods
 ``antenna/contact_point`` and ``antenna/contact_distance`` (the tip's: current cannot tell where
-along the antenna the contact is), then ``antenna/contact`` (std_msgs/Bool) every period,
+along the antenna the contact is) and ``antenna/contact_normal`` (estimated from the contact
+history, contour_net.surface_normal, once two contacts are known), then ``antenna/contact``
+(std_msgs/Bool) every period,
 stamped with the joint state's time. The first ``calibration_periods`` periods fit the
 free-motion current model and report no contact. msg_docs/README.md has the contract.
 """
@@ -15,7 +17,7 @@ if __name__ == '__main__':        # run as a program: a stop during the imports 
     leave_quietly_on_stop()
 
 import numpy as np
-from geometry_msgs.msg import PointStamped
+from geometry_msgs.msg import PointStamped, Vector3Stamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState, Range
 from std_msgs.msg import Bool
@@ -23,6 +25,7 @@ from std_msgs.msg import Bool
 from ..antenna import AntennaModel
 from ..contact_sensing import CurrentContactSensor, Hysteresis
 from ..node_settings import CONTACT_NODE_SETTINGS, defaults
+from ..surface_normal import ContactNormalEstimator
 from ..params import ParameterError
 from .node_shell import (CONTROL_QOS, declare, joint_values, refuse_fixed_changes, refuse_or_accept, run, say_on_exit,
                          stamp_to_ns)
@@ -47,6 +50,8 @@ class ContactNode(Node):
             refuse_or_accept(specs, lambda changes: refuse_fixed_changes(changes, self.settings, ())))
         self.point_pub = self.create_publisher(PointStamped, 'antenna/contact_point', CONTROL_QOS)
         self.distance_pub = self.create_publisher(Range, 'antenna/contact_distance', CONTROL_QOS)
+        self.normal_pub = self.create_publisher(Vector3Stamped, 'antenna/contact_normal', CONTROL_QOS)
+        self.normals = ContactNormalEstimator(1)
         self.contact_pub = self.create_publisher(Bool, 'antenna/contact', CONTROL_QOS)
         self.create_subscription(JointState, 'antenna/joint_states', self._on_joint_states, CONTROL_QOS)
         self.periods = self.contact_periods = self.dropped = 0
@@ -82,6 +87,14 @@ class ContactNode(Node):
             distance.header = point.header
             self.point_pub.publish(point)
             self.distance_pub.publish(distance)
+        self.normals.observe(position, contact, velocity)
+        if contact and self.settings['publish_normal']:
+            normal = self.normals.normals()[0]
+            if np.all(np.isfinite(normal)):               # known from two contacts on: else the CPG forwards 180 deg
+                msg_normal = Vector3Stamped()
+                msg_normal.header.stamp, msg_normal.header.frame_id = msg.header.stamp, 'joint_space'
+                msg_normal.vector.x, msg_normal.vector.y = float(normal[0]), float(normal[1])
+                self.normal_pub.publish(msg_normal)
         self.contact_pub.publish(Bool(data=contact))        # last: the period's other messages are out
 
     def destroy_node(self):
