@@ -3,6 +3,14 @@
 contact_node:
   ros__parameters:
     joint_names: [alpha, beta]                  # the two joints, in Table 1 order, as named in antenna/joint_states
+    signal: current                             # current: the servos' motor current (effort); accelerometer: a tip Imu's vibration
+    imu_topic: antenna/tip_imu                  # accelerometer only: the tip sensor's sensor_msgs/Imu topic
+    imu_rate: 1000.0                            # accelerometer only: its sample rate [Hz]
+    calibration_samples: 2000                   # accelerometer only: the first this many samples are quiet (no contact)
+    band_low: 20.0                              # accelerometer only: the vibration band's lower edge [Hz]
+    band_high: 80.0                             # accelerometer only: the vibration band's upper edge (< imu_rate / 2) [Hz]
+    vibration_on: 8.0                           # accelerometer only: contact above this many times the quiet band energy
+    vibration_off: 3.0                          # accelerometer only: contact ends below this many times it
     calibration_periods: 250                    # the first 250 joint states in motion (5 s at 50 Hz) are free motion: fit the current model
     on_sigma: 5.0                               # contact when a joint's current departs from its model by this many noise std
     off_sigma: 2.5                              # contact ends below this many std (hysteresis; < on_sigma)

@@ -169,10 +169,14 @@ class BandEnergy:
     def reset(self) -> None:
         self._x1 = self._x2 = self._y1 = self._y2 = 0.0
         self.energy = 0.0
+        self._started = False
 
     def update(self, x: float) -> float:
         b0, b1, b2 = self.b
         a1, a2 = self.a
+        if not self._started:               # start as if the first value had always been there (gravity
+            self._x1 = self._x2 = x         # on an accelerometer is no step into the band)
+            self._started = True
         y = b0 * x + b1 * self._x1 + b2 * self._x2 - a1 * self._y1 - a2 * self._y2
         self._x2, self._x1, self._y2, self._y1 = self._x1, x, self._y1, y
         self.energy += self.smoothing * (y * y - self.energy)
@@ -183,31 +187,79 @@ class VibrationDetector:
     """Contact while the tip accelerometer's band energy stays above its quiet level.
 
     Calibrated on a quiet stretch (``calibrate``: the band energy's mean there), on/off are
-    multiples of it (e.g. 8 and 3).
+    multiples of it (e.g. 8 and 3). Samples are one axis (scalars) or several (an Imu's x, y, z):
+    the band energies of the axes add up, so a vibration counts whatever its direction and
+    gravity (a constant) does not.
     """
 
     def __init__(self, rate_hz: float, band=(20.0, 80.0), smoothing_s: float = 0.02,
                  rule: Hysteresis = Hysteresis(on=8.0, off=3.0)):
-        self.filter = BandEnergy(rate_hz, band[0], band[1], smoothing_s)
+        self.design = (rate_hz, band[0], band[1], smoothing_s)
+        BandEnergy(*self.design)                     # refuse a bad band now, not at the first sample
+        self.filters = []
         self._decider = _Decider(rule)
         self.quiet = None
 
-    def calibrate(self, quiet_signal) -> float:
-        self.filter.reset()
-        energies = [self.filter.update(float(x)) for x in np.asarray(quiet_signal, float)]
-        self.quiet = max(float(np.mean(energies[len(energies) // 4:])), 1e-18)   # past the filter's start-up
-        self.filter.reset()
-        return self.quiet
+    def _energy(self, sample) -> float:
+        sample = np.atleast_1d(np.asarray(sample, float))
+        if len(self.filters) != len(sample):
+            self.filters = [BandEnergy(*self.design) for _ in sample]
+        return sum(f.update(float(x)) for f, x in zip(self.filters, sample))
 
-    def update(self, sample: float) -> bool:
+    def _reset_filters(self) -> None:
+        for f in self.filters:
+            f.reset()
+
+    def calibrate(self, quiet_signal) -> float:
+        """quiet_signal: (T,) or (T, axes) with no contact."""
+        self._reset_filters()
+        energies = [self._energy(x) for x in np.asarray(quiet_signal, float)]
+        self.quiet = max(float(np.mean(energies[len(energies) // 4:])), 1e-18)   # past the filter's start-up
+        return self.quiet                   # the filters go on from the quiet stretch's end
+
+    @property
+    def contact(self) -> bool:
+        return self._decider.contact
+
+    def update(self, sample) -> bool:
         if self.quiet is None:
             raise RuntimeError('calibrate on a quiet stretch first')
-        return self._decider.update(self.filter.update(float(sample)) / self.quiet)
+        return self._decider.update(self._energy(sample) / self.quiet)
 
     def run(self, signal) -> np.ndarray:
-        self.filter.reset()
+        self._reset_filters()
         self._decider.reset()
         return np.array([self.update(x) for x in np.asarray(signal, float)])
+
+
+class AccelerometerContactSensor:
+    """The contact node's core for a tip accelerometer: samples in at the sensor's rate, the
+    first ``calibration_samples`` taken as quiet, then ``VibrationDetector`` decides."""
+
+    def __init__(self, rate_hz: float, calibration_samples: int, band=(20.0, 80.0), smoothing_s: float = 0.01,
+                 rule: Hysteresis = Hysteresis(on=8.0, off=3.0, min_on=3, min_off=40)):
+        if calibration_samples < 10:
+            raise ValueError(f'calibration_samples must be >= 10, got {calibration_samples}')
+        self.detector = VibrationDetector(rate_hz, band, smoothing_s, rule)
+        self.calibration_samples = int(calibration_samples)
+        self._quiet = []
+
+    @property
+    def calibrated(self) -> bool:
+        return self.detector.quiet is not None
+
+    @property
+    def contact(self) -> bool:
+        return self.calibrated and self.detector.contact
+
+    def update(self, sample) -> bool:
+        if self.calibrated:
+            return self.detector.update(sample)
+        self._quiet.append(np.atleast_1d(np.asarray(sample, float)))
+        if len(self._quiet) >= self.calibration_samples:
+            self.detector.calibrate(np.array(self._quiet))
+            self._quiet = []
+        return False
 
 
 def detection_figures(truth: np.ndarray, detected: np.ndarray, rate_hz: float) -> dict:

@@ -326,7 +326,9 @@ def test_contact_node_turns_motor_currents_into_the_contacts_the_core_finds_with
     probe.create_subscription(Range, 'antenna/contact_distance', distances.append, CONTROL_QOS)
     joints_pub = probe.create_publisher(JointState, 'antenna/joint_states', CONTROL_QOS)
     assert ros.spin_until(lambda: joints_pub.get_subscription_count() > 0, timeout=10)
-    core = CurrentContactSensor(400, Hysteresis(on=5.0, off=2.5, min_on=2, min_off=3))
+    from contour_net.node_settings import CONTACT_NODE_SETTINGS, defaults
+    core = CurrentContactSensor(400, Hysteresis(on=5.0, off=2.5, min_on=2, min_off=3),
+                                defaults(CONTACT_NODE_SETTINGS)['velocity_deadband'])
     expected = []
     for k in range(len(truth)):
         msg = JointState(name=['beta', 'alpha'], position=position[k, ::-1].tolist(),       # any name order
@@ -349,6 +351,44 @@ def test_contact_node_turns_motor_currents_into_the_contacts_the_core_finds_with
     assert not refused.successful and 'fixed at start' in refused.reason
     stamps = [p.header.stamp.sec * 10**9 + p.header.stamp.nanosec for p in points]
     assert stamps == [int(round(k * 1e9 / RATE)) for k in on]                  # the period's sensing time
+
+
+def test_contact_node_hears_a_touch_on_the_tip_accelerometer(ros):
+    """signal: accelerometer. Imu samples at 1 kHz (noise; at a touch, the rod's damped 45 Hz
+    ring along y), a joint state after each 20 ms of them: contact is reported for the periods
+    that follow the touch, and not before it or once the ring has died away."""
+    from sensor_msgs.msg import Imu
+
+    from contour_net.nodes.contact_node import ContactNode
+    from contour_net.nodes.node_shell import IMU_QOS
+    node = ros.add(ContactNode, {'signal': 'accelerometer', 'calibration_samples': 400})
+    probe = Probe(ros.context)
+    ros.add_node(probe)
+    imu_pub = probe.create_publisher(Imu, 'antenna/tip_imu', IMU_QOS)
+    joints_pub = probe.create_publisher(JointState, 'antenna/joint_states', CONTROL_QOS)
+    assert ros.spin_until(lambda: imu_pub.get_subscription_count() and joints_pub.get_subscription_count(), 10)
+    rng = np.random.default_rng(3)
+    quiet = rng.normal(0, 0.02, (1500, 3)) + [0.0, 0.0, 9.81]        # gravity is a constant: not a vibration
+    t = np.arange(300) / 1000.0
+    ring = quiet[:300].copy()
+    ring[:, 1] += 0.5 * np.exp(-t / 0.08) * np.sin(2 * np.pi * 45 * t)
+    signal = np.concatenate([quiet[:800], ring, quiet[800:1500]])   # the touch at sample 800
+    reports = []
+    for period in range(len(signal) // 20):
+        for sample in signal[period * 20:(period + 1) * 20]:
+            msg = Imu()
+            msg.linear_acceleration.x, msg.linear_acceleration.y, msg.linear_acceleration.z = (float(v) for v in sample)
+            imu_pub.publish(msg)
+        expected = (period + 1) * 20
+        assert ros.spin_until(lambda: node.imu_samples == expected, timeout=10), (node.imu_samples, expected)
+        joints_pub.publish(JointState(name=['alpha', 'beta'], position=[0.1, 0.2], velocity=[0.0, 0.0],
+                                      effort=[0.0, 0.0]))
+        assert ros.spin_until(lambda: len(probe.contacts) == period + 1, timeout=10)
+        reports.append(probe.contacts[-1])
+    touched = 800 // 20                                              # the period the ring starts in
+    assert not any(reports[:touched]), [i for i, r in enumerate(reports) if r]
+    assert reports[touched] and all(reports[touched:touched + 5])   # within one period, for 100 ms at least
+    assert not any(reports[-10:])                                    # the ring has died away
 
 
 def test_the_live_view_draws_the_antenna_its_contacts_and_the_object_where_they_are(ros):

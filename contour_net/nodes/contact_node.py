@@ -19,15 +19,15 @@ if __name__ == '__main__':        # run as a program: a stop during the imports 
 import numpy as np
 from geometry_msgs.msg import PointStamped, Vector3Stamped
 from rclpy.node import Node
-from sensor_msgs.msg import JointState, Range
+from sensor_msgs.msg import Imu, JointState, Range
 from std_msgs.msg import Bool
 
 from ..antenna import AntennaModel
-from ..contact_sensing import CurrentContactSensor, Hysteresis
+from ..contact_sensing import AccelerometerContactSensor, CurrentContactSensor, Hysteresis
 from ..node_settings import CONTACT_NODE_SETTINGS, defaults
 from ..surface_normal import ContactNormalEstimator
 from ..params import ParameterError
-from .node_shell import (CONTROL_QOS, declare, joint_values, refuse_fixed_changes, refuse_or_accept, run, say_on_exit,
+from .node_shell import (CONTROL_QOS, IMU_QOS, declare, joint_values, refuse_fixed_changes, refuse_or_accept, run, say_on_exit,
                          stamp_to_ns)
 
 WARN_EVERY_S = 2.0
@@ -45,6 +45,15 @@ class ContactNode(Node):
         except ValueError as exc:
             raise ParameterError('on_sigma', str(exc)) from None
         self.sensor = CurrentContactSensor(s['calibration_periods'], rule, s['velocity_deadband'])
+        self.vibration = None
+        if s['signal'] == 'accelerometer':
+            try:
+                self.vibration = AccelerometerContactSensor(
+                    s['imu_rate'], s['calibration_samples'], band=(s['band_low'], s['band_high']),
+                    rule=Hysteresis(on=s['vibration_on'], off=s['vibration_off'], min_on=3,
+                                    min_off=max(1, int(round(s['imu_rate'] * 0.04)))))
+            except ValueError as exc:
+                raise ParameterError('band_low', str(exc)) from None
         specs = {spec.name: spec for spec in CONTACT_NODE_SETTINGS}
         self.add_on_set_parameters_callback(
             refuse_or_accept(specs, lambda changes: refuse_fixed_changes(changes, self.settings, ())))
@@ -54,9 +63,26 @@ class ContactNode(Node):
         self.normals = ContactNormalEstimator(1)
         self.contact_pub = self.create_publisher(Bool, 'antenna/contact', CONTROL_QOS)
         self.create_subscription(JointState, 'antenna/joint_states', self._on_joint_states, CONTROL_QOS)
-        self.periods = self.contact_periods = self.dropped = 0
-        self.get_logger().info(f'contact from motor current: calibrating on the first {s["calibration_periods"]} '
-                               f'periods, then contact beyond {s["on_sigma"]:g} sigma')
+        self.periods = self.contact_periods = self.dropped = self.imu_samples = 0
+        if self.vibration is not None:
+            self.create_subscription(Imu, s['imu_topic'], self._on_imu, IMU_QOS)
+            self.get_logger().info(f'contact from the tip accelerometer on {s["imu_topic"]}: {s["band_low"]:g}-'
+                                   f'{s["band_high"]:g} Hz band energy, quiet level from the first '
+                                   f'{s["calibration_samples"]} samples, contact beyond {s["vibration_on"]:g} times it')
+        else:
+            self.get_logger().info(f'contact from motor current: calibrating on the first {s["calibration_periods"]} '
+                                   f'periods in motion, then contact beyond {s["on_sigma"]:g} sigma')
+
+    def _on_imu(self, msg: Imu) -> None:
+        a = msg.linear_acceleration
+        sample = (a.x, a.y, a.z)
+        if not all(np.isfinite(sample)):
+            return                                   # a lost sample changes nothing
+        was_calibrated = self.vibration.calibrated
+        self.vibration.update(sample)
+        self.imu_samples += 1
+        if self.vibration.calibrated and not was_calibrated:
+            self.get_logger().info(f'quiet vibration level calibrated: {self.vibration.detector.quiet:.3g} (m/s^2)^2')
 
     def _on_joint_states(self, msg: JointState) -> None:
         values = joint_values(msg, self.settings['joint_names'], 'position', 'velocity', 'effort')
@@ -67,6 +93,9 @@ class ContactNode(Node):
                                       throttle_duration_sec=WARN_EVERY_S)
             return
         position, velocity, current = values
+        if self.vibration is not None:
+            self._publish_period(msg, position, velocity, self.vibration.contact)
+            return
         was_calibrated = self.sensor.calibrated
         contact = self.sensor.update(stamp_to_ns(msg.header.stamp) * 1e-9, velocity, current)
         if self.sensor.calibration_problem and not self.sensor.calibrated:
@@ -75,6 +104,10 @@ class ContactNode(Node):
         if self.sensor.calibrated and not was_calibrated:
             noise = ', '.join(f'{n:.3g}' for n in self.sensor.detector.model.noise)
             self.get_logger().info(f'free-motion current model fitted; noise {noise} A')
+        self._publish_period(msg, position, velocity, contact)
+
+    def _publish_period(self, msg: JointState, position, velocity, contact: bool) -> None:
+        """The period's contact point, distance and normal (on contact), then its contact flag."""
         self.periods += 1
         if contact:
             self.contact_periods += 1

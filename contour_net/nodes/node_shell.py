@@ -31,6 +31,9 @@ OBSERVER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100000, reliabi
 # Results: the last label stays available to late subscribers.
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# High-rate sensor streams (a tip accelerometer at 1 kHz): the sensor QoS of ROS, a lost sample is no harm.
+IMU_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.BEST_EFFORT,
+                     durability=DurabilityPolicy.VOLATILE)
 # /clock, as ros2 bag play and gazebo publish it.
 CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
                        durability=DurabilityPolicy.VOLATILE)
