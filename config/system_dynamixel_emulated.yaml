@@ -18,7 +18,7 @@ nodes:
     module: contour_net.nodes.classifier_node
     params_files: [real_antenna.yaml]
     parameters:
-      model: default
+      model: tip_distance                       # contact_node reports the tip as the contact distance
     required: true
   - name: contact_node
     module: contour_net.nodes.contact_node

@@ -195,6 +195,8 @@ def cmd_train(args) -> int:
     from .classifier import ShapeModel
     from .scans import Dataset
     dataset = Dataset.load(args.data)
+    if args.tip_distance:
+        dataset = dataset.with_tip_distance(args.tip_distance)
     t0 = time.perf_counter()
     from .features import InvariantFeatures, PaperFeatures
     features = PaperFeatures(args.components) if args.features == 'paper' else InvariantFeatures()
@@ -219,10 +221,12 @@ def cmd_score(args) -> int:
 
     from .classifier import ShapeModel
     from .scans import Dataset
-    from .models import default_model_path
-    path = default_model_path() if args.model == 'default' else args.model
+    from .models import model_path
+    path = model_path(args.model)
     model = ShapeModel.load(path)
     dataset = Dataset.load(args.data)
+    if args.tip_distance:
+        dataset = dataset.with_tip_distance(args.tip_distance)
     if tuple(dataset.class_names) != tuple(model.class_names):
         print(f'contour-net score: {args.data} has classes {list(dataset.class_names)}, the model '
               f'{path} knows {list(model.class_names)}', file=sys.stderr)
@@ -371,6 +375,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = verbs.add_parser('train', help='train the No-Prop-fast shape model on a dataset')
     p.add_argument('--data', required=True, metavar='FILE.npz')
+    p.add_argument('--tip-distance', type=_scale, default=None, metavar='LENGTH',
+                   help='train on every contact distance replaced by LENGTH (the antenna tip: 38), as contact_node '
+                        'reports it for contact sensed by current or accelerometer')
     p.add_argument('-o', '--output', required=True, metavar='MODEL.npz')
     p.add_argument('--hidden', type=_positive_int, default=3000, help='hidden units (default 3000)')
     p.add_argument('--weight-range', type=_scale, default=0.5, help='hidden weights ~ U(-w, w) (default 0.5)')
@@ -402,6 +409,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = verbs.add_parser('score', help='accuracy and confusion matrix of a trained model on a dataset')
     p.add_argument('--model', required=True, metavar='MODEL.npz|default', help='a trained model, or the shipped one')
     p.add_argument('--data', required=True, metavar='FILE.npz', help='a dataset (contour-net dataset)')
+    p.add_argument('--tip-distance', type=_scale, default=None, metavar='LENGTH',
+                   help='score on every contact distance replaced by LENGTH (as contact_node reports it)')
     p.add_argument('--json', action='store_true', help='print one JSON object as the last line')
     p.set_defaults(func=cmd_score)
 

@@ -62,6 +62,18 @@ class Dataset:
                    encircled=data['encircled'], scale=data['scale'], meta=from_json_array(data['meta']),
                    event_steps=data['event_steps'], points=data['points'])
 
+    def with_tip_distance(self, length: float) -> 'Dataset':
+        """The same scans with every contact's distance replaced by the antenna's length: what an
+        antenna reports that senses a touch but not where along it (contact_node)."""
+        if self.dims != 3:
+            raise ValueError('only 3D scans have a contact distance')
+        samples = self.samples.copy()
+        real = np.arange(samples.shape[1])[None, :] < self.n_contacts[:, None]
+        samples[:, :, 2] = np.where(real, float(length), 0.0)
+        return Dataset(samples, self.n_contacts, self.labels, self.class_names, self.components, self.encircled,
+                       self.scale, {**self.meta, 'contact_distance': f'tip ({length:g})'}, self.event_steps,
+                       self.points)
+
     def subset(self, rows) -> 'Dataset':
         rows = np.asarray(rows)
         return Dataset(self.samples[rows], self.n_contacts[rows], self.labels[rows], self.class_names,

@@ -25,12 +25,14 @@ def test_colcon_build_installs_the_ament_python_layout(tmp_path):
     assert (install / 'share' / 'ament_index' / 'resource_index' / 'packages' / 'contour_net').is_file()
     assert (install / 'share' / 'contour_net' / 'package.xml').is_file()
     assert (install / 'share' / 'contour_net' / 'config' / 'contour_net_3d.yaml').is_file()
-    for executable in ('contour-net', 'cpg_node', 'sim_node', 'classifier_node'):   # where `ros2 run` looks
+    for executable in ('contour-net', 'cpg_node', 'sim_node', 'classifier_node', 'contact_node', 'dynamixel_node',
+                       'dynamixel_emulator', 'marker_node'):                       # where `ros2 run` looks
         assert (install / 'lib' / 'contour_net' / executable).is_file(), executable
     assert (install / 'share' / 'contour_net' / 'config' / 'real_antenna.yaml').is_file()
     assert (install / 'share' / 'contour_net' / 'msg_docs' / 'README.md').is_file()
     site = next(install.glob('lib/python3*/site-packages'))
     assert (site / 'contour_net' / 'models' / 'default_3d.npz').is_file()
+    assert (site / 'contour_net' / 'models' / 'tip_distance_3d.npz').is_file()
     # The installed package runs and finds its config through the ament index.
     run_env = dict(os.environ, PYTHONPATH=str(site), AMENT_PREFIX_PATH=f'{install}{os.pathsep}{sys.prefix}')
     probe = subprocess.run([sys.executable, '-c', 'import contour_net.params as p; print(p.config_dir())'],

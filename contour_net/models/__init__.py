@@ -1,12 +1,31 @@
-"""The shape model shipped with the package (trained by `contour-net train`, docs/REPRODUCTION.md)."""
+"""The shape models shipped with the package (trained by `contour-net train`, docs/REPRODUCTION.md).
+
+``default``: 3D, invariant descriptors, trained on the simulator's contacts with their true
+distance along the antenna. ``tip_distance``: the same on contacts whose distance is the
+antenna's tip, as contact_node reports on an antenna that senses contact by motor current or
+a tip accelerometer (it cannot tell where along the rod it was touched).
+"""
 from pathlib import Path
 
-DEFAULT_MODEL = 'default_3d.npz'
+PACKAGED_MODELS = {'default': 'default_3d.npz', 'tip_distance': 'tip_distance_3d.npz'}
+DEFAULT_MODEL = PACKAGED_MODELS['default']
+
+
+def packaged_model_path(name: str) -> Path:
+    """The file of a packaged model by name (PACKAGED_MODELS)."""
+    if name not in PACKAGED_MODELS:
+        raise ValueError(f'no packaged model {name!r}; packaged: {", ".join(PACKAGED_MODELS)}')
+    path = Path(__file__).resolve().parent / PACKAGED_MODELS[name]
+    if not path.is_file():
+        raise FileNotFoundError(f'packaged model {name} missing: {path} (make it with `contour-net train`)')
+    return path
 
 
 def default_model_path() -> Path:
     """The packaged default 3D model (soccer ball, cube, tetrahedron)."""
-    path = Path(__file__).resolve().parent / DEFAULT_MODEL
-    if not path.is_file():
-        raise FileNotFoundError(f'default model missing: {path} (make it with `contour-net train`)')
-    return path
+    return packaged_model_path('default')
+
+
+def model_path(name_or_path: str) -> Path:
+    """A packaged model's name or a path, as the classifier's ``model`` parameter takes it."""
+    return packaged_model_path(name_or_path) if name_or_path in PACKAGED_MODELS else Path(name_or_path)

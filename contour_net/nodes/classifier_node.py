@@ -36,11 +36,8 @@ class ClassifierNode(Node):
     def __init__(self, **node_options):
         super().__init__(self.NODE_NAME, **node_options)
         s = self.settings = declare(self, CLASSIFIER_NODE_SETTINGS, defaults(CLASSIFIER_NODE_SETTINGS))
-        if s['model'] == 'default':
-            from ..models import default_model_path
-            path = default_model_path()
-        else:
-            path = s['model']
+        from ..models import model_path
+        path = model_path(s['model'])
         self.model = ShapeModel.load(path)          # NpzFileError names the file and the problem
         self.model_path = str(path)
         if int(self.model.meta.get('dims', s['dims'])) != s['dims']:
