@@ -177,7 +177,8 @@ class DynamixelNode(Node):
             return {}
         periods = np.diff(self.tick_times)
         return {'periods': len(periods), 'p50': float(np.percentile(periods, 50)),
-                'p99': float(np.percentile(periods, 99)), 'max': float(periods.max())}
+                'p99': float(np.percentile(periods, 99)), 'max': float(periods.max()),
+                'max_at': float(self.tick_times[int(np.argmax(periods))] - self.tick_times[0])}
 
     def _release_bus(self) -> list:
         off = []
@@ -190,7 +191,7 @@ class DynamixelNode(Node):
         off = self._release_bus()
         stats = self.period_stats()
         timing = (f'; period p50 {stats["p50"] * 1e3:.1f} ms, p99 {stats["p99"] * 1e3:.1f} ms, '
-                  f'max {stats["max"] * 1e3:.1f} ms') if stats else ''
+                  f'max {stats["max"] * 1e3:.1f} ms at {stats["max_at"]:.1f} s') if stats else ''
         say_on_exit(self, f'torque off on servos {off}; {self.periods} periods, {self.commands} commands, '
                           f'{self.dropped} dropped{timing}')
         return super().destroy_node()
