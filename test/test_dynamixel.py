@@ -319,3 +319,31 @@ def test_a_missing_port_or_servo_is_refused_at_start(tmp_path, case):
             assert not bus.servos[1].torque_on                 # servo 1 was found, configured, left off
     assert code == 2, out
     assert 'refused to start' in out and expected in out, out
+
+
+def test_the_emulated_system_file_senses_contacts_through_the_real_driver_and_stops_clean(tmp_path, ros):
+    """`contour-net up config/system_dynamixel_emulated.yaml` as a user runs it: the emulator,
+    dynamixel_node, contact_node, cpg_node and classifier_node at real time. The antenna
+    runs into the object and contact_node reports it from the motor current (the emulator's
+    world says the contact was real); Ctrl-C then ends every node with 0 and torque off."""
+    from std_msgs.msg import Bool
+    harness, commander = ros
+    sensed, true = [], []
+    commander.create_subscription(Bool, 'antenna/contact', lambda m: sensed.append(m.data), CONTROL_QOS)
+    commander.create_subscription(Bool, 'emulator/true_contact', lambda m: true.append(m.data), CONTROL_QOS)
+    link = tmp_path / 'bus'
+    env = {**os.environ, 'ROS_DOMAIN_ID': str(harness.context.get_domain_id()), 'PYTHONUNBUFFERED': '1'}
+    proc = subprocess.Popen([sys.executable, '-m', 'contour_net', 'up', os.path.join(ROOT, 'config',
+                             'system_dynamixel_emulated.yaml'), '-p', 'dynamixel_emulator.shape:=cube',
+                             '-p', 'dynamixel_emulator.seed:=101', '-p', f'dynamixel_emulator.link:={link}',
+                             '-p', f'dynamixel_node.port:={link}'],
+                            cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        got = harness.spin_until(lambda: any(sensed) and any(true) or proc.poll() is not None, timeout=120)
+    finally:
+        proc.send_signal(signal.SIGINT)
+        code, out = finish(proc, timeout=60)
+    assert got and any(sensed) and any(true), out
+    assert code == 0, out
+    assert 'torque off on servos [1, 2]' in out
+    assert 'system contour_net_dynamixel_emulated stopped cleanly' in out and 'Traceback' not in out, out
