@@ -302,6 +302,7 @@ def test_a_hardware_error_names_the_servo_and_its_bits_and_turns_the_other_off(t
         commander.velocity = None
     assert code == 1, out
     assert 'servo 1 reports a hardware error: overload (status 0x20)' in out, out
+    assert torque_writes(bus, 1, 0, after=bus.first_torque_on + 0.5), 'the failed servo was not told torque off'
     assert torque_writes(bus, 2, 0, after=bus.first_torque_on + 0.5) and not bus.servos[2].torque_on
 
 

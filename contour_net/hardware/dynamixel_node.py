@@ -165,8 +165,8 @@ class DynamixelNode(Node):
 
     def _fail(self, error: Exception) -> None:
         """Torque off every servo that still answers, say which failed and why, and end with exit 1."""
-        lost = getattr(error, 'servo_id', None)
-        off = self.bus.torque_off_all(skip=() if lost is None else (lost,))
+        silent = (error.servo_id,) if isinstance(error, ServoSilent) else ()      # a failed servo that answers: off too
+        off = self.bus.torque_off_all(skip=silent)
         self.get_logger().error(f'{error}; torque off on servos {off}; stopping')
         self.exit_code = 1
 
