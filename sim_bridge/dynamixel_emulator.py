@@ -48,6 +48,7 @@ ALERT = 0x80
 OVERLOAD_ERROR = 0x20
 
 TICK_S = 0.005                           # physics step: 200 Hz, four ticks per 50 Hz driver period
+MAX_BEHIND_S = 0.1                       # further behind real time than this, the physics skips ahead
 VELOCITY_UNIT = 0.229 * 2 * math.pi / 60  # rad/s per Goal/Present Velocity unit (0.229 rpm)
 POSITION_UNIT = 2 * math.pi / 4096        # rad per Present Position unit
 CURRENT_UNIT = 2.69e-3                    # A per Present Current unit (XM430)
@@ -362,13 +363,11 @@ class EmulatedAntennaBus:
                     for reply in self.handle(received):
                         os.write(self.master, reply)
             now = time.monotonic()
-            behind = 0
-            while now >= next_tick and behind < 20:              # catch up, but never spin forever
+            if now >= next_tick:          # one tick, then the port again: a packet waits one tick at most
                 self.tick()
                 next_tick += TICK_S
-                behind += 1
-            if now >= next_tick:
-                next_tick = now + TICK_S                         # starved for > 0.1 s: skip, stay real time
+                if now - next_tick > MAX_BEHIND_S:
+                    next_tick = now + TICK_S                     # starved of CPU: skip ahead, stay real time
 
     # --- the protocol --------------------------------------------------------------------------
     def handle(self, received: Received) -> list:

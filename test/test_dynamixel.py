@@ -34,7 +34,10 @@ from contour_net.nodes.testing import RosHarness, unique_domain_id  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 MOUNTS = [(1, 2048, 1), (2, 1024, -1)]          # id, zero, direction: the emulator's and the driver's
-DRIVER_MOUNT_ARGS = ['-p', 'zero_offsets:=[2048, 1024]', '-p', 'directions:=[1, -1]']
+# The emulated servos are a thread of this Python process: under load they can miss the SDK's
+# 34 ms answer window a few reads in a row, which a real bus would not (the silence test still
+# sees a servo that never answers again).
+DRIVER_MOUNT_ARGS = ['-p', 'zero_offsets:=[2048, 1024]', '-p', 'directions:=[1, -1]', '-p', 'max_missed_reads:=10']
 
 
 # --- the test equipment itself, against the manual ---------------------------------------------
