@@ -27,6 +27,7 @@ VELOCITY_MODE = 1
 VELOCITY_UNIT = 0.229 * 2 * math.pi / 60    # rad/s per velocity unit (0.229 rev/min)
 POSITION_UNIT = 2 * math.pi / 4096          # rad per position unit
 CURRENT_UNIT = 2.69e-3                      # A per current unit (XM430; the XL430 reports load instead)
+TORQUE_OFF_ATTEMPTS = 3                      # a torque-off write not confirmed is sent again, this often in all
 ALERT_BIT = 0x80                             # status error field: a hardware error is latched
 HARDWARE_ERROR_BITS = {0: 'input voltage', 2: 'overheating', 3: 'motor encoder', 4: 'electrical shock',
                        5: 'overload'}
@@ -199,18 +200,23 @@ class DynamixelAntenna:
         return ServoHardwareError(servo_id, self._read(servo_id, ADDR_HARDWARE_ERROR, 1))
 
     # --- stop ----------------------------------------------------------------------------------
-    def torque_off_all(self, skip=()) -> list:
-        """Best effort, servo by servo: zero velocity and torque off; the ids that confirmed it."""
+    def torque_off_all(self, skip=(), attempts: int = TORQUE_OFF_ATTEMPTS) -> list:
+        """Best effort, servo by servo: torque off, asked again when a servo does not confirm
+        (one lost status must not leave a servo powered); the ids that confirmed it."""
         done = []
         for servo_id in self.ids:
             if servo_id in skip or not self.is_open:
                 continue
-            try:
-                self._write(servo_id, ADDR_TORQUE_ENABLE, 1, 0)
+            for _attempt in range(attempts):
+                try:
+                    self._write(servo_id, ADDR_TORQUE_ENABLE, 1, 0)
+                except PortLost:
+                    return done                     # nothing more can reach any servo
+                except DynamixelError:
+                    continue
                 self.torque[servo_id] = False
                 done.append(servo_id)
-            except DynamixelError:
-                pass
+                break
         return done
 
     def close(self) -> None:
