@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from contour_net.dataset import generate_dataset
+from contour_net.dataset import dataset_starts, generate_dataset
 from contour_net.experiments import hidden_size_curve
 from contour_net.params import default_params
 from contour_net.surface_normal import ContactNormalEstimator
@@ -34,18 +34,8 @@ HIDDEN = (200, 600, 1000, 2000, 3000)
 
 def angle_errors(dims: int, scenes_per_shape: int, steps: int, seed: int) -> np.ndarray:
     """Degrees between the estimated normal and the simulator's, at every contact event."""
-    from contour_net.shapes import RECOGNITION_SHAPES
     params = dataclasses.replace(default_params(dims), normal_phase=True)
-    starts = []
-    for label, shape in enumerate(RECOGNITION_SHAPES[dims]):
-        for k in range(scenes_per_shape):
-            rng = np.random.default_rng([seed, label, k])
-            if dims == 2:
-                from sim_bridge.planar_world import random_planar_start
-                starts.append(random_planar_start(shape, rng))
-            else:
-                from sim_bridge.world3d import random_scene
-                starts.append(random_scene(shape, rng))
+    starts, _ = dataset_starts(dims, scenes_per_shape, seed)
     if dims == 2:
         from sim_bridge.planar_world import PlanarWorld
         world = PlanarWorld([[s.contour] for s in starts], [s.probe for s in starts], dt=params.dt, normal_source='ray')

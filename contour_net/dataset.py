@@ -35,6 +35,19 @@ def turns(angles: np.ndarray) -> float:
     return float(abs(unwrapped[-1] - unwrapped[0]) / (2 * np.pi))
 
 
+def dataset_starts(dims: int, per_shape: int, seed: int) -> tuple[list, list]:
+    """(starts, labels): ``per_shape`` random scenes of every recognition shape, scene k of
+    class c drawn from its own stream [seed, c, k] (so any subset traces the same scenes)."""
+    from sim_bridge.world3d import random_scene
+    starts, labels = [], []
+    for label, shape in enumerate(RECOGNITION_SHAPES[dims]):
+        for k in range(per_shape):
+            rng = np.random.default_rng([seed, label, k])
+            starts.append(random_planar_start(shape, rng) if dims == 2 else random_scene(shape, rng))
+            labels.append(label)
+    return starts, labels
+
+
 def generate_dataset(dims: int, per_shape: int, params: ContourNetParams, contacts: int = 35,
                      seed: int = 0, workers: int = 2, progress=None, normal_from_contacts: bool = False) -> Dataset:
     """Trace ``per_shape`` random scenes of every class and collect their contact samples.
@@ -45,18 +58,10 @@ def generate_dataset(dims: int, per_shape: int, params: ContourNetParams, contac
         raise ValueError(f'dims must be 2 or 3, got {dims!r}')
     if per_shape < 1 or contacts < 1:
         raise ValueError(f'per_shape and contacts must be >= 1, got {per_shape}, {contacts}')
-    from sim_bridge.world3d import joints_towards, random_scene
+    from sim_bridge.world3d import joints_towards
 
     classes = RECOGNITION_SHAPES[dims]
-    starts, labels = [], []
-    for label, shape in enumerate(classes):
-        for k in range(per_shape):
-            rng = np.random.default_rng([seed, label, k])
-            if dims == 2:
-                starts.append(random_planar_start(shape, rng))
-            else:
-                starts.append(random_scene(shape, rng))
-            labels.append(label)
+    starts, labels = dataset_starts(dims, per_shape, seed)
     make_world = planar_world_for if dims == 2 else antenna_world_for
     if normal_from_contacts:
         make_world = functools.partial(contact_history_normals, make_world)
