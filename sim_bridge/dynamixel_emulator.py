@@ -19,6 +19,9 @@ What it emulates, per servo (X-series control table, velocity operating mode):
 - faults on demand: a servo that stops answering after some seconds, or one that latches a
   hardware error (then it turns its own torque off, as an X-series does on overload).
 
+A pseudo-terminal has no line speed: any baud rate the driver sets works, and bytes arrive
+as fast as the processes exchange them (a real 1 Mbaud bus adds ~10 µs a byte).
+
 Every write that reaches a servo's table is logged as one JSON line (``WriteLog``) with the
 monotonic time, so a test reads what the driver actually put on the bus.
 """
@@ -70,7 +73,6 @@ FIELDS = {
 }
 TABLE_SIZE = 147
 MODEL_XM430_W350 = 1020
-BAUD_CODES = {0: 9600, 1: 57600, 2: 115200, 3: 1_000_000, 4: 2_000_000, 5: 3_000_000, 6: 4_000_000, 7: 4_500_000}
 
 
 def _crc_table() -> list:
@@ -274,8 +276,8 @@ def read_write_log(path: str) -> list:
 class EmulatedAntennaBus:
     """Two servos on one pseudo-terminal, driving one simulated 3D antenna in real time."""
 
-    def __init__(self, antenna: SimulatedAntenna, servos: list, physics: ServoPhysics = ServoPhysics(),
-                 faults: Faults = Faults(), log: WriteLog = None, seed: int = 0, baud_rate: int = 1_000_000):
+    def __init__(self, antenna: SimulatedAntenna, servos: list, physics: ServoPhysics | None = None,
+                 faults: Faults | None = None, log: WriteLog | None = None, seed: int = 0):
         if len(servos) != 2:
             raise ValueError(f'the antenna has two joints: need 2 servos, got {len(servos)}')
         if antenna.dt != TICK_S:
@@ -283,11 +285,10 @@ class EmulatedAntennaBus:
         self.antenna = antenna
         self.servos = {servo.id: servo for servo in servos}
         self.order = [servo.id for servo in servos]          # joint order: alpha, beta
-        self.physics = physics
-        self.faults = faults
+        self.physics = physics or ServoPhysics()
+        self.faults = faults or Faults()
         self.log = log or WriteLog(None)
         self.rng = np.random.default_rng(seed)
-        self.baud_rate = int(baud_rate)
         self.velocity = np.zeros(2)                          # actual joint velocities [rad/s]
         self.current = np.zeros(2)                           # motor currents [A]
         self.contact = False                                 # the world's contact at the latest tick

@@ -70,7 +70,6 @@ class DynamixelNode(Node):
             self.create_subscription(JointState, 'antenna/joint_commands', self._on_joint_command, CONTROL_QOS)
         self.command = np.zeros(2)
         self.last_command_s = time.monotonic()
-        self.sent = np.zeros(2)
         self.idle = True                        # torque off: no command yet, or the watchdog fired
         self.missed = {servo_id: 0 for servo_id in self.bus.ids}
         self.periods, self.commands, self.dropped = 0, 0, 0
@@ -116,7 +115,6 @@ class DynamixelNode(Node):
                         self.get_logger().warning(f'servo {servo_id} at its joint limit: torque off until '
                                                   'commanded back', throttle_duration_sec=WARN_EVERY_S)
             self.bus.write_velocity(velocity)
-            self.sent = velocity
         except DynamixelError as exc:
             self._fail(exc)
 
@@ -154,7 +152,11 @@ class DynamixelNode(Node):
         if not self.idle and silent > self.settings['command_timeout']:
             self.idle = True
             self.command = np.zeros(2)
-            self.bus.write_velocity(np.zeros(2))
+            try:
+                self.bus.write_velocity(np.zeros(2))
+            except DynamixelError as exc:
+                self._fail(exc)
+                return
             off = self.bus.torque_off_all()
             self.get_logger().warning(f'no command for {silent:.2f} s (command_timeout '
                                       f'{self.settings["command_timeout"]:g} s): torque off on servos {off}')
