@@ -381,8 +381,7 @@ def test_contact_node_hears_a_touch_on_the_tip_accelerometer(ros):
             imu_pub.publish(msg)
         expected = (period + 1) * 20
         assert ros.spin_until(lambda: node.imu_samples == expected, timeout=10), (node.imu_samples, expected)
-        joints_pub.publish(JointState(name=['alpha', 'beta'], position=[0.1, 0.2], velocity=[0.0, 0.0],
-                                      effort=[0.0, 0.0]))
+        joints_pub.publish(JointState(name=['alpha', 'beta'], position=[0.1, 0.2], velocity=[0.0, 0.0]))  # no effort
         assert ros.spin_until(lambda: len(probe.contacts) == period + 1, timeout=10)
         reports.append(probe.contacts[-1])
     touched = 800 // 20                                              # the period the ring starts in

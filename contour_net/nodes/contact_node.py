@@ -85,17 +85,19 @@ class ContactNode(Node):
             self.get_logger().info(f'quiet vibration level calibrated: {self.vibration.detector.quiet:.3g} (m/s^2)^2')
 
     def _on_joint_states(self, msg: JointState) -> None:
-        values = joint_values(msg, self.settings['joint_names'], 'position', 'velocity', 'effort')
+        fields = ('position', 'velocity') if self.vibration is not None else ('position', 'velocity', 'effort')
+        values = joint_values(msg, self.settings['joint_names'], *fields)
         if values is None:
             self.dropped += 1
-            self.get_logger().warning(f'dropped a joint state without finite position, velocity and effort for '
+            self.get_logger().warning(f'dropped a joint state without finite {", ".join(fields)} for '
                                       f'{self.settings["joint_names"]} ({self.dropped} so far)',
                                       throttle_duration_sec=WARN_EVERY_S)
             return
-        position, velocity, current = values
-        if self.vibration is not None:
+        if self.vibration is not None:               # the accelerometer decides; no current needed
+            position, velocity = values
             self._publish_period(msg, position, velocity, self.vibration.contact)
             return
+        position, velocity, current = values
         was_calibrated = self.sensor.calibrated
         contact = self.sensor.update(stamp_to_ns(msg.header.stamp) * 1e-9, velocity, current)
         if self.sensor.calibration_problem and not self.sensor.calibrated:
