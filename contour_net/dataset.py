@@ -66,7 +66,7 @@ def generate_dataset(dims: int, per_shape: int, params: ContourNetParams, contac
     if normal_from_contacts:
         make_world = functools.partial(contact_history_normals, make_world)
     run, _ = run_batch(make_world, starts, params, STEP_BUDGET[dims], workers=workers,
-                       chunk_size=128 if dims == 2 else 512, progress=progress)
+                       chunk_size=128 if dims == 2 else 512, progress=progress, enough_events=contacts)
     n = len(starts)
     samples = np.zeros((n, contacts, 3))
     event_steps = np.full((n, contacts), -1, dtype=np.int64)

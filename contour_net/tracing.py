@@ -66,7 +66,8 @@ class ClosedLoopRun:
 
 
 def run_closed_loop(controller: ContourNetController, world, steps: int, *,
-                    record_path: bool = True, done=None, progress=None) -> ClosedLoopRun:
+                    record_path: bool = True, done=None, progress=None,
+                    enough_events: int | None = None) -> ClosedLoopRun:
     """Close the loop of figure 1 for ``steps`` control periods.
 
     world: a PlanarWorld or an AntennaWorld (anything with ``n``, ``state()``,
@@ -75,6 +76,8 @@ def run_closed_loop(controller: ContourNetController, world, steps: int, *,
     done: optional callable(state (N, 2)) -> (N,) bool; an antenna that is done is held
         still (zero velocity) for the rest of the run, and the run ends when all are.
     progress: optional callable(n_steps) called after each step (e.g. a tqdm update).
+    enough_events: an antenna with this many contact events is done too (a dataset needs its
+        35 contacts and no more); its events up to then are those of a full-length run.
     """
     if controller.n != world.n:
         raise ValueError(f'controller has {controller.n} antennas, world {world.n}')
@@ -89,10 +92,12 @@ def run_closed_loop(controller: ContourNetController, world, steps: int, *,
     point = distance = None
     normal = None
     finished = np.zeros(n, dtype=bool)
+    event_count = np.zeros(n, dtype=np.int64)
     t0 = time.perf_counter()
     for k in range(steps):
         out = controller.step(contact, normal)
         if out.event.any():
+            event_count += out.event
             for i in np.flatnonzero(out.event):
                 events.step.append(k)
                 events.antenna.append(int(i))
@@ -112,8 +117,11 @@ def run_closed_loop(controller: ContourNetController, world, steps: int, *,
             path[k + 1] = state
         if progress is not None:
             progress(1)
-        if done is not None:
-            finished |= np.asarray(done(state), dtype=bool)
+        if done is not None or enough_events is not None:
+            if done is not None:
+                finished |= np.asarray(done(state), dtype=bool)
+            if enough_events is not None:
+                finished |= event_count >= enough_events
             if finished.all():
                 steps = k + 1
                 contact_log = contact_log[:steps]
@@ -248,11 +256,11 @@ def contact_history_normals(make_world, starts, params: ContourNetParams):
     return EstimatedNormals(make_world(starts, params))
 
 
-def _run_chunk(make_world, starts, params, steps, record_path):
+def _run_chunk(make_world, starts, params, steps, record_path, enough_events=None):
     controller = start_controller(params, starts)
     world = make_world(starts, params)
     try:
-        run = run_closed_loop(controller, world, steps, record_path=record_path)
+        run = run_closed_loop(controller, world, steps, record_path=record_path, enough_events=enough_events)
     finally:
         world.close()
     return run, controller.phase_forwards
@@ -273,11 +281,13 @@ def _merge(parts, offsets) -> tuple[ClosedLoopRun, np.ndarray]:
         events.derivative.append(d)
         events.distance.append(dist)
     runs = [run for run, _ in parts]
+    steps = max(r.steps for r in runs)          # chunks that ended early are padded: no contact, held still
     merged = ClosedLoopRun(
         events=events,
-        contact=np.concatenate([r.contact for r in runs], axis=1),
-        path=np.concatenate([r.path for r in runs], axis=1) if runs[0].path is not None else None,
-        steps=runs[0].steps,
+        contact=np.concatenate([np.pad(r.contact, ((0, steps - r.steps), (0, 0))) for r in runs], axis=1),
+        path=np.concatenate([np.pad(r.path, ((0, steps - r.steps), (0, 0), (0, 0)), mode='edge') for r in runs],
+                            axis=1) if runs[0].path is not None else None,
+        steps=steps,
         wall_s=max(r.wall_s for r in runs))
     return merged, np.concatenate([forwards for _, forwards in parts])
 
@@ -294,7 +304,8 @@ def _start_method() -> str:
 
 
 def run_batch(make_world, starts, params: ContourNetParams, steps: int, *, workers: int = 1,
-              record_path: bool = False, chunk_size: int | None = None, progress=None):
+              record_path: bool = False, chunk_size: int | None = None, progress=None,
+              enough_events: int | None = None):
     """Trace every start for ``steps`` steps, split over ``workers`` processes.
 
     Antennas are independent, so splitting the batch changes nothing but the speed: the
@@ -310,7 +321,7 @@ def run_batch(make_world, starts, params: ContourNetParams, steps: int, *, worke
     if workers == 1:
         parts = []
         for lo, hi in chunks:
-            parts.append(_run_chunk(make_world, starts[lo:hi], params, steps, record_path))
+            parts.append(_run_chunk(make_world, starts[lo:hi], params, steps, record_path, enough_events))
             if progress is not None:
                 progress(hi - lo)
         return _merge(parts, [lo for lo, _ in chunks])
@@ -319,7 +330,7 @@ def run_batch(make_world, starts, params: ContourNetParams, steps: int, *, worke
 
     context = multiprocessing.get_context(_start_method())
     with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
-        futures = {pool.submit(_run_chunk, make_world, starts[lo:hi], params, steps, record_path): k
+        futures = {pool.submit(_run_chunk, make_world, starts[lo:hi], params, steps, record_path, enough_events): k
                    for k, (lo, hi) in enumerate(chunks)}
         parts = [None] * len(chunks)
         for future in as_completed(futures):

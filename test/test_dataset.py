@@ -51,3 +51,22 @@ def test_event_columns_keep_their_shapes_when_nothing_touched():
     steps, points, derivative, distance = events.for_antenna(0)
     assert steps.shape == (0,) and points.shape == (0, 2) and derivative.shape == (0, 2)
     assert [tuple(c.shape) for c in next(events.per_antenna(1))] == [(0,), (0, 2), (0, 2), (0,)]
+
+
+@pytest.mark.parametrize('dims, seed', [(3, 1), (3, 2), (2, 1)])
+def test_antennas_that_have_their_contacts_leave_the_run_without_changing_a_sample(dims, seed):
+    """The engine stops an antenna once it has the dataset's contacts (``enough_events``): each
+    antenna's first 35 events, with their steps, points, oscillator states and distances, are
+    those of the run that traces every antenna for the whole step budget."""
+    from contour_net.dataset import STEP_BUDGET, dataset_starts
+    from contour_net.tracing import antenna_world_for, planar_world_for, run_batch
+    starts, _ = dataset_starts(dims, 6, seed)
+    make_world = planar_world_for if dims == 2 else antenna_world_for
+    params = default_params(dims)
+    full, _ = run_batch(make_world, starts, params, STEP_BUDGET[dims], chunk_size=5)     # chunks end apart
+    early, _ = run_batch(make_world, starts, params, STEP_BUDGET[dims], enough_events=35, chunk_size=5)
+    assert early.steps < full.steps                                   # it did end early
+    for a, b in zip(full.events.per_antenna(len(starts)), early.events.per_antenna(len(starts))):
+        assert len(b[0]) >= min(35, len(a[0]))
+        for column_a, column_b in zip(a, b):
+            np.testing.assert_array_equal(column_a[:35], column_b[:35])
