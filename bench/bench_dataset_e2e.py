@@ -28,48 +28,16 @@ import numpy as np
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
-from contour_net.antenna import AntennaModel  # noqa: E402
 from contour_net.dataset import STEP_BUDGET, dataset_starts  # noqa: E402
-from contour_net.hopf import hopf_euler_step  # noqa: E402
 from contour_net.params import default_params  # noqa: E402
 from contour_net.tracing import start_controller  # noqa: E402
+from bench_world_3d import plain_trace  # noqa: E402  (the same naive loop as the stepping benchmark)
 
 
 def plain_scan(scene, params, contacts: int, budget: int) -> int:
-    """One scan the naive way; returns the contacts it got."""
-    import pybullet
-    antenna = AntennaModel()
-    client = pybullet.connect(pybullet.DIRECT)
-    vertices, triangles = scene.mesh()
-    shape = pybullet.createCollisionShape(pybullet.GEOM_MESH, vertices=vertices.tolist(),
-                                          indices=triangles.ravel().tolist(),
-                                          flags=pybullet.GEOM_FORCE_CONCAVE_TRIMESH, physicsClientId=client)
-    pybullet.createMultiBody(0, shape, physicsClientId=client)
-    start = start_controller(params, [scene])          # the same aimed start as the engine's
-    x, y = float(start.x[0]), float(start.y[0])
-    alpha, beta = scene.joints
-    sampling, quiet, touching, found = False, 0.0, False, 0
-    for _ in range(budget):
-        mu = params.mu_sampling if sampling else params.mu_searching
-        omega = params.omega_sampling if sampling else params.omega_searching
-        na, nb = alpha + params.dt * params.s1 * x, beta + params.dt * params.s2 * y
-        cb = np.cos(nb)
-        tip = [antenna.length * cb * np.cos(na), antenna.length * cb * np.sin(na), antenna.length * np.sin(nb)]
-        hit = pybullet.rayTest([0, 0, 0], tip, physicsClientId=client)[0][0] >= 0
-        if hit and not touching:
-            x, y = -x, -y
-            found += 1
-            if found >= contacts:
-                break
-        if hit:
-            sampling, quiet = True, 0.0
-        else:
-            alpha, beta = na, nb
-            quiet += params.dt
-            sampling = sampling and quiet < params.t_sampling
-        touching = hit
-        x, y = hopf_euler_step(x, y, params.gamma, mu, omega, params.dt)
-    pybullet.disconnect(client)
+    """One scan the naive way (bench_world_3d's plain loop), from the engine's aimed start; its contacts."""
+    start = start_controller(params, [scene])
+    _, found, _ = plain_trace(scene, params, budget, contacts, (float(start.x[0]), float(start.y[0])))
     return found
 
 

@@ -31,8 +31,10 @@ from contour_net.shapes import WORLD_SHAPES  # noqa: E402
 from sim_bridge.world3d import AntennaWorld, random_scene  # noqa: E402
 
 
-def plain_loop(scene, params, steps: int) -> float:
-    """Naive scalar loop with one ray test a step; returns antenna-steps per second."""
+def plain_trace(scene, params, steps: int, contacts: int | None = None, state=None):
+    """The naive scalar loop, one ray test a step, for ``steps`` steps or until ``contacts``
+    contact events; returns (steps taken, contact events, stepping seconds). ``state``: the
+    oscillator's (x, y) at the start (default: (mu, 0), phase 0)."""
     antenna = AntennaModel()
     client = pybullet.connect(pybullet.DIRECT)
     vertices, triangles = scene.mesh()
@@ -42,9 +44,10 @@ def plain_loop(scene, params, steps: int) -> float:
                                           physicsClientId=client)
     pybullet.createMultiBody(0, shape, physicsClientId=client)
     alpha, beta = scene.joints
-    x, y, sampling, quiet, touching = params.mu_searching, 0.0, False, 0.0, False
+    x, y = state if state is not None else (params.mu_searching, 0.0)
+    sampling, quiet, touching, found, taken = False, 0.0, False, 0, 0
     t0 = time.perf_counter()
-    for _ in range(steps):
+    for taken in range(1, steps + 1):
         mu = params.mu_sampling if sampling else params.mu_searching
         omega = params.omega_sampling if sampling else params.omega_searching
         na, nb = alpha + params.dt * params.s1 * x, beta + params.dt * params.s2 * y
@@ -53,6 +56,9 @@ def plain_loop(scene, params, steps: int) -> float:
         hit = pybullet.rayTest([0, 0, 0], tip, physicsClientId=client)[0][0] >= 0
         if hit and not touching:
             x, y = -x, -y
+            found += 1
+            if contacts is not None and found >= contacts:
+                break
         if hit:
             sampling, quiet = True, 0.0
         else:
@@ -63,7 +69,13 @@ def plain_loop(scene, params, steps: int) -> float:
         x, y = hopf_euler_step(x, y, params.gamma, mu, omega, params.dt)
     elapsed = time.perf_counter() - t0
     pybullet.disconnect(client)
-    return steps / elapsed
+    return taken, found, elapsed
+
+
+def plain_loop(scene, params, steps: int) -> float:
+    """Naive scalar loop with one ray test a step; returns antenna-steps per second."""
+    taken, _, elapsed = plain_trace(scene, params, steps)
+    return taken / elapsed
 
 
 def engine_single(scene, params, steps: int) -> float:
