@@ -231,7 +231,6 @@ class AntennaStep:
     distance: np.ndarray       # (N,) contact distance along the antenna from the head, NaN if none
     point: np.ndarray          # (N, 3) contact point (scene frame), NaN if none
     normal: np.ndarray         # (N, 3) unit surface normal facing the head, NaN if none
-    joint_normal: np.ndarray   # (N, 2) joint-space direction moving the antenna along the normal
     joints: np.ndarray         # (N, 2) joint angles after the step
 
 
@@ -277,8 +276,14 @@ class AntennaWorld(OwnsScenes):
         return self.joints.copy()
 
     def control_normals(self, result: AntennaStep) -> np.ndarray:
-        """Normals in command space (joint velocities) for the surface-normal phase."""
-        return result.joint_normal
+        """Normals in command space for the surface-normal phase: J⁺n, the joint-space direction
+        moving the antenna along the face normal (NaN without contact). Computed when asked,
+        not every step: only the surface-normal phase needs it."""
+        joint_normal = np.full((self.n, 2), np.nan)
+        idx = np.flatnonzero(result.contact)
+        if len(idx):
+            joint_normal[idx] = self.antenna.normal_in_joint_space(result.joints[idx], result.normal[idx])
+        return joint_normal
 
     def tip(self) -> np.ndarray:
         return self.antenna.tip(self.head, self.joints)
@@ -292,7 +297,6 @@ class AntennaWorld(OwnsScenes):
         distance = np.full(self.n, np.nan)
         point = np.full((self.n, 3), np.nan)
         normal = np.full((self.n, 3), np.nan)
-        joint_normal = np.full((self.n, 2), np.nan)
         if len(moving):
             hits = self.shaft_hits(moving, target[moving])
             free = moving[~hits.hit]
@@ -303,6 +307,5 @@ class AntennaWorld(OwnsScenes):
                 distance[idx] = hits.fraction[hits.hit] * self.antenna.length
                 point[idx] = hits.point[hits.hit]
                 normal[idx] = hits.normal[hits.hit]
-                joint_normal[idx] = self.antenna.normal_in_joint_space(self.joints[idx], normal[idx])
         return AntennaStep(contact=contact, distance=distance, point=point, normal=normal,
-                           joint_normal=joint_normal, joints=self.joints.copy())
+                           joints=self.joints.copy())
