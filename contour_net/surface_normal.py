@@ -63,9 +63,6 @@ class ContactNormalEstimator:
             normal[known] = perpendicular
         return normal
 
-    def reset(self) -> None:
-        self.__init__(self.n, self.history, self.min_chord)
-
 
 class EstimatedNormals:
     """A world of the engine whose surface normals come from the contact history, not the simulator."""

@@ -31,7 +31,6 @@ import json
 import math
 import os
 import select
-import termios
 import threading
 import time
 import tty
@@ -268,11 +267,6 @@ class WriteLog:
             self.file.close()
 
 
-def read_write_log(path: str) -> list:
-    with open(path) as f:
-        return [json.loads(line) for line in f if line.strip()]
-
-
 class EmulatedAntennaBus:
     """Two servos on one pseudo-terminal, driving one simulated 3D antenna in real time."""
 
@@ -308,10 +302,7 @@ class EmulatedAntennaBus:
     def open(self, link: str | None = None) -> str:
         """Open the pty (raw, no echo); return the port path, also made available at ``link``."""
         self.master, self.slave = os.openpty()
-        tty.setraw(self.slave)
-        attrs = termios.tcgetattr(self.slave)
-        attrs[3] &= ~termios.ECHO
-        termios.tcsetattr(self.slave, termios.TCSANOW, attrs)
+        tty.setraw(self.slave)                          # raw: no echo, no line editing, 8 bits through
         path = self.slave_path = os.ttyname(self.slave)
         if link:
             tmp = f'{link}.tmp{os.getpid()}'

@@ -351,3 +351,12 @@ def test_the_emulated_system_file_senses_contacts_through_the_real_driver_and_st
     assert code == 0, out
     assert 'torque off on servos [1, 2]' in out
     assert 'system contour_net_dynamixel_emulated stopped cleanly' in out and 'Traceback' not in out, out
+
+
+@pytest.mark.parametrize('setting, value, reason', [('directions', '[1, 2]', 'direction must be 1 or -1, got 2'),
+                                                    ('ids', '[1, 300]', 'servo id must be 0-252, got 300'),
+                                                    ('joint_lower', '[1.5, -1.0]', 'lower < upper')])
+def test_a_mount_or_limit_that_cannot_be_is_refused_naming_its_setting(setting, value, reason):
+    proc = start_driver('/nonexistent/ttyUSB9', '-p', f'{setting}:={value}', domain=unique_domain_id())
+    code, out = finish(proc, timeout=60)
+    assert code == 2 and f"parameter '{setting}'" in out and reason in out, out

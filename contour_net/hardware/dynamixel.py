@@ -59,6 +59,14 @@ class ServoHardwareError(DynamixelError):
         self.servo_id, self.bits = servo_id, bits
 
 
+class MountError(ValueError):
+    """A servo mount that cannot be: ``setting`` names the node setting it came from."""
+
+    def __init__(self, setting: str, reason: str):
+        super().__init__(reason)
+        self.setting = setting
+
+
 @dataclass(frozen=True)
 class ServoMount:
     """Which servo is a joint and how its horn is mounted."""
@@ -69,9 +77,9 @@ class ServoMount:
 
     def __post_init__(self):
         if not 0 <= self.servo_id <= 252:
-            raise ValueError(f'servo id must be 0-252, got {self.servo_id}')
+            raise MountError('ids', f'servo id must be 0-252, got {self.servo_id}')
         if self.direction not in (1, -1):
-            raise ValueError(f'direction must be 1 or -1, got {self.direction}')
+            raise MountError('directions', f'direction must be 1 or -1, got {self.direction}')
 
 
 @dataclass

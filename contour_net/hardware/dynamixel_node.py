@@ -33,7 +33,7 @@ from ..actuation import command_velocity
 from ..node_settings import DYNAMIXEL_NODE_SETTINGS, defaults
 from ..nodes.node_shell import CONTROL_QOS, declare, refuse_fixed_changes, refuse_or_accept, run, say_on_exit
 from ..params import ParameterError
-from .dynamixel import DynamixelAntenna, DynamixelError, JointGuard, ServoMount, ServoSilent
+from .dynamixel import DynamixelAntenna, DynamixelError, JointGuard, MountError, ServoMount, ServoSilent
 
 WARN_EVERY_S = 2.0
 
@@ -47,9 +47,12 @@ class DynamixelNode(Node):
         s = self.settings = declare(self, DYNAMIXEL_NODE_SETTINGS, defaults(DYNAMIXEL_NODE_SETTINGS))
         try:
             mounts = [ServoMount(i, z, d) for i, z, d in zip(s['ids'], s['zero_offsets'], s['directions'])]
+        except MountError as exc:
+            raise ParameterError(exc.setting, str(exc)) from None
+        try:
             self.guard = JointGuard(s['joint_lower'], s['joint_upper'], s['max_joint_velocity'])
         except ValueError as exc:
-            raise ParameterError('ids' if 'id' in str(exc) else 'joint_lower', str(exc)) from None
+            raise ParameterError('joint_lower', str(exc)) from None
         specs = {spec.name: spec for spec in DYNAMIXEL_NODE_SETTINGS}
         self.add_on_set_parameters_callback(
             refuse_or_accept(specs, lambda changes: refuse_fixed_changes(changes, self.settings, ())))

@@ -8,7 +8,6 @@ a tip accelerometer (it cannot tell where along the rod it was touched).
 from pathlib import Path
 
 PACKAGED_MODELS = {'default': 'default_3d.npz', 'tip_distance': 'tip_distance_3d.npz'}
-DEFAULT_MODEL = PACKAGED_MODELS['default']
 
 
 def packaged_model_path(name: str) -> Path:
