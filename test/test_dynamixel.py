@@ -360,3 +360,39 @@ def test_a_mount_or_limit_that_cannot_be_is_refused_naming_its_setting(setting, 
     proc = start_driver('/nonexistent/ttyUSB9', '-p', f'{setting}:={value}', domain=unique_domain_id())
     code, out = finish(proc, timeout=60)
     assert code == 2 and f"parameter '{setting}'" in out and reason in out, out
+
+
+BROKEN_DRIVER = r'''
+import sys
+from contour_net.hardware.dynamixel_node import DynamixelNode
+from contour_net.nodes.node_shell import run
+
+class BrokenDriver(DynamixelNode):
+    """The real driver with a bug that strikes once torque is on: a callback raises."""
+    def _on_period(self):
+        if all(self.bus.torque.values()):
+            raise RuntimeError('a bug in a callback')
+        super()._on_period()
+
+sys.exit(run(BrokenDriver, sys.argv))
+'''
+
+
+def test_an_exception_in_a_callback_still_leaves_torque_off(tmp_path, ros):
+    """Whatever ends the driver: an unexpected exception propagates out of spin (a traceback, a
+    non-zero exit), and on its way out the node is destroyed, which turns torque off."""
+    harness, commander = ros
+    with emulated_bus(tmp_path) as (bus, port):
+        env = {**os.environ, 'ROS_DOMAIN_ID': str(harness.context.get_domain_id()), 'PYTHONUNBUFFERED': '1'}
+        proc = subprocess.Popen([sys.executable, '-c', BROKEN_DRIVER, '--ros-args', '-p', f'port:={port}',
+                                 *DRIVER_MOUNT_ARGS], cwd=ROOT, env=env, stdout=subprocess.PIPE,
+                                stderr=subprocess.STDOUT, text=True)
+        commander.velocity = [0.1, 0.1]
+        assert harness.spin_until(lambda: proc.poll() is not None, timeout=60)
+        code, out = finish(proc)
+        commander.velocity = None
+        on = max(e['t'] for e in bus.log.entries if e['values'].get('torque_enable') == 1)
+    assert code != 0 and 'a bug in a callback' in out, out
+    for servo_id in (1, 2):
+        assert torque_writes(bus, servo_id, 0, after=on), f'servo {servo_id} left with torque on:\n{out}'
+        assert not bus.servos[servo_id].torque_on
