@@ -62,6 +62,27 @@ class ContourNetController:
         self.steps = 0
         self._scale = np.array([params.s1, params.s2])
 
+    _STATE = ('x', 'y', 'sampling', 'in_contact', 'time_since_contact', 'phase_forwards')
+
+    def take(self, rows) -> 'ContourNetController':
+        """A controller of antennas ``rows`` only, in their current state: a batch drops the
+        antennas that are done, so later steps cost only the live ones."""
+        rows = np.asarray(rows, dtype=np.int64)
+        other = ContourNetController.__new__(ContourNetController)
+        other.params, other.n, other.steps, other._scale = self.params, len(rows), self.steps, self._scale
+        for name in self._STATE:
+            setattr(other, name, getattr(self, name)[rows].copy())
+        return other
+
+    def put(self, rows, other: 'ContourNetController') -> None:
+        """Write ``other``'s antennas (a ``take`` of this one, advanced since) back as ``rows``."""
+        rows = np.asarray(rows, dtype=np.int64)
+        if other.n != len(rows):
+            raise ValueError(f'{other.n} antennas do not fit {len(rows)} rows')
+        for name in self._STATE:
+            getattr(self, name)[rows] = getattr(other, name)
+        self.steps = max(self.steps, other.steps)
+
     def set_params(self, params: ContourNetParams) -> None:
         """New parameters from the next step on; the oscillator state and mode are kept
         (a node's parameters may change while it runs)."""

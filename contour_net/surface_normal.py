@@ -50,6 +50,13 @@ class ContactNormalEstimator:
         self._free_velocity[moving] = velocity[moving]
         self._in_contact = contact
 
+    def keep(self, rows) -> None:
+        """Go on with antennas ``rows`` only (the engine drops those that are done)."""
+        rows = np.asarray(rows, dtype=np.int64)
+        for name in ('onsets', 'approach', '_free_velocity', '_in_contact'):
+            setattr(self, name, getattr(self, name)[rows])
+        self.n = len(rows)
+
     def normals(self) -> np.ndarray:
         """(N, 2) unit normals at the newest contact of each antenna in contact, else NaN."""
         chord = self.onsets[:, -1] - self.onsets[:, 0]
@@ -85,6 +92,10 @@ class EstimatedNormals:
 
     def control_normals(self, result) -> np.ndarray:
         return self.estimator.normals()
+
+    def keep(self, rows) -> None:
+        self.world.keep(rows)
+        self.estimator.keep(rows)
 
     def close(self) -> None:
         self.world.close()

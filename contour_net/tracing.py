@@ -73,11 +73,17 @@ def run_closed_loop(controller: ContourNetController, world, steps: int, *,
     world: a PlanarWorld or an AntennaWorld (anything with ``n``, ``state()``,
         ``step(velocity)`` returning contact flags and points, and
         ``control_normals(result)`` giving surface normals in command space).
-    done: optional callable(state (N, 2)) -> (N,) bool; an antenna that is done is held
-        still (zero velocity) for the rest of the run, and the run ends when all are.
+    done: optional callable(state (N, 2)) -> (N,) bool; an antenna that is done leaves the
+        run (from then on it is held still: no contact, no event, its path constant), and
+        the run ends when all are.
     progress: optional callable(n_steps) called after each step (e.g. a tqdm update).
     enough_events: an antenna with this many contact events is done too (a dataset needs its
         35 contacts and no more); its events up to then are those of a full-length run.
+
+    Antennas that are done are dropped from the batch (``world.keep``, ``controller.take``)
+    once they are a sizeable share of it, so later steps cost only the live ones; the
+    controller's rows get each antenna's state from when it was dropped. A world without
+    ``keep`` holds them still instead; the recorded run is the same either way.
     """
     if controller.n != world.n:
         raise ValueError(f'controller has {controller.n} antennas, world {world.n}')
@@ -86,40 +92,50 @@ def run_closed_loop(controller: ContourNetController, world, steps: int, *,
     events = ContactEvents()
     contact_log = np.zeros((steps, n), dtype=bool)
     path = np.empty((steps + 1, n, 2)) if record_path else None
+    state_all = world.state()
     if record_path:
-        path[0] = world.state()
+        path[0] = state_all
+    can_drop = hasattr(world, 'keep')
+    live = np.arange(n)                     # global id of each row of ``working`` and the world
+    working = controller
     contact = np.zeros(n, dtype=bool)
     point = distance = None
     normal = None
-    finished = np.zeros(n, dtype=bool)
+    finished = np.zeros(n, dtype=bool)      # global: done, out of the run
     event_count = np.zeros(n, dtype=np.int64)
+    watching = done is not None or enough_events is not None
     t0 = time.perf_counter()
     for k in range(steps):
-        out = controller.step(contact, normal)
+        held = finished[live]
+        if held.any():
+            contact = contact & ~held       # a held antenna senses nothing new
+        out = working.step(contact, normal)
         if out.event.any():
-            event_count += out.event
-            for i in np.flatnonzero(out.event):
+            fresh = out.event & ~held
+            event_count[live] += fresh
+            for i in np.flatnonzero(fresh):
                 events.step.append(k)
-                events.antenna.append(int(i))
+                events.antenna.append(int(live[i]))
                 events.point.append(point[i].copy())
                 events.derivative.append(out.state_derivative[i].copy())
                 events.distance.append(float(distance[i]) if distance is not None else np.nan)
         velocity = out.velocity
-        if finished.any():
-            velocity = np.where(finished[:, None], 0.0, velocity)
+        if held.any():
+            velocity = np.where(held[:, None], 0.0, velocity)
         result = world.step(velocity)
         contact, point = result.contact, result.point
         distance = getattr(result, 'distance', None)
         normal = world.control_normals(result) if want_normals and contact.any() else None
-        contact_log[k] = contact
+        contact_log[k, live] = contact
         state = result.position if hasattr(result, 'position') else result.joints
+        state_all[live] = state
         if record_path:
-            path[k + 1] = state
+            path[k + 1] = state_all
         if progress is not None:
             progress(1)
-        if done is not None or enough_events is not None:
+        if watching:
             if done is not None:
-                finished |= np.asarray(done(state), dtype=bool)
+                finished |= np.asarray(done(state_all), dtype=bool)
             if enough_events is not None:
                 finished |= event_count >= enough_events
             if finished.all():
@@ -128,6 +144,21 @@ def run_closed_loop(controller: ContourNetController, world, steps: int, *,
                 if record_path:
                     path = path[:steps + 1]
                 break
+            leaving = finished[live]
+            if can_drop and leaving.sum() * 8 >= len(live):      # drop them once they are 1/8 of the batch
+                stay = np.flatnonzero(~leaving)
+                gone = np.flatnonzero(leaving)
+                if working is not controller:
+                    controller.put(live[gone], working.take(gone))
+                working = working.take(stay)
+                world.keep(stay)
+                live = live[stay]
+                contact = contact[stay]
+                point = point[stay]
+                distance = distance[stay] if distance is not None else None
+                normal = normal[stay] if normal is not None else None
+    if working is not controller:
+        controller.put(live, working)
     return ClosedLoopRun(events=events, contact=contact_log, path=path, steps=steps,
                          wall_s=time.perf_counter() - t0)
 

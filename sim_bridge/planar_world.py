@@ -80,6 +80,7 @@ class PlanarWorld(OwnsScenes):
         self.contours = [list(scene) for scene in scenes]
         self.position = np.array(probe_positions, dtype=float).reshape(self.n, 2)
         self.scenes = ShardedScenes(self.n, SCENE_SPACING, ray_batch=ray_batch)
+        self.scene_ids = np.arange(self.n)        # probe row -> its scene (rows go as probes finish)
         for i, contours in enumerate(self.contours):
             for contour in contours:
                 self.scenes.add_mesh(i, *wall_mesh(contour))
@@ -91,7 +92,7 @@ class PlanarWorld(OwnsScenes):
         Returns (hit, fraction, point, normal) with points and normals in local 2D.
         """
         lift = lambda p: np.column_stack([p, np.zeros(len(p))])  # noqa: E731
-        hits = self.scenes.cast(index, lift(np.asarray(starts, float)), lift(np.asarray(ends, float)))
+        hits = self.scenes.cast(self.scene_ids[np.asarray(index)], lift(np.asarray(starts, float)), lift(np.asarray(ends, float)))
         normal = hits.normal[:, :2]
         with np.errstate(invalid='ignore'):
             normal = normal / np.linalg.norm(normal, axis=1, keepdims=True)
@@ -127,6 +128,15 @@ class PlanarWorld(OwnsScenes):
     def state(self) -> np.ndarray:
         """(N, 2) probe positions."""
         return self.position.copy()
+
+    def keep(self, rows) -> None:
+        """Go on with probes ``rows`` only (their scenes stay loaded, unused): the batched
+        engine drops probes that are done so later steps cost only the live ones."""
+        rows = np.asarray(rows, dtype=np.int64)
+        self.position = self.position[rows]
+        self.scene_ids = self.scene_ids[rows]
+        self.contours = [self.contours[i] for i in rows]
+        self.n = len(rows)
 
     def control_normals(self, result: PlanarStep) -> np.ndarray:
         """Normals at this step's contacts for the surface-normal phase (command space =

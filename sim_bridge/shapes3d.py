@@ -7,6 +7,7 @@ scale, a full 3D rotation and a position.
 """
 from __future__ import annotations
 
+import functools
 import itertools
 
 import numpy as np
@@ -69,7 +70,22 @@ def torus_mesh(major: int = 32, minor: int = 16, tube_ratio: float = 0.35):
 
 
 def base_mesh(name: str):
-    """(vertices (V, 3), triangles (T, 3)) of the named object at unit size."""
+    """(vertices (V, 3), triangles (T, 3)) of the named object at unit size, read-only.
+
+    Made once per process and shared: a dataset places thousands of copies, and building the
+    hull each time cost more than tracing them."""
+    return _base_mesh(name)
+
+
+@functools.lru_cache(maxsize=None)
+def _base_mesh(name: str):
+    vertices, triangles = _make_base_mesh(name)
+    for array in (vertices, triangles):
+        array.flags.writeable = False
+    return vertices, triangles
+
+
+def _make_base_mesh(name: str):
     if name == 'torus':
         return torus_mesh()
     if name == 'octahedron':

@@ -200,6 +200,11 @@ class SilhouetteCull:
             self.disc_radius[i] = np.linalg.norm(corners - self.disc_centre[i], axis=1).max() + self.MARGIN
         self.e1, self.e2, self.axis = (np.ascontiguousarray(self.basis[:, :, k]) for k in range(3))
 
+    def keep(self, rows: np.ndarray) -> None:
+        """Drop every object but ``rows`` (the batch's antennas that are still live)."""
+        for name in ('basis', 'normals', 'offsets', 'disc_centre', 'disc_radius', 'e1', 'e2', 'axis'):
+            setattr(self, name, getattr(self, name)[rows])
+
     def may_hit(self, index: np.ndarray, direction: np.ndarray) -> np.ndarray:
         """(M,) bool: whether shafts along ``direction`` (M, 3) could touch objects ``index``.
 
@@ -250,6 +255,7 @@ class AntennaWorld(OwnsScenes):
         self.cull = SilhouetteCull(self.head, [s.mesh()[0] for s in self.scenes_spec])
         self.scenes = ShardedScenes(self.n, SCENE_SPACING, per_client=scenes_per_client,
                                     ray_batch=ray_batch)
+        self.scene_ids = np.arange(self.n)        # antenna row -> its scene (rows go as antennas finish)
         for i, spec in enumerate(self.scenes_spec):
             vertices, triangles = spec.mesh()
             self.scenes.add_mesh(i, vertices, triangles)
@@ -266,7 +272,7 @@ class AntennaWorld(OwnsScenes):
         hits = RayHits.empty(len(index))
         if len(near):
             tips = self.head + self.antenna.length * direction[near]
-            found = self.scenes.cast(index[near], np.broadcast_to(self.head, tips.shape), tips)
+            found = self.scenes.cast(self.scene_ids[index[near]], np.broadcast_to(self.head, tips.shape), tips)
             for name in ('hit', 'fraction', 'point', 'normal', 'body'):
                 getattr(hits, name)[near] = getattr(found, name)
         return hits
@@ -274,6 +280,16 @@ class AntennaWorld(OwnsScenes):
     def state(self) -> np.ndarray:
         """(N, 2) joint angles."""
         return self.joints.copy()
+
+    def keep(self, rows) -> None:
+        """Go on with antennas ``rows`` only (their scenes stay loaded, unused): the batched
+        engine drops antennas that are done so later steps cost only the live ones."""
+        rows = np.asarray(rows, dtype=np.int64)
+        self.joints = self.joints[rows]
+        self.scene_ids = self.scene_ids[rows]
+        self.scenes_spec = [self.scenes_spec[i] for i in rows]
+        self.cull.keep(rows)
+        self.n = len(rows)
 
     def control_normals(self, result: AntennaStep) -> np.ndarray:
         """Normals in command space for the surface-normal phase: J⁺n, the joint-space direction

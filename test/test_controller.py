@@ -133,6 +133,32 @@ def test_batch_equals_single_antennas():
     assert np.array_equal(batch.phase_forwards, [s.phase_forwards[0] for s in singles])
 
 
+def test_a_taken_part_of_a_batch_steps_on_as_it_would_have_in_the_batch():
+    """The engine drops antennas that are done (``take``) and writes them back (``put``): the
+    antennas kept must go on bit for bit as in the whole batch, and ``put`` restore them."""
+    rng = np.random.default_rng(4)
+    n, steps = 12, 300
+    contacts = rng.random((steps, n)) < 0.05
+    whole = ContourNetController(P2, n=n, phase=np.linspace(0, 6, n))
+    part_of = ContourNetController(P2, n=n, phase=np.linspace(0, 6, n))
+    rows = np.array([1, 4, 5, 10])
+    for k in range(steps // 2):
+        whole.step(contacts[k])
+        part_of.step(contacts[k])
+    part = part_of.take(rows)
+    assert part.n == 4
+    for k in range(steps // 2, steps):
+        expected = whole.step(contacts[k])
+        got = part.step(contacts[k, rows])
+        assert np.array_equal(got.velocity, expected.velocity[rows])
+        assert np.array_equal(got.event, expected.event[rows])
+    part_of.put(rows, part)
+    for name in ('x', 'y', 'sampling', 'in_contact', 'time_since_contact', 'phase_forwards'):
+        assert np.array_equal(getattr(part_of, name)[rows], getattr(whole, name)[rows]), name
+    with pytest.raises(ValueError, match='4 antennas do not fit 3 rows'):
+        part_of.put(rows[:3], part)
+
+
 def test_wrong_length_contact_is_refused():
     c = controller(n=3)
     with pytest.raises(ValueError, match='shape'):

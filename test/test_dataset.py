@@ -70,3 +70,33 @@ def test_antennas_that_have_their_contacts_leave_the_run_without_changing_a_samp
         assert len(b[0]) >= min(35, len(a[0]))
         for column_a, column_b in zip(a, b):
             np.testing.assert_array_equal(column_a[:35], column_b[:35])
+
+
+REFERENCE = __import__('pathlib').Path(__file__).parent / 'reference' / 'engine_samples.npz'
+
+
+def _reference_runs():
+    with np.load(REFERENCE, allow_pickle=False) as stored:
+        keys = sorted({k.split('__')[0] for k in stored.files if '__' in k})
+        return str(stored['commit']), keys
+
+
+@pytest.mark.parametrize('key', _reference_runs()[1])
+def test_the_engine_gives_the_samples_it_gave_before_it_was_made_fast(key):
+    """test/reference/engine_samples.npz holds datasets (4 scans a class) made by the engine as it
+    was before antennas left the batch and objects became placed copies of one mesh (its commit
+    is in the file). The contact steps and the oscillator's (x', y') must be the same to the
+    bit; distances and points, which PyBullet now finds in the object's own frame, to 1e-9."""
+    dims, seed, phase = key[1], int(key.split('_s')[1].split('_')[0]), key.rsplit('_', 1)[1]
+    params = default_params(int(dims))
+    if phase == 'normal':
+        import dataclasses
+        params = dataclasses.replace(params, normal_phase=True)
+    now = generate_dataset(int(dims), 4, params, seed=seed, workers=1)
+    with np.load(REFERENCE, allow_pickle=False) as stored:
+        before = {name: stored[f'{key}__{name}'] for name in ('samples', 'n_contacts', 'event_steps', 'points')}
+    np.testing.assert_array_equal(now.n_contacts, before['n_contacts'])
+    np.testing.assert_array_equal(now.event_steps, before['event_steps'])
+    np.testing.assert_array_equal(now.samples[..., :2], before['samples'][..., :2])
+    np.testing.assert_allclose(now.samples[..., 2], before['samples'][..., 2], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(now.points, before['points'], rtol=0, atol=1e-9)
