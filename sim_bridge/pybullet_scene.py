@@ -7,7 +7,9 @@ GEOM_FORCE_CONCAVE_TRIMESH.
 """
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
+from typing import Sequence
 
 import numpy as np
 import pybullet
@@ -179,10 +181,99 @@ class ShardedScenes:
             client.close()
 
 
-class OwnsScenes(ClosesOnExit):
-    """A world that owns a ``ShardedScenes`` as ``self.scenes``."""
+class UnitMeshes:
+    """One PyBullet DIRECT client per unit mesh, the mesh alone at the client's origin; made on
+    first use and kept for the life of the process (shared by every ``PlacedCopies`` in it)."""
 
-    scenes: ShardedScenes
+    _per_process: dict = {}
+
+    def __init__(self, make_mesh, ray_batch: int):
+        self.make_mesh, self.ray_batch = make_mesh, ray_batch
+        self.clients: dict = {}
+
+    @classmethod
+    def shared(cls, make_mesh, ray_batch: int = 256) -> 'UnitMeshes':
+        """The process's meshes made by ``make_mesh(name) -> (vertices, triangles)``; a forked
+        child makes its own (a PyBullet client belongs to the process that opened it)."""
+        key = (os.getpid(), make_mesh, ray_batch)
+        if key not in cls._per_process:
+            cls._per_process[key] = cls(make_mesh, ray_batch)
+        return cls._per_process[key]
+
+    def client(self, name: str) -> BulletScene:
+        if name not in self.clients:
+            scene = BulletScene(ray_batch=self.ray_batch)
+            scene.add_mesh(*self.make_mesh(name))
+            scene.prepare()
+            self.clients[name] = scene
+        return self.clients[name]
+
+
+class PlacedCopies:
+    """N objects, each a copy of a unit mesh placed by a uniform scale, a rotation and a
+    position; a ray for object i is cast in that object's own frame against its unit mesh.
+
+    Why not one PyBullet body per object: every body costs a collision shape and a broadphase
+    entry to set up, and rays get dearer as a client fills (docs/BENCHMARKS.md: about 1 us a
+    ray against a lone unit mesh, 5-6 us in a client of 256 placed meshes). A similarity
+    maps the ray and the mesh alike, so the hit fraction along the ray is the same in either
+    frame; points and normals are mapped back.
+    """
+
+    def __init__(self, kinds: Sequence[str], scale, rotation, position, make_mesh, ray_batch: int = 256):
+        self.n = len(kinds)
+        if self.n < 1:
+            raise ValueError('need at least one object')
+        self.names = sorted(set(kinds))
+        self.kind = np.array([self.names.index(k) for k in kinds], dtype=np.int64)
+        self.scale = np.asarray(scale, dtype=float).reshape(self.n)
+        self.rotation = np.asarray(rotation, dtype=float).reshape(self.n, 3, 3)
+        self.position = np.asarray(position, dtype=float).reshape(self.n, 3)
+        if not (np.all(np.isfinite(self.scale)) and np.all(self.scale > 0)):
+            raise ValueError('every scale must be finite and > 0')
+        meshes = UnitMeshes.shared(make_mesh, ray_batch)
+        self.clients = [meshes.client(name) for name in self.names]
+
+    def to_local(self, index: np.ndarray, points: np.ndarray) -> np.ndarray:
+        """Points (R, 3) in the objects' unit frames: R^T (p - position) / scale."""
+        return np.einsum('rji,rj->ri', self.rotation[index], points - self.position[index]) / self.scale[index, None]
+
+    def cast(self, index: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> RayHits:
+        """Rays (R,) against objects ``index``; hits come back in the frame the rays were given in."""
+        index = np.asarray(index, dtype=np.int64)
+        local_starts = self.to_local(index, np.asarray(starts, float))
+        local_ends = self.to_local(index, np.asarray(ends, float))
+        out = RayHits.empty(len(index))
+        kind = self.kind[index]
+        if len(self.clients) == 1:
+            self.clients[0].cast_into(local_starts, local_ends, out, 0)
+        else:
+            order = np.argsort(kind, kind='stable')
+            bounds = np.searchsorted(kind[order], np.arange(len(self.clients) + 1))
+            rows = np.empty(len(index), dtype=np.int64)
+            staged = RayHits.empty(len(index))
+            for k, (lo, hi) in enumerate(zip(bounds[:-1], bounds[1:])):
+                if hi > lo:
+                    self.clients[k].cast_into(local_starts[order[lo:hi]], local_ends[order[lo:hi]], staged, lo)
+            rows[order] = np.arange(len(index))
+            out = staged.take(rows)
+        out.face_starts(local_starts, local_ends)
+        if out.hit.any():
+            hit = np.flatnonzero(out.hit)
+            rot = self.rotation[index[hit]]
+            out.point[hit] = self.position[index[hit]] + self.scale[index[hit], None] * np.einsum(
+                'rij,rj->ri', rot, out.point[hit])
+            out.normal[hit] = np.einsum('rij,rj->ri', rot, out.normal[hit])
+        return out
+
+    def close(self) -> None:
+        """Nothing of its own to release: the unit meshes are the process's (``UnitMeshes``)."""
+
+
+class OwnsScenes(ClosesOnExit):
+    """A world that owns its objects (``ShardedScenes`` or ``PlacedCopies``) as ``self.scenes``."""
+
+    scenes: 'ShardedScenes | PlacedCopies'
 
     def close(self) -> None:
         self.scenes.close()

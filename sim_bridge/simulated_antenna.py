@@ -90,7 +90,7 @@ def _free_start_scene(shape: str, rng: np.random.Generator, free_start_s: float,
         candidate = dataclasses.replace(scene, joints=tuple(start))
         world = None
         try:
-            world = AntennaWorld([candidate], dt=params.dt, scenes_per_client=1)
+            world = AntennaWorld([candidate], dt=params.dt)
             hits = world.shaft_hits(np.zeros(len(path), int), start + np.array(path))
         except ValueError:                          # the start itself is blocked
             continue
@@ -118,7 +118,7 @@ class SimulatedAntenna(ClosesOnExit):
             self.world = PlanarWorld([[self.scene.contour]], [self.scene.probe], dt=self.dt)
         else:
             from .world3d import AntennaWorld
-            self.world = AntennaWorld([self.scene], dt=self.dt, scenes_per_client=1)
+            self.world = AntennaWorld([self.scene], dt=self.dt)
         self._frame = SensorFrame(0, False, self.world.state()[0], np.zeros(2), np.nan,
                                   np.full(3, np.nan), np.full(2, np.nan))
 

@@ -14,11 +14,12 @@ convex one); the head itself is kept outside every object by the placement rules
 (``random_scene``). A contact lasts several steps while the command keeps pushing in.
 
 Objects are static triangle meshes (GEOM_FORCE_CONCAVE_TRIMESH: exact hits for the
-non-convex torus, and hits from either side).
+non-convex torus, and hits from either side), each a placed copy of its shape's unit mesh:
+PyBullet holds one body per shape, and a shaft is ray-cast in its object's own frame
+(sim_bridge.pybullet_scene.PlacedCopies), so a scene costs nothing to set up.
 """
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -27,10 +28,9 @@ import numpy as np
 from contour_net.actuation import checked_velocity
 from contour_net.antenna import AntennaModel
 
-from .pybullet_scene import OwnsScenes, RayHits, ShardedScenes
+from .pybullet_scene import OwnsScenes, PlacedCopies, RayHits
 from .shapes3d import base_mesh, place_mesh, random_rotation
 
-SCENE_SPACING = 200.0
 # Base circumradius of every object at 100 % (section 3.3 scales 100-150 %). With the head at
 # the origin and objects 20-30 units ahead an object subtends 0.12-0.27 rad, comparable to the
 # searching circle (0.25 rad with Table 1's 3D column), which then rarely encloses an object
@@ -64,6 +64,12 @@ class Scene3D:
         return OBJECT_SIZE * self.scale
 
 
+def placed_objects(scenes: Sequence[Scene3D]) -> PlacedCopies:
+    """The scenes' objects as placed copies of their unit meshes, ready for ray casts."""
+    return PlacedCopies([s.shape for s in scenes], [s.radius for s in scenes],
+                        [s.rotation for s in scenes], [s.position for s in scenes], base_mesh)
+
+
 def joints_towards(point) -> np.ndarray:
     """Joint angles that point the antenna (head at the origin, identity head) at a point."""
     x, y, z = point
@@ -92,8 +98,9 @@ def random_scene(shape: str, rng: np.random.Generator, antenna: AntennaModel = N
     rotation = random_rotation(rng)
     position = np.array([rng.uniform(20, 30), rng.uniform(-5, 5), rng.uniform(-5, 5)])
     spec = dict(shape=shape, scale=scale, rotation=tuple(map(tuple, rotation)), position=tuple(position))
-    vertices, triangles = Scene3D(joints=(0.0, 0.0), aim=(0.0, 0.0), **spec).mesh()
-    checker = _ShaftChecker.with_mesh(vertices, triangles, antenna)
+    unplaced = Scene3D(joints=(0.0, 0.0), aim=(0.0, 0.0), **spec)
+    vertices, triangles = unplaced.mesh()
+    objects = placed_objects([unplaced])
     a, b, c = (vertices[triangles[:, k]] for k in range(3))
     outward = np.cross(b - a, c - a)
     outward /= np.linalg.norm(outward, axis=1, keepdims=True)
@@ -102,10 +109,8 @@ def random_scene(shape: str, rng: np.random.Generator, antenna: AntennaModel = N
         target = joints_towards(inside[rng.integers(len(inside))])
         side = rng.uniform(0, 2 * np.pi) if bearing is None else float(bearing)
         joints = antenna.clamp(target + rng.uniform(*START_GAP) * np.array([np.cos(side), np.sin(side)]))
-        if not checker.blocked(joints):
-            checker.clear()
+        if not _shaft_blocked(objects, antenna, joints):
             return Scene3D(joints=tuple(joints), aim=tuple(target), **spec)
-    checker.clear()
     raise RuntimeError(f'no clear start found for {shape} at {position}')
 
 
@@ -113,37 +118,10 @@ START_GAP = (0.03, 0.12)
 INSIDE_DEPTH = 0.3   # well inside the thinnest part (the torus tube, radius 0.35 * 3.5 = 1.2)
 
 
-class _ShaftChecker:
-    """A one-object world to test candidate start angles, kept per process: opening a
-    PyBullet client per scene would dominate making thousands of scenes."""
-
-    _shared = None
-
-    def __init__(self):
-        self.scenes = ShardedScenes(1, SCENE_SPACING)
-        self.body = None
-        self.antenna = None
-
-    @classmethod
-    def with_mesh(cls, vertices, triangles, antenna) -> '_ShaftChecker':
-        if cls._shared is None or cls._shared.pid != os.getpid():
-            cls._shared = cls()
-            cls._shared.pid = os.getpid()
-        checker = cls._shared
-        checker.clear()
-        checker.antenna = antenna
-        checker.body = checker.scenes.add_mesh(0, vertices, triangles)
-        checker.scenes.prepare()
-        return checker
-
-    def blocked(self, joints) -> bool:
-        tip = self.antenna.tip(np.zeros(3), np.asarray(joints, float)[None])
-        return bool(self.scenes.cast(np.zeros(1, int), np.zeros((1, 3)), tip).hit[0])
-
-    def clear(self):
-        if self.body is not None:
-            self.scenes.remove_body(0, self.body)
-            self.body = None
+def _shaft_blocked(objects: PlacedCopies, antenna: AntennaModel, joints) -> bool:
+    """Whether the shaft at ``joints`` (head at the origin) meets the one object of ``objects``."""
+    tip = antenna.tip(np.zeros(3), np.asarray(joints, float)[None])
+    return bool(objects.cast(np.zeros(1, int), np.zeros((1, 3)), tip).hit[0])
 
 
 class SilhouetteCull:
@@ -242,8 +220,7 @@ class AntennaStep:
 class AntennaWorld(OwnsScenes):
     """N antenna-object pairs stepped together with batched ray casts."""
 
-    def __init__(self, scenes: Sequence[Scene3D], dt: float, antenna: AntennaModel = None,
-                 ray_batch: int = 256, scenes_per_client: int = 256):
+    def __init__(self, scenes: Sequence[Scene3D], dt: float, antenna: AntennaModel = None):
         if not (np.isfinite(dt) and dt > 0):
             raise ValueError(f'dt must be > 0, got {dt!r}')
         self.scenes_spec = list(scenes)
@@ -253,13 +230,8 @@ class AntennaWorld(OwnsScenes):
         self.joints = np.array([s.joints for s in self.scenes_spec], dtype=float).reshape(self.n, 2)
         self.head = np.zeros(3)
         self.cull = SilhouetteCull(self.head, [s.mesh()[0] for s in self.scenes_spec])
-        self.scenes = ShardedScenes(self.n, SCENE_SPACING, per_client=scenes_per_client,
-                                    ray_batch=ray_batch)
+        self.scenes = placed_objects(self.scenes_spec)
         self.scene_ids = np.arange(self.n)        # antenna row -> its scene (rows go as antennas finish)
-        for i, spec in enumerate(self.scenes_spec):
-            vertices, triangles = spec.mesh()
-            self.scenes.add_mesh(i, vertices, triangles)
-        self.scenes.prepare()
         blocked = self.shaft_hits(np.arange(self.n), self.joints).hit
         if blocked.any():
             raise ValueError(f'antenna starts inside or through an object in scene(s) '

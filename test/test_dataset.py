@@ -85,8 +85,10 @@ def _reference_runs():
 def test_the_engine_gives_the_samples_it_gave_before_it_was_made_fast(key):
     """test/reference/engine_samples.npz holds datasets (4 scans a class) made by the engine as it
     was before antennas left the batch and objects became placed copies of one mesh (its commit
-    is in the file). The contact steps and the oscillator's (x', y') must be the same to the
-    bit; distances and points, which PyBullet now finds in the object's own frame, to 1e-9."""
+    is in the file). The contact steps must be the same to the bit, and with the fixed 180
+    degree forward the oscillator's (x', y') too; distances, points and (with the surface-normal
+    phase, which steers by the face normal) (x', y'), which PyBullet now finds in the object's
+    own frame, to 1e-9."""
     dims, seed, phase = key[1], int(key.split('_s')[1].split('_')[0]), key.rsplit('_', 1)[1]
     params = default_params(int(dims))
     if phase == 'normal':
@@ -97,6 +99,9 @@ def test_the_engine_gives_the_samples_it_gave_before_it_was_made_fast(key):
         before = {name: stored[f'{key}__{name}'] for name in ('samples', 'n_contacts', 'event_steps', 'points')}
     np.testing.assert_array_equal(now.n_contacts, before['n_contacts'])
     np.testing.assert_array_equal(now.event_steps, before['event_steps'])
-    np.testing.assert_array_equal(now.samples[..., :2], before['samples'][..., :2])
+    if phase == 'forward' or dims == '2':
+        np.testing.assert_array_equal(now.samples[..., :2], before['samples'][..., :2])
+    else:
+        np.testing.assert_allclose(now.samples[..., :2], before['samples'][..., :2], rtol=0, atol=1e-9)
     np.testing.assert_allclose(now.samples[..., 2], before['samples'][..., 2], rtol=0, atol=1e-9)
     np.testing.assert_allclose(now.points, before['points'], rtol=0, atol=1e-9)

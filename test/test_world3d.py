@@ -153,6 +153,43 @@ def test_ray_distance_and_normal_are_exact_on_a_box():
     scenes.close()
 
 
+def test_placed_copies_of_a_unit_cube_give_a_turned_boxs_exact_hits():
+    """PlacedCopies casts each ray in its object's own frame against one unit mesh. Truth: the
+    slab method on the turned, scaled, moved box, in numpy."""
+    from sim_bridge.pybullet_scene import PlacedCopies
+    rng = np.random.default_rng(12)
+    rotations = [random_rotation(rng) for _ in range(3)]
+    centres = np.array([[22.0, 1.0, -2.0], [27.0, -3.0, 4.0], [20.0, -12.0, 10.0]])
+    sizes = np.array([3.5, 4.2, 5.0])                    # circumradius; half side = size / sqrt(3)
+    objects = PlacedCopies(['cube', 'cube', 'tetrahedron'], sizes, rotations, centres, base_mesh)
+    index = np.repeat([0, 1], 200)
+    target = centres[index] + rng.uniform(-1.5, 1.5, (400, 3))
+    ends = 38.0 * target / np.linalg.norm(target, axis=1, keepdims=True)
+    hits = objects.cast(index, np.zeros((400, 3)), ends)
+    half = sizes[index] / math.sqrt(3)
+    rotation = np.array(rotations)[index]
+    origin = np.einsum('rji,rj->ri', rotation, -centres[index])          # the head in the box's frame
+    direction = np.einsum('rji,rj->ri', rotation, ends)
+    with np.errstate(divide='ignore'):
+        t1, t2 = (-half[:, None] - origin) / direction, (half[:, None] - origin) / direction
+    t_in, t_out = np.minimum(t1, t2).max(axis=1), np.maximum(t1, t2).min(axis=1)
+    expected_hit = (t_in <= t_out) & (t_in >= 0) & (t_in <= 1)
+    clear = np.abs(t_in - t_out) > 1e-6                               # not grazing an edge
+    assert expected_hit[clear].sum() > 250
+    assert np.array_equal(hits.hit[clear], expected_hit[clear])
+    both = hits.hit & expected_hit
+    np.testing.assert_allclose(hits.fraction[both], t_in[both], atol=1e-9)
+    np.testing.assert_allclose(hits.point[both], ends[both] * t_in[both, None], atol=1e-7)
+    face = np.argmax(np.minimum(t1, t2)[both], axis=1)                  # the slab entered last
+    local_normal = np.zeros((both.sum(), 3))
+    local_normal[np.arange(both.sum()), face] = -np.sign(direction[both][np.arange(both.sum()), face])
+    np.testing.assert_allclose(hits.normal[both], np.einsum('rij,rj->ri', rotation[both], local_normal), atol=1e-9)
+    # a ray for object 2 (the tetrahedron) does not see the cubes, though it runs through one
+    through_cube = objects.cast(np.array([2]), np.zeros((1, 3)), [38.0 * centres[0] / np.linalg.norm(centres[0])])
+    assert not through_cube.hit[0]
+    assert objects.cast(np.array([2]), np.zeros((1, 3)), [38.0 * centres[2] / np.linalg.norm(centres[2])]).hit[0]
+
+
 # -- no penetration, checked without PyBullet ----------------------------------------------------
 
 def shaft_meets_convex(vertices, direction, length):
