@@ -13,16 +13,19 @@ contour_net.scans (numpy only), so recognising a scan never loads the simulator.
 """
 from __future__ import annotations
 
+import contextlib
 import functools
 
 import numpy as np
 
 from sim_bridge.planar_world import random_planar_start
 
+from .parallel import compute_on, run_tasks
 from .params import ContourNetParams
 from .scans import COMPONENT_NAMES, Dataset
 from .shapes import RECOGNITION_SHAPES
-from .tracing import antenna_world_for, contact_history_normals, planar_world_for, run_batch
+from .tracing import (antenna_world_for, contact_history_normals, planar_world_for, run_closed_loop,
+                      start_controller)
 
 STEP_BUDGET = {2: 6000, 3: 6000}     # 35 contacts take ~3000-3500 steps (docs/MODEL.md)
 
@@ -35,68 +38,94 @@ def turns(angles: np.ndarray) -> float:
     return float(abs(unwrapped[-1] - unwrapped[0]) / (2 * np.pi))
 
 
-def dataset_starts(dims: int, per_shape: int, seed: int) -> tuple[list, list]:
-    """(starts, labels): ``per_shape`` random scenes of every recognition shape, scene k of
-    class c drawn from its own stream [seed, c, k] (so any subset traces the same scenes)."""
+def dataset_start(dims: int, seed: int, label: int, k: int):
+    """Scene k of class ``label``: drawn from its own stream [seed, label, k], so any subset
+    of a dataset, traced anywhere, has the same scenes."""
+    rng = np.random.default_rng([seed, label, k])
+    shape = RECOGNITION_SHAPES[dims][label]
+    if dims == 2:
+        return random_planar_start(shape, rng)
     from sim_bridge.world3d import random_scene
-    starts, labels = [], []
-    for label, shape in enumerate(RECOGNITION_SHAPES[dims]):
-        for k in range(per_shape):
-            rng = np.random.default_rng([seed, label, k])
-            starts.append(random_planar_start(shape, rng) if dims == 2 else random_scene(shape, rng))
-            labels.append(label)
-    return starts, labels
+    return random_scene(shape, rng)
+
+
+def dataset_starts(dims: int, per_shape: int, seed: int) -> tuple[list, list]:
+    """(starts, labels): ``per_shape`` random scenes of every recognition shape, class by class."""
+    rows = [(label, k) for label in range(len(RECOGNITION_SHAPES[dims])) for k in range(per_shape)]
+    return [dataset_start(dims, seed, label, k) for label, k in rows], [label for label, _ in rows]
+
+
+CHUNK = {2: 128, 3: 750}     # scans a task: enough to share the per-step cost, small enough to share the cores
+
+
+def trace_chunk(dims: int, per_shape: int, seed: int, rows: range, params: ContourNetParams,
+                contacts: int, normal_from_contacts: bool) -> dict:
+    """Make, trace and reduce scans ``rows`` of a dataset (one task of ``generate_dataset``;
+    it runs wherever the task goes and sends back arrays, not scenes or event lists)."""
+    starts = [dataset_start(dims, seed, i // per_shape, i % per_shape) for i in rows]
+    make_world = planar_world_for if dims == 2 else antenna_world_for
+    if normal_from_contacts:
+        make_world = functools.partial(contact_history_normals, make_world)
+    controller = start_controller(params, starts)
+    world = make_world(starts, params)
+    try:
+        run = run_closed_loop(controller, world, STEP_BUDGET[dims], record_path=False, enough_events=contacts)
+    finally:
+        world.close()
+    n = len(starts)
+    out = {'samples': np.zeros((n, contacts, 3)), 'n_contacts': np.zeros(n, dtype=np.int64),
+           'event_steps': np.full((n, contacts), -1, dtype=np.int64), 'points': np.zeros((n, contacts, 3)),
+           'encircled': np.zeros(n, dtype=bool), 'scale': np.array([s.scale for s in starts])}
+    for i, (start, (steps, points, derivative, distance)) in enumerate(zip(starts, run.events.per_antenna(n))):
+        k = min(len(points), contacts)
+        out['n_contacts'][i] = k
+        out['samples'][i, :k, :2] = derivative[:k]
+        out['event_steps'][i, :k] = steps[:k]
+        out['points'][i, :k, :points.shape[1]] = points[:k]
+        if dims == 2:
+            out['samples'][i, :k, 2] = start.scale
+            angles = np.arctan2(points[:k, 1], points[:k, 0])          # shapes are centred at 0
+        else:
+            from sim_bridge.world3d import joints_towards
+            out['samples'][i, :k, 2] = distance[:k]
+            centre = joints_towards(start.position)
+            poses = joints_towards(points[:k]).reshape(-1, 2)
+            angles = np.arctan2(poses[:, 1] - centre[1], poses[:, 0] - centre[0])
+        out['encircled'][i] = turns(angles) >= 1.0
+    return out
 
 
 def generate_dataset(dims: int, per_shape: int, params: ContourNetParams, contacts: int = 35,
-                     seed: int = 0, workers: int = 2, progress=None, normal_from_contacts: bool = False) -> Dataset:
+                     seed: int = 0, workers: int | None = None, progress=None,
+                     normal_from_contacts: bool = False) -> Dataset:
     """Trace ``per_shape`` random scenes of every class and collect their contact samples.
 
+    The scans go out in chunks (``trace_chunk``) to wherever contour_net.parallel says
+    (``workers``: that many local processes instead); each antenna leaves its batch once it
+    has its ``contacts`` contacts.
     normal_from_contacts: with ``params.normal_phase``, the surface normal comes from the
     contact history (contour_net.surface_normal, as on hardware) instead of the simulator."""
     if dims not in (2, 3):
         raise ValueError(f'dims must be 2 or 3, got {dims!r}')
     if per_shape < 1 or contacts < 1:
         raise ValueError(f'per_shape and contacts must be >= 1, got {per_shape}, {contacts}')
-    from sim_bridge.world3d import joints_towards
-
     classes = RECOGNITION_SHAPES[dims]
-    starts, labels = dataset_starts(dims, per_shape, seed)
-    make_world = planar_world_for if dims == 2 else antenna_world_for
-    if normal_from_contacts:
-        make_world = functools.partial(contact_history_normals, make_world)
-    run, _ = run_batch(make_world, starts, params, STEP_BUDGET[dims], workers=workers,
-                       chunk_size=128 if dims == 2 else 512, progress=progress, enough_events=contacts)
-    n = len(starts)
-    samples = np.zeros((n, contacts, 3))
-    event_steps = np.full((n, contacts), -1, dtype=np.int64)
-    contact_points = np.zeros((n, contacts, 3))
-    n_contacts = np.zeros(n, dtype=np.int64)
-    encircled = np.zeros(n, dtype=bool)
-    for i, (start, (steps, points, derivative, distance)) in enumerate(zip(starts, run.events.per_antenna(n))):
-        k = min(len(points), contacts)
-        n_contacts[i] = k
-        samples[i, :k, :2] = derivative[:k]
-        event_steps[i, :k] = steps[:k]
-        contact_points[i, :k, :points.shape[1]] = points[:k]
-        if dims == 2:
-            samples[i, :k, 2] = start.scale
-            angles = np.arctan2(points[:k, 1], points[:k, 0])          # shapes are centred at 0
-        else:
-            samples[i, :k, 2] = distance[:k]
-            centre = joints_towards(start.position)
-            poses = np.array([joints_towards(p) for p in points[:k]]).reshape(-1, 2)
-            angles = np.arctan2(poses[:, 1] - centre[1], poses[:, 0] - centre[0])
-        encircled[i] = turns(angles) >= 1.0
+    total = per_shape * len(classes)
+    chunks = [range(lo, min(lo + CHUNK[dims], total)) for lo in range(0, total, CHUNK[dims])]
+    place = compute_on(workers) if workers is not None else contextlib.nullcontext()
+    with place:
+        parts = run_tasks(trace_chunk, [(dims, per_shape, seed, rows, params, contacts, normal_from_contacts)
+                                        for rows in chunks], progress=progress, sizes=[len(r) for r in chunks])
+    merged = {name: np.concatenate([part[name] for part in parts]) for name in parts[0]}
     meta = {
         'dims': dims, 'per_shape': per_shape, 'contacts': contacts, 'seed': seed,
         'step_budget': STEP_BUDGET[dims], 'params': params.as_dict(),
         'normal_source': 'contact history' if normal_from_contacts else 'simulator',
     }
-    return Dataset(samples=samples, n_contacts=n_contacts, labels=np.array(labels, dtype=np.int64),
-                   class_names=tuple(classes), components=COMPONENT_NAMES[dims], encircled=encircled,
-                   scale=np.array([s.scale for s in starts]), meta=meta, event_steps=event_steps,
-                   points=contact_points)
+    return Dataset(samples=merged['samples'], n_contacts=merged['n_contacts'],
+                   labels=np.repeat(np.arange(len(classes), dtype=np.int64), per_shape),
+                   class_names=tuple(classes), components=COMPONENT_NAMES[dims], encircled=merged['encircled'],
+                   scale=merged['scale'], meta=meta, event_steps=merged['event_steps'], points=merged['points'])
 
 
 def encircling_report(dataset: Dataset) -> list[str]:

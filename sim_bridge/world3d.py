@@ -71,9 +71,11 @@ def placed_objects(scenes: Sequence[Scene3D]) -> PlacedCopies:
 
 
 def joints_towards(point) -> np.ndarray:
-    """Joint angles that point the antenna (head at the origin, identity head) at a point."""
-    x, y, z = point
-    return np.array([np.arctan2(y, x), np.arctan2(z, np.hypot(x, y))])
+    """Joint angles that point the antenna (head at the origin, identity head) at a point,
+    or (N, 2) of them for points (N, 3)."""
+    point = np.asarray(point, dtype=float)
+    x, y, z = point[..., 0], point[..., 1], point[..., 2]
+    return np.stack([np.arctan2(y, x), np.arctan2(z, np.hypot(x, y))], axis=-1)
 
 
 def random_scene(shape: str, rng: np.random.Generator, antenna: AntennaModel = None,

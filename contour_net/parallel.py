@@ -1,0 +1,84 @@
+"""Independent pieces of work here, on local cores, or on a Dask cluster, through joblib.
+
+Dataset chunks and cross-validation fits are independent and each is seeded by its own
+index, so where they run changes nothing but the time: ``run_tasks`` gives the results in
+task order, the same to the last digit wherever they ran. Where is set once around the
+work (the CLI's ``--workers`` / ``--scheduler``) with ``compute_on``:
+
+    with compute_on(workers=2):                        # both cores, joblib's process pool
+    with compute_on(scheduler='tcp://10.0.0.5:8786'):  # the workers of that Dask cluster
+
+Numerical work inside a task uses one BLAS thread, as on a Dask worker, so a fit gives the
+same bits in every process.
+"""
+from __future__ import annotations
+
+import contextlib
+from typing import Callable, Iterable, Sequence
+
+_where = {'workers': 1, 'scheduler': None}
+
+
+@contextlib.contextmanager
+def compute_on(workers: int = 1, scheduler: str | None = None):
+    """Run the ``run_tasks`` inside on ``workers`` local processes, or, given ``scheduler``
+    (a Dask scheduler's address, as ``dask scheduler`` prints it), on that cluster's workers."""
+    if int(workers) < 1:
+        raise ValueError(f'workers must be >= 1, got {workers!r}')
+    saved = dict(_where)
+    if scheduler is None:
+        _where.update(workers=int(workers), scheduler=None)
+        try:
+            yield
+        finally:
+            _where.update(saved)
+        return
+    import joblib
+    from distributed import Client
+    try:
+        client = Client(scheduler, timeout=30)
+    except OSError as exc:
+        raise ConnectionError(f'no Dask scheduler answers at {scheduler}: {exc}') from None
+    _where.update(workers=None, scheduler=scheduler)
+    try:
+        with joblib.parallel_config(backend='dask'):
+            yield
+    finally:
+        _where.update(saved)
+        client.close()
+
+
+def where() -> str:
+    """Where ``run_tasks`` runs now, for the record (a result's metadata, a log line)."""
+    if _where['scheduler']:
+        return f'dask cluster at {_where["scheduler"]}'
+    return 'this process' if _where['workers'] == 1 else f'{_where["workers"]} local processes'
+
+
+def _one_thread(k: int, fn: Callable, args: tuple):
+    from threadpoolctl import threadpool_limits
+    with threadpool_limits(limits=1):
+        return k, fn(*args)
+
+
+def run_tasks(fn: Callable, tasks: Iterable[tuple], progress: Callable | None = None,
+              sizes: Sequence[int] | None = None) -> list:
+    """``[fn(*task) for task in tasks]``, in task order, wherever ``compute_on`` says.
+
+    progress: called with ``sizes[k]`` (default 1) as task k finishes, in the order they
+    finish (so a progress bar moves while the work is out on other processes).
+    """
+    tasks = list(tasks)
+    results = [None] * len(tasks)
+    if _where['scheduler'] is None and (_where['workers'] == 1 or len(tasks) <= 1):
+        stream = (_one_thread(k, fn, task) for k, task in enumerate(tasks))
+    else:
+        from joblib import Parallel, delayed
+        jobs = {} if _where['scheduler'] else {'n_jobs': min(_where['workers'], len(tasks)), 'backend': 'loky'}
+        stream = Parallel(return_as='generator_unordered', **jobs)(
+            delayed(_one_thread)(k, fn, task) for k, task in enumerate(tasks))
+    for k, result in stream:
+        results[k] = result
+        if progress is not None:
+            progress(sizes[k] if sizes is not None else 1)
+    return results
