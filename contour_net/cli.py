@@ -53,6 +53,19 @@ def _scale(text: str) -> float:
     return value
 
 
+def _place(args):
+    """Where the independent tasks of a verb run: --workers local processes, or --scheduler's Dask cluster."""
+    from .parallel import compute_on
+    return compute_on(workers=args.workers, scheduler=args.scheduler)
+
+
+def _add_place_options(p) -> None:
+    p.add_argument('--workers', type=_positive_int, default=2, help='local processes (default 2: both cores)')
+    p.add_argument('--scheduler', metavar='ADDRESS',
+                   help='run the tasks on the Dask cluster whose scheduler is at ADDRESS (e.g. tcp://10.0.0.5:8786, '
+                        'as `dask scheduler` prints it) instead of --workers local processes; same results')
+
+
 def cmd_trace(args) -> int:
     if args.dims == 3:
         return _trace_3d(args)
@@ -159,10 +172,10 @@ def cmd_dataset(args) -> int:
         return 2
     total = args.per_shape * len(RECOGNITION_SHAPES[args.dims])
     t0 = time.perf_counter()
-    with tqdm(total=total, desc=f'tracing {args.dims}D scans', unit='scan', file=sys.stderr,
-              disable=args.no_progress) as bar:
+    with _place(args), tqdm(total=total, desc=f'tracing {args.dims}D scans', unit='scan', file=sys.stderr,
+                            disable=args.no_progress) as bar:
         dataset = generate_dataset(args.dims, args.per_shape, params, contacts=args.contacts,
-                                   seed=args.seed, workers=args.workers, progress=bar.update,
+                                   seed=args.seed, progress=bar.update,
                                    normal_from_contacts=args.normal_from_contacts)
     path = dataset.save(args.output)
     wall = time.perf_counter() - t0
@@ -271,15 +284,15 @@ def cmd_evaluate(args) -> int:
         params = dataclasses.replace(default_params(dims), normal_phase=normal_phase)
         with tqdm(total=per_shape * len(RECOGNITION_SHAPES[dims]), desc=f'tracing {dims}D scans', unit='scan',
                   file=sys.stderr, disable=args.no_progress) as bar:
-            return generate_dataset(dims, per_shape, params, seed=seed, workers=args.workers, progress=bar.update)
+            return generate_dataset(dims, per_shape, params, seed=seed, progress=bar.update)
 
     name = args.experiment or ('fig7c' if args.dims == 2 else 'fig11')
     if name not in EXPERIMENTS:
         print(f'contour-net evaluate: no experiment {name!r}; one of {", ".join(EXPERIMENTS)}', file=sys.stderr)
         return 2
     experiment = EXPERIMENTS[name]
-    with tqdm(desc=f'{experiment.name}: cross-validation fits', unit='fit', file=sys.stderr,
-              disable=args.no_progress) as bar:
+    with _place(args), tqdm(desc=f'{experiment.name}: cross-validation fits', unit='fit', file=sys.stderr,
+                            disable=args.no_progress) as bar:
         result, title = experiment.run(scans, sizes, args.quick, repeats, args.seed, bar.update)
     png = experiment.plot(os.path.join(args.out_dir, experiment.png), result, title)
     result.update({'png': png, 'quick': bool(args.quick), 'repeats': repeats})
@@ -364,7 +377,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--per-shape', type=_positive_int, required=True, help='scans per class')
     p.add_argument('--contacts', type=_positive_int, default=35, help='contacts kept per scan (default 35)')
     p.add_argument('--seed', type=int, default=0)
-    p.add_argument('--workers', type=_positive_int, default=2, help='processes (default 2: both cores)')
+    _add_place_options(p)
     p.add_argument('-o', '--output', required=True, metavar='FILE.npz')
     p.add_argument('--no-progress', action='store_true', help='no progress bar on stderr')
     p.add_argument('--normal-from-contacts', action='store_true',
@@ -400,7 +413,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--data', metavar='FILE.npz', nargs='+',
                    help='datasets to use instead of tracing new ones (matched by dims, per-shape, phase)')
     p.add_argument('--seed', type=int, default=0)
-    p.add_argument('--workers', type=_positive_int, default=2)
+    _add_place_options(p)
     p.add_argument('--out-dir', default='out', help='where the PNGs go (default out/)')
     p.add_argument('--no-progress', action='store_true')
     p.add_argument('--json', action='store_true', help='print one JSON object as the last line')
@@ -438,7 +451,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
-    except (ParameterError, ParamsFileError, FileNotFoundError, NpzFileError) as exc:
+    except (ParameterError, ParamsFileError, FileNotFoundError, NpzFileError, ConnectionError) as exc:
         print(f'contour-net {args.verb}: {exc}', file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -20,7 +20,7 @@ import numpy as np
 
 from sim_bridge.planar_world import random_planar_start
 
-from .parallel import compute_on, run_tasks
+from .parallel import capacity, compute_on, run_tasks
 from .params import ContourNetParams
 from .scans import COMPONENT_NAMES, Dataset
 from .shapes import RECOGNITION_SHAPES
@@ -55,7 +55,18 @@ def dataset_starts(dims: int, per_shape: int, seed: int) -> tuple[list, list]:
     return [dataset_start(dims, seed, label, k) for label, k in rows], [label for label, _ in rows]
 
 
-CHUNK = {2: 128, 3: 750}     # scans a task: enough to share the per-step cost, small enough to share the cores
+# Scans a task. 2D: fixed, since the planar world's scenes sit side by side in PyBullet and a
+# chunk of another size could round differently. 3D scans do not depend on their chunk, which
+# is sized to the cores: big enough to share each step's fixed cost (~0.1 ms, paid until the
+# chunk's slowest antenna is done), two or more per core so the cores finish together.
+CHUNK_2D = 128
+CHUNK_3D = (200, 1500)
+
+
+def chunk_size(dims: int, total: int) -> int:
+    if dims == 2:
+        return CHUNK_2D
+    return int(np.clip(-(-total // (2 * capacity())), *CHUNK_3D))
 
 
 def trace_chunk(dims: int, per_shape: int, seed: int, rows: range, params: ContourNetParams,
@@ -111,9 +122,10 @@ def generate_dataset(dims: int, per_shape: int, params: ContourNetParams, contac
         raise ValueError(f'per_shape and contacts must be >= 1, got {per_shape}, {contacts}')
     classes = RECOGNITION_SHAPES[dims]
     total = per_shape * len(classes)
-    chunks = [range(lo, min(lo + CHUNK[dims], total)) for lo in range(0, total, CHUNK[dims])]
     place = compute_on(workers) if workers is not None else contextlib.nullcontext()
     with place:
+        size = chunk_size(dims, total)
+        chunks = [range(lo, min(lo + size, total)) for lo in range(0, total, size)]
         parts = run_tasks(trace_chunk, [(dims, per_shape, seed, rows, params, contacts, normal_from_contacts)
                                         for rows in chunks], progress=progress, sizes=[len(r) for r in chunks])
     merged = {name: np.concatenate([part[name] for part in parts]) for name in parts[0]}

@@ -18,6 +18,7 @@ from sklearn.svm import SVC
 
 from .classifier import NoPropFast
 from .features import PaperFeatures
+from .parallel import run_tasks
 
 SVM_SIGMA = 4.2     # paper section 3.4: Matlab svmtrain rbf_sigma = 4.2, boxconstraint = 10
 
@@ -36,32 +37,41 @@ def paper_algorithms(random_state=0) -> dict:
     }
 
 
+def fit_and_score(estimator, dataset, features, components, train, test, random_state):
+    """One fold: fit the features and a clone of the estimator on ``train``, score on ``test``.
+    Returns (accuracy, seconds the classifier's fit took). A task of ``cross_validate``."""
+    extractor = copy.deepcopy(features) if features is not None else PaperFeatures(components)
+    train_set, test_set = dataset.subset(train), dataset.subset(test)
+    x_train = extractor.fit(train_set).transform(train_set)
+    model = clone(estimator)
+    if 'random_state' in model.get_params():
+        model.set_params(random_state=random_state)
+    t0 = time.perf_counter()
+    model.fit(x_train, dataset.labels[train])
+    train_s = time.perf_counter() - t0
+    predicted = model.predict(extractor.transform(test_set))
+    return float(np.mean(predicted == dataset.labels[test])), train_s
+
+
 def cross_validate(estimator, dataset, components=(0, 1, 2), folds: int = 10, repeats: int = 1,
                    seed: int = 0, progress=None, features=None) -> dict:
     """Accuracy of every fold of every repetition, and the training time of each fit.
 
     features: a fit/transform object on Datasets (default: the paper's, ``PaperFeatures``);
     it is fitted on each training part only. Training time counts the classifier's fit.
+    The folds x repeats fits are independent tasks (contour_net.parallel): each is seeded by
+    its own (repeat, fold), so the accuracies are the same wherever they ran.
     """
     labels = dataset.labels
-    accuracy, train_s = [], []
+    tasks = []
     for repeat in range(repeats):
         splitter = StratifiedKFold(n_splits=folds, shuffle=True, random_state=seed + repeat)
         for fold, (train, test) in enumerate(splitter.split(labels, labels)):
-            extractor = copy.deepcopy(features) if features is not None else PaperFeatures(components)
-            train_set, test_set = dataset.subset(train), dataset.subset(test)
-            x_train = extractor.fit(train_set).transform(train_set)
-            model = clone(estimator)
-            if 'random_state' in model.get_params():
-                model.set_params(random_state=seed * 1000 + repeat * folds + fold)
-            t0 = time.perf_counter()
-            model.fit(x_train, labels[train])
-            train_s.append(time.perf_counter() - t0)
-            predicted = model.predict(extractor.transform(test_set))
-            accuracy.append(float(np.mean(predicted == labels[test])))
-            if progress is not None:
-                progress(1)
-    accuracy = np.array(accuracy)
+            tasks.append((estimator, dataset, features, components, train, test,
+                          seed * 1000 + repeat * folds + fold))
+    results = run_tasks(fit_and_score, tasks, progress=progress)
+    accuracy = np.array([a for a, _ in results])
+    train_s = [t for _, t in results]
     return {'accuracy_mean': float(accuracy.mean()), 'accuracy_min': float(accuracy.min()),
             'accuracy_max': float(accuracy.max()), 'accuracy_median': float(np.median(accuracy)),
             'train_s': float(np.mean(train_s)), 'train_s_sd': float(np.std(train_s)),

@@ -36,16 +36,22 @@ def compute_on(workers: int = 1, scheduler: str | None = None):
     import joblib
     from distributed import Client
     try:
-        client = Client(scheduler, timeout=30)
+        client = Client(scheduler, timeout=10)
     except OSError as exc:
         raise ConnectionError(f'no Dask scheduler answers at {scheduler}: {exc}') from None
-    _where.update(workers=None, scheduler=scheduler)
+    _where.update(workers=sum(client.nthreads().values()) or 1, scheduler=scheduler)
     try:
         with joblib.parallel_config(backend='dask'):
             yield
     finally:
         _where.update(saved)
         client.close()
+
+
+def capacity() -> int:
+    """How many tasks run at once where ``run_tasks`` runs now (local processes, or the
+    cluster's worker threads when ``compute_on`` connected): for sizing the tasks."""
+    return int(_where['workers'])
 
 
 def where() -> str:

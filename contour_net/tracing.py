@@ -7,7 +7,7 @@ the robustness sweep (figure 3B) and the datasets.
 """
 from __future__ import annotations
 
-import sys
+import contextlib
 import time
 from dataclasses import dataclass, field
 
@@ -323,50 +323,24 @@ def _merge(parts, offsets) -> tuple[ClosedLoopRun, np.ndarray]:
     return merged, np.concatenate([forwards for _, forwards in parts])
 
 
-def _start_method() -> str:
-    """fork where it is safe (fast: workers inherit the imports); forkserver once rclpy is
-    loaded in this process, since a forked copy of its DDS threads and handles can crash the
-    worker (seen as a segfault in the child's garbage collection)."""
-    import multiprocessing
-    methods = multiprocessing.get_all_start_methods()
-    if 'fork' in methods and 'rclpy' not in sys.modules:
-        return 'fork'
-    return 'forkserver' if 'forkserver' in methods else 'spawn'
-
-
-def run_batch(make_world, starts, params: ContourNetParams, steps: int, *, workers: int = 1,
+def run_batch(make_world, starts, params: ContourNetParams, steps: int, *, workers: int | None = 1,
               record_path: bool = False, chunk_size: int | None = None, progress=None,
               enough_events: int | None = None):
-    """Trace every start for ``steps`` steps, split over ``workers`` processes.
+    """Trace every start for ``steps`` steps, in chunks run as tasks (contour_net.parallel)
+    on ``workers`` local processes (None: wherever ``compute_on`` says).
 
     Antennas are independent, so splitting the batch changes nothing but the speed: the
     result equals one batch of all starts. ``chunk_size`` splits the work finer than one
     chunk per worker, so ``progress(n_antennas_done)`` can report as chunks finish.
     Returns (run, phase_forwards per antenna).
     """
+    from .parallel import capacity, compute_on, run_tasks
     starts = list(starts)
-    workers = max(1, min(int(workers), len(starts)))
-    chunk_size = chunk_size or -(-len(starts) // workers)
-    bounds = list(range(0, len(starts), chunk_size)) + [len(starts)]
-    chunks = [(lo, hi) for lo, hi in zip(bounds[:-1], bounds[1:])]
-    if workers == 1:
-        parts = []
-        for lo, hi in chunks:
-            parts.append(_run_chunk(make_world, starts[lo:hi], params, steps, record_path, enough_events))
-            if progress is not None:
-                progress(hi - lo)
-        return _merge(parts, [lo for lo, _ in chunks])
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-
-    context = multiprocessing.get_context(_start_method())
-    with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
-        futures = {pool.submit(_run_chunk, make_world, starts[lo:hi], params, steps, record_path, enough_events): k
-                   for k, (lo, hi) in enumerate(chunks)}
-        parts = [None] * len(chunks)
-        for future in as_completed(futures):
-            k = futures[future]
-            parts[k] = future.result()
-            if progress is not None:
-                progress(chunks[k][1] - chunks[k][0])
+    place = compute_on(workers) if workers is not None else contextlib.nullcontext()
+    with place:
+        chunk_size = chunk_size or -(-len(starts) // min(capacity(), len(starts)))
+        bounds = list(range(0, len(starts), chunk_size)) + [len(starts)]
+        chunks = list(zip(bounds[:-1], bounds[1:]))
+        parts = run_tasks(_run_chunk, [(make_world, starts[lo:hi], params, steps, record_path, enough_events)
+                                       for lo, hi in chunks], progress=progress, sizes=[hi - lo for lo, hi in chunks])
     return _merge(parts, [lo for lo, _ in chunks])

@@ -90,6 +90,12 @@ class BulletScene:
         out.face_starts(starts, ends)
         return out
 
+    def hit_flags(self, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+        """(R,) whether each ray hits anything: ``cast(...).hit`` without the rest."""
+        results = pybullet.rayTestBatch(np.asarray(starts, float).tolist(), np.asarray(ends, float).tolist(),
+                                        numThreads=1, physicsClientId=self.client)
+        return np.fromiter((r[0] >= 0 for r in results), dtype=bool, count=len(results))
+
     def cast_into(self, starts: np.ndarray, ends: np.ndarray, out: 'RayHits', row0: int) -> None:
         """Cast rays and write their raw hits into ``out`` from row ``row0`` on."""
         count = len(starts)
@@ -237,6 +243,13 @@ class PlacedCopies:
     def to_local(self, index: np.ndarray, points: np.ndarray) -> np.ndarray:
         """Points (R, 3) in the objects' unit frames: R^T (p - position) / scale."""
         return np.einsum('rji,rj->ri', self.rotation[index], points - self.position[index]) / self.scale[index, None]
+
+    def meets(self, i: int, start, end) -> bool:
+        """Whether one ray meets object i (the hit flag of ``cast`` alone: placing a start
+        tries thousands of single rays)."""
+        index = np.array([i])
+        local = self.to_local(np.repeat(index, 2), np.array([start, end], dtype=float))
+        return bool(self.clients[self.kind[i]].hit_flags(local[:1], local[1:])[0])
 
     def cast(self, index: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> RayHits:
         """Rays (R,) against objects ``index``; hits come back in the frame the rays were given in."""

@@ -122,8 +122,7 @@ INSIDE_DEPTH = 0.3   # well inside the thinnest part (the torus tube, radius 0.3
 
 def _shaft_blocked(objects: PlacedCopies, antenna: AntennaModel, joints) -> bool:
     """Whether the shaft at ``joints`` (head at the origin) meets the one object of ``objects``."""
-    tip = antenna.tip(np.zeros(3), np.asarray(joints, float)[None])
-    return bool(objects.cast(np.zeros(1, int), np.zeros((1, 3)), tip).hit[0])
+    return objects.meets(0, (0.0, 0.0, 0.0), antenna.tip(np.zeros(3), np.asarray(joints, float)[None])[0])
 
 
 class SilhouetteCull:
