@@ -142,8 +142,8 @@ def cmd_robustness(args) -> int:
         return 2
     params = _params(args)
     from tqdm import tqdm
-    with tqdm(total=args.budget, desc=f'robustness ({len(levels)} levels x {args.trials} trials)',
-              unit='step', file=sys.stderr, disable=args.no_progress) as bar:
+    with _place(args), tqdm(total=args.budget, desc=f'robustness ({len(levels)} levels x {args.trials} trials)',
+                            unit='step', file=sys.stderr, disable=args.no_progress) as bar:
         result = robustness_sweep(params, levels, trials=args.trials, seed=args.seed,
                                   budget_steps=args.budget, progress=bar.update)
     lines = ['noise r   success']
@@ -369,6 +369,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help='step budget per trial (default 100000 = 2000 s sim time; docs/MODEL.md)')
     p.add_argument('--png', metavar='FILE', help='write the success rates as a figure like figure 3B')
     p.add_argument('--no-progress', action='store_true', help='no progress bar on stderr')
+    _add_place_options(p)
     common(p)
     p.set_defaults(func=cmd_robustness, dims=2)
 

@@ -61,30 +61,85 @@ def where() -> str:
     return 'this process' if _where['workers'] == 1 else f'{_where["workers"]} local processes'
 
 
-def _one_thread(k: int, fn: Callable, args: tuple):
+class _Queued:
+    """A task's ``report`` on a local worker process: counts go back over a manager queue."""
+
+    def __init__(self, queue, k: int):
+        self.queue, self.k = queue, k
+
+    def __call__(self, count: int) -> None:
+        self.queue.put((self.k, count))
+
+
+def _ignore(count: int) -> None:
+    """A task's ``report`` where none can travel back (a Dask worker): the task's size counts when it ends."""
+
+
+def _one_thread(k: int, fn: Callable, args: tuple, report=None):
     from threadpoolctl import threadpool_limits
     with threadpool_limits(limits=1):
-        return k, fn(*args)
+        return k, (fn(*args) if report is None else fn(*args, report=report))
 
 
 def run_tasks(fn: Callable, tasks: Iterable[tuple], progress: Callable | None = None,
-              sizes: Sequence[int] | None = None) -> list:
+              sizes: Sequence[int] | None = None, reports: bool = False) -> list:
     """``[fn(*task) for task in tasks]``, in task order, wherever ``compute_on`` says.
 
     progress: called with ``sizes[k]`` (default 1) as task k finishes, in the order they
     finish (so a progress bar moves while the work is out on other processes).
+    reports: call ``fn(*task, report=r)``; a long task calls ``r(count)`` as it goes and the
+    counts reach ``progress`` while it runs (here and on local processes; from a Dask
+    cluster a task's size counts when it ends). A task reports at most its size.
     """
     tasks = list(tasks)
+    sizes = list(sizes) if sizes is not None else [1] * len(tasks)
     results = [None] * len(tasks)
+    reported = [0] * len(tasks)
+
+    def note(k: int, count: int) -> None:
+        count = min(count, sizes[k] - reported[k])
+        reported[k] += count
+        if progress is not None and count > 0:
+            progress(count)
+
+    drain = None
     if _where['scheduler'] is None and (_where['workers'] == 1 or len(tasks) <= 1):
-        stream = (_one_thread(k, fn, task) for k, task in enumerate(tasks))
+        stream = (_one_thread(k, fn, task, (lambda c, k=k: note(k, c)) if reports else None)
+                  for k, task in enumerate(tasks))
     else:
         from joblib import Parallel, delayed
+        queue = None
+        if reports and _where['scheduler'] is None and progress is not None:
+            import multiprocessing
+            import threading
+            manager = multiprocessing.Manager()
+            queue = manager.Queue()
+
+            def forward():
+                while True:
+                    item = queue.get()
+                    if item is None:
+                        return
+                    note(*item)
+            drain = threading.Thread(target=forward, daemon=True, name='task-progress')
+            drain.start()
+        report_for = ((lambda k: _Queued(queue, k)) if queue is not None else
+                      (lambda k: _ignore) if reports else (lambda k: None))
         jobs = {} if _where['scheduler'] else {'n_jobs': min(_where['workers'], len(tasks)), 'backend': 'loky'}
         stream = Parallel(return_as='generator_unordered', **jobs)(
-            delayed(_one_thread)(k, fn, task) for k, task in enumerate(tasks))
-    for k, result in stream:
-        results[k] = result
-        if progress is not None:
-            progress(sizes[k] if sizes is not None else 1)
+            delayed(_one_thread)(k, fn, task, report_for(k)) for k, task in enumerate(tasks))
+    try:
+        for k, result in stream:
+            results[k] = result
+            if drain is not None:
+                continue            # the rest of its count may still be in the queue: settled below
+            note(k, sizes[k] - reported[k])
+    finally:
+        if drain is not None:
+            queue.put(None)
+            drain.join()
+            manager.shutdown()
+    if drain is not None:
+        for k in range(len(tasks)):
+            note(k, sizes[k] - reported[k])
     return results

@@ -7,7 +7,9 @@ counter-clockwise search circle curves down onto the surface. A trial succeeds w
 the probe passes the leftmost node (its x drops below the smallest node x) within the step
 budget: a probe trapped in a cavity, or wandering off, does not.
 
-All trials of all levels run as one batch in one PyBullet world.
+The trials run as batches in PyBullet worlds, one a core (contour_net.parallel); every
+trial's surface comes from its own seeded stream and keeps its place in the whole batch,
+so the results are the same however the trials are split.
 """
 from __future__ import annotations
 
@@ -20,9 +22,11 @@ from sim_bridge.shapes2d import Contour, rough_surface
 
 from .controller import ContourNetController
 from .params import ContourNetParams
+from .parallel import capacity, run_tasks
 from .tracing import run_closed_loop
 
 START_ABOVE = 0.3
+REPORT_EVERY = 1000      # steps between a chunk's progress reports
 
 
 def parse_levels(text: str) -> list[float]:
@@ -44,25 +48,23 @@ def parse_levels(text: str) -> list[float]:
     return levels
 
 
-def make_surfaces(levels, trials: int, seed: int):
-    """One surface per (level, trial); each from its own seeded stream, so any subset of a
-    sweep reproduces the same surfaces."""
-    return [[rough_surface(level, np.random.default_rng([seed, li, t]))
-             for t in range(trials)] for li, level in enumerate(levels)]
+def trial_surface(levels, trials: int, seed: int, i: int) -> np.ndarray:
+    """The surface of trial i of the level-major list: trial t of level l comes from its own
+    seeded stream [seed, l, t], so any subset of a sweep reproduces the same surfaces."""
+    level, trial = divmod(int(i), trials)
+    return rough_surface(levels[level], np.random.default_rng([seed, level, trial]))
 
 
-def robustness_sweep(params: ContourNetParams, levels, trials: int = 100, seed: int = 0,
-                     budget_steps: int = 100000, progress=None) -> dict:
-    """Run the sweep; returns levels, success rates and per-trial outcomes."""
-    if trials < 1:
-        raise ValueError(f'trials must be >= 1, got {trials}')
-    if budget_steps < 1:
-        raise ValueError(f'budget_steps must be >= 1, got {budget_steps}')
-    surfaces = [s for per_level in make_surfaces(levels, trials, seed) for s in per_level]
+def sweep_chunk(params: ContourNetParams, levels, trials: int, seed: int, budget_steps: int,
+                rows: np.ndarray, report=None) -> tuple[np.ndarray, np.ndarray]:
+    """Trials ``rows`` (indices into the level-major list of all trials) of a sweep: whether
+    each reached the goal, and in how many steps (-1: not). A task of ``robustness_sweep``:
+    its scenes keep the places they have in the whole batch, so its results are those the
+    whole batch gives them. report(n): n more steps of this chunk done."""
+    rows = np.asarray(rows, dtype=np.int64)
+    surfaces = [trial_surface(levels, trials, seed, i) for i in rows]
     right = np.array([s[np.argmax(s[:, 0])] for s in surfaces])
     left_x = np.array([s[:, 0].min() for s in surfaces])
-    starts = right + [0.0, START_ABOVE]
-    t0 = time.perf_counter()
     controller = ContourNetController(params, n=len(surfaces), phase=np.pi)
     reached = np.zeros(len(surfaces), dtype=bool)
     steps_needed = np.full(len(surfaces), -1)
@@ -75,14 +77,49 @@ def robustness_sweep(params: ContourNetParams, levels, trials: int = 100, seed: 
         reached[newly] = True
         return reached
 
+    def steps_done(_n):
+        if report is not None and step_counter[0] % REPORT_EVERY == 0:
+            report(REPORT_EVERY)
     scenes = [[Contour(s, closed=False)] for s in surfaces]
-    with PlanarWorld(scenes, starts, dt=params.dt) as world:
-        run_closed_loop(controller, world, budget_steps, record_path=False, done=done,
-                   progress=progress)
+    with PlanarWorld(scenes, right + [0.0, START_ABOVE], dt=params.dt, slots=rows) as world:
+        run_closed_loop(controller, world, budget_steps, record_path=False, done=done, progress=steps_done)
+    return reached, steps_needed
+
+
+def robustness_sweep(params: ContourNetParams, levels, trials: int = 100, seed: int = 0,
+                     budget_steps: int = 100000, progress=None) -> dict:
+    """Run the sweep; returns levels, success rates and per-trial outcomes.
+
+    The trials go out as one task per core (contour_net.parallel), each a mix of every level
+    so they end together; progress(n): n more steps of the slowest chunk's budget done.
+    """
+    if trials < 1:
+        raise ValueError(f'trials must be >= 1, got {trials}')
+    if budget_steps < 1:
+        raise ValueError(f'budget_steps must be >= 1, got {budget_steps}')
+    levels = [float(v) for v in levels]
+    t0 = time.perf_counter()
+    total = len(levels) * trials
+    count = min(capacity(), total)
+    chunks = [np.arange(k, total, count) for k in range(count)]
+    steps = {'all': 0, 'shown': 0}
+
+    def show(more):          # steps of all chunks, shown as steps of one budget
+        steps['all'] += more
+        due = steps['all'] // count - steps['shown']
+        if progress is not None and due > 0:
+            steps['shown'] += due
+            progress(due)
+    parts = run_tasks(sweep_chunk, [(params, levels, trials, seed, budget_steps, rows) for rows in chunks],
+                      progress=show, sizes=[budget_steps] * count, reports=True)
+    reached = np.zeros(total, dtype=bool)
+    steps_needed = np.full(total, -1)
+    for rows, (chunk_reached, chunk_steps) in zip(chunks, parts):
+        reached[rows], steps_needed[rows] = chunk_reached, chunk_steps
     success = reached.reshape(len(levels), trials)
     needed = steps_needed.reshape(len(levels), trials)
     return {
-        'levels': [float(v) for v in levels],
+        'levels': levels,
         'success_rate': [float(v) for v in success.mean(axis=1)],
         'trials': trials,
         'seed': seed,

@@ -59,12 +59,68 @@ def wall_mesh(contour: Contour, half_height: float = WALL_HALF_HEIGHT):
     return vertices, triangles
 
 
+class SurfaceClearance:
+    """How far each probe is from every contour of its scene, kept as a lower bound so most
+    steps need no ray test (numpy, all probes at once).
+
+    A step of length L from a point at distance D > L from every segment cannot cross one, so
+    its ray test is skipped; the bound is lowered by each step's length and measured again
+    (exactly, against the scene's segments) only when a step might reach. The answer is
+    unchanged (a test compares runs with and without it); about 94 % of a rough-surface
+    sweep's rays go (docs/BENCHMARKS.md).
+    """
+
+    # Far above PyBullet's rounding (its hits agree with exact geometry to ~1e-9 here) and
+    # far below a step (5e-3), so only steps that could touch are ray-tested.
+    MARGIN = 1e-3
+
+    def __init__(self, contours_per_scene):
+        segments = [[c.segments() for c in contours] for contours in contours_per_scene]
+        width = max(sum(len(a) for a, _ in scene) for scene in segments)
+        n = len(segments)
+        self.start = np.full((n, width, 2), 1e12)      # padding: segments far beyond any probe
+        self.edge = np.zeros((n, width, 2))
+        for i, scene in enumerate(segments):
+            if scene:
+                starts = np.concatenate([a for a, _ in scene])
+                self.start[i, :len(starts)] = starts
+                self.edge[i, :len(starts)] = np.concatenate([b for _, b in scene]) - starts
+        self.edge_sq = np.maximum(np.einsum('nsk,nsk->ns', self.edge, self.edge), 1e-300)
+        self.bound = np.zeros(n)                       # 0: measure before the first step
+
+    def distance(self, rows: np.ndarray, points: np.ndarray) -> np.ndarray:
+        """Exact distance from ``points`` (R, 2) to the nearest segment of scenes ``rows``."""
+        start, edge = self.start[rows], self.edge[rows]
+        rel = points[:, None, :] - start
+        t = np.clip(np.einsum('rsk,rsk->rs', rel, edge) / self.edge_sq[rows], 0.0, 1.0)
+        gap = rel - t[..., None] * edge
+        return np.sqrt(np.einsum('rsk,rsk->rs', gap, gap).min(axis=1))
+
+    def may_reach(self, moving: np.ndarray, position: np.ndarray, length: np.ndarray) -> np.ndarray:
+        """Of the probes ``moving``, those whose step of ``length`` could reach a surface."""
+        unsure = moving[length[moving] + self.MARGIN >= self.bound[moving]]
+        if len(unsure):
+            self.bound[unsure] = self.distance(unsure, position[unsure])
+        return length[moving] + self.MARGIN >= self.bound[moving]
+
+    def moved(self, rows: np.ndarray, travelled: np.ndarray) -> None:
+        self.bound[rows] -= travelled
+
+    def keep(self, rows: np.ndarray) -> None:
+        for name in ('start', 'edge', 'edge_sq', 'bound'):
+            setattr(self, name, getattr(self, name)[rows])
+
+
 class PlanarWorld(OwnsScenes):
-    """N independent planar scenes, each with one point probe, in one PyBullet world."""
+    """N independent planar scenes, each with one point probe, in one PyBullet world.
+
+    slots: the scenes' indices in a bigger batch this world is a part of (see ShardedScenes),
+    so that splitting a batch over processes changes no result.
+    """
 
     def __init__(self, scenes: Sequence[Sequence[Contour]], probe_positions, dt: float,
                  margin: float = 1e-4, ray_batch: int = 256, normal_source: str = 'subsample',
-                 normal_samples: int = 72, normal_radius: float = 0.05):
+                 normal_samples: int = 72, normal_radius: float = 0.05, slots=None):
         if dt <= 0 or not np.isfinite(dt):
             raise ValueError(f'dt must be > 0, got {dt!r}')
         if margin <= 0:
@@ -79,12 +135,13 @@ class PlanarWorld(OwnsScenes):
         self.normal_radius = float(normal_radius)
         self.contours = [list(scene) for scene in scenes]
         self.position = np.array(probe_positions, dtype=float).reshape(self.n, 2)
-        self.scenes = ShardedScenes(self.n, SCENE_SPACING, ray_batch=ray_batch)
+        self.scenes = ShardedScenes(self.n, SCENE_SPACING, ray_batch=ray_batch, slots=slots)
         self.scene_ids = np.arange(self.n)        # probe row -> its scene (rows go as probes finish)
         for i, contours in enumerate(self.contours):
             for contour in contours:
                 self.scenes.add_mesh(i, *wall_mesh(contour))
         self.scenes.prepare()
+        self.clearance = SurfaceClearance(self.contours)
 
     def cast(self, index: np.ndarray, starts: np.ndarray, ends: np.ndarray):
         """Ray casts in scene-local 2D coordinates for the scenes ``index``.
@@ -108,20 +165,26 @@ class PlanarWorld(OwnsScenes):
         normal = np.full((self.n, 2), np.nan)
         new_position = self.position.copy()
         if len(moving):
-            start = self.position[moving]
-            end = start + move[moving]
-            hit, fraction, hit_point, hit_normal = self.cast(moving, start, end)
-            new_position[moving[~hit]] = end[~hit]
-            if hit.any():
-                idx = moving[hit]
-                direction = move[idx] / length[idx, None]
-                cos = np.abs(np.einsum('ij,ij->i', direction, hit_normal[hit]))
-                pull_back = self.margin / np.maximum(cos, _MIN_COS)
-                travel = np.maximum(fraction[hit] * length[idx] - pull_back, 0.0)
-                new_position[idx] = start[hit] + direction * travel[:, None]
-                contact[idx] = True
-                point[idx] = hit_point[hit]
-                normal[idx] = hit_normal[hit]
+            reach = self.clearance.may_reach(moving, self.position, length)
+            clear = moving[~reach]
+            new_position[clear] += move[clear]
+            tested = moving[reach]
+            if len(tested):
+                start = self.position[tested]
+                end = start + move[tested]
+                hit, fraction, hit_point, hit_normal = self.cast(tested, start, end)
+                new_position[tested[~hit]] = end[~hit]
+                if hit.any():
+                    idx = tested[hit]
+                    direction = move[idx] / length[idx, None]
+                    cos = np.abs(np.einsum('ij,ij->i', direction, hit_normal[hit]))
+                    pull_back = self.margin / np.maximum(cos, _MIN_COS)
+                    travel = np.maximum(fraction[hit] * length[idx] - pull_back, 0.0)
+                    new_position[idx] = start[hit] + direction * travel[:, None]
+                    contact[idx] = True
+                    point[idx] = hit_point[hit]
+                    normal[idx] = hit_normal[hit]
+            self.clearance.moved(moving, length[moving])      # a bound: a stopped step went less far
         self.position = new_position
         return PlanarStep(contact=contact, point=point, normal=normal, position=new_position.copy())
 
@@ -136,6 +199,7 @@ class PlanarWorld(OwnsScenes):
         self.position = self.position[rows]
         self.scene_ids = self.scene_ids[rows]
         self.contours = [self.contours[i] for i in rows]
+        self.clearance.keep(rows)
         self.n = len(rows)
 
     def control_normals(self, result: PlanarStep) -> np.ndarray:

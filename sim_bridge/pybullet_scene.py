@@ -142,13 +142,23 @@ class ShardedScenes:
     clients beat one big one.
     """
 
-    def __init__(self, n: int, spacing: float, per_client: int = 64, ray_batch: int = 256):
+    def __init__(self, n: int, spacing: float, per_client: int = 64, ray_batch: int = 256, slots=None):
+        """slots: where each scene sits in its client (default 0..n-1); a part of a bigger
+        batch passes the scenes' indices in it, so every scene has the world coordinates,
+        and so the rounding, it has in the whole batch."""
         if n < 1:
             raise ValueError(f'need at least one scene, got {n}')
         self.n = int(n)
-        self.shard = np.arange(self.n) // per_client
+        slots = np.arange(self.n) if slots is None else np.asarray(slots, dtype=np.int64).reshape(self.n)
+        spot = slots % per_client
+        # Scene k of those sharing a spot goes to client k, so no client has two on one spot
+        # (for the default slots: scene i in client i // per_client).
+        order = np.argsort(spot, kind='stable')
+        first = np.searchsorted(spot[order], spot[order])
+        self.shard = np.empty(self.n, dtype=np.int64)
+        self.shard[order] = np.arange(self.n) - first
         self.offsets = np.zeros((self.n, 3))
-        self.offsets[:, 0] = spacing * (np.arange(self.n) % per_client)
+        self.offsets[:, 0] = spacing * spot
         self.clients = [BulletScene(ray_batch=ray_batch) for _ in range(int(self.shard[-1]) + 1)]
 
     def add_mesh(self, scene: int, vertices: np.ndarray, triangles: np.ndarray) -> int:
@@ -166,7 +176,7 @@ class ShardedScenes:
     def cast(self, index: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> RayHits:
         """Rays in the local frames of scenes ``index`` (R,); hit points come back local."""
         index = np.asarray(index)
-        order = np.argsort(index, kind='stable')   # one contiguous run of rays per client
+        order = np.argsort(self.shard[index], kind='stable')   # one contiguous run of rays per client
         index = index[order]
         offsets = self.offsets[index]
         world_starts = np.asarray(starts, float)[order] + offsets
