@@ -23,11 +23,27 @@ def test_tasks_come_back_in_task_order_from_other_processes():
     seen = []
     with compute_on(workers=2):
         assert capacity() == 2 and where() == '2 local processes'
-        results = run_tasks(_square_and_pid, [(k,) for k in range(8)], progress=seen.append, sizes=list(range(8)))
+        results = run_tasks(_square_and_pid, [(k,) for k in range(8)], progress=seen.append,
+                            sizes=list(range(1, 9)))
     assert [r for r, _ in results] == [k * k for k in range(8)]
     assert os.getpid() not in {pid for _, pid in results}          # they ran elsewhere
-    assert sorted(seen) == list(range(8))                           # progress: each task's size once
+    assert sorted(seen) == list(range(1, 9))                        # progress: each task's size once
     assert capacity() == 1 and run_tasks(_square_and_pid, [(3,)])[0] == (9, os.getpid())   # back to here
+
+
+def _reporting(k, report):
+    for _ in range(3):
+        report(2)                 # 6 reported of a size of 5: the excess is dropped
+    return os.getpid()
+
+
+@pytest.mark.parametrize('workers', [1, 2])
+def test_a_long_task_reports_progress_while_it_runs_and_never_more_than_its_size(workers):
+    seen = []
+    with compute_on(workers=workers):
+        pids = run_tasks(_reporting, [(k,) for k in range(4)], progress=seen.append, sizes=[5] * 4, reports=True)
+    assert sum(seen) == 20 and max(seen) <= 2          # in the task's own steps, not one lump at its end
+    assert (os.getpid() in pids) == (workers == 1)
 
 
 def test_a_refused_worker_count_is_named():
