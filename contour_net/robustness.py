@@ -82,7 +82,8 @@ def sweep_chunk(params: ContourNetParams, levels, trials: int, seed: int, budget
             report(REPORT_EVERY)
     scenes = [[Contour(s, closed=False)] for s in surfaces]
     with PlanarWorld(scenes, right + [0.0, START_ABOVE], dt=params.dt, slots=rows) as world:
-        run_closed_loop(controller, world, budget_steps, record_path=False, done=done, progress=steps_done)
+        run_closed_loop(controller, world, budget_steps, record_path=False, done=done, progress=steps_done,
+                        record_events=False)
     return reached, steps_needed
 
 

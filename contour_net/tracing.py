@@ -67,7 +67,7 @@ class ClosedLoopRun:
 
 def run_closed_loop(controller: ContourNetController, world, steps: int, *,
                     record_path: bool = True, done=None, progress=None,
-                    enough_events: int | None = None) -> ClosedLoopRun:
+                    enough_events: int | None = None, record_events: bool = True) -> ClosedLoopRun:
     """Close the loop of figure 1 for ``steps`` control periods.
 
     world: a PlanarWorld or an AntennaWorld (anything with ``n``, ``state()``,
@@ -79,6 +79,8 @@ def run_closed_loop(controller: ContourNetController, world, steps: int, *,
     progress: optional callable(n_steps) called after each step (e.g. a tqdm update).
     enough_events: an antenna with this many contact events is done too (a dataset needs its
         35 contacts and no more); its events up to then are those of a full-length run.
+    record_events: False keeps neither the events nor the contact flags (a sweep that only
+        asks ``done`` of 2000 probes over 100 000 steps would hold a gigabyte of them).
 
     Antennas that are done are dropped from the batch (``world.keep``, ``controller.take``)
     once they are a sizeable share of it, so later steps cost only the live ones; the
@@ -90,7 +92,7 @@ def run_closed_loop(controller: ContourNetController, world, steps: int, *,
     n = world.n
     want_normals = controller.params.normal_phase
     events = ContactEvents()
-    contact_log = np.zeros((steps, n), dtype=bool)
+    contact_log = np.zeros((steps if record_events else 0, n), dtype=bool)
     path = np.empty((steps + 1, n, 2)) if record_path else None
     state_all = world.state()
     if record_path:
@@ -110,10 +112,10 @@ def run_closed_loop(controller: ContourNetController, world, steps: int, *,
         if held.any():
             contact = contact & ~held       # a held antenna senses nothing new
         out = working.step(contact, normal)
-        if out.event.any():
+        if out.event.any() and (record_events or enough_events is not None):
             fresh = out.event & ~held
             event_count[live] += fresh
-            for i in np.flatnonzero(fresh):
+            for i in np.flatnonzero(fresh) if record_events else ():
                 events.step.append(k)
                 events.antenna.append(int(live[i]))
                 events.point.append(point[i].copy())
@@ -126,7 +128,8 @@ def run_closed_loop(controller: ContourNetController, world, steps: int, *,
         contact, point = result.contact, result.point
         distance = getattr(result, 'distance', None)
         normal = world.control_normals(result) if want_normals and contact.any() else None
-        contact_log[k, live] = contact
+        if record_events:
+            contact_log[k, live] = contact
         state = result.position if hasattr(result, 'position') else result.joints
         state_all[live] = state
         if record_path:
