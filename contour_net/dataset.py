@@ -5,10 +5,10 @@ contact; per contact the oscillator's (x', y') and the object size.
 3D: soccer ball, cube, tetrahedron; the scale, position and rotation of section 3.3; per
 contact (x', y') and the contact distance along the antenna.
 
-Every trace runs for a fixed step budget and keeps its first ``contacts`` events; a scan
-with fewer keeps what it has (``n_contacts``) and is zero-padded later by the features.
-Each sample's scene comes from its own seeded stream ([seed, class, index]), so the file
-for a seed is the same whatever the number of workers. The data type, ``Dataset``, lives in
+Every trace runs until its ``contacts``-th event, within a fixed step budget; a scan with
+fewer keeps what it has (``n_contacts``) and is zero-padded later by the features. Each
+sample's scene comes from its own seeded stream ([seed, class, index]), so the file for a
+seed is the same whatever the number of workers or where they run. The data type, ``Dataset``, lives in
 contour_net.scans (numpy only), so recognising a scan never loads the simulator.
 """
 from __future__ import annotations
