@@ -443,13 +443,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('system', help='system file, e.g. config/system_3d.yaml')
     p.add_argument('-p', '--param', action='append', metavar='NODE.NAME:=VALUE',
                    help='set a node\'s parameter after its files, e.g. -p dynamixel_emulator.seed:=3 (repeatable)')
-    p.set_defaults(func=cmd_up)
+    p.set_defaults(func=cmd_up, stops_quietly=True)
     return parser
 
 
-def main(argv=None) -> int:
+def main(argv=None, started=None) -> int:
+    """started: called once the command line is parsed, before a verb runs, unless the verb
+    keeps a quiet exit on Ctrl-C until it takes the stop signals itself (``up``: its supervisor
+    holds them from its first moment, so a Ctrl-C before that must not be an exception)."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    if started is not None and not getattr(args, 'stops_quietly', False):
+        started()
     try:
         return args.func(args)
     except (ParameterError, ParamsFileError, FileNotFoundError, NpzFileError, ConnectionError) as exc:

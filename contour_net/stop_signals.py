@@ -21,13 +21,15 @@ STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
 def _install(handler) -> dict:
-    """``handler`` for both stop signals; returns the previous ones, for ``_restore``."""
+    """``handler`` for both stop signals; returns the previous ones, for ``restore_handlers``."""
     return {sig: signal.signal(sig, handler) for sig in STOP_SIGNALS}
 
 
-def _restore(previous: dict) -> None:
+def restore_handlers(previous: dict) -> None:
+    """Put back the handlers an ``_install`` (e.g. ``leave_quietly_on_stop``) returned."""
     for sig, handler in previous.items():
         signal.signal(sig, handler)
+
 
 
 class StopSignals:
@@ -56,7 +58,7 @@ class StopSignals:
         return self
 
     def __exit__(self, *_exc) -> None:
-        _restore(self._previous)
+        restore_handlers(self._previous)
 
     @property
     def requested(self) -> bool:
@@ -113,4 +115,4 @@ def leaving_quietly_on_stop():
     try:
         yield
     finally:
-        _restore(previous)
+        restore_handlers(previous)
