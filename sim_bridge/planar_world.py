@@ -118,6 +118,10 @@ class PlanarWorld(OwnsScenes):
     so that splitting a batch over processes changes no result.
     """
 
+    PER_ANTENNA = ('position', 'scene_ids')
+    PER_ANTENNA_LISTS = ('contours',)
+    PER_ANTENNA_PARTS = ('clearance',)
+
     def __init__(self, scenes: Sequence[Sequence[Contour]], probe_positions, dt: float,
                  margin: float = 1e-4, ray_batch: int = 256, normal_source: str = 'subsample',
                  normal_samples: int = 72, normal_radius: float = 0.05, slots=None):
@@ -191,16 +195,6 @@ class PlanarWorld(OwnsScenes):
     def state(self) -> np.ndarray:
         """(N, 2) probe positions."""
         return self.position.copy()
-
-    def keep(self, rows) -> None:
-        """Go on with probes ``rows`` only (their scenes stay loaded, unused): the batched
-        engine drops probes that are done so later steps cost only the live ones."""
-        rows = np.asarray(rows, dtype=np.int64)
-        self.position = self.position[rows]
-        self.scene_ids = self.scene_ids[rows]
-        self.contours = [self.contours[i] for i in rows]
-        self.clearance.keep(rows)
-        self.n = len(rows)
 
     def control_normals(self, result: PlanarStep) -> np.ndarray:
         """Normals at this step's contacts for the surface-normal phase (command space =

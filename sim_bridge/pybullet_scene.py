@@ -294,9 +294,28 @@ class PlacedCopies:
 
 
 class OwnsScenes(ClosesOnExit):
-    """A world that owns its objects (``ShardedScenes`` or ``PlacedCopies``) as ``self.scenes``."""
+    """A world that owns its objects (``ShardedScenes`` or ``PlacedCopies``) as ``self.scenes``.
+
+    ``keep(rows)`` goes on with antennas ``rows`` only (their scenes stay loaded, unused): the
+    batched engine drops antennas that are done, so later steps cost only the live ones. A
+    world names what it holds per antenna: arrays (``PER_ANTENNA``), lists
+    (``PER_ANTENNA_LISTS``) and parts with a ``keep`` of their own (``PER_ANTENNA_PARTS``).
+    """
 
     scenes: 'ShardedScenes | PlacedCopies'
+    PER_ANTENNA: tuple = ()
+    PER_ANTENNA_LISTS: tuple = ()
+    PER_ANTENNA_PARTS: tuple = ()
+
+    def keep(self, rows) -> None:
+        rows = np.asarray(rows, dtype=np.int64)
+        for name in self.PER_ANTENNA:
+            setattr(self, name, getattr(self, name)[rows])
+        for name in self.PER_ANTENNA_LISTS:
+            setattr(self, name, [getattr(self, name)[i] for i in rows])
+        for name in self.PER_ANTENNA_PARTS:
+            getattr(self, name).keep(rows)
+        self.n = len(rows)
 
     def close(self) -> None:
         self.scenes.close()

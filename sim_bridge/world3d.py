@@ -221,6 +221,10 @@ class AntennaStep:
 class AntennaWorld(OwnsScenes):
     """N antenna-object pairs stepped together with batched ray casts."""
 
+    PER_ANTENNA = ('joints', 'scene_ids')
+    PER_ANTENNA_LISTS = ('scenes_spec',)
+    PER_ANTENNA_PARTS = ('cull',)
+
     def __init__(self, scenes: Sequence[Scene3D], dt: float, antenna: AntennaModel = None):
         if not (np.isfinite(dt) and dt > 0):
             raise ValueError(f'dt must be > 0, got {dt!r}')
@@ -253,16 +257,6 @@ class AntennaWorld(OwnsScenes):
     def state(self) -> np.ndarray:
         """(N, 2) joint angles."""
         return self.joints.copy()
-
-    def keep(self, rows) -> None:
-        """Go on with antennas ``rows`` only (their scenes stay loaded, unused): the batched
-        engine drops antennas that are done so later steps cost only the live ones."""
-        rows = np.asarray(rows, dtype=np.int64)
-        self.joints = self.joints[rows]
-        self.scene_ids = self.scene_ids[rows]
-        self.scenes_spec = [self.scenes_spec[i] for i in rows]
-        self.cull.keep(rows)
-        self.n = len(rows)
 
     def control_normals(self, result: AntennaStep) -> np.ndarray:
         """Normals in command space for the surface-normal phase: J⁺n, the joint-space direction
