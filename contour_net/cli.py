@@ -269,6 +269,7 @@ def cmd_evaluate(args) -> int:
 
     from .dataset import generate_dataset
     from .experiments import EXPERIMENTS, PAPER, QUICK
+    from .parallel import where
     from .scans import Dataset
     warnings.filterwarnings('ignore', category=ConvergenceWarning)
     sizes = QUICK if args.quick else PAPER
@@ -294,8 +295,9 @@ def cmd_evaluate(args) -> int:
     with _place(args), tqdm(desc=f'{experiment.name}: cross-validation fits', unit='fit', file=sys.stderr,
                             disable=args.no_progress) as bar:
         result, title = experiment.run(scans, sizes, args.quick, repeats, args.seed, bar.update)
+        computed_on = where()
     png = experiment.plot(os.path.join(args.out_dir, experiment.png), result, title)
-    result.update({'png': png, 'quick': bool(args.quick), 'repeats': repeats})
+    result.update({'png': png, 'quick': bool(args.quick), 'repeats': repeats, 'computed_on': computed_on})
     _emit(args, result, experiment.lines(result) + [f'figure: {png}'])
     return 0
 

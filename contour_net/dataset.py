@@ -83,6 +83,8 @@ def trace_chunk(dims: int, per_shape: int, seed: int, rows: range, params: Conto
         run = run_closed_loop(controller, world, STEP_BUDGET[dims], record_path=False, enough_events=contacts)
     finally:
         world.close()
+    if dims == 3:
+        from sim_bridge.world3d import joints_towards
     n = len(starts)
     out = {'samples': np.zeros((n, contacts, 3)), 'n_contacts': np.zeros(n, dtype=np.int64),
            'event_steps': np.full((n, contacts), -1, dtype=np.int64), 'points': np.zeros((n, contacts, 3)),
@@ -97,7 +99,6 @@ def trace_chunk(dims: int, per_shape: int, seed: int, rows: range, params: Conto
             out['samples'][i, :k, 2] = start.scale
             angles = np.arctan2(points[:k, 1], points[:k, 0])          # shapes are centred at 0
         else:
-            from sim_bridge.world3d import joints_towards
             out['samples'][i, :k, 2] = distance[:k]
             centre = joints_towards(start.position)
             poses = joints_towards(points[:k]).reshape(-1, 2)

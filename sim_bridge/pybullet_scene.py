@@ -170,9 +170,6 @@ class ShardedScenes:
         for client in self.clients:
             client.prepare()
 
-    def remove_body(self, scene: int, body: int) -> None:
-        pybullet.removeBody(body, physicsClientId=self.clients[self.shard[scene]].client)
-
     def cast(self, index: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> RayHits:
         """Rays in the local frames of scenes ``index`` (R,); hit points come back local."""
         index = np.asarray(index)

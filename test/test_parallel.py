@@ -105,6 +105,7 @@ def test_evaluate_quick_on_a_dask_cluster_gives_the_local_accuracies(tmp_path):
         _stop(procs)
         log.close()
     here = _evaluate(tmp_path / 'local', '--workers', '2')
+    assert on_cluster['computed_on'] == f'dask cluster at {address}' and here['computed_on'] == '2 local processes'
     for name in ('noprop', 'svm', 'mlp'):
         for key in ('accuracy_mean', 'accuracy_min', 'accuracy_max', 'accuracy_median'):
             assert on_cluster[name][key] == here[name][key], (name, key)
