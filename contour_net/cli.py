@@ -23,6 +23,8 @@ def _params(args) -> ContourNetParams:
         params = default_params(args.dims)
     if getattr(args, 'normal_phase', False):
         params = dataclasses.replace(params, normal_phase=True)
+    if getattr(args, 'recover', False):
+        params = dataclasses.replace(params, search_recovery=True)
     return params
 
 
@@ -66,6 +68,12 @@ def _add_place_options(p) -> None:
                         'as `dask scheduler` prints it) instead of --workers local processes; same results')
 
 
+def _recovery_text(summary: dict) -> str:
+    if not summary['search_recovery']:
+        return ''
+    return f' (+{summary["recovery_forwards"]} by search_recovery)'
+
+
 def cmd_trace(args) -> int:
     if args.dims == 3:
         return _trace_3d(args)
@@ -88,8 +96,8 @@ def cmd_trace(args) -> int:
     lines = [
         f'traced {args.shape} (2D, scale {start.scale:.2f}, rotation {summary["rotation_deg"]:.0f} deg, '
         f'seed {args.seed}) for {summary["steps"]} steps = {summary["sim_time_s"]:.1f} s sim time',
-        f'  contacts {summary["contacts"]}, phase forwards {summary["phase_forwards"]}, '
-        f'perimeter coverage {summary["perimeter_coverage"]:.3f} '
+        f'  contacts {summary["contacts"]}, phase forwards {summary["phase_forwards"]}'
+        f'{_recovery_text(summary)}, perimeter coverage {summary["perimeter_coverage"]:.3f} '
         f'(within {summary["coverage_tolerance"]:.3g} of a contact), wall {summary["wall_s"]:.2f} s',
     ]
     if args.png:
@@ -123,7 +131,8 @@ def _trace_3d(args) -> int:
         f'traced {args.shape} (3D, scale {scene.scale:.2f}, centre '
         f'({", ".join(f"{v:.1f}" for v in scene.position)}), seed {args.seed}) for {summary["steps"]} '
         f'steps = {summary["sim_time_s"]:.1f} s sim time',
-        f'  contacts {summary["contacts"]}, phase forwards {summary["phase_forwards"]}, contact distance '
+        f'  contacts {summary["contacts"]}, phase forwards {summary["phase_forwards"]}{_recovery_text(summary)}, '
+        'contact distance '
         + (f'{d["min"]:.2f} / {d["mean"]:.2f} / {d["max"]:.2f} (min / mean / max)' if d['min'] is not None
            else 'none') + f', wall {summary["wall_s"]:.2f} s',
     ]
@@ -292,7 +301,7 @@ def cmd_evaluate(args) -> int:
         print(f'contour-net evaluate: no experiment {name!r}; one of {", ".join(EXPERIMENTS)}', file=sys.stderr)
         return 2
     experiment = EXPERIMENTS[name]
-    with _place(args), tqdm(desc=f'{experiment.name}: cross-validation fits', unit='fit', file=sys.stderr,
+    with _place(args), tqdm(desc=f'{experiment.name}: {experiment.counts}', unit='', file=sys.stderr,
                             disable=args.no_progress) as bar:
         result, title = experiment.run(scans, sizes, args.quick, repeats, args.seed, bar.update)
         computed_on = where()
@@ -345,6 +354,9 @@ def build_parser() -> argparse.ArgumentParser:
                        help='ROS params file with a cpg_node section (default: config/contour_net_<dims>d.yaml)')
         p.add_argument('--normal-phase', action='store_true',
                        help='leave each contact along the surface normal (paper section 3.2)')
+        p.add_argument('--recover', action='store_true',
+                       help='beyond the paper: search_recovery, turn the sampling circle about the last contact '
+                            'when the surface is lost (docs/MODEL.md)')
         p.add_argument('--json', action='store_true', help='print one JSON object as the last line')
 
     p = verbs.add_parser('trace', help='trace one object and summarise the contacts (figure 2B)')

@@ -17,6 +17,12 @@ Order of one step, for each antenna:
 5. The velocity command is (s1 x, s2 y) of the current state; then the oscillator advances
    one Euler step with the parameters of the current mode.
 
+``search_recovery`` (beyond the paper, off by default) adds a step between 4 and 5: an
+antenna that has sampled for a whole sampling period without contact is back where its last
+contact was (a sampling circle is closed) and has lost the surface; its phase is forwarded by
+RECOVERY_FORWARD there, turning the next circle about that point towards where the surface
+went, once a period for RECOVERY_FORWARDS periods (a full turn), before searching.
+
 Velocity is commanded from the state *before* the Euler advance, so the first command
 after an event is exactly the reversed (or normal-aligned) direction.
 """
@@ -31,6 +37,12 @@ from .params import ContourNetParams
 
 SEARCHING = 0
 SAMPLING = 1
+
+# search_recovery: each period lost, the circle through the last contact turns by 45 degrees in
+# the oscillator's own sense (measured best of 30-90 degrees either way, docs/MODEL.md), eight
+# times: every circle through that point, then the paper's searching mode.
+RECOVERY_FORWARD = np.pi / 4
+RECOVERY_FORWARDS = 8
 
 
 @dataclass
@@ -59,10 +71,12 @@ class ContourNetController:
         self.in_contact = np.zeros(self.n, dtype=bool)
         self.time_since_contact = np.full(self.n, np.inf)
         self.phase_forwards = np.zeros(self.n, dtype=np.int64)
+        self.recovery_forwards = np.zeros(self.n, dtype=np.int64)
         self.steps = 0
         self._scale = np.array([params.s1, params.s2])
 
-    _STATE = ('x', 'y', 'sampling', 'in_contact', 'time_since_contact', 'phase_forwards')
+    _STATE = ('x', 'y', 'sampling', 'in_contact', 'time_since_contact', 'phase_forwards',
+              'recovery_forwards')
 
     def take(self, rows) -> 'ContourNetController':
         """A controller of antennas ``rows`` only, in their current state: a batch drops the
@@ -146,12 +160,38 @@ class ContourNetController:
             state_derivative[event, 1] = dy[event]
 
         self.time_since_contact = np.where(contact, 0.0, self.time_since_contact + p.dt)
-        self.sampling = contact | (self.sampling & (self.time_since_contact < p.t_sampling))
+        self.sampling = contact | (self.sampling & (self.time_since_contact < self._sampling_lasts))
 
         if event.any():
             self._forward_phase(event, normal)
+        if p.search_recovery:
+            self._turn_lost_circles()
         return StepOutput(velocity=self.velocity_command(), event=event, state_derivative=state_derivative,
                           sampling=self.sampling.copy())
+
+    @property
+    def _sampling_lasts(self) -> float:
+        """How long sampling mode lasts without contact: T_sampling, or, with search_recovery,
+        at least until its last turn has had its period to find the surface."""
+        p = self.params
+        if not p.search_recovery:
+            return p.t_sampling
+        return max(p.t_sampling, (RECOVERY_FORWARDS + 1) * 2 * np.pi / p.omega_sampling)
+
+    def _turn_lost_circles(self) -> None:
+        """search_recovery: forward the phase of every antenna that has just completed another
+        whole sampling period without contact (it is back at its last contact point)."""
+        p = self.params
+        period = 2 * np.pi / p.omega_sampling
+        with np.errstate(invalid='ignore'):         # never touched: time since contact is inf
+            periods = np.floor(self.time_since_contact / period)
+            crossed = periods > np.floor((self.time_since_contact - p.dt) / period)
+        turn = self.sampling & crossed & (periods >= 1) & (periods <= RECOVERY_FORWARDS)
+        if turn.any():
+            c, s = np.cos(RECOVERY_FORWARD), np.sin(RECOVERY_FORWARD)
+            x, y = self.x[turn], self.y[turn]
+            self.x[turn], self.y[turn] = c * x - s * y, s * x + c * y
+            self.recovery_forwards += turn
 
     def advance(self) -> None:
         """One forward-Euler step of every oscillator with its current mode's parameters."""

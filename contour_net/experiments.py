@@ -124,6 +124,7 @@ class Experiment:
     run: Callable
     plot: Callable
     lines: Callable
+    counts: str = 'cross-validation fits'      # what ``progress`` counts
 
 
 def _accuracy_line(name, r, width):
@@ -228,6 +229,34 @@ def _lines_beyond(result):
             + [_accuracy_line(k, result[k], 36) for k in _beyond_rows(result)])
 
 
+def _run_recovery(scans, sizes, quick, repeats, seed, progress):
+    from .recovery import recovery_table
+    seeds_2d, trials_3d = (40, 10) if quick else (200, 100)
+    result = recovery_table(seeds_2d, trials_3d, seed, progress)
+    return result, f'search_recovery off / on: {seeds_2d} 2D star traces, {trials_3d} 3D trials per object'
+
+
+def _plot_recovery(path, result, title):
+    from .plotting import plot_step_curves
+    star = {f'star, recovery {k}': v['curve'] for k, v in result['planar_star'].items()}
+    objects = {f'{shape}, recovery {k}': result['antenna'][k][shape]['curve']
+               for shape in result['antenna']['off'] for k in ('off', 'on')}
+    return plot_step_curves(path, {'2D': star, '3D': objects}, title)
+
+
+def _lines_recovery(result):
+    lines = ['2D star          reached 35   coverage >= 0.95   median step of the 35th']
+    for k, r in result['planar_star'].items():
+        lines.append(f'recovery {k:4s}    {100 * r["reached_35"]:6.1f} %     {100 * r["coverage_095"]:6.1f} %'
+                     f'            {r["median_step_35"]}')
+    lines.append('3D object        reached 35 off / on     median step of the 35th off / on')
+    for shape in result['antenna']['off']:
+        off, on = result['antenna']['off'][shape], result['antenna']['on'][shape]
+        lines.append(f'{shape:15s}  {100 * off["reached_35"]:5.1f} % / {100 * on["reached_35"]:5.1f} %'
+                     f'        {off["median_step_35"]} / {on["median_step_35"]}')
+    return lines
+
+
 EXPERIMENTS = {e.name: e for e in (
     Experiment('fig7c', 'fig7c_2d_hidden.png', _run_fig7c, _plot_fig7c, _lines_fig7c),
     Experiment('fig8', 'fig8_weight_range.png', _run_fig8, _plot_fig8, _lines_fig8),
@@ -237,4 +266,5 @@ EXPERIMENTS = {e.name: e for e in (
                lambda result: _best_lines(result['curves'], str)),
     Experiment('fig11', 'fig11_algorithms.png', _run_fig11, _plot_fig11, _lines_fig11),
     Experiment('beyond', 'beyond_the_paper.png', _run_beyond, _plot_beyond, _lines_beyond),
+    Experiment('recovery', 'beyond_recovery.png', _run_recovery, _plot_recovery, _lines_recovery, counts='traces'),
 )}

@@ -141,6 +141,10 @@ CONTOUR_NET_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('normal_phase', bool,
               description='set the phase after a contact so the probe leaves along the surface '
                           'normal (paper section 3.2) instead of the fixed 180 degree forward'),
+    ParamSpec('search_recovery', bool, default=False,
+              description='beyond the paper: after a whole sampling circle without contact, search '
+                          'again at once along a circle through the last contact (by dead reckoning) '
+                          'instead of waiting t_sampling and circling from where the probe is'),
 )
 
 SPECS_BY_NAME = {spec.name: spec for spec in CONTOUR_NET_PARAMS}
@@ -150,8 +154,9 @@ SPECS_BY_NAME = {spec.name: spec for spec in CONTOUR_NET_PARAMS}
 class ContourNetParams:
     """Validated parameters of the Hopf CPG and the Contour-Net state machine.
 
-    No defaults here: Table 1's values come from config/contour_net_{2d,3d}.yaml
-    (``default_params``), the one place they are written.
+    No defaults for the paper's parameters: Table 1's values come from
+    config/contour_net_{2d,3d}.yaml (``default_params``), the one place they are written.
+    Options beyond the paper default to off, so params files written without them still load.
     """
 
     gamma: float
@@ -164,6 +169,7 @@ class ContourNetParams:
     s2: float
     t_sampling: float
     normal_phase: bool
+    search_recovery: bool = False
 
     def __post_init__(self):
         for f in fields(self):
@@ -187,7 +193,7 @@ class ContourNetParams:
         if unknown:
             raise ParamsFileError(f'{source}: unknown parameter(s) {", ".join(unknown)}; '
                                   f'known: {", ".join(SPECS_BY_NAME)}')
-        missing = [name for name in SPECS_BY_NAME if name not in values]
+        missing = [name for name, spec in SPECS_BY_NAME.items() if name not in values and spec.default is None]
         if missing:
             raise ParamsFileError(f'{source}: missing parameter(s) {", ".join(missing)}')
         return cls(**dict(values))

@@ -162,3 +162,21 @@ def plot_algorithms(path, results: dict, title: str):
     right.set_xlabel('training time per fit [s] (mean ± SD)')
     fig.suptitle(title, fontsize=9)
     return _save(fig, path)
+
+
+def plot_step_curves(path, panels: dict, title: str, ylabel: str = 'share reached 35 contacts [%]'):
+    """Share of runs that reached a goal by each step: one panel per world, one curve per
+    condition (``{panel: {label: {'step': [...], 'share': [...]}}}``), off dashed, on solid."""
+    fig, axes = plt.subplots(1, len(panels), figsize=(5 * len(panels), 3.8), squeeze=False)
+    for ax, (name, curves) in zip(axes[0], panels.items()):
+        for k, (label, curve) in enumerate(curves.items()):
+            ax.plot(curve['step'], 100 * np.asarray(curve['share']), label=label,
+                    ls='--' if label.endswith('off') else '-', color=f'C{k // 2}')
+        ax.set_xlabel('control step')
+        ax.set_ylabel(ylabel)
+        ax.set_ylim(0, 102)
+        ax.set_title(name, fontsize=9)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle(title, fontsize=9)
+    return _save(fig, path)

@@ -128,5 +128,6 @@ def robustness_sweep(params: ContourNetParams, levels, trials: int = 100, seed: 
         'median_steps_to_success': [int(np.median(row[row > 0])) if (row > 0).any() else None
                                     for row in needed],
         'normal_phase': params.normal_phase,
+        'search_recovery': params.search_recovery,
         'wall_s': time.perf_counter() - t0,
     }

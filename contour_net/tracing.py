@@ -240,6 +240,8 @@ def _trace_summary(dims, shape, seed, scale, params, controller, run, t0) -> dic
         'steps': run.steps,
         'contacts': int(count_rising_edges(run.contact[:-1])[0]),  # the events the controller sensed
         'phase_forwards': int(controller.phase_forwards[0]),
+        'search_recovery': params.search_recovery,
+        'recovery_forwards': int(controller.recovery_forwards[0]),
         'sim_time_s': run.steps * params.dt,
         'wall_s': time.perf_counter() - t0,
     }

@@ -43,6 +43,16 @@ def test_trace_with_normal_phase_traces_the_same_scene_another_way():
         assert run['contacts'] > 10 and run['contacts'] == run['phase_forwards'] and run['perimeter_coverage'] > 0.8
 
 
+def test_recover_finds_a_star_the_papers_controller_loses_for_good():
+    # seed 71: after 4 contacts the probe slips off a tip and circles free for the rest of the run
+    lost = last_json(run_cli('trace', '--seed', '71', '--json'))
+    found = last_json(run_cli('trace', '--seed', '71', '--recover', '--json'))
+    assert (lost['scale'], lost['rotation_deg']) == (found['scale'], found['rotation_deg'])    # one scene
+    assert lost['contacts'] < 10 and lost['perimeter_coverage'] < 0.5 and lost['recovery_forwards'] == 0
+    assert found['search_recovery'] and found['recovery_forwards'] >= 1
+    assert found['contacts'] >= 35 and found['perimeter_coverage'] >= 0.95
+
+
 def test_robustness_small_sweep_json(tmp_path):
     png = tmp_path / 'fig3b.png'
     result = last_json(run_cli('robustness', '--trials', '4', '--levels', '0.5,1', '--budget', '20000',
@@ -51,6 +61,23 @@ def test_robustness_small_sweep_json(tmp_path):
     assert result['success_rate'][0] == 1.0      # a near-flat surface is always scanned
     assert len(result['success_rate']) == 2
     assert png.is_file()
+    assert not result['search_recovery']
+
+
+def test_robustness_recover_runs_the_sweep_with_search_recovery():
+    result = last_json(run_cli('robustness', '--trials', '4', '--levels', '0.5', '--budget', '20000',
+                               '--recover', '--no-progress', '--json'))
+    assert result['search_recovery'] and result['success_rate'] == [1.0]
+
+
+def test_evaluate_recovery_quick_tables_both_behaviours_on_the_same_starts(tmp_path):
+    result = last_json(run_cli('evaluate', '--experiment', 'recovery', '--quick', '--no-progress', '--json',
+                               '--out-dir', str(tmp_path)))
+    off, on = result['planar_star']['off'], result['planar_star']['on']
+    assert off['reached_35'] < 1.0 <= on['reached_35']        # 40 seeds: some stars are lost without it
+    assert set(result['antenna']['on']) == {'torus', 'octahedron', 'soccer_ball', 'cube', 'tetrahedron'}
+    assert all(r['reached_35'] == 1.0 for r in result['antenna']['on'].values())
+    assert (tmp_path / 'beyond_recovery.png').read_bytes()[:4] == b'\x89PNG'
 
 
 @pytest.mark.parametrize('verb', ['trace', 'robustness', 'dataset', 'train', 'score', 'evaluate', 'demo', 'up', 'bag'])

@@ -5,10 +5,12 @@ import math
 import numpy as np
 import pytest
 
-from contour_net.controller import SAMPLING, SEARCHING, ContourNetController
+from contour_net.controller import RECOVERY_FORWARD, RECOVERY_FORWARDS, SAMPLING, SEARCHING, ContourNetController
 from contour_net.params import ContourNetParams, ParameterError, default_params
 
 P2 = default_params(2)
+# the limit cycle of the 2D sampling mode under forward Euler: sqrt(0.04 + (1 - sqrt(1 - 0.04**2)) / 0.08)
+EULER_SAMPLING_AMPLITUDE = math.sqrt(0.04 + (1 - math.sqrt(1 - 0.04 ** 2)) / 0.08)
 
 
 def controller(n=1, **overrides):
@@ -29,8 +31,7 @@ def test_sampling_mode_drives_the_amplitude_to_the_sampling_circle():
     for _ in range(int(200.0 / P2.dt)):   # sampling mode relaxes at 2 gamma r^2 = 0.4 /s
         c.step([False])
     r = math.hypot(c.x[0], c.y[0])
-    # Euler circle of the 2D sampling mode: sqrt(0.04 + (1 - sqrt(1 - 0.04**2)) / 0.08)
-    assert r == pytest.approx(math.sqrt(0.04 + (1 - math.sqrt(1 - 0.04 ** 2)) / 0.08), rel=1e-6)
+    assert r == pytest.approx(EULER_SAMPLING_AMPLITUDE, rel=1e-6)
 
 
 def test_returns_to_searching_exactly_after_t_sampling_without_contact():
@@ -180,3 +181,60 @@ def test_bad_parameters_raise_an_error_naming_the_parameter(name, value):
 def test_euler_instability_is_refused_with_a_reason():
     with pytest.raises(ParameterError, match='omega_sampling'):
         ContourNetParams(**{**P2.as_dict(), 'omega_sampling': 60.0})
+
+
+def _lose_the_surface(c, periods):
+    """One contact, then none for ``periods`` sampling periods: the command-space path
+    (integrated velocities, the contact at 0) where each recovery forward happened, and the
+    mode at the end of each period."""
+    period_steps = 2 * np.pi / c.params.omega_sampling / c.params.dt
+    position = np.zeros(2)
+    out = c.step([True])
+    turned_at, modes = [], []
+    for k in range(int(periods * period_steps) + 1):
+        position += c.params.dt * out.velocity[0]
+        forwards = int(c.recovery_forwards[0])
+        out = c.step([False])
+        if c.recovery_forwards[0] > forwards:
+            turned_at.append(position.copy())
+        if int((k + 1) / period_steps) > int(k / period_steps):
+            modes.append(int(c.mode[0]))
+    return np.array(turned_at).reshape(-1, 2), modes
+
+
+def test_search_recovery_turns_the_lost_circle_about_the_last_contact_then_searches():
+    # on the sampling circle (one period = 157 steps of 0.02 s, 2 pi / omega to 0.05 %) the
+    # probe is back at the contact every period; there the phase goes 45 degrees on, 8 times
+    c = controller(search_recovery=True, t_sampling=1.0)
+    c.x[:], c.y[:] = EULER_SAMPLING_AMPLITUDE, 0.0   # on the sampling circle already
+    turned_at, modes = _lose_the_surface(c, RECOVERY_FORWARDS + 2)
+    # each turn in the step (0.0045 long) that ends a period after the contact: circles through it, 0.11 in radius
+    step_length = P2.dt * P2.s1 * EULER_SAMPLING_AMPLITUDE
+    assert len(turned_at) == RECOVERY_FORWARDS
+    assert np.linalg.norm(turned_at, axis=1).max() < 1.5 * step_length
+    assert modes[:RECOVERY_FORWARDS] == [SAMPLING] * RECOVERY_FORWARDS       # kept sampling past t_sampling = 1 s
+    assert modes[-1] == SEARCHING
+    assert c.phase_forwards[0] == 1
+
+
+def test_each_recovery_forward_turns_the_velocity_by_45_degrees_in_the_oscillators_sense():
+    c = controller(search_recovery=True)
+    c.x[:], c.y[:] = P2.mu_sampling, 0.0
+    plain = controller(search_recovery=False, t_sampling=100.0)
+    plain.x[:], plain.y[:] = P2.mu_sampling, 0.0
+    period_steps = round(2 * np.pi / P2.omega_sampling / P2.dt)
+    c.step([True])
+    plain.step([True])
+    for k in range(3 * period_steps + 1):          # the third period ends in step 472 (157.08 steps each)
+        turned, free = c.step([False]).velocity[0], plain.step([False]).velocity[0]
+    angle = np.arctan2(free[0] * turned[1] - free[1] * turned[0], free @ turned)
+    assert angle == pytest.approx(3 * RECOVERY_FORWARD, abs=1e-9)
+    assert np.linalg.norm(turned) == pytest.approx(np.linalg.norm(free), rel=1e-12)
+
+
+def test_without_search_recovery_a_lost_antenna_keeps_the_papers_behaviour():
+    c = controller(t_sampling=10.0)
+    c.x[:], c.y[:] = P2.mu_sampling, 0.0
+    turned_at, modes = _lose_the_surface(c, 4)
+    assert len(turned_at) == 0 and c.recovery_forwards[0] == 0
+    assert modes == [SAMPLING, SAMPLING, SAMPLING, SEARCHING]     # T_sampling = 10 s, a period 3.14 s

@@ -81,10 +81,11 @@ def lockstep_system(ros, dims, seed, steps, model_params=None, classifier=True):
     return sim, cpg, cls, probe
 
 
-@pytest.mark.parametrize('dims, seed, normal_phase', [(3, 3, False), (3, 5, True), (2, 1, True)])
-def test_lockstep_ros_run_equals_offline_core_run(ros, dims, seed, normal_phase):
+@pytest.mark.parametrize('dims, seed, normal_phase, search_recovery',
+                         [(3, 3, False, False), (3, 5, True, False), (2, 1, True, False), (2, 1, False, True)])
+def test_lockstep_ros_run_equals_offline_core_run(ros, dims, seed, normal_phase, search_recovery):
     params = default_params(dims)
-    model = {**params.as_dict(), 'normal_phase': normal_phase}
+    model = {**params.as_dict(), 'normal_phase': normal_phase, 'search_recovery': search_recovery}
     steps = 1500
     sim, cpg, _, probe = lockstep_system(ros, dims, seed, steps, model, classifier=False)
     assert ros.spin_until(lambda: len(probe.joint_states) == steps + 1, timeout=120)
@@ -108,6 +109,7 @@ def test_lockstep_ros_run_equals_offline_core_run(ros, dims, seed, normal_phase)
     assert len(offline_steps) >= 8
     all_edges = np.sum(np.diff(np.concatenate([[False], probe.contacts]).astype(int)) == 1)
     assert cpg.controller.phase_forwards[0] == all_edges     # one forward per event, in the node too
+    assert cpg.controller.params.search_recovery == search_recovery
     velocity = np.array([m.velocity for m in probe.commands])
     assert len(velocity) == steps + 1                        # one command per frame; the sim stops after `steps`
     free = ~run.contact[:, 0]                                # steps the antenna was not stopped by the object
