@@ -18,8 +18,11 @@ from sklearn.base import BaseEstimator, ClassifierMixin
 from sklearn.utils.multiclass import check_classification_targets
 from sklearn.utils.validation import check_is_fitted, check_random_state, validate_data
 
+from .calibration import expected_calibration_error, fit_temperature, softmax
 from .features import PaperFeatures, features_from_dict, features_to_dict
+from .novelty import SilhouetteNovelty
 from .npzio import NpzFileError, from_json_array, json_array, load_npz, save_npz
+from .scans import concatenate
 
 MODEL_FORMAT = 1
 
@@ -80,10 +83,7 @@ class NoPropFast(ClassifierMixin, BaseEstimator):
         return self.classes_[np.argmax(scores, axis=1)]
 
     def predict_proba(self, X):
-        scores = self._scores(X) / self.temperature
-        scores -= scores.max(axis=1, keepdims=True)
-        weights = np.exp(scores)
-        return weights / weights.sum(axis=1, keepdims=True)
+        return softmax(self._scores(X), self.temperature)
 
 
 class ShapeModel:
@@ -91,27 +91,65 @@ class ShapeModel:
 
     features: ``PaperFeatures`` (the paper's 105 inputs) or ``InvariantFeatures`` (beyond
     the paper, docs/REPRODUCTION.md); either is fitted on the training data only.
+    Beyond the paper, optionally: trained on partial scans too (``prefixes``), a softmax
+    temperature fitted on held-out scans (``calibrate``), and a detector of objects it was not
+    trained on (``fit_novelty``).
     """
 
-    def __init__(self, network: NoPropFast, features, class_names, meta=None):
+    def __init__(self, network: NoPropFast, features, class_names, meta=None, novelty=None):
         self.network = network
         self.features = features
         self.class_names = tuple(class_names)
         self.meta = dict(meta or {})
+        self.novelty = novelty
 
     @classmethod
-    def train(cls, dataset, features=None, **network_params) -> 'ShapeModel':
+    def train(cls, dataset, features=None, prefixes=None, **network_params) -> 'ShapeModel':
+        """prefixes: contact counts k; each scan is then also learnt as it stood after its first
+        k contacts, so that the model is good on the partial scans of an early decision."""
+        meta = {'dims': dataset.dims, 'components': list(dataset.components), 'trained_on': dict(dataset.meta)}
+        if prefixes:
+            meta['prefixes'] = sorted({int(k) for k in prefixes})
+            dataset = concatenate([dataset.first_contacts(k) for k in meta['prefixes']])
         features = (features or PaperFeatures()).fit(dataset)
         network = NoPropFast(**network_params).fit(features.transform(dataset), dataset.labels)
-        return cls(network, features, dataset.class_names,
-                   {'dims': dataset.dims, 'components': list(dataset.components), 'trained_on': dict(dataset.meta)})
+        return cls(network, features, dataset.class_names, meta)
+
+    def scores(self, dataset) -> np.ndarray:
+        """(N, n_classes) the network's linear outputs (before the softmax) for the scans of a Dataset."""
+        raw = self.network._scores(self.features.transform(dataset))
+        full = np.full((len(raw), len(self.class_names)), -np.inf)
+        full[:, self.network.classes_] = raw
+        return full
 
     def probabilities(self, dataset) -> np.ndarray:
-        """(N, n_classes) class probabilities for the scans of a Dataset."""
-        proba = self.network.predict_proba(self.features.transform(dataset))
-        full = np.zeros((len(proba), len(self.class_names)))
-        full[:, self.network.classes_] = proba
-        return full
+        """(N, n_classes) class probabilities for the scans of a Dataset (calibrated if
+        ``calibrate`` was run: then a confidence of p is right about a share p of the time)."""
+        return softmax(self.scores(dataset), self.network.temperature)
+
+    def calibrate(self, heldout, contacts) -> dict:
+        """Fit the softmax temperature on held-out scans (never used in training), each seen after
+        every contact count in ``contacts`` (the partial scans early decisions are made on)."""
+        contacts = sorted({int(k) for k in contacts})
+        scores = np.concatenate([self.scores(heldout.first_contacts(k)) for k in contacts])
+        labels = np.tile(heldout.labels, len(contacts))
+        before = float(self.network.temperature)
+        after = fit_temperature(scores, labels)
+        self.network.temperature = after
+        self.meta['calibration'] = {
+            'temperature': after, 'temperature_before': before, 'contacts': [contacts[0], contacts[-1]],
+            'scans': int(len(heldout.labels)), 'heldout': dict(heldout.meta),
+            'ece_before': expected_calibration_error(softmax(scores, before), labels),
+            'ece_after': expected_calibration_error(softmax(scores, after), labels)}
+        return self.meta['calibration']
+
+    def fit_novelty(self, training, known_heldout, quantile=None) -> SilhouetteNovelty:
+        """The unknown-object detector: fitted on the training scans, its threshold set on
+        held-out scans of the known objects (contour_net.novelty)."""
+        novelty = SilhouetteNovelty().fit(training)
+        novelty.set_threshold(known_heldout, *(() if quantile is None else (quantile,)))
+        self.novelty = novelty
+        return novelty
 
     def predict(self, dataset) -> np.ndarray:
         """The class name of each scan (labels, as scikit-learn's ``predict`` returns them)."""
@@ -123,7 +161,7 @@ class ShapeModel:
 
     def save(self, path) -> str:
         net = self.network
-        return save_npz(path, {
+        arrays = {
             'format_version': np.array(MODEL_FORMAT),
             'kind': np.array('contour_net.NoPropFast'),
             'hidden_weights': net.hidden_weights_, 'hidden_bias': net.hidden_bias_,
@@ -131,7 +169,10 @@ class ShapeModel:
             'network_params': json_array(net.get_params()),
             'features': json_array(features_to_dict(self.features)),
             'class_names': np.array(self.class_names), 'meta': json_array(self.meta),
-        })
+        }
+        if self.novelty is not None:
+            arrays['novelty'] = json_array(self.novelty.to_dict())
+        return save_npz(path, arrays)
 
     @classmethod
     def load(cls, path) -> 'ShapeModel':
@@ -146,8 +187,9 @@ class ShapeModel:
         try:
             features = features_from_dict(from_json_array(data['features']))
             params = from_json_array(data['network_params'])
+            novelty = SilhouetteNovelty.from_dict(from_json_array(data['novelty'])) if 'novelty' in data else None
         except (ValueError, KeyError, TypeError) as exc:
-            raise NpzFileError(f'{path}: unreadable feature or network description: {exc}') from None
+            raise NpzFileError(f'{path}: unreadable feature, network or novelty description: {exc}') from None
         weights, bias, output = data['hidden_weights'], data['hidden_bias'], data['output_weights']
         if (weights.ndim != 2 or weights.shape[0] != features.n_inputs or bias.shape != (weights.shape[1],)
                 or output.shape != (weights.shape[1], len(data['classes']))):
@@ -157,4 +199,4 @@ class ShapeModel:
         network.hidden_weights_, network.hidden_bias_, network.output_weights_ = weights, bias, output
         network.classes_ = data['classes']
         network.n_features_in_ = weights.shape[0]
-        return cls(network, features, [str(c) for c in data['class_names']], from_json_array(data['meta']))
+        return cls(network, features, [str(c) for c in data['class_names']], from_json_array(data['meta']), novelty)

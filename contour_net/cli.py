@@ -179,13 +179,18 @@ def cmd_dataset(args) -> int:
     if args.normal_from_contacts and not params.normal_phase:
         print('contour-net dataset: --normal-from-contacts needs --normal-phase', file=sys.stderr)
         return 2
-    total = args.per_shape * len(RECOGNITION_SHAPES[args.dims])
+    shapes = tuple(args.shapes.split(',')) if args.shapes else RECOGNITION_SHAPES[args.dims]
+    if any(name not in WORLD_SHAPES[args.dims] for name in shapes) or len(set(shapes)) != len(shapes):
+        print(f'contour-net dataset: --shapes must be distinct {args.dims}D objects of '
+              f'{", ".join(WORLD_SHAPES[args.dims])}; got {args.shapes!r}', file=sys.stderr)
+        return 2
+    total = args.per_shape * len(shapes)
     t0 = time.perf_counter()
     with _place(args), tqdm(total=total, desc=f'tracing {args.dims}D scans', unit='scan', file=sys.stderr,
                             disable=args.no_progress) as bar:
         dataset = generate_dataset(args.dims, args.per_shape, params, contacts=args.contacts,
                                    seed=args.seed, progress=bar.update,
-                                   normal_from_contacts=args.normal_from_contacts)
+                                   normal_from_contacts=args.normal_from_contacts, shapes=shapes)
     path = dataset.save(args.output)
     wall = time.perf_counter() - t0
     full = float((dataset.n_contacts >= args.contacts).mean())
@@ -199,6 +204,25 @@ def cmd_dataset(args) -> int:
                      'their object within the kept contacts (section 3.1 asks that all do)')
     _emit(args, summary, lines)
     return 0
+
+
+# Calibration sees each held-out scan after every contact from this one on: early decisions are made there.
+CALIBRATION_FIRST_CONTACT = 5
+
+
+def _contact_counts(text: str):
+    """``5:35:5`` (start:stop:step, stop included) or ``10,20,35``."""
+    try:
+        if ':' in text:
+            start, stop, step = (int(v) for v in text.split(':'))
+            counts = list(range(start, stop + 1, step))
+        else:
+            counts = [int(v) for v in text.split(',')]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected start:stop:step or a list of contact counts, got {text!r}') from None
+    if not counts or min(counts) < 1:
+        raise argparse.ArgumentTypeError(f'contact counts must be >= 1, got {text!r}')
+    return tuple(counts)
 
 
 def _components(text: str):
@@ -217,23 +241,46 @@ def cmd_train(args) -> int:
     from .classifier import ShapeModel
     from .scans import Dataset
     dataset = Dataset.load(args.data)
+    heldout = Dataset.load(args.calibrate) if args.calibrate else None
+    if args.novelty and heldout is None:
+        print('contour-net train: --novelty sets its threshold on held-out scans: give --calibrate FILE.npz',
+              file=sys.stderr)
+        return 2
+    if heldout is not None and tuple(heldout.class_names) != tuple(dataset.class_names):
+        print(f'contour-net train: {args.calibrate} has classes {list(heldout.class_names)}, '
+              f'{args.data} {list(dataset.class_names)}', file=sys.stderr)
+        return 2
     if args.tip_distance:
         dataset = dataset.with_tip_distance(args.tip_distance)
+        heldout = heldout.with_tip_distance(args.tip_distance) if heldout is not None else None
     t0 = time.perf_counter()
     from .features import InvariantFeatures, PaperFeatures
     features = PaperFeatures(args.components) if args.features == 'paper' else InvariantFeatures()
-    model = ShapeModel.train(dataset, features=features, n_hidden=args.hidden,
+    model = ShapeModel.train(dataset, features=features, prefixes=args.prefixes, n_hidden=args.hidden,
                              weight_range=args.weight_range, ridge=args.ridge, random_state=args.seed)
     train_s = time.perf_counter() - t0
     model.meta['trained_from'] = str(args.data)
+    lines = []
+    if heldout is not None:
+        contacts = dataset.samples.shape[1]
+        calibration = model.calibrate(heldout, range(min(CALIBRATION_FIRST_CONTACT, contacts), contacts + 1))
+        lines.append(f'calibrated on {len(heldout.labels)} held-out scans ({args.calibrate}): temperature '
+                     f'{calibration["temperature_before"]:g} -> {calibration["temperature"]:.4f}, expected '
+                     f'calibration error {100 * calibration["ece_before"]:.2f} % -> {100 * calibration["ece_after"]:.2f} %')
+    if args.novelty:
+        novelty = model.fit_novelty(dataset, heldout)
+        lines.append(f'unknown-object detector: threshold {novelty.threshold:.2f} (the {100 * novelty.quantile:g}th '
+                     'percentile of the held-out scans\' novelty)')
     path = model.save(args.output)
     train_accuracy = float((model.predict_index(dataset) == dataset.labels).mean())
     summary = {'output': path, 'samples': int(len(dataset.labels)), 'n_hidden': args.hidden, 'features': args.features,
                'weight_range': args.weight_range, 'train_s': train_s, 'train_accuracy': train_accuracy,
-               'classes': list(dataset.class_names)}
+               'classes': list(dataset.class_names), 'prefixes': model.meta.get('prefixes'),
+               'calibration': model.meta.get('calibration'),
+               'novelty_threshold': model.novelty.threshold if model.novelty is not None else None}
     _emit(args, summary, [f'trained No-Prop-fast ({args.hidden} hidden, ±{args.weight_range:g}) on '
                           f'{len(dataset.labels)} scans in {train_s:.2f} s; training accuracy '
-                          f'{100 * train_accuracy:.1f} %; wrote {path}'])
+                          f'{100 * train_accuracy:.1f} %; wrote {path}'] + lines)
     return 0
 
 
@@ -285,16 +332,19 @@ def cmd_evaluate(args) -> int:
     repeats = args.repeats or (1 if args.quick else 25)
     given = [Dataset.load(path) for path in (args.data or [])]
 
-    def scans(dims, per_shape, normal_phase=False, seed=0):
-        """A --data file made with these settings, else a freshly traced one."""
-        for ds in given:
-            m = ds.meta
-            if (m['dims'], m['per_shape'], bool(m['params']['normal_phase'])) == (dims, per_shape, normal_phase):
-                return ds
+    def scans(dims, per_shape, normal_phase=False, seed=0, shapes=None, held_out=False):
+        """A --data file made with these settings (its seed first; only that seed if ``held_out``,
+        where the seed keeps test scans apart from training), else a freshly traced one."""
+        shapes = tuple(shapes or RECOGNITION_SHAPES[dims])
+        fitting = [ds for ds in given if (ds.meta['dims'], ds.meta['per_shape'], bool(ds.meta['params']['normal_phase']),
+                                          tuple(ds.class_names)) == (dims, per_shape, normal_phase, shapes)]
+        fitting.sort(key=lambda ds: ds.meta['seed'] != seed)
+        if fitting and (fitting[0].meta['seed'] == seed or not held_out):
+            return fitting[0]
         params = dataclasses.replace(default_params(dims), normal_phase=normal_phase)
-        with tqdm(total=per_shape * len(RECOGNITION_SHAPES[dims]), desc=f'tracing {dims}D scans', unit='scan',
+        with tqdm(total=per_shape * len(shapes), desc=f'tracing {dims}D scans', unit='scan',
                   file=sys.stderr, disable=args.no_progress) as bar:
-            return generate_dataset(dims, per_shape, params, seed=seed, progress=bar.update)
+            return generate_dataset(dims, per_shape, params, seed=seed, progress=bar.update, shapes=shapes)
 
     name = args.experiment or ('fig7c' if args.dims == 2 else 'fig11')
     if name not in EXPERIMENTS:
@@ -302,7 +352,7 @@ def cmd_evaluate(args) -> int:
         return 2
     experiment = EXPERIMENTS[name]
     with _place(args), tqdm(desc=f'{experiment.name}: {experiment.counts}', unit='', file=sys.stderr,
-                            disable=args.no_progress) as bar:
+                            disable=args.no_progress or experiment.counts is None) as bar:
         result, title = experiment.run(scans, sizes, args.quick, repeats, args.seed, bar.update)
         computed_on = where()
     png = experiment.plot(os.path.join(args.out_dir, experiment.png), result, title)
@@ -391,6 +441,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--dims', type=int, choices=(2, 3), required=True)
     p.add_argument('--per-shape', type=_positive_int, required=True, help='scans per class')
     p.add_argument('--contacts', type=_positive_int, default=35, help='contacts kept per scan (default 35)')
+    p.add_argument('--shapes', metavar='A,B,...',
+                   help='objects to scan, as the classes in this order (default: the recognition classes; '
+                        'e.g. torus,octahedron for objects a model never saw)')
     p.add_argument('--seed', type=int, default=0)
     _add_place_options(p)
     p.add_argument('-o', '--output', required=True, metavar='FILE.npz')
@@ -414,6 +467,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help='contact components used, of 0 (xdot), 1 (ydot), 2 (size or distance)')
     p.add_argument('--features', choices=('paper', 'invariant'), default='paper',
                    help="the paper's 105 raw inputs, or position/size/rotation-invariant descriptors")
+    p.add_argument('--prefixes', type=_contact_counts, metavar='K,...',
+                   help='beyond the paper: learn every scan also as it stood after its first K contacts, for early '
+                        'decisions (e.g. 5:35:5)')
+    p.add_argument('--calibrate', metavar='HELDOUT.npz',
+                   help='fit the softmax temperature on these held-out scans (a seed never used for --data), so that '
+                        'the confidence is a calibrated probability')
+    p.add_argument('--novelty', action='store_true',
+                   help='add the unknown-object detector, its threshold set on the --calibrate scans (reject_unknown)')
     p.add_argument('--seed', type=int, default=0)
     p.add_argument('--json', action='store_true', help='print one JSON object as the last line')
     p.set_defaults(func=cmd_train)
@@ -426,7 +487,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--quick', action='store_true', help='small datasets, one repetition, small grids (CI)')
     p.add_argument('--repeats', type=_positive_int, help='repetitions of 10-fold CV (default 25; --quick 1)')
     p.add_argument('--data', metavar='FILE.npz', nargs='+',
-                   help='datasets to use instead of tracing new ones (matched by dims, per-shape, phase)')
+                   help='datasets to use instead of tracing new ones (matched by dims, per-shape, phase and shapes, '
+                        'and seed where it keeps held-out scans apart)')
     p.add_argument('--seed', type=int, default=0)
     _add_place_options(p)
     p.add_argument('--out-dir', default='out', help='where the PNGs go (default out/)')

@@ -23,7 +23,7 @@ from sim_bridge.planar_world import random_planar_start
 from .parallel import capacity, compute_on, run_tasks
 from .params import ContourNetParams
 from .scans import COMPONENT_NAMES, Dataset
-from .shapes import RECOGNITION_SHAPES
+from .shapes import RECOGNITION_SHAPES, WORLD_SHAPES
 from .tracing import (antenna_world_for, contact_history_normals, planar_world_for, run_closed_loop,
                       start_controller)
 
@@ -38,11 +38,11 @@ def turns(angles: np.ndarray) -> float:
     return float(abs(unwrapped[-1] - unwrapped[0]) / (2 * np.pi))
 
 
-def dataset_start(dims: int, seed: int, label: int, k: int):
-    """Scene k of class ``label``: drawn from its own stream [seed, label, k], so any subset
-    of a dataset, traced anywhere, has the same scenes."""
+def dataset_start(dims: int, seed: int, label: int, k: int, shapes=None):
+    """Scene k of class ``label`` (of ``shapes``, default the recognition classes): drawn from
+    its own stream [seed, label, k], so any subset of a dataset, traced anywhere, has the same scenes."""
     rng = np.random.default_rng([seed, label, k])
-    shape = RECOGNITION_SHAPES[dims][label]
+    shape = (shapes or RECOGNITION_SHAPES[dims])[label]
     if dims == 2:
         return random_planar_start(shape, rng)
     from sim_bridge.world3d import random_scene
@@ -70,10 +70,10 @@ def chunk_size(dims: int, total: int) -> int:
 
 
 def trace_chunk(dims: int, per_shape: int, seed: int, rows: range, params: ContourNetParams,
-                contacts: int, normal_from_contacts: bool) -> dict:
+                contacts: int, normal_from_contacts: bool, shapes=None) -> dict:
     """Make, trace and reduce scans ``rows`` of a dataset (one task of ``generate_dataset``;
     it runs wherever the task goes and sends back arrays, not scenes or event lists)."""
-    starts = [dataset_start(dims, seed, i // per_shape, i % per_shape) for i in rows]
+    starts = [dataset_start(dims, seed, i // per_shape, i % per_shape, shapes) for i in rows]
     make_world = planar_world_for if dims == 2 else antenna_world_for
     if normal_from_contacts:
         make_world = functools.partial(contact_history_normals, make_world)
@@ -109,26 +109,32 @@ def trace_chunk(dims: int, per_shape: int, seed: int, rows: range, params: Conto
 
 def generate_dataset(dims: int, per_shape: int, params: ContourNetParams, contacts: int = 35,
                      seed: int = 0, workers: int | None = None, progress=None,
-                     normal_from_contacts: bool = False) -> Dataset:
+                     normal_from_contacts: bool = False, shapes=None) -> Dataset:
     """Trace ``per_shape`` random scenes of every class and collect their contact samples.
 
     The scans go out in chunks (``trace_chunk``) to wherever contour_net.parallel says
     (``workers``: that many local processes instead); each antenna leaves its batch once it
     has its ``contacts`` contacts.
     normal_from_contacts: with ``params.normal_phase``, the surface normal comes from the
-    contact history (contour_net.surface_normal, as on hardware) instead of the simulator."""
+    contact history (contour_net.surface_normal, as on hardware) instead of the simulator.
+    shapes: the objects to scan, as classes in this order (default: the recognition classes);
+    any of the world's objects, e.g. ones a model never saw, to test its rejection of them."""
     if dims not in (2, 3):
         raise ValueError(f'dims must be 2 or 3, got {dims!r}')
     if per_shape < 1 or contacts < 1:
         raise ValueError(f'per_shape and contacts must be >= 1, got {per_shape}, {contacts}')
-    classes = RECOGNITION_SHAPES[dims]
+    classes = tuple(shapes or RECOGNITION_SHAPES[dims])
+    unknown = [name for name in classes if name not in WORLD_SHAPES[dims]]
+    if unknown or len(set(classes)) != len(classes):
+        raise ValueError(f'shapes must be distinct objects of the {dims}D world ({", ".join(WORLD_SHAPES[dims])}); '
+                         f'got {", ".join(classes)}')
     total = per_shape * len(classes)
     place = compute_on(workers) if workers is not None else contextlib.nullcontext()
     with place:
         size = chunk_size(dims, total)
         chunks = [range(lo, min(lo + size, total)) for lo in range(0, total, size)]
-        parts = run_tasks(trace_chunk, [(dims, per_shape, seed, rows, params, contacts, normal_from_contacts)
-                                        for rows in chunks], progress=progress, sizes=[len(r) for r in chunks])
+        parts = run_tasks(trace_chunk, [(dims, per_shape, seed, rows, params, contacts, normal_from_contacts,
+                                         classes) for rows in chunks], progress=progress, sizes=[len(r) for r in chunks])
     merged = {name: np.concatenate([part[name] for part in parts]) for name in parts[0]}
     meta = {
         'dims': dims, 'per_shape': per_shape, 'contacts': contacts, 'seed': seed,

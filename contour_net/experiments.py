@@ -117,14 +117,14 @@ PAPER = {'per_shape_3d': 3000, 'per_shape_2d': 400, 'hidden': (100, 200, 400, 60
 @dataclass(frozen=True)
 class Experiment:
     """One figure: ``run(scans, sizes, quick, repeats, seed, progress) -> (result, title)`` where
-    ``scans(dims, per_shape, normal_phase=False, seed=0)`` returns a Dataset; ``plot(path, result,
+    ``scans(dims, per_shape, normal_phase=False, seed=0, shapes=None, held_out=False)`` returns a Dataset; ``plot(path, result,
     title) -> png``; ``lines(result) -> list`` of the table printed with it."""
     name: str
     png: str
     run: Callable
     plot: Callable
     lines: Callable
-    counts: str = 'cross-validation fits'      # what ``progress`` counts
+    counts: str | None = 'cross-validation fits'      # what ``progress`` counts (None: nothing to count)
 
 
 def _accuracy_line(name, r, width):
@@ -257,6 +257,84 @@ def _lines_recovery(result):
     return lines
 
 
+# Held-out seeds of the beyond-the-paper studies: never used to train (3) or calibrate (8) the shipped model.
+TEST_SEED = 7
+UNKNOWN_SEED = 9
+UNKNOWN_SHAPES = ('torus', 'octahedron')
+
+
+def _test_per_shape(quick):
+    return 100 if quick else 1000
+
+
+def _run_contacts(scans, sizes, quick, repeats, seed, progress):
+    from .classifier import ShapeModel
+    from .decision_study import contacts_study
+    from .models import model_path
+    path = model_path('default')
+    model = ShapeModel.load(path)
+    per = _test_per_shape(quick)
+    test = scans(3, per, seed=TEST_SEED, held_out=True)
+    trained_on = model.meta['trained_on']
+    training = scans(3, QUICK['per_shape_3d'] if quick else trained_on['per_shape'], seed=trained_on['seed'],
+                     held_out=True)
+    # the same network on the same (or, --quick, fewer) scans, whole ones only
+    params = model.network.get_params()
+    full = ShapeModel.train(training, features=type(model.features)(), n_hidden=params['n_hidden'],
+                            weight_range=params['weight_range'], ridge=params['ridge'],
+                            random_state=params['random_state'])
+    result = contacts_study(model, test, full)
+    result['model'] = str(path)
+    return result, f'shipped recogniser on {3 * per} held-out 3D scans (seed {TEST_SEED})'
+
+
+def _lines_contacts(result):
+    lines = ['contacts   ' + ' '.join(f'{k:6d}' for k in result['contacts']),
+             'accuracy % ' + ' '.join(f'{100 * a:6.1f}' for a in result['accuracy'])]
+    if 'accuracy_full_scan_model' in result:
+        lines.append('whole-scan ' + ' '.join(f'{100 * a:6.1f}' for a in result['accuracy_full_scan_model']))
+    lines.append(f'expected calibration error {100 * result["ece_before"]:.2f} % (T {result["temperature_before"]:g}) '
+                 f'-> {100 * result["ece_after"]:.2f} % (T {result["temperature"]:.4f})')
+    lines.append(f'early decisions from {result["early"][0]["min_contacts"]} contacts: threshold, accuracy, mean contacts')
+    lines += [f'  {p["threshold"]:6g}   {100 * p["accuracy"]:5.1f} %   {p["mean_contacts"]:5.1f}' for p in result['early']]
+    return lines
+
+
+def _plot_contacts(path, result, title):
+    from .plotting import plot_contacts_study
+    return plot_contacts_study(path, result, title)
+
+
+def _run_unknown(scans, sizes, quick, repeats, seed, progress):
+    from .classifier import ShapeModel
+    from .decision_study import unknown_study
+    from .models import model_path
+    path = model_path('default')
+    model = ShapeModel.load(path)
+    per = _test_per_shape(quick)
+    result = unknown_study(model, scans(3, per, seed=TEST_SEED, held_out=True),
+                           scans(3, per, seed=UNKNOWN_SEED, shapes=UNKNOWN_SHAPES, held_out=True))
+    result['model'] = str(path)
+    return result, (f'shipped recogniser: {3 * per} held-out known scans (seed {TEST_SEED}), '
+                    f'{2 * per} of {", ".join(UNKNOWN_SHAPES)} (seed {UNKNOWN_SEED})')
+
+
+def _lines_unknown(result):
+    by_object = ', '.join(f'{k} {v:.3f}' for k, v in result['auroc_by_unknown_object'].items())
+    return [f'AUROC known vs unknown {result["auroc"]:.3f} ({by_object}); top class probability alone '
+            f'{result["auroc_top_probability"]:.3f}',
+            f'threshold {result["threshold"]:.2f} ({100 * result["threshold_quantile"]:g}th percentile of held-out '
+            'known scans)',
+            f'known objects: accuracy {100 * result["known_accuracy"]:.1f} % ({100 * result["known_rejected"]:.1f} % '
+            f'called unknown; {100 * result["known_accuracy_without_rejection"]:.1f} % without rejection)',
+            f'unknown objects called unknown: {100 * result["unknown_rejected"]:.1f} %']
+
+
+def _plot_unknown(path, result, title):
+    from .plotting import plot_unknown_study
+    return plot_unknown_study(path, result, title)
+
+
 EXPERIMENTS = {e.name: e for e in (
     Experiment('fig7c', 'fig7c_2d_hidden.png', _run_fig7c, _plot_fig7c, _lines_fig7c),
     Experiment('fig8', 'fig8_weight_range.png', _run_fig8, _plot_fig8, _lines_fig8),
@@ -267,4 +345,6 @@ EXPERIMENTS = {e.name: e for e in (
     Experiment('fig11', 'fig11_algorithms.png', _run_fig11, _plot_fig11, _lines_fig11),
     Experiment('beyond', 'beyond_the_paper.png', _run_beyond, _plot_beyond, _lines_beyond),
     Experiment('recovery', 'beyond_recovery.png', _run_recovery, _plot_recovery, _lines_recovery, counts='traces'),
+    Experiment('contacts', 'beyond_contacts.png', _run_contacts, _plot_contacts, _lines_contacts, counts=None),
+    Experiment('unknown', 'beyond_unknown.png', _run_unknown, _plot_unknown, _lines_unknown, counts=None),
 )}

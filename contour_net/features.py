@@ -121,6 +121,53 @@ def contact_descriptors(dataset, quantiles: int = 9) -> np.ndarray:
     ])
 
 
+SILHOUETTE_HARMONICS = 6
+SILHOUETTE_GRID = 64
+
+
+def silhouette_harmonics(dataset, harmonics: int = SILHOUETTE_HARMONICS, grid: int = SILHOUETTE_GRID) -> np.ndarray:
+    """How the traced contour of each scan winds round its object, as 3 x ``harmonics`` numbers.
+
+    The contact points, centred on their centroid and divided by their RMS radius, are seen in
+    their principal axes: round the smallest-variance axis, three profiles are resampled
+    against the angle (``grid`` points) and described by the magnitudes of their first Fourier
+    harmonics: the in-plane radius, the height along that axis, and the contact distance along
+    the antenna relative to its median (3D; the size in 2D, constant). A ball's trace is a flat
+    circle; a cube's or an octahedron's has corners (radius harmonics 3, 4, 6) and dips and
+    climbs between them (height and distance harmonics). Magnitudes do not change with the
+    start of the trace, the sign of an axis, position, size or rotation. Fewer than 3 contacts
+    give zeros.
+    """
+    points = np.asarray(dataset.points, float)
+    n = np.minimum(dataset.n_contacts, points.shape[1])
+    out = np.zeros((len(points), 3 * harmonics))
+    angles = np.linspace(-np.pi, np.pi, grid, endpoint=False)
+
+    def magnitudes(theta, values):
+        profile = np.interp(angles, theta, values, period=2 * np.pi)
+        return np.abs(np.fft.rfft(profile))[1:harmonics + 1] / grid, profile.mean()
+    for i, k in enumerate(n):
+        if k < 3:
+            continue
+        rel = points[i, :k] - points[i, :k].mean(axis=0)
+        rms = np.sqrt((rel ** 2).sum(axis=1).mean())
+        if rms == 0:
+            continue
+        rel /= rms
+        _, axes = np.linalg.eigh(np.cov(rel.T))               # ascending variance: axes[:, 0] is the normal
+        u, v, height = rel @ axes[:, 2], rel @ axes[:, 1], rel @ axes[:, 0]
+        theta = np.arctan2(v, u)
+        order = np.argsort(theta)
+        radius, mean_radius = magnitudes(theta[order], np.hypot(u, v)[order])
+        out[i, :harmonics] = radius / max(mean_radius, 1e-12)
+        out[i, harmonics:2 * harmonics], _ = magnitudes(theta[order], height[order])
+        distance = dataset.samples[i, :k, 2]
+        median = np.median(distance)
+        if median > 0:
+            out[i, 2 * harmonics:], _ = magnitudes(theta[order], (distance / median - 1.0)[order])
+    return out
+
+
 class InvariantFeatures:
     """``contact_descriptors`` rescaled to [-1, 1] with training ranges (beyond the paper)."""
 

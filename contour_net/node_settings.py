@@ -78,6 +78,9 @@ CLASSIFIER_NODE_SETTINGS: tuple[ParamSpec, ...] = (
               description='decide before `contacts` once the label\'s probability reaches this; 1: never early'),
     ParamSpec('min_contacts', int, 1, 1000, low_inclusive=True, default=10,
               description='fewest contacts for an early decision'),
+    ParamSpec('reject_unknown', bool, default=False,
+              description='publish `unknown` for a scan unlike every object the model was trained on (a model '
+                          'with a detector, contour-net train --novelty; whole scans only: confidence_threshold 1)'),
     ParamSpec('object_size', float, 0.0, 1.0e6, low_inclusive=True, default=0.0,
               description='2D only: the object size, the paper\'s third 2D component (unused in 3D)'),
 )

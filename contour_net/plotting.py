@@ -180,3 +180,59 @@ def plot_step_curves(path, panels: dict, title: str, ylabel: str = 'share reache
         ax.legend(fontsize=7)
     fig.suptitle(title, fontsize=9)
     return _save(fig, path)
+
+
+def plot_contacts_study(path, result, title: str):
+    """Recognising sooner: accuracy against contacts, the reliability of the confidence before and
+    after calibration, and accuracy against the mean contact of an early decision."""
+    fig, (curve, diagram, early) = plt.subplots(1, 3, figsize=(14, 4))
+    curve.plot(result['contacts'], 100 * np.asarray(result['accuracy']), marker='o', label='shipped recogniser')
+    if 'accuracy_full_scan_model' in result:
+        curve.plot(result['contacts'], 100 * np.asarray(result['accuracy_full_scan_model']), marker='s', ls='--',
+                   label='same network, trained on whole scans only')
+    curve.set_xlabel('contacts so far')
+    curve.set_ylabel('accuracy [%]')
+    curve.legend(fontsize=7)
+    diagram.plot([0, 1], [0, 1], color='0.6', lw=1)
+    for key, label in (('reliability_before', f'T {result["temperature_before"]:.3g}, ECE {100 * result["ece_before"]:.2f} %'),
+                       ('reliability_after', f'T {result["temperature"]:.3g}, ECE {100 * result["ece_after"]:.2f} %')):
+        diagram.plot(result[key]['confidence'], result[key]['accuracy'], marker='o', label=label)
+    diagram.set_xlabel('confidence')
+    diagram.set_ylabel('share right')
+    diagram.set_title('reliability (5 to 35 contacts)', fontsize=9)
+    diagram.legend(fontsize=7)
+    points = result['early']
+    early.plot([p['mean_contacts'] for p in points], [100 * p['accuracy'] for p in points], marker='o')
+    for p in points:
+        early.annotate(f'{p["threshold"]:g}', (p['mean_contacts'], 100 * p['accuracy']), fontsize=7,
+                       textcoords='offset points', xytext=(4, -10))
+    early.set_xlabel(f'mean contacts per decision (early from {points[0]["min_contacts"]})')
+    early.set_ylabel('accuracy [%]')
+    early.set_title('early decisions at a confidence threshold', fontsize=9)
+    for ax in (curve, diagram, early):
+        ax.grid(alpha=0.3)
+    fig.suptitle(title, fontsize=9)
+    return _save(fig, path)
+
+
+def plot_unknown_study(path, result, title: str):
+    """Unknown objects: the ROC of the novelty score, and its distribution for known and unknown scans."""
+    fig, (roc, spread) = plt.subplots(1, 2, figsize=(10, 4))
+    roc.plot(result['roc']['false_positive_rate'], result['roc']['true_positive_rate'],
+             label=f'silhouette novelty, AUROC {result["auroc"]:.3f}')
+    roc.plot([0, 1], [0, 1], color='0.6', lw=1)
+    roc.set_xlabel('known scans called unknown')
+    roc.set_ylabel('unknown scans called unknown')
+    roc.legend(fontsize=7, loc='lower right')
+    share = np.linspace(0, 1, len(result['novelty_known']))
+    spread.plot(result['novelty_known'], share, label=f'known ({", ".join(result["known"])})')
+    spread.plot(result['novelty_unknown'], share, label=f'unknown ({", ".join(result["unknown"])})')
+    spread.axvline(result['threshold'], color='black', ls='--', lw=1, label=f'threshold {result["threshold"]:.1f}')
+    spread.set_xscale('log')
+    spread.set_xlabel('novelty (squared Mahalanobis distance to the nearest class)')
+    spread.set_ylabel('share of scans below')
+    spread.legend(fontsize=7)
+    for ax in (roc, spread):
+        ax.grid(alpha=0.3)
+    fig.suptitle(title, fontsize=9)
+    return _save(fig, path)

@@ -90,35 +90,67 @@ class ContactScan:
                            class_names, self.contacts)
 
 
+UNKNOWN = 'unknown'              # the label of an object the model was not trained on
+
+
 @dataclass
 class Recognition:
-    label: str
-    confidence: float            # the model's probability of the label (softmax score, not calibrated)
+    label: str                   # a class name, or UNKNOWN
+    confidence: float            # the model's probability of its best class (calibrated if the model is)
     probabilities: dict
-    contacts: int
+    contacts: int                # the contact the decision was made at
     early: bool                  # decided before the configured number of contacts
+    novelty: float | None = None  # with reject_unknown: the scan's novelty over the threshold (> 1: unknown)
 
 
 class Recognizer:
-    """When to decide, and what: the configured number of contacts, or earlier when confident."""
+    """When to decide, and what: the configured number of contacts, or earlier when confident;
+    with ``reject_unknown``, UNKNOWN for a scan unlike every trained object."""
 
-    def __init__(self, model, contacts: int = 35, confidence_threshold: float = 1.0, min_contacts: int = 10):
+    def __init__(self, model, contacts: int = 35, confidence_threshold: float = 1.0, min_contacts: int = 10,
+                 reject_unknown: bool = False):
         if not 1 <= min_contacts <= contacts:
             raise ValueError(f'need 1 <= min_contacts <= contacts, got {min_contacts}, {contacts}')
         if not 0.0 < confidence_threshold <= 1.0:
             raise ValueError(f'confidence_threshold must be in (0, 1], got {confidence_threshold}')
+        if reject_unknown:
+            novelty = getattr(model, 'novelty', None)
+            if novelty is None or novelty.threshold is None:
+                raise ValueError('reject_unknown needs a model with an unknown-object detector '
+                                 '(contour-net train --novelty)')
+            if confidence_threshold < 1.0:
+                # its threshold holds for whole scans: the silhouette needs the trace round the object
+                raise ValueError('reject_unknown decides on whole scans: set confidence_threshold to 1 '
+                                 '(no early decisions)')
         self.model, self.contacts = model, int(contacts)
         self.confidence_threshold, self.min_contacts = float(confidence_threshold), int(min_contacts)
+        self.reject_unknown = bool(reject_unknown)
+
+    def worth_asking(self, count):
+        """Whether the model is asked at all with ``count`` contacts in (array-friendly)."""
+        return np.asarray(count) >= (self.min_contacts if self.confidence_threshold < 1.0 else self.contacts)
+
+    def decides(self, count, confidence):
+        """Whether a scan of ``count`` contacts whose best class has ``confidence`` is decided now:
+        the whole scan always, a partial one once confident enough (array-friendly: the offline
+        study of early decisions, contour_net.decision_study, asks this same rule)."""
+        count = np.asarray(count)
+        return self.worth_asking(count) & ((count >= self.contacts) | (np.asarray(confidence) >= self.confidence_threshold))
 
     def decide(self, scan: ContactScan) -> Recognition | None:
         count = len(scan)
-        early = count < self.contacts
-        if count < (self.min_contacts if self.confidence_threshold < 1.0 else self.contacts):
+        if not self.worth_asking(count):
             return None
-        probabilities = self.model.probabilities(scan.dataset(self.model.class_names))[0]
+        samples = scan.dataset(self.model.class_names)
+        probabilities = self.model.probabilities(samples)[0]
         best = int(np.argmax(probabilities))
-        if early and probabilities[best] < self.confidence_threshold:
+        if not self.decides(count, probabilities[best]):
             return None
-        return Recognition(self.model.class_names[best], float(probabilities[best]),
+        label, novelty = self.model.class_names[best], None
+        if self.reject_unknown:
+            novelty = float(self.model.novelty.relative(samples)[0])
+            if self.model.novelty.is_unknown(samples)[0]:
+                label = UNKNOWN
+        return Recognition(label, float(probabilities[best]),
                            {n: float(p) for n, p in zip(self.model.class_names, probabilities)},
-                           min(count, self.contacts), early)
+                           min(count, self.contacts), count < self.contacts, novelty)

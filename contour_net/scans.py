@@ -74,11 +74,37 @@ class Dataset:
                        self.scale, {**self.meta, 'contact_distance': f'tip ({length:g})'}, self.event_steps,
                        self.points)
 
+    def first_contacts(self, k: int) -> 'Dataset':
+        """Every scan as it stood after its first ``k`` contacts (a partial scan, laid out and
+        padded like a full one): what a recogniser deciding early sees."""
+        if k < 1:
+            raise ValueError(f'k must be >= 1, got {k}')
+        n = np.minimum(self.n_contacts, k)
+        kept = np.arange(self.samples.shape[1])[None, :] < n[:, None]
+        return Dataset(self.samples * kept[..., None], n, self.labels, self.class_names, self.components,
+                       self.encircled, self.scale, {**self.meta, 'first_contacts': int(k)},
+                       np.where(kept, self.event_steps, -1), self.points * kept[..., None])
+
     def subset(self, rows) -> 'Dataset':
         rows = np.asarray(rows)
         return Dataset(self.samples[rows], self.n_contacts[rows], self.labels[rows], self.class_names,
                        self.components, self.encircled[rows], self.scale[rows], dict(self.meta),
                        self.event_steps[rows], self.points[rows])
+
+
+def concatenate(datasets) -> Dataset:
+    """The scans of several Datasets of the same classes and components as one (meta of the first)."""
+    datasets = list(datasets)
+    first = datasets[0]
+    for other in datasets[1:]:
+        if (other.class_names, other.components) != (first.class_names, first.components):
+            raise ValueError(f'cannot join scans of {other.class_names} / {other.components} to '
+                             f'{first.class_names} / {first.components}')
+
+    def joined(name):
+        return np.concatenate([getattr(d, name) for d in datasets])
+    return Dataset(joined('samples'), joined('n_contacts'), joined('labels'), first.class_names, first.components,
+                   joined('encircled'), joined('scale'), dict(first.meta), joined('event_steps'), joined('points'))
 
 
 def single_scan(dims: int, derivatives, third, event_steps, points, class_names, contacts: int = 35) -> Dataset:

@@ -18,10 +18,12 @@ PACKAGES = ('contour_net', 'sim_bridge')
 
 # What sim_bridge (the worlds) must never reach: contour_net's offline engine.
 ENGINE = ('contour_net.tracing', 'contour_net.dataset', 'contour_net.experiments', 'contour_net.evaluation',
-          'contour_net.robustness', 'contour_net.recovery', 'contour_net.parallel', 'contour_net.cli',
+          'contour_net.robustness', 'contour_net.recovery', 'contour_net.decision_study', 'contour_net.parallel',
+          'contour_net.cli',
           'contour_net.demo')
 # The recognition path, which also runs on the real antenna: it must never load the simulator.
-RECOGNITION_PATH = ('contour_net.recognition', 'contour_net.classifier', 'contour_net.features',
+RECOGNITION_PATH = ('contour_net.recognition', 'contour_net.classifier', 'contour_net.features', 'contour_net.calibration',
+                    'contour_net.novelty',
                     'contour_net.scans', 'contour_net.controller', 'contour_net.params', 'contour_net.node_settings',
                     'contour_net.shapes', 'contour_net.nodes.node_shell', 'contour_net.nodes.cpg_node',
                     'contour_net.nodes.classifier_node', 'contour_net.contact_sensing', 'contour_net.antenna',
@@ -37,7 +39,7 @@ ROS = ('rclpy', 'std_msgs', 'sensor_msgs', 'geometry_msgs', 'std_srvs', 'rosgrap
 # worlds (sim_bridge but its node), the offline engine that drives them, the node shells, and
 # the tools (command line, supervisor, bag record/play, demo). Imports may only point down.
 ENGINE_LAYER = ('contour_net.tracing', 'contour_net.dataset', 'contour_net.robustness', 'contour_net.evaluation',
-                'contour_net.parallel', 'contour_net.recovery',
+                'contour_net.parallel', 'contour_net.recovery', 'contour_net.decision_study',
                 'contour_net.experiments', 'contour_net.plotting')
 SHELLS = ('contour_net.nodes', 'contour_net.hardware.dynamixel_node', 'sim_bridge.sim_node', 'sim_bridge.emulator_node')
 TOOLS = ('contour_net.cli', 'contour_net.__main__', 'contour_net.supervisor', 'contour_net.supervised_child',

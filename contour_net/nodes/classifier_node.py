@@ -3,8 +3,11 @@
 Subscribes ``antenna/oscillator_event`` (the CPG's (x', y') per contact event),
 ``antenna/contact_point`` and, in 3D, ``antenna/contact_distance`` (the antenna's readings);
 pairs them with ``ContactScan``, and once ``contacts`` samples are in (or earlier, when the
-model is confident enough) publishes ``antenna/shape_label`` (std_msgs/String) and
-``antenna/shape_confidence`` (std_msgs/Float32, the label's probability in [0, 1]), both
+model is confident enough) publishes ``antenna/shape_label`` (std_msgs/String; ``unknown`` with
+``reject_unknown`` for an object unlike the trained ones), ``antenna/shape_confidence``
+(std_msgs/Float32, the best class's probability in [0, 1]), ``antenna/shape_contacts``
+(std_msgs/UInt32, the contact it decided at) and, with ``reject_unknown``,
+``antenna/shape_novelty`` (std_msgs/Float32, novelty over its threshold: > 1 is unknown), all
 latched. The service ``~/reset`` (std_srvs/Trigger) clears the samples for a new object.
 """
 from __future__ import annotations
@@ -17,7 +20,7 @@ import numpy as np
 from geometry_msgs.msg import PointStamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState, Range
-from std_msgs.msg import Float32, String
+from std_msgs.msg import Float32, String, UInt32
 from std_srvs.srv import Trigger
 
 from ..classifier import ShapeModel
@@ -27,7 +30,7 @@ from ..recognition import ContactScan, Recognizer
 from .node_shell import CONTROL_QOS, LATCHED_QOS, declare, refuse_fixed_changes, refuse_or_accept, run, stamp_to_ns
 
 WARN_EVERY_S = 2.0
-RUNTIME_SETTINGS = ('confidence_threshold', 'min_contacts')
+RUNTIME_SETTINGS = ('confidence_threshold', 'min_contacts', 'reject_unknown')
 
 
 class ClassifierNode(Node):
@@ -43,13 +46,15 @@ class ClassifierNode(Node):
         if int(self.model.meta.get('dims', s['dims'])) != s['dims']:
             raise ParameterError('model', f'{path} is a {self.model.meta["dims"]}D model; dims is {s["dims"]}')
         self.scan = ContactScan(s['dims'], s['dt'], s['contacts'], s['object_size'] or None)
-        self.recognizer = Recognizer(self.model, s['contacts'], s['confidence_threshold'], s['min_contacts'])
+        self.recognizer = self._recognizer(s)
         specs = {spec.name: spec for spec in CLASSIFIER_NODE_SETTINGS}
         self.add_on_set_parameters_callback(refuse_or_accept(specs, self._check_changes))
         self.add_post_set_parameters_callback(self._apply_changes)
 
         self.label_pub = self.create_publisher(String, 'antenna/shape_label', LATCHED_QOS)
         self.confidence_pub = self.create_publisher(Float32, 'antenna/shape_confidence', LATCHED_QOS)
+        self.contacts_pub = self.create_publisher(UInt32, 'antenna/shape_contacts', LATCHED_QOS)
+        self.novelty_pub = self.create_publisher(Float32, 'antenna/shape_novelty', LATCHED_QOS)
         self.create_subscription(JointState, 'antenna/oscillator_event', self._on_event, CONTROL_QOS)
         self.create_subscription(PointStamped, 'antenna/contact_point', self._on_point, CONTROL_QOS)
         if s['dims'] == 3:
@@ -57,20 +62,28 @@ class ClassifierNode(Node):
         self.create_service(Trigger, '~/reset', self._on_reset)
         self.result = None
         self.dropped = 0
+        early = (f', early from {s["min_contacts"]} at confidence {s["confidence_threshold"]:g}'
+                 if s['confidence_threshold'] < 1.0 else '')
+        unknown = '; unknown objects rejected' if s['reject_unknown'] else ''
         self.get_logger().info(f'model {self.model_path}: classes {", ".join(self.model.class_names)}; '
-                               f'deciding after {s["contacts"]} contacts')
+                               f'deciding after {s["contacts"]} contacts{early}{unknown}')
+
+    def _recognizer(self, s: dict) -> Recognizer:
+        try:
+            return Recognizer(self.model, s['contacts'], s['confidence_threshold'], s['min_contacts'],
+                              s['reject_unknown'])
+        except ValueError as exc:
+            raise ParameterError('reject_unknown' if s['reject_unknown'] else 'min_contacts', str(exc)) from None
 
     def _check_changes(self, changes: dict) -> None:
         refuse_fixed_changes(changes, self.settings, RUNTIME_SETTINGS)
-        merged = {**self.settings, **changes}
-        Recognizer(self.model, merged['contacts'], merged['confidence_threshold'], merged['min_contacts'])
+        self._recognizer({**self.settings, **changes})
 
     def _apply_changes(self, parameters) -> None:
         for parameter in parameters:
             if parameter.name in self.settings:
                 self.settings[parameter.name] = parameter.value
-        s = self.settings
-        self.recognizer = Recognizer(self.model, s['contacts'], s['confidence_threshold'], s['min_contacts'])
+        self.recognizer = self._recognizer(self.settings)
 
     def _drop(self, what: str) -> None:
         self.dropped += 1
@@ -106,9 +119,14 @@ class ClassifierNode(Node):
         self.result = result
         self.label_pub.publish(String(data=result.label))
         self.confidence_pub.publish(Float32(data=result.confidence))
-        when = 'early, ' if result.early else ''
-        self.get_logger().info(f'recognised {result.label} (confidence {result.confidence:.3f}; '
-                               f'{when}{result.contacts} contacts)')
+        self.contacts_pub.publish(UInt32(data=result.contacts))
+        novelty = ''
+        if result.novelty is not None:
+            self.novelty_pub.publish(Float32(data=result.novelty))
+            novelty = f', novelty {result.novelty:.2f} x the threshold'
+        when = 'early, at contact ' if result.early else 'at contact '
+        self.get_logger().info(f'recognised {result.label} (confidence {result.confidence:.3f}{novelty}; '
+                               f'{when}{result.contacts})')
 
     def _on_reset(self, request, response):
         contacts = len(self.scan)

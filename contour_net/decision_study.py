@@ -1,0 +1,114 @@
+"""Recognising sooner and knowing what you don't know, measured on held-out scans.
+
+``contacts_study``: accuracy against the number of contacts, the calibration error of the
+confidence before and after temperature scaling, and what early decisions (classifier_node's
+rule, ``Recognizer.decides``) cost and save. ``unknown_study``: how well the unknown-object
+detector separates objects the model never saw from the ones it knows, and what the threshold
+does to both.
+"""
+from __future__ import annotations
+
+import numpy as np
+from sklearn.metrics import roc_auc_score, roc_curve
+
+from .calibration import expected_calibration_error, softmax
+from .recognition import Recognizer
+
+COUNTS = tuple(range(5, 36, 5))          # contact counts of the accuracy curve
+EARLY_THRESHOLDS = (0.9, 0.95, 0.98, 0.99, 0.995, 0.999)
+EARLY_MIN_CONTACTS = 10
+RELIABILITY_BINS = 10
+
+
+def scores_by_count(model, dataset, counts) -> np.ndarray:
+    """(N, len(counts), classes): the model's outputs on every scan after each count of contacts."""
+    return np.stack([model.scores(dataset.first_contacts(k)) for k in counts], axis=1)
+
+
+def early_decisions(probabilities: np.ndarray, labels, recognizer: Recognizer) -> dict:
+    """Where ``recognizer`` decides each scan, given (N, contacts, classes) probabilities after
+    1..contacts contacts: accuracy of the decisions and the mean contact they came at."""
+    n, counts, _ = probabilities.shape
+    confidence = probabilities.max(axis=2)
+    decided = np.zeros(n, dtype=bool)
+    at = np.full(n, counts)
+    for k in range(1, counts + 1):
+        now = ~decided & recognizer.decides(k, confidence[:, k - 1])
+        at[now] = k
+        decided |= now
+    guess = probabilities[np.arange(n), at - 1].argmax(axis=1)
+    return {'threshold': recognizer.confidence_threshold, 'min_contacts': recognizer.min_contacts,
+            'accuracy': float(np.mean(guess == labels)), 'mean_contacts': float(at.mean()),
+            'early_share': float(np.mean(at < recognizer.contacts))}
+
+
+def reliability(probabilities: np.ndarray, labels, bins: int = RELIABILITY_BINS) -> dict:
+    """Mean confidence and accuracy per confidence bin (the reliability diagram)."""
+    confidence = probabilities.max(axis=1)
+    right = probabilities.argmax(axis=1) == labels
+    which = np.minimum((confidence * bins).astype(int), bins - 1)
+    rows = [b for b in range(bins) if (which == b).any()]
+    return {'confidence': [float(confidence[which == b].mean()) for b in rows],
+            'accuracy': [float(right[which == b].mean()) for b in rows],
+            'share': [float((which == b).mean()) for b in rows]}
+
+
+def contacts_study(model, test, full_scan_model=None, contacts: int = 35) -> dict:
+    """The shipped recogniser ``model`` on held-out scans ``test``; ``full_scan_model`` (the
+    same network trained on whole scans only) for comparison."""
+    labels = test.labels
+    every = list(range(1, contacts + 1))
+    scores = scores_by_count(model, test, every)
+    temperature = float(model.network.temperature)
+    before = float(model.meta.get('calibration', {}).get('temperature_before', temperature))
+    pooled = scores[:, COUNTS[0] - 1:].reshape(-1, scores.shape[2])     # decisions are made from 5 contacts on
+    pooled_labels = np.repeat(labels, contacts - COUNTS[0] + 1)
+    raw, calibrated = softmax(pooled, before), softmax(pooled, temperature)
+    probabilities = softmax(scores, temperature)
+    result = {
+        'experiment': 'contacts', 'scans': int(len(labels)), 'test': dict(test.meta),
+        'contacts': list(COUNTS),
+        'accuracy': [float(np.mean(scores[:, k - 1].argmax(axis=1) == labels)) for k in COUNTS],
+        'temperature_before': before, 'temperature': temperature,
+        'ece_before': expected_calibration_error(raw, pooled_labels),
+        'ece_after': expected_calibration_error(calibrated, pooled_labels),
+        'reliability_before': reliability(raw, pooled_labels),
+        'reliability_after': reliability(calibrated, pooled_labels),
+        'early': [early_decisions(probabilities, labels, Recognizer(model, contacts, t, EARLY_MIN_CONTACTS))
+                  for t in EARLY_THRESHOLDS],
+    }
+    if full_scan_model is not None:
+        result['accuracy_full_scan_model'] = [float(np.mean(full_scan_model.predict_index(test.first_contacts(k))
+                                                            == labels)) for k in COUNTS]
+    return result
+
+
+def unknown_study(model, known, unknown) -> dict:
+    """The detector of ``model`` on held-out scans of the known classes and of objects never trained on."""
+    novelty = model.novelty
+    known_scores, unknown_scores = novelty.score(known), novelty.score(unknown)
+    is_unknown = np.r_[np.zeros(len(known_scores)), np.ones(len(unknown_scores))]
+    scores = np.r_[known_scores, unknown_scores]
+    fpr, tpr, _ = roc_curve(is_unknown, scores)
+    keep = np.unique(np.linspace(0, len(fpr) - 1, 200).astype(int))
+    guess = model.predict_index(known)
+    accepted = known_scores <= novelty.threshold
+    top_known = model.probabilities(known).max(axis=1)
+    top_unknown = model.probabilities(unknown).max(axis=1)
+    return {
+        'experiment': 'unknown', 'known': list(known.class_names), 'unknown': list(unknown.class_names),
+        'known_scans': int(len(known_scores)), 'unknown_scans': int(len(unknown_scores)),
+        'auroc': float(roc_auc_score(is_unknown, scores)),
+        'auroc_by_unknown_object': {name: float(roc_auc_score(
+            np.r_[np.zeros(len(known_scores)), np.ones(int((unknown.labels == c).sum()))],
+            np.r_[known_scores, unknown_scores[unknown.labels == c]])) for c, name in enumerate(unknown.class_names)},
+        'auroc_top_probability': float(roc_auc_score(is_unknown, -np.r_[top_known, top_unknown])),
+        'threshold': float(novelty.threshold), 'threshold_quantile': novelty.quantile,
+        'known_accuracy': float(np.mean(accepted & (guess == known.labels))),
+        'known_accuracy_without_rejection': float(np.mean(guess == known.labels)),
+        'known_rejected': float(np.mean(~accepted)),
+        'unknown_rejected': float(np.mean(unknown_scores > novelty.threshold)),
+        'roc': {'false_positive_rate': fpr[keep].tolist(), 'true_positive_rate': tpr[keep].tolist()},
+        'novelty_known': np.quantile(known_scores, np.linspace(0, 1, 101)).tolist(),
+        'novelty_unknown': np.quantile(unknown_scores, np.linspace(0, 1, 101)).tolist(),
+    }
