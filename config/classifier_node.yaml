@@ -7,4 +7,5 @@ classifier_node:
     contacts: 35                                # contacts per recognition
     confidence_threshold: 1.0                   # decide before `contacts` once the label's probability reaches this
     min_contacts: 10                            # fewest contacts for an early decision
+    reject_unknown: false                       # publish `unknown` for an object unlike the trained ones (whole scans)
     object_size: 0.0                            # 2D only: the object size, the paper's third 2D component

@@ -16,6 +16,10 @@ nodes:
   - name: classifier_node
     module: contour_net.nodes.classifier_node
     params_files: [classifier_node.yaml]
+    parameters:
+      # beyond the paper: decide once the calibrated confidence is 0.99, from the 10th contact on
+      # (held-out scans: 98.5 % right at 12.6 contacts on average; docs/REPRODUCTION.md)
+      confidence_threshold: 0.99
     after: [recorder]
     required: true
   - name: cpg_node

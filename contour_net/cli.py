@@ -240,12 +240,12 @@ def cmd_train(args) -> int:
 
     from .classifier import ShapeModel
     from .scans import Dataset
-    dataset = Dataset.load(args.data)
-    heldout = Dataset.load(args.calibrate) if args.calibrate else None
-    if args.novelty and heldout is None:
+    if args.novelty and not args.calibrate:
         print('contour-net train: --novelty sets its threshold on held-out scans: give --calibrate FILE.npz',
               file=sys.stderr)
         return 2
+    dataset = Dataset.load(args.data)
+    heldout = Dataset.load(args.calibrate) if args.calibrate else None
     if heldout is not None and tuple(heldout.class_names) != tuple(dataset.class_names):
         print(f'contour-net train: {args.calibrate} has classes {list(heldout.class_names)}, '
               f'{args.data} {list(dataset.class_names)}', file=sys.stderr)

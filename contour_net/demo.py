@@ -24,24 +24,33 @@ from .system_file import SystemFileError, load_system
 
 def _observer(context):
     from rclpy.node import Node
-    from std_msgs.msg import Float32, String
+    from std_msgs.msg import Float32, String, UInt32
 
     from .nodes.node_shell import LATCHED_QOS
 
     class DemoObserver(Node):
-        """What a user would watch: the label and its confidence (the rest is in the bag)."""
+        """What a user would watch: the label, its confidence and the contact it was decided at
+        (the rest is in the bag)."""
 
         def __init__(self):
             super().__init__('demo_observer', context=context, start_parameter_services=False)
-            self.label = self.confidence = None
+            self.label = self.confidence = self.contacts = None
             self.create_subscription(String, 'antenna/shape_label', self._label, LATCHED_QOS)
             self.create_subscription(Float32, 'antenna/shape_confidence', self._confidence, LATCHED_QOS)
+            self.create_subscription(UInt32, 'antenna/shape_contacts', self._contacts, LATCHED_QOS)
 
         def _label(self, msg):
             self.label = msg.data
 
         def _confidence(self, msg):
             self.confidence = msg.data
+
+        def _contacts(self, msg):
+            self.contacts = msg.data
+
+        @property
+        def decided(self) -> bool:
+            return None not in (self.label, self.confidence, self.contacts)
 
     return DemoObserver()
 
@@ -107,7 +116,7 @@ def _run(system, shape, scene_seed, bag, recorder, stop, out_dir, timeout) -> in
     try:
         while not supervisor.finished and not stop.requested and time.monotonic() - t0 < timeout:
             supervisor.poll()
-            if observer.label is not None and observer.confidence is not None:
+            if observer.decided:
                 break       # the classifier's log line comes too: it stops between callbacks
             stop.wait(Supervisor.POLL_S)
     finally:
@@ -118,7 +127,7 @@ def _run(system, shape, scene_seed, bag, recorder, stop, out_dir, timeout) -> in
         observer.destroy_node()
         graph.close()
     wall = time.monotonic() - t0
-    if observer.label is None:
+    if not observer.decided:
         reason = 'interrupted' if stop.requested else f'no label within {timeout:g} s'
         print(f'demo: {reason}; logs in {supervisor.log_dir}', file=sys.stderr)
         return 1
@@ -130,7 +139,7 @@ def _run(system, shape, scene_seed, bag, recorder, stop, out_dir, timeout) -> in
     flags = np.array(run['contact'], dtype=bool)
     edges = np.flatnonzero(flags & ~np.concatenate([[False], flags[:-1]]))    # contact events
     needed = int(system.node('classifier_node').parameter('contacts', defaults(CLASSIFIER_NODE_SETTINGS)['contacts']))
-    decided_at = edges[needed - 1] * dt if len(edges) >= needed else None
+    decided_at = edges[observer.contacts - 1] * dt if 0 < observer.contacts <= len(edges) else None
     png = None
     try:
         from .plotting import plot_antenna_scan
@@ -145,9 +154,10 @@ def _run(system, shape, scene_seed, bag, recorder, stop, out_dir, timeout) -> in
     verdict = 'correct' if observer.label == shape else 'WRONG'
     print(f'\ntrue object:  {shape} (seed {scene_seed}, section 3.3 randomisation)')
     print(f'recognised:   {observer.label}, confidence {observer.confidence:.3f} ({verdict})')
-    when = f'the {needed}th at {decided_at:.1f} s of sim time' if decided_at is not None else 'fewer than needed'
+    early = f'early, of {needed}' if observer.contacts < needed else f'of {needed}'
+    when = f', {decided_at:.1f} s of sim time' if decided_at is not None else ''
     print(f'contacts:     {len(edges)} in {len(flags) * dt:.1f} s of sim time ({len(flags)} steps); '
-          f'the classifier decided at {when}')
+          f'the classifier decided at contact {observer.contacts} ({early}{when})')
     print(f'wall time:    {wall:.1f} s with start-up and shutdown')
     if png:
         print(f'trace:        {png}')

@@ -78,3 +78,20 @@ def test_the_packaged_models_recognise_unseen_scans_the_tip_model_with_tip_dista
     print(accuracy)
     assert accuracy['default', 'true'] >= 0.9 and accuracy['tip_distance', 'tip'] >= 0.9
     assert accuracy['tip_distance', 'tip'] >= accuracy['default', 'tip']
+
+
+def test_a_calibrated_model_with_a_detector_round_trips_and_a_broken_detector_is_refused_by_name(small_3d, tmp_path):
+    from contour_net.npzio import json_array
+    model = ShapeModel.train(small_3d, features=InvariantFeatures(), prefixes=(10, 35), n_hidden=60, random_state=3)
+    assert len(model.meta['prefixes']) == 2
+    calibration = model.calibrate(small_3d, range(5, 36))
+    assert calibration['temperature'] == model.network.temperature != calibration['temperature_before']
+    model.fit_novelty(small_3d, small_3d, quantile=0.9)
+    loaded = ShapeModel.load(model.save(tmp_path / 'm.npz'))
+    assert np.array_equal(loaded.probabilities(small_3d), model.probabilities(small_3d))
+    assert np.array_equal(loaded.novelty.relative(small_3d), model.novelty.relative(small_3d))
+    with np.load(tmp_path / 'm.npz') as data:
+        arrays = {k: data[k] for k in data.files}
+    arrays['novelty'] = json_array({**model.novelty.to_dict(), 'means': [[0.0, 1.0]]})
+    with pytest.raises(NpzFileError, match='broken.npz: unreadable .*novelty'):
+        ShapeModel.load(save_npz(tmp_path / 'broken.npz', arrays))

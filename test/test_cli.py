@@ -157,3 +157,29 @@ def test_the_shipped_default_model_recognises_unseen_scans(tmp_path):
     scored = last_json(run_cli('score', '--model', 'default', '--data', str(data), '--json'))
     assert scored['n'] == 45
     assert scored['accuracy'] >= 0.9          # 98.7 % on 300 unseen scans (docs/REPRODUCTION.md)
+
+
+def test_evaluate_contacts_quick_shows_accuracy_growing_with_contacts_and_calibration_helping(tmp_path):
+    result = last_json(run_cli('evaluate', '--experiment', 'contacts', '--quick', '--no-progress', '--json',
+                               '--out-dir', str(tmp_path)))
+    assert result['contacts'] == [5, 10, 15, 20, 25, 30, 35] and len(result['accuracy']) == 7
+    assert result['accuracy'][0] < result['accuracy'][-1] and result['accuracy'][-1] >= 0.95
+    assert result['accuracy'][1] > result['accuracy_full_scan_model'][1]       # trained on partial scans too
+    assert result['ece_after'] < result['ece_before']
+    at_099 = next(p for p in result['early'] if p['threshold'] == 0.99)
+    assert at_099['accuracy'] >= 0.95 and at_099['mean_contacts'] <= 20
+    assert (tmp_path / 'beyond_contacts.png').read_bytes()[:4] == b'\x89PNG'
+
+
+def test_evaluate_unknown_quick_separates_objects_the_model_never_saw(tmp_path):
+    result = last_json(run_cli('evaluate', '--experiment', 'unknown', '--quick', '--no-progress', '--json',
+                               '--out-dir', str(tmp_path)))
+    assert result['unknown'] == ['torus', 'octahedron'] and result['known_scans'] == 300
+    assert result['auroc'] >= 0.95 > result['auroc_top_probability']
+    assert result['known_accuracy'] >= 0.95 and result['unknown_rejected'] > 0.3
+    assert (tmp_path / 'beyond_unknown.png').read_bytes()[:4] == b'\x89PNG'
+
+
+def test_train_novelty_without_held_out_scans_is_refused(tmp_path):
+    proc = run_cli('train', '--data', 'nowhere.npz', '--novelty', '-o', str(tmp_path / 'm.npz'), check=False)
+    assert proc.returncode == 2 and 'give --calibrate' in proc.stderr and not (tmp_path / 'm.npz').exists()

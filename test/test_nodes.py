@@ -14,11 +14,12 @@ import pytest
 
 pytest.importorskip('rclpy')
 
-from geometry_msgs.msg import Vector3Stamped  # noqa: E402
+from geometry_msgs.msg import PointStamped, Vector3Stamped  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
-from sensor_msgs.msg import JointState  # noqa: E402
-from std_msgs.msg import Bool, Float32, String  # noqa: E402
+from rclpy.time import Time  # noqa: E402
+from sensor_msgs.msg import JointState, Range  # noqa: E402
+from std_msgs.msg import Bool, Float32, String, UInt32  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
 from contour_net.classifier import ShapeModel  # noqa: E402
@@ -130,6 +131,103 @@ def test_classifier_label_equals_offline_classifier_on_same_samples(ros):
     assert cls.result.confidence == pytest.approx(float(probabilities.max()), abs=1e-12)
     assert probe.confidences[0] == pytest.approx(probabilities.max(), abs=1e-6)   # Float32 on the wire
     assert expected == shape            # and the shipped model recognises this tetrahedron
+
+
+class ScanPlayer(Node):
+    """Plays a traced scan onto classifier_node's inputs, one contact at a time, as the CPG and
+    the antenna would; records what it answers."""
+
+    def __init__(self, context, dataset, row, dt=0.02):
+        super().__init__('scan_player', context=context)
+        self.dataset, self.row, self.dt, self.sent = dataset, row, dt, 0
+        self.answers = {'label': [], 'confidence': [], 'contacts': [], 'novelty': []}
+        for key, kind in (('label', String), ('confidence', Float32), ('contacts', UInt32), ('novelty', Float32)):
+            self.create_subscription(kind, f'antenna/shape_{key}', lambda m, key=key: self.answers[key].append(m.data),
+                                     LATCHED_QOS)
+        self.event_pub = self.create_publisher(JointState, 'antenna/oscillator_event', CONTROL_QOS)
+        self.point_pub = self.create_publisher(PointStamped, 'antenna/contact_point', CONTROL_QOS)
+        self.distance_pub = self.create_publisher(Range, 'antenna/contact_distance', CONTROL_QOS)
+
+    def send_next(self) -> None:
+        i, ds = self.sent, self.dataset
+        stamp = Time(nanoseconds=int(round(ds.event_steps[self.row, i] * self.dt * 1e9))).to_msg()
+        self.event_pub.publish(JointState(name=['hopf_x', 'hopf_y'], velocity=ds.samples[self.row, i, :2].tolist()))
+        point = PointStamped()
+        point.header.stamp = stamp
+        point.point.x, point.point.y, point.point.z = ds.points[self.row, i].tolist()
+        self.point_pub.publish(point)
+        distance = Range(range=float(ds.samples[self.row, i, 2]))
+        distance.header.stamp = stamp
+        self.distance_pub.publish(distance)
+        self.sent += 1
+
+
+def play_until_answered(ros, player, contacts=35, answers=('label', 'confidence', 'contacts')):
+    """Send contacts one by one, each once the node has it, until the node answers on every topic of ``answers``."""
+    cls = next(n for n in ros.nodes if isinstance(n, ClassifierNode))
+    assert ros.spin_until(lambda: player.event_pub.get_subscription_count() > 0, timeout=10)
+    while not player.answers['contacts'] and player.sent < contacts:
+        player.send_next()
+        assert ros.spin_until(lambda: len(cls.scan) == player.sent or player.answers['contacts'], timeout=10)
+    assert ros.spin_until(lambda: all(player.answers[key] for key in answers), timeout=10)
+    return player.answers
+
+
+WITH_NOVELTY = ('label', 'confidence', 'contacts', 'novelty')
+
+
+@pytest.fixture(scope='module')
+def scans_of_known_and_unknown_objects():
+    from contour_net.dataset import generate_dataset
+    params = default_params(3)
+    known = generate_dataset(3, 1, params, seed=11, workers=1)                                # ball, cube, tetrahedron
+    unknown = generate_dataset(3, 3, params, seed=11, workers=1, shapes=('torus', 'octahedron'))
+    return known, unknown
+
+
+def test_classifier_decides_early_at_the_first_contact_its_calibrated_confidence_allows(
+        ros, scans_of_known_and_unknown_objects):
+    known, _ = scans_of_known_and_unknown_objects
+    ros.add(ClassifierNode, {'confidence_threshold': 0.99, 'min_contacts': 10})
+    player = ros.add_node(ScanPlayer(ros.context, known, 1))                 # a cube
+    answers = play_until_answered(ros, player)
+    decided_at = answers['contacts'][0]
+    model = ShapeModel.load(default_model_path())
+    confidence = [model.probabilities(known.first_contacts(k).subset([1]))[0].max() for k in range(10, 36)]
+    expected = next((k for k, c in zip(range(10, 36), confidence) if c >= 0.99), 35)
+    assert decided_at == expected < 35                                      # early, and at the first chance
+    assert answers['label'] == ['cube'] and answers['confidence'][0] >= 0.99
+
+
+def test_with_reject_unknown_the_node_publishes_unknown_where_the_detector_sees_an_unknown_object(
+        ros, scans_of_known_and_unknown_objects):
+    # torus and octahedron scans: not among the model's classes. At its threshold the detector
+    # turns away ~59 % of such scans (docs/REPRODUCTION.md); here each of six goes over the wire
+    _, unknown = scans_of_known_and_unknown_objects
+    model = ShapeModel.load(default_model_path())
+    offline = model.novelty.relative(unknown)
+    assert (offline > 1).any()
+    for row in range(len(unknown.labels)):
+        ros.add(ClassifierNode, {'reject_unknown': True})
+        answers = play_until_answered(ros, ros.add_node(ScanPlayer(ros.context, unknown, row)), answers=WITH_NOVELTY)
+        expected = 'unknown' if offline[row] > 1 else model.predict(unknown.subset([row]))[0]
+        assert answers['label'] == [expected] and answers['contacts'] == [35]
+        assert answers['novelty'][0] == pytest.approx(offline[row], rel=1e-4)     # distances are float32 on the wire
+        for node in ros.nodes[:]:
+            ros.remove(node)
+
+
+def test_with_reject_unknown_a_known_object_keeps_its_name(ros, scans_of_known_and_unknown_objects):
+    known, _ = scans_of_known_and_unknown_objects
+    ros.add(ClassifierNode, {'reject_unknown': True})
+    answers = play_until_answered(ros, ros.add_node(ScanPlayer(ros.context, known, 0)), answers=WITH_NOVELTY)  # a ball
+    assert answers['label'] == ['soccer_ball'] and 0 < answers['novelty'][0] <= 1.0
+
+
+def test_reject_unknown_with_early_decisions_is_refused_with_a_reason(ros):
+    with pytest.raises(ParameterError) as info:
+        ros.add(ClassifierNode, {'reject_unknown': True, 'confidence_threshold': 0.9})
+    assert info.value.name == 'reject_unknown' and 'whole scans' in str(info.value)
 
 
 def test_classifier_reset_service_clears_the_scan(ros):

@@ -345,7 +345,8 @@ def test_the_demo_recognises_its_object_and_exits_cleanly(tmp_path, env):
     label = re.search(r'recognised:\s+(\w+), confidence ([\d.]+)', proc.stdout)
     assert truth in ('soccer_ball', 'cube', 'tetrahedron')
     assert label.group(1) == truth and 0.5 < float(label.group(2)) <= 1.0
-    assert re.search(r'the classifier decided at the 35th', proc.stdout)
+    decided = re.search(r'the classifier decided at contact (\d+) \((early, )?of 35, ([\d.]+) s of sim time\)', proc.stdout)
+    assert decided and 10 <= int(decided.group(1)) <= 35         # early decisions from the 10th contact on
     assert (tmp_path / 'demo_trace.png').stat().st_size > 10_000
     assert 'stopped cleanly' in proc.stdout
 

@@ -51,6 +51,12 @@ class RosHarness:
         self.executor.add_node(node)
         return node
 
+    def remove(self, node) -> None:
+        """Take a node out of the spin and destroy it (the next test case in the same harness)."""
+        self.nodes.remove(node)
+        self.executor.remove_node(node)
+        node.destroy_node()
+
     def spin_until(self, condition, timeout: float) -> bool:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
