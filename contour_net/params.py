@@ -142,9 +142,9 @@ CONTOUR_NET_PARAMS: tuple[ParamSpec, ...] = (
               description='set the phase after a contact so the probe leaves along the surface '
                           'normal (paper section 3.2) instead of the fixed 180 degree forward'),
     ParamSpec('search_recovery', bool, default=False,
-              description='beyond the paper: after a whole sampling circle without contact, search '
-                          'again at once along a circle through the last contact (by dead reckoning) '
-                          'instead of waiting t_sampling and circling from where the probe is'),
+              description='beyond the paper: a sampling circle that went a whole period without contact '
+                          'is back at its last contact; there its phase goes 45 degrees on, once a period '
+                          'for 8 periods (every circle through that point), before searching'),
 )
 
 SPECS_BY_NAME = {spec.name: spec for spec in CONTOUR_NET_PARAMS}
