@@ -24,4 +24,5 @@ classifier_node:
     contacts: 35
     confidence_threshold: 1.0
     min_contacts: 10
+    reject_unknown: false           # true: `unknown` for objects unlike the trained ones (whole scans only)
     object_size: 0.0

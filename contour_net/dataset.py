@@ -38,15 +38,16 @@ def turns(angles: np.ndarray) -> float:
     return float(abs(unwrapped[-1] - unwrapped[0]) / (2 * np.pi))
 
 
-def dataset_start(dims: int, seed: int, label: int, k: int, shapes=None):
+def dataset_start(dims: int, seed: int, label: int, k: int, shapes=None, antenna=None):
     """Scene k of class ``label`` (of ``shapes``, default the recognition classes): drawn from
-    its own stream [seed, label, k], so any subset of a dataset, traced anywhere, has the same scenes."""
+    its own stream [seed, label, k], so any subset of a dataset, traced anywhere, has the same scenes.
+    antenna: 3D, an AntennaModel other than the default (e.g. another length)."""
     rng = np.random.default_rng([seed, label, k])
     shape = (shapes or RECOGNITION_SHAPES[dims])[label]
     if dims == 2:
         return random_planar_start(shape, rng)
     from sim_bridge.world3d import random_scene
-    return random_scene(shape, rng)
+    return random_scene(shape, rng, antenna)
 
 
 def dataset_starts(dims: int, per_shape: int, seed: int) -> tuple[list, list]:
@@ -70,17 +71,18 @@ def chunk_size(dims: int, total: int) -> int:
 
 
 def trace_chunk(dims: int, per_shape: int, seed: int, rows: range, params: ContourNetParams,
-                contacts: int, normal_from_contacts: bool, shapes=None) -> dict:
+                contacts: int, normal_from_contacts: bool, shapes=None, step_budget=None, antenna=None) -> dict:
     """Make, trace and reduce scans ``rows`` of a dataset (one task of ``generate_dataset``;
     it runs wherever the task goes and sends back arrays, not scenes or event lists)."""
-    starts = [dataset_start(dims, seed, i // per_shape, i % per_shape, shapes) for i in rows]
-    make_world = planar_world_for if dims == 2 else antenna_world_for
+    starts = [dataset_start(dims, seed, i // per_shape, i % per_shape, shapes, antenna) for i in rows]
+    make_world = planar_world_for if dims == 2 else functools.partial(antenna_world_for, antenna=antenna)
     if normal_from_contacts:
         make_world = functools.partial(contact_history_normals, make_world)
     controller = start_controller(params, starts)
     world = make_world(starts, params)
     try:
-        run = run_closed_loop(controller, world, STEP_BUDGET[dims], record_path=False, enough_events=contacts)
+        run = run_closed_loop(controller, world, step_budget or STEP_BUDGET[dims], record_path=False,
+                              enough_events=contacts)
     finally:
         world.close()
     if dims == 3:
@@ -109,7 +111,8 @@ def trace_chunk(dims: int, per_shape: int, seed: int, rows: range, params: Conto
 
 def generate_dataset(dims: int, per_shape: int, params: ContourNetParams, contacts: int = 35,
                      seed: int = 0, workers: int | None = None, progress=None,
-                     normal_from_contacts: bool = False, shapes=None) -> Dataset:
+                     normal_from_contacts: bool = False, shapes=None, step_budget: int | None = None,
+                     antenna=None) -> Dataset:
     """Trace ``per_shape`` random scenes of every class and collect their contact samples.
 
     The scans go out in chunks (``trace_chunk``) to wherever contour_net.parallel says
@@ -118,7 +121,9 @@ def generate_dataset(dims: int, per_shape: int, params: ContourNetParams, contac
     normal_from_contacts: with ``params.normal_phase``, the surface normal comes from the
     contact history (contour_net.surface_normal, as on hardware) instead of the simulator.
     shapes: the objects to scan, as classes in this order (default: the recognition classes);
-    any of the world's objects, e.g. ones a model never saw, to test its rejection of them."""
+    any of the world's objects, e.g. ones a model never saw, to test its rejection of them.
+    step_budget: steps a scan may take (default STEP_BUDGET: enough for 35 contacts).
+    antenna: 3D, an AntennaModel other than the default (bench/figure11_gap.py: other lengths)."""
     if dims not in (2, 3):
         raise ValueError(f'dims must be 2 or 3, got {dims!r}')
     if per_shape < 1 or contacts < 1:
@@ -134,11 +139,11 @@ def generate_dataset(dims: int, per_shape: int, params: ContourNetParams, contac
         size = chunk_size(dims, total)
         chunks = [range(lo, min(lo + size, total)) for lo in range(0, total, size)]
         parts = run_tasks(trace_chunk, [(dims, per_shape, seed, rows, params, contacts, normal_from_contacts,
-                                         classes) for rows in chunks], progress=progress, sizes=[len(r) for r in chunks])
+                                         classes, step_budget, antenna) for rows in chunks], progress=progress, sizes=[len(r) for r in chunks])
     merged = {name: np.concatenate([part[name] for part in parts]) for name in parts[0]}
     meta = {
         'dims': dims, 'per_shape': per_shape, 'contacts': contacts, 'seed': seed,
-        'step_budget': STEP_BUDGET[dims], 'params': params.as_dict(),
+        'step_budget': step_budget or STEP_BUDGET[dims], 'params': params.as_dict(),
         'normal_source': 'contact history' if normal_from_contacts else 'simulator',
     }
     return Dataset(samples=merged['samples'], n_contacts=merged['n_contacts'],

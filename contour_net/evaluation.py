@@ -11,7 +11,7 @@ import time
 
 import numpy as np
 from sklearn.base import clone
-from sklearn.model_selection import StratifiedKFold
+from sklearn.model_selection import StratifiedGroupKFold, StratifiedKFold
 from sklearn.multiclass import OneVsRestClassifier
 from sklearn.neural_network import MLPClassifier
 from sklearn.svm import SVC
@@ -54,19 +54,22 @@ def fit_and_score(estimator, dataset, features, components, train, test, random_
 
 
 def cross_validate(estimator, dataset, components=(0, 1, 2), folds: int = 10, repeats: int = 1,
-                   seed: int = 0, progress=None, features=None) -> dict:
+                   seed: int = 0, progress=None, features=None, groups=None) -> dict:
     """Accuracy of every fold of every repetition, and the training time of each fit.
 
     features: a fit/transform object on Datasets (default: the paper's, ``PaperFeatures``);
     it is fitted on each training part only. Training time counts the classifier's fit.
+    groups: one id per scan (e.g. the trace it was cut from); scans of a group then stay in
+    one fold (StratifiedGroupKFold), so no test scan has a sibling in training.
     The folds x repeats fits are independent tasks (contour_net.parallel): each is seeded by
     its own (repeat, fold), so the accuracies are the same wherever they ran.
     """
     labels = dataset.labels
     tasks = []
     for repeat in range(repeats):
-        splitter = StratifiedKFold(n_splits=folds, shuffle=True, random_state=seed + repeat)
-        for fold, (train, test) in enumerate(splitter.split(labels, labels)):
+        splitter = (StratifiedKFold if groups is None else StratifiedGroupKFold)(
+            n_splits=folds, shuffle=True, random_state=seed + repeat)
+        for fold, (train, test) in enumerate(splitter.split(labels, labels, groups)):
             tasks.append((estimator, dataset, features, components, train, test,
                           seed * 1000 + repeat * folds + fold))
     results = run_tasks(fit_and_score, tasks, progress=progress)

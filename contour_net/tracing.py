@@ -279,10 +279,11 @@ def planar_world_for(starts, params: ContourNetParams, normal_source: str = 'sub
                        normal_source=normal_source)
 
 
-def antenna_world_for(scenes, params: ContourNetParams):
-    """World factory for ``run_batch``: one antenna-object pair per scene."""
+def antenna_world_for(scenes, params: ContourNetParams, antenna=None):
+    """World factory for ``run_batch``: one antenna-object pair per scene (``antenna``: an
+    AntennaModel other than the default)."""
     from sim_bridge.world3d import AntennaWorld
-    return AntennaWorld(scenes, dt=params.dt)
+    return AntennaWorld(scenes, dt=params.dt, antenna=antenna)
 
 
 def contact_history_normals(make_world, starts, params: ContourNetParams):
