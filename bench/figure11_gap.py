@@ -87,7 +87,7 @@ def unit_derivatives(values):
     return np.where(norm > 0, values / np.where(norm > 0, norm, 1.0), 0.0)
 
 
-def rows(data_dir, per_shape):
+def rows(data_dir, per_shape, networks):
     """(name, what it tests, dataset, groups, algorithms) of every candidate, lazily traced."""
     base = lambda: traced(data_dir, 'ours', per_shape, seed=SEED)                        # noqa: E731
     algorithms = paper_algorithms(0)
@@ -116,16 +116,34 @@ def rows(data_dir, per_shape):
         yield (f'antenna_{length:g}', f'antenna {length:g} long instead of 38',
                lambda length=length: traced(data_dir, f'antenna{length:g}', per_shape, seed=SEED,
                                             antenna=AntennaModel(length=length)), None, algorithms)
-    yield ('noprop_6000_no_ridge', 'No-Prop-fast with 6000 hidden units (> training patterns), ridge 1e-8',
-           base, None, {'noprop': NoPropFast(n_hidden=6000, weight_range=0.5, ridge=1e-8, random_state=0)})
-    yield ('noprop_ridge_1', 'No-Prop-fast 3000 hidden, ridge 1 instead of 1e-3',
-           base, None, {'noprop': NoPropFast(n_hidden=3000, weight_range=0.5, ridge=1.0, random_state=0)})
+    for hidden, ridge, weights in networks:
+        name = f'noprop_h{hidden}_r{ridge:g}' + (f'_w{weights:g}' if weights != 0.5 else '')
+        yield (name, f'No-Prop-fast with {hidden} hidden units, ridge {ridge:g}, weights +-{weights:g} '
+                     '(ours: 3000, 1e-3, 0.5)',
+               base, None, {'noprop': NoPropFast(n_hidden=hidden, weight_range=weights, ridge=ridge, random_state=0)})
+
+
+# No-Prop-fast's output layer is ridge regression on the hidden layer: (hidden units, ridge, weight range) tried
+NETWORKS = tuple((hidden, ridge, 0.5) for hidden, ridge in (
+    (1000, 1e-3), (2000, 1e-3), (3000, 1e-8), (3000, 0.1), (3000, 1.0), (3000, 10.0), (6000, 1e-3), (6000, 1e-8),
+    (10000, 1e-8)))
+
+
+def network_of(name: str) -> tuple[int, float, float]:
+    """(hidden, ridge, weight range) of a row name noprop_hH_rR[_wW]."""
+    try:
+        hidden, rest = name.removeprefix('noprop_h').split('_r')
+        ridge, _, weights = rest.partition('_w')
+        return int(hidden), float(ridge), float(weights or 0.5)
+    except ValueError:
+        raise SystemExit(f'no row {name!r}: rows are printed names, or noprop_hH_rR[_wW]') from None
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--per-shape', type=int, default=1000)
-    parser.add_argument('--rows', nargs='+', help='only these rows (names as printed)')
+    parser.add_argument('--rows', nargs='+', help='only these rows (names as printed; noprop_hH_rR[_wW] for any '
+                                                  'hidden units H, ridge R, weight range W)')
     parser.add_argument('--workers', type=int, default=2)
     parser.add_argument('--data-dir', default='data/gap')
     parser.add_argument('--json', metavar='FILE', help='also write the table as JSON')
@@ -134,10 +152,13 @@ def main():
     print(f'# {time.strftime("%Y-%m-%d")}, {args.per_shape} scans per shape, 10-fold, one repetition, '
           f'{args.workers} workers', flush=True)
     table = []
+    networks = NETWORKS
+    if args.rows:
+        named = {row[0] for row in rows(args.data_dir, args.per_shape, NETWORKS)}
+        networks += tuple(network_of(name) for name in args.rows if name not in named)
+    wanted = [row for row in rows(args.data_dir, args.per_shape, networks) if not args.rows or row[0] in args.rows]
     with compute_on(workers=args.workers):
-        for name, what, dataset, groups, algorithms in rows(args.data_dir, args.per_shape):
-            if args.rows and name not in args.rows:
-                continue
+        for name, what, dataset, groups, algorithms in wanted:
             data = dataset()
             row = {'row': name, 'what': what, 'scans': int(len(data.labels))}
             for algorithm, estimator in algorithms.items():
