@@ -42,16 +42,19 @@ def fit_temperature(scores: np.ndarray, labels: np.ndarray) -> float:
     return float(np.exp(best.x))
 
 
-def expected_calibration_error(probabilities: np.ndarray, labels: np.ndarray, bins: int = ECE_BINS) -> float:
-    """Top-label ECE: over equal-width confidence bins, the share of decisions in the bin times
-    |accuracy - mean confidence| there, summed."""
+def confidence_bins(probabilities: np.ndarray, labels: np.ndarray, bins: int = ECE_BINS) -> list[tuple]:
+    """(share of decisions, mean confidence, accuracy) of every non-empty equal-width bin of
+    the top-label confidence: the reliability diagram, and the terms of the ECE."""
     probabilities = np.asarray(probabilities, float)
     confidence = probabilities.max(axis=1)
     right = probabilities.argmax(axis=1) == np.asarray(labels)
     which = np.minimum((confidence * bins).astype(int), bins - 1)     # confidence 1.0 goes in the last bin
-    error = 0.0
-    for b in range(bins):
-        in_bin = which == b
-        if in_bin.any():
-            error += in_bin.mean() * abs(right[in_bin].mean() - confidence[in_bin].mean())
-    return float(error)
+    return [(float(np.mean(which == b)), float(confidence[which == b].mean()), float(right[which == b].mean()))
+            for b in range(bins) if np.any(which == b)]
+
+
+def expected_calibration_error(probabilities: np.ndarray, labels: np.ndarray, bins: int = ECE_BINS) -> float:
+    """Top-label ECE: over equal-width confidence bins, the share of decisions in the bin times
+    |accuracy - mean confidence| there, summed."""
+    return float(sum(share * abs(accuracy - confidence)
+                     for share, confidence, accuracy in confidence_bins(probabilities, labels, bins)))

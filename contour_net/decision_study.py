@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from sklearn.metrics import roc_auc_score, roc_curve
 
-from .calibration import expected_calibration_error, softmax
+from .calibration import confidence_bins, expected_calibration_error, softmax
 from .recognition import Recognizer
 
 COUNTS = tuple(range(5, 36, 5))          # contact counts of the accuracy curve
@@ -44,13 +44,8 @@ def early_decisions(probabilities: np.ndarray, labels, recognizer: Recognizer) -
 
 def reliability(probabilities: np.ndarray, labels, bins: int = RELIABILITY_BINS) -> dict:
     """Mean confidence and accuracy per confidence bin (the reliability diagram)."""
-    confidence = probabilities.max(axis=1)
-    right = probabilities.argmax(axis=1) == labels
-    which = np.minimum((confidence * bins).astype(int), bins - 1)
-    rows = [b for b in range(bins) if (which == b).any()]
-    return {'confidence': [float(confidence[which == b].mean()) for b in rows],
-            'accuracy': [float(right[which == b].mean()) for b in rows],
-            'share': [float((which == b).mean()) for b in rows]}
+    share, confidence, accuracy = zip(*confidence_bins(probabilities, labels, bins))
+    return {'confidence': list(confidence), 'accuracy': list(accuracy), 'share': list(share)}
 
 
 def contacts_study(model, test, full_scan_model=None, contacts: int = 35) -> dict:

@@ -16,6 +16,7 @@ from .features import SILHOUETTE_GRID, SILHOUETTE_HARMONICS, silhouette_harmonic
 
 COVARIANCE_RIDGE = 1e-3     # added to each standardised class covariance (its smallest variances are ~1e-3)
 KNOWN_QUANTILE = 0.99       # of held-out known scans' novelty: the threshold
+UNKNOWN_ABOVE = 1.0         # novelty over the threshold beyond which a scan is unknown
 
 
 class SilhouetteNovelty:
@@ -55,13 +56,13 @@ class SilhouetteNovelty:
         return self.threshold
 
     def relative(self, dataset) -> np.ndarray:
-        """(N,) novelty over the threshold: above 1 is unknown."""
+        """(N,) novelty over the threshold: above UNKNOWN_ABOVE (1) is unknown."""
         if self.threshold is None:
             raise RuntimeError('SilhouetteNovelty has no threshold: set_threshold on held-out known scans')
         return self.score(dataset) / self.threshold
 
     def is_unknown(self, dataset) -> np.ndarray:
-        return self.relative(dataset) > 1.0
+        return self.relative(dataset) > UNKNOWN_ABOVE
 
     def to_dict(self) -> dict:
         """Plain JSON data (models are saved without pickle)."""

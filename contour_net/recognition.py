@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .novelty import UNKNOWN_ABOVE
 from .scans import single_scan
 
 
@@ -149,7 +150,7 @@ class Recognizer:
         label, novelty = self.model.class_names[best], None
         if self.reject_unknown:
             novelty = float(self.model.novelty.relative(samples)[0])
-            if self.model.novelty.is_unknown(samples)[0]:
+            if novelty > UNKNOWN_ABOVE:
                 label = UNKNOWN
         return Recognition(label, float(probabilities[best]),
                            {n: float(p) for n, p in zip(self.model.class_names, probabilities)},
