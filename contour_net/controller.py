@@ -39,7 +39,7 @@ SEARCHING = 0
 SAMPLING = 1
 
 # search_recovery: each period lost, the circle through the last contact turns by 45 degrees in
-# the oscillator's own sense (measured best of 30-90 degrees either way, docs/MODEL.md), eight
+# the oscillator's own sense (best of 30-90 degrees either way, docs/REPRODUCTION.md), eight
 # times: every circle through that point, then the paper's searching mode.
 RECOVERY_FORWARD = np.pi / 4
 RECOVERY_FORWARDS = 8
