@@ -94,6 +94,11 @@ def run_cycle(index: int, sigint_at: float, domain_id: int, workdir: Path, timeo
     try:
         cycle.exit_code = proc.wait(timeout=timeout)
     except subprocess.TimeoutExpired:
+        proc.send_signal(signal.SIGUSR1)        # the supervisor prints every thread's stack (faulthandler)
+        try:
+            proc.wait(timeout=3.0)
+        except subprocess.TimeoutExpired:
+            pass
         proc.kill()
         cycle.exit_code = proc.wait()
         cycle.problems.append(f'the supervisor did not exit within {timeout:g} s of the SIGINT')

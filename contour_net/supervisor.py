@@ -23,6 +23,7 @@ or had to be killed), 2 for a bad system file.
 from __future__ import annotations
 
 import enum
+import faulthandler
 import os
 import signal
 import subprocess
@@ -48,7 +49,9 @@ class GraphWatcher:
         from rclpy.context import Context
         self._rclpy = rclpy
         self.context = Context()
-        rclpy.init(context=self.context, args=[])
+        # rclpy's own signal handlers stay out, as in every node (node_shell.run): on Ctrl-C its
+        # signal thread would shut this context down while the supervisor's loop may be using it
+        rclpy.init(context=self.context, args=[], signal_handler_options=rclpy.SignalHandlerOptions.NO)
         self.node = rclpy.create_node(f'contour_net_supervisor_{os.getpid()}', context=self.context,
                                       start_parameter_services=False)
 
@@ -290,6 +293,8 @@ def run_system(path, overrides=None, out=None) -> int:
     except SystemFileError as exc:
         print(f'[supervisor] refused: {exc}', file=sys.stderr)
         return 2
+    # `kill -USR1 <pid>` prints where every thread of the supervisor is (a stop that hangs, a slow start)
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
     with StopSignals() as stop:
         return _supervise(system, stop, out)
 
