@@ -12,6 +12,9 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 
 TEMPERATURE_BOUNDS = (1e-3, 10.0)
+# Calibration, and its check, see each held-out scan after every contact from this one on:
+# early decisions are made there.
+CALIBRATION_FIRST_CONTACT = 5
 ECE_BINS = 15
 
 

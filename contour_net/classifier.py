@@ -20,7 +20,7 @@ from sklearn.utils.validation import check_is_fitted, check_random_state, valida
 
 from .calibration import expected_calibration_error, fit_temperature, softmax
 from .features import PaperFeatures, features_from_dict, features_to_dict
-from .novelty import SilhouetteNovelty
+from .novelty import KNOWN_QUANTILE, SilhouetteNovelty
 from .npzio import NpzFileError, from_json_array, json_array, load_npz, save_npz
 from .scans import concatenate
 
@@ -143,11 +143,11 @@ class ShapeModel:
             'ece_after': expected_calibration_error(softmax(scores, after), labels)}
         return self.meta['calibration']
 
-    def fit_novelty(self, training, known_heldout, quantile=None) -> SilhouetteNovelty:
+    def fit_novelty(self, training, known_heldout, quantile=KNOWN_QUANTILE) -> SilhouetteNovelty:
         """The unknown-object detector: fitted on the training scans, its threshold set on
         held-out scans of the known objects (contour_net.novelty)."""
         novelty = SilhouetteNovelty().fit(training)
-        novelty.set_threshold(known_heldout, *(() if quantile is None else (quantile,)))
+        novelty.set_threshold(known_heldout, quantile)
         self.novelty = novelty
         return novelty
 

@@ -174,15 +174,15 @@ def cmd_dataset(args) -> int:
 
     from tqdm import tqdm
 
-    from .dataset import encircling_report, generate_dataset
+    from .dataset import encircling_report, generate_dataset, scan_shapes
     params = _params(args)
     if args.normal_from_contacts and not params.normal_phase:
         print('contour-net dataset: --normal-from-contacts needs --normal-phase', file=sys.stderr)
         return 2
-    shapes = tuple(args.shapes.split(',')) if args.shapes else RECOGNITION_SHAPES[args.dims]
-    if any(name not in WORLD_SHAPES[args.dims] for name in shapes) or len(set(shapes)) != len(shapes):
-        print(f'contour-net dataset: --shapes must be distinct {args.dims}D objects of '
-              f'{", ".join(WORLD_SHAPES[args.dims])}; got {args.shapes!r}', file=sys.stderr)
+    try:
+        shapes = scan_shapes(args.dims, args.shapes.split(',') if args.shapes else None)
+    except ValueError as exc:
+        print(f'contour-net dataset: --shapes: {exc}', file=sys.stderr)
         return 2
     total = args.per_shape * len(shapes)
     t0 = time.perf_counter()
@@ -204,10 +204,6 @@ def cmd_dataset(args) -> int:
                      'their object within the kept contacts (section 3.1 asks that all do)')
     _emit(args, summary, lines)
     return 0
-
-
-# Calibration sees each held-out scan after every contact from this one on: early decisions are made there.
-CALIBRATION_FIRST_CONTACT = 5
 
 
 def _contact_counts(text: str):
@@ -238,6 +234,7 @@ def _components(text: str):
 def cmd_train(args) -> int:
     import time
 
+    from .calibration import CALIBRATION_FIRST_CONTACT
     from .classifier import ShapeModel
     from .scans import Dataset
     if args.novelty and not args.calibrate:

@@ -38,6 +38,17 @@ def turns(angles: np.ndarray) -> float:
     return float(abs(unwrapped[-1] - unwrapped[0]) / (2 * np.pi))
 
 
+def scan_shapes(dims: int, shapes=None) -> tuple:
+    """The objects a dataset scans, as its classes in order: ``shapes`` (distinct objects of the
+    world), or the recognition classes. ValueError names the objects a world has."""
+    classes = tuple(shapes or RECOGNITION_SHAPES[dims])
+    unknown = [name for name in classes if name not in WORLD_SHAPES[dims]]
+    if unknown or len(set(classes)) != len(classes):
+        raise ValueError(f'shapes must be distinct objects of the {dims}D world ({", ".join(WORLD_SHAPES[dims])}); '
+                         f'got {", ".join(classes)}')
+    return classes
+
+
 def dataset_start(dims: int, seed: int, label: int, k: int, shapes=None, antenna=None):
     """Scene k of class ``label`` (of ``shapes``, default the recognition classes): drawn from
     its own stream [seed, label, k], so any subset of a dataset, traced anywhere, has the same scenes.
@@ -128,11 +139,7 @@ def generate_dataset(dims: int, per_shape: int, params: ContourNetParams, contac
         raise ValueError(f'dims must be 2 or 3, got {dims!r}')
     if per_shape < 1 or contacts < 1:
         raise ValueError(f'per_shape and contacts must be >= 1, got {per_shape}, {contacts}')
-    classes = tuple(shapes or RECOGNITION_SHAPES[dims])
-    unknown = [name for name in classes if name not in WORLD_SHAPES[dims]]
-    if unknown or len(set(classes)) != len(classes):
-        raise ValueError(f'shapes must be distinct objects of the {dims}D world ({", ".join(WORLD_SHAPES[dims])}); '
-                         f'got {", ".join(classes)}')
+    classes = scan_shapes(dims, shapes)
     total = per_shape * len(classes)
     place = compute_on(workers) if workers is not None else contextlib.nullcontext()
     with place:

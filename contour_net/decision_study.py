@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from sklearn.metrics import roc_auc_score, roc_curve
 
-from .calibration import confidence_bins, expected_calibration_error, softmax
+from .calibration import CALIBRATION_FIRST_CONTACT, confidence_bins, expected_calibration_error, softmax
 from .recognition import Recognizer
 
 COUNTS = tuple(range(5, 36, 5))          # contact counts of the accuracy curve
@@ -56,8 +56,8 @@ def contacts_study(model, test, full_scan_model=None, contacts: int = 35) -> dic
     scores = scores_by_count(model, test, every)
     temperature = float(model.network.temperature)
     before = float(model.meta.get('calibration', {}).get('temperature_before', temperature))
-    pooled = scores[:, COUNTS[0] - 1:].reshape(-1, scores.shape[2])     # decisions are made from 5 contacts on
-    pooled_labels = np.repeat(labels, contacts - COUNTS[0] + 1)
+    pooled = scores[:, CALIBRATION_FIRST_CONTACT - 1:].reshape(-1, scores.shape[2])   # as the model was calibrated
+    pooled_labels = np.repeat(labels, contacts - CALIBRATION_FIRST_CONTACT + 1)
     raw, calibrated = softmax(pooled, before), softmax(pooled, temperature)
     probabilities = softmax(scores, temperature)
     result = {

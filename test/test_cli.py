@@ -183,3 +183,9 @@ def test_evaluate_unknown_quick_separates_objects_the_model_never_saw(tmp_path):
 def test_train_novelty_without_held_out_scans_is_refused(tmp_path):
     proc = run_cli('train', '--data', 'nowhere.npz', '--novelty', '-o', str(tmp_path / 'm.npz'), check=False)
     assert proc.returncode == 2 and 'give --calibrate' in proc.stderr and not (tmp_path / 'm.npz').exists()
+
+
+def test_dataset_refuses_shapes_its_world_does_not_have(tmp_path):
+    proc = run_cli('dataset', '--dims', '3', '--per-shape', '1', '--shapes', 'torus,star', '-o', str(tmp_path / 'd.npz'),
+                   check=False)
+    assert proc.returncode == 2 and 'torus, octahedron, soccer_ball' in proc.stderr and not (tmp_path / 'd.npz').exists()
