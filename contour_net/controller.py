@@ -17,11 +17,15 @@ Order of one step, for each antenna:
 5. The velocity command is (s1 x, s2 y) of the current state; then the oscillator advances
    one Euler step with the parameters of the current mode.
 
-``search_recovery`` (beyond the paper, off by default) adds a step between 4 and 5: an
-antenna that has sampled for a whole sampling period without contact is back where its last
-contact was (a sampling circle is closed) and has lost the surface; its phase is forwarded by
-RECOVERY_FORWARD there, turning the next circle about that point towards where the surface
-went, once a period for RECOVERY_FORWARDS periods (a full turn), before searching.
+``search_recovery`` (beyond the paper, off by default) keeps hold of the object in two ways.
+In step 4, an event that ends a step begun at a contact less than a period ago does not
+forward by 180 degrees: the chord of that step (from the last contact to this one) is the
+surface's direction, and the probe leaves STRIDE_ANGLE off it, forward and away from the
+object, so it walks the surface in short even steps that do not swing round a tip. Between
+4 and 5, an antenna that has sampled for a whole sampling period without contact is back where
+its last contact was (a sampling circle is closed) and has lost the surface; its phase is
+forwarded by RECOVERY_FORWARD there, turning the next circle about that point towards where
+the surface went, once a period for RECOVERY_FORWARDS periods (a full turn), before searching.
 
 Velocity is commanded from the state *before* the Euler advance, so the first command
 after an event is exactly the reversed (or normal-aligned) direction.
@@ -43,6 +47,10 @@ SAMPLING = 1
 # times: every circle through that point, then the paper's searching mode.
 RECOVERY_FORWARD = np.pi / 4
 RECOVERY_FORWARDS = 8
+# search_recovery's stride: leaving 20 degrees off the surface (chord 2 R sin 20 = 0.68 R on a flat
+# one), the probe covers every tip (the paper's 180 degree forward swings its circle round them):
+# best of 15-35 degrees over the four 2D shapes, docs/REPRODUCTION.md.
+STRIDE_ANGLE = np.radians(20.0)
 
 
 @dataclass
@@ -72,11 +80,14 @@ class ContourNetController:
         self.time_since_contact = np.full(self.n, np.inf)
         self.phase_forwards = np.zeros(self.n, dtype=np.int64)
         self.recovery_forwards = np.zeros(self.n, dtype=np.int64)
+        self.stride_forwards = np.zeros(self.n, dtype=np.int64)
+        # search_recovery: command-space heading of the last step taken at a contact (NaN before any)
+        self.departure_heading = np.full(self.n, np.nan)
         self.steps = 0
         self._scale = np.array([params.s1, params.s2])
 
     _STATE = ('x', 'y', 'sampling', 'in_contact', 'time_since_contact', 'phase_forwards',
-              'recovery_forwards')
+              'recovery_forwards', 'stride_forwards', 'departure_heading')
 
     def take(self, rows) -> 'ContourNetController':
         """A controller of antennas ``rows`` only, in their current state: a batch drops the
@@ -159,13 +170,17 @@ class ContourNetController:
             state_derivative[event, 0] = dx[event]
             state_derivative[event, 1] = dy[event]
 
+        # a step begun at a contact within the last period has a chord along the surface
+        stride = event & (self.time_since_contact + p.dt < 2 * np.pi / p.omega_sampling) \
+            & np.isfinite(self.departure_heading) if p.search_recovery else None
         self.time_since_contact = np.where(contact, 0.0, self.time_since_contact + p.dt)
         self.sampling = contact | (self.sampling & (self.time_since_contact < self._sampling_lasts))
 
         if event.any():
-            self._forward_phase(event, normal)
+            self._forward_phase(event, normal, stride)
         if p.search_recovery:
             self._turn_lost_circles()
+            self.departure_heading = np.where(contact, self._heading(), self.departure_heading)
         return StepOutput(velocity=self.velocity_command(), event=event, state_derivative=state_derivative,
                           sampling=self.sampling.copy())
 
@@ -200,22 +215,44 @@ class ContourNetController:
         self.x, self.y = hopf_euler_step(self.x, self.y, p.gamma, mu, omega, p.dt)
         self.steps += 1
 
-    def _forward_phase(self, event: np.ndarray, normal) -> None:
+    def _heading(self) -> np.ndarray:
+        """Direction of each antenna's velocity command in command space."""
+        return np.arctan2(self._scale[1] * self.y, self._scale[0] * self.x)
+
+    def _aim(self, rows: np.ndarray, direction: np.ndarray, x: np.ndarray, y: np.ndarray):
+        """(x, y) with the velocity of ``rows`` along ``direction`` (N, 2, command space), the
+        amplitude kept; rows whose direction is unusable (zero, NaN) keep the given x, y."""
+        # Velocity is (s1 x, s2 y): to move along d the state must point along d / s.
+        state_direction = direction / self._scale
+        norm = np.linalg.norm(state_direction, axis=1)
+        usable = rows & np.isfinite(norm) & (norm > 1e-12)
+        if not usable.any():
+            return x, y, usable
+        amplitude, _ = amplitude_and_phase(self.x, self.y)
+        with np.errstate(invalid='ignore', divide='ignore'):
+            unit = state_direction / norm[:, None]
+        return (np.where(usable, amplitude * unit[:, 0], x), np.where(usable, amplitude * unit[:, 1], y),
+                usable)
+
+    def _forward_phase(self, event: np.ndarray, normal, stride) -> None:
+        """Step 4 for the antennas with an event: 180 degrees, or the stride off the chord just
+        walked (search_recovery), or along the sensed surface normal (normal_phase)."""
         new_x = np.where(event, -self.x, self.x)
         new_y = np.where(event, -self.y, self.y)
+        if stride is not None and stride.any():
+            # A circular arc's chord points midway between its end headings (counter-clockwise);
+            # the state has turned one Euler step beyond the last step that moved the probe.
+            turned = np.mod(self._heading() - self.departure_heading - self.params.omega_sampling * self.params.dt,
+                            2 * np.pi)
+            chord = self.departure_heading + turned / 2
+            leave = np.where(stride, chord - STRIDE_ANGLE, 0.0)
+            new_x, new_y, strode = self._aim(stride, np.stack([np.cos(leave), np.sin(leave)], axis=1),
+                                             new_x, new_y)
+            self.stride_forwards += strode
         if self.params.normal_phase and normal is not None:
             normal = np.asarray(normal, dtype=float)
             if normal.shape != (self.n, 2):
                 raise ValueError(f'normal must have shape ({self.n}, 2), got {normal.shape}')
-            # Velocity is (s1 x, s2 y): to move along n the state must point along n / s.
-            direction = normal / self._scale
-            norm = np.linalg.norm(direction, axis=1)
-            usable = event & np.isfinite(norm) & (norm > 1e-12)
-            if usable.any():
-                amplitude, _ = amplitude_and_phase(self.x, self.y)
-                with np.errstate(invalid='ignore', divide='ignore'):
-                    unit = direction / norm[:, None]
-                new_x = np.where(usable, amplitude * unit[:, 0], new_x)
-                new_y = np.where(usable, amplitude * unit[:, 1], new_y)
+            new_x, new_y, _ = self._aim(event, normal, new_x, new_y)
         self.x, self.y = new_x, new_y
         self.phase_forwards += event

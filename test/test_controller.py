@@ -5,7 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from contour_net.controller import RECOVERY_FORWARD, RECOVERY_FORWARDS, SAMPLING, SEARCHING, ContourNetController
+from contour_net.controller import (RECOVERY_FORWARD, RECOVERY_FORWARDS, SAMPLING, SEARCHING, STRIDE_ANGLE,
+                                   ContourNetController)
 from contour_net.params import ContourNetParams, ParameterError, default_params
 
 P2 = default_params(2)
@@ -238,3 +239,52 @@ def test_without_search_recovery_a_lost_antenna_keeps_the_papers_behaviour():
     turned_at, modes = _lose_the_surface(c, 4)
     assert len(turned_at) == 0 and c.recovery_forwards[0] == 0
     assert modes == [SAMPLING, SAMPLING, SAMPLING, SEARCHING]     # T_sampling = 10 s, a period 3.14 s
+
+
+def _walk_a_wall(c, steps):
+    """The probe over a flat object filling y < 0 (a world of its own: a step that would cross
+    y = 0 ends on it, in contact). Contact points and the heading each event's next step leaves at."""
+    position = np.array([0.0, 0.05])
+    contact, points, leaving = False, [], []
+    out = c.step([False])
+    for _ in range(steps):
+        move = c.params.dt * out.velocity[0]
+        if position[1] + move[1] <= 0.0:
+            position = position + move * (position[1] / -move[1])
+            position[1] = 0.0
+            contact = True
+        else:
+            position, contact = position + move, False
+        out = c.step([contact])
+        if out.event[0]:
+            points.append(position[0])
+            leaving.append(math.atan2(out.velocity[0, 1], out.velocity[0, 0]))
+    return np.array(points), np.array(leaving)
+
+
+def test_search_recovery_strides_along_a_flat_surface_in_even_steps_off_it_by_the_stride_angle():
+    # a circle of radius R leaving a line at angle a comes back 2 R sin(a) further on
+    c = controller(search_recovery=True)
+    c.x[:], c.y[:] = 0.0, -EULER_SAMPLING_AMPLITUDE           # heading down, on the sampling circle
+    c.sampling[:], c.time_since_contact[:] = True, 0.0      # sampling, as if just in contact
+    points, leaving = _walk_a_wall(c, 4000)
+    radius = P2.s1 * EULER_SAMPLING_AMPLITUDE / P2.omega_sampling
+    steps = np.diff(points)[5:]                               # the first steps settle the chord
+    assert len(steps) > 150 and c.stride_forwards[0] == len(points) - 1     # a stride: 2 x 20 degrees of turn
+    assert np.all(steps < 0)                                  # one way, the object on the probe's left
+    # to within one Euler step's turn (0.04 rad) of the stride angle: the probe moves in straight steps
+    turn = P2.omega_sampling * P2.dt
+    assert np.all((np.abs(steps) > 2 * radius * math.sin(STRIDE_ANGLE - turn))
+                  & (np.abs(steps) < 2 * radius * math.sin(STRIDE_ANGLE + turn)))
+    # leaving the surface STRIDE_ANGLE up from the walking direction (-x)
+    assert np.pi - leaving[5:] == pytest.approx(STRIDE_ANGLE, abs=turn)
+
+
+def test_the_papers_forward_on_a_flat_surface_leaves_at_whatever_angle_it_arrived():
+    c = controller(t_sampling=100.0)
+    c.x[:], c.y[:] = 0.0, -EULER_SAMPLING_AMPLITUDE
+    c.sampling[:], c.time_since_contact[:] = True, 0.0      # sampling, as if just in contact
+    points, leaving = _walk_a_wall(c, 4000)
+    assert c.stride_forwards[0] == 0 and len(points) < 100    # about two contacts a period of 157 steps
+    assert np.ptp(np.abs(np.diff(points))) < 0.01            # the walk keeps its first chord ...
+    assert abs(np.pi - leaving[-1] - STRIDE_ANGLE) > 0.2      # ... which is not the stride's
