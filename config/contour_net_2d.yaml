@@ -12,4 +12,4 @@ cpg_node:
     s2: 1.0               # velocity scale, joint 2 (2D: probe y)
     t_sampling: 5.0       # back to searching after this long without contact [s] (not in the paper; docs/MODEL.md)
     normal_phase: false   # true: leave along the surface normal after contact (section 3.2)
-    search_recovery: false  # true (beyond the paper): lost for a period -> turn the circle about the last contact
+    search_recovery: false  # true (beyond the paper): stride 20 deg off the surface; lost for a period -> turn about the last contact

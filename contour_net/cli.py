@@ -68,10 +68,18 @@ def _add_place_options(p) -> None:
                         'as `dask scheduler` prints it) instead of --workers local processes; same results')
 
 
+def _forward_text(params) -> str:
+    """How the trace's events forward the phase, for a figure's title."""
+    if params.normal_phase:
+        return 'surface-normal phase' + (' + search_recovery' if params.search_recovery else '')
+    return 'search_recovery strides' if params.search_recovery else 'fixed 180° phase'
+
+
 def _recovery_text(summary: dict) -> str:
     if not summary['search_recovery']:
         return ''
-    return f' (+{summary["recovery_forwards"]} by search_recovery)'
+    return (f' ({summary["stride_forwards"]} of them strides, +{summary["recovery_forwards"]} turns: '
+            'search_recovery)')
 
 
 def cmd_trace(args) -> int:
@@ -90,7 +98,7 @@ def cmd_trace(args) -> int:
         from .plotting import plot_planar_trace
         _, points, _, _ = run.events.for_antenna(0)
         title = (f'{args.shape}, scale {start.scale:.2f}, seed {args.seed}, '
-                 f'{"surface-normal" if params.normal_phase else "fixed 180°"} phase: '
+                 f'{_forward_text(params)}: '
                  f'{summary["contacts"]} contacts')
         summary['png'] = plot_planar_trace(args.png, [start.contour], run.path[:, 0], points, title)
     lines = [
@@ -123,7 +131,7 @@ def _trace_3d(args) -> int:
         from .plotting import plot_antenna_scan
         _, points, _, distances = run.events.for_antenna(0)
         title = (f'{args.shape}, scale {scene.scale:.2f}, seed {args.seed}, '
-                 f'{"surface-normal" if params.normal_phase else "fixed 180°"} phase: '
+                 f'{_forward_text(params)}: '
                  f'{summary["contacts"]} contacts')
         summary['png'] = plot_antenna_scan(args.png, scene, run.path[:, 0], points, distances, title)
     d = summary['contact_distance']
@@ -402,8 +410,8 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument('--normal-phase', action='store_true',
                        help='leave each contact along the surface normal (paper section 3.2)')
         p.add_argument('--recover', action='store_true',
-                       help='beyond the paper: search_recovery, turn the sampling circle about the last contact '
-                            'when the surface is lost (docs/MODEL.md)')
+                       help='beyond the paper: search_recovery, stride along the surface and turn the sampling '
+                            'circle about the last contact when the surface is lost (docs/MODEL.md)')
         p.add_argument('--json', action='store_true', help='print one JSON object as the last line')
 
     p = verbs.add_parser('trace', help='trace one object and summarise the contacts (figure 2B)')

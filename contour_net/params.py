@@ -142,9 +142,11 @@ CONTOUR_NET_PARAMS: tuple[ParamSpec, ...] = (
               description='set the phase after a contact so the probe leaves along the surface '
                           'normal (paper section 3.2) instead of the fixed 180 degree forward'),
     ParamSpec('search_recovery', bool, default=False,
-              description='beyond the paper: a sampling circle that went a whole period without contact '
-                          'is back at its last contact; there its phase goes 45 degrees on, once a period '
-                          'for 8 periods (every circle through that point), before searching'),
+              description='beyond the paper: keep hold of the object. Each step leaves 20 degrees off the '
+                          'surface direction the last step measured (its chord) instead of the 180 degree '
+                          'forward; a sampling circle that went a whole period without contact is back at its '
+                          'last contact, where its phase goes 45 degrees on, once a period for 8 periods, '
+                          'before searching'),
 )
 
 SPECS_BY_NAME = {spec.name: spec for spec in CONTOUR_NET_PARAMS}

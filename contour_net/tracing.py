@@ -242,6 +242,7 @@ def _trace_summary(dims, shape, seed, scale, params, controller, run, t0) -> dic
         'phase_forwards': int(controller.phase_forwards[0]),
         'search_recovery': params.search_recovery,
         'recovery_forwards': int(controller.recovery_forwards[0]),
+        'stride_forwards': int(controller.stride_forwards[0]),
         'sim_time_s': run.steps * params.dt,
         'wall_s': time.perf_counter() - t0,
     }
