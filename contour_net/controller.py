@@ -47,9 +47,9 @@ SAMPLING = 1
 # times: every circle through that point, then the paper's searching mode.
 RECOVERY_FORWARD = np.pi / 4
 RECOVERY_FORWARDS = 8
-# search_recovery's stride: leaving 20 degrees off the surface (chord 2 R sin 20 = 0.68 R on a flat
-# one), the probe covers every tip (the paper's 180 degree forward swings its circle round them):
-# best of 15-35 degrees over the four 2D shapes, docs/REPRODUCTION.md.
+# search_recovery's stride: leaving 20 degrees off the surface (a step of 2 R sin 20 = 0.68 R on a
+# flat one), the probe reaches into the tips the paper's 180 degree forward swings its circle round:
+# the largest of 15-35 degrees with all four 2D shapes covered (bench/stride_angle.py).
 STRIDE_ANGLE = np.radians(20.0)
 
 
