@@ -49,7 +49,7 @@ def test_recover_finds_a_star_the_papers_controller_loses_for_good():
     found = last_json(run_cli('trace', '--seed', '71', '--recover', '--json'))
     assert (lost['scale'], lost['rotation_deg']) == (found['scale'], found['rotation_deg'])    # one scene
     assert lost['contacts'] < 10 and lost['perimeter_coverage'] < 0.5 and lost['recovery_forwards'] == 0
-    assert found['search_recovery'] and found['recovery_forwards'] >= 1
+    assert found['search_recovery'] and found['recovery_forwards'] >= 1 and found['stride_forwards'] >= 30
     assert found['contacts'] >= 35 and found['perimeter_coverage'] >= 0.95
 
 

@@ -121,28 +121,34 @@ def test_contact_features_are_the_oscillator_derivative_at_the_event():
     assert np.isnan(c.step([True]).state_derivative[0]).all()   # no event, no sample
 
 
-def test_batch_equals_single_antennas():
+@pytest.mark.parametrize('search_recovery', [False, True])
+def test_batch_equals_single_antennas(search_recovery):
     rng = np.random.default_rng(3)
     n, steps = 16, 400
     contacts = rng.random((steps, n)) < 0.05
-    batch = ContourNetController(P2, n=n, phase=np.linspace(0, 6, n))
-    singles = [ContourNetController(P2, n=1, phase=phase) for phase in np.linspace(0, 6, n)]
+    params = dataclasses.replace(P2, search_recovery=search_recovery)
+    batch = ContourNetController(params, n=n, phase=np.linspace(0, 6, n))
+    singles = [ContourNetController(params, n=1, phase=phase) for phase in np.linspace(0, 6, n)]
     for k in range(steps):
         out = batch.step(contacts[k])
         for i, single in enumerate(singles):
             single_out = single.step(contacts[k, i:i + 1])
             assert np.array_equal(single_out.velocity[0], out.velocity[i])
     assert np.array_equal(batch.phase_forwards, [s.phase_forwards[0] for s in singles])
+    assert np.array_equal(batch.stride_forwards, [s.stride_forwards[0] for s in singles])
+    assert (batch.stride_forwards.sum() > 100) == search_recovery
 
 
-def test_a_taken_part_of_a_batch_steps_on_as_it_would_have_in_the_batch():
+@pytest.mark.parametrize('search_recovery', [False, True])
+def test_a_taken_part_of_a_batch_steps_on_as_it_would_have_in_the_batch(search_recovery):
     """The engine drops antennas that are done (``take``) and writes them back (``put``): the
     antennas kept must go on bit for bit as in the whole batch, and ``put`` restore them."""
     rng = np.random.default_rng(4)
     n, steps = 12, 300
     contacts = rng.random((steps, n)) < 0.05
-    whole = ContourNetController(P2, n=n, phase=np.linspace(0, 6, n))
-    part_of = ContourNetController(P2, n=n, phase=np.linspace(0, 6, n))
+    params = dataclasses.replace(P2, search_recovery=search_recovery)
+    whole = ContourNetController(params, n=n, phase=np.linspace(0, 6, n))
+    part_of = ContourNetController(params, n=n, phase=np.linspace(0, 6, n))
     rows = np.array([1, 4, 5, 10])
     for k in range(steps // 2):
         whole.step(contacts[k])
@@ -155,8 +161,9 @@ def test_a_taken_part_of_a_batch_steps_on_as_it_would_have_in_the_batch():
         assert np.array_equal(got.velocity, expected.velocity[rows])
         assert np.array_equal(got.event, expected.event[rows])
     part_of.put(rows, part)
-    for name in ('x', 'y', 'sampling', 'in_contact', 'time_since_contact', 'phase_forwards'):
-        assert np.array_equal(getattr(part_of, name)[rows], getattr(whole, name)[rows]), name
+    for name in ('x', 'y', 'sampling', 'in_contact', 'time_since_contact', 'phase_forwards',
+                 'recovery_forwards', 'stride_forwards', 'departure_heading'):
+        assert np.array_equal(getattr(part_of, name)[rows], getattr(whole, name)[rows], equal_nan=True), name
     with pytest.raises(ValueError, match='4 antennas do not fit 3 rows'):
         part_of.put(rows[:3], part)
 
