@@ -170,9 +170,9 @@ class ContourNetController:
             state_derivative[event, 0] = dx[event]
             state_derivative[event, 1] = dy[event]
 
-        # a step begun at a contact within the last period has a chord along the surface
-        stride = event & (self.time_since_contact + p.dt < 2 * np.pi / p.omega_sampling) \
-            & np.isfinite(self.departure_heading) if p.search_recovery else None
+        stride = None
+        if p.search_recovery:       # a step begun at a contact within the last period: its chord is the surface
+            stride = event & (self.time_since_contact + p.dt < 2 * np.pi / p.omega_sampling)
         self.time_since_contact = np.where(contact, 0.0, self.time_since_contact + p.dt)
         self.sampling = contact | (self.sampling & (self.time_since_contact < self._sampling_lasts))
 
@@ -244,8 +244,7 @@ class ContourNetController:
             # the state has turned one Euler step beyond the last step that moved the probe.
             turned = np.mod(self._heading() - self.departure_heading - self.params.omega_sampling * self.params.dt,
                             2 * np.pi)
-            chord = self.departure_heading + turned / 2
-            leave = np.where(stride, chord - STRIDE_ANGLE, 0.0)
+            leave = self.departure_heading + turned / 2 - STRIDE_ANGLE      # NaN before any contact: 180
             new_x, new_y, strode = self._aim(stride, np.stack([np.cos(leave), np.sin(leave)], axis=1),
                                              new_x, new_y)
             self.stride_forwards += strode
