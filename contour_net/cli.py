@@ -68,13 +68,6 @@ def _add_place_options(p) -> None:
                         'as `dask scheduler` prints it) instead of --workers local processes; same results')
 
 
-def _forward_text(params) -> str:
-    """How the trace's events forward the phase, for a figure's title."""
-    if params.normal_phase:
-        return 'surface-normal phase' + (' + search_recovery' if params.search_recovery else '')
-    return 'search_recovery strides' if params.search_recovery else 'fixed 180° phase'
-
-
 def _recovery_text(summary: dict) -> str:
     if not summary['search_recovery']:
         return ''
@@ -98,7 +91,7 @@ def cmd_trace(args) -> int:
         from .plotting import plot_planar_trace
         _, points, _, _ = run.events.for_antenna(0)
         title = (f'{args.shape}, scale {start.scale:.2f}, seed {args.seed}, '
-                 f'{_forward_text(params)}: '
+                 f'{params.forward_rule}: '
                  f'{summary["contacts"]} contacts')
         summary['png'] = plot_planar_trace(args.png, [start.contour], run.path[:, 0], points, title)
     lines = [
@@ -131,7 +124,7 @@ def _trace_3d(args) -> int:
         from .plotting import plot_antenna_scan
         _, points, _, distances = run.events.for_antenna(0)
         title = (f'{args.shape}, scale {scene.scale:.2f}, seed {args.seed}, '
-                 f'{_forward_text(params)}: '
+                 f'{params.forward_rule}: '
                  f'{summary["contacts"]} contacts')
         summary['png'] = plot_antenna_scan(args.png, scene, run.path[:, 0], points, distances, title)
     d = summary['contact_distance']
@@ -369,7 +362,7 @@ def cmd_evaluate(args) -> int:
 def cmd_demo(args) -> int:
     """The whole simulated system under the supervisor on a random object (``make demo``)."""
     from .demo import run_demo
-    return run_demo(seed=args.seed, out_dir=args.out_dir, timeout=args.timeout)
+    return run_demo(seed=args.seed, out_dir=args.out_dir, timeout=args.timeout, recover=args.recover)
 
 
 def parameter_overrides(settings) -> dict:
@@ -513,6 +506,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--seed', type=int, default=None, help='picks the object and its scene (default: random)')
     p.add_argument('--out-dir', default='out', help='where the trace figure goes (default out/)')
     p.add_argument('--timeout', type=float, default=120.0, help='give up after this many seconds (default 120)')
+    p.add_argument('--recover', action='store_true',
+                   help='beyond the paper: cpg_node with search_recovery, classifier_node with the model trained on '
+                        'its scans (the packaged search_recovery model)')
     p.set_defaults(func=cmd_demo)
 
     p = verbs.add_parser('bag', help='record, play, inspect and recover MCAP bags (rosbag2 layout)')

@@ -81,14 +81,19 @@ def read_run(bag) -> dict:
     return run
 
 
-def run_demo(seed=None, out_dir='out', timeout=120.0) -> int:
+# demo --recover: the controller that strides and turns (beyond the paper) and the recogniser
+# trained on its scans (the default one is trained on the paper's, docs/MODEL.md)
+RECOVER_OVERRIDES = {'cpg_node': {'search_recovery': True}, 'classifier_node': {'model': 'search_recovery'}}
+
+
+def run_demo(seed=None, out_dir='out', timeout=120.0, recover=False) -> int:
 
     rng = np.random.default_rng(seed)
     shape = str(rng.choice(RECOGNITION_SHAPES[3]))
     scene_seed = int(rng.integers(0, 2 ** 31 - 1))
     try:
-        system = load_system(config_dir() / 'system_3d.yaml',
-                             overrides={'sim_node': {'shape': shape, 'seed': scene_seed}})
+        overrides = {'sim_node': {'shape': shape, 'seed': scene_seed}, **(RECOVER_OVERRIDES if recover else {})}
+        system = load_system(config_dir() / 'system_3d.yaml', overrides=overrides)
     except SystemFileError as exc:
         print(f'demo: {exc}', file=sys.stderr)
         return 2
@@ -111,7 +116,11 @@ def _run(system, shape, scene_seed, bag, recorder, stop, out_dir, timeout) -> in
     spinner = threading.Thread(target=executor.spin, daemon=True)   # the observer keeps up on its own
     spinner.start()
     supervisor = Supervisor(system, graph=graph)
-    supervisor.say(f'demo: a {shape} (seed {scene_seed}) for the antenna to find; system {system.path}')
+    recovering = ''
+    if system.node('cpg_node').parameter('search_recovery', False):
+        model = system.node('classifier_node').parameter('model', 'default')
+        recovering = f', cpg_node with search_recovery, classifier model {model}'
+    supervisor.say(f'demo: a {shape} (seed {scene_seed}) for the antenna to find; system {system.path}{recovering}')
     t0 = time.monotonic()
     try:
         while not supervisor.finished and not stop.requested and time.monotonic() - t0 < timeout:

@@ -68,7 +68,8 @@ SIM_NODE_SETTINGS: tuple[ParamSpec, ...] = (
 CLASSIFIER_NODE_SETTINGS: tuple[ParamSpec, ...] = (
     ParamSpec('model', str, default='default',
               description='path of a model .npz (contour-net train), or a packaged model: default (true contact '
-                          'distances), tip_distance (for contact sensed without its place on the antenna)'),
+                          'distances), tip_distance (for contact sensed without its place on the antenna), '
+                          'search_recovery (for cpg_node with search_recovery)'),
     ParamSpec('dims', int, 2, 3, low_inclusive=True, default=3, description='2D or 3D contact samples'),
     ParamSpec('dt', float, 0.0, 1.0, unit='s', default=0.02,
               description='control period: readings further apart than 1.5 dt start a new contact'),

@@ -212,6 +212,13 @@ class ContourNetParams:
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
     @property
+    def forward_rule(self) -> str:
+        """How a contact event forwards the phase, in words (node logs, figure titles)."""
+        if self.normal_phase:
+            return 'surface-normal phase' + (' + search_recovery' if self.search_recovery else '')
+        return 'search_recovery strides' if self.search_recovery else '180 degree phase'
+
+    @property
     def sampling_radius(self) -> float:
         """Radius of the probe's circle in sampling mode, in command units (s * mu / omega)."""
         return max(self.s1, self.s2) * self.mu_sampling / self.omega_sampling

@@ -58,11 +58,13 @@ def test_a_truncated_or_wrong_version_model_is_refused_by_name(small_3d, tmp_pat
         ShapeModel.load(small_3d.save(tmp_path / 'dataset.npz'))
 
 
-def test_the_packaged_models_recognise_unseen_scans_the_tip_model_with_tip_distances():
-    """Both shipped models on 300 scans traced afresh (a seed no model was trained on): the
+def test_the_packaged_models_recognise_unseen_scans_each_those_it_was_trained_for():
+    """The shipped models on 300 scans traced afresh (a seed no model was trained on): the
     default one with the true distances along the antenna, tip_distance with the distance every
-    contact_node reports (the tip): each names most of them right, and the tip model beats the
-    default one on tip distances, which the default model was not trained for."""
+    contact_node reports (the tip), search_recovery on scans of the striding controller: each
+    names most of its own right and beats the default one on them, which the default model was
+    not trained for."""
+    import dataclasses
     from contour_net.dataset import generate_dataset
     from contour_net.models import PACKAGED_MODELS, model_path
     from contour_net.params import default_params
@@ -70,14 +72,18 @@ def test_the_packaged_models_recognise_unseen_scans_the_tip_model_with_tip_dista
     scans = generate_dataset(3, 100, default_params(3), seed=4242, workers=2)
     tip = scans.with_tip_distance(38.0)
     assert np.all(tip.samples[:, :, 2][np.arange(35)[None, :] < tip.n_contacts[:, None]] == 38.0)
+    strides = generate_dataset(3, 100, dataclasses.replace(default_params(3), search_recovery=True), seed=4242,
+                               workers=2)
     accuracy = {}
     for name in PACKAGED_MODELS:
         model = ShapeModel.load(model_path(name))
-        accuracy[name, 'true'] = float((model.predict_index(scans) == scans.labels).mean())
-        accuracy[name, 'tip'] = float((model.predict_index(tip) == tip.labels).mean())
+        for kind, data in (('true', scans), ('tip', tip), ('strides', strides)):
+            accuracy[name, kind] = float((model.predict_index(data) == data.labels).mean())
     print(accuracy)
     assert accuracy['default', 'true'] >= 0.9 and accuracy['tip_distance', 'tip'] >= 0.9
+    assert accuracy['search_recovery', 'strides'] >= 0.9
     assert accuracy['tip_distance', 'tip'] >= accuracy['default', 'tip']
+    assert accuracy['search_recovery', 'strides'] > accuracy['default', 'strides'] + 0.2
 
 
 def test_a_calibrated_model_with_a_detector_round_trips_and_a_broken_detector_is_refused_by_name(small_3d, tmp_path):

@@ -337,10 +337,12 @@ def test_a_node_still_starting_when_the_system_stops_is_no_failure(tmp_path, env
         run.close()
 
 
-def test_the_demo_recognises_its_object_and_exits_cleanly(tmp_path, env):
-    proc = subprocess.run([sys.executable, '-m', 'contour_net', 'demo', '--seed', '7', '--out-dir', str(tmp_path)],
-                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=180)
+@pytest.mark.parametrize('recover', [False, True], ids=['paper', 'search_recovery'])
+def test_the_demo_recognises_its_object_and_exits_cleanly(tmp_path, env, recover):
+    proc = subprocess.run([sys.executable, '-m', 'contour_net', 'demo', '--seed', '7', '--out-dir', str(tmp_path)]
+                          + ['--recover'] * recover, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=180)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    assert ('cpg_node with search_recovery, classifier model search_recovery' in proc.stdout) == recover
     truth = re.search(r'true object:\s+(\w+)', proc.stdout).group(1)
     label = re.search(r'recognised:\s+(\w+), confidence ([\d.]+)', proc.stdout)
     assert truth in ('soccer_ball', 'cube', 'tetrahedron')

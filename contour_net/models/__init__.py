@@ -3,11 +3,14 @@
 ``default``: 3D, invariant descriptors, trained on the simulator's contacts with their true
 distance along the antenna. ``tip_distance``: the same on contacts whose distance is the
 antenna's tip, as contact_node reports on an antenna that senses contact by motor current or
-a tip accelerometer (it cannot tell where along the rod it was touched).
+a tip accelerometer (it cannot tell where along the rod it was touched). ``search_recovery``:
+like ``default``, on the scans of the controller with search_recovery on, whose strides make
+other contacts than the paper's 180 degree forward.
 """
 from pathlib import Path
 
-PACKAGED_MODELS = {'default': 'default_3d.npz', 'tip_distance': 'tip_distance_3d.npz'}
+PACKAGED_MODELS = {'default': 'default_3d.npz', 'tip_distance': 'tip_distance_3d.npz',
+                   'search_recovery': 'search_recovery_3d.npz'}
 
 
 def packaged_model_path(name: str) -> Path:

@@ -81,7 +81,7 @@ class CpgNode(Node):
             self.create_timer(self.params.dt, self._on_tick)
         self.get_logger().info(
             f'Contour-Net CPG: {self.settings["step_mode"]} stepping at dt={self.params.dt:g} s, '
-            f'{"surface-normal" if self.params.normal_phase else "180 degree"} phase, '
+            f'{self.params.forward_rule}, '
             f'joints {self.settings["joint_names"]}')
 
     # -- parameters ---------------------------------------------------------------------------
