@@ -32,7 +32,7 @@ def main():
             run = run_closed_loop(controller, world, args.steps, record_path=False)
         gaps = np.concatenate([np.diff(run.events.for_antenna(i)[0]) for i in range(args.traces)])
         gaps = gaps * params.dt
-        period = 2 * np.pi / params.omega_sampling
+        period = params.sampling_period
         print(f'{"surface-normal" if normal_phase else "fixed 180 deg"} phase: {len(gaps)} gaps, '
               f'median {np.median(gaps):.2f} s, p95 {np.percentile(gaps, 95):.2f} s, '
               f'max {gaps.max():.2f} s; longer than one sampling period ({period:.2f} s): '

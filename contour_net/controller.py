@@ -172,7 +172,7 @@ class ContourNetController:
 
         stride = None
         if p.search_recovery:       # a step begun at a contact within the last period: its chord is the surface
-            stride = event & (self.time_since_contact + p.dt < 2 * np.pi / p.omega_sampling)
+            stride = event & (self.time_since_contact + p.dt < p.sampling_period)
         self.time_since_contact = np.where(contact, 0.0, self.time_since_contact + p.dt)
         self.sampling = contact | (self.sampling & (self.time_since_contact < self._sampling_lasts))
 
@@ -191,13 +191,13 @@ class ContourNetController:
         p = self.params
         if not p.search_recovery:
             return p.t_sampling
-        return max(p.t_sampling, (RECOVERY_FORWARDS + 1) * 2 * np.pi / p.omega_sampling)
+        return max(p.t_sampling, (RECOVERY_FORWARDS + 1) * p.sampling_period)
 
     def _turn_lost_circles(self) -> None:
         """search_recovery: forward the phase of every antenna that has just completed another
         whole sampling period without contact (it is back at its last contact point)."""
         p = self.params
-        period = 2 * np.pi / p.omega_sampling
+        period = p.sampling_period
         with np.errstate(invalid='ignore'):         # never touched: time since contact is inf
             periods = np.floor(self.time_since_contact / period)
             crossed = periods > np.floor((self.time_since_contact - p.dt) / period)

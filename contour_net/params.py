@@ -219,6 +219,12 @@ class ContourNetParams:
         return 'search_recovery strides' if self.search_recovery else '180 degree phase'
 
     @property
+    def sampling_period(self) -> float:
+        """One turn of the sampling circle, 2 pi / omega_sampling [s]: a probe still at the surface
+        meets it again within this long."""
+        return 2 * math.pi / self.omega_sampling
+
+    @property
     def sampling_radius(self) -> float:
         """Radius of the probe's circle in sampling mode, in command units (s * mu / omega)."""
         return max(self.s1, self.s2) * self.mu_sampling / self.omega_sampling
