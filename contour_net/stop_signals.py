@@ -6,6 +6,13 @@ own handler shuts the context down from its signal thread while the main thread 
 it: both turn a requested stop into a traceback now and then (issue 11). With ``StopSignals``
 a signal only sets a flag, and its owner stops where stopping is safe.
 
+The handler takes no lock. Python runs a handler in the main thread between two bytecodes, so
+it may run while that thread is inside ``threading.Event.wait`` holding the event's own
+(non-reentrant) lock: a handler that called ``Event.set`` there waited for itself forever (the
+supervisor hung so in CI's Ctrl-C soak: SIGINT at 1.95 s, its stack in ``Event.wait`` ->
+``_handle`` -> ``Event.set``). So the handler writes a byte to a pipe, and a thread of the
+``StopSignals`` sets the event and calls ``on_stop`` from there.
+
 Held signals: the supervisor starts this package's processes with SIGINT and SIGTERM blocked
 (``held_stop_signals`` around the spawn; a blocked mask survives fork and exec), so a stop that
 arrives while Python starts and imports stays pending. Entering ``StopSignals`` unblocks them,
@@ -14,6 +21,7 @@ and a pending one is delivered to its handler at once. Stdlib only: the core may
 from __future__ import annotations
 
 import contextlib
+import os
 import signal
 import threading
 
@@ -36,37 +44,59 @@ class StopSignals:
     """While entered, SIGINT/SIGTERM set ``requested`` (and call ``on_stop``) instead of raising.
 
     Must be entered in the main thread (Python's rule for handlers). The previous handlers come
-    back on exit, so in-process callers (tests) keep their Ctrl-C.
+    back on exit, so in-process callers (tests) keep their Ctrl-C. ``on_stop`` runs in this
+    object's thread, soon after the signal, never inside the signal handler.
     """
 
     def __init__(self, on_stop=None):
         self._event = threading.Event()
         self._on_stop = on_stop
         self._previous = {}
+        self._signalled = False         # set by the handler itself, for ``requested`` at once
+        self._wake = None               # (read fd, write fd): the handler's only way to the thread
+        self._thread = None
         self.received = None            # the first signal, as signal.Signals
 
     def _handle(self, signum, _frame) -> None:
+        # No lock here (see the module docstring): attributes and one write to a pipe.
         if self.received is None:
             self.received = signal.Signals(signum)
-        self._event.set()
-        if self._on_stop is not None:
-            self._on_stop()
+        self._signalled = True
+        try:
+            os.write(self._wake[1], b's')
+        except OSError:                 # the pipe is full: the thread has wake-ups enough
+            pass
+
+    def _relay(self) -> None:
+        """The thread: each byte from the handler sets the event and calls ``on_stop``; an empty
+        read (the write end closed on exit) ends it."""
+        while os.read(self._wake[0], 1):
+            self._event.set()
+            if self._on_stop is not None:
+                self._on_stop()
 
     def __enter__(self) -> 'StopSignals':
+        self._wake = os.pipe()
+        os.set_blocking(self._wake[1], False)
+        self._thread = threading.Thread(target=self._relay, name='stop-signals', daemon=True)
+        self._thread.start()
         self._previous = _install(self._handle)
         release_held_stop_signals()                # a held, pending stop arrives now
         return self
 
     def __exit__(self, *_exc) -> None:
         restore_handlers(self._previous)
+        os.close(self._wake[1])                    # the relay reads what is left, then ends
+        self._thread.join()
+        os.close(self._wake[0])
 
     @property
     def requested(self) -> bool:
-        return self._event.is_set()
+        return self._signalled or self._event.is_set()
 
     def wait(self, timeout: float | None = None) -> bool:
         """Sleep until a stop is requested or ``timeout`` passes; True if requested."""
-        return self._event.wait(timeout)
+        return self._event.wait(timeout) or self._signalled
 
 
 @contextlib.contextmanager
