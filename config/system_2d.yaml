@@ -17,5 +17,7 @@ nodes:
   - name: sim_node
     module: sim_bridge.sim_node
     params_files: [sim_node_2d.yaml]
+    parameters:
+      wait_for_subscribers: [antenna/contact:cpg_node, antenna/joint_states:cpg_node]
     after: [cpg_node]
     required: true

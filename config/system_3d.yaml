@@ -26,8 +26,10 @@ nodes:
     module: contour_net.nodes.cpg_node
     params_files: [contour_net_3d.yaml, cpg_node.yaml]
     parameters:
-      # hold the first step until the classifier listens, so it sees every contact
-      wait_for_subscribers: [antenna/joint_commands, antenna/oscillator_event]
+      # hold the first step until the simulator and the classifier listen (topic:node waits for that
+      # node, not for any subscriber: the recorder subscribes everything first), so the classifier
+      # sees every contact
+      wait_for_subscribers: [antenna/joint_commands:sim_node, antenna/oscillator_event:classifier_node]
     after: [classifier_node]
     respawn: true
     respawn_delay: 1.0
@@ -36,7 +38,9 @@ nodes:
     module: sim_bridge.sim_node
     params_files: [sim_node_3d.yaml]
     parameters:
-      # joint_states: only the recorder subscribes it, so the bag holds the run from step 0
-      wait_for_subscribers: [antenna/contact, antenna/contact_point, antenna/contact_distance, antenna/joint_states]
+      # step 0 once the CPG (contact and the frame's stamp), the classifier (readings) and the
+      # recorder (the bag holds the run from step 0) listen
+      wait_for_subscribers: [antenna/contact:cpg_node, antenna/joint_states:cpg_node, antenna/contact_point:classifier_node,
+                             antenna/contact_distance:classifier_node, antenna/joint_states:recorder]
     after: [cpg_node]
     required: true

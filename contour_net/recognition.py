@@ -2,10 +2,12 @@
 
 A sample needs the oscillator's (x', y') at the contact event, which the CPG knows, and the
 contact point and distance, which the antenna senses. They come on different topics, and the
-contact flag (std_msgs/Bool) carries no stamp, so ``ContactScan`` pairs them by order: the
-n-th CPG event belongs to the n-th *contact run* of the antenna's stamped readings (a run
-starts where the readings are more than 1.5 control periods apart). Both streams come from
-the same contact sequence, so the pairing is exact whatever order the topics arrive in.
+contact flag (std_msgs/Bool) carries no stamp. The readings are grouped into *contact runs* (a
+run starts where they are more than 1.5 control periods apart). cpg_node stamps each event with
+the frame it answered, which is the first frame of its run, so ``ContactScan`` pairs an event with
+the run that starts at its stamp: whatever order the topics arrive in, and a lost message leaves
+its contact out (counted by ``unpaired``) instead of shifting every pair after it. Events without a
+stamp (offline callers) pair by order: the n-th event with the n-th run.
 """
 from __future__ import annotations
 
@@ -32,14 +34,22 @@ class ContactScan:
         self.clear()
 
     def clear(self) -> None:
-        self.events: list[np.ndarray] = []
+        self.events: list[np.ndarray] = []        # in arrival order
+        self._event_stamps: list[int] = []        # sorted stamps of stamped events
+        self._event_at: dict[int, np.ndarray] = {}
         self.readings: dict[int, dict] = {}      # stamp [ns] -> {'point': (3,), 'distance': float}
         self._complete: list[int] = []           # stamps of complete readings, sorted
         self._starts: list[int] = []             # stamps that start a contact run
 
-    def add_event(self, derivative) -> None:
-        """The CPG's (x', y') at a contact event, in event order."""
-        self.events.append(np.asarray(derivative, float).reshape(2))
+    def add_event(self, derivative, stamp_ns: int | None = None) -> None:
+        """The CPG's (x', y') at a contact event, with the stamp of the frame it answered."""
+        derivative = np.asarray(derivative, float).reshape(2)
+        self.events.append(derivative)
+        if stamp_ns is not None:
+            stamp = int(stamp_ns)
+            if stamp not in self._event_at:
+                bisect.insort(self._event_stamps, stamp)
+            self._event_at[stamp] = derivative
 
     def add_reading(self, stamp_ns: int, point=None, distance=None) -> None:
         """Part or all of one contact step's reading; parts with the same stamp are merged."""
@@ -72,23 +82,50 @@ class ContactScan:
         """The first complete reading of every contact run, in time order."""
         return [(s, self.readings[s]) for s in self._starts]
 
+    def _event_near(self, stamp: int):
+        """The stamp of the event within half a control period of ``stamp``, or None."""
+        i = bisect.bisect_left(self._event_stamps, stamp - self.dt * 0.5e9)
+        if i < len(self._event_stamps) and abs(self._event_stamps[i] - stamp) <= self.dt * 0.5e9:
+            return self._event_stamps[i]
+        return None
+
+    def pairs(self) -> list[tuple[int, np.ndarray, dict]]:
+        """(run start stamp, event, reading) of every contact complete on both sides, in time order."""
+        if not self._event_at:                     # unstamped events: by order
+            return [(s, e, self.readings[s]) for s, e in zip(self._starts, self.events)]
+        found = ((s, self._event_near(s)) for s in self._starts)
+        return [(s, self._event_at[e], self.readings[s]) for s, e in found if e is not None]
+
+    def unpaired(self) -> tuple[int, int]:
+        """(contact runs without their event, events without their run) among those older than the
+        newest pair: each stream comes in order from one publisher, so a later pair proves that
+        these were lost, not late."""
+        pairs = self.pairs()
+        if not self._event_at or not pairs:
+            return 0, 0
+        newest = pairs[-1][0]
+        runs = sum(1 for s in self._starts if s < newest) - (len(pairs) - 1)
+        paired_events = {self._event_near(s) for s, _, _ in pairs}
+        events = sum(1 for e in self._event_stamps if e < newest and e not in paired_events)
+        return runs, events
+
     def __len__(self) -> int:
         """Contact samples complete on both sides so far."""
-        return min(len(self.events), len(self._starts))
+        return len(self.pairs())
 
     def dataset(self, class_names):
         """The paired samples as a 1-row Dataset (first ``contacts`` events), as in training."""
-        starts = self.run_starts()
-        k = min(len(self.events), len(starts), self.contacts)
-        stamps = np.array([s for s, _ in starts[:k]], dtype=np.int64)
+        pairs = self.pairs()[:self.contacts]
+        k = len(pairs)
+        stamps = np.array([s for s, _, _ in pairs], dtype=np.int64)
         steps = np.rint((stamps - (stamps[0] if k else 0)) / (self.dt * 1e9)).astype(np.int64)
         if self.dims == 3:
-            third = [r['distance'] for _, r in starts[:k]]
+            third = [r['distance'] for _, _, r in pairs]
         else:
             third = [self.object_size] * k
-        points = np.array([r['point'] for _, r in starts[:k]]).reshape(k, 3)
-        return single_scan(self.dims, np.array(self.events[:k]).reshape(k, 2), third, steps, points,
-                           class_names, self.contacts)
+        points = np.array([r['point'] for _, _, r in pairs]).reshape(k, 3)
+        events = np.array([e for _, e, _ in pairs]).reshape(k, 2)
+        return single_scan(self.dims, events, third, steps, points, class_names, self.contacts)
 
 
 UNKNOWN = 'unknown'              # the label of an object the model was not trained on

@@ -6,10 +6,14 @@ with the sim time k * dt, in this order: ``/clock``, ``antenna/joint_states``, o
 steps ``antenna/contact_point``, ``antenna/contact_distance`` (3D) and
 ``antenna/contact_normal``, and last ``antenna/contact``.
 
-Both modes publish step 0 once every topic of ``wait_for_subscribers`` has a subscriber (and,
-in lockstep, once a publisher of joint commands is matched).
+Both modes publish step 0 once every entry of ``wait_for_subscribers`` is heard (``topic``: any
+subscriber; ``topic:node``: that node, with every subscriber the graph lists matched) and, in
+lockstep, once a publisher of joint commands is matched.
 Modes: ``lockstep`` then takes exactly one command per step (step k+1 waits for the command of step
-k) and runs as fast as the nodes answer (a new contact subscriber that gets no answer for
+k): the command stamped with the awaited frame's stamp, from the commander that answered first (its
+instance tag in frame_id; a respawned one of the same name takes over once the old one is silent).
+Commands for other frames (late, repeated, a bag playing commands) and from other commanders are
+dropped and counted, and a second commander is named in a warning. It runs as fast as the nodes answer (a new contact subscriber that gets no answer for
 ``lockstep_timeout``, such as a respawned cpg_node, is sent the frame again); ``realtime`` steps on a wall timer at dt with the
 latest command, or zero velocity when there is none younger than ``command_timeout``.
 A command with NaN/inf, the wrong length or the wrong joint names is dropped with a
@@ -38,8 +42,9 @@ from visualization_msgs.msg import Marker
 from contour_net.actuation import command_velocity
 from contour_net.node_settings import SIM_NODE_SETTINGS, defaults
 from contour_net.nodes.markers import mesh_marker, outline_marker
-from contour_net.nodes.node_shell import (CLOCK_QOS, CONTROL_QOS, LATCHED_QOS, declare, refuse_fixed_changes,
-                                         refuse_or_accept, run, say_on_exit)
+from contour_net.nodes.node_shell import (CLOCK_QOS, CONTROL_QOS, LATCHED_QOS, OneSource, declare,
+                                         refuse_fixed_changes, refuse_or_accept, run, say_on_exit, split_wait_entry,
+                                         stamp_to_ns, waiting_for)
 from contour_net.params import ParameterError
 
 from .simulated_antenna import SimulatedAntenna
@@ -77,11 +82,12 @@ class SimNode(Node):
         publishers = {'antenna/joint_states': self.joint_pub, 'antenna/contact_point': self.point_pub,
                       'antenna/contact_distance': self.distance_pub, 'antenna/contact_normal': self.normal_pub,
                       'antenna/contact': self.contact_pub}
-        unknown = [t for t in s['wait_for_subscribers'] if t not in publishers]
+        waits = [(entry, *split_wait_entry(entry)) for entry in s['wait_for_subscribers']]
+        unknown = [topic for _, topic, _ in waits if topic not in publishers]
         if unknown:
             raise ParameterError('wait_for_subscribers', f'{unknown} are not topics of sim_node; '
                                  f'known: {", ".join(publishers)}')
-        self.waited_for = [publishers[t] for t in s['wait_for_subscribers']]
+        self.waited_for = [(entry, publishers[topic], node) for entry, topic, node in waits]
         self.command_sub = self.create_subscription(JointState, 'antenna/joint_commands', self._on_command,
                                                     CONTROL_QOS)
         self.object_pub = self.create_publisher(Marker, 'antenna/object_marker', LATCHED_QOS)
@@ -90,8 +96,12 @@ class SimNode(Node):
         self.awaiting_command = False     # lockstep: the current frame is out, its command is not in
         self.frame_sent_s = None
         self.latest_command = None        # realtime: (velocity, monotonic time received)
-        self.dropped_commands = 0
+        self.dropped_commands = 0         # not a usable velocity
         self.commands_received = 0
+        self.awaited_ns = None            # lockstep: the stamp of the frame whose command is awaited
+        self.other_frames = 0             # lockstep: commands stamped for another frame than the awaited one
+        self.commander = OneSource('joint commands')
+        self.candidate = None             # lockstep: (tag, velocity) a same-named new commander sent for the awaited frame
         self.finished = False
         self.started = False
         self.new_listener = False         # a contact subscriber matched since the current frame went out
@@ -127,7 +137,7 @@ class SimNode(Node):
         # In lock-step a commander must be matched too: a recorder alone can satisfy the topic
         # counts, and the CPG's first command would then find no reader here.
         commander = self.settings['mode'] != 'lockstep' or self.command_sub.get_publisher_count() > 0
-        if not self.started and commander and all(pub.get_subscription_count() > 0 for pub in self.waited_for):
+        if not self.started and commander and not waiting_for(self, self.waited_for):
             self.started = True
             self.start_timer.cancel()
             self._publish_frame()
@@ -143,10 +153,27 @@ class SimNode(Node):
                                       throttle_duration_sec=WARN_EVERY_S)
             return
         self.commands_received += 1
-        if self.settings['mode'] == 'realtime':
-            self.latest_command = (velocity, time.monotonic())
-        elif self.awaiting_command:
+        lockstep = self.settings['mode'] == 'lockstep'
+        if lockstep and not (self.awaiting_command and stamp_to_ns(msg.header.stamp) == self.awaited_ns):
+            self.other_frames += 1
+            return
+        tag = msg.header.frame_id
+        taken, line = self.commander.accepts(tag)
+        if line:
+            self.get_logger().warning(line + self._commanders())
+        if not taken:
+            if lockstep:
+                self.candidate = (tag, velocity)
+            return
+        if lockstep:
             self._advance(velocity)
+        else:
+            self.latest_command = (velocity, time.monotonic())
+
+    def _commanders(self) -> str:
+        publishers = self.get_publishers_info_by_topic(self.command_sub.topic_name)
+        names = sorted(info.node_namespace.rstrip('/') + '/' + info.node_name for info in publishers)
+        return f'; publishers of {self.command_sub.topic_name}: {", ".join(names)}'
 
     def _on_tick(self) -> None:
         velocity = np.zeros(2)
@@ -194,6 +221,8 @@ class SimNode(Node):
                 self.normal_pub.publish(normal)
         self.contact_pub.publish(Bool(data=frame.contact))
         self.awaiting_command = self.settings['mode'] == 'lockstep'
+        self.awaited_ns = self.antenna.stamp_ns(frame.step)
+        self.candidate = None
         self.frame_sent_s = time.monotonic()
         self.new_listener = False
 
@@ -205,6 +234,14 @@ class SimNode(Node):
         if not (self.awaiting_command and self.frame_sent_s is not None):
             return
         waited = time.monotonic() - self.frame_sent_s
+        if self.candidate is not None:
+            # a new instance of the commander's name answered this frame; the bound one may be gone
+            tag, velocity = self.candidate
+            taken, line = self.commander.accepts(tag)
+            if taken:
+                self.get_logger().warning(line)
+                self._advance(velocity)
+                return
         # Step 0 can go out while a subscriber's match is still under way (a recorder's
         # subscription can complete the counts first); it is re-sent sooner than a lost step.
         first = self.antenna.step_count == 0 and not self.commands_received
@@ -223,7 +260,12 @@ class SimNode(Node):
                                       throttle_duration_sec=max(WARN_EVERY_S, self.settings['lockstep_timeout']))
 
     def destroy_node(self):
-        say_on_exit(self, f'stopped after {self.antenna.step_count} steps')
+        counts = [f'{self.commands_received} commands received']
+        if self.other_frames:
+            counts.append(f'{self.other_frames} for another frame than the awaited one dropped')
+        if self.commander.refused:
+            counts.append(self.commander.summary())
+        say_on_exit(self, f'stopped after {self.antenna.step_count} steps; {"; ".join(counts)}')
         self.antenna.close()
         return super().destroy_node()
 

@@ -151,7 +151,9 @@ class ScanPlayer(Node):
     def send_next(self) -> None:
         i, ds = self.sent, self.dataset
         stamp = Time(nanoseconds=int(round(ds.event_steps[self.row, i] * self.dt * 1e9))).to_msg()
-        self.event_pub.publish(JointState(name=['hopf_x', 'hopf_y'], velocity=ds.samples[self.row, i, :2].tolist()))
+        event = JointState(name=['hopf_x', 'hopf_y'], velocity=ds.samples[self.row, i, :2].tolist())
+        event.header.stamp = stamp                     # as cpg_node stamps it: the frame it answered
+        self.event_pub.publish(event)
         point = PointStamped()
         point.header.stamp = stamp
         point.point.x, point.point.y, point.point.z = ds.points[self.row, i].tolist()

@@ -9,6 +9,10 @@ model is confident enough) publishes ``antenna/shape_label`` (std_msgs/String; `
 (std_msgs/UInt32, the contact it decided at) and, with ``reject_unknown``,
 ``antenna/shape_novelty`` (std_msgs/Float32, novelty over its threshold: > 1 is unknown), all
 latched. The service ``~/reset`` (std_srvs/Trigger) clears the samples for a new object.
+
+Events are taken from one CPG instance (its tag in frame_id; a stray cpg_node beside it is refused
+and counted) and paired with readings by stamp: a contact whose event or readings were lost is
+left out and said so in a warning, never paired with another contact's half.
 """
 from __future__ import annotations
 
@@ -27,7 +31,8 @@ from ..classifier import ShapeModel
 from ..node_settings import CLASSIFIER_NODE_SETTINGS, defaults
 from ..params import ParameterError
 from ..recognition import ContactScan, Recognizer
-from .node_shell import CONTROL_QOS, LATCHED_QOS, declare, refuse_fixed_changes, refuse_or_accept, run, stamp_to_ns
+from .node_shell import (CONTROL_QOS, LATCHED_QOS, OneSource, declare, refuse_fixed_changes, refuse_or_accept, run,
+                         say_on_exit, stamp_to_ns)
 
 WARN_EVERY_S = 2.0
 RUNTIME_SETTINGS = ('confidence_threshold', 'min_contacts', 'reject_unknown')
@@ -62,6 +67,8 @@ class ClassifierNode(Node):
         self.create_service(Trigger, '~/reset', self._on_reset)
         self.result = None
         self.dropped = 0
+        self.cpg = OneSource('oscillator events')
+        self.unpaired = (0, 0)           # (contacts without their event, events without their readings)
         early = (f', early from {s["min_contacts"]} at confidence {s["confidence_threshold"]:g}'
                  if s['confidence_threshold'] < 1.0 else '')
         unknown = '; unknown objects rejected' if s['reject_unknown'] else ''
@@ -93,8 +100,11 @@ class ClassifierNode(Node):
         derivative = np.array(msg.velocity, float)
         if derivative.shape != (2,) or not np.all(np.isfinite(derivative)):
             return self._drop(f'an oscillator event that is not two finite numbers: {derivative.tolist()}')
-        if self.result is None:
-            self.scan.add_event(derivative)
+        taken, line = self.cpg.accepts(msg.header.frame_id)
+        if line:
+            self.get_logger().warning(line)
+        if taken and self.result is None:
+            self.scan.add_event(derivative, stamp_to_ns(msg.header.stamp))
             self._maybe_decide()
 
     def _on_point(self, msg: PointStamped) -> None:
@@ -113,6 +123,12 @@ class ClassifierNode(Node):
             self._maybe_decide()
 
     def _maybe_decide(self) -> None:
+        unpaired = self.scan.unpaired()
+        if unpaired != self.unpaired:
+            self.unpaired = unpaired
+            self.get_logger().warning(
+                f'messages were lost: {unpaired[0]} contacts came without their CPG event and {unpaired[1]} '
+                'events without their contact readings; those contacts are left out of the scan')
         result = self.recognizer.decide(self.scan)
         if result is None:
             return
@@ -132,10 +148,19 @@ class ClassifierNode(Node):
         contacts = len(self.scan)
         self.scan.clear()
         self.result = None
+        self.unpaired = (0, 0)
         response.success = True
         response.message = f'cleared {contacts} contact samples; recognising a new object'
         self.get_logger().info(response.message)
         return response
+
+
+    def destroy_node(self):
+        lost = (f'; {self.unpaired[0]} contacts without their event, {self.unpaired[1]} events without their '
+                'readings' if any(self.unpaired) else '')
+        refused = f'; {self.cpg.summary()}' if self.cpg.refused else ''
+        say_on_exit(self, f'stopped with {len(self.scan)} contacts paired{lost}{refused}')
+        return super().destroy_node()
 
 
 def main(args=None) -> int:

@@ -6,6 +6,13 @@ surface-normal variant, ``antenna/contact_normal``; publishes ``antenna/joint_co
 (x', y') on ``antenna/oscillator_event`` for the classifier. msg_docs/README.md has the
 contract; this file only moves messages in and out of ``ContourNetController.step``.
 
+Each command and event answers one frame: its header stamp is the stamp of the joint state
+the contact message came with (``antenna/joint_states``, published before it), its frame_id
+this node's instance tag, so a lock-step sim_node takes only the command for the step it
+awaits, from this node (msg_docs/README.md, "Lock-step"). A contact whose frame was answered
+already (a frame sent again) is not stepped twice. Without a joint-state publisher (a bare
+contact source) commands carry the node's clock.
+
 Safety for hardware: no contact message for ``contact_timeout`` -> one zero-velocity command
 and a warning, until messages resume; every command is clamped to ``max_joint_velocity`` and
 checked finite; a normal with NaN/inf is dropped with a throttled warning.
@@ -29,7 +36,8 @@ from std_msgs.msg import Bool, Float64MultiArray
 from ..controller import ContourNetController
 from ..node_settings import CPG_NODE_SETTINGS, defaults
 from ..params import CONTOUR_NET_PARAMS, ContourNetParams, ParameterError, default_params
-from .node_shell import CONTROL_QOS, declare, refuse_or_accept, run, say_on_exit
+from .node_shell import (CONTROL_QOS, cdr_stamp_ns, declare, instance_tag, ns_to_stamp, refuse_or_accept, run,
+                         say_on_exit, split_wait_entry, waiting_for)
 
 OSCILLATOR_NAMES = ['hopf_x', 'hopf_y']
 WARN_EVERY_S = 2.0
@@ -53,18 +61,28 @@ class CpgNode(Node):
         else:
             self.command_pub = self.create_publisher(JointState, 'antenna/joint_commands', CONTROL_QOS)
         self.event_pub = self.create_publisher(JointState, 'antenna/oscillator_event', CONTROL_QOS)
-        # The normal subscription comes first: when both are ready, the executor takes it first.
+        self.tag = instance_tag(self)
+        # The joint state and normal subscriptions come first: when several are ready, the executor
+        # takes them first, so a contact finds its frame's stamp and normal already in. Raw: only
+        # the stamp is read.
+        self.joint_sub = self.create_subscription(JointState, 'antenna/joint_states', self._on_joint_state,
+                                                  CONTROL_QOS, raw=True)
         self.create_subscription(Vector3Stamped, 'antenna/contact_normal', self._on_normal, CONTROL_QOS)
         self.create_subscription(Bool, 'antenna/contact', self._on_contact, CONTROL_QOS)
 
         # 'antenna/joint_commands' names the commands whichever the interface (the default waits for it)
         outputs = {'antenna/joint_commands': self.command_pub, self.settings['command_topic']: self.command_pub,
                    'antenna/oscillator_event': self.event_pub}
-        unknown = [t for t in self.settings['wait_for_subscribers'] if t not in outputs]
+        waits = [(entry, *split_wait_entry(entry)) for entry in self.settings['wait_for_subscribers']]
+        unknown = [topic for _, topic, _ in waits if topic not in outputs]
         if unknown:
             raise ParameterError('wait_for_subscribers', f'{unknown} are not topics cpg_node publishes; '
                                  f'known: {", ".join(outputs)}')
-        self.waited_for = [outputs[t] for t in self.settings['wait_for_subscribers']]
+        self.waited_for = [(entry, outputs[topic], node) for entry, topic, node in waits]
+        self.frame_ns = None             # stamp of the latest joint state: the frame a contact belongs to
+        self.answered_ns = None          # the frame the last step answered
+        self.step_ns = None              # the frame the step under way answers (a pending one's too)
+        self.repeated_frames = 0         # contacts of a frame answered already (sent again), not stepped
         self.held_contact = None         # the first contact message, held until the outputs are matched
         self.hold_timer = None
         self.normal = None               # (2,) latest usable normal of the current contact
@@ -117,8 +135,11 @@ class CpgNode(Node):
         if self.pending_event:
             self._finish_pending()
 
+    def _on_joint_state(self, raw: bytes) -> None:
+        self.frame_ns = cdr_stamp_ns(raw)
+
     def _outputs_matched(self) -> bool:
-        return all(pub.get_subscription_count() > 0 for pub in self.waited_for)
+        return not waiting_for(self, self.waited_for)
 
     def _retry_held(self) -> None:
         if self.held_contact is not None and self._outputs_matched():
@@ -152,6 +173,12 @@ class CpgNode(Node):
             return
         if self.pending_event:           # the next step came before the normal: forward 180 degrees
             self._finish_pending()
+        if self.frame_ns is not None:
+            if self.frame_ns == self.answered_ns:
+                self.repeated_frames += 1    # the same frame again (a simulator re-sending it): answered
+                return
+            self.answered_ns = self.frame_ns
+        self.step_ns = self.frame_ns
         rising = contact and not self.controller.in_contact[0]
         if rising and self.params.normal_phase and self.normal is None:
             self.pending_event = True
@@ -162,6 +189,7 @@ class CpgNode(Node):
 
     def _on_tick(self) -> None:
         if self.last_contact_s is not None and not self.stopped:
+            self.step_ns = self.frame_ns
             self._step(self.latest_contact)
 
     def _normal_missing(self) -> None:
@@ -184,11 +212,11 @@ class CpgNode(Node):
         normal = self.normal[None] if (contact and self.normal is not None) else None
         out = self.controller.respond(contact, normal)
         self.normal = None               # a normal serves one step; the next edge needs its own
-        now = self.get_clock().now().to_msg()
-        self._publish_command(out.velocity[0], now)
+        stamp = ns_to_stamp(self.step_ns) if self.step_ns is not None else self.get_clock().now().to_msg()
+        self._publish_command(out.velocity[0], stamp)
         if out.event[0]:
             event = JointState(name=OSCILLATOR_NAMES, velocity=out.state_derivative[0].tolist())
-            event.header.stamp = now
+            event.header.stamp, event.header.frame_id = stamp, self.tag
             self.event_pub.publish(event)
         self.controller.advance()        # off the contact-to-command path
 
@@ -205,6 +233,7 @@ class CpgNode(Node):
         else:
             msg = JointState(name=self.settings['joint_names'], velocity=clamped)
             msg.header.stamp = stamp if stamp is not None else self.get_clock().now().to_msg()
+            msg.header.frame_id = self.tag
         self.command_pub.publish(msg)
         self.commands_sent += 1
 
@@ -221,7 +250,8 @@ class CpgNode(Node):
 
 
     def destroy_node(self):
-        say_on_exit(self, f'stopped after {self.controller.steps} steps, {self.commands_sent} commands')
+        repeated = f', {self.repeated_frames} repeated frames not stepped again' if self.repeated_frames else ''
+        say_on_exit(self, f'stopped after {self.controller.steps} steps, {self.commands_sent} commands{repeated}')
         return super().destroy_node()
 
 

@@ -9,10 +9,13 @@ are closed.
 from __future__ import annotations
 
 import os
+import secrets
 import sys
+import time
 
 import numpy as np
 import rclpy
+from builtin_interfaces.msg import Time as TimeMsg
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType,
                                 SetParametersResult)
 from rclpy.executors import ExternalShutdownException
@@ -132,6 +135,103 @@ def joint_values(msg, joint_names, *fields):
 
 def stamp_to_ns(stamp) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def ns_to_stamp(ns: int) -> TimeMsg:
+    return TimeMsg(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def cdr_stamp_ns(raw: bytes) -> int | None:
+    """The header stamp of a serialised message that starts with a std_msgs/Header, read from its
+    CDR bytes (encapsulation, then int32 sec and uint32 nanosec): a stamp for 2 µs where a full
+    deserialisation of a JointState costs 11 µs. None for bytes too short to hold one."""
+    if len(raw) < 12:
+        return None
+    order = 'little' if raw[1] & 1 else 'big'
+    return (int.from_bytes(raw[4:8], order, signed=True) * 1_000_000_000 + int.from_bytes(raw[8:12], order))
+
+
+# -- who a message is from -------------------------------------------------------------------------
+# rclpy hands a subscriber no publisher identity (its message info has none, and the EventsExecutor
+# takes no message info at all), so the nodes whose messages must come from one source put their
+# instance tag in the header's frame_id: msg_docs/README.md, "Lock-step".
+
+def instance_tag(node) -> str:
+    """This node instance's tag: its full name, then '#' and what tells this process's instance
+    apart from a respawned or stray one of the same name."""
+    return f'{node.get_fully_qualified_name()}#{os.getpid()}.{secrets.token_hex(2)}'
+
+
+def tag_node(tag: str) -> str:
+    """The node name part of an instance tag ('' for an untagged message)."""
+    return tag.partition('#')[0]
+
+
+class OneSource:
+    """Takes a stream from one publisher instance: the first whose message is taken binds it; a
+    message from any other is refused and counted. A new instance of the *same node name* (a
+    respawned node) takes over once the bound one has been silent for ``takeover_s`` while it
+    speaks; a stray of the same name beside a live source never does, since the live one speaks."""
+
+    def __init__(self, what: str, takeover_s: float = 1.0):
+        self.what, self.takeover_s = what, takeover_s
+        self.bound = None
+        self.bound_heard_s = 0.0
+        self.refused = {}                  # tag -> messages refused from it
+
+    def accepts(self, tag: str, now_s: float | None = None) -> tuple[bool, str | None]:
+        """(take it?, a line to log or None)."""
+        now_s = time.monotonic() if now_s is None else now_s
+        if tag == self.bound:
+            self.bound_heard_s = now_s
+            return True, None
+        if self.bound is None:
+            self.bound, self.bound_heard_s = tag, now_s
+            return True, None
+        if tag_node(tag) == tag_node(self.bound) and now_s - self.bound_heard_s > self.takeover_s:
+            old, self.bound, self.bound_heard_s = self.bound, tag, now_s
+            return True, (f'{self.what}: now from {tag or "an untagged publisher"} ({old or "untagged"} silent for '
+                          f'more than {self.takeover_s:g} s: a respawned node)')
+        first = tag not in self.refused
+        self.refused[tag] = self.refused.get(tag, 0) + 1
+        return False, (f'{self.what}: refused a message from {tag or "an untagged publisher"}, a second source '
+                       f'beside {self.bound or "an untagged publisher"}' if first else None)
+
+    @property
+    def refused_count(self) -> int:
+        return sum(self.refused.values())
+
+    def summary(self) -> str:
+        if not self.refused:
+            return ''
+        who = ', '.join(f'{n} from {tag or "untagged"}' for tag, n in self.refused.items())
+        return f'refused {self.refused_count} {self.what} from other sources ({who})'
+
+
+# -- readiness -------------------------------------------------------------------------------------
+
+def split_wait_entry(entry: str) -> tuple[str, str]:
+    """'topic' or 'topic:node' (a ROS name holds no ':'): the topic and the node awaited ('' for any)."""
+    topic, _, node = entry.partition(':')
+    return topic, node
+
+
+def listeners_ready(node, publisher, wanted_node: str) -> bool:
+    """Whether ``publisher``'s messages reach the listener that matters: any subscriber when
+    ``wanted_node`` is '', else that node (plain or full name) must subscribe the topic and every
+    subscriber the graph lists must be matched, so the count is not met by a recorder alone."""
+    matched = publisher.get_subscription_count()
+    if not wanted_node:
+        return matched > 0
+    listeners = node.get_subscriptions_info_by_topic(publisher.topic_name)
+    names = {n for info in listeners
+             for n in (info.node_name, (info.node_namespace.rstrip('/') + '/' + info.node_name))}
+    return (wanted_node in names or '/' + wanted_node.lstrip('/') in names) and matched >= len(listeners)
+
+
+def waiting_for(node, waits) -> list:
+    """The entries of ``waits`` ((entry, publisher, wanted node) triples) not yet ready."""
+    return [entry for entry, publisher, wanted in waits if not listeners_ready(node, publisher, wanted)]
 
 
 EXECUTOR_VARIABLE = 'CONTOUR_NET_EXECUTOR'
