@@ -9,3 +9,4 @@ classifier_node:
     min_contacts: 10                            # fewest contacts for an early decision
     reject_unknown: false                       # publish `unknown` for an object unlike the trained ones (whole scans)
     object_size: 0.0                            # 2D only: the object size, the paper's third 2D component
+    event_source: ''                            # the node whose oscillator events are taken; empty: the first that sends one

@@ -26,3 +26,4 @@ classifier_node:
     min_contacts: 10
     reject_unknown: false           # true: `unknown` for objects unlike the trained ones (whole scans only)
     object_size: 0.0
+    event_source: cpg_node          # oscillator events from this node only

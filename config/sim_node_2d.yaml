@@ -13,3 +13,4 @@ sim_node:
     max_steps: 0                                # stop stepping after this many steps
     lockstep_timeout: 2.0                       # lockstep: warn when no command has come for this long; re-send the frame to a new contact subscriber [s]
     frame_id: antenna_base                      # frame of joint states and contact data
+    commander: ''                               # the node whose joint commands are taken; empty: the first that answers

@@ -20,6 +20,7 @@ nodes:
       # beyond the paper: decide once the calibrated confidence is 0.99, from the 10th contact on
       # (held-out scans: 98.5 % right at 12.6 contacts on average; docs/REPRODUCTION.md)
       confidence_threshold: 0.99
+      event_source: cpg_node        # events from this node only: a stray CPG on the domain is not heard
     after: [recorder]
     required: true
   - name: cpg_node
@@ -42,5 +43,6 @@ nodes:
       # recorder (the bag holds the run from step 0) listen
       wait_for_subscribers: [antenna/contact:cpg_node, antenna/joint_states:cpg_node, antenna/contact_point:classifier_node,
                              antenna/contact_distance:classifier_node, antenna/joint_states:recorder]
+      commander: cpg_node           # lock-step takes commands from this node only
     after: [cpg_node]
     required: true

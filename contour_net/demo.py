@@ -18,7 +18,7 @@ from .node_settings import CLASSIFIER_NODE_SETTINGS, SIM_NODE_SETTINGS, defaults
 from .params import config_dir
 from .shapes import RECOGNITION_SHAPES
 from .stop_signals import StopSignals
-from .supervisor import GraphWatcher, Supervisor
+from .supervisor import GraphWatcher, Supervisor, SystemDomain, refuse_if_taken
 from .system_file import SystemFileError, load_system
 
 
@@ -101,25 +101,37 @@ def run_demo(seed=None, out_dir='out', timeout=120.0, recover=False) -> int:
     recorder = system.node('recorder')
     if recorder is not None:
         recorder.arguments = ['record', '-o', os.path.abspath(bag), '--all']
-    with StopSignals() as stop:
-        return _run(system, shape, scene_seed, bag, recorder, stop, out_dir, timeout)
+    try:
+        domain = SystemDomain(system, own_by_default=True)    # two demos side by side never meet
+    except (ValueError, RuntimeError) as exc:
+        print(f'demo: {exc}', file=sys.stderr)
+        return 2
+    try:
+        with StopSignals() as stop:
+            return _run(system, domain, shape, scene_seed, bag, recorder, stop, out_dir, timeout)
+    finally:
+        domain.close()
 
 
-def _run(system, shape, scene_seed, bag, recorder, stop, out_dir, timeout) -> int:
+def _run(system, domain, shape, scene_seed, bag, recorder, stop, out_dir, timeout) -> int:
     from rclpy.executors import SingleThreadedExecutor
 
     from sim_bridge.simulated_antenna import scene_for
-    graph = GraphWatcher()
+    graph = GraphWatcher(domain.domain_id)
+    if refuse_if_taken(graph, system, domain, sys.stderr):
+        graph.close()
+        return 2
     observer = _observer(graph.context)
     executor = SingleThreadedExecutor(context=graph.context)
     executor.add_node(observer)
     spinner = threading.Thread(target=executor.spin, daemon=True)   # the observer keeps up on its own
     spinner.start()
-    supervisor = Supervisor(system, graph=graph)
+    supervisor = Supervisor(system, graph=graph, domain_id=domain.domain_id)
     recovering = ''
     if system.node('cpg_node').parameter('search_recovery', False):
         model = system.node('classifier_node').parameter('model', 'default')
         recovering = f', cpg_node with search_recovery, classifier model {model}'
+    supervisor.say(f'demo on {domain.describe()}')
     supervisor.say(f'demo: a {shape} (seed {scene_seed}) for the antenna to find; system {system.path}{recovering}')
     t0 = time.monotonic()
     try:

@@ -63,6 +63,9 @@ SIM_NODE_SETTINGS: tuple[ParamSpec, ...] = (
               description='lockstep: warn when no command has come for this long; re-send the frame if a '
                           'new contact subscriber (a respawned cpg_node) appeared meanwhile'),
     ParamSpec('frame_id', str, default='antenna_base', description='frame of joint states and contact data'),
+    ParamSpec('commander', str, default='',
+              description='the node whose joint commands are taken (cpg_node); empty: the first that answers; '
+                          'a command from another node, or a second instance beside the one taken, is dropped'),
 )
 
 CLASSIFIER_NODE_SETTINGS: tuple[ParamSpec, ...] = (
@@ -84,6 +87,9 @@ CLASSIFIER_NODE_SETTINGS: tuple[ParamSpec, ...] = (
                           'with a detector, contour-net train --novelty; whole scans only: confidence_threshold 1)'),
     ParamSpec('object_size', float, 0.0, 1.0e6, low_inclusive=True, default=0.0,
               description='2D only: the object size, the paper\'s third 2D component (unused in 3D)'),
+    ParamSpec('event_source', str, default='',
+              description='the node whose oscillator events are taken (cpg_node); empty: the first that sends one; '
+                          'events from another node, or a second instance beside the one taken, are dropped'),
 )
 
 CONTACT_NODE_SETTINGS: tuple[ParamSpec, ...] = (

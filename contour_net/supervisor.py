@@ -32,8 +32,10 @@ import threading
 import time
 from pathlib import Path
 
+from .ros_domain import VARIABLE as DOMAIN_VARIABLE
+from .ros_domain import DomainLease, user_domain
 from .stop_signals import StopSignals, held_stop_signals
-from .system_file import NodeSpec, SystemFileError, SystemSpec, load_system, node_fqn
+from .system_file import OWN_DOMAIN, NodeSpec, SystemFileError, SystemSpec, load_system, node_fqn
 
 CHILD_ENVIRONMENT = {'PYTHONUNBUFFERED': '1', 'RCUTILS_LOGGING_BUFFERED_STREAM': '0',
                      'RCUTILS_COLORIZED_OUTPUT': '0'}
@@ -41,17 +43,67 @@ CHILD_ENVIRONMENT = {'PYTHONUNBUFFERED': '1', 'RCUTILS_LOGGING_BUFFERED_STREAM':
 
 # -- running it -----------------------------------------------------------------------------------
 
+class SystemDomain:
+    """The ROS domain a system runs in, and why: the user's ROS_DOMAIN_ID first, then the system
+    file's ``domain_id``, then (for the demo, or ``domain_id: own``) a domain of its own, leased for
+    as long as the system runs (ros_domain.DomainLease); else the ROS default."""
+
+    def __init__(self, system: SystemSpec, own_by_default: bool = False):
+        self.lease = None
+        chosen = user_domain()
+        if chosen is not None:
+            self.domain_id, self.why = chosen, f'from {DOMAIN_VARIABLE}'
+        elif isinstance(system.domain_id, int):
+            self.domain_id, self.why = system.domain_id, f'from {system.path.name}'
+        elif system.domain_id == OWN_DOMAIN or own_by_default:
+            self.lease = DomainLease()
+            self.domain_id, self.why = self.lease.domain_id, 'a domain of its own'
+        else:
+            self.domain_id, self.why = None, 'the ROS default'
+
+    @property
+    def shared(self) -> bool:
+        """Whether other systems may be on it (no lease keeps them off)."""
+        return self.lease is None
+
+    def describe(self) -> str:
+        if self.domain_id is None:
+            return f'ROS domain 0 ({self.why}; set {DOMAIN_VARIABLE} or domain_id to run apart)'
+        return f'ROS domain {self.domain_id} ({self.why}; join with {DOMAIN_VARIABLE}={self.domain_id})'
+
+    def close(self) -> None:
+        if self.lease is not None:
+            self.lease.close()
+
+
+# How long a supervisor on a shared domain looks for another system's nodes before it starts its own.
+DISCOVERY_S = 1.0
+
+
+def nodes_already_running(graph, system: SystemSpec, within_s: float = DISCOVERY_S) -> list:
+    """The system's node names another system already runs on this domain (seen within
+    ``within_s``, the time discovery needs to show them); [] once that time has passed."""
+    ours = {node.fqn for node in system.nodes}
+    deadline = time.monotonic() + within_s
+    while True:
+        found = sorted(ours & graph.present())
+        if found or time.monotonic() >= deadline:
+            return found
+        time.sleep(0.05)
+
+
 class GraphWatcher:
     """Which nodes the ROS graph knows: a small rclpy node of the supervisor's own."""
 
-    def __init__(self):
+    def __init__(self, domain_id: int | None = None):
         import rclpy
         from rclpy.context import Context
         self._rclpy = rclpy
         self.context = Context()
         # rclpy's own signal handlers stay out, as in every node (node_shell.run): on Ctrl-C its
         # signal thread would shut this context down while the supervisor's loop may be using it
-        rclpy.init(context=self.context, args=[], signal_handler_options=rclpy.SignalHandlerOptions.NO)
+        rclpy.init(context=self.context, args=[], domain_id=domain_id,
+                   signal_handler_options=rclpy.SignalHandlerOptions.NO)
         self.node = rclpy.create_node(f'contour_net_supervisor_{os.getpid()}', context=self.context,
                                       start_parameter_services=False)
 
@@ -102,8 +154,9 @@ class Supervisor:
 
     POLL_S = 0.05
 
-    def __init__(self, system: SystemSpec, out=None, graph=None):
+    def __init__(self, system: SystemSpec, out=None, graph=None, domain_id: int | None = None):
         self.system = system
+        self.domain_id = domain_id
         self.out = out or sys.stdout
         self.children = {spec.name: Child(spec) for spec in system.nodes}
         self.graph = graph
@@ -140,6 +193,8 @@ class Supervisor:
         command = [sys.executable, '-m', 'contour_net.supervised_child', str(os.getpid()), *hold, '--',
                    *spec.command, *spec.arguments, '--ros-args', *spec.ros_args]
         env = {**os.environ, **CHILD_ENVIRONMENT, **spec.environment}
+        if self.domain_id is not None:
+            env[DOMAIN_VARIABLE] = str(self.domain_id)
         with held_stop_signals():      # a stop while the child starts up waits until it can act on it
             proc = subprocess.Popen(command, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                                     stderr=subprocess.STDOUT, text=True, errors='replace', start_new_session=True)
@@ -295,14 +350,37 @@ def run_system(path, overrides=None, out=None) -> int:
         return 2
     # `kill -USR1 <pid>` prints where every thread of the supervisor is (a stop that hangs, a slow start)
     faulthandler.register(signal.SIGUSR1, all_threads=True)
-    with StopSignals() as stop:
-        return _supervise(system, stop, out)
+    try:
+        domain = SystemDomain(system)
+    except (ValueError, RuntimeError) as exc:
+        print(f'[supervisor] refused: {exc}', file=sys.stderr)
+        return 2
+    try:
+        with StopSignals() as stop:
+            return _supervise(system, domain, stop, out)
+    finally:
+        domain.close()
 
 
-def _supervise(system: SystemSpec, stop: StopSignals, out) -> int:
-    graph = GraphWatcher()
-    supervisor = Supervisor(system, out=out, graph=graph)
-    supervisor.say(f'system {system.name} from {system.path}: {", ".join(n.name for n in system.nodes)}')
+def refuse_if_taken(graph, system: SystemSpec, domain: SystemDomain, out) -> bool:
+    """On a shared domain, whether another system already runs nodes of this one's names (said to
+    ``out``): its nodes and ours would hear each other's topics."""
+    taken = nodes_already_running(graph, system) if domain.shared else []
+    if taken:
+        print(f'[supervisor] refused: {domain.describe()} already runs {", ".join(taken)}, nodes of another '
+              f'system; its nodes and these would hear each other. Unset {DOMAIN_VARIABLE} (a domain of its '
+              'own), pick another, or give the nodes other namespaces', file=out or sys.stderr, flush=True)
+    return bool(taken)
+
+
+def _supervise(system: SystemSpec, domain: SystemDomain, stop: StopSignals, out) -> int:
+    graph = GraphWatcher(domain.domain_id)
+    if refuse_if_taken(graph, system, domain, out):
+        graph.close()
+        return 2
+    supervisor = Supervisor(system, out=out, graph=graph, domain_id=domain.domain_id)
+    supervisor.say(f'system {system.name} from {system.path} on {domain.describe()}: '
+                   f'{", ".join(n.name for n in system.nodes)}')
     try:
         while not supervisor.finished:
             if stop.requested:

@@ -18,7 +18,9 @@ import yaml
 
 from .params import PACKAGE, ParamsFileError, read_params_file
 
-SYSTEM_KEYS = {'name', 'log_dir', 'ready_timeout', 'sigint_timeout', 'sigterm_timeout', 'environment'}
+SYSTEM_KEYS = {'name', 'log_dir', 'ready_timeout', 'sigint_timeout', 'sigterm_timeout', 'environment', 'domain_id'}
+# domain_id: a ROS domain id, or OWN_DOMAIN for one no other system on this machine holds (ros_domain.py)
+OWN_DOMAIN = 'own'
 NODE_KEYS = {'name', 'executable', 'module', 'arguments', 'namespace', 'params_files', 'parameters', 'remappings',
              'environment', 'respawn', 'respawn_delay', 'max_respawns', 'required', 'after', 'ready_timeout'}
 # Top-level packages whose programs enter stop_signals.StopSignals (so may start with signals held).
@@ -120,6 +122,7 @@ class SystemSpec:
     ready_timeout: float = 30.0
     sigint_timeout: float = 5.0
     sigterm_timeout: float = 5.0
+    domain_id: int | str | None = None      # None: ROS_DOMAIN_ID or the ROS default; OWN_DOMAIN: a lease
 
     def node(self, name: str) -> NodeSpec | None:
         """The node called ``name``, or None."""
@@ -152,6 +155,16 @@ def _get(mapping, key, kind, default, path, what):
     if kind is dict and not isinstance(value, dict):
         _fail(path, line, f'{what}: {key} must be a mapping, got {value!r}')
     return value
+
+
+def _domain_id(system, path):
+    if 'domain_id' not in system:
+        return None
+    value = system['domain_id']
+    if value == OWN_DOMAIN or (isinstance(value, int) and not isinstance(value, bool) and 0 <= value <= 232):
+        return value
+    _fail(path, system.lines['domain_id'], f'system: domain_id must be a ROS domain id 0-232 or {OWN_DOMAIN!r} '
+          f'(one no other system on this machine holds), got {value!r}')
 
 
 def _find_executable(name: str):
@@ -201,7 +214,8 @@ def load_system(path, overrides: dict | None = None) -> SystemSpec:
         log_dir=Path(_get(system, 'log_dir', str, 'out/logs', path, 'system')),
         ready_timeout=_get(system, 'ready_timeout', float, 30.0, path, 'system'),
         sigint_timeout=_get(system, 'sigint_timeout', float, 5.0, path, 'system'),
-        sigterm_timeout=_get(system, 'sigterm_timeout', float, 5.0, path, 'system'))
+        sigterm_timeout=_get(system, 'sigterm_timeout', float, 5.0, path, 'system'),
+        domain_id=_domain_id(system, path))
     nodes = data.get('nodes')
     if not isinstance(nodes, list) or not nodes:
         _fail(path, data.lines.get('nodes', 1), 'nodes must be a non-empty list of node entries')

@@ -100,7 +100,7 @@ class SimNode(Node):
         self.commands_received = 0
         self.awaited_ns = None            # lockstep: the stamp of the frame whose command is awaited
         self.other_frames = 0             # lockstep: commands stamped for another frame than the awaited one
-        self.commander = OneSource('joint commands')
+        self.commander = OneSource('joint commands', s['commander'])
         self.candidate = None             # lockstep: (tag, velocity) a same-named new commander sent for the awaited frame
         self.finished = False
         self.started = False

@@ -21,3 +21,54 @@ def small_2d():
     from contour_net.dataset import generate_dataset
     from contour_net.params import default_params
     return generate_dataset(2, 5, default_params(2), seed=5, workers=1)
+
+
+# -- a ROS domain of its own for every test, and no process left behind ------------------------------
+TEST_MARK = 'CONTOUR_NET_TEST'          # in the environment of everything a test starts
+LEFTOVER_WAIT_S = 10.0                  # a process a test stopped may still be on its way out
+
+
+def _processes_marked(mark: str) -> list:
+    """Pids whose environment (as exec'd) carries ``TEST_MARK=mark``: what this test started,
+    and what that started in turn."""
+    needle = f'{TEST_MARK}={mark}'.encode() + b'\0'
+    found = []
+    for entry in os.listdir('/proc'):
+        if not entry.isdigit() or int(entry) == os.getpid():
+            continue
+        try:
+            with open(f'/proc/{entry}/environ', 'rb') as handle:
+                environ = handle.read() + b'\0'
+            with open(f'/proc/{entry}/stat', 'rb') as handle:
+                zombie = handle.read().rsplit(b')', 1)[1].split()[0] == b'Z'
+        except OSError:
+            continue                     # gone meanwhile, or not ours to read
+        if not zombie and (b'\0' + needle in b'\0' + environ):
+            found.append(int(entry))
+    return found
+
+
+@pytest.fixture(autouse=True)
+def ros_domain(request, monkeypatch):
+    """Every test runs on a ROS domain no other test (of this run or another) holds, and fails if
+    it leaves a process running."""
+    import time
+
+    from contour_net.ros_domain import DomainLease
+    with DomainLease() as lease:
+        mark = f'{os.getpid()}-{lease.domain_id}-{time.monotonic_ns()}'
+        monkeypatch.setenv('ROS_DOMAIN_ID', str(lease.domain_id))
+        monkeypatch.setenv(TEST_MARK, mark)
+        yield lease.domain_id
+        deadline = time.monotonic() + LEFTOVER_WAIT_S
+        left = _processes_marked(mark)
+        while left and time.monotonic() < deadline:
+            time.sleep(0.1)
+            left = _processes_marked(mark)
+        for pid in left:
+            try:
+                os.kill(pid, 9)
+            except OSError:
+                pass
+        if left:
+            pytest.fail(f'{request.node.nodeid} left processes running (killed now): {left}', pytrace=False)

@@ -115,3 +115,43 @@ def test_recognizer_decides_at_the_contact_count_or_early_when_confident():
     assert final.label == 'y' and not final.early and final.confidence == pytest.approx(0.8)
     with pytest.raises(ValueError):
         Recognizer(_Fixed(0.5), contacts=5, min_contacts=6)
+
+
+def stamped_streams(streams):
+    """The events as cpg_node sends them now: each stamped with the first frame of its contact run."""
+    readings, events, offline = streams
+    steps = offline[0]
+    return readings, [(int(round(k * 0.02 * 1e9)), d) for k, d in zip(steps, events)], offline
+
+
+def test_stamped_events_pair_by_stamp_whatever_order_they_come_in(streams):
+    readings, events, offline = stamped_streams(streams)
+    scan = ContactScan(3, 0.02, contacts=35)
+    for stamp, derivative in reversed(events):                 # every event before any reading, backwards
+        scan.add_event(derivative, stamp)
+    for stamp, point, distance in readings:
+        scan.add_reading(stamp, point=point, distance=distance)
+    assert len(scan) == len(offline[0]) and scan.unpaired() == (0, 0)
+    assert_same(scan.dataset(('a', 'b', 'c')), expected_dataset(offline))
+
+
+@pytest.mark.parametrize('lost', ['event', 'readings'])
+def test_a_lost_message_leaves_its_contact_out_and_is_counted_not_paired_with_the_next(streams, lost):
+    readings, events, offline = stamped_streams(streams)
+    gone = 4                                                   # the fifth contact
+    gone_stamp = events[gone][0]
+    scan = ContactScan(3, 0.02, contacts=35)
+    for i, (stamp, derivative) in enumerate(events):
+        if not (lost == 'event' and i == gone):
+            scan.add_event(derivative, stamp)
+    # the readings of the fifth contact's whole run go missing (its start is what pairs)
+    next_start = events[gone + 1][0]
+    for stamp, point, distance in readings:
+        if not (lost == 'readings' and gone_stamp <= stamp < next_start):
+            scan.add_reading(stamp, point=point, distance=distance)
+    assert len(scan) == len(offline[0]) - 1
+    assert scan.unpaired() == ((1, 0) if lost == 'event' else (0, 1))
+    keep = np.array([i for i in range(len(offline[0])) if i != gone])
+    steps, points, derivatives, distances = offline
+    expected = single_scan(3, derivatives[keep], distances[keep], steps[keep], points[keep], ('a', 'b', 'c'), 35)
+    assert_same(scan.dataset(('a', 'b', 'c')), expected)     # every other contact with its own half

@@ -117,6 +117,43 @@ def test_lockstep_ros_run_equals_offline_core_run(ros, dims, seed, normal_phase,
     np.testing.assert_allclose(ros_path[1:][free], (ros_path[:-1] + params.dt * velocity[:-1])[free], atol=1e-12)
 
 
+def test_a_stray_cpg_node_and_stale_commands_cannot_step_the_simulator(ros, capfd):
+    """A second cpg_node (same name, another start phase) joins a running lock-step and answers
+    every frame too, and a publisher replays commands of an old frame, as a bag would: sim_node
+    takes only its own CPG's command for each frame, so the trace is still the core's."""
+    params, steps = default_params(3), 1500
+    sim, cpg, _, probe = lockstep_system(ros, 3, 3, steps, params.as_dict(), classifier=False)
+    assert ros.spin_until(lambda: len(probe.joint_states) > 100, timeout=60)
+    stray = ros.add(CpgNode, {'joint_names': ['j1', 'j2'], 'initial_phase': 1.0, 'contact_timeout': 30.0})
+    stale = JointState(name=['j1', 'j2'], velocity=[0.2, -0.2])          # stamped 0: frame 0's, long gone
+    for _ in range(20):
+        probe.command_pub.publish(stale)
+    assert ros.spin_until(lambda: len(probe.joint_states) == steps + 1, timeout=120)
+    ros.spin_for(0.2)                                        # nothing more may come
+    assert stray.commands_sent > 100                         # it did answer our frames
+    _, run = offline_run(3, 3, steps, params)
+    ros_path = np.array([m.position for m in probe.joint_states])
+    assert np.max(np.abs(ros_path - run.path[:, 0, :])) <= 1e-9
+    assert sim.commander.refused_count >= stray.commands_sent - 2    # all but one in flight at the end
+    assert sim.other_frames >= 20
+    assert sim.commander.bound.startswith('/cpg_node#') and sim.commander.bound == cpg.tag != stray.tag
+    warnings = [line for line in capfd.readouterr().err.splitlines() if 'refused a message from' in line]
+    assert len(warnings) == 1 and stray.tag in warnings[0] and 'publishers of /antenna/joint_commands' in warnings[0]
+
+
+def test_sim_node_waits_for_the_named_listener_not_for_any(ros):
+    """A recorder-like observer subscribed to every topic does not start the run; the CPG does."""
+    sim = ros.add(SimNode, {'dims': 3, 'seed': 0, 'max_steps': 50,
+                            'wait_for_subscribers': ['antenna/contact:cpg_node', 'antenna/joint_states:cpg_node']})
+    probe = ros.add_node(Probe(ros.context))                 # subscribes contact and joint states, publishes commands
+    assert ros.spin_until(lambda: sim.contact_pub.get_subscription_count() >= 1, timeout=10)
+    assert not ros.spin_until(lambda: probe.joint_states, timeout=1.0)   # bounded: the state that must last
+    assert not sim.started
+    ros.add(CpgNode, {'contact_timeout': 30.0})
+    assert ros.spin_until(lambda: len(probe.joint_states) == 51, timeout=60)
+    assert sim.started and not sim.other_frames
+
+
 def test_classifier_label_equals_offline_classifier_on_same_samples(ros):
     sim, cpg, cls, probe = lockstep_system(ros, 3, 3, 0)
     assert ros.spin_until(lambda: probe.labels and probe.confidences, timeout=120), 'no label published'

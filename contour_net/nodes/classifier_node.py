@@ -67,7 +67,7 @@ class ClassifierNode(Node):
         self.create_service(Trigger, '~/reset', self._on_reset)
         self.result = None
         self.dropped = 0
-        self.cpg = OneSource('oscillator events')
+        self.cpg = OneSource('oscillator events', s['event_source'])
         self.unpaired = (0, 0)           # (contacts without their event, events without their readings)
         early = (f', early from {s["min_contacts"]} at confidence {s["confidence_threshold"]:g}'
                  if s['confidence_threshold'] < 1.0 else '')

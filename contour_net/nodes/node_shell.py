@@ -167,14 +167,23 @@ def tag_node(tag: str) -> str:
     return tag.partition('#')[0]
 
 
-class OneSource:
-    """Takes a stream from one publisher instance: the first whose message is taken binds it; a
-    message from any other is refused and counted. A new instance of the *same node name* (a
-    respawned node) takes over once the bound one has been silent for ``takeover_s`` while it
-    speaks; a stray of the same name beside a live source never does, since the live one speaks."""
+def is_named(tag: str, name: str) -> bool:
+    """Whether the tag's node is ``name`` (a full name, or a plain one in any namespace; '' is any)."""
+    if not name:
+        return True
+    node = tag_node(tag)
+    return node == name if name.startswith('/') else node.rsplit('/', 1)[-1] == name
 
-    def __init__(self, what: str, takeover_s: float = 1.0):
-        self.what, self.takeover_s = what, takeover_s
+
+class OneSource:
+    """Takes a stream from one publisher instance: the first whose message is taken binds it (only
+    a node called ``name`` may, when one is given); a message from any other is refused and
+    counted. A new instance of the *same node name* (a respawned node) takes over once the bound
+    one has been silent for ``takeover_s`` while it speaks; a stray of the same name beside a
+    live source never does, since the live one speaks."""
+
+    def __init__(self, what: str, name: str = "", takeover_s: float = 2.0):
+        self.what, self.name, self.takeover_s = what, name, takeover_s
         self.bound = None
         self.bound_heard_s = 0.0
         self.refused = {}                  # tag -> messages refused from it
@@ -185,17 +194,20 @@ class OneSource:
         if tag == self.bound:
             self.bound_heard_s = now_s
             return True, None
-        if self.bound is None:
+        if self.bound is None and is_named(tag, self.name):
             self.bound, self.bound_heard_s = tag, now_s
             return True, None
-        if tag_node(tag) == tag_node(self.bound) and now_s - self.bound_heard_s > self.takeover_s:
+        if self.bound is not None and tag_node(tag) == tag_node(self.bound) and \
+                now_s - self.bound_heard_s > self.takeover_s:
             old, self.bound, self.bound_heard_s = self.bound, tag, now_s
             return True, (f'{self.what}: now from {tag or "an untagged publisher"} ({old or "untagged"} silent for '
                           f'more than {self.takeover_s:g} s: a respawned node)')
         first = tag not in self.refused
         self.refused[tag] = self.refused.get(tag, 0) + 1
-        return False, (f'{self.what}: refused a message from {tag or "an untagged publisher"}, a second source '
-                       f'beside {self.bound or "an untagged publisher"}' if first else None)
+        beside = (f'a second source beside {self.bound or "an untagged publisher"}' if self.bound is not None
+                  else f'not {self.name}')
+        return False, (f'{self.what}: refused a message from {tag or "an untagged publisher"}, {beside}'
+                       if first else None)
 
     @property
     def refused_count(self) -> int:

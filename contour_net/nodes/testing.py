@@ -9,8 +9,10 @@
         sim = ros.add(SimNode, {'seed': 3, 'max_steps': 500})
         assert ros.spin_until(lambda: sim.antenna.step_count >= 500, timeout=60)
 
-Each harness has a Context of its own, so tests do not share ROS state, and a ROS_DOMAIN_ID
-derived from the pid, so test runs side by side do not hear each other.
+Each harness has a Context of its own, so tests do not share ROS state, on the ROS domain of
+``unique_domain_id``: under this package's pytest every test gets a domain of its own
+(test/conftest.py leases one, contour_net.ros_domain), so tests and test runs side by side do not
+hear each other.
 """
 from __future__ import annotations
 
@@ -23,9 +25,10 @@ from rclpy.executors import SingleThreadedExecutor
 
 
 def unique_domain_id() -> int:
-    """A ROS_DOMAIN_ID for this test process (FastDDS accepts 0-232; 1-100 avoids the default 0
-    and keeps the ports low), different for test runs that run side by side."""
-    return 1 + os.getpid() % 100
+    """The ROS domain for this test: ROS_DOMAIN_ID where it is set (test/conftest.py sets a leased
+    one for every test), else one derived from the pid (1-100: not the default 0, low ports)."""
+    chosen = os.environ.get('ROS_DOMAIN_ID', '').strip()
+    return int(chosen) if chosen.isdigit() else 1 + os.getpid() % 100
 
 
 class RosHarness:
