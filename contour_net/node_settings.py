@@ -27,7 +27,7 @@ CPG_NODE_SETTINGS: tuple[ParamSpec, ...] = (
                           'maximum with Table 1, so it only acts on faults)'),
     ParamSpec('initial_phase', float, -math.pi, math.pi, low_inclusive=True, unit='rad', default=0.0,
               description='oscillator phase at start; 0 heads along +joint 1'),
-    ParamSpec('wait_for_subscribers', list, 1, 4, default=['antenna/joint_commands'],
+    ParamSpec('wait_for_subscribers', list, 1, 8, default=['antenna/joint_commands'],
               description='the first contact message is answered only once each of these topics has a '
                           'subscriber (add antenna/oscillator_event when a classifier must see every contact)'),
     ParamSpec('normal_wait', float, 0.0, 10.0, unit='s', default=0.05,

@@ -1,0 +1,125 @@
+"""One answer per seed: the demo's whole system (supervisor, recorder, classifier, CPG and
+simulator as processes) run several times for one seed beside two busy loops gives the same trace
+frame by frame, the same decision at the same contact, the same label and confidence — and once
+more with a stray cpg_node publishing on the same ROS domain beside it.
+
+The bags are read back with the mcap library's own reader (not contour_net.bag), and compared
+message by message: the simulator's topics byte for byte; commands and events, which carry the
+sending process's tag, by stamp and values.
+"""
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip('rclpy')
+from mcap.reader import make_reader  # noqa: E402
+from rclpy.serialization import deserialize_message  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+SEED = 11
+RUNS = 3
+BYTE_EQUAL = ('/antenna/joint_states', '/antenna/contact', '/antenna/contact_point', '/antenna/contact_distance')
+DECISION = ('/antenna/shape_label', '/antenna/shape_confidence', '/antenna/shape_contacts')
+TAGGED = ('/antenna/joint_commands', '/antenna/oscillator_event')
+
+
+@pytest.fixture(scope='module')
+def busy_cores():
+    """Two CPU-bound loops beside the runs, as on CI's loaded machine."""
+    loops = [subprocess.Popen([sys.executable, '-c', 'while True: pass']) for _ in range(2)]
+    yield
+    for loop in loops:
+        loop.kill()
+        loop.wait()
+
+
+def run_demo(out: Path, env: dict) -> dict:
+    proc = subprocess.run([sys.executable, '-m', 'contour_net', 'demo', '--seed', str(SEED), '--out-dir', str(out)],
+                          cwd=out.parent, env=env, capture_output=True, text=True, timeout=240)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    bag = Path(re.search(r'^bag:\s+(\S+)', proc.stdout, re.M).group(1))
+    return {'stdout': proc.stdout, 'bag': bag, **read_bag_with_mcap(bag)}
+
+
+def read_bag_with_mcap(bag: Path) -> dict:
+    topics = {}
+    for file in sorted(bag.glob('*.mcap')):
+        with open(file, 'rb') as handle:
+            for _, channel, message in make_reader(handle).iter_messages(log_time_order=False):
+                topics.setdefault(channel.topic, []).append(bytes(message.data))
+    tagged = {}
+    for topic in TAGGED:
+        msgs = [deserialize_message(data, JointState) for data in topics.get(topic, [])]
+        tagged[topic] = [(m.header.frame_id, m.header.stamp.sec, m.header.stamp.nanosec, tuple(m.velocity))
+                         for m in msgs]
+    return {'topics': topics, 'tagged': tagged}
+
+
+def decision(run: dict) -> tuple:
+    line = re.search(r'recognised:\s+(\w+), confidence ([\d.]+).*\n.*decided at contact (\d+) \((?:early, )?of 35, '
+                     r'([\d.]+) s of sim time\)', run['stdout'])
+    assert line, run['stdout'][-2000:]
+    return line.groups() + tuple(tuple(run['topics'].get(t, [])) for t in DECISION)
+
+
+def from_cpg_node(entries):
+    """Commands or events of the system's own cpg_node, without the tag (it names the process)."""
+    return [entry[1:] for entry in entries if entry[0].startswith('/cpg_node#')]
+
+
+def assert_same_run(first: dict, other: dict, what: str) -> None:
+    assert decision(other) == decision(first), what
+    steps = int(round(float(decision(first)[3]) / 0.02))
+    for topic in BYTE_EQUAL:
+        a, b = first['topics'][topic], other['topics'][topic]
+        common = min(len(a), len(b))
+        enough = steps if topic in ('/antenna/joint_states', '/antenna/contact') else int(decision(first)[2])
+        assert common >= enough, (what, topic, common, enough)     # up to the decision at least
+        assert a[:common] == b[:common], f'{what}: {topic} differs'
+    for topic in TAGGED:
+        a, b = from_cpg_node(first['tagged'][topic]), from_cpg_node(other['tagged'][topic])
+        common = min(len(a), len(b))
+        assert common >= (steps if topic == '/antenna/joint_commands' else 10) and a[:common] == b[:common], \
+            f'{what}: {topic} differs'
+
+
+def test_one_seed_gives_one_answer_every_run_and_beside_a_stray_cpg_node(tmp_path, busy_cores, ros_domain):
+    own_domains = {k: v for k, v in os.environ.items() if k != 'ROS_DOMAIN_ID'}     # demo leases its own
+    runs = [run_demo(tmp_path / f'run{i}', own_domains) for i in range(RUNS)]
+    for i, run in enumerate(runs):
+        assert 'a domain of its own' in run['stdout'].splitlines()[0], run['stdout'][:500]
+        assert 'refused' not in run['stdout']
+    for i, run in enumerate(runs[1:], 1):
+        assert_same_run(runs[0], run, f'run {i}')
+
+    # once more on a domain shared with a stray CPG (another name, so the supervisor lets the
+    # system start beside it), there before the system and answering every frame it hears
+    shared = {**os.environ, 'PYTHONUNBUFFERED': '1'}
+    stray = subprocess.Popen([sys.executable, '-m', 'contour_net.nodes.cpg_node', '--ros-args',
+                              '-r', '__node:=stray_cpg_node', '-p', 'initial_phase:=1.5', '-p', 'contact_timeout:=30.0'],
+                             env=shared, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        for line in stray.stdout:
+            if 'Contour-Net CPG' in line:
+                break
+        beside = run_demo(tmp_path / 'beside_a_stray', shared)
+    finally:
+        stray.send_signal(signal.SIGINT)
+        rest = stray.communicate(timeout=30)[0]
+    assert f'ROS domain {ros_domain} (from ROS_DOMAIN_ID' in beside['stdout'].splitlines()[0]
+    answered = int(re.search(r'stopped after \d+ steps, (\d+) commands', rest).group(1))
+    assert answered > 100                                      # it heard our frames and answered them
+    assert_same_run(runs[0], beside, 'beside a stray cpg_node')
+    sim_end = re.search(r'\[sim_node\].*stopped after \d+ steps; .*refused (\d+) joint commands from other sources '
+                        r'\(\d+ from (/stray_cpg_node#\S+)\)', beside['stdout'])
+    assert sim_end and int(sim_end.group(1)) > 100, beside['stdout'][-3000:]
+    assert re.search(r'\[classifier_node\].*refused \d+ oscillator events from other sources', beside['stdout'])
+    assert any(entry[0].startswith('/stray_cpg_node#') for entry in beside['tagged']['/antenna/joint_commands'])
