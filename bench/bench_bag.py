@@ -84,7 +84,7 @@ def system_at_1khz(workdir, seconds, domain):
                    '-p', 'wait_for_subscribers:=[antenna/joint_commands, antenna/oscillator_event]'),
              start('-m', 'sim_bridge.sim_node', '--ros-args', '-p', 'mode:=realtime', '-p', 'dt:=0.001',
                    '-p', 'seed:=3', '-p', f'max_steps:={int(seconds * 1000)}',
-                   '-p', 'wait_for_subscribers:=[antenna/contact, antenna/joint_states]')]
+                   '-p', 'wait_for_subscribers:=[antenna/contact, antenna/joint_states@contour_net_recorder]')]
     time.sleep(seconds + 8.0)       # start-up, then `seconds` of stepping at 1 kHz
     for proc in nodes:
         proc.send_signal(signal.SIGINT)

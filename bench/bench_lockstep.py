@@ -35,8 +35,8 @@ from contour_net.nodes.node_shell import OBSERVER_QOS  # noqa: E402
 from contour_net.nodes.testing import RosHarness  # noqa: E402
 from sim_bridge.sim_node import SimNode  # noqa: E402
 
-SIM_WAIT = ['antenna/contact', 'antenna/contact_point', 'antenna/joint_states']
-CPG_WAIT = ['antenna/joint_commands', 'antenna/oscillator_event']
+SIM_WAIT = ['antenna/contact@cpg_node', 'antenna/contact_point@classifier_node', 'antenna/joint_states@cpg_node']
+CPG_WAIT = ['antenna/joint_commands@sim_node', 'antenna/oscillator_event@classifier_node']
 
 
 class FrameClock(Node):

@@ -12,7 +12,7 @@ cpg_node:
     contact_timeout: 0.2            # 10 periods at 50 Hz without a contact message: stop the antenna
     max_joint_velocity: 0.5         # the joints' safe speed [rad/s]; Table 1 (3D) commands at most 0.25
     initial_phase: 0.0
-    wait_for_subscribers: [antenna/joint_commands, antenna/oscillator_event:classifier_node]
+    wait_for_subscribers: [antenna/joint_commands, antenna/oscillator_event@classifier_node]
     normal_wait: 0.01               # half a period at 50 Hz
     command_interface: joint_state  # ros2_control: Float64MultiArray to a JointGroupVelocityController (msg_docs)
     command_topic: velocity_controller/commands

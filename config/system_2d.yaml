@@ -18,7 +18,7 @@ nodes:
     module: sim_bridge.sim_node
     params_files: [sim_node_2d.yaml]
     parameters:
-      wait_for_subscribers: [antenna/contact:cpg_node, antenna/joint_states:cpg_node]
+      wait_for_subscribers: [antenna/contact@cpg_node, antenna/joint_states@cpg_node]
       commander: cpg_node
     after: [cpg_node]
     required: true

@@ -27,11 +27,11 @@ nodes:
     module: contour_net.nodes.cpg_node
     params_files: [contour_net_3d.yaml, cpg_node.yaml]
     parameters:
-      # hold the first step until the simulator and the classifier listen (topic:node waits for that
+      # hold the first step until the simulator and the classifier listen (topic@node waits for that
       # node, not for any subscriber: the recorder subscribes everything first), so the classifier
       # sees every contact
-      wait_for_subscribers: [antenna/joint_commands:sim_node, antenna/oscillator_event:classifier_node,
-                             antenna/joint_commands:recorder, antenna/oscillator_event:recorder]
+      wait_for_subscribers: [antenna/joint_commands@sim_node, antenna/oscillator_event@classifier_node,
+                             antenna/joint_commands@recorder, antenna/oscillator_event@recorder]
     after: [classifier_node]
     respawn: true
     respawn_delay: 1.0
@@ -42,10 +42,10 @@ nodes:
     parameters:
       # step 0 once the CPG (contact and the frame's stamp), the classifier (readings) and the
       # recorder (the bag holds the run from step 0, every topic) listen
-      wait_for_subscribers: [antenna/contact:cpg_node, antenna/joint_states:cpg_node, antenna/contact_point:classifier_node,
-                             antenna/contact_distance:classifier_node, antenna/joint_states:recorder,
-                             antenna/contact:recorder, antenna/contact_point:recorder,
-                             antenna/contact_distance:recorder, antenna/contact_normal:recorder]
+      wait_for_subscribers: [antenna/contact@cpg_node, antenna/joint_states@cpg_node, antenna/contact_point@classifier_node,
+                             antenna/contact_distance@classifier_node, antenna/joint_states@recorder,
+                             antenna/contact@recorder, antenna/contact_point@recorder,
+                             antenna/contact_distance@recorder, antenna/contact_normal@recorder]
       commander: cpg_node           # lock-step takes commands from this node only
     after: [cpg_node]
     required: true

@@ -7,7 +7,7 @@ steps ``antenna/contact_point``, ``antenna/contact_distance`` (3D) and
 ``antenna/contact_normal``, and last ``antenna/contact``.
 
 Both modes publish step 0 once every entry of ``wait_for_subscribers`` is heard (``topic``: any
-subscriber; ``topic:node``: that node, with every subscriber the graph lists matched) and, in
+subscriber; ``topic@node``: that node, with every subscriber the graph lists matched) and, in
 lockstep, once a publisher of joint commands is matched.
 Modes: ``lockstep`` then takes exactly one command per step (step k+1 waits for the command of step
 k): the command stamped with the awaited frame's stamp, from the commander that answered first (its
@@ -243,21 +243,23 @@ class SimNode(Node):
                 self._advance(velocity)
                 return
         # Step 0 can go out while a subscriber's match is still under way (a recorder's
-        # subscription can complete the counts first); it is re-sent sooner than a lost step.
+        # subscription can complete the counts first), and a respawned cpg_node never saw the
+        # frame out: both are sent it again sooner than a frame whose command is merely late.
+        # Sending a frame again is safe: cpg_node answers each frame (stamp) once.
         first = self.antenna.step_count == 0 and not self.commands_received
-        limit = min(FIRST_FRAME_RESEND_S, self.settings['lockstep_timeout']) if first else self.settings['lockstep_timeout']
-        if waited > limit and self.new_listener:
-            # A new contact subscriber (e.g. a respawned cpg_node) never saw this frame, and no
-            # command came for it: send it again. Without a new subscriber a re-send could make a
-            # slow CPG step twice, so then sim_node only warns.
-            log = self.get_logger().info if first else self.get_logger().warning
-            log(f'lockstep: re-sending step {self.antenna.step_count} to a subscriber that matched after it '
-                f'went out ({waited:.1f} s without a command)')
+        quick = first or self.new_listener
+        limit = min(FIRST_FRAME_RESEND_S, self.settings['lockstep_timeout']) if quick else self.settings['lockstep_timeout']
+        if waited > limit:
+            why = ('a subscriber matched after it went out' if self.new_listener
+                   else 'no command came for it; is cpg_node running?')
+            line = f'lockstep: sending step {self.antenna.step_count} again ({why}; {waited:.1f} s without a command)'
+            if first:
+                self.get_logger().info(line)
+            elif quick:
+                self.get_logger().warning(line)
+            else:              # rclpy wants one call site per throttle setting
+                self.get_logger().warning(line, throttle_duration_sec=max(WARN_EVERY_S, self.settings['lockstep_timeout']))
             self._publish_frame()
-        elif waited > self.settings['lockstep_timeout']:
-            self.get_logger().warning(f'lockstep: no joint command for step {self.antenna.step_count} '
-                                      f'after {waited:.1f} s; is cpg_node running?',
-                                      throttle_duration_sec=max(WARN_EVERY_S, self.settings['lockstep_timeout']))
 
     def destroy_node(self):
         counts = [f'{self.commands_received} commands received']

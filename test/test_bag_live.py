@@ -63,10 +63,10 @@ def test_a_live_run_recorded_is_read_back_byte_exact_by_another_reader(tmp_path,
     recorder = start_recorder(tmp_path / 'live', '--topics', '/antenna/contact', '/antenna/joint_commands',
                               '/antenna/joint_states', '--flush-interval', '0.2', env=env)
     try:
-        # joint_states has no subscriber but the recorder: sim_node starts once the recorder listens
+        # joint_states@the recorder: cpg_node subscribes joint_states too, so the entry names the recorder
         cpg = harness.add(CpgNode, {'contact_timeout': 30.0})
         sim = harness.add(SimNode, {'seed': 3, 'max_steps': steps,
-                                    'wait_for_subscribers': ['antenna/contact', 'antenna/joint_states']})
+                                    'wait_for_subscribers': ['antenna/contact', 'antenna/joint_states@contour_net_recorder']})
         assert harness.spin_until(lambda: sim.finished or sim.antenna.step_count >= steps, timeout=120)
         # lock-step: one command answers each of the steps + 1 frames; the probe has them all
         assert harness.spin_until(lambda: len(raw['/antenna/contact']) == cpg.commands_sent == steps + 1

@@ -134,17 +134,20 @@ def test_a_stray_cpg_node_and_stale_commands_cannot_step_the_simulator(ros, capf
     _, run = offline_run(3, 3, steps, params)
     ros_path = np.array([m.position for m in probe.joint_states])
     assert np.max(np.abs(ros_path - run.path[:, 0, :])) <= 1e-9
-    assert sim.commander.refused_count >= stray.commands_sent - 2    # all but one in flight at the end
-    assert sim.other_frames >= 20
+    # each stray command was dropped: refused while its frame was awaited, or for another frame
+    # once ours had stepped the simulator (which comes first is the executor's choice)
+    assert sim.commander.refused_count + sim.other_frames >= (stray.commands_sent - 2) + 20
+    assert sim.commands_received - sim.commander.refused_count - sim.other_frames == steps + 1  # ours: one a frame
     assert sim.commander.bound.startswith('/cpg_node#') and sim.commander.bound == cpg.tag != stray.tag
     warnings = [line for line in capfd.readouterr().err.splitlines() if 'refused a message from' in line]
-    assert len(warnings) == 1 and stray.tag in warnings[0] and 'publishers of /antenna/joint_commands' in warnings[0]
+    assert len(warnings) == (1 if sim.commander.refused_count else 0)
+    assert all(stray.tag in line and 'publishers of /antenna/joint_commands' in line for line in warnings)
 
 
 def test_sim_node_waits_for_the_named_listener_not_for_any(ros):
     """A recorder-like observer subscribed to every topic does not start the run; the CPG does."""
     sim = ros.add(SimNode, {'dims': 3, 'seed': 0, 'max_steps': 50,
-                            'wait_for_subscribers': ['antenna/contact:cpg_node', 'antenna/joint_states:cpg_node']})
+                            'wait_for_subscribers': ['antenna/contact@cpg_node', 'antenna/joint_states@cpg_node']})
     probe = ros.add_node(Probe(ros.context))                 # subscribes contact and joint states, publishes commands
     assert ros.spin_until(lambda: sim.contact_pub.get_subscription_count() >= 1, timeout=10)
     assert not ros.spin_until(lambda: probe.joint_states, timeout=1.0)   # bounded: the state that must last

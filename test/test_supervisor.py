@@ -56,7 +56,7 @@ def write_system(tmp_path, cpg_extra=(), sim_extra=(), name='system.yaml'):
         '    parameters:',
         '      seed: 3',
         '      lockstep_timeout: 0.5',
-        '      wait_for_subscribers: [antenna/contact, antenna/joint_states]',
+        '      wait_for_subscribers: [antenna/contact@cpg_node, antenna/joint_states@cpg_node]',
         '    after: [cpg_node]',
         *[f'    {line}' for line in sim_extra],
     ]

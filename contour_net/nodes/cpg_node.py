@@ -83,6 +83,7 @@ class CpgNode(Node):
         self.answered_ns = None          # the frame the last step answered
         self.step_ns = None              # the frame the step under way answers (a pending one's too)
         self.repeated_frames = 0         # contacts of a frame answered already (sent again), not stepped
+        self.unstamped_contact = None    # a contact held until the first joint state brings its frame's stamp
         self.held_contact = None         # the first contact message, held until the outputs are matched
         self.hold_timer = None
         self.normal = None               # (2,) latest usable normal of the current contact
@@ -137,6 +138,9 @@ class CpgNode(Node):
 
     def _on_joint_state(self, raw: bytes) -> None:
         self.frame_ns = cdr_stamp_ns(raw)
+        if self.unstamped_contact is not None:     # the contact that came first (a new subscription)
+            msg, self.unstamped_contact = self.unstamped_contact, None
+            self._on_contact(msg)
 
     def _outputs_matched(self) -> bool:
         return not waiting_for(self, self.waited_for)
@@ -170,6 +174,9 @@ class CpgNode(Node):
         contact = bool(msg.data)
         if self.settings['step_mode'] == 'timer':
             self.latest_contact = contact
+            return
+        if self.frame_ns is None and self.joint_sub.get_publisher_count() > 0:
+            self.unstamped_contact = msg  # joint states are published but the first is not in yet
             return
         if self.pending_event:           # the next step came before the normal: forward 180 degrees
             self._finish_pending()

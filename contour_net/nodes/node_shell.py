@@ -223,8 +223,9 @@ class OneSource:
 # -- readiness -------------------------------------------------------------------------------------
 
 def split_wait_entry(entry: str) -> tuple[str, str]:
-    """'topic' or 'topic:node' (a ROS name holds no ':'): the topic and the node awaited ('' for any)."""
-    topic, _, node = entry.partition(':')
+    """'topic' or 'topic@node' (a ROS name holds no '@'; a ':' there would break rcl's params-file
+    parser): the topic and the node awaited ('' for any)."""
+    topic, _, node = entry.partition('@')
     return topic, node
 
 

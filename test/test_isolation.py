@@ -1,0 +1,96 @@
+"""Systems that cannot hear each other by accident: domain leases, the system file's domain, the
+supervisor's refusal to share a domain with another system's nodes, and the suite's own check
+that a test leaves no process running."""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+from contour_net.ros_domain import DomainLease
+from contour_net.system_file import SystemFileError, load_system
+
+from conftest import TEST_MARK, _processes_marked
+
+HOLD = textwrap.dedent('''
+    import sys
+    from contour_net.ros_domain import DomainLease
+    lease = DomainLease(range(int(sys.argv[1]), int(sys.argv[1]) + 1))
+    print(lease.domain_id, flush=True)
+    sys.stdin.read()
+''')
+
+
+def test_a_leased_domain_is_no_other_leases_until_its_holder_dies(ros_domain):
+    with DomainLease() as first, DomainLease() as second:
+        assert len({ros_domain, first.domain_id, second.domain_id}) == 3      # the test's own is leased too
+        wanted = first.domain_id
+    # another process takes that id; while it lives nobody else gets it, not even this process
+    holder = subprocess.Popen([sys.executable, '-c', HOLD, str(wanted)], stdin=subprocess.PIPE,
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == str(wanted)
+        with pytest.raises(RuntimeError, match='every ROS domain id'):
+            DomainLease(range(wanted, wanted + 1))
+    finally:
+        holder.kill()                                       # no clean release: the kernel drops the lock
+        holder.wait()
+    with DomainLease(range(wanted, wanted + 1)) as again:
+        assert again.domain_id == wanted
+
+
+def test_the_suites_leftover_check_sees_what_a_test_started_and_its_children():
+    mark = os.environ[TEST_MARK]
+    shell = subprocess.Popen(['sh', '-c', 'sleep 60 & echo $!; wait'], stdout=subprocess.PIPE, text=True)
+    unmarked = subprocess.Popen(['sleep', '60'], env={k: v for k, v in os.environ.items() if k != TEST_MARK})
+    try:
+        sleeper = int(shell.stdout.readline())
+        assert set(_processes_marked(mark)) == {shell.pid, sleeper}     # not this process, not the unmarked one
+    finally:
+        os.kill(sleeper, signal.SIGKILL)
+        unmarked.kill()
+        shell.wait()
+        unmarked.wait()
+    assert _processes_marked(mark) == []
+
+
+@pytest.mark.parametrize('value, expected', [('own', 'own'), ('17', 17), (None, None)])
+def test_a_system_file_may_name_its_domain(tmp_path, value, expected):
+    path = tmp_path / 'system.yaml'
+    domain = f'  domain_id: {value}\n' if value is not None else ''
+    path.write_text(f'system:\n  name: s\n{domain}nodes:\n  - name: a\n    module: contour_net.nodes.cpg_node\n')
+    assert load_system(path).domain_id == expected
+
+
+@pytest.mark.parametrize('value', ['233', '-1', 'mine', 'true'])
+def test_a_bad_domain_is_refused_with_file_and_line(tmp_path, value):
+    path = tmp_path / 'system.yaml'
+    path.write_text(f'system:\n  name: s\n  domain_id: {value}\nnodes:\n  - name: a\n    module: contour_net.nodes.cpg_node\n')
+    with pytest.raises(SystemFileError, match=rf'{path}:3: system: domain_id must be a ROS domain id 0-232'):
+        load_system(path)
+
+
+def test_the_supervisor_will_not_start_nodes_another_system_runs_on_a_shared_domain(tmp_path, ros_domain):
+    env = {**os.environ, 'PYTHONUNBUFFERED': '1'}
+    other = subprocess.Popen([sys.executable, '-m', 'contour_net.nodes.cpg_node'], env=env,
+                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        for line in other.stdout:
+            if 'Contour-Net CPG' in line:
+                break
+        system = tmp_path / 'system.yaml'
+        system.write_text('system:\n  name: second\n  log_dir: logs\nnodes:\n'
+                          '  - name: cpg_node\n    module: contour_net.nodes.cpg_node\n')
+        proc = subprocess.run([sys.executable, '-m', 'contour_net', 'up', str(system)], cwd=tmp_path, env=env,
+                              capture_output=True, text=True, timeout=60)
+        assert proc.returncode == 2, proc.stdout + proc.stderr
+        said = proc.stdout + proc.stderr
+        assert f'ROS domain {ros_domain} (from ROS_DOMAIN_ID' in said and 'already runs /cpg_node' in said
+        assert 'started cpg_node' not in said
+    finally:
+        other.send_signal(signal.SIGINT)
+        other.communicate(timeout=30)
