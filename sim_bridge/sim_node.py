@@ -237,8 +237,8 @@ class SimNode(Node):
         if self.candidate is not None:
             # a new instance of the commander's name answered this frame; the bound one may be gone
             tag, velocity = self.candidate
-            taken, line = self.commander.accepts(tag)
-            if taken:
+            line = self.commander.take_over(tag)
+            if line:
                 self.get_logger().warning(line)
                 self._advance(velocity)
                 return

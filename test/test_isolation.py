@@ -94,3 +94,21 @@ def test_the_supervisor_will_not_start_nodes_another_system_runs_on_a_shared_dom
     finally:
         other.send_signal(signal.SIGINT)
         other.communicate(timeout=30)
+
+
+def test_one_source_binds_the_first_refuses_the_rest_and_lets_only_a_respawn_take_over():
+    from contour_net.nodes.node_shell import OneSource
+    source = OneSource('commands', name='cpg_node', takeover_s=2.0)
+    assert source.accepts('/stray#1.aa', now_s=0.0) == (False, 'commands: refused a message from /stray#1.aa, not cpg_node')
+    assert source.accepts('/cpg_node#1.bb', now_s=0.1) == (True, None)          # the first of that name binds
+    for t in (0.2, 0.3, 2.2, 4.0):                       # a second instance beside the live one, ever
+        assert source.accepts('/cpg_node#2.cc', now_s=t)[0] is False
+        assert source.accepts('/cpg_node#1.bb', now_s=t) == (True, None)
+    assert source.refused == {'/stray#1.aa': 1, '/cpg_node#2.cc': 4}
+    # the bound one falls silent: a new instance of its name takes over after 2 s, a stranger never
+    assert source.accepts('/cpg_node#3.dd', now_s=5.9)[0] is False
+    assert source.accepts('/other#4.ee', now_s=6.0)[0] is False
+    taken, line = source.accepts('/cpg_node#3.dd', now_s=6.1)
+    assert taken and 'now from /cpg_node#3.dd (/cpg_node#1.bb silent for more than 2 s' in line
+    assert source.accepts('/cpg_node#1.bb', now_s=6.2)[0] is False               # the old one is out now
+    assert source.take_over('/cpg_node#5.ff', now_s=6.3) is None and source.refused_count == 8

@@ -197,17 +197,25 @@ class OneSource:
         if self.bound is None and is_named(tag, self.name):
             self.bound, self.bound_heard_s = tag, now_s
             return True, None
-        if self.bound is not None and tag_node(tag) == tag_node(self.bound) and \
-                now_s - self.bound_heard_s > self.takeover_s:
-            old, self.bound, self.bound_heard_s = self.bound, tag, now_s
-            return True, (f'{self.what}: now from {tag or "an untagged publisher"} ({old or "untagged"} silent for '
-                          f'more than {self.takeover_s:g} s: a respawned node)')
+        line = self.take_over(tag, now_s)
+        if line:
+            return True, line
         first = tag not in self.refused
         self.refused[tag] = self.refused.get(tag, 0) + 1
         beside = (f'a second source beside {self.bound or "an untagged publisher"}' if self.bound is not None
                   else f'not {self.name}')
         return False, (f'{self.what}: refused a message from {tag or "an untagged publisher"}, {beside}'
                        if first else None)
+
+    def take_over(self, tag: str, now_s: float | None = None) -> str | None:
+        """Bind ``tag`` if it is a new instance of the bound node's name and the bound one has been
+        silent for ``takeover_s`` (a respawned node); the line to log, or None (nothing counted)."""
+        now_s = time.monotonic() if now_s is None else now_s
+        if self.bound is None or tag_node(tag) != tag_node(self.bound) or now_s - self.bound_heard_s <= self.takeover_s:
+            return None
+        old, self.bound, self.bound_heard_s = self.bound, tag, now_s
+        return (f'{self.what}: now from {tag or "an untagged publisher"} ({old or "untagged"} silent for more than '
+                f'{self.takeover_s:g} s: a respawned node)')
 
     @property
     def refused_count(self) -> int:
