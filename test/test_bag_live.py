@@ -321,3 +321,72 @@ def test_the_recorder_writes_its_whole_backlog_when_stopped(tmp_path, env):
         harness.close()
     kept = [int(m.data[8:].split(b'\x00')[0]) for m in read_bag(tmp_path / 'burst')]
     assert kept == list(range(count)), f'{len(kept)} of {count} in the bag; {out}'
+
+
+def numbers_in_bag(bag) -> dict:
+    """Per topic, the UInt32 values the bag holds, read with mcap's own reader."""
+    import struct
+    found = {}
+    for file in sorted(bag.glob('*.mcap')):
+        with open(file, 'rb') as handle:
+            for _, channel, message in make_reader(handle).iter_messages(log_time_order=False):
+                found.setdefault(channel.topic, []).append(struct.unpack_from('<I', message.data, 4)[0])
+    return found
+
+
+def test_the_recorder_counts_what_it_received_wrote_and_lost_as_a_second_reader_finds(tmp_path, env):
+    """Three publishers flat out: whether or not the recorder keeps up, its counts in metadata.yaml
+    and `bag info` are what mcap's reader finds in the bag and missing from 0 .. N-1."""
+    import yaml
+    from std_msgs.msg import UInt32
+
+    from contour_net.bag.info import bag_info, format_info
+    topics, count = ['/numbered_0', '/numbered_1', '/numbered_2'], 20000
+    harness = RosHarness()
+    node = Node('numberer', context=harness.context)
+    publishers = [node.create_publisher(UInt32, t, 10) for t in topics]
+    harness.add_node(node)
+    recorder = start_recorder(tmp_path / 'numbers', '--topics', *topics, env=env)
+    try:
+        assert harness.spin_until(lambda: all(p.get_subscription_count() for p in publishers), timeout=30)
+        for k in range(count):
+            for publisher in publishers:
+                publisher.publish(UInt32(data=k))
+        for publisher in publishers:
+            publisher.wait_for_all_acked(Duration(seconds=30))
+        said = stop_recording(recorder)
+    finally:
+        harness.close()
+    found = numbers_in_bag(tmp_path / 'numbers')
+    counts = yaml.safe_load((tmp_path / 'numbers' / 'metadata.yaml').read_text())['contour_net_recording']['topics']
+    for topic in topics:
+        values = found[topic]
+        assert values == sorted(set(values))                      # each once, in order
+        missing = values[-1] + 1 - values[0] - len(values)        # what a reader of the bag finds missing
+        assert counts[topic]['received'] == counts[topic]['written'] == len(values)
+        assert counts[topic]['sequence_counted'] and counts[topic]['lost'] == missing, (topic, counts[topic], missing)
+    total_lost = sum(counts[t]['lost'] for t in topics)
+    assert (f'{total_lost} lost' if total_lost else 'none known lost') in said
+    text = format_info(bag_info(tmp_path / 'numbers'))
+    assert f'Lost:              {total_lost} messages' in text
+    assert f'Topic: /numbered_0 | Received: {len(found["/numbered_0"])} | Written: {len(found["/numbered_0"])}' in text
+    kept = sum(len(v) for v in found.values())
+    print(f'{3 * count} published flat out: {kept} in the bag, {total_lost} lost between and counted, '
+          f'{3 * count - kept - total_lost} after the last one the recorder got')
+
+
+def test_sequence_gaps_count_losses_only_while_one_publisher_numbers_the_topic():
+    from contour_net.bag.record import TopicCounts
+    counts = TopicCounts()
+    for sequence in (1, 2, 5, 6, 9):                   # 3, 4, 7, 8 never came
+        counts.saw(sequence)
+    assert counts.sequence_gaps == 4 and counts.lost == 4
+    counts.saw(1)                                       # a respawned publisher starts again: no loss
+    counts.saw(2)
+    assert counts.lost == 4
+    counts.lost_events = 10
+    counts.publishers(2)                                # a second publisher: gaps mean nothing now
+    counts.saw(7)
+    assert counts.sequence_gaps == 4 and not counts.sequence_counted and counts.lost == 10
+    counts.publishers(1)                                # and the count stays the middleware's
+    assert counts.lost == 10

@@ -4,7 +4,9 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from .storage import BagError, ReadReport, bag_files, read_file, recover
+import yaml
+
+from .storage import RECORDING_KEY, BagError, ReadReport, bag_files, read_file, recover
 
 
 def bag_info(path) -> dict:
@@ -23,7 +25,22 @@ def bag_info(path) -> dict:
     for entry in topics.values():
         entry['rate_hz'] = entry['count'] / duration if duration > 0 else 0.0
     return {'path': str(path), 'files': [str(f) for f in files], 'size_bytes': sum(f.stat().st_size for f in files),
-            'messages': count, 'start_ns': start, 'end_ns': end, 'duration_s': duration, 'topics': topics}
+            'messages': count, 'start_ns': start, 'end_ns': end, 'duration_s': duration, 'topics': topics,
+            'recording': recording_counts(path)}
+
+
+def recording_counts(path) -> dict | None:
+    """What the recorder counted per topic (received, written, lost), from metadata.yaml; None for a
+    bag without them (another recorder's, or a single .mcap file)."""
+    metadata = Path(path) / 'metadata.yaml'
+    if not metadata.is_file():
+        return None
+    try:
+        document = yaml.safe_load(metadata.read_text()) or {}
+    except yaml.YAMLError as exc:
+        raise BagError(f'{metadata}: not valid YAML: {exc}') from None
+    counts = document.get(RECORDING_KEY) if isinstance(document, dict) else None
+    return counts.get('topics') if isinstance(counts, dict) else None
 
 
 def format_info(info: dict) -> str:
@@ -42,6 +59,15 @@ def format_info(info: dict) -> str:
     for name, entry in sorted(info['topics'].items()):
         lines.append(f'  Topic: {name} | Type: {entry["type"]} | Count: {entry["count"]} | '
                      f'Rate: {entry["rate_hz"]:.1f} Hz | Serialization Format: cdr')
+    recording = info.get('recording')
+    if recording is not None:
+        lines.append('Recording (what the recorder counted):')
+        for name, counts in sorted(recording.items()):
+            how = 'sequence gaps' if counts.get('sequence_counted') else 'middleware events'
+            lines.append(f'  Topic: {name} | Received: {counts.get("received")} | Written: {counts.get("written")} | '
+                         f'Lost: {counts.get("lost")} ({how})')
+        lost = sum(c.get('lost', 0) for c in recording.values())
+        lines.append(f'Lost:              {lost} messages{" (the bag is incomplete)" if lost else ""}')
     return '\n'.join(lines)
 
 

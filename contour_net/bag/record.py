@@ -5,6 +5,19 @@ subscribed raw (the CDR bytes are written as received, never deserialised) with 
 publishers offer (``qos.recording_qos``), and written with the receive time as log time and
 the publisher's source time as publish time. SIGINT or SIGTERM stop the recorder cleanly:
 the open file is finished (chunk, summary, metadata record) and metadata.yaml written.
+
+Keeping up: rclpy's executor costs ~90 µs a callback, which caps a recorder at ~10 000 messages
+a second. So a topic's callback, once woken, takes every message already waiting for it
+straight from its subscription (``TopicCounts.drain``) before it returns: one wake-up a batch.
+
+Counting what it lost (rosbag2 makes no promise here): per topic, messages received and written,
+and lost ones where they can be known: gaps in the publisher's sequence numbers while the topic
+has a single publisher (two writers' sequences interleave) — exactly what a reader of the bag finds
+missing between the messages it holds — and rmw's lost-message event, which is the count where
+the sequence cannot be used (ones lost before the first or after the last message received only
+the middleware may know of). The
+counts go to metadata.yaml under ``contour_net_recording`` (rosbag2's readers read only
+``rosbag2_bagfile_information``), to ``bag info``, and to a warning while recording.
 """
 from __future__ import annotations
 
@@ -20,6 +33,47 @@ from .storage import BagError, BagWriter, TopicInfo
 
 ALWAYS_EXCLUDED = ('/rosout', '/parameter_events')
 DRAIN_S = 3.0       # at most this long to write what had arrived (a supervisor waits 5 s, then SIGTERM)
+BATCH = 1000        # at most this many messages taken in one callback, so timers and other topics get turns
+WARN_EVERY_S = 2.0
+
+
+class TopicCounts:
+    """What one topic's subscription received, wrote and (where it can be known) lost."""
+
+    def __init__(self):
+        self.received = self.written = 0
+        self.lost_events = 0            # rmw's lost-message event (the middleware says it dropped them)
+        self.sequence_gaps = 0          # numbers a single publisher sent that never came
+        self.single_publisher = True    # gaps are only counted while the topic has one publisher
+        self.sequence_counted = True    # ... and they are the loss only if it had one all along
+        self.last_sequence = None
+
+    def publishers(self, count: int) -> None:
+        self.single_publisher = count <= 1
+        self.sequence_counted = self.sequence_counted and self.single_publisher
+
+    def saw(self, sequence) -> int:
+        """Note a message's publication sequence number; returns how many it shows were lost."""
+        if not sequence:                # 0 or None: the middleware does not number its messages
+            return 0
+        gap = 0
+        if self.last_sequence is not None and sequence > self.last_sequence + 1 and self.single_publisher:
+            gap = sequence - self.last_sequence - 1
+            self.sequence_gaps += gap
+        self.last_sequence = sequence   # lower: a new publisher (respawned), counted from here
+        return gap
+
+    @property
+    def lost(self) -> int:
+        """Both counts see the same losses: the sequence's gaps are exact (the bag's own numbers
+        bear them out, bench/bench_recorder_loss.py) where one publisher numbered the topic
+        throughout; the middleware's event count stands in where not."""
+        return self.sequence_gaps if self.sequence_counted else self.lost_events
+
+    def as_dict(self) -> dict:
+        return {'received': self.received, 'written': self.written, 'lost': self.lost,
+                'lost_by_sequence': self.sequence_gaps, 'lost_by_event': self.lost_events,
+                'sequence_counted': self.sequence_counted}
 
 
 class TopicFilter:
@@ -45,6 +99,7 @@ class TopicFilter:
 
 
 def make_recorder_node(context, writer: BagWriter, select: TopicFilter, discovery_period: float = 0.1):
+    from rclpy.event_handler import SubscriptionEventCallbacks
     from rclpy.node import Node
 
     class Recorder(Node):
@@ -54,15 +109,23 @@ def make_recorder_node(context, writer: BagWriter, select: TopicFilter, discover
             super().__init__('contour_net_recorder', context=context, start_parameter_services=False)
             self.writer = writer
             self.subscriptions_by_topic = {}
+            self.counts = {}                  # topic -> TopicCounts
             self.skipped = set()
             self.received = 0
             self.lock = threading.Lock()
+            self.writer.recording_counts = self.count_table
             self.create_timer(discovery_period, self.discover)
             self.create_timer(max(0.01, writer.flush_interval / 4), self.flush)
             self.discover()
 
+        def count_table(self) -> dict:
+            return {name: counts.as_dict() for name, counts in sorted(self.counts.items())}
+
         def discover(self):
             for name, types in self.get_topic_names_and_types():
+                if name in self.counts:
+                    # gaps in the sequence mean losses only while one publisher numbers them
+                    self.counts[name].publishers(self.count_publishers(name))
                 if name in self.subscriptions_by_topic or name in self.skipped or not select(name):
                     continue
                 publishers = self.get_publishers_info_by_topic(name)
@@ -79,17 +142,43 @@ def make_recorder_node(context, writer: BagWriter, select: TopicFilter, discover
                 offered = profiles_to_yaml([p.qos_profile for p in publishers])
                 with self.lock:
                     self.writer.add_topic(TopicInfo(name, type_name, offered))
-                self.subscriptions_by_topic[name] = self.create_subscription(
-                    msg_class, name, self._callback_for(name), recording_qos(parse_profiles(offered)), raw=True)
+                counts = self.counts[name] = TopicCounts()
+                counts.publishers(len(publishers))
+                events = SubscriptionEventCallbacks(message_lost=lambda status, c=counts, n=name: self._lost(c, n, status))
+                subscription = self.create_subscription(msg_class, name, lambda *_: None,
+                                                        recording_qos(parse_profiles(offered)), raw=True,
+                                                        event_callbacks=events)
+                subscription.callback = self._callback_for(name, subscription, counts)
+                self.subscriptions_by_topic[name] = subscription
                 self.get_logger().info(f'recording {name} ({type_name})')
 
-        def _callback_for(self, name):
+        def _lost(self, counts, name, status):
+            counts.lost_events += status.total_count_change
+            self.get_logger().warning(f'{name}: the middleware reports {status.total_count_change} messages lost '
+                                      f'({counts.lost} so far)', throttle_duration_sec=WARN_EVERY_S)
+
+        def _callback_for(self, name, subscription, counts):
             def on_message(data, info):
-                received = info.get('received_timestamp') or time.time_ns()
-                with self.lock:
-                    self.writer.write(name, data, received, info.get('source_timestamp') or received)
-                self.received += 1
+                self._write(name, counts, data, info)
+                # the executor woke for one; take the others already waiting without a wake-up each
+                for _ in range(BATCH):
+                    taken = subscription.handle.take_message(subscription.msg_type, True)
+                    if taken is None:
+                        break
+                    self._write(name, counts, *taken)
             return on_message
+
+        def _write(self, name, counts, data, info):
+            received = info.get('received_timestamp') or time.time_ns()
+            counts.received += 1
+            with self.lock:
+                self.writer.write(name, data, received, info.get('source_timestamp') or received)
+            counts.written += 1
+            self.received += 1
+            if counts.saw(info.get('publication_sequence_number')):
+                self.get_logger().warning(f'{name}: {counts.lost} messages lost so far (gaps in the publisher\'s '
+                                          'sequence numbers): the recorder does not keep up',
+                                          throttle_duration_sec=WARN_EVERY_S)
 
         def flush(self):
             with self.lock:
@@ -137,8 +226,10 @@ def record(output, select: TopicFilter, compression='zstd', max_bag_size=0, max_
             rclpy.try_shutdown(context=context)
             with node.lock:
                 path = writer.close()
+    counts = node.count_table()
     return {'bag': str(path), 'messages': node.received, 'topics': sorted(writer.topics),
-            'files': [f.path for f in writer.files]}
+            'files': [f.path for f in writer.files], 'lost': sum(c['lost'] for c in counts.values()),
+            'counts': counts}
 
 
 def main_record(args) -> int:
@@ -155,6 +246,7 @@ def main_record(args) -> int:
     except BagError as exc:
         print(f'contour-net bag record: {exc}', file=sys.stderr)
         return 2
+    lost = f'; {summary["lost"]} lost (contour-net bag info)' if summary['lost'] else '; none known lost'
     print(f'recorded {summary["messages"]} messages on {len(summary["topics"])} topics into {summary["bag"]} '
-          f'({", ".join(summary["files"]) or "no file: nothing arrived"})', flush=True)
+          f'({", ".join(summary["files"]) or "no file: nothing arrived"}){lost}', flush=True)
     return 0

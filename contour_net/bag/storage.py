@@ -87,6 +87,7 @@ class BagWriter:
         self.definitions = definitions                # callable type -> ros2msg text
         self.topics: dict[str, TopicInfo] = {}
         self.files: list[_FileStats] = []
+        self.recording_counts = None      # callable -> {topic: counts}: a recorder's, for metadata.yaml
         self._writer = None
         self._closed = False
 
@@ -165,7 +166,8 @@ class BagWriter:
             return self.directory
         if self._writer is not None:
             self._close_file()
-        write_metadata(self.directory, self._information(self.files))
+        counts = self.recording_counts() if self.recording_counts else None
+        write_metadata(self.directory, self._information(self.files), counts)
         self._closed = True
         return self.directory
 
@@ -209,10 +211,19 @@ def bag_information(topics: dict, files, compression: str = '') -> dict:
     }
 
 
-def write_metadata(directory: Path, information: dict) -> Path:
+RECORDING_KEY = 'contour_net_recording'     # beside rosbag2's own key, which is all its readers read
+
+
+def write_metadata(directory: Path, information: dict, recording_counts: dict | None = None) -> Path:
+    """metadata.yaml; with ``recording_counts`` ({topic: received, written, lost, ...}) also what
+    the recorder knows it lost, under RECORDING_KEY."""
     path = Path(directory) / 'metadata.yaml'
     partial = path.with_suffix('.yaml.part')
-    partial.write_text(yaml.safe_dump({'rosbag2_bagfile_information': information}, sort_keys=False))
+    document = {'rosbag2_bagfile_information': information}
+    if recording_counts is not None:
+        document[RECORDING_KEY] = {'topics': recording_counts,
+                                   'lost': sum(c.get('lost', 0) for c in recording_counts.values())}
+    partial.write_text(yaml.safe_dump(document, sort_keys=False))
     os.replace(partial, path)
     return path
 
