@@ -13,6 +13,7 @@ dynamixel_emulator:
     write_log: ''                               # a file to log every write on the bus to (JSON lines); empty: none
     silent_servo: 0                             # fault: this servo stops answering silent_after s after torque on; 0: none
     silent_after: 0.0                           # when silent_servo goes silent [s]
+    silent_for: 0.0                             # how long silent_servo stays silent (a burst of lost statuses); 0: for good [s]
     overload_servo: 0                           # fault: this servo latches an overload error overload_after s after torque on; 0: none
     overload_after: 0.0                         # when overload_servo fails [s]
     frame_id: antenna_base                      # frame of the object marker

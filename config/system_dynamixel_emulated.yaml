@@ -39,8 +39,5 @@ nodes:
       port: out/dynamixel_bus                   # the emulator's link (relative to where contour-net up runs)
       zero_offsets: [2048, 1024]                # as the emulator mounts its servos
       directions: [1, -1]
-      # the emulated servos are a Python process sharing the CPU with the rest: on a loaded
-      # machine one can miss the SDK's 34 ms answer window a few periods in a row
-      max_missed_reads: 10
     after: [dynamixel_emulator, cpg_node]
     required: true

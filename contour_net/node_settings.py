@@ -162,8 +162,16 @@ DYNAMIXEL_NODE_SETTINGS: tuple[ParamSpec, ...] = (
                           'Float64MultiArray on command_topic, in joint_names order'),
     ParamSpec('command_topic', str, default='velocity_controller/commands',
               description='ros2_control only: the velocity command topic'),
-    ParamSpec('max_missed_reads', int, 1, 100, low_inclusive=True, default=3,
-              description='sync reads in a row a servo may miss before it counts as lost (torque off, exit 1)'),
+    ParamSpec('error_timeout', float, 0.0, 60.0, unit='s', default=0.5,
+              description='a servo may go unheard this long (missed sync reads on a noisy bus) before it counts as '
+                          'lost: torque off, exit 1 naming it (ROBOTIS\'s ros2_control driver: 500 ms)'),
+    ParamSpec('reboot_on_hardware_error', bool, default=False,
+              description='a servo that latches a hardware error (overload ...) is rebooted, at most max_reboots '
+                          'times in reboot_window, instead of ending the driver; torque comes back with a fresh command'),
+    ParamSpec('max_reboots', int, 1, 100, low_inclusive=True, default=3,
+              description='reboot_on_hardware_error: at most this many reboots (all servos) in reboot_window'),
+    ParamSpec('reboot_window', float, 1.0, 86400.0, low_inclusive=True, unit='s', default=300.0,
+              description='reboot_on_hardware_error: the window max_reboots counts in'),
     ParamSpec('frame_id', str, default='antenna_base', description='frame of the joint states'),
 )
 
@@ -187,6 +195,8 @@ EMULATOR_NODE_SETTINGS: tuple[ParamSpec, ...] = (
               description='fault: this servo stops answering silent_after s after torque on; 0: none'),
     ParamSpec('silent_after', float, 0.0, 3600.0, low_inclusive=True, unit='s', default=0.0,
               description='when silent_servo goes silent'),
+    ParamSpec('silent_for', float, 0.0, 3600.0, low_inclusive=True, unit='s', default=0.0,
+              description='how long silent_servo stays silent (a burst of lost statuses); 0: for good'),
     ParamSpec('overload_servo', int, 0, 252, low_inclusive=True, default=0,
               description='fault: this servo latches an overload error overload_after s after torque on; 0: none'),
     ParamSpec('overload_after', float, 0.0, 3600.0, low_inclusive=True, unit='s', default=0.0,

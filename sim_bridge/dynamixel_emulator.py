@@ -240,9 +240,12 @@ class ServoPhysics:
 
 @dataclass
 class Faults:
-    """Faults to emulate, in seconds after the first torque enable: id -> time."""
+    """Faults to emulate, in seconds after the first torque enable: id -> time. A silence lasts
+    ``silent_for[id]`` seconds (a burst of lost statuses, as on a noisy bus), or for good where
+    not given; an overload latches once (a reboot clears it for good)."""
 
     silent_after: dict = field(default_factory=dict)
+    silent_for: dict = field(default_factory=dict)
     overload_after: dict = field(default_factory=dict)
 
 
@@ -281,6 +284,7 @@ class EmulatedAntennaBus:
         self.order = [servo.id for servo in servos]          # joint order: alpha, beta
         self.physics = physics or ServoPhysics()
         self.faults = faults or Faults()
+        self.overloaded = set()                     # servos whose overload fault has latched (once)
         self.log = log or WriteLog(None)
         self.rng = np.random.default_rng(seed)
         self.velocity = np.zeros(2)                          # actual joint velocities [rad/s]
@@ -490,10 +494,12 @@ class EmulatedAntennaBus:
             return
         elapsed = time.monotonic() - self.first_torque_on
         for servo_id, after in self.faults.silent_after.items():
-            if elapsed >= after and servo_id in self.servos:
-                self.servos[servo_id].silent = True
+            if servo_id in self.servos:
+                lasting = self.faults.silent_for.get(servo_id)
+                self.servos[servo_id].silent = elapsed >= after and (lasting is None or elapsed < after + lasting)
         for servo_id, after in self.faults.overload_after.items():
             servo = self.servos.get(servo_id)
-            if servo is not None and elapsed >= after and not servo.get('hardware_error_status'):
+            if servo is not None and elapsed >= after and servo_id not in self.overloaded:
+                self.overloaded.add(servo_id)
                 servo.set('hardware_error_status', OVERLOAD_ERROR)
                 servo.set('torque_enable', 0)          # an X-series turns its torque off on a hardware error

@@ -57,6 +57,7 @@ class EmulatorNode(Node):
         except (ValueError, RuntimeError) as exc:
             raise ParameterError('shape', str(exc)) from None
         faults = Faults(silent_after={s['silent_servo']: s['silent_after']} if s['silent_servo'] else {},
+                        silent_for={s['silent_servo']: s['silent_for']} if s['silent_servo'] and s['silent_for'] else {},
                         overload_after={s['overload_servo']: s['overload_after']} if s['overload_servo'] else {})
         servos = [EmulatedServo(i, z, d) for i, z, d in zip(s['ids'], s['zero_offsets'], s['directions'])]
         self.bus = EmulatedAntennaBus(self.antenna, servos, faults=faults, log=WriteLog(s['write_log'] or None),

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -34,10 +35,9 @@ from contour_net.nodes.testing import RosHarness, unique_domain_id  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 MOUNTS = [(1, 2048, 1), (2, 1024, -1)]          # id, zero, direction: the emulator's and the driver's
-# The emulated servos are a thread of this Python process: under load they can miss the SDK's
-# 34 ms answer window a few reads in a row, which a real bus would not (the silence test still
-# sees a servo that never answers again).
-DRIVER_MOUNT_ARGS = ['-p', 'zero_offsets:=[2048, 1024]', '-p', 'directions:=[1, -1]', '-p', 'max_missed_reads:=10']
+# The driver's own error_timeout (0.5 s, as on a real bus) rides out the emulator's misses
+# under load too: one rule for both.
+DRIVER_MOUNT_ARGS = ['-p', 'zero_offsets:=[2048, 1024]', '-p', 'directions:=[1, -1]']
 
 
 # --- the test equipment itself, against the manual ---------------------------------------------
@@ -307,6 +307,87 @@ def test_a_hardware_error_names_the_servo_and_its_bits_and_turns_the_other_off(t
     assert 'servo 1 reports a hardware error: overload (status 0x20)' in out, out
     assert torque_writes(bus, 1, 0, after=bus.first_torque_on + 0.5), 'the failed servo was not told torque off'
     assert torque_writes(bus, 2, 0, after=bus.first_torque_on + 0.5) and not bus.servos[2].torque_on
+
+
+@pytest.mark.parametrize('burst, survives', [(0.25, True), (1.2, False)])
+def test_a_burst_of_lost_statuses_is_ridden_out_within_error_timeout_and_ends_the_driver_beyond(
+        tmp_path, ros, burst, survives):
+    """Servo 2 goes silent for ``burst`` seconds, 1 s after torque on; error_timeout is 0.5 s."""
+    harness, commander = ros
+    with emulated_bus(tmp_path, faults=Faults(silent_after={2: 1.0}, silent_for={2: burst})) as (bus, port):
+        proc = start_driver(port, domain=harness.context.get_domain_id())
+        commander.velocity = [0.1, 0.1]
+        assert harness.spin_until(lambda: bus.first_torque_on is not None, timeout=60), finish(proc)[1]
+        back = bus.first_torque_on + 1.0 + burst
+        if survives:       # joint states flow again after the burst and the driver runs on
+            assert harness.spin_until(lambda: time.monotonic() > back + 1.0 and len(commander.states) > 0
+                                      and commander.states[-1].header.stamp.sec > 0, timeout=60)
+            count = len(commander.states)
+            assert harness.spin_until(lambda: len(commander.states) > count + 20, timeout=30), 'no joint states'
+            assert proc.poll() is None
+            commander.velocity = None
+            proc.send_signal(signal.SIGINT)
+        else:
+            assert harness.spin_until(lambda: proc.poll() is not None, timeout=60), finish(proc)[1]
+        code, out = finish(proc)
+        commander.velocity = None
+    missed = int(re.search(r'(\d+) reads missed', out).group(1))
+    assert missed >= 3, out                                   # the burst was seen, not slept through
+    if survives:
+        assert code == 0 and 'stopped answering' not in out, out
+    else:
+        assert code == 1, out
+        assert re.search(r'servo 2 stopped answering \(no answer for 0\.5\d s, error_timeout 0\.5 s\)', out), out
+        assert torque_writes(bus, 1, 0, after=bus.first_torque_on + 1.0), 'servo 1 was left with torque on'
+
+
+def test_an_overload_is_cleared_by_a_reboot_and_torque_waits_for_a_fresh_command(tmp_path, ros):
+    harness, commander = ros
+    with emulated_bus(tmp_path, faults=Faults(overload_after={1: 0.5})) as (bus, port):
+        proc = start_driver(port, '-p', 'reboot_on_hardware_error:=true', domain=harness.context.get_domain_id())
+        commander.velocity = [0.1, 0.1]
+        assert harness.spin_until(lambda: bus.first_torque_on is not None, timeout=60), finish(proc)[1]
+        # the overload latches (the servo turns its own torque off); only a REBOOT clears it, and
+        # the commands that keep coming turn torque on again
+        assert harness.spin_until(lambda: 1 in bus.overloaded and not bus.servos[1].get('hardware_error_status')
+                                  and bus.servos[1].torque_on, timeout=30), finish(proc)[1]
+        assert proc.poll() is None
+        commander.velocity = None
+        proc.send_signal(signal.SIGINT)
+        code, out = finish(proc)
+    assert code == 0, out
+    assert re.search(r'servo 1 reports a hardware error: overload \(status 0x20\); torque off on servos \[.*\], '
+                     r'servo 1 rebooted \(1 of 3 in 300 s\)', out), out
+    assert '1 reboots' in out
+    latched = bus.first_torque_on + 0.5
+    # torque went off on both after the error, and came back on only after it (a fresh command)
+    assert torque_writes(bus, 2, 0, after=latched) and torque_writes(bus, 1, 1, after=latched)
+    off_2 = min(e['t'] for e in torque_writes(bus, 2, 0, after=latched))
+    assert min(e['t'] for e in torque_writes(bus, 1, 1, after=latched)) > off_2
+
+
+def test_latency_timer_above_1_ms_is_warned_with_the_fix(tmp_path):
+    from contour_net.hardware.dynamixel import latency_timer_warning
+    devices = tmp_path / 'sys' / 'bus' / 'usb-serial' / 'devices' / 'ttyUSB0'
+    devices.mkdir(parents=True)
+    (tmp_path / 'dev').mkdir()
+    port = tmp_path / 'dev' / 'ttyUSB0'
+    port.write_text('')
+    link = tmp_path / 'dev' / 'u2d2'                          # a udev symlink names the adapter
+    link.symlink_to(port)
+    (devices / 'latency_timer').write_text('16\n')
+    warning = latency_timer_warning(str(link), sysfs=tmp_path / 'sys')
+    assert 'latency_timer is 16 ms' in warning and f'echo 1 | sudo tee {devices / "latency_timer"}' in warning
+    (devices / 'latency_timer').write_text('1\n')
+    assert latency_timer_warning(str(link), sysfs=tmp_path / 'sys') is None
+    assert latency_timer_warning(str(tmp_path / 'dev' / 'ttyACM0'), sysfs=tmp_path / 'sys') is None   # no such file
+
+
+def test_reboots_are_bounded_in_their_window():
+    from contour_net.hardware.dynamixel import RebootBudget
+    budget = RebootBudget(3, 300.0)
+    assert [budget.take(t) for t in (0.0, 10.0, 20.0, 30.0)] == [True, True, True, False]
+    assert budget.take(299.0) is False and budget.take(300.5) is True    # the first has left the window
 
 
 @pytest.mark.parametrize('case', ['no port', 'no servo'])

@@ -11,9 +11,12 @@ horn may sit at any tick for the antenna's straight-ahead pose and turn either w
 from __future__ import annotations
 
 import math
+import os
 import termios
+import time
 from contextlib import contextmanager
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -28,6 +31,7 @@ VELOCITY_UNIT = 0.229 * 2 * math.pi / 60    # rad/s per velocity unit (0.229 rev
 POSITION_UNIT = 2 * math.pi / 4096          # rad per position unit
 CURRENT_UNIT = 2.69e-3                      # A per current unit (XM430; the XL430 reports load instead)
 TORQUE_OFF_ATTEMPTS = 3                      # a torque-off write not confirmed is sent again, this often in all
+REBOOT_TIMEOUT_S = 2.0                       # a rebooted servo answers again within this (X series: ~0.5 s)
 ALERT_BIT = 0x80                             # status error field: a hardware error is latched
 HARDWARE_ERROR_BITS = {0: 'input voltage', 2: 'overheating', 3: 'motor encoder', 4: 'electrical shock',
                        5: 'overload'}
@@ -207,6 +211,26 @@ class DynamixelAntenna:
     def hardware_error(self, servo_id: int) -> ServoHardwareError:
         return ServoHardwareError(servo_id, self._read(servo_id, ADDR_HARDWARE_ERROR, 1))
 
+    def reboot(self, servo_id: int, timeout_s: float = REBOOT_TIMEOUT_S) -> None:
+        """REBOOT one servo (it clears a latched hardware error), wait until it answers a ping
+        again, and set it up as ``configure`` does: velocity mode, torque off. DynamixelError
+        if it does not come back within ``timeout_s`` or still reports the error."""
+        with self._port():
+            result, error = self.packets.reboot(self.port, servo_id)
+        self._check(servo_id, 'reboot', result, error & ~ALERT_BIT)
+        self.torque[servo_id] = False
+        deadline = time.monotonic() + timeout_s
+        while True:
+            with self._port():
+                _, result, error = self.packets.ping(self.port, servo_id)
+            if result == self.sdk.COMM_SUCCESS:
+                break
+            if time.monotonic() > deadline:
+                raise ServoSilent(servo_id, f'not back {timeout_s:g} s after a reboot')
+        if error & ALERT_BIT:
+            raise self.hardware_error(servo_id)
+        self._write(servo_id, ADDR_OPERATING_MODE, 1, VELOCITY_MODE)
+
     # --- stop ----------------------------------------------------------------------------------
     def torque_off_all(self, skip=(), attempts: int = TORQUE_OFF_ATTEMPTS) -> list:
         """Best effort, servo by servo: torque off, asked again when a servo does not confirm
@@ -255,6 +279,41 @@ class DynamixelAntenna:
         number = error & ~ALERT_BIT
         if number:
             raise DynamixelError(f'servo {servo_id} refused the {what}: {STATUS_ERRORS.get(number, number)}')
+
+
+class RebootBudget:
+    """At most ``limit`` reboots within any ``window_s``: a servo that keeps failing is not rebooted
+    for ever (a stalled joint overloads again at once), and the driver stops instead."""
+
+    def __init__(self, limit: int, window_s: float):
+        self.limit, self.window_s = int(limit), float(window_s)
+        self.times: list[float] = []
+
+    def take(self, now_s: float | None = None) -> bool:
+        """Whether a reboot may go now (and count it)."""
+        now_s = time.monotonic() if now_s is None else now_s
+        self.times = [t for t in self.times if now_s - t < self.window_s]
+        if len(self.times) >= self.limit:
+            return False
+        self.times.append(now_s)
+        return True
+
+
+def latency_timer_warning(port: str, sysfs: Path = Path('/sys')) -> str | None:
+    """For a USB serial adapter (FTDI, as in the U2D2) whose ``latency_timer`` is above 1 ms, the
+    warning and its fix: at the Linux default of 16 ms each status waits up to 16 ms in the
+    adapter, which breaks sync reads at the control rate. None where there is no such file."""
+    device = Path(os.path.realpath(port)).name
+    path = sysfs / 'bus' / 'usb-serial' / 'devices' / device / 'latency_timer'
+    try:
+        value = int(path.read_text().strip())
+    except (OSError, ValueError):
+        return None
+    if value <= 1:
+        return None
+    return (f'{port} ({device}): the USB serial adapter\'s latency_timer is {value} ms, so every status waits up to '
+            f'{value} ms in the adapter and sync reads may miss their window; set it to 1 ms: '
+            f'echo 1 | sudo tee {path}  (for good: a udev rule, ATTR{{latency_timer}}="1")')
 
 
 class JointGuard:

@@ -11,9 +11,15 @@ limit commanded further out gets zero and its torque off.
 Torque is on only while the node runs and commands come: on with the first command, off on
 SIGINT/SIGTERM and on any exit, off after ``command_timeout`` without a command (on again
 with the next one), and off on
-the others when a servo stops answering or reports a hardware error; then the node logs an
-error naming the servo (and the error bits) and exits 1. A missing port or servo is refused at
-start (exit 2). contour_net.hardware.dynamixel has the bus; msg_docs/README.md the topics.
+the others when a servo has not answered for ``error_timeout`` (a noisy bus loses a status now
+and then; one rule on a real bus and the emulator) or reports a hardware error; then the node
+logs an error naming the servo (and the error bits) and exits 1. With
+``reboot_on_hardware_error`` a servo that latched one is rebooted instead (at most
+``max_reboots`` in ``reboot_window``), every torque off, and torque comes back only with a fresh
+command: one stamped after the reboot (a CPG stamps its answer with the joint state it answers).
+A missing port or servo is refused at start (exit 2); a USB serial adapter whose latency_timer is
+above 1 ms gets a warning with the fix. contour_net.hardware.dynamixel has the bus;
+msg_docs/README.md the topics.
 """
 from __future__ import annotations
 
@@ -31,9 +37,11 @@ from std_msgs.msg import Float64MultiArray
 
 from ..actuation import command_velocity
 from ..node_settings import DYNAMIXEL_NODE_SETTINGS, defaults
-from ..nodes.node_shell import CONTROL_QOS, declare, refuse_fixed_changes, refuse_or_accept, run, say_on_exit
+from ..nodes.node_shell import (CONTROL_QOS, declare, refuse_fixed_changes, refuse_or_accept, run, say_on_exit,
+                                stamp_to_ns)
 from ..params import ParameterError
-from .dynamixel import DynamixelAntenna, DynamixelError, JointGuard, MountError, ServoMount, ServoSilent
+from .dynamixel import (DynamixelAntenna, DynamixelError, JointGuard, MountError, RebootBudget, ServoHardwareError,
+                        ServoMount, ServoSilent, latency_timer_warning)
 
 WARN_EVERY_S = 2.0
 
@@ -57,6 +65,9 @@ class DynamixelNode(Node):
         self.add_on_set_parameters_callback(
             refuse_or_accept(specs, lambda changes: refuse_fixed_changes(changes, self.settings, ())))
         self.exit_code = None
+        latency = latency_timer_warning(s['port'])
+        if latency:
+            self.get_logger().warning(latency)
         self.bus = DynamixelAntenna(s['port'], s['baud_rate'], mounts)
         try:
             self.bus.open()
@@ -74,7 +85,11 @@ class DynamixelNode(Node):
         self.command = np.zeros(2)
         self.last_command_s = time.monotonic()
         self.idle = True                        # torque off: no command yet, or the watchdog fired
-        self.missed = {servo_id: 0 for servo_id in self.bus.ids}
+        self.heard_s = dict.fromkeys(self.bus.ids, time.monotonic())   # each servo's last answer
+        self.missed_reads = 0
+        self.reboots = RebootBudget(s['max_reboots'], s['reboot_window'])
+        self.rebooted = 0
+        self.stale_before_ns = None             # after a reboot: commands stamped before this are stale
         self.periods, self.commands, self.dropped = 0, 0, 0
         self.tick_times = []
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -85,6 +100,10 @@ class DynamixelNode(Node):
 
     # -- commands -----------------------------------------------------------------------------
     def _on_joint_command(self, msg: JointState) -> None:
+        stamp = stamp_to_ns(msg.header.stamp)
+        if self.stale_before_ns is not None and 0 < stamp < self.stale_before_ns:
+            self.dropped += 1           # answers a joint state from before a reboot: not a fresh command
+            return
         self._apply(lambda: command_velocity(msg.name, msg.velocity, self.settings['joint_names']))
 
     def _on_array_command(self, msg: Float64MultiArray) -> None:
@@ -129,20 +148,25 @@ class DynamixelNode(Node):
         try:
             reading = self.bus.read()
         except ServoSilent as exc:
-            self.missed[exc.servo_id] += 1
-            if self.missed[exc.servo_id] >= self.settings['max_missed_reads']:
-                self._fail(exc)
+            self.missed_reads += 1
+            unheard = time.monotonic() - self.heard_s[exc.servo_id]
+            if unheard > self.settings['error_timeout']:
+                self._fail(ServoSilent(exc.servo_id, f'no answer for {unheard:.2f} s, error_timeout '
+                                                     f'{self.settings["error_timeout"]:g} s'))
             return
         except DynamixelError as exc:
             self._fail(exc)
             return
-        self.missed = dict.fromkeys(self.missed, 0)
+        self.heard_s = dict.fromkeys(self.heard_s, time.monotonic())
         if reading.alerts:
             try:
                 error = self.bus.hardware_error(reading.alerts[0])
             except DynamixelError as exc:
                 error = exc
-            self._fail(error)
+            if isinstance(error, ServoHardwareError) and self.settings['reboot_on_hardware_error']:
+                self._reboot(error)
+            else:
+                self._fail(error)
             return
         self.reading = reading
         self.periods += 1
@@ -167,6 +191,26 @@ class DynamixelNode(Node):
             _, allowed = self.guard.apply(reading.position, self.command)
             if not np.all(allowed) or any(not self.bus.torque[i] for i in self.bus.ids):
                 self._drive()                   # a limit reached or left since the last command
+
+    def _reboot(self, error: ServoHardwareError) -> None:
+        """Every torque off, the failed servo rebooted, torque back only with a fresh command."""
+        limit = f'{self.settings["max_reboots"]} in {self.settings["reboot_window"]:g} s'
+        if not self.reboots.take():
+            self._fail(DynamixelError(f'{error}; it was rebooted {limit} already (max_reboots)'))
+            return
+        off = self.bus.torque_off_all()
+        try:
+            self.bus.reboot(error.servo_id)
+        except DynamixelError as exc:
+            self._fail(DynamixelError(f'{error}; the reboot failed: {exc}'))
+            return
+        self.rebooted += 1
+        self.idle = True
+        self.command = np.zeros(2)
+        self.stale_before_ns = self.get_clock().now().nanoseconds
+        self.heard_s = dict.fromkeys(self.heard_s, time.monotonic())
+        self.get_logger().warning(f'{error}; torque off on servos {off}, servo {error.servo_id} rebooted '
+                                  f'({len(self.reboots.times)} of {limit}); torque on again with a fresh command')
 
     def _fail(self, error: Exception) -> None:
         """Torque off every servo that still answers, say which failed and why, and end with exit 1."""
@@ -197,8 +241,9 @@ class DynamixelNode(Node):
         stats = self.period_stats()
         timing = (f'; period p50 {stats["p50"] * 1e3:.1f} ms, p99 {stats["p99"] * 1e3:.1f} ms, '
                   f'max {stats["max"] * 1e3:.1f} ms at {stats["max_at"]:.1f} s') if stats else ''
+        rebooted = f', {self.rebooted} reboots' if self.rebooted else ''
         say_on_exit(self, f'torque off on servos {off}; {self.periods} periods, {self.commands} commands, '
-                          f'{self.dropped} dropped{timing}')
+                          f'{self.dropped} dropped, {self.missed_reads} reads missed{rebooted}{timing}')
         return super().destroy_node()
 
 
