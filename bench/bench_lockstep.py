@@ -35,7 +35,8 @@ from contour_net.nodes.node_shell import OBSERVER_QOS  # noqa: E402
 from contour_net.nodes.testing import RosHarness  # noqa: E402
 from sim_bridge.sim_node import SimNode  # noqa: E402
 
-SIM_WAIT = ['antenna/contact@cpg_node', 'antenna/contact_point@classifier_node', 'antenna/joint_states@cpg_node']
+SIM_WAIT = ['antenna/contact@cpg_node', 'antenna/contact_point@classifier_node', 'antenna/joint_states@cpg_node',
+            'antenna/joint_states@frame_clock']       # the bench's own clock hears frame 1
 CPG_WAIT = ['antenna/joint_commands@sim_node', 'antenna/oscillator_event@classifier_node']
 
 
@@ -75,14 +76,14 @@ def processes(steps, seed, executor='events') -> float:
     def start(module, *args):
         return subprocess.Popen([sys.executable, '-m', module, '--ros-args', *args], env=env, cwd=ROOT,
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    harness = RosHarness(domain_id=int(domain))      # the frame clock first: sim_node waits for it
+    clock = harness.add_node(FrameClock(steps, context=harness.context))
     procs = [start('contour_net.nodes.classifier_node'),
              start('contour_net.nodes.cpg_node', '-p', f'wait_for_subscribers:={CPG_WAIT}'.replace("'", ''),
                    '-p', 'contact_timeout:=30.0'),
              start('sim_bridge.sim_node', '-p', f'seed:={seed}', '-p', f'max_steps:={steps}',
                    '-p', f'wait_for_subscribers:={SIM_WAIT}'.replace("'", ''))]
-    harness = RosHarness(domain_id=int(domain))
     try:
-        clock = harness.add_node(FrameClock(steps, context=harness.context))
         if not harness.spin_until(lambda: clock.t_last is not None, timeout=600):
             raise SystemExit(f'processes: only {clock.count} frames')
         return (steps - 1) / (clock.t_last - clock.t_first)
