@@ -28,6 +28,21 @@ TEST_MARK = 'CONTOUR_NET_TEST'          # in the environment of everything a tes
 LEFTOVER_WAIT_S = 10.0                  # a process a test stopped may still be on its way out
 
 
+# Kept for the whole pytest session by design, whichever test started them first: joblib's
+# reusable loky worker pool (with its resource tracker) and multiprocessing's resource tracker.
+SESSION_HELPERS = (b'joblib.externals.loky', b'multiprocessing.resource_tracker')
+
+
+def _pool_of_this_session(pid: str) -> bool:
+    """Whether ``pid`` is one of SESSION_HELPERS: not a process a test left behind."""
+    try:
+        with open(f'/proc/{pid}/cmdline', 'rb') as handle:
+            command = handle.read()
+    except OSError:
+        return False
+    return any(helper in command for helper in SESSION_HELPERS)
+
+
 def _processes_marked(mark: str) -> list:
     """Pids whose environment (as exec'd) carries ``TEST_MARK=mark``: what this test started,
     and what that started in turn."""
@@ -43,7 +58,7 @@ def _processes_marked(mark: str) -> list:
                 zombie = handle.read().rsplit(b')', 1)[1].split()[0] == b'Z'
         except OSError:
             continue                     # gone meanwhile, or not ours to read
-        if not zombie and (b'\0' + needle in b'\0' + environ):
+        if not zombie and (b'\0' + needle in b'\0' + environ) and not _pool_of_this_session(entry):
             found.append(int(entry))
     return found
 
@@ -65,10 +80,20 @@ def ros_domain(request, monkeypatch):
         while left and time.monotonic() < deadline:
             time.sleep(0.1)
             left = _processes_marked(mark)
+        named = [f'{pid} ({_command_line(pid)})' for pid in left]
         for pid in left:
             try:
                 os.kill(pid, 9)
             except OSError:
                 pass
         if left:
-            pytest.fail(f'{request.node.nodeid} left processes running (killed now): {left}', pytrace=False)
+            pytest.fail(f'{request.node.nodeid} left processes running (killed now): {", ".join(named)}',
+                        pytrace=False)
+
+
+def _command_line(pid: int) -> str:
+    try:
+        with open(f'/proc/{pid}/cmdline', 'rb') as handle:
+            return handle.read().replace(b'\0', b' ').decode(errors='replace').strip()[:200]
+    except OSError:
+        return 'gone'

@@ -44,7 +44,7 @@ ENGINE_LAYER = ('contour_net.tracing', 'contour_net.dataset', 'contour_net.robus
 SHELLS = ('contour_net.nodes', 'contour_net.hardware.dynamixel_node', 'sim_bridge.sim_node', 'sim_bridge.emulator_node')
 TOOLS = ('contour_net.cli', 'contour_net.__main__', 'contour_net.supervisor', 'contour_net.supervised_child',
          'contour_net.demo', 'contour_net.bag.cli', 'contour_net.bag.__main__', 'contour_net.bag.record',
-         'contour_net.bag.play', 'contour_net.bag.qos')
+         'contour_net.bag.play', 'contour_net.bag.qos', 'contour_net.ros_domain')
 LAYERS = ('model core (contour_net)', 'worlds (sim_bridge)', 'offline engine (contour_net)', 'node shells (rclpy)',
           'tools')
 

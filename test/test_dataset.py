@@ -86,7 +86,8 @@ def test_the_engine_gives_the_samples_it_gave_before_it_was_made_fast(key):
     """test/reference/engine_samples.npz holds datasets (4 scans a class) made by the engine as it
     was before antennas left the batch and objects became placed copies of one mesh (its commit
     is in the file). The contact steps must be the same to the bit, and with the fixed 180
-    degree forward the oscillator's (x', y') too; distances, points and (with the surface-normal
+    degree forward the oscillator's (x', y') to the last few bits (numpy's kernels differ by CPU);
+    distances, points and (with the surface-normal
     phase, which steers by the face normal) (x', y'), which PyBullet now finds in the object's
     own frame, to 1e-9."""
     dims, seed, phase = key[1], int(key.split('_s')[1].split('_')[0]), key.rsplit('_', 1)[1]
@@ -100,7 +101,9 @@ def test_the_engine_gives_the_samples_it_gave_before_it_was_made_fast(key):
     np.testing.assert_array_equal(now.n_contacts, before['n_contacts'])
     np.testing.assert_array_equal(now.event_steps, before['event_steps'])
     if phase == 'forward' or dims == '2':
-        np.testing.assert_array_equal(now.samples[..., :2], before['samples'][..., :2])
+        # the same to the last few bits: numpy takes its sin/cos/exp kernels by CPU (Intel's SVML
+        # ones only with AVX-512), so an AVX2 machine differs from the reference's by ulps (~1e-16)
+        np.testing.assert_allclose(now.samples[..., :2], before['samples'][..., :2], rtol=1e-12, atol=1e-15)
     else:
         np.testing.assert_allclose(now.samples[..., :2], before['samples'][..., :2], rtol=0, atol=1e-9)
     np.testing.assert_allclose(now.samples[..., 2], before['samples'][..., 2], rtol=0, atol=1e-9)

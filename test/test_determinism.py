@@ -118,8 +118,15 @@ def test_one_seed_gives_one_answer_every_run_and_beside_a_stray_cpg_node(tmp_pat
     answered = int(re.search(r'stopped after \d+ steps, (\d+) commands', rest).group(1))
     assert answered > 100                                      # it heard our frames and answered them
     assert_same_run(runs[0], beside, 'beside a stray cpg_node')
-    sim_end = re.search(r'\[sim_node\].*stopped after \d+ steps; .*refused (\d+) joint commands from other sources '
-                        r'\(\d+ from (/stray_cpg_node#\S+)\)', beside['stdout'])
-    assert sim_end and int(sim_end.group(1)) > 100, beside['stdout'][-3000:]
+    # every stray command was dropped and counted: refused while its frame was awaited, or for
+    # another frame once ours had stepped the simulator (which comes first is up to the DDS race)
+    sim_end = re.search(r'\[sim_node\].*stopped after \d+ steps; (\d+) commands received(?:; (\d+) for another frame '
+                        r'than the awaited one dropped)?(?:; refused (\d+) joint commands from other sources '
+                        r'\(\d+ from (/stray_cpg_node#\S+)\))?', beside['stdout'])
+    assert sim_end, beside['stdout'][-3000:]
+    other_frames, refused = int(sim_end.group(2) or 0), int(sim_end.group(3) or 0)
+    assert other_frames + refused >= answered - 2, beside['stdout'][-3000:]
+    if refused:
+        assert 'refused a message from /stray_cpg_node#' in beside['stdout']
     assert re.search(r'\[classifier_node\].*refused \d+ oscillator events from other sources', beside['stdout'])
     assert any(entry[0].startswith('/stray_cpg_node#') for entry in beside['tagged']['/antenna/joint_commands'])
