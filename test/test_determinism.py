@@ -120,12 +120,15 @@ def test_one_seed_gives_one_answer_every_run_and_beside_a_stray_cpg_node(tmp_pat
     assert_same_run(runs[0], beside, 'beside a stray cpg_node')
     # every stray command was dropped and counted: refused while its frame was awaited, or for
     # another frame once ours had stepped the simulator (which comes first is up to the DDS race)
-    sim_end = re.search(r'\[sim_node\].*stopped after \d+ steps; (\d+) commands received(?:; (\d+) for another frame '
-                        r'than the awaited one dropped)?(?:; refused (\d+) joint commands from other sources '
+    # (what the sim never received under load is not its to count: taken = one command a step)
+    sim_end = re.search(r'\[sim_node\].*stopped after (\d+) steps; (\d+) commands received(?:; (\d+) for another '
+                        r'frame than the awaited one dropped)?(?:; refused (\d+) joint commands from other sources '
                         r'\(\d+ from (/stray_cpg_node#\S+)\))?', beside['stdout'])
     assert sim_end, beside['stdout'][-3000:]
-    other_frames, refused = int(sim_end.group(2) or 0), int(sim_end.group(3) or 0)
-    assert other_frames + refused >= answered - 2, beside['stdout'][-3000:]
+    steps, received = int(sim_end.group(1)), int(sim_end.group(2))
+    other_frames, refused = int(sim_end.group(3) or 0), int(sim_end.group(4) or 0)
+    assert received - other_frames - refused in (steps, steps + 1), beside['stdout'][-3000:]   # ours alone
+    assert other_frames + refused > 100, beside['stdout'][-3000:]                           # the stray's, dropped
     if refused:
         assert 'refused a message from /stray_cpg_node#' in beside['stdout']
     assert re.search(r'\[classifier_node\].*refused \d+ oscillator events from other sources', beside['stdout'])
