@@ -182,7 +182,7 @@ class OneSource:
     one has been silent for ``takeover_s`` while it speaks; a stray of the same name beside a
     live source never does, since the live one speaks."""
 
-    def __init__(self, what: str, name: str = "", takeover_s: float = 2.0):
+    def __init__(self, what: str, name: str = '', takeover_s: float = 2.0):
         self.what, self.name, self.takeover_s = what, name, takeover_s
         self.bound = None
         self.bound_heard_s = 0.0
