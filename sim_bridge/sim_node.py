@@ -42,7 +42,7 @@ from visualization_msgs.msg import Marker
 from contour_net.actuation import command_velocity
 from contour_net.node_settings import SIM_NODE_SETTINGS, defaults
 from contour_net.nodes.markers import mesh_marker, outline_marker
-from contour_net.nodes.node_shell import (CLOCK_QOS, CONTROL_QOS, LATCHED_QOS, OneSource, declare,
+from contour_net.nodes.node_shell import (CLOCK_QOS, CONTROL_QOS, FLUSH_S, LATCHED_QOS, OneSource, declare, flush_publishers,
                                          refuse_fixed_changes, refuse_or_accept, run, say_on_exit, split_wait_entry,
                                          stamp_to_ns, waiting_for)
 from contour_net.params import ParameterError
@@ -267,6 +267,9 @@ class SimNode(Node):
             counts.append(f'{self.other_frames} for another frame than the awaited one dropped')
         if self.commander.refused:
             counts.append(self.commander.summary())
+        late = flush_publishers(self)
+        if late:
+            counts.append(f'not every reader had {", ".join(late)} within {FLUSH_S:g} s')
         say_on_exit(self, f'stopped after {self.antenna.step_count} steps; {"; ".join(counts)}')
         self.antenna.close()
         return super().destroy_node()

@@ -36,8 +36,8 @@ from std_msgs.msg import Bool, Float64MultiArray
 from ..controller import ContourNetController
 from ..node_settings import CPG_NODE_SETTINGS, defaults
 from ..params import CONTOUR_NET_PARAMS, ContourNetParams, ParameterError, default_params
-from .node_shell import (CONTROL_QOS, cdr_stamp_ns, declare, instance_tag, ns_to_stamp, refuse_or_accept, run,
-                         say_on_exit, split_wait_entry, waiting_for)
+from .node_shell import (CONTROL_QOS, FLUSH_S, cdr_stamp_ns, declare, flush_publishers, instance_tag, ns_to_stamp,
+                         refuse_or_accept, run, say_on_exit, split_wait_entry, waiting_for)
 
 OSCILLATOR_NAMES = ['hopf_x', 'hopf_y']
 WARN_EVERY_S = 2.0
@@ -258,6 +258,8 @@ class CpgNode(Node):
 
     def destroy_node(self):
         repeated = f', {self.repeated_frames} repeated frames not stepped again' if self.repeated_frames else ''
+        late = flush_publishers(self)
+        repeated += f'; not every reader had {", ".join(late)} within {FLUSH_S:g} s' if late else ''
         say_on_exit(self, f'stopped after {self.controller.steps} steps, {self.commands_sent} commands{repeated}')
         return super().destroy_node()
 

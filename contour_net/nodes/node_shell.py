@@ -24,8 +24,11 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from ..params import ParameterError, ParamsFileError
 from ..stop_signals import StopSignals
 
-# The control loop: every contact and command matters (lock-step counts them), so reliable.
-CONTROL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.RELIABLE,
+# The control loop: every contact and command matters (lock-step counts them), so reliable. The
+# depth is the writer's history too: a reliable KEEP_LAST writer overwrites what a slow reader
+# (a recorder starved of CPU beside a lock-step run at ~1000 steps/s) has not acknowledged, so
+# it holds a second of that.
+CONTROL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
 # Observers (the demo, recorders): a deep reader cache, so a subscriber whose callbacks fall
 # behind a lock-step run loses nothing (DDS acknowledges into the cache, not the callback).
@@ -119,6 +122,26 @@ def say_on_exit(node, text: str) -> None:
         print(f'[INFO] [{node.get_name()}]: {text}', file=sys.stderr, flush=True)
     except OSError:
         pass     # nobody reads the pipe (a supervisor killed): the node must still be destroyed
+
+
+# How long a node that is stopping waits for its readers to have every message it sent.
+FLUSH_S = 2.0
+
+
+def flush_publishers(node, timeout_s: float = FLUSH_S) -> list:
+    """Wait (bounded) until every matched reader acknowledged each of the node's reliable
+    publishers: a DDS writer destroyed with samples in its history loses them, so a recorder
+    stopped with the system would miss the last frames. Returns the topics not acknowledged."""
+    from rclpy.duration import Duration
+    deadline = time.monotonic() + timeout_s
+    late = []
+    for publisher in node.publishers:
+        if publisher.qos_profile.reliability != ReliabilityPolicy.RELIABLE or publisher.get_subscription_count() == 0:
+            continue
+        left = max(0.0, deadline - time.monotonic())
+        if not publisher.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
+            late.append(publisher.topic_name)
+    return late
 
 
 def joint_values(msg, joint_names, *fields):
