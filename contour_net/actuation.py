@@ -14,7 +14,7 @@ def checked_velocity(velocity, n: int, what: str = 'velocity') -> np.ndarray:
     velocity = np.asarray(velocity, dtype=float)
     if velocity.shape != (n, 2):
         raise ValueError(f'{what} must have shape ({n}, 2), got {velocity.shape}')
-    if not np.isfinite(velocity).all():
+    if np.count_nonzero(np.isfinite(velocity)) != velocity.size:       # cheaper than .all() per step
         raise ValueError(f'{what} contains NaN or inf')
     return velocity
 

@@ -119,9 +119,10 @@ class ContourNetController:
         """(mu, omega) for each antenna's current mode: scalars when all antennas share a mode
         (always for the ROS node's one antenna, where every numpy call saved counts), else arrays."""
         p = self.params
-        if not self.sampling.any():
+        sampling = np.count_nonzero(self.sampling)      # count_nonzero: a fraction of .any()'s cost on small arrays
+        if not sampling:
             return p.mu_searching, p.omega_searching
-        if self.sampling.all():
+        if sampling == self.n:
             return p.mu_sampling, p.omega_sampling
         mu = np.where(self.sampling, p.mu_sampling, p.mu_searching)
         omega = np.where(self.sampling, p.omega_sampling, p.omega_searching)
@@ -133,7 +134,10 @@ class ContourNetController:
 
     def velocity_command(self) -> np.ndarray:
         """(N, 2) velocities (s1 x, s2 y) for the current oscillator state."""
-        return np.stack([self.x, self.y], axis=1) * self._scale
+        velocity = np.empty((self.n, 2))        # np.stack's result times the scale, without its overhead
+        np.multiply(self.x, self._scale[0], out=velocity[:, 0])
+        np.multiply(self.y, self._scale[1], out=velocity[:, 1])
+        return velocity
 
     # -- the step -----------------------------------------------------------------------
     def step(self, contact, normal=None) -> StepOutput:
@@ -163,8 +167,10 @@ class ContourNetController:
         event = contact & ~self.in_contact
         self.in_contact = contact
 
-        state_derivative = np.full((self.n, 2), np.nan)
-        if event.any():
+        state_derivative = np.empty((self.n, 2))
+        state_derivative.fill(np.nan)
+        any_event = np.count_nonzero(event)
+        if any_event:
             mu, omega = self.mode_parameters()
             dx, dy = hopf_derivative(self.x, self.y, p.gamma, mu, omega)
             state_derivative[event, 0] = dx[event]
@@ -176,7 +182,7 @@ class ContourNetController:
         self.time_since_contact = np.where(contact, 0.0, self.time_since_contact + p.dt)
         self.sampling = contact | (self.sampling & (self.time_since_contact < self._sampling_lasts))
 
-        if event.any():
+        if any_event:
             self._forward_phase(event, normal, stride)
         if p.search_recovery:
             self._turn_lost_circles()
@@ -202,7 +208,7 @@ class ContourNetController:
             periods = np.floor(self.time_since_contact / period)
             crossed = periods > np.floor((self.time_since_contact - p.dt) / period)
         turn = self.sampling & crossed & (periods >= 1) & (periods <= RECOVERY_FORWARDS)
-        if turn.any():
+        if np.count_nonzero(turn):
             c, s = np.cos(RECOVERY_FORWARD), np.sin(RECOVERY_FORWARD)
             x, y = self.x[turn], self.y[turn]
             self.x[turn], self.y[turn] = c * x - s * y, s * x + c * y
@@ -239,7 +245,7 @@ class ContourNetController:
         walked (search_recovery), or along the sensed surface normal (normal_phase)."""
         new_x = np.where(event, -self.x, self.x)
         new_y = np.where(event, -self.y, self.y)
-        if stride is not None and stride.any():
+        if stride is not None and np.count_nonzero(stride):
             # A circular arc's chord points midway between its end headings (counter-clockwise);
             # the state has turned one Euler step beyond the last step that moved the probe.
             turned = np.mod(self._heading() - self.departure_heading - self.params.omega_sampling * self.params.dt,

@@ -109,10 +109,11 @@ def run_closed_loop(controller: ContourNetController, world, steps: int, *,
     t0 = time.perf_counter()
     for k in range(steps):
         held = finished[live]
-        if held.any():
+        any_held = np.count_nonzero(held)      # count_nonzero: cheaper than .any() on small arrays
+        if any_held:
             contact = contact & ~held       # a held antenna senses nothing new
         out = working.step(contact, normal)
-        if out.event.any() and (record_events or enough_events is not None):
+        if (record_events or enough_events is not None) and np.count_nonzero(out.event):
             fresh = out.event & ~held
             event_count[live] += fresh
             for i in np.flatnonzero(fresh) if record_events else ():
@@ -122,12 +123,12 @@ def run_closed_loop(controller: ContourNetController, world, steps: int, *,
                 events.derivative.append(out.state_derivative[i].copy())
                 events.distance.append(float(distance[i]) if distance is not None else np.nan)
         velocity = out.velocity
-        if held.any():
+        if any_held:
             velocity = np.where(held[:, None], 0.0, velocity)
         result = world.step(velocity)
         contact, point = result.contact, result.point
         distance = getattr(result, 'distance', None)
-        normal = world.control_normals(result) if want_normals and contact.any() else None
+        normal = world.control_normals(result) if want_normals and np.count_nonzero(contact) else None
         if record_events:
             contact_log[k, live] = contact
         state = result.position if hasattr(result, 'position') else result.joints
@@ -141,14 +142,14 @@ def run_closed_loop(controller: ContourNetController, world, steps: int, *,
                 finished |= np.asarray(done(state_all), dtype=bool)
             if enough_events is not None:
                 finished |= event_count >= enough_events
-            if finished.all():
+            if np.count_nonzero(finished) == n:
                 steps = k + 1
                 contact_log = contact_log[:steps]
                 if record_path:
                     path = path[:steps + 1]
                 break
             leaving = finished[live]
-            if can_drop and leaving.sum() * 8 >= len(live):      # drop them once they are 1/8 of the batch
+            if can_drop and np.count_nonzero(leaving) * 8 >= len(live):      # drop them once they are 1/8 of the batch
                 stay = np.flatnonzero(~leaving)
                 gone = np.flatnonzero(leaving)
                 if working is not controller:

@@ -92,16 +92,19 @@ class SurfaceClearance:
         """Exact distance from ``points`` (R, 2) to the nearest segment of scenes ``rows``."""
         start, edge = self.start[rows], self.edge[rows]
         rel = points[:, None, :] - start
-        t = np.clip(np.einsum('rsk,rsk->rs', rel, edge) / self.edge_sq[rows], 0.0, 1.0)
+        t = np.minimum(np.maximum(np.einsum('rsk,rsk->rs', rel, edge) / self.edge_sq[rows], 0.0), 1.0)
         gap = rel - t[..., None] * edge
         return np.sqrt(np.einsum('rsk,rsk->rs', gap, gap).min(axis=1))
 
     def may_reach(self, moving: np.ndarray, position: np.ndarray, length: np.ndarray) -> np.ndarray:
         """Of the probes ``moving``, those whose step of ``length`` could reach a surface."""
-        unsure = moving[length[moving] + self.MARGIN >= self.bound[moving]]
-        if len(unsure):
-            self.bound[unsure] = self.distance(unsure, position[unsure])
-        return length[moving] + self.MARGIN >= self.bound[moving]
+        reach = length[moving] + self.MARGIN
+        unsure = reach >= self.bound[moving]
+        if np.count_nonzero(unsure):        # count_nonzero: cheaper than .any() on small arrays
+            rows = moving[unsure]
+            self.bound[rows] = self.distance(rows, position[rows])
+            unsure[unsure] = reach[unsure] >= self.bound[rows]
+        return unsure
 
     def moved(self, rows: np.ndarray, travelled: np.ndarray) -> None:
         self.bound[rows] -= travelled
@@ -152,42 +155,41 @@ class PlanarWorld(OwnsScenes):
 
         Returns (hit, fraction, point, normal) with points and normals in local 2D.
         """
-        lift = lambda p: np.column_stack([p, np.zeros(len(p))])  # noqa: E731
-        hits = self.scenes.cast(self.scene_ids[np.asarray(index)], lift(np.asarray(starts, float)), lift(np.asarray(ends, float)))
+        starts, ends = np.asarray(starts, float), np.asarray(ends, float)
+        lifted = np.zeros((2, len(starts), 3))          # the rays in the z = 0 plane
+        lifted[0, :, :2], lifted[1, :, :2] = starts, ends
+        hits = self.scenes.cast(self.scene_ids[np.asarray(index)], lifted[0], lifted[1])
         normal = hits.normal[:, :2]
-        with np.errstate(invalid='ignore'):
-            normal = normal / np.linalg.norm(normal, axis=1, keepdims=True)
+        if np.count_nonzero(hits.hit):
+            with np.errstate(invalid='ignore'):
+                normal = normal / np.sqrt(np.add.reduce(normal * normal, axis=1, keepdims=True))
         return hits.hit, hits.fraction, hits.point[:, :2], normal
 
     def step(self, velocity) -> PlanarStep:
         """Move every probe by dt * velocity, stopping at the first surface crossed."""
         move = self.dt * checked_velocity(velocity, self.n)
-        length = np.linalg.norm(move, axis=1)
-        moving = np.flatnonzero(length > 0)
+        length = np.sqrt(np.add.reduce(move * move, axis=1))       # np.linalg.norm's sum, minus its overhead
+        moving = (length > 0).nonzero()[0]
         contact = np.zeros(self.n, dtype=bool)
-        point = np.full((self.n, 2), np.nan)
-        normal = np.full((self.n, 2), np.nan)
-        new_position = self.position.copy()
+        point = np.empty((self.n, 2))
+        point.fill(np.nan)
+        normal = point.copy()
+        new_position = self.position + move         # where nothing is in the way (at rest: + 0)
         if len(moving):
-            reach = self.clearance.may_reach(moving, self.position, length)
-            clear = moving[~reach]
-            new_position[clear] += move[clear]
-            tested = moving[reach]
+            tested = moving[self.clearance.may_reach(moving, self.position, length)]
             if len(tested):
-                start = self.position[tested]
-                end = start + move[tested]
-                hit, fraction, hit_point, hit_normal = self.cast(tested, start, end)
-                new_position[tested[~hit]] = end[~hit]
-                if hit.any():
-                    idx = tested[hit]
+                hit, fraction, hit_point, hit_normal = self.cast(tested, self.position[tested], new_position[tested])
+                rows = hit.nonzero()[0]
+                if len(rows):
+                    idx = tested[rows]
                     direction = move[idx] / length[idx, None]
-                    cos = np.abs(np.einsum('ij,ij->i', direction, hit_normal[hit]))
+                    cos = np.abs(np.einsum('ij,ij->i', direction, hit_normal[rows]))
                     pull_back = self.margin / np.maximum(cos, _MIN_COS)
-                    travel = np.maximum(fraction[hit] * length[idx] - pull_back, 0.0)
-                    new_position[idx] = start[hit] + direction * travel[:, None]
+                    travel = np.maximum(fraction[rows] * length[idx] - pull_back, 0.0)
+                    new_position[idx] = self.position[idx] + direction * travel[:, None]
                     contact[idx] = True
-                    point[idx] = hit_point[hit]
-                    normal[idx] = hit_normal[hit]
+                    point[idx] = hit_point[rows]
+                    normal[idx] = hit_normal[rows]
             self.clearance.moved(moving, length[moving])      # a bound: a stopped step went less far
         self.position = new_position
         return PlanarStep(contact=contact, point=point, normal=normal, position=new_position.copy())

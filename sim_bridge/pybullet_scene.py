@@ -7,6 +7,7 @@ GEOM_FORCE_CONCAVE_TRIMESH.
 """
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass
 from typing import Sequence
@@ -31,24 +32,44 @@ class RayHits:
 
     @classmethod
     def empty(cls, count: int) -> 'RayHits':
-        return cls(hit=np.zeros(count, bool), fraction=np.ones(count),
-                   point=np.full((count, 3), np.nan), normal=np.full((count, 3), np.nan),
-                   body=np.full(count, -1, dtype=np.int64))
+        fraction, point, body = np.empty(count), np.empty((count, 3)), np.empty(count, dtype=np.int64)
+        fraction.fill(1.0)          # fill, not np.full: a batch of a few rays is mostly call overhead
+        point.fill(np.nan)
+        body.fill(-1)
+        return cls(hit=np.zeros(count, bool), fraction=fraction, point=point, normal=point.copy(), body=body)
 
     def take(self, rows: np.ndarray) -> 'RayHits':
         return RayHits(hit=self.hit[rows], fraction=self.fraction[rows], point=self.point[rows],
                        normal=self.normal[rows], body=self.body[rows])
 
-    def face_starts(self, starts: np.ndarray, ends: np.ndarray) -> None:
-        """Set ``hit`` from ``body`` and turn every hit normal to face its ray's start
-        (triangle meshes are hit from both sides)."""
-        self.hit = self.body >= 0
-        if self.hit.any():
-            direction = ends[self.hit] - starts[self.hit]
-            nrm = self.normal[self.hit]
-            nrm[np.einsum('ij,ij->i', nrm, direction) > 0] *= -1
-            nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
-            self.normal[self.hit] = nrm
+    @classmethod
+    def gathered(cls, count: int, found: list, offsets: np.ndarray | None = None) -> 'RayHits':
+        """The hits of ``count`` rays from ``found`` [(row, PyBullet's result, start, end), ...]:
+        every hit normal turned to face its ray's start (triangle meshes are hit from both
+        sides) and, with ``offsets``, every hit point moved back by its ray's offset.
+
+        Per hit in plain floats: a batch has few hits, and numpy's cost per call on arrays of
+        a few rows is most of a small batch's time. The arithmetic is numpy's (the dot product
+        and the norm summed x, y, z in order; IEEE sqrt and division)."""
+        out = cls.empty(count)
+        if not found:
+            return out
+        rows, bodies, fractions, points, normals = [], [], [], [], []
+        for row, (body, _link, fraction, point, (nx, ny, nz)), start, end in found:
+            if nx * (end[0] - start[0]) + ny * (end[1] - start[1]) + nz * (end[2] - start[2]) > 0:
+                nx, ny, nz = -nx, -ny, -nz
+            length = math.sqrt(nx * nx + ny * ny + nz * nz)
+            rows.append(row)
+            bodies.append(body)
+            fractions.append(fraction)
+            points.append(point)
+            normals.append((nx / length, ny / length, nz / length))
+        out.hit[rows] = True
+        out.body[rows] = bodies
+        out.fraction[rows] = fractions
+        out.point[rows] = points if offsets is None else np.array(points) - offsets[rows]
+        out.normal[rows] = normals
+        return out
 
 
 class BulletScene:
@@ -85,10 +106,9 @@ class BulletScene:
         """Cast rays from ``starts`` to ``ends`` (both (R, 3)); first hit of each."""
         starts = np.asarray(starts, dtype=float)
         ends = np.asarray(ends, dtype=float)
-        out = RayHits.empty(len(starts))
-        self.cast_into(starts, ends, out, 0)
-        out.face_starts(starts, ends)
-        return out
+        found: list = []
+        self.collect_hits(starts, ends, 0, found)
+        return RayHits.gathered(len(starts), found)
 
     def hit_flags(self, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
         """(R,) whether each ray hits anything: ``cast(...).hit`` without the rest."""
@@ -96,21 +116,15 @@ class BulletScene:
                                         numThreads=1, physicsClientId=self.client)
         return np.fromiter((r[0] >= 0 for r in results), dtype=bool, count=len(results))
 
-    def cast_into(self, starts: np.ndarray, ends: np.ndarray, out: 'RayHits', row0: int) -> None:
-        """Cast rays and write their raw hits into ``out`` from row ``row0`` on."""
+    def collect_hits(self, starts: np.ndarray, ends: np.ndarray, row0: int, found: list) -> None:
+        """Cast rays and append (row0 + i, PyBullet's result, start, end) for each ray i that hits."""
         count = len(starts)
         for lo in range(0, count, self.ray_batch):
             hi = min(lo + self.ray_batch, count)
-            results = pybullet.rayTestBatch(starts[lo:hi].tolist(), ends[lo:hi].tolist(),
-                                            numThreads=1, physicsClientId=self.client)
-            uids = np.fromiter((r[0] for r in results), dtype=np.int64, count=hi - lo)
-            for i in np.flatnonzero(uids >= 0):   # hits are rare: touch only those
-                uid, _link, frac, pos, nrm = results[i]
-                row = row0 + lo + i
-                out.body[row] = uid
-                out.fraction[row] = frac
-                out.point[row] = pos
-                out.normal[row] = nrm
+            batch_starts, batch_ends = starts[lo:hi].tolist(), ends[lo:hi].tolist()
+            results = pybullet.rayTestBatch(batch_starts, batch_ends, numThreads=1, physicsClientId=self.client)
+            found.extend((row0 + lo + i, r, batch_starts[i], batch_ends[i])
+                         for i, r in enumerate(results) if r[0] >= 0)
 
     def close(self) -> None:
         if self.client is not None and self.client >= 0:
@@ -173,19 +187,26 @@ class ShardedScenes:
     def cast(self, index: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> RayHits:
         """Rays in the local frames of scenes ``index`` (R,); hit points come back local."""
         index = np.asarray(index)
-        order = np.argsort(self.shard[index], kind='stable')   # one contiguous run of rays per client
-        index = index[order]
+        shard = self.shard[index]
+        one_client = len(self.clients) == 1 or shard.min() == shard.max()
+        order = None
+        if not one_client and (shard[1:] < shard[:-1]).any():
+            order = np.argsort(shard, kind='stable')        # one run of rays per client
+            index, shard = index[order], shard[order]
+            starts, ends = np.asarray(starts, float)[order], np.asarray(ends, float)[order]
         offsets = self.offsets[index]
-        world_starts = np.asarray(starts, float)[order] + offsets
-        world_ends = np.asarray(ends, float)[order] + offsets
-        out = RayHits.empty(len(index))
-        bounds = np.searchsorted(self.shard[index], np.arange(len(self.clients) + 1))
-        for shard, (lo, hi) in enumerate(zip(bounds[:-1], bounds[1:])):
-            if hi > lo:
-                self.clients[shard].cast_into(world_starts[lo:hi], world_ends[lo:hi], out, lo)
-        out.face_starts(world_starts, world_ends)
-        out.point[out.hit] -= offsets[out.hit]
-        if np.any(order[1:] < order[:-1]):
+        world_starts = np.asarray(starts, float) + offsets
+        world_ends = np.asarray(ends, float) + offsets
+        found: list = []
+        if one_client:
+            self.clients[int(shard[0])].collect_hits(world_starts, world_ends, 0, found)
+        else:
+            bounds = np.searchsorted(shard, np.arange(len(self.clients) + 1)).tolist()
+            for client, lo, hi in zip(self.clients, bounds[:-1], bounds[1:]):
+                if hi > lo:
+                    client.collect_hits(world_starts[lo:hi], world_ends[lo:hi], lo, found)
+        out = RayHits.gathered(len(index), found, offsets)
+        if order is not None:
             out = out.take(np.argsort(order))
         return out
 
@@ -263,21 +284,20 @@ class PlacedCopies:
         index = np.asarray(index, dtype=np.int64)
         local_starts = self.to_local(index, np.asarray(starts, float))
         local_ends = self.to_local(index, np.asarray(ends, float))
-        out = RayHits.empty(len(index))
         kind = self.kind[index]
+        found: list = []
         if len(self.clients) == 1:
-            self.clients[0].cast_into(local_starts, local_ends, out, 0)
+            self.clients[0].collect_hits(local_starts, local_ends, 0, found)
+            out = RayHits.gathered(len(index), found)
         else:
             order = np.argsort(kind, kind='stable')
             bounds = np.searchsorted(kind[order], np.arange(len(self.clients) + 1))
-            rows = np.empty(len(index), dtype=np.int64)
-            staged = RayHits.empty(len(index))
             for k, (lo, hi) in enumerate(zip(bounds[:-1], bounds[1:])):
                 if hi > lo:
-                    self.clients[k].cast_into(local_starts[order[lo:hi]], local_ends[order[lo:hi]], staged, lo)
+                    self.clients[k].collect_hits(local_starts[order[lo:hi]], local_ends[order[lo:hi]], lo, found)
+            rows = np.empty(len(index), dtype=np.int64)
             rows[order] = np.arange(len(index))
-            out = staged.take(rows)
-        out.face_starts(local_starts, local_ends)
+            out = RayHits.gathered(len(index), found).take(rows)
         if out.hit.any():
             hit = np.flatnonzero(out.hit)
             rot = self.rotation[index[hit]]
