@@ -73,8 +73,9 @@ def sweep_chunk(params: ContourNetParams, levels, trials: int, seed: int, budget
     def done(position):
         step_counter[0] += 1
         newly = (position[:, 0] < left_x) & ~reached
-        steps_needed[newly] = step_counter[0]
-        reached[newly] = True
+        if np.count_nonzero(newly):
+            steps_needed[newly] = step_counter[0]
+            reached[newly] = True
         return reached
 
     def steps_done(_n):

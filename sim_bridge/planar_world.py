@@ -78,40 +78,46 @@ class SurfaceClearance:
         segments = [[c.segments() for c in contours] for contours in contours_per_scene]
         width = max(sum(len(a) for a, _ in scene) for scene in segments)
         n = len(segments)
-        self.start = np.full((n, width, 2), 1e12)      # padding: segments far beyond any probe
-        self.edge = np.zeros((n, width, 2))
+        # Per scene and segment, in rows: start x, start y, edge x, edge y, 1 / |edge|^2. One
+        # array, so a measurement gathers its scenes in one go (padding: far beyond any probe).
+        self.segments = np.zeros((n, 5, width))
+        self.segments[:, :2] = 1e12
         for i, scene in enumerate(segments):
             if scene:
                 starts = np.concatenate([a for a, _ in scene])
-                self.start[i, :len(starts)] = starts
-                self.edge[i, :len(starts)] = np.concatenate([b for _, b in scene]) - starts
-        self.edge_sq = np.maximum(np.einsum('nsk,nsk->ns', self.edge, self.edge), 1e-300)
+                edges = np.concatenate([b for _, b in scene]) - starts
+                self.segments[i, :2, :len(starts)] = starts.T
+                self.segments[i, 2:4, :len(starts)] = edges.T
+        self.segments[:, 4] = 1.0 / np.maximum(self.segments[:, 2] ** 2 + self.segments[:, 3] ** 2, 1e-300)
         self.bound = np.zeros(n)                       # 0: measure before the first step
 
     def distance(self, rows: np.ndarray, points: np.ndarray) -> np.ndarray:
-        """Exact distance from ``points`` (R, 2) to the nearest segment of scenes ``rows``."""
-        start, edge = self.start[rows], self.edge[rows]
-        rel = points[:, None, :] - start
-        t = np.minimum(np.maximum(np.einsum('rsk,rsk->rs', rel, edge) / self.edge_sq[rows], 0.0), 1.0)
-        gap = rel - t[..., None] * edge
-        return np.sqrt(np.einsum('rsk,rsk->rs', gap, gap).min(axis=1))
+        """Exact distance from ``points`` (R, 2) to the nearest segment of scenes ``rows``
+        (a lower bound is all ``may_reach`` needs; this is the exact one, to rounding)."""
+        sx, sy, ex, ey, inverse_sq = self.segments[rows].transpose(1, 0, 2)
+        rx = points[:, :1] - sx
+        ry = points[:, 1:] - sy
+        t = (rx * ex + ry * ey) * inverse_sq
+        np.clip(t, 0.0, 1.0, out=t)
+        rx -= t * ex
+        ry -= t * ey
+        return np.sqrt(np.minimum.reduce(rx * rx + ry * ry, axis=1))
 
     def may_reach(self, moving: np.ndarray, position: np.ndarray, length: np.ndarray) -> np.ndarray:
-        """Of the probes ``moving``, those whose step of ``length`` could reach a surface."""
-        reach = length[moving] + self.MARGIN
-        unsure = reach >= self.bound[moving]
-        if np.count_nonzero(unsure):        # count_nonzero: cheaper than .any() on small arrays
-            rows = moving[unsure]
+        """The rows, of those ``moving`` (an (N,) mask), whose step of ``length`` could reach a surface."""
+        reach = length + self.MARGIN
+        rows = ((reach >= self.bound) & moving).nonzero()[0]
+        if len(rows):
             self.bound[rows] = self.distance(rows, position[rows])
-            unsure[unsure] = reach[unsure] >= self.bound[rows]
-        return unsure
+            rows = rows[reach[rows] >= self.bound[rows]]
+        return rows
 
-    def moved(self, rows: np.ndarray, travelled: np.ndarray) -> None:
-        self.bound[rows] -= travelled
+    def moved(self, travelled: np.ndarray) -> None:
+        """Every probe moved at most ``travelled`` (N,) (0 for those at rest)."""
+        self.bound -= travelled
 
     def keep(self, rows: np.ndarray) -> None:
-        for name in ('start', 'edge', 'edge_sq', 'bound'):
-            setattr(self, name, getattr(self, name)[rows])
+        self.segments, self.bound = self.segments[rows], self.bound[rows]
 
 
 class PlanarWorld(OwnsScenes):
@@ -169,14 +175,14 @@ class PlanarWorld(OwnsScenes):
         """Move every probe by dt * velocity, stopping at the first surface crossed."""
         move = self.dt * checked_velocity(velocity, self.n)
         length = np.sqrt(np.add.reduce(move * move, axis=1))       # np.linalg.norm's sum, minus its overhead
-        moving = (length > 0).nonzero()[0]
+        moving = length > 0
         contact = np.zeros(self.n, dtype=bool)
         point = np.empty((self.n, 2))
         point.fill(np.nan)
         normal = point.copy()
         new_position = self.position + move         # where nothing is in the way (at rest: + 0)
-        if len(moving):
-            tested = moving[self.clearance.may_reach(moving, self.position, length)]
+        if np.count_nonzero(moving):
+            tested = self.clearance.may_reach(moving, self.position, length)
             if len(tested):
                 hit, fraction, hit_point, hit_normal = self.cast(tested, self.position[tested], new_position[tested])
                 rows = hit.nonzero()[0]
@@ -190,7 +196,7 @@ class PlanarWorld(OwnsScenes):
                     contact[idx] = True
                     point[idx] = hit_point[rows]
                     normal[idx] = hit_normal[rows]
-            self.clearance.moved(moving, length[moving])      # a bound: a stopped step went less far
+            self.clearance.moved(length)      # a bound: a stopped step went less far
         self.position = new_position
         return PlanarStep(contact=contact, point=point, normal=normal, position=new_position.copy())
 
