@@ -40,10 +40,12 @@ class ContactScan:
         self.readings: dict[int, dict] = {}      # stamp [ns] -> {'point': (3,), 'distance': float}
         self._complete: list[int] = []           # stamps of complete readings, sorted
         self._starts: list[int] = []             # stamps that start a contact run
+        self._pairs = None                       # pairs() until the next message changes them
 
     def add_event(self, derivative, stamp_ns: int | None = None) -> None:
         """The CPG's (x', y') at a contact event, with the stamp of the frame it answered."""
         derivative = np.asarray(derivative, float).reshape(2)
+        self._pairs = None
         self.events.append(derivative)
         if stamp_ns is not None:
             stamp = int(stamp_ns)
@@ -61,6 +63,7 @@ class ContactScan:
         if distance is not None:
             reading['distance'] = float(distance)
         if not was_complete and self._is_complete(reading):
+            self._pairs = None
             self._completed(stamp)
 
     def _is_complete(self, reading: dict) -> bool:
@@ -90,11 +93,15 @@ class ContactScan:
         return None
 
     def pairs(self) -> list[tuple[int, np.ndarray, dict]]:
-        """(run start stamp, event, reading) of every contact complete on both sides, in time order."""
-        if not self._event_at:                     # unstamped events: by order
-            return [(s, e, self.readings[s]) for s, e in zip(self._starts, self.events)]
-        found = ((s, self._event_near(s)) for s in self._starts)
-        return [(s, self._event_at[e], self.readings[s]) for s, e in found if e is not None]
+        """(run start stamp, event, reading) of every contact complete on both sides, in time order
+        (worked out once per change: a classifier asks for them several times a message)."""
+        if self._pairs is None:
+            if not self._event_at:                     # unstamped events: by order
+                self._pairs = [(s, e, self.readings[s]) for s, e in zip(self._starts, self.events)]
+            else:
+                found = ((s, self._event_near(s)) for s in self._starts)
+                self._pairs = [(s, self._event_at[e], self.readings[s]) for s, e in found if e is not None]
+        return self._pairs
 
     def unpaired(self) -> tuple[int, int]:
         """(contact runs without their event, events without their run) among those older than the

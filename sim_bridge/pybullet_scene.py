@@ -165,15 +165,19 @@ class ShardedScenes:
         self.n = int(n)
         slots = np.arange(self.n) if slots is None else np.asarray(slots, dtype=np.int64).reshape(self.n)
         spot = slots % per_client
-        # Scene k of those sharing a spot goes to client k, so no client has two on one spot
-        # (for the default slots: scene i in client i // per_client).
-        order = np.argsort(spot, kind='stable')
-        first = np.searchsorted(spot[order], spot[order])
+        # Scenes fill clients in their order, the next client where a spot would repeat, so no
+        # client has two on one spot and rays in scene order run client by client (for the
+        # default slots: scene i in client i // per_client).
         self.shard = np.empty(self.n, dtype=np.int64)
-        self.shard[order] = np.arange(self.n) - first
+        client, taken = 0, set()
+        for i, place in enumerate(spot.tolist()):
+            if place in taken:
+                client, taken = client + 1, set()
+            taken.add(place)
+            self.shard[i] = client
         self.offsets = np.zeros((self.n, 3))
         self.offsets[:, 0] = spacing * spot
-        self.clients = [BulletScene(ray_batch=ray_batch) for _ in range(int(self.shard[-1]) + 1)]
+        self.clients = [BulletScene(ray_batch=ray_batch) for _ in range(client + 1)]
 
     def add_mesh(self, scene: int, vertices: np.ndarray, triangles: np.ndarray) -> int:
         """Add a static mesh given in scene-local coordinates."""
@@ -187,13 +191,15 @@ class ShardedScenes:
     def cast(self, index: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> RayHits:
         """Rays in the local frames of scenes ``index`` (R,); hit points come back local."""
         index = np.asarray(index)
+        if len(index) == 0:
+            return RayHits.empty(0)
         shard = self.shard[index]
-        one_client = len(self.clients) == 1 or shard.min() == shard.max()
         order = None
-        if not one_client and (shard[1:] < shard[:-1]).any():
+        if len(self.clients) > 1 and np.count_nonzero(shard[1:] < shard[:-1]):    # rays in scene order are not
             order = np.argsort(shard, kind='stable')        # one run of rays per client
             index, shard = index[order], shard[order]
             starts, ends = np.asarray(starts, float)[order], np.asarray(ends, float)[order]
+        one_client = len(self.clients) == 1 or shard[0] == shard[-1]
         offsets = self.offsets[index]
         world_starts = np.asarray(starts, float) + offsets
         world_ends = np.asarray(ends, float) + offsets
