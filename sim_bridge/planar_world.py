@@ -2,9 +2,8 @@
 
 Every contour is extruded into vertical walls (z in [-1, 1]) of a static PyBullet triangle
 mesh; the probes move in the z = 0 plane and each step's motion is a ray cast. N scenes
-(one probe each, any number of contours) live side by side, 50 units apart along x, and
-are stepped together with batched ray tests (sharded over PyBullet clients, see
-sim_bridge.pybullet_scene.ShardedScenes).
+(one probe each, any number of contours) are stacked along z in one PyBullet client and
+stepped together with batched ray tests (sim_bridge.pybullet_scene.ShardedScenes).
 
 Contact policy: a step whose segment crosses a contour is cut short and the probe rests
 ``margin`` short of the surface, measured along the surface normal, so it never ends a
@@ -27,7 +26,12 @@ from .shapes2d import Contour, base_shape, place
 
 NORMAL_SOURCES = ('subsample', 'ray')
 WALL_HALF_HEIGHT = 1.0
-SCENE_SPACING = 50.0
+# Scenes are stacked along z, SCENE_SPACING apart (more than a wall's height), each probe's rays
+# in its own scene's plane: a scene's x and y are never offset, so where it sits rounds nothing,
+# and one PyBullet client holds every scene of a batch (a sweep's step casts a few rays, and a
+# call per client cost more than the rays; docs/BENCHMARKS.md).
+SCENE_SPACING = 4.0 * WALL_HALF_HEIGHT
+SCENES_PER_CLIENT = 1 << 16
 # Cosine floor for the margin pull-back: at grazing incidence the probe stops at most
 # margin / 0.05 before the hit point along its path.
 _MIN_COS = 0.05
@@ -148,7 +152,8 @@ class PlanarWorld(OwnsScenes):
         self.normal_radius = float(normal_radius)
         self.contours = [list(scene) for scene in scenes]
         self.position = np.array(probe_positions, dtype=float).reshape(self.n, 2)
-        self.scenes = ShardedScenes(self.n, SCENE_SPACING, ray_batch=ray_batch, slots=slots)
+        self.scenes = ShardedScenes(self.n, SCENE_SPACING, per_client=SCENES_PER_CLIENT, ray_batch=ray_batch,
+                                    slots=slots, axis=2)
         self.scene_ids = np.arange(self.n)        # probe row -> its scene (rows go as probes finish)
         for i, contours in enumerate(self.contours):
             for contour in contours:

@@ -151,12 +151,14 @@ class ShardedScenes:
     """N independent scenes, each with its own local frame, sharded over PyBullet clients.
 
     Scene i lives in client i // per_client at a world offset ``spacing`` apart from its
-    neighbours; callers use local coordinates only. PyBullet's ray cost grows with the
-    number of bodies in a client (docs/BENCHMARKS.md, "measured facts"), so many small
-    clients beat one big one.
+    neighbours along ``axis``; callers use local coordinates only. PyBullet's ray cost grows
+    with the number of bodies in a client (docs/BENCHMARKS.md, "measured facts"), so many
+    small clients beat one big one where rays are many; where they are few, a call per
+    client is the larger cost.
     """
 
-    def __init__(self, n: int, spacing: float, per_client: int = 64, ray_batch: int = 256, slots=None):
+    def __init__(self, n: int, spacing: float, per_client: int = 64, ray_batch: int = 256, slots=None,
+                 axis: int = 0):
         """slots: where each scene sits in its client (default 0..n-1); a part of a bigger
         batch passes the scenes' indices in it, so every scene has the world coordinates,
         and so the rounding, it has in the whole batch."""
@@ -176,7 +178,7 @@ class ShardedScenes:
             taken.add(place)
             self.shard[i] = client
         self.offsets = np.zeros((self.n, 3))
-        self.offsets[:, 0] = spacing * spot
+        self.offsets[:, axis] = spacing * spot
         self.clients = [BulletScene(ray_batch=ray_batch) for _ in range(client + 1)]
 
     def add_mesh(self, scene: int, vertices: np.ndarray, triangles: np.ndarray) -> int:
