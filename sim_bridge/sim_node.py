@@ -196,14 +196,23 @@ class SimNode(Node):
         self._publish_frame()
 
     def _publish_frame(self) -> None:
+        """The frame's messages, those cpg_node answers first: its joint state (the stamp a command
+        answers), the surface normal it may wait for, then the contact that makes it step; the
+        clock and the classifier's readings after, off the lock-step's critical path."""
         frame = self.antenna.frame
         stamp = Time(nanoseconds=self.antenna.stamp_ns(frame.step)).to_msg()
         frame_id = self.settings['frame_id']
-        self.clock_pub.publish(ClockMsg(clock=stamp))
         joints = JointState(name=list(self.settings['joint_names']), position=frame.joints.tolist(),
                             velocity=frame.velocity.tolist())
         joints.header.stamp, joints.header.frame_id = stamp, frame_id
         self.joint_pub.publish(joints)
+        if frame.contact and np.all(np.isfinite(frame.normal)):
+            normal = Vector3Stamped()
+            normal.header.stamp, normal.header.frame_id = stamp, 'joint_space'
+            normal.vector.x, normal.vector.y = float(frame.normal[0]), float(frame.normal[1])
+            self.normal_pub.publish(normal)
+        self.contact_pub.publish(Bool(data=frame.contact))
+        self.clock_pub.publish(ClockMsg(clock=stamp))
         if frame.contact:
             point = PointStamped()
             point.header.stamp, point.header.frame_id = stamp, frame_id
@@ -214,12 +223,6 @@ class SimNode(Node):
                                  max_range=float(self.antenna.world.antenna.length), range=frame.distance)
                 distance.header.stamp, distance.header.frame_id = stamp, frame_id
                 self.distance_pub.publish(distance)
-            if np.all(np.isfinite(frame.normal)):
-                normal = Vector3Stamped()
-                normal.header.stamp, normal.header.frame_id = stamp, 'joint_space'
-                normal.vector.x, normal.vector.y = float(frame.normal[0]), float(frame.normal[1])
-                self.normal_pub.publish(normal)
-        self.contact_pub.publish(Bool(data=frame.contact))
         self.awaiting_command = self.settings['mode'] == 'lockstep'
         self.awaited_ns = self.antenna.stamp_ns(frame.step)
         self.candidate = None

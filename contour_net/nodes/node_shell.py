@@ -8,6 +8,7 @@ are closed.
 """
 from __future__ import annotations
 
+import json
 import os
 import secrets
 import sys
@@ -304,6 +305,38 @@ def node_executor_class():
     return EventsExecutor
 
 
+CALLBACK_TIMES_ENV = 'CONTOUR_NET_CALLBACK_TIMES'
+
+
+class CallbackTimes:
+    """Calls and seconds spent in each of a node's subscription and timer callbacks, written as
+    JSON to ``<prefix>.<node name>`` when the node ends; on only where ``CONTOUR_NET_CALLBACK_TIMES``
+    names the prefix (bench/profile_lockstep.py: how much of a lock-step step is our code)."""
+
+    def __init__(self, node, prefix: str):
+        self.path = f'{prefix}.{node.get_name()}'
+        self.totals: dict[str, list] = {}
+        for entity in [*node.subscriptions, *node.timers]:
+            entity.callback = self._timed(entity.callback)
+
+    def _timed(self, callback):
+        name = getattr(callback, '__name__', type(callback).__name__)
+        total = self.totals.setdefault(name, [0, 0.0])
+
+        def timed(*args):
+            t0 = time.perf_counter()
+            try:
+                return callback(*args)
+            finally:
+                total[0] += 1
+                total[1] += time.perf_counter() - t0
+        return timed
+
+    def write(self) -> None:
+        with open(self.path, 'w') as f:
+            json.dump(self.totals, f)
+
+
 def run(node_class, args=None, executor_class=None) -> int:
     """The node process's main: init, build the node (a refused parameter or unusable file
     exits 2 with its reason), spin until SIGINT/SIGTERM, clean up, exit 0.
@@ -331,6 +364,7 @@ def run(node_class, args=None, executor_class=None) -> int:
                     *getattr(node_class, 'START_REFUSALS', ())) as exc:
                 print(f'[{node_class.NODE_NAME}] refused to start: {exc}', file=sys.stderr, flush=True)
                 return 2
+            timing = CallbackTimes(node, os.environ[CALLBACK_TIMES_ENV]) if os.environ.get(CALLBACK_TIMES_ENV) else None
             executor = executor_class(context=node.context)
             executor.add_node(node)
             try:
@@ -341,6 +375,8 @@ def run(node_class, args=None, executor_class=None) -> int:
             finally:
                 executor.shutdown()
                 node.destroy_node()
+                if timing is not None:
+                    timing.write()
         finally:
             rclpy.try_shutdown()
     return getattr(node, 'exit_code', None) or 0
