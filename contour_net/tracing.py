@@ -106,10 +106,10 @@ def run_closed_loop(controller: ContourNetController, world, steps: int, *,
     finished = np.zeros(n, dtype=bool)      # global: done, out of the run
     event_count = np.zeros(n, dtype=np.int64)
     watching = done is not None or enough_events is not None
+    held = finished[live]                   # the rows done but not yet dropped (each step's ``leaving``)
+    any_held = 0                            # count_nonzero(held): cheaper than .any() on small arrays
     t0 = time.perf_counter()
     for k in range(steps):
-        held = finished[live]
-        any_held = np.count_nonzero(held)      # count_nonzero: cheaper than .any() on small arrays
         if any_held:
             contact = contact & ~held       # a held antenna senses nothing new
         out = working.step(contact, normal)
@@ -148,10 +148,11 @@ def run_closed_loop(controller: ContourNetController, world, steps: int, *,
                 if record_path:
                     path = path[:steps + 1]
                 break
-            leaving = finished[live]
-            if can_drop and np.count_nonzero(leaving) * 8 >= len(live):      # drop them once they are 1/8 of the batch
-                stay = np.flatnonzero(~leaving)
-                gone = np.flatnonzero(leaving)
+            held = finished[live]
+            any_held = np.count_nonzero(held)
+            if can_drop and any_held * 8 >= len(live):      # drop them once they are 1/8 of the batch
+                stay = np.flatnonzero(~held)
+                gone = np.flatnonzero(held)
                 if working is not controller:
                     controller.put(live[gone], working.take(gone))
                 working = working.take(stay)
@@ -161,6 +162,7 @@ def run_closed_loop(controller: ContourNetController, world, steps: int, *,
                 point = point[stay]
                 distance = distance[stay] if distance is not None else None
                 normal = normal[stay] if normal is not None else None
+                held, any_held = held[stay], 0
     if working is not controller:
         controller.put(live, working)
     return ClosedLoopRun(events=events, contact=contact_log, path=path, steps=steps,

@@ -102,7 +102,7 @@ class SurfaceClearance:
         rx = points[:, :1] - sx
         ry = points[:, 1:] - sy
         t = (rx * ex + ry * ey) * inverse_sq
-        np.clip(t, 0.0, 1.0, out=t)
+        np.minimum(np.maximum(t, 0.0, out=t), 1.0, out=t)      # np.clip, without its wrapper's cost
         rx -= t * ex
         ry -= t * ey
         return np.sqrt(np.minimum.reduce(rx * rx + ry * ry, axis=1))
