@@ -76,8 +76,10 @@ class SystemDomain:
             self.lease.close()
 
 
-# How long a supervisor on a shared domain looks for another system's nodes before it starts its own.
-DISCOVERY_S = 1.0
+# How long a supervisor on a shared domain looks for another system's nodes before it starts its own:
+# a participant already running may be found only when it next announces itself, every 3 s with
+# FastDDS's defaults (docs/BENCHMARKS.md, measured facts). 1 s missed a running cpg_node under load.
+DISCOVERY_S = 3.5
 
 
 def nodes_already_running(graph, system: SystemSpec, within_s: float = DISCOVERY_S) -> list:

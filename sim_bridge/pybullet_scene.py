@@ -58,7 +58,7 @@ class RayHits:
         for row, (body, _link, fraction, point, (nx, ny, nz)), start, end in found:
             if nx * (end[0] - start[0]) + ny * (end[1] - start[1]) + nz * (end[2] - start[2]) > 0:
                 nx, ny, nz = -nx, -ny, -nz
-            length = math.sqrt(nx * nx + ny * ny + nz * nz)
+            length = math.sqrt(nx * nx + ny * ny + nz * nz) or math.nan     # (a degenerate face: no normal)
             rows.append(row)
             bodies.append(body)
             fractions.append(fraction)

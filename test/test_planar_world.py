@@ -12,8 +12,8 @@ from matplotlib.path import Path
 
 from contour_net.params import default_params
 from contour_net.tracing import run_closed_loop, start_controller, trace_planar_shape
-from sim_bridge.planar_world import random_planar_start
-from sim_bridge.planar_world import PlanarWorld
+from contour_net.controller import ContourNetController
+from sim_bridge.planar_world import PlanarWorld, contour_distance, random_planar_start
 from contour_net.shapes import WORLD_SHAPES  # noqa: E402
 from sim_bridge.shapes2d import Contour, base_shape, place, rough_surface
 
@@ -159,3 +159,52 @@ def test_bad_velocity_never_moves_the_probe():
             with pytest.raises(ValueError):
                 world.step(bad)
         np.testing.assert_array_equal(world.position, [[2.0, 0.0]])
+
+
+def rough_sweep_world(slots, rng_seed=5):
+    """Rough surfaces of the robustness sweep's kind, probes started above their right end."""
+    rng = np.random.default_rng(rng_seed)
+    surfaces = [rough_surface(level, rng) for level in np.linspace(0.5, 10.0, len(slots))]
+    right = np.array([s[np.argmax(s[:, 0])] for s in surfaces])
+    world = PlanarWorld([[Contour(s, closed=False)] for s in surfaces], right + [0.0, 0.3], dt=P2.dt, slots=slots)
+    return world, surfaces
+
+
+def test_the_surface_clearance_is_the_exact_distance_to_the_nearest_segment():
+    """SurfaceClearance.distance against contour_distance (a separate point-to-segment formula),
+    at random points near and far from twelve rough surfaces."""
+    world, surfaces = rough_sweep_world(np.arange(12))
+    rng = np.random.default_rng(9)
+    with world:
+        for i, surface in enumerate(surfaces):
+            starts, ends = Contour(surface, closed=False).segments()
+            points = surface[rng.integers(0, len(surface), 40)] + rng.normal(0, [[0.01], [0.3]][i % 2], (40, 2))
+            got = world.clearance.distance(np.full(40, i), points)
+            want = [contour_distance(starts, ends, p) for p in points]
+            np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+
+
+def test_skipping_the_rays_the_clearance_rules_out_changes_no_step():
+    """The same closed-loop run with every moving probe ray-tested each step, and with the rays
+    SurfaceClearance rules out skipped: identical paths and contacts, bit for bit (a skipped ray
+    is one PyBullet finds no hit for), and most rays were skipped."""
+    runs, rays = [], []
+    for cull in (False, True):
+        world, _ = rough_sweep_world(np.arange(0, 24, 2))
+        cast = world.cast
+        counted = [0]
+
+        def counting_cast(index, starts, ends):
+            counted[0] += len(index)
+            return cast(index, starts, ends)
+        world.cast = counting_cast
+        if not cull:
+            world.clearance.may_reach = lambda moving, position, length: moving.nonzero()[0]
+        with world:
+            controller = ContourNetController(P2, n=world.n, phase=np.pi)
+            runs.append(run_closed_loop(controller, world, 3000))
+        rays.append(counted[0])
+    assert np.array_equal(runs[0].path, runs[1].path)
+    assert np.array_equal(runs[0].contact, runs[1].contact)
+    assert runs[0].contact.any()
+    assert rays[1] < 0.3 * rays[0], rays
