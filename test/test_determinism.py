@@ -151,7 +151,9 @@ def test_one_seed_gives_one_answer_every_run_and_beside_a_stray_cpg_node(tmp_pat
     steps, received = int(sim_end.group(1)), int(sim_end.group(2))
     other_frames, refused = int(sim_end.group(3) or 0), int(sim_end.group(4) or 0)
     assert received - other_frames - refused in (steps, steps + 1), beside['stdout'][-3000:]   # ours alone
-    assert other_frames + refused > 100, beside['stdout'][-3000:]                           # the stray's, dropped
+    # the stray's commands reached the simulator and were dropped (how many reach it depends on when
+    # DDS matches the stray, there first, with the system's new nodes: 30 of ~1000 in a loaded run)
+    assert other_frames + refused > 0, beside['stdout'][-3000:]
     if refused:
         assert 'refused a message from /stray_cpg_node#' in beside['stdout']
     assert re.search(r'\[classifier_node\].*refused \d+ oscillator events from other sources', beside['stdout'])
