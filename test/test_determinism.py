@@ -64,15 +64,19 @@ def read_bag_with_mcap(bag: Path) -> dict:
     return {'topics': topics, 'tagged': tagged}
 
 
-def decision(run: dict) -> tuple:
-    """Label, confidence, contact and sim time as the demo printed them, with the classifier's own
-    line (its confidence to 3 decimals: the latched result topics may miss a recorder stopped
-    right after the decision)."""
-    line = re.search(r'recognised:\s+(\w+), confidence ([\d.]+).*\n.*decided at contact (\d+) \((?:early, )?of 35, '
-                     r'([\d.]+) s of sim time\)', run['stdout'])
+def decision(run: dict, from_bag: bool = True) -> tuple:
+    """Label, confidence and contact as the classifier said them (its confidence to 3 decimals:
+    the latched result topics may miss a recorder stopped right after the decision), and before
+    them, with ``from_bag``, label, confidence, contact and sim time as the demo printed them (the
+    demo counts contacts and sim time from its bag)."""
     said = re.search(r'\[classifier_node\].*recognised (\w+) \(confidence ([\d.]+); (?:early, )?at contact (\d+)\)',
                      run['stdout'])
-    assert line and said, run['stdout'][-2000:]
+    assert said, run['stdout'][-2000:]
+    if not from_bag:
+        return said.groups()
+    line = re.search(r'recognised:\s+(\w+), confidence ([\d.]+).*\n.*decided at contact (\d+) \((?:early, )?of 35, '
+                     r'([\d.]+) s of sim time\)', run['stdout'])
+    assert line, run['stdout'][-2000:]
     return line.groups() + said.groups()
 
 
@@ -100,9 +104,12 @@ def assert_same_run(first: dict, other: dict, what: str) -> None:
     """The same decision, and every frame both bags hold the same; a bag holds every frame up to
     the decision unless its recorder said it lost messages (a starved recorder, counted)."""
     what = f'{what} (recorders: {recorder_said(first)!r} / {recorder_said(other)!r})'
-    assert decision(other) == decision(first), what
-    steps = int(round(float(decision(first)[3]) / 0.02))
-    contacts = int(decision(first)[2])
+    # a bag that lost messages is not the run's record: the demo's count of contacts and sim time
+    # from it are not compared, the classifier's own decision is (as every frame both bags hold)
+    whole = [run for run in (first, other) if lost_by_recorder(run) == 0]
+    assert decision(other, len(whole) == 2) == decision(first, len(whole) == 2), what
+    steps = int(round(float(decision(whole[0])[3]) / 0.02)) if whole else 0
+    contacts = int(decision(first, False)[2])
     streams = [(t, frames(first['topics'][t]), frames(other['topics'][t])) for t in BYTE_EQUAL]
     streams += [(t, from_cpg_node(first['tagged'][t]), from_cpg_node(other['tagged'][t])) for t in TAGGED]
     for topic, a, b in streams:
