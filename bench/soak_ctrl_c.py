@@ -2,12 +2,15 @@
 
 Each cycle starts the supervisor as a terminal user would, sends SIGINT at a moment drawn
 uniformly from the first --window seconds (so it lands in Python's start-up, in the imports,
-in a node's construction, in discovery, while tracing or just after the decision), and checks
+in a node's construction, in discovery, while tracing or just after the decision) or, every
+--after-up-every'th cycle, in the first --up-window seconds after the last node is up (how long
+the start takes depends on the machine's load, so this phase is reached by its event), and checks
 what a user must see: exit 0, every node "stopped: code 0" or never started, no traceback
 anywhere in the output, and every bag the recorder started finished (read back with mcap's
 own reader). --busy N runs N CPU-hogging processes beside it for the whole soak.
 
-    .venv/bin/python bench/soak_ctrl_c.py [--cycles 100] [--window 15] [--busy 2] [--seed 1] [--png F]
+    .venv/bin/python bench/soak_ctrl_c.py [--cycles 100] [--window 15] [--after-up-every 4] [--up-window 3]
+                                          [--busy 2] [--seed 1] [--png F]
 
 test/test_soak.py runs the short form (10 cycles) in `make test`.
 """
@@ -38,7 +41,9 @@ UP = re.compile(r'^\[supervisor\] (\w+) is up ')
 class Cycle:
     """One start and Ctrl-C, and what came of it."""
     index: int
-    sigint_at: float                 # s after the supervisor was started
+    sigint_at: float                 # s after the supervisor was started (after_up: after the last node was up)
+    after_up: bool = False
+    sent_s: float | None = None      # s after the supervisor was started, whichever the phase
     exit_code: int | None = None
     stop_s: float | None = None      # SIGINT to the supervisor's exit
     started: list = field(default_factory=list)
@@ -69,16 +74,38 @@ def _bag_problems(workdir: Path) -> list:
     return problems
 
 
-def run_cycle(index: int, sigint_at: float, domain_id: int, workdir: Path, timeout: float = 90.0) -> Cycle:
-    cycle = Cycle(index, sigint_at)
+def _node_count() -> int:
+    from contour_net.system_file import load_system
+    return len(load_system(SYSTEM).nodes)
+
+
+def run_cycle(index: int, sigint_at: float, domain_id: int, workdir: Path, timeout: float = 90.0,
+              after_up: bool = False, up_timeout: float = 120.0) -> Cycle:
+    cycle = Cycle(index, sigint_at, after_up=after_up)
     env = {**os.environ, 'ROS_DOMAIN_ID': str(domain_id), 'PYTHONUNBUFFERED': '1'}
     lines = []
-    started = time.monotonic()
+    all_up = threading.Event()
+    nodes = _node_count()
+
+    def read():
+        up = 0
+        for line in proc.stdout:
+            lines.append(line)
+            up += bool(UP.match(line))
+            if up == nodes:
+                all_up.set()
+        all_up.set()                            # the supervisor ended: nothing more to wait for
+
+    launched = started = time.monotonic()
     proc = subprocess.Popen([sys.executable, '-m', 'contour_net', 'up', str(SYSTEM)], cwd=workdir, env=env,
                             stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True, errors='replace')
-    reader = threading.Thread(target=lambda: lines.extend(proc.stdout), daemon=True)
+    reader = threading.Thread(target=read, daemon=True)
     reader.start()
+    if after_up:
+        if not all_up.wait(timeout=up_timeout):
+            cycle.problems.append(f'the system was not up within {up_timeout:g} s')
+        started = time.monotonic()
     # The stimulus is the moment itself, so this waits on the clock (not on an event) by design.
     remaining = sigint_at - (time.monotonic() - started)
     if remaining > 0 and proc.poll() is None:
@@ -87,6 +114,7 @@ def run_cycle(index: int, sigint_at: float, domain_id: int, workdir: Path, timeo
         except subprocess.TimeoutExpired:
             pass
     sent = time.monotonic()
+    cycle.sent_s = sent - launched
     if proc.poll() is None:
         proc.send_signal(signal.SIGINT)
     else:
@@ -139,15 +167,20 @@ class BusyLoops:
             proc.wait()
 
 
-def soak(cycles: int, window: float, seed: int, domain_base: int = 101, progress=None) -> list:
-    """``cycles`` cycles, SIGINT moments uniform in [0, window) s; each in an empty folder."""
+def soak(cycles: int, window: float, seed: int, domain_base: int = 101, progress=None,
+         after_up_every: int = 0, up_window: float = 3.0) -> list:
+    """``cycles`` cycles, SIGINT moments uniform in [0, window) s from the start or, every
+    ``after_up_every``'th cycle (0: never), in [0, up_window) s after every node is up; each cycle
+    in an empty folder."""
     import numpy as np
     rng = np.random.default_rng(seed)
     results = []
     for index in range(cycles):
+        after_up = after_up_every > 0 and index % after_up_every == after_up_every - 1
+        moment = float(rng.uniform(0.0, up_window if after_up else window))
         workdir = Path(tempfile.mkdtemp(prefix='soak_'))
         try:
-            cycle = run_cycle(index, float(rng.uniform(0.0, window)), domain_base + index % 100, workdir)
+            cycle = run_cycle(index, moment, domain_base + index % 100, workdir, after_up=after_up)
         finally:
             shutil.rmtree(workdir, ignore_errors=True)
         results.append(cycle)
@@ -165,10 +198,10 @@ def plot(results: list, path: Path, title: str) -> None:
     for clean, colour, label in ((True, 'tab:green', 'clean stop'), (False, 'tab:red', 'problem')):
         chosen = [c for c in results if c.clean == clean]
         if chosen:
-            ax.scatter([c.sigint_at for c in chosen], [c.stop_s for c in chosen], c=colour, s=22, label=label,
+            ax.scatter([c.sent_s for c in chosen], [c.stop_s for c in chosen], c=colour, s=22, label=label,
                        edgecolors='none')
     for c in results:
-        ax.annotate(str(sum(name in c.up for name in order)), (c.sigint_at, c.stop_s), fontsize=6,
+        ax.annotate(str(sum(name in c.up for name in order)), (c.sent_s, c.stop_s), fontsize=6,
                     xytext=(2, 2), textcoords='offset points', color='0.35')
     ax.set_xlabel('SIGINT sent at (s after `contour-net up` started)')
     ax.set_ylabel('SIGINT to supervisor exit (s)')
@@ -185,6 +218,9 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--cycles', type=int, default=100)
     parser.add_argument('--window', type=float, default=15.0, help='SIGINT within the first S seconds')
+    parser.add_argument('--after-up-every', type=int, default=4,
+                        help="every N'th cycle sends SIGINT after the whole system is up (0: never)")
+    parser.add_argument('--up-window', type=float, default=3.0, help='... within S seconds of the last node up')
     parser.add_argument('--busy', type=int, default=2, help='CPU-hogging processes beside the soak')
     parser.add_argument('--seed', type=int, default=1)
     parser.add_argument('--png', default=str(ROOT / 'docs' / 'figures' / 'soak_ctrl_c.png'))
@@ -195,14 +231,16 @@ def main() -> int:
 
     def progress(cycle):
         state = 'ok' if cycle.clean else 'PROBLEM: ' + '; '.join(cycle.problems)
-        print(f'[{cycle.index + 1:3d}/{args.cycles}] SIGINT at {cycle.sigint_at:5.2f} s, up: '
+        moment = f'{cycle.sigint_at:5.2f} s after all up' if cycle.after_up else f'{cycle.sigint_at:5.2f} s'
+        print(f'[{cycle.index + 1:3d}/{args.cycles}] SIGINT at {moment}, up: '
               f'{",".join(cycle.up) or "-"}; exit {cycle.exit_code} after {cycle.stop_s:.2f} s: {state}', flush=True)
         if not cycle.clean:
             print(cycle.output[-4000:], flush=True)
 
     t0 = time.monotonic()
     with BusyLoops(args.busy):
-        results = soak(args.cycles, args.window, args.seed, progress=progress)
+        results = soak(args.cycles, args.window, args.seed, progress=progress,
+                       after_up_every=args.after_up_every, up_window=args.up_window)
     clean = sum(c.clean for c in results)
     stops = sorted(c.stop_s for c in results)
     print(f'{clean} of {len(results)} cycles clean; stop time median {stops[len(stops) // 2]:.2f} s, '
