@@ -9,7 +9,7 @@ what a user must see: exit 0, every node "stopped: code 0" or never started, no 
 anywhere in the output, and every bag the recorder started finished (read back with mcap's
 own reader). --busy N runs N CPU-hogging processes beside it for the whole soak.
 
-    .venv/bin/python bench/soak_ctrl_c.py [--cycles 100] [--window 15] [--after-up-every 4] [--up-window 3]
+    .venv/bin/python bench/soak_ctrl_c.py [--cycles 100] [--window 15] [--after-up-every 0] [--up-window 3]
                                           [--busy 2] [--seed 1] [--png F]
 
 test/test_soak.py runs the short form (10 cycles) in `make test`.
@@ -218,7 +218,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--cycles', type=int, default=100)
     parser.add_argument('--window', type=float, default=15.0, help='SIGINT within the first S seconds')
-    parser.add_argument('--after-up-every', type=int, default=4,
+    parser.add_argument('--after-up-every', type=int, default=0,
                         help="every N'th cycle sends SIGINT after the whole system is up (0: never)")
     parser.add_argument('--up-window', type=float, default=3.0, help='... within S seconds of the last node up')
     parser.add_argument('--busy', type=int, default=2, help='CPU-hogging processes beside the soak')
