@@ -16,7 +16,8 @@ What it emulates, per servo (X-series control table, velocity operating mode):
   pass a first-order lag and step the 3D antenna world (``SimulatedAntenna``); a step into the
   object is not taken, the joints stay and the current rises with the blocked command (a
   velocity loop pushing a stalled motor), as it does on hardware;
-- faults on demand: a servo that stops answering after some seconds, or one that latches a
+- faults on demand: a servo that stops answering after some seconds, one that loses every k-th
+  status from power-on (start-up included), or one that latches a
   hardware error (then it turns its own torque off, as an X-series does on overload).
 
 A pseudo-terminal has no line speed: any baud rate the driver sets works, and bytes arrive
@@ -242,11 +243,14 @@ class ServoPhysics:
 class Faults:
     """Faults to emulate, in seconds after the first torque enable: id -> time. A silence lasts
     ``silent_for[id]`` seconds (a burst of lost statuses, as on a noisy bus), or for good where
-    not given; an overload latches once (a reboot clears it for good)."""
+    not given; an overload latches once (a reboot clears it for good). ``lose_every[id] = k``
+    loses that servo's every k-th status from power-on, start-up included (noise on the return
+    line: the instruction itself was carried out)."""
 
     silent_after: dict = field(default_factory=dict)
     silent_for: dict = field(default_factory=dict)
     overload_after: dict = field(default_factory=dict)
+    lose_every: dict = field(default_factory=dict)
 
 
 class WriteLog:
@@ -285,6 +289,7 @@ class EmulatedAntennaBus:
         self.physics = physics or ServoPhysics()
         self.faults = faults or Faults()
         self.overloaded = set()                     # servos whose overload fault has latched (once)
+        self.statuses_sent, self.statuses_lost = {}, {}     # per servo, where Faults.lose_every applies
         self.log = log or WriteLog(None)
         self.rng = np.random.default_rng(seed)
         self.velocity = np.zeros(2)                          # actual joint velocities [rad/s]
@@ -369,7 +374,18 @@ class EmulatedAntennaBus:
     def handle(self, received: Received) -> list:
         """The status packets to send back for one received packet."""
         with self._lock:
-            return self._handle(received)
+            replies = self._handle(received)
+            return [reply for reply in replies if not self._lost(reply[4])]
+
+    def _lost(self, servo_id: int) -> bool:
+        """Whether this status of ``servo_id`` is one ``Faults.lose_every`` loses (and count it)."""
+        every = self.faults.lose_every.get(servo_id)
+        if not every:
+            return False
+        self.statuses_sent[servo_id] = self.statuses_sent.get(servo_id, 0) + 1
+        lost = self.statuses_sent[servo_id] % every == 0
+        self.statuses_lost[servo_id] = self.statuses_lost.get(servo_id, 0) + lost
+        return lost
 
     def _answering(self, servo_id: int) -> EmulatedServo | None:
         servo = self.servos.get(servo_id)

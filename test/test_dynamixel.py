@@ -341,6 +341,34 @@ def test_a_burst_of_lost_statuses_is_ridden_out_within_error_timeout_and_ends_th
         assert torque_writes(bus, 1, 0, after=bus.first_torque_on + 1.0), 'servo 1 was left with torque on'
 
 
+def test_a_bus_that_loses_every_third_status_from_power_on_is_ridden_out_start_up_included(tmp_path, ros):
+    """Servo 1 loses every third status from its first ping on: its third (the operating-mode
+    write of the start-up) among them. Each lost status of a ping, read or write is asked
+    again within error_timeout and each lost sync-read status is a missed read, so the driver
+    starts, drives both servos and stops cleanly (before, one lost start-up status refused it)."""
+    harness, commander = ros
+    with emulated_bus(tmp_path, faults=Faults(lose_every={1: 3})) as (bus, port):
+        proc = start_driver(port, domain=harness.context.get_domain_id())
+        try:
+            assert harness.spin_until(lambda: len(commander.states) >= 1, timeout=60), finish(proc)[1]
+            assert bus.statuses_lost[1] >= 1                         # lost in the start-up, as arranged
+            commander.velocity = [0.1, 0.1]
+            assert harness.spin_until(lambda: bus.servos[1].torque_on and bus.servos[2].torque_on, timeout=30)
+            count = len(commander.states)
+            assert harness.spin_until(lambda: len(commander.states) > count + 50, timeout=30), 'no joint states'
+            assert proc.poll() is None
+        finally:
+            commander.velocity = None
+            proc.send_signal(signal.SIGINT)
+            code, out = finish(proc)
+    assert code == 0 and 'stopped answering' not in out, out
+    asked_again = int(re.search(r'(\d+) statuses lost and asked again', out).group(1))
+    missed = int(re.search(r'(\d+) reads missed', out).group(1))
+    assert asked_again >= 1 and missed >= 10, out                    # both kinds of loss were met
+    assert bus.statuses_lost[1] >= 3 and 2 not in bus.statuses_lost
+    assert not bus.servos[1].torque_on and not bus.servos[2].torque_on
+
+
 def test_an_overload_is_cleared_by_a_reboot_and_torque_waits_for_a_fresh_command(tmp_path, ros):
     harness, commander = ros
     with emulated_bus(tmp_path, faults=Faults(overload_after={1: 0.5})) as (bus, port):

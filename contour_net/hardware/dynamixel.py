@@ -99,9 +99,14 @@ def _signed(value: int, bits: int) -> int:
 
 
 class DynamixelAntenna:
-    """The two joint servos on one port. Every failure raises DynamixelError naming the servo."""
+    """The two joint servos on one port. Every failure raises DynamixelError naming the servo.
 
-    def __init__(self, port: str, baud_rate: int, mounts: list):
+    A noisy bus loses a status now and then: a one-servo transaction (ping, read, write) whose
+    status did not come, or came corrupt, is asked again for up to ``patience_s`` (the driver's
+    error_timeout) before the servo counts as silent. Each instruction asked again is one that
+    is safe to repeat: a register read, a register write of the same value, a ping."""
+
+    def __init__(self, port: str, baud_rate: int, mounts: list, patience_s: float = 0.0):
         import dynamixel_sdk as sdk      # the vendor's SDK (pyserial underneath)
         self.sdk = sdk
         if len(mounts) != 2 or len({m.servo_id for m in mounts}) != 2:
@@ -120,6 +125,9 @@ class DynamixelAntenna:
         self.models = {}
         self.torque = {servo_id: False for servo_id in self.ids}
         self.is_open = False
+        self.patience_s = float(patience_s)
+        self.lost_statuses = 0              # statuses that did not come (or came corrupt) and were asked again
+        self._lost = (sdk.COMM_RX_TIMEOUT, sdk.COMM_RX_CORRUPT)
 
     # --- start ---------------------------------------------------------------------------------
     def open(self) -> None:
@@ -133,8 +141,7 @@ class DynamixelAntenna:
                                  f'(a Dynamixel rate such as 57600 or 1000000 is needed)')
         self.is_open = True
         for servo_id in self.ids:
-            with self._port():
-                model, result, error = self.packets.ping(self.port, servo_id)
+            model, result, error = self._asked(lambda: self.packets.ping(self.port, servo_id))
             if result != self.sdk.COMM_SUCCESS:
                 raise DynamixelError(f'servo {servo_id} does not answer on {self.port_name} at {self.baud_rate} baud '
                                      f'({self.packets.getTxRxResult(result)}): check its id, baud rate and power')
@@ -161,10 +168,19 @@ class DynamixelAntenna:
         except (OSError, termios.error) as exc:
             raise PortLost(f'port {self.port_name} failed: {exc}') from None
 
-    def read(self) -> JointReading:
-        """One SYNC_READ of both servos; ServoSilent names the first one that did not answer."""
-        with self._port():
-            return self._read_present()
+    def read(self, patient: bool = False) -> JointReading:
+        """One SYNC_READ of both servos; ServoSilent names the first one that did not answer.
+        ``patient``: asked again within patience_s (the start-up's first read; each period
+        has its own window, error_timeout over missed reads, in the driver)."""
+        deadline = time.monotonic() + (self.patience_s if patient else 0.0)
+        while True:
+            try:
+                with self._port():
+                    return self._read_present()
+            except ServoSilent:
+                if time.monotonic() >= deadline:
+                    raise
+                self.lost_statuses += 1
 
     def _read_present(self) -> JointReading:
         result = self.reader.txPacket()
@@ -217,7 +233,8 @@ class DynamixelAntenna:
         if it does not come back within ``timeout_s`` or still reports the error."""
         with self._port():
             result, error = self.packets.reboot(self.port, servo_id)
-        self._check(servo_id, 'reboot', result, error & ~ALERT_BIT)
+        if result not in self._lost:                # a lost status: the pings below tell whether it rebooted
+            self._check(servo_id, 'reboot', result, error & ~ALERT_BIT)
         self.torque[servo_id] = False
         deadline = time.monotonic() + timeout_s
         while True:
@@ -241,7 +258,7 @@ class DynamixelAntenna:
                 continue
             for _attempt in range(attempts):
                 try:
-                    self._write(servo_id, ADDR_TORQUE_ENABLE, 1, 0)
+                    self._write(servo_id, ADDR_TORQUE_ENABLE, 1, 0, patient=False)   # a stop does not wait
                 except PortLost:
                     return done                     # nothing more can reach any servo
                 except DynamixelError:
@@ -260,16 +277,25 @@ class DynamixelAntenna:
                 pass                        # the port is gone already: nothing left to close
 
     # --- one servo -----------------------------------------------------------------------------
-    def _write(self, servo_id: int, address: int, size: int, value: int) -> None:
+    def _asked(self, transaction, patient: bool = True) -> tuple:
+        """``transaction()``'s (..., result, error), asked again while its status is lost, for up
+        to patience_s; the last answer, lost or not, when that runs out."""
+        deadline = time.monotonic() + (self.patience_s if patient else 0.0)
+        while True:
+            with self._port():
+                answer = transaction()
+            if answer[-2] not in self._lost or time.monotonic() >= deadline:
+                return answer
+            self.lost_statuses += 1
+
+    def _write(self, servo_id: int, address: int, size: int, value: int, patient: bool = True) -> None:
         write = {1: self.packets.write1ByteTxRx, 2: self.packets.write2ByteTxRx, 4: self.packets.write4ByteTxRx}[size]
-        with self._port():
-            result, error = write(self.port, servo_id, address, value % (1 << (8 * size)))
+        result, error = self._asked(lambda: write(self.port, servo_id, address, value % (1 << (8 * size))), patient)
         self._check(servo_id, f'write of {value} at address {address}', result, error)
 
     def _read(self, servo_id: int, address: int, size: int) -> int:
         read = {1: self.packets.read1ByteTxRx, 2: self.packets.read2ByteTxRx, 4: self.packets.read4ByteTxRx}[size]
-        with self._port():
-            value, result, error = read(self.port, servo_id, address)
+        value, result, error = self._asked(lambda: read(self.port, servo_id, address))
         self._check(servo_id, f'read at address {address}', result, error & ~ALERT_BIT)
         return _signed(int(value), 8 * size)
 

@@ -12,7 +12,8 @@ Torque is on only while the node runs and commands come: on with the first comma
 SIGINT/SIGTERM and on any exit, off after ``command_timeout`` without a command (on again
 with the next one), and off on
 the others when a servo has not answered for ``error_timeout`` (a noisy bus loses a status now
-and then; one rule on a real bus and the emulator) or reports a hardware error; then the node
+and then; one rule on a real bus and the emulator, from the first ping on: a lost status of a
+ping, read or write is asked again within it) or reports a hardware error; then the node
 logs an error naming the servo (and the error bits) and exits 1. With
 ``reboot_on_hardware_error`` a servo that latched one is rebooted instead (at most
 ``max_reboots`` in ``reboot_window``), every torque off, and torque comes back only with a fresh
@@ -68,11 +69,11 @@ class DynamixelNode(Node):
         latency = latency_timer_warning(s['port'])
         if latency:
             self.get_logger().warning(latency)
-        self.bus = DynamixelAntenna(s['port'], s['baud_rate'], mounts)
+        self.bus = DynamixelAntenna(s['port'], s['baud_rate'], mounts, patience_s=s['error_timeout'])
         try:
             self.bus.open()
             self.bus.configure()
-            self.reading = self.bus.read()
+            self.reading = self.bus.read(patient=True)
             self.bus.write_velocity(np.zeros(2))      # torque comes on with the first command
         except BaseException:
             self._release_bus()
@@ -243,7 +244,8 @@ class DynamixelNode(Node):
                   f'max {stats["max"] * 1e3:.1f} ms at {stats["max_at"]:.1f} s') if stats else ''
         rebooted = f', {self.rebooted} reboots' if self.rebooted else ''
         say_on_exit(self, f'torque off on servos {off}; {self.periods} periods, {self.commands} commands, '
-                          f'{self.dropped} dropped, {self.missed_reads} reads missed{rebooted}{timing}')
+                          f'{self.dropped} dropped, {self.missed_reads} reads missed, '
+                          f'{self.bus.lost_statuses} statuses lost and asked again{rebooted}{timing}')
         return super().destroy_node()
 
 
