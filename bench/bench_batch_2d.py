@@ -18,11 +18,11 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from contour_net.params import default_params  # noqa: E402
-from contour_net.tracing import run_closed_loop, start_controller  # noqa: E402
+from contour_net.model.params import default_params  # noqa: E402
+from contour_net.experiments.tracing import run_closed_loop, start_controller  # noqa: E402
 from sim_bridge.planar_world import random_planar_start  # noqa: E402
 from sim_bridge.planar_world import PlanarWorld  # noqa: E402
-from contour_net.shapes import WORLD_SHAPES  # noqa: E402
+from contour_net.model.shapes import WORLD_SHAPES  # noqa: E402
 
 
 def antenna_steps_per_second(n: int, steps: int, seed: int) -> float:

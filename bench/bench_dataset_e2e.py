@@ -28,9 +28,9 @@ import numpy as np
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
-from contour_net.dataset import STEP_BUDGET, dataset_starts  # noqa: E402
-from contour_net.params import default_params  # noqa: E402
-from contour_net.tracing import start_controller  # noqa: E402
+from contour_net.experiments.dataset import STEP_BUDGET, dataset_starts  # noqa: E402
+from contour_net.model.params import default_params  # noqa: E402
+from contour_net.experiments.tracing import start_controller  # noqa: E402
 from bench_world_3d import plain_trace  # noqa: E402  (the same naive loop as the stepping benchmark)
 
 

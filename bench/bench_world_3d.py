@@ -23,11 +23,11 @@ import pybullet
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from contour_net.hopf import hopf_euler_step  # noqa: E402
-from contour_net.params import default_params  # noqa: E402
-from contour_net.tracing import antenna_world_for, run_batch, run_closed_loop, start_controller  # noqa: E402
-from contour_net.antenna import AntennaModel  # noqa: E402
-from contour_net.shapes import WORLD_SHAPES  # noqa: E402
+from contour_net.model.hopf import hopf_euler_step  # noqa: E402
+from contour_net.model.params import default_params  # noqa: E402
+from contour_net.experiments.tracing import antenna_world_for, run_batch, run_closed_loop, start_controller  # noqa: E402
+from contour_net.model.antenna import AntennaModel  # noqa: E402
+from contour_net.model.shapes import WORLD_SHAPES  # noqa: E402
 from sim_bridge.world3d import AntennaWorld, random_scene  # noqa: E402
 
 

@@ -25,7 +25,7 @@ sys.path.insert(0, str(ROOT / 'test'))
 
 import test_contact_sensing as synthetic  # noqa: E402  (the signals with known contacts)
 
-from contour_net.contact_sensing import (CurrentResidualDetector, FreeMotionModel, Hysteresis,  # noqa: E402
+from contour_net.hardware.contact_sensing import (CurrentResidualDetector, FreeMotionModel, Hysteresis,  # noqa: E402
                                          VibrationDetector, detection_figures)
 
 CURRENT_NOISE = (0.005, 0.01, 0.02, 0.03, 0.04)       # A

@@ -15,10 +15,10 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from contour_net.dataset import turns  # noqa: E402
-from contour_net.params import default_params  # noqa: E402
-from contour_net.tracing import antenna_world_for, count_rising_edges, run_batch  # noqa: E402
-from contour_net.shapes import WORLD_SHAPES  # noqa: E402
+from contour_net.experiments.dataset import turns  # noqa: E402
+from contour_net.model.params import default_params  # noqa: E402
+from contour_net.experiments.tracing import antenna_world_for, count_rising_edges, run_batch  # noqa: E402
+from contour_net.model.shapes import WORLD_SHAPES  # noqa: E402
 from sim_bridge.world3d import joints_towards, random_scene  # noqa: E402
 
 

@@ -11,11 +11,11 @@ import sys
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from contour_net.classifier import ShapeModel  # noqa: E402
-from contour_net.dataset import Dataset  # noqa: E402
-from contour_net.decision_study import contacts_study  # noqa: E402
-from contour_net.experiments import EXPERIMENTS  # noqa: E402
-from contour_net.models import model_path  # noqa: E402
+from contour_net.recognition.classifier import ShapeModel  # noqa: E402
+from contour_net.experiments.dataset import Dataset  # noqa: E402
+from contour_net.experiments.decision_study import contacts_study  # noqa: E402
+from contour_net.experiments.registry import EXPERIMENTS  # noqa: E402
+from contour_net.recognition.models import model_path  # noqa: E402
 
 
 def main():

@@ -1,6 +1,6 @@
 """How long figures 8, 10A and 10B take at the paper's 10-fold x 25, measured fit by fit.
 
-Every point of their grids is 250 independent fits (contour_net.evaluation.fit_and_score), so
+Every point of their grids is 250 independent fits (contour_net.experiments.evaluation.fit_and_score), so
 the whole run costs the sum over the grid of 250 x one fit's time. This times one real fit
 (one fold, one BLAS thread, as a task runs) for every distinct (scans per shape, hidden size,
 weight range, components) of the three grids, on datasets traced here with the sizes the
@@ -27,11 +27,11 @@ sys.path.insert(0, ROOT)
 from sklearn.model_selection import StratifiedKFold  # noqa: E402
 from threadpoolctl import threadpool_limits  # noqa: E402
 
-from contour_net.classifier import NoPropFast  # noqa: E402
-from contour_net.dataset import generate_dataset  # noqa: E402
-from contour_net.evaluation import fit_and_score  # noqa: E402
-from contour_net.experiments import PAPER  # noqa: E402
-from contour_net.params import default_params  # noqa: E402
+from contour_net.recognition.classifier import NoPropFast  # noqa: E402
+from contour_net.experiments.dataset import generate_dataset  # noqa: E402
+from contour_net.experiments.evaluation import fit_and_score  # noqa: E402
+from contour_net.experiments.registry import PAPER  # noqa: E402
+from contour_net.model.params import default_params  # noqa: E402
 
 FITS_A_POINT = 10 * 25
 

@@ -22,13 +22,13 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from contour_net.antenna import AntennaModel  # noqa: E402
-from contour_net.classifier import NoPropFast  # noqa: E402
-from contour_net.dataset import generate_dataset  # noqa: E402
-from contour_net.evaluation import cross_validate, paper_algorithms  # noqa: E402
-from contour_net.parallel import compute_on  # noqa: E402
-from contour_net.params import default_params  # noqa: E402
-from contour_net.scans import Dataset  # noqa: E402
+from contour_net.model.antenna import AntennaModel  # noqa: E402
+from contour_net.recognition.classifier import NoPropFast  # noqa: E402
+from contour_net.experiments.dataset import generate_dataset  # noqa: E402
+from contour_net.experiments.evaluation import cross_validate, paper_algorithms  # noqa: E402
+from contour_net.experiments.parallel import compute_on  # noqa: E402
+from contour_net.model.params import default_params  # noqa: E402
+from contour_net.recognition.scans import Dataset  # noqa: E402
 
 CONTACTS = 35
 WINDOWS = 5              # 35-contact windows cut from one long trace
@@ -66,7 +66,7 @@ def window(dataset: Dataset, first, count: int = CONTACTS) -> Dataset:
 def windows_of_long_traces(long: Dataset, overlapping: bool = False) -> tuple[Dataset, np.ndarray]:
     """WINDOWS 35-contact windows of every long trace, one after the other or (``overlapping``)
     each starting at a random contact; groups = the trace."""
-    from contour_net.scans import concatenate
+    from contour_net.recognition.scans import concatenate
     traces = len(long.labels)
     if overlapping:
         rng = np.random.default_rng(SEED)

@@ -1,7 +1,7 @@
 """The surface normal from the contact history against the simulator's, and what it costs in accuracy.
 
 1. Angle error: 3D traces with the surface-normal phase driven by the simulator's J⁺n; at every
-   contact event the estimator (contour_net.surface_normal, fed the same trace) gives its normal
+   contact event the estimator (contour_net.model.surface_normal, fed the same trace) gives its normal
    too; the angle between the two, over all events. The same in 2D against the ray's face normal.
 2. Accuracy: datasets traced with the fixed 180° phase, with the simulator's normal and with the
    estimated one (`contour-net dataset --normal-phase --normal-from-contacts`), each
@@ -22,11 +22,11 @@ from pathlib import Path
 
 import numpy as np
 
-from contour_net.dataset import dataset_starts, generate_dataset
-from contour_net.experiments import hidden_size_curve
-from contour_net.params import default_params
-from contour_net.surface_normal import ContactNormalEstimator
-from contour_net.tracing import start_controller
+from contour_net.experiments.dataset import dataset_starts, generate_dataset
+from contour_net.experiments.registry import hidden_size_curve
+from contour_net.model.params import default_params
+from contour_net.model.surface_normal import ContactNormalEstimator
+from contour_net.experiments.tracing import start_controller
 
 ROOT = Path(__file__).resolve().parent.parent
 HIDDEN = (200, 600, 1000, 2000, 3000)

@@ -19,9 +19,9 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from contour_net.scans import Dataset  # noqa: E402
-from contour_net.evaluation import cross_validate, paper_algorithms  # noqa: E402
-from contour_net.features import PaperFeatures  # noqa: E402
+from contour_net.recognition.scans import Dataset  # noqa: E402
+from contour_net.experiments.evaluation import cross_validate, paper_algorithms  # noqa: E402
+from contour_net.recognition.features import PaperFeatures  # noqa: E402
 
 
 def real_contacts(dataset, contacts=35) -> np.ndarray:

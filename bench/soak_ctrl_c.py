@@ -75,7 +75,7 @@ def _bag_problems(workdir: Path) -> list:
 
 
 def _node_count() -> int:
-    from contour_net.system_file import load_system
+    from contour_net.system.system_file import load_system
     return len(load_system(SYSTEM).nodes)
 
 

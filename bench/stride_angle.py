@@ -16,10 +16,10 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-import contour_net.controller as controller_module  # noqa: E402
-from contour_net.params import default_params  # noqa: E402
-from contour_net.shapes import WORLD_SHAPES  # noqa: E402
-from contour_net.tracing import perimeter_coverage, run_closed_loop, start_controller  # noqa: E402
+import contour_net.model.controller as controller_module  # noqa: E402
+from contour_net.model.params import default_params  # noqa: E402
+from contour_net.model.shapes import WORLD_SHAPES  # noqa: E402
+from contour_net.experiments.tracing import perimeter_coverage, run_closed_loop, start_controller  # noqa: E402
 from sim_bridge.planar_world import PlanarWorld, random_planar_start  # noqa: E402
 
 STEPS = 4000

@@ -1,5 +1,5 @@
 # contact_node: contact from the antenna's own motor currents (a servo driver's antenna/joint_states,
-# effort = current). Defaults of contour_net/node_settings.py; msg_docs/README.md explains each.
+# effort = current). Defaults of contour_net/nodes/settings.py; msg_docs/README.md explains each.
 contact_node:
   ros__parameters:
     joint_names: [alpha, beta]                  # the two joints, in Table 1 order, as named in antenna/joint_states

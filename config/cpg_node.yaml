@@ -1,5 +1,5 @@
 # cpg_node settings besides the model (Table 1 is in contour_net_{2d,3d}.yaml). Defaults of
-# contour_net/node_settings.py; msg_docs/README.md explains each.
+# contour_net/nodes/settings.py; msg_docs/README.md explains each.
 cpg_node:
   ros__parameters:
     joint_names: [alpha, beta]                  # the two commanded joints, in order: joint 1 moves at s1 * x, joint 2 at s2 * y

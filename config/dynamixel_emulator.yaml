@@ -1,6 +1,6 @@
 # dynamixel_emulator (sim_bridge.emulator_node): two emulated X-series servos on a pseudo-terminal,
 # moving the PyBullet 3D antenna. Test equipment for dynamixel_node. Defaults of
-# contour_net/node_settings.py; msg_docs/README.md ("Hardware in the loop") explains each.
+# contour_net/nodes/settings.py; msg_docs/README.md ("Hardware in the loop") explains each.
 dynamixel_emulator:
   ros__parameters:
     shape: random                               # object; random: one of the 3D recognition shapes

@@ -1,5 +1,5 @@
 # dynamixel_node: the antenna's two Dynamixel X-series servos (protocol 2.0, velocity mode).
-# Defaults of contour_net/node_settings.py; msg_docs/README.md ("Real antenna") explains each.
+# Defaults of contour_net/nodes/settings.py; msg_docs/README.md ("Real antenna") explains each.
 dynamixel_node:
   ros__parameters:
     port: /dev/ttyUSB0                          # the serial port of the servo bus (U2D2 or similar)

@@ -1,5 +1,5 @@
 # marker_node: the live view (antenna/markers, visualization_msgs/MarkerArray) for RViz2 / Foxglove.
-# Defaults of contour_net/node_settings.py; msg_docs/README.md explains each.
+# Defaults of contour_net/nodes/settings.py; msg_docs/README.md explains each.
 marker_node:
   ros__parameters:
     joint_names: [alpha, beta]                  # the two joints, Table 1 order

@@ -28,7 +28,7 @@ nodes:
     after: [classifier_node, contact_node]
     required: true
   - name: dynamixel_node
-    module: contour_net.hardware.dynamixel_node
+    module: contour_net.nodes.dynamixel_node
     params_files: [dynamixel_node.yaml]
     after: [cpg_node]
     required: true

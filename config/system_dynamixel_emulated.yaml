@@ -33,7 +33,7 @@ nodes:
     after: [classifier_node, contact_node]
     required: true
   - name: dynamixel_node
-    module: contour_net.hardware.dynamixel_node
+    module: contour_net.nodes.dynamixel_node
     params_files: [dynamixel_node.yaml]
     parameters:
       port: out/dynamixel_bus                   # the emulator's link (relative to where contour-net up runs)

@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .simulated_antenna import SimulatedAntenna
+from sim_bridge.simulated_antenna import SimulatedAntenna
 
 HEADER = bytes((0xFF, 0xFF, 0xFD, 0x00))
 BROADCAST_ID = 0xFE

@@ -25,14 +25,13 @@ from rclpy.time import Time
 from std_msgs.msg import Bool
 from visualization_msgs.msg import Marker
 
-from contour_net.node_settings import EMULATOR_NODE_SETTINGS, defaults
+from contour_net.nodes.settings import EMULATOR_NODE_SETTINGS, defaults
 from contour_net.nodes.markers import mesh_marker
-from contour_net.nodes.node_shell import (CONTROL_QOS, LATCHED_QOS, declare, refuse_fixed_changes, refuse_or_accept,
-                                          run, say_on_exit)
-from contour_net.params import ParameterError
+from contour_net.nodes.node_shell import CONTROL_QOS, LATCHED_QOS, declare, run, say_on_exit
+from contour_net.model.params import ParameterError
 
-from .dynamixel_emulator import TICK_S, EmulatedAntennaBus, EmulatedServo, Faults, WriteLog
-from .simulated_antenna import SimulatedAntenna
+from sim_bridge.dynamixel_emulator import TICK_S, EmulatedAntennaBus, EmulatedServo, Faults, WriteLog
+from sim_bridge.simulated_antenna import SimulatedAntenna
 
 TRUE_CONTACT_PERIOD_S = 0.02
 # On a stop, serve on until the driver has closed the port (its torque-off writes land), at most this.
@@ -45,9 +44,7 @@ class EmulatorNode(Node):
     def __init__(self, **node_options):
         super().__init__(self.NODE_NAME, **node_options)
         s = self.settings = declare(self, EMULATOR_NODE_SETTINGS, defaults(EMULATOR_NODE_SETTINGS))
-        specs = {spec.name: spec for spec in EMULATOR_NODE_SETTINGS}
-        self.add_on_set_parameters_callback(
-            refuse_or_accept(specs, lambda changes: refuse_fixed_changes(changes, self.settings, ())))
+        # every setting is fixed at start: read_only in its descriptor, so rclpy refuses a change
         if any(d not in (1, -1) for d in s['directions']) or len(set(s['ids'])) != 2:
             raise ParameterError('directions', f'need two different ids and directions of +-1, got ids {s["ids"]}, '
                                  f'directions {s["directions"]}')

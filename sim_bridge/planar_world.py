@@ -19,10 +19,10 @@ from typing import Sequence
 
 import numpy as np
 
-from contour_net.actuation import checked_velocity
+from contour_net.model.actuation import checked_velocity
 
-from .pybullet_scene import OwnsScenes, ShardedScenes
-from .shapes2d import Contour, base_shape, place
+from sim_bridge.pybullet_scene import OwnsScenes, ShardedScenes
+from sim_bridge.shapes2d import Contour, base_shape, place
 
 NORMAL_SOURCES = ('subsample', 'ray')
 WALL_HALF_HEIGHT = 1.0

@@ -15,7 +15,7 @@ from typing import Sequence
 import numpy as np
 import pybullet
 
-from contour_net.resources import ClosesOnExit
+from contour_net.model.resources import ClosesOnExit
 
 MAX_RAYS_PER_CALL = 16383
 

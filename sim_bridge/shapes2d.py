@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from contour_net.shapes import WORLD_SHAPES
+from contour_net.model.shapes import WORLD_SHAPES
 
 
 def regular_polygon(n_vertices: int, radius: float = 1.0, start_angle: float = np.pi / 2) -> np.ndarray:

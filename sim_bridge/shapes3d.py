@@ -13,7 +13,7 @@ import itertools
 import numpy as np
 from scipy.spatial import ConvexHull
 
-from contour_net.shapes import WORLD_SHAPES
+from contour_net.model.shapes import WORLD_SHAPES
 
 GOLDEN = (1 + 5 ** 0.5) / 2
 

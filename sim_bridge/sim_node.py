@@ -39,19 +39,18 @@ from sensor_msgs.msg import JointState, Range
 from std_msgs.msg import Bool
 from visualization_msgs.msg import Marker
 
-from contour_net.actuation import command_velocity
-from contour_net.node_settings import SIM_NODE_SETTINGS, defaults
+from contour_net.model.actuation import command_velocity
+from contour_net.nodes.settings import SIM_NODE_SETTINGS, defaults
 from contour_net.nodes.markers import mesh_marker, outline_marker
-from contour_net.nodes.node_shell import (CLOCK_QOS, CONTROL_QOS, FLUSH_S, LATCHED_QOS, OneSource, declare, flush_publishers,
-                                         refuse_fixed_changes, refuse_or_accept, run, say_on_exit, split_wait_entry,
-                                         stamp_to_ns, waiting_for)
-from contour_net.params import ParameterError
+from contour_net.nodes.node_shell import (CLOCK_QOS, CONTROL_QOS, FLUSH_S, LATCHED_QOS, OneSource, declare,
+                                          flush_publishers, refuse_or_accept, run, say_on_exit, split_wait_entry,
+                                          stamp_to_ns, waiting_for)
+from contour_net.model.params import ParameterError
 
-from .simulated_antenna import SimulatedAntenna
+from sim_bridge.simulated_antenna import SimulatedAntenna
 
 WARN_EVERY_S = 2.0
 FIRST_FRAME_RESEND_S = 0.5
-RUNTIME_SETTINGS = ('command_timeout', 'max_steps', 'lockstep_timeout')
 
 
 class SimNode(Node):
@@ -61,7 +60,7 @@ class SimNode(Node):
         super().__init__(self.NODE_NAME, **node_options)
         self.settings = declare(self, SIM_NODE_SETTINGS, defaults(SIM_NODE_SETTINGS))
         specs = {s.name: s for s in SIM_NODE_SETTINGS}
-        self.add_on_set_parameters_callback(refuse_or_accept(specs, self._check_changes))
+        self.add_on_set_parameters_callback(refuse_or_accept(specs))      # the fixed ones are read_only
         self.add_post_set_parameters_callback(self._apply_changes)
         s = self.settings
         seed = s['seed'] if s['seed'] >= 0 else int.from_bytes(os.urandom(4), 'little') >> 1
@@ -123,9 +122,6 @@ class SimNode(Node):
         return outline_marker(scene.contour.points, 0.01, frame, stamp)
 
     # -- parameters ---------------------------------------------------------------------------
-    def _check_changes(self, changes: dict) -> None:
-        refuse_fixed_changes(changes, self.settings, RUNTIME_SETTINGS, 'defines the scene or the topics and ')
-
     def _apply_changes(self, parameters) -> None:
         for parameter in parameters:
             if parameter.name in self.settings:

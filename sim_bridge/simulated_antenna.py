@@ -16,13 +16,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from contour_net.actuation import checked_velocity
-from contour_net.antenna import AntennaModel
-from contour_net.resources import ClosesOnExit
-from contour_net.shapes import RECOGNITION_SHAPES, WORLD_SHAPES, check_dims
+from contour_net.model.actuation import checked_velocity
+from contour_net.model.antenna import AntennaModel
+from contour_net.model.resources import ClosesOnExit
+from contour_net.model.shapes import RECOGNITION_SHAPES, WORLD_SHAPES, check_dims
 
-from .planar_world import random_planar_start
-from .world3d import random_scene
+from sim_bridge.planar_world import random_planar_start
+from sim_bridge.world3d import random_scene
 
 UNAIMED_BEARING_3D = np.pi     # start beside the aimed point, opposite the phase-0 heading (+alpha)
 UNAIMED_HEADING_2D = 0.0       # the phase-0 heading in the plane (+x)
@@ -71,10 +71,10 @@ def scene_for(dims: int, shape: str, seed: int, free_start_s: float = 0.0):
 def _free_start_scene(shape: str, rng: np.random.Generator, free_start_s: float, attempts: int = 200):
     """A paper scene whose aimed point the free CPG path reaches after ``free_start_s``; drawn
     again until the first contact on that path comes between 0.7 and 1.3 times that."""
-    from contour_net.controller import ContourNetController
-    from contour_net.params import default_params
+    from contour_net.model.controller import ContourNetController
+    from contour_net.model.params import default_params
 
-    from .world3d import AntennaWorld
+    from sim_bridge.world3d import AntennaWorld
     params = default_params(3)
     steps = int(round(1.3 * free_start_s / params.dt))
     controller = ContourNetController(params, 1)
@@ -114,10 +114,10 @@ class SimulatedAntenna(ClosesOnExit):
         self.dt = float(dt)
         self.step_count = 0
         if dims == 2:
-            from .planar_world import PlanarWorld
+            from sim_bridge.planar_world import PlanarWorld
             self.world = PlanarWorld([[self.scene.contour]], [self.scene.probe], dt=self.dt)
         else:
-            from .world3d import AntennaWorld
+            from sim_bridge.world3d import AntennaWorld
             self.world = AntennaWorld([self.scene], dt=self.dt)
         self._frame = SensorFrame(0, False, self.world.state()[0], np.zeros(2), np.nan,
                                   np.full(3, np.nan), np.full(2, np.nan))

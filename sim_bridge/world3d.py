@@ -25,11 +25,11 @@ from typing import Sequence
 
 import numpy as np
 
-from contour_net.actuation import checked_velocity
-from contour_net.antenna import AntennaModel
+from contour_net.model.actuation import checked_velocity
+from contour_net.model.antenna import AntennaModel
 
-from .pybullet_scene import OwnsScenes, PlacedCopies, RayHits
-from .shapes3d import base_mesh, place_mesh, random_rotation
+from sim_bridge.pybullet_scene import OwnsScenes, PlacedCopies, RayHits
+from sim_bridge.shapes3d import base_mesh, place_mesh, random_rotation
 
 # Base circumradius of every object at 100 % (section 3.3 scales 100-150 %). With the head at
 # the origin and objects 20-30 units ahead an object subtends 0.12-0.27 rad, comparable to the
@@ -86,7 +86,7 @@ def random_scene(shape: str, rng: np.random.Generator, antenna: AntennaModel = N
     The start is drawn near a random point inside the object (a random face's centroid moved
     INSIDE_DEPTH inwards): the antenna points START_GAP (random, radians of joint angle) beside
     that direction, clear of the object, and its first searching circle passes through it
-    (contour_net.tracing.start_controller), so the first contact comes at once and at a random
+    (contour_net.experiments.tracing.start_controller), so the first contact comes at once and at a random
     place on the silhouette (aiming at the centre would miss through the torus's hole; aiming
     at a vertex can graze past it).
 

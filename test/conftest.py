@@ -11,15 +11,15 @@ import pytest  # noqa: E402
 @pytest.fixture(scope='session')
 def small_3d():
     """24 traced 3D scans (8 per class), shared by the classifier, dataset and evaluation tests."""
-    from contour_net.dataset import generate_dataset
-    from contour_net.params import default_params
+    from contour_net.experiments.dataset import generate_dataset
+    from contour_net.model.params import default_params
     return generate_dataset(3, 8, default_params(3), seed=5, workers=2)
 
 
 @pytest.fixture(scope='session')
 def small_2d():
-    from contour_net.dataset import generate_dataset
-    from contour_net.params import default_params
+    from contour_net.experiments.dataset import generate_dataset
+    from contour_net.model.params import default_params
     return generate_dataset(2, 5, default_params(2), seed=5, workers=1)
 
 
@@ -69,7 +69,7 @@ def ros_domain(request, monkeypatch):
     it leaves a process running."""
     import time
 
-    from contour_net.ros_domain import DomainLease
+    from contour_net.system.ros_domain import DomainLease
     with DomainLease() as lease:
         mark = f'{os.getpid()}-{lease.domain_id}-{time.monotonic_ns()}'
         monkeypatch.setenv('ROS_DOMAIN_ID', str(lease.domain_id))

@@ -16,37 +16,29 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ('contour_net', 'sim_bridge')
 
-# What sim_bridge (the worlds) must never reach: contour_net's offline engine.
-ENGINE = ('contour_net.tracing', 'contour_net.dataset', 'contour_net.experiments', 'contour_net.evaluation',
-          'contour_net.robustness', 'contour_net.recovery', 'contour_net.decision_study', 'contour_net.parallel',
-          'contour_net.cli',
-          'contour_net.demo')
-# The recognition path, which also runs on the real antenna: it must never load the simulator.
-RECOGNITION_PATH = ('contour_net.recognition', 'contour_net.classifier', 'contour_net.features', 'contour_net.calibration',
-                    'contour_net.novelty',
-                    'contour_net.scans', 'contour_net.controller', 'contour_net.params', 'contour_net.node_settings',
-                    'contour_net.shapes', 'contour_net.nodes.node_shell', 'contour_net.nodes.cpg_node',
-                    'contour_net.nodes.classifier_node', 'contour_net.contact_sensing', 'contour_net.antenna',
-                    'contour_net.nodes.contact_node', 'contour_net.nodes.marker_node', 'contour_net.actuation',
-                    'contour_net.hardware.dynamixel', 'contour_net.hardware.dynamixel_node')
+# The layers, bottom first, each the rooms (package prefixes) it holds: a module's layer is where
+# it lives, the most specific prefix deciding (sim_bridge's node shells sit above its worlds).
+# Imports may only point down or sideways within a layer; a module in no layer is a violation.
+LAYERS = (
+    ('model', ('contour_net.model', 'contour_net.stop_signals')),
+    ('recognition and hardware', ('contour_net.recognition', 'contour_net.hardware')),
+    ('worlds', ('sim_bridge',)),
+    ('offline engine', ('contour_net.experiments',)),
+    ('node shells', ('contour_net.nodes', 'sim_bridge.sim_node', 'sim_bridge.emulator_node')),
+    ('tools', ('contour_net.system', 'contour_net.bag', 'contour_net.cli', 'contour_net.__main__')),
+)
+LAYER_NAMES = tuple(name for name, _ in LAYERS)
+ROS_FREE = LAYER_NAMES[:4]                      # the core, the worlds and the engine must not need ROS
+# Sideways within a layer, two rooms that must not lean on each other.
+APART = (('contour_net.recognition', 'contour_net.hardware'),)
+# What runs on the real antenna: it must never load the simulator.
+ROBOT_PATH = ('contour_net.model', 'contour_net.recognition', 'contour_net.hardware', 'contour_net.nodes')
 # The emulated servo bus is test equipment for the driver: it must share none of the driver's code.
 TEST_EQUIPMENT = ('sim_bridge.dynamixel_emulator', 'sim_bridge.emulator_node')
-DRIVER = ('contour_net.hardware', 'dynamixel_sdk', 'serial')
+DRIVER = ('contour_net.hardware', 'contour_net.nodes.dynamixel_node', 'dynamixel_sdk', 'serial')
 SIMULATOR = ('pybullet', 'sim_bridge')
 ROS = ('rclpy', 'std_msgs', 'sensor_msgs', 'geometry_msgs', 'std_srvs', 'rosgraph_msgs', 'rcl_interfaces',
        'builtin_interfaces', 'rosidl_runtime_py')
-# The layers, bottom first. The model core: contour_net's modules not named below. Above it the
-# worlds (sim_bridge but its node), the offline engine that drives them, the node shells, and
-# the tools (command line, supervisor, bag record/play, demo). Imports may only point down.
-ENGINE_LAYER = ('contour_net.tracing', 'contour_net.dataset', 'contour_net.robustness', 'contour_net.evaluation',
-                'contour_net.parallel', 'contour_net.recovery', 'contour_net.decision_study',
-                'contour_net.experiments', 'contour_net.plotting')
-SHELLS = ('contour_net.nodes', 'contour_net.hardware.dynamixel_node', 'sim_bridge.sim_node', 'sim_bridge.emulator_node')
-TOOLS = ('contour_net.cli', 'contour_net.__main__', 'contour_net.supervisor', 'contour_net.supervised_child',
-         'contour_net.demo', 'contour_net.bag.cli', 'contour_net.bag.__main__', 'contour_net.bag.record',
-         'contour_net.bag.play', 'contour_net.bag.qos', 'contour_net.ros_domain')
-LAYERS = ('model core (contour_net)', 'worlds (sim_bridge)', 'offline engine (contour_net)', 'node shells (rclpy)',
-          'tools')
 
 
 def module_name(path: Path) -> str:
@@ -112,47 +104,50 @@ def _within(name: str, prefixes) -> bool:
     return any(name == p or name.startswith(p + '.') for p in prefixes)
 
 
-def violations(graph: dict) -> list:
-    """Every import that breaks a layering rule, as a sentence."""
-    found = []
-    for module, names in sorted(graph.items()):
-        if module.startswith('sim_bridge'):
-            found += [f'{module} imports {name} (sim_bridge must not reach the offline engine)'
-                      for name in sorted(names) if _within(name, ENGINE)]
-    for start in RECOGNITION_PATH:
-        for module in sorted(reachable(graph, start)):
-            found += [f'{start} loads {module}, which imports {name} (the recognition path must not load '
-                      f'the simulator)' for name in sorted(graph[module]) if _within(name, SIMULATOR)]
-    for start in TEST_EQUIPMENT:
-        for module in sorted(reachable(graph, start)):
-            found += [f'{start} loads {module}, which imports {name} (the emulator must not share the driver\'s '
-                      f'code)' for name in sorted(graph[module]) if _within(name, DRIVER)]
-    for start in graph:
-        if _rank(start) in (0, 1, 2):
-            for module in sorted(reachable(graph, start)):
-                found += [f'{start} loads {module}, which imports {name} (the core, the worlds and the engine must not need ROS)'
-                          for name in sorted(graph[module]) if _within(name, ROS)]
-    for module, targets in sorted(internal_edges(graph).items()):
-        found += [f'{module} ({layer_of(module)}) imports {target} ({layer_of(target)}), a layer above it'
-                  for target in sorted(targets) if _rank(target) > _rank(module)]
-    return sorted(set(found))
-
-
-def layer_of(module: str) -> str:
-    if _within(module, TOOLS):
-        return LAYERS[4]
-    if _within(module, SHELLS):
-        return LAYERS[3]
-    if _within(module, ENGINE_LAYER):
-        return LAYERS[2]
-    if module.startswith('sim_bridge'):
-        return LAYERS[1]
-    return LAYERS[0]
+def layer_of(module: str) -> str | None:
+    """The layer whose room holds ``module`` (the longest matching prefix), None if none does."""
+    best, best_length = None, -1
+    for name, prefixes in LAYERS:
+        for prefix in prefixes:
+            if _within(module, (prefix,)) and len(prefix) > best_length:
+                best, best_length = name, len(prefix)
+    return best
 
 
 def _rank(module: str) -> int:
-    """The index of its layer in LAYERS; a package's __init__ sits at the bottom."""
-    return 0 if module in PACKAGES else LAYERS.index(layer_of(module))
+    """The index of its layer, bottom first; the two top-level packages' own __init__ at the bottom."""
+    return 0 if module in PACKAGES else LAYER_NAMES.index(layer_of(module))
+
+
+def violations(graph: dict) -> list:
+    """Every module in no layer and every import that breaks a layering rule, as a sentence."""
+    found = [f'{module} is in no layer (move it into a room of LAYERS, or name its room there)'
+             for module in sorted(graph) if module not in PACKAGES and layer_of(module) is None]
+    placed = {module for module in graph if module in PACKAGES or layer_of(module) is not None}
+    for start in sorted(m for m in graph if _within(m, ROBOT_PATH)):
+        for module in sorted(reachable(graph, start)):
+            found += [f'{start} loads {module}, which imports {name} (what runs on the robot must not load '
+                      f'the simulator)' for name in sorted(graph.get(module, ())) if _within(name, SIMULATOR)]
+    for start in TEST_EQUIPMENT:
+        for module in sorted(reachable(graph, start)):
+            found += [f'{start} loads {module}, which imports {name} (the emulator must not share the driver\'s '
+                      f'code)' for name in sorted(graph.get(module, ())) if _within(name, DRIVER)]
+    for start in sorted(placed):
+        if start in PACKAGES or layer_of(start) in ROS_FREE:
+            for module in sorted(reachable(graph, start)):
+                found += [f'{start} loads {module}, which imports {name} (the core, the worlds and the engine '
+                          f'must not need ROS)' for name in sorted(graph.get(module, ())) if _within(name, ROS)]
+    for module, targets in sorted(internal_edges(graph).items()):
+        if module not in placed:
+            continue
+        found += [f'{module} ({layer_of(module)}) imports {target} ({layer_of(target)}), a layer above it'
+                  for target in sorted(targets & placed) if _rank(target) > _rank(module)]
+        for a, b in APART:
+            for one, other in ((a, b), (b, a)):
+                if _within(module, (one,)):
+                    found += [f'{module} imports {target}: {one} and {other} stand side by side, neither '
+                              f'leans on the other' for target in sorted(targets) if _within(target, (other,))]
+    return sorted(set(found))
 
 
 def draw(graph: dict, path: Path) -> None:
@@ -161,8 +156,9 @@ def draw(graph: dict, path: Path) -> None:
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
     edges = internal_edges(graph)
-    modules = sorted(m for m in graph if '.' in m and not m.endswith('__main__') and not m.endswith('.bag'))
-    bands = list(LAYERS)
+    modules = sorted(m for m in graph if '.' in m and not m.endswith('__main__')
+                     and not (ROOT / m.replace('.', '/')).is_dir())          # rooms' own __init__s: empty
+    bands = list(LAYER_NAMES)
     rows = {band: [m for m in modules if layer_of(m) == band] for band in bands}
     position = {}
     for level, band in enumerate(bands):
@@ -171,8 +167,8 @@ def draw(graph: dict, path: Path) -> None:
         for i, module in enumerate(members):
             sub_row, column = divmod(i, per_row)
             position[module] = (column + 0.5 * (sub_row % 2), level * 2.2 + sub_row * 0.7)
-    fig, ax = plt.subplots(figsize=(16, 10))
-    colours = dict(zip(bands, ('#d8ecd8', '#dde6f5', '#f3f0c8', '#f5e3d0', '#eadcf2')))
+    fig, ax = plt.subplots(figsize=(16, 12))
+    colours = dict(zip(bands, ('#d8ecd8', '#d0ecec', '#dde6f5', '#f3f0c8', '#f5e3d0', '#eadcf2')))
     for module, targets in edges.items():
         if module not in position:
             continue
@@ -192,7 +188,7 @@ def draw(graph: dict, path: Path) -> None:
     for level, band in enumerate(bands):
         ax.text(-1.5, level * 2.2 + 0.35, band.replace(' (', '\n('), va='center', ha='center', fontsize=9, weight='bold')
     ax.set_xlim(-2.4, 9.5)
-    ax.set_ylim(-0.8, 11.0)
+    ax.set_ylim(-0.8, 2.2 * len(bands) + 0.2)
     ax.axis('off')
     ax.set_title('contour_net: module imports, from importer to imported (an arrow up a layer would be red)',
                  fontsize=10)

@@ -2,11 +2,11 @@
 import numpy as np
 import pytest
 
-from contour_net.calibration import expected_calibration_error, fit_temperature, softmax
-from contour_net.features import silhouette_harmonics
-from contour_net.novelty import SilhouetteNovelty
-from contour_net.recognition import Recognizer
-from contour_net.scans import Dataset, concatenate
+from contour_net.recognition.calibration import expected_calibration_error, fit_temperature, softmax
+from contour_net.recognition.features import silhouette_harmonics
+from contour_net.recognition.novelty import SilhouetteNovelty
+from contour_net.recognition.live import Recognizer
+from contour_net.recognition.scans import Dataset, concatenate
 
 
 def test_fit_temperature_recovers_the_temperature_the_labels_were_drawn_with():
@@ -101,7 +101,7 @@ def test_first_contacts_is_the_scan_as_it_stood_then(small_3d):
 
 
 def test_reject_unknown_needs_a_model_with_a_detector(small_3d):
-    from contour_net.classifier import ShapeModel
+    from contour_net.recognition.classifier import ShapeModel
     model = ShapeModel.train(small_3d, n_hidden=20, random_state=0)
     with pytest.raises(ValueError, match='unknown-object detector'):
         Recognizer(model, reject_unknown=True)

@@ -3,9 +3,9 @@ import numpy as np
 import pytest
 from sklearn.utils.estimator_checks import check_estimator
 
-from contour_net.classifier import MODEL_FORMAT, NoPropFast, ShapeModel
-from contour_net.features import InvariantFeatures, PaperFeatures
-from contour_net.npzio import NpzFileError, save_npz
+from contour_net.recognition.classifier import MODEL_FORMAT, NoPropFast, ShapeModel
+from contour_net.recognition.features import InvariantFeatures, PaperFeatures
+from contour_net.recognition.npzio import NpzFileError, save_npz
 
 
 def test_no_prop_fast_passes_scikit_learns_estimator_checks():
@@ -56,6 +56,12 @@ def test_a_truncated_or_wrong_version_model_is_refused_by_name(small_3d, tmp_pat
         ShapeModel.load(save_npz(tmp_path / 'mismatch.npz', arrays))
     with pytest.raises(NpzFileError, match='dataset.npz: not a contour_net model'):
         ShapeModel.load(small_3d.save(tmp_path / 'dataset.npz'))
+    text = tmp_path / 'notes.npz'
+    text.write_text('weights: 0.5\n')                  # a text file: numpy alone calls it "pickled data"
+    with pytest.raises(NpzFileError, match=r"notes.npz: not a contour_net model: not an npz archive \(it starts "
+                                           r"with b'weig'") as refused:
+        ShapeModel.load(text)
+    assert 'pickle' not in str(refused.value)
 
 
 def test_the_packaged_models_recognise_unseen_scans_each_those_it_was_trained_for():
@@ -65,10 +71,10 @@ def test_the_packaged_models_recognise_unseen_scans_each_those_it_was_trained_fo
     names most of its own right and beats the default one on them, which the default model was
     not trained for."""
     import dataclasses
-    from contour_net.dataset import generate_dataset
-    from contour_net.models import PACKAGED_MODELS, model_path
-    from contour_net.params import default_params
-    from contour_net.classifier import ShapeModel
+    from contour_net.experiments.dataset import generate_dataset
+    from contour_net.recognition.models import PACKAGED_MODELS, model_path
+    from contour_net.model.params import default_params
+    from contour_net.recognition.classifier import ShapeModel
     scans = generate_dataset(3, 100, default_params(3), seed=4242, workers=2)
     tip = scans.with_tip_distance(38.0)
     assert np.all(tip.samples[:, :, 2][np.arange(35)[None, :] < tip.n_contacts[:, None]] == 38.0)
@@ -87,7 +93,7 @@ def test_the_packaged_models_recognise_unseen_scans_each_those_it_was_trained_fo
 
 
 def test_a_calibrated_model_with_a_detector_round_trips_and_a_broken_detector_is_refused_by_name(small_3d, tmp_path):
-    from contour_net.npzio import json_array
+    from contour_net.recognition.npzio import json_array
     model = ShapeModel.train(small_3d, features=InvariantFeatures(), prefixes=(10, 35), n_hidden=60, random_state=3)
     assert len(model.meta['prefixes']) == 2
     calibration = model.calibrate(small_3d, range(5, 36))

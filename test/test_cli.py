@@ -78,6 +78,14 @@ def test_evaluate_recovery_quick_tables_both_behaviours_on_the_same_starts(tmp_p
     assert set(result['antenna']['on']) == {'torus', 'octahedron', 'soccer_ball', 'cube', 'tetrahedron'}
     assert all(r['reached_35'] == 1.0 for r in result['antenna']['on'].values())
     assert (tmp_path / 'beyond_recovery.png').read_bytes()[:4] == b'\x89PNG'
+    # The same experiment from Python, no command line: the same JSON but for the figure's path.
+    from contour_net.experiments.parallel import compute_on
+    from contour_net.experiments.registry import run_experiment
+    with compute_on(workers=2):
+        from_python = run_experiment('recovery', out_dir=str(tmp_path / 'python'), quick=True, progress=False)
+    assert from_python.pop('png') == str(tmp_path / 'python' / 'beyond_recovery.png')
+    result.pop('png')
+    assert json.loads(json.dumps(from_python, sort_keys=True)) == result
 
 
 @pytest.mark.parametrize('verb', ['trace', 'robustness', 'dataset', 'train', 'score', 'evaluate', 'demo', 'up', 'bag'])

@@ -31,12 +31,12 @@ def test_colcon_build_installs_the_ament_python_layout(tmp_path):
     assert (install / 'share' / 'contour_net' / 'config' / 'real_antenna.yaml').is_file()
     assert (install / 'share' / 'contour_net' / 'msg_docs' / 'README.md').is_file()
     site = next(install.glob('lib/python3*/site-packages'))
-    from contour_net.models import PACKAGED_MODELS
+    from contour_net.recognition.models import PACKAGED_MODELS
     for model in PACKAGED_MODELS.values():
-        assert (site / 'contour_net' / 'models' / model).is_file(), model
+        assert (site / 'contour_net' / 'recognition' / 'models' / model).is_file(), model
     # The installed package runs and finds its config through the ament index.
     run_env = dict(os.environ, PYTHONPATH=str(site), AMENT_PREFIX_PATH=f'{install}{os.pathsep}{sys.prefix}')
-    probe = subprocess.run([sys.executable, '-c', 'import contour_net.params as p; print(p.config_dir())'],
+    probe = subprocess.run([sys.executable, '-c', 'import contour_net.model.params as p; print(p.config_dir())'],
                            cwd=tmp_path, env=run_env, capture_output=True, text=True, timeout=120)
     assert probe.returncode == 0, probe.stderr
     assert probe.stdout.strip() == str(install / 'share' / 'contour_net' / 'config')

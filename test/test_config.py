@@ -1,14 +1,16 @@
-"""config/ stays true to the parameters the nodes declare (contour_net.node_settings)."""
+"""config/ stays true to the parameters the nodes declare (contour_net.nodes.settings)."""
 import os
+import re
 
 import pytest
 
-from contour_net.node_settings import (CLASSIFIER_NODE_SETTINGS, CONTACT_NODE_SETTINGS, CPG_NODE_SETTINGS,
-                                       DYNAMIXEL_NODE_SETTINGS, EMULATOR_NODE_SETTINGS, MARKER_NODE_SETTINGS,
-                                       SIM_NODE_SETTINGS, defaults)
-from contour_net.params import CONTOUR_NET_PARAMS, ContourNetParams, read_params_file
+from contour_net.nodes.settings import (CLASSIFIER_NODE_SETTINGS, CONTACT_NODE_SETTINGS, CPG_NODE_SETTINGS,
+                                        DYNAMIXEL_NODE_SETTINGS, EMULATOR_NODE_SETTINGS, MARKER_NODE_SETTINGS,
+                                        SIM_NODE_SETTINGS, defaults)
+from contour_net.model.params import CONTOUR_NET_PARAMS, ContourNetParams, read_params_file
 
-CONFIG = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'config')
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+CONFIG = os.path.join(ROOT, 'config')
 SPECS = {'cpg_node': CPG_NODE_SETTINGS, 'sim_node': SIM_NODE_SETTINGS, 'classifier_node': CLASSIFIER_NODE_SETTINGS,
          'contact_node': CONTACT_NODE_SETTINGS, 'marker_node': MARKER_NODE_SETTINGS,
          'dynamixel_node': DYNAMIXEL_NODE_SETTINGS, 'dynamixel_emulator': EMULATOR_NODE_SETTINGS}
@@ -46,7 +48,7 @@ def test_the_foxglove_layout_shows_the_topics_the_nodes_publish():
     shows marker_node's topic in the markers' frame, the message panels the classifier's results."""
     import json
 
-    from contour_net.node_settings import MARKER_NODE_SETTINGS
+    from contour_net.nodes.settings import MARKER_NODE_SETTINGS
     with open(os.path.join(CONFIG, 'foxglove_layout.json')) as f:
         layout = json.load(f)
 
@@ -59,3 +61,20 @@ def test_the_foxglove_layout_shows_the_topics_the_nodes_publish():
     assert view['followTf'] == defaults(MARKER_NODE_SETTINGS)['frame_id']
     shown = {c['topicPath'] for k, c in layout['configById'].items() if k.startswith('RawMessages')}
     assert shown == {'/antenna/shape_label', '/antenna/shape_confidence'}
+
+
+MACHINE_PATHS = re.compile(r'(?<![\w.~])/(?:work|home|root|Users|srv)/[\w.-]+')
+
+
+def test_readme_and_docs_name_no_path_of_a_developers_machine():
+    """Pasted output in the README and docs says ~/contour_net or a relative path: a reader's
+    checkout is elsewhere, and a path of ours only confuses."""
+    found = []
+    for folder in ('.', 'docs', 'msg_docs'):
+        for name in sorted(os.listdir(os.path.join(ROOT, folder))):
+            if name.endswith('.md'):
+                with open(os.path.join(ROOT, folder, name)) as f:
+                    found += [f'{folder}/{name}:{n}: {line.strip()[:100]}' for n, line in enumerate(f, 1)
+                              if MACHINE_PATHS.search(line)]
+    assert not found, '\n'.join(found)
+    assert MACHINE_PATHS.search('model /work/main/contour_net/x.npz') and not MACHINE_PATHS.search('~/contour_net/x')

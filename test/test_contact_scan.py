@@ -2,11 +2,11 @@
 import numpy as np
 import pytest
 
-from contour_net.controller import ContourNetController
-from contour_net.scans import single_scan
-from contour_net.params import default_params
-from contour_net.recognition import ContactScan, Recognizer
-from contour_net.tracing import run_closed_loop
+from contour_net.model.controller import ContourNetController
+from contour_net.recognition.scans import single_scan
+from contour_net.model.params import default_params
+from contour_net.recognition.live import ContactScan, Recognizer
+from contour_net.experiments.tracing import run_closed_loop
 from sim_bridge.simulated_antenna import SimulatedAntenna
 
 STEPS = 2500

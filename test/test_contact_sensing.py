@@ -4,8 +4,8 @@ import math
 import numpy as np
 import pytest
 
-from contour_net.contact_sensing import (BandEnergy, CurrentResidualDetector, FreeMotionModel, Hysteresis,
-                                         VibrationDetector, detection_figures)
+from contour_net.hardware.contact_sensing import (BandEnergy, CurrentResidualDetector, FreeMotionModel, Hysteresis,
+                                                  VibrationDetector, detection_figures)
 
 RATE = 50.0                                     # the control period of the antenna, Hz
 TRUE = np.array([[0.8, 0.12, 0.05, 0.02],       # kv, kc, ka, i0 of each joint [A per rad/s, A, A per rad/s^2, A]

@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from contour_net.controller import (RECOVERY_FORWARD, RECOVERY_FORWARDS, SAMPLING, SEARCHING, STRIDE_ANGLE,
-                                   ContourNetController)
-from contour_net.params import ContourNetParams, ParameterError, default_params
+from contour_net.model.controller import (RECOVERY_FORWARD, RECOVERY_FORWARDS, SAMPLING, SEARCHING, STRIDE_ANGLE,
+                                          ContourNetController)
+from contour_net.model.params import ContourNetParams, ParameterError, default_params
 
 P2 = default_params(2)
 # the limit cycle of the 2D sampling mode under forward Euler: sqrt(0.04 + (1 - sqrt(1 - 0.04**2)) / 0.08)
@@ -81,7 +81,7 @@ def test_forward_is_a_pure_negation_of_the_state():
     c.y[:] = -0.4
     c.step([True])
     # after the step the state advanced once from (-0.3, 0.4)
-    from contour_net.hopf import hopf_euler_step
+    from contour_net.model.hopf import hopf_euler_step
     ex, ey = hopf_euler_step(-0.3, 0.4, P2.gamma, P2.mu_sampling, P2.omega_sampling, P2.dt)
     assert (c.x[0], c.y[0]) == pytest.approx((ex, ey), abs=1e-15)
 
@@ -110,7 +110,7 @@ def test_normal_phase_without_a_usable_normal_falls_back_to_the_180_degree_forwa
 
 
 def test_contact_features_are_the_oscillator_derivative_at_the_event():
-    from contour_net.hopf import hopf_derivative
+    from contour_net.model.hopf import hopf_derivative
     c = controller()
     for _ in range(3):
         c.step([False])

@@ -16,17 +16,18 @@ class BlockROS(importlib.abc.MetaPathFinder):
         return None
 
 sys.meta_path.insert(0, BlockROS())
-import contour_net, contour_net.hopf, contour_net.controller, contour_net.params
-import contour_net.tracing, contour_net.robustness, contour_net.cli
+import contour_net, contour_net.model.hopf, contour_net.model.controller, contour_net.model.params
+import contour_net.experiments.tracing, contour_net.experiments.robustness, contour_net.cli.main
 import sim_bridge.planar_world, sim_bridge.shapes2d
-import contour_net.recognition, contour_net.node_settings, sim_bridge.simulated_antenna
-import contour_net.bag.storage, contour_net.bag.msgdefs, contour_net.bag.info, contour_net.supervisor
-from contour_net.params import default_params
-from contour_net.tracing import trace_planar_shape
+import contour_net.recognition.live, contour_net.nodes.settings, sim_bridge.simulated_antenna
+import contour_net.bag.storage, contour_net.bag.msgdefs, contour_net.bag.info, contour_net.system.supervisor
+from contour_net.model.params import default_params
+from contour_net.experiments.tracing import trace_planar_shape
 summary, _, _ = trace_planar_shape('circle', default_params(2), seed=1, steps=800)
 assert summary['contacts'] > 3, summary
-for module in list(sys.modules):                  # the node shells are the only ROS users
-    assert not module.startswith(('contour_net.nodes', 'sim_bridge.sim_node')), module
+for module in list(sys.modules):   # the node shells are the only ROS users; their settings (ParamSpecs) are ROS-free
+    assert module in ('contour_net.nodes', 'contour_net.nodes.settings') or not module.startswith(
+        ('contour_net.nodes', 'sim_bridge.sim_node')), module
 try:
     import rclpy
 except ImportError:

@@ -1,14 +1,14 @@
-"""Datasets: generation by tracing, their contents, the file format (contour_net.scans)."""
+"""Datasets: generation by tracing, their contents, the file format (contour_net.recognition.scans)."""
 import hashlib
 import zipfile
 
 import numpy as np
 import pytest
 
-from contour_net.dataset import generate_dataset
-from contour_net.npzio import NpzFileError
-from contour_net.params import default_params
-from contour_net.scans import Dataset
+from contour_net.experiments.dataset import generate_dataset
+from contour_net.recognition.npzio import NpzFileError
+from contour_net.model.params import default_params
+from contour_net.recognition.scans import Dataset
 
 
 def test_the_dataset_for_a_seed_is_byte_identical_twice(small_2d, tmp_path):
@@ -46,7 +46,7 @@ def test_dataset_round_trip_and_refusals(small_3d, tmp_path):
 
 
 def test_event_columns_keep_their_shapes_when_nothing_touched():
-    from contour_net.tracing import ContactEvents
+    from contour_net.experiments.tracing import ContactEvents
     events = ContactEvents()
     steps, points, derivative, distance = events.for_antenna(0)
     assert steps.shape == (0,) and points.shape == (0, 2) and derivative.shape == (0, 2)
@@ -58,8 +58,8 @@ def test_antennas_that_have_their_contacts_leave_the_run_without_changing_a_samp
     """The engine stops an antenna once it has the dataset's contacts (``enough_events``): each
     antenna's first 35 events, with their steps, points, oscillator states and distances, are
     those of the run that traces every antenna for the whole step budget."""
-    from contour_net.dataset import STEP_BUDGET, dataset_starts
-    from contour_net.tracing import antenna_world_for, planar_world_for, run_batch
+    from contour_net.experiments.dataset import STEP_BUDGET, dataset_starts
+    from contour_net.experiments.tracing import antenna_world_for, planar_world_for, run_batch
     starts, _ = dataset_starts(dims, 6, seed)
     make_world = planar_world_for if dims == 2 else antenna_world_for
     params = default_params(dims)
@@ -108,3 +108,23 @@ def test_the_engine_gives_the_samples_it_gave_before_it_was_made_fast(key):
         np.testing.assert_allclose(now.samples[..., :2], before['samples'][..., :2], rtol=0, atol=1e-9)
     np.testing.assert_allclose(now.samples[..., 2], before['samples'][..., 2], rtol=0, atol=1e-9)
     np.testing.assert_allclose(now.points, before['points'], rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize('dims, per_shape', [(2, 2), (3, 1)])
+def test_the_command_line_makes_the_dataset_it_made_before_the_move_into_layers(dims, per_shape, tmp_path):
+    """test/reference/dataset_<dims>d_seed5_before_layers.npz was written by `contour-net dataset
+    --dims D --per-shape N --seed 5 --workers 1` on the commit before the modules moved into
+    their rooms (bfd17f7); the same command now writes the same arrays, bit for bit."""
+    import os
+    import subprocess
+    import sys
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    made = tmp_path / 'made.npz'
+    subprocess.run([sys.executable, '-m', 'contour_net', 'dataset', '--dims', str(dims), '--per-shape',
+                    str(per_shape), '--seed', '5', '--workers', '1', '-o', str(made), '--no-progress'],
+                   check=True, cwd=root, capture_output=True, timeout=300)
+    before = np.load(os.path.join(root, 'test', 'reference', f'dataset_{dims}d_seed5_before_layers.npz'))
+    after = np.load(made)
+    assert sorted(before.files) == sorted(after.files)
+    for key in before.files:
+        assert before[key].dtype == after[key].dtype and np.array_equal(before[key], after[key]), key

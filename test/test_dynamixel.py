@@ -100,7 +100,7 @@ def emulated_bus(tmp_path, faults=Faults(), shape='cube', seed=1):
 
 def start_driver(port, *params, domain):
     env = {**os.environ, 'ROS_DOMAIN_ID': str(domain), 'PYTHONUNBUFFERED': '1', 'RCUTILS_LOGGING_BUFFERED_STREAM': '0'}
-    return subprocess.Popen([sys.executable, '-m', 'contour_net.hardware.dynamixel_node', '--ros-args',
+    return subprocess.Popen([sys.executable, '-m', 'contour_net.nodes.dynamixel_node', '--ros-args',
                              '-p', f'port:={port}', *DRIVER_MOUNT_ARGS, *params],
                             cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
@@ -473,7 +473,7 @@ def test_a_mount_or_limit_that_cannot_be_is_refused_naming_its_setting(setting, 
 
 BROKEN_DRIVER = r'''
 import sys
-from contour_net.hardware.dynamixel_node import DynamixelNode
+from contour_net.nodes.dynamixel_node import DynamixelNode
 from contour_net.nodes.node_shell import run
 
 class BrokenDriver(DynamixelNode):

@@ -3,9 +3,9 @@ import warnings
 
 import numpy as np
 
-from contour_net.classifier import NoPropFast
-from contour_net.evaluation import cross_validate
-from contour_net.features import PaperFeatures
+from contour_net.recognition.classifier import NoPropFast
+from contour_net.experiments.evaluation import cross_validate
+from contour_net.recognition.features import PaperFeatures
 
 
 def test_cross_validation_fits_the_scaling_inside_each_fold(small_3d):
@@ -26,8 +26,8 @@ def test_cross_validation_fits_the_scaling_inside_each_fold(small_3d):
 def test_folds_grouped_by_trace_keep_copies_of_a_scan_out_of_its_test_fold(small_3d):
     """Three exact copies of every scan: with random folds a test scan's copies are in training
     and a network that memorises gets nearly all right; grouped by scan, it has to generalise."""
-    from contour_net.classifier import NoPropFast
-    from contour_net.scans import concatenate
+    from contour_net.recognition.classifier import NoPropFast
+    from contour_net.recognition.scans import concatenate
     copies = concatenate([small_3d] * 3)
     groups = np.tile(np.arange(len(small_3d.labels)), 3)
     net = NoPropFast(n_hidden=400, ridge=1e-8, random_state=0)

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from contour_net.features import ContactScaler
+from contour_net.recognition.features import ContactScaler
 
 
 def test_scaler_uses_training_ranges_only():

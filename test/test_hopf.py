@@ -12,8 +12,8 @@ import math
 import numpy as np
 import pytest
 
-from contour_net.hopf import amplitude_and_phase, hopf_euler_step, state_from_phase
-from contour_net.params import default_params
+from contour_net.model.hopf import amplitude_and_phase, hopf_euler_step, state_from_phase
+from contour_net.model.params import default_params
 
 TABLE_1_MODES = [
     # (gamma, mu, omega, dt): both modes of both columns of Table 1

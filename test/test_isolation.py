@@ -11,14 +11,14 @@ import textwrap
 
 import pytest
 
-from contour_net.ros_domain import DomainLease
-from contour_net.system_file import SystemFileError, load_system
+from contour_net.system.ros_domain import DomainLease
+from contour_net.system.system_file import SystemFileError, load_system
 
 from conftest import TEST_MARK, _processes_marked
 
 HOLD = textwrap.dedent('''
     import sys
-    from contour_net.ros_domain import DomainLease
+    from contour_net.system.ros_domain import DomainLease
     lease = DomainLease(range(int(sys.argv[1]), int(sys.argv[1]) + 1))
     print(lease.domain_id, flush=True)
     sys.stdin.read()

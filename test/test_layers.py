@@ -15,19 +15,38 @@ def test_no_import_points_up_a_layer_or_from_the_recognition_path_into_the_simul
 
 
 def test_the_rules_catch_each_kind_of_wrong_import():
-    """The checker itself, on a graph with one wrong edge of each kind added."""
+    """The checker itself, on the project's graph with one wrong module or edge of each kind planted."""
     graph = import_graph.project_graph()
-    graph['sim_bridge.world3d'] = graph['sim_bridge.world3d'] | {'contour_net.tracing'}
-    graph['contour_net.scans'] = graph['contour_net.scans'] | {'sim_bridge.shapes3d'}
-    graph['contour_net.hopf'] = graph['contour_net.hopf'] | {'rclpy'}
+    graph['contour_net.loose_module'] = {'numpy'}                                     # in no room
+    graph['contour_net.model.hopf'] = graph['contour_net.model.hopf'] | {'contour_net.experiments.tracing'}
+    graph['sim_bridge.world3d'] = graph['sim_bridge.world3d'] | {'contour_net.experiments.tracing'}
+    graph['contour_net.recognition.scans'] = graph['contour_net.recognition.scans'] | {'sim_bridge.shapes3d'}
+    graph['contour_net.model.antenna'] = graph['contour_net.model.antenna'] | {'rclpy'}
     graph['sim_bridge.simulated_antenna'] = graph['sim_bridge.simulated_antenna'] | {'dynamixel_sdk'}
+    graph['contour_net.recognition.features'] = graph['contour_net.recognition.features'] | {
+        'contour_net.hardware.contact_sensing'}
     found = '\n'.join(import_graph.violations(graph))
+    assert 'contour_net.loose_module is in no layer' in found
+    assert ('contour_net.model.hopf (model) imports contour_net.experiments.tracing (offline engine), '
+            'a layer above it') in found
+    assert 'sim_bridge.world3d (worlds) imports contour_net.experiments.tracing (offline engine)' in found
+    assert ('contour_net.recognition.live loads contour_net.recognition.scans, which imports sim_bridge.shapes3d '
+            '(what runs on the robot must not load the simulator)') in found
+    assert 'contour_net.model.antenna loads contour_net.model.antenna, which imports rclpy' in found
     assert ('sim_bridge.dynamixel_emulator loads sim_bridge.simulated_antenna, which imports dynamixel_sdk '
             "(the emulator must not share the driver's code)") in found
-    assert 'sim_bridge.world3d imports contour_net.tracing' in found
-    assert 'contour_net.recognition loads contour_net.scans, which imports sim_bridge.shapes3d' in found
-    assert 'contour_net.hopf loads contour_net.hopf, which imports rclpy' in found
-    assert 'contour_net.scans (model core (contour_net)) imports sim_bridge.shapes3d (worlds (sim_bridge))' in found
+    assert 'contour_net.recognition.features imports contour_net.hardware.contact_sensing: ' in found
+    # and without the plants, none of it
+    clean = '\n'.join(import_graph.violations(import_graph.project_graph()))
+    assert 'loose_module' not in clean and 'a layer above' not in clean
+
+
+def test_every_module_of_contour_net_lives_in_a_room_and_the_root_holds_only_what_architecture_names():
+    """contour_net/ itself: __init__, __main__ and the one module ARCHITECTURE.md names there."""
+    root = [name for name in sorted(os.listdir(os.path.join(ROOT, 'contour_net'))) if name.endswith('.py')]
+    assert root == ['__init__.py', '__main__.py', 'stop_signals.py'], root
+    with open(os.path.join(ROOT, 'docs', 'ARCHITECTURE.md')) as f:
+        assert 'contour_net/stop_signals.py' in f.read()
 
 
 PYBULLET_BLOCKED = r'''
@@ -41,15 +60,15 @@ class BlockSimulator(importlib.abc.MetaPathFinder):
 
 sys.meta_path.insert(0, BlockSimulator())
 import numpy as np
-import contour_net.recognition, contour_net.classifier, contour_net.features, contour_net.controller
-import contour_net.params, contour_net.node_settings, contour_net.scans, contour_net.shapes
+import contour_net.recognition.live, contour_net.recognition.classifier, contour_net.recognition.features, contour_net.model.controller
+import contour_net.model.params, contour_net.nodes.settings, contour_net.recognition.scans, contour_net.model.shapes
 import contour_net.nodes.node_shell, contour_net.nodes.cpg_node, contour_net.nodes.classifier_node
-import contour_net.contact_sensing, contour_net.nodes.contact_node, contour_net.nodes.marker_node
-import contour_net.hardware.dynamixel, contour_net.hardware.dynamixel_node
-from contour_net.classifier import ShapeModel
-from contour_net.models import default_model_path
-from contour_net.recognition import Recognizer
-from contour_net.scans import single_scan
+import contour_net.hardware.contact_sensing, contour_net.nodes.contact_node, contour_net.nodes.marker_node
+import contour_net.hardware.dynamixel, contour_net.nodes.dynamixel_node
+from contour_net.recognition.classifier import ShapeModel
+from contour_net.recognition.models import default_model_path
+from contour_net.recognition.live import Recognizer
+from contour_net.recognition.scans import single_scan
 model = ShapeModel.load(default_model_path())
 rng = np.random.default_rng(0)
 scan = single_scan(3, rng.normal(size=(35, 2)), rng.uniform(0.5, 1.0, 35), np.arange(35) * 90, rng.normal(size=(35, 3)),
@@ -65,7 +84,7 @@ rclpy.init(args=[], domain_id=DOMAIN)
 for node_class in (ClassifierNode, CpgNode, ContactNode, MarkerNode):   # built as on the robot, then destroyed
     node_class().destroy_node()
 from contour_net.hardware.dynamixel import DynamixelError
-from contour_net.hardware.dynamixel_node import DynamixelNode
+from contour_net.nodes.dynamixel_node import DynamixelNode
 try:                                        # the driver gets as far as the port: there is none here
     DynamixelNode(parameter_overrides=[rclpy.parameter.Parameter('port', value='/nonexistent/ttyUSB9')])
     raise AssertionError('dynamixel_node started without a port')

@@ -1,6 +1,6 @@
 """The three nodes in one process, against the offline core run with the same seed.
 
-Independent truth: the offline closed loop (contour_net.tracing.run_closed_loop) with the
+Independent truth: the offline closed loop (contour_net.experiments.tracing.run_closed_loop) with the
 same SimulatedAntenna scene and a controller at the same initial phase; the ROS run is
 observed from the outside, by a probe node subscribed to the topics.
 """
@@ -22,15 +22,15 @@ from sensor_msgs.msg import JointState, Range  # noqa: E402
 from std_msgs.msg import Bool, Float32, String, UInt32  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-from contour_net.classifier import ShapeModel  # noqa: E402
-from contour_net.controller import ContourNetController  # noqa: E402
-from contour_net.scans import single_scan  # noqa: E402
-from contour_net.models import default_model_path  # noqa: E402
+from contour_net.recognition.classifier import ShapeModel  # noqa: E402
+from contour_net.model.controller import ContourNetController  # noqa: E402
+from contour_net.recognition.scans import single_scan  # noqa: E402
+from contour_net.recognition.models import default_model_path  # noqa: E402
 from contour_net.nodes.classifier_node import ClassifierNode  # noqa: E402
 from contour_net.nodes.cpg_node import CpgNode  # noqa: E402
 from contour_net.nodes.node_shell import CONTROL_QOS, LATCHED_QOS, stamp_to_ns  # noqa: E402
-from contour_net.params import ParameterError, default_params  # noqa: E402
-from contour_net.tracing import run_closed_loop  # noqa: E402
+from contour_net.model.params import ParameterError, default_params  # noqa: E402
+from contour_net.experiments.tracing import run_closed_loop  # noqa: E402
 from sim_bridge.sim_node import SimNode  # noqa: E402
 from sim_bridge.simulated_antenna import SimulatedAntenna  # noqa: E402
 
@@ -92,7 +92,7 @@ def test_lockstep_ros_run_equals_offline_core_run(ros, dims, seed, normal_phase,
     assert ros.spin_until(lambda: len(probe.joint_states) == steps + 1, timeout=120)
     ros.spin_for(0.2)                                        # nothing more may come
 
-    from contour_net.params import ContourNetParams
+    from contour_net.model.params import ContourNetParams
     shape, run = offline_run(dims, seed, steps, ContourNetParams(**model))
     assert sim.antenna.shape == shape
     ros_path = np.array([m.position for m in probe.joint_states])
@@ -220,7 +220,7 @@ WITH_NOVELTY = ('label', 'confidence', 'contacts', 'novelty')
 
 @pytest.fixture(scope='module')
 def scans_of_known_and_unknown_objects():
-    from contour_net.dataset import generate_dataset
+    from contour_net.experiments.dataset import generate_dataset
     params = default_params(3)
     known = generate_dataset(3, 1, params, seed=11, workers=1)                                # ball, cube, tetrahedron
     unknown = generate_dataset(3, 3, params, seed=11, workers=1, shapes=('torus', 'octahedron'))
@@ -305,13 +305,49 @@ def test_cpg_refuses_bad_parameters_at_run_time(ros):
     cpg = ros.add(CpgNode)
     for parameter, words in [(Parameter('gamma', value=-2.0), 'gamma out of range Min: 0.0'),
                              (Parameter('dt', value=0.5), 'must be < 1'),
-                             (Parameter('step_mode', value='timer'), 'fixed at start'),
+                             (Parameter('step_mode', value='timer'), 'read-only'),
                              (Parameter('max_joint_velocity', value=float('nan')), 'max_joint_velocity out of range')]:
         result = cpg.set_parameters([parameter])[0]
         assert not result.successful and words in result.reason, result.reason
     assert cpg.params.gamma == 4.0 and cpg.params.dt == 0.02
     assert cpg.set_parameters([Parameter('mu_searching', value=0.4)])[0].successful
     assert cpg.params.mu_searching == 0.4 and cpg.controller.params.mu_searching == 0.4
+
+
+def test_fixed_parameters_say_read_only_and_a_change_of_one_is_refused_over_the_ros_services(ros):
+    """What `ros2 param describe` and `ros2 param set` see, asked over each node's own services
+    by another node: read_only exactly where the ParamSpec is not ``runtime``; setting a fixed
+    parameter (even to its own value) is refused and changes nothing, a run-time one is taken."""
+    from rcl_interfaces.srv import DescribeParameters, SetParameters
+
+    from contour_net.model.params import CONTOUR_NET_PARAMS
+    from contour_net.nodes.settings import CLASSIFIER_NODE_SETTINGS, CPG_NODE_SETTINGS, SIM_NODE_SETTINGS
+    asker = ros.add_node(Node('asker', context=ros.context))
+
+    def ask(kind, node, request):
+        client = asker.create_client(kind, f'/{node.get_name()}/{"describe" if kind is DescribeParameters else "set"}'
+                                           '_parameters')
+        assert ros.spin_until(client.service_is_ready, timeout=30)
+        future = client.call_async(request)
+        assert ros.spin_until(future.done, timeout=30)
+        return future.result()
+
+    for node_class, specs, overrides in ((CpgNode, CPG_NODE_SETTINGS + CONTOUR_NET_PARAMS, {}),
+                                         (SimNode, SIM_NODE_SETTINGS, {'dims': 3, 'seed': 0}),
+                                         (ClassifierNode, CLASSIFIER_NODE_SETTINGS, {})):
+        node = ros.add(node_class, overrides)
+        described = ask(DescribeParameters, node, DescribeParameters.Request(names=[s.name for s in specs]))
+        assert {d.name: d.read_only for d in described.descriptors} == {s.name: not s.runtime for s in specs}
+        fixed = next(s for s in specs if not s.runtime)
+        runtime = next(s for s in specs if s.runtime)
+        before = node.get_parameter(fixed.name).value
+        results = ask(SetParameters, node, SetParameters.Request(parameters=[
+            node.get_parameter(fixed.name).to_parameter_msg(), node.get_parameter(runtime.name).to_parameter_msg()]))
+        refused, taken = results.results
+        assert not refused.successful and 'read-only' in refused.reason, (node_class, refused.reason)
+        assert taken.successful, (node_class, taken.reason)
+        assert node.get_parameter(fixed.name).value == before
+    assert sum(not s.runtime for s in CPG_NODE_SETTINGS) == 5 and all(s.runtime for s in CONTOUR_NET_PARAMS)
 
 
 def test_sim_and_classifier_refuse_bad_parameters(ros, tmp_path):
@@ -454,7 +490,7 @@ def test_contact_node_turns_motor_currents_into_the_contacts_the_core_finds_with
     from geometry_msgs.msg import PointStamped
     from sensor_msgs.msg import Range
 
-    from contour_net.contact_sensing import CurrentContactSensor, Hysteresis
+    from contour_net.hardware.contact_sensing import CurrentContactSensor, Hysteresis
     from contour_net.nodes.contact_node import ContactNode
     from test_contact_sensing import RATE, antenna_signals
     velocity, _, current, truth = antenna_signals(seed=5, minutes=0.75, contacts=8)
@@ -468,7 +504,7 @@ def test_contact_node_turns_motor_currents_into_the_contacts_the_core_finds_with
     probe.create_subscription(Range, 'antenna/contact_distance', distances.append, CONTROL_QOS)
     joints_pub = probe.create_publisher(JointState, 'antenna/joint_states', CONTROL_QOS)
     assert ros.spin_until(lambda: joints_pub.get_subscription_count() > 0, timeout=10)
-    from contour_net.node_settings import CONTACT_NODE_SETTINGS, defaults
+    from contour_net.nodes.settings import CONTACT_NODE_SETTINGS, defaults
     core = CurrentContactSensor(400, Hysteresis(on=5.0, off=2.5, min_on=2, min_off=3),
                                 defaults(CONTACT_NODE_SETTINGS)['velocity_deadband'])
     expected = []
@@ -490,7 +526,7 @@ def test_contact_node_turns_motor_currents_into_the_contacts_the_core_finds_with
     from rclpy.parameter import Parameter
     node = ros.nodes[0]
     refused = node.set_parameters([Parameter('on_sigma', value=9.0)])[0]
-    assert not refused.successful and 'fixed at start' in refused.reason
+    assert not refused.successful and 'read-only' in refused.reason
     stamps = [p.header.stamp.sec * 10**9 + p.header.stamp.nanosec for p in points]
     assert stamps == [int(round(k * 1e9 / RATE)) for k in on]                  # the period's sensing time
 
@@ -539,7 +575,7 @@ def test_the_live_view_draws_the_antenna_its_contacts_and_the_object_where_they_
     from geometry_msgs.msg import PointStamped
     from visualization_msgs.msg import Marker, MarkerArray
 
-    from contour_net.antenna import DEFAULT_LENGTH
+    from contour_net.model.antenna import DEFAULT_LENGTH
     from contour_net.nodes.marker_node import MarkerNode
     ros.add(CpgNode, {'contact_timeout': 30.0})
     sim = ros.add(SimNode, {'seed': 3, 'max_steps': 1500})

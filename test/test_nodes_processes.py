@@ -102,7 +102,7 @@ def test_cpg_process_in_timer_mode_steps_on_its_clock_and_stops_on_sigterm(clock
     from std_msgs.msg import Bool
 
     from contour_net.nodes.node_shell import CLOCK_QOS
-    from contour_net.params import default_params
+    from contour_net.model.params import default_params
     params = default_params(3)
     env = {**os.environ, 'ROS_DOMAIN_ID': str(unique_domain_id()), 'PYTHONUNBUFFERED': '1',
            'CONTOUR_NET_EXECUTOR': executor}

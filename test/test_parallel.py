@@ -1,4 +1,4 @@
-"""contour_net.parallel: the same results here, on local processes and on a Dask cluster."""
+"""contour_net.experiments.parallel: the same results here, on local processes and on a Dask cluster."""
 import json
 import os
 import signal
@@ -9,7 +9,7 @@ import time
 import numpy as np
 import pytest
 
-from contour_net.parallel import capacity, compute_on, run_tasks, where
+from contour_net.experiments.parallel import capacity, compute_on, run_tasks, where
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 BIN = os.path.dirname(sys.executable)

@@ -1,8 +1,7 @@
 """Params files: the ROS form, safe YAML, and refusals that name the file and the problem."""
 import pytest
 
-from contour_net.params import (CONTOUR_NET_PARAMS, ContourNetParams, ParamsFileError, config_dir,
-                                read_params_file)
+from contour_net.model.params import CONTOUR_NET_PARAMS, ContourNetParams, ParamsFileError, config_dir, read_params_file
 
 FULL = (config_dir() / 'contour_net_2d.yaml').read_text()
 

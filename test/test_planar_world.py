@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 from matplotlib.path import Path
 
-from contour_net.params import default_params
-from contour_net.tracing import run_closed_loop, start_controller, trace_planar_shape
-from contour_net.controller import ContourNetController
+from contour_net.model.params import default_params
+from contour_net.experiments.tracing import run_closed_loop, start_controller, trace_planar_shape
+from contour_net.model.controller import ContourNetController
 from sim_bridge.planar_world import PlanarWorld, contour_distance, random_planar_start
-from contour_net.shapes import WORLD_SHAPES  # noqa: E402
+from contour_net.model.shapes import WORLD_SHAPES  # noqa: E402
 from sim_bridge.shapes2d import Contour, base_shape, place, rough_surface
 
 P2 = default_params(2)

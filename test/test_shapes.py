@@ -1,11 +1,11 @@
-"""The one list of shape names (contour_net.shapes) and everything that must agree with it."""
+"""The one list of shape names (contour_net.model.shapes) and everything that must agree with it."""
 import numpy as np
 import pytest
 
-from contour_net.classifier import ShapeModel
-from contour_net.models import default_model_path
-from contour_net.node_settings import SIM_NODE_SETTINGS
-from contour_net.shapes import RECOGNITION_SHAPES, WORLD_SHAPES
+from contour_net.recognition.classifier import ShapeModel
+from contour_net.recognition.models import default_model_path
+from contour_net.nodes.settings import SIM_NODE_SETTINGS
+from contour_net.model.shapes import RECOGNITION_SHAPES, WORLD_SHAPES
 from sim_bridge.shapes2d import base_shape
 from sim_bridge.shapes3d import base_mesh
 

@@ -11,7 +11,7 @@ import time
 
 import pytest
 
-from contour_net.system_file import SystemFileError, load_system
+from contour_net.system.system_file import SystemFileError, load_system
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CONFIG = os.path.join(ROOT, 'config')
@@ -70,10 +70,10 @@ def line_of(text: str, needle: str) -> int:
 
 
 class Running:
-    """`python -m contour_net.supervisor FILE` with its output collected line by line."""
+    """`python -m contour_net.system.supervisor FILE` with its output collected line by line."""
 
     def __init__(self, system_file, env):
-        self.proc = subprocess.Popen([sys.executable, '-m', 'contour_net.supervisor', str(system_file)],
+        self.proc = subprocess.Popen([sys.executable, '-m', 'contour_net.system.supervisor', str(system_file)],
                                      cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                      text=True)
         self.lines = []

@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from contour_net.surface_normal import ContactNormalEstimator
+from contour_net.model.surface_normal import ContactNormalEstimator
 
 
 def touch(estimator, position, approach):

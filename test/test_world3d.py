@@ -5,12 +5,12 @@ import math
 import numpy as np
 import pytest
 
-from contour_net.params import default_params
-from contour_net.tracing import (antenna_world_for, count_rising_edges, run_batch, run_closed_loop,
-                                 start_controller)
-from contour_net.antenna import AntennaModel, antenna_direction
+from contour_net.model.params import default_params
+from contour_net.experiments.tracing import (antenna_world_for, count_rising_edges, run_batch, run_closed_loop,
+                                             start_controller)
+from contour_net.model.antenna import AntennaModel, antenna_direction
 from sim_bridge.pybullet_scene import ShardedScenes
-from contour_net.shapes import WORLD_SHAPES
+from contour_net.model.shapes import WORLD_SHAPES
 from sim_bridge.shapes3d import base_mesh, random_rotation, truncated_icosahedron_vertices
 from sim_bridge.world3d import AntennaWorld, random_scene
 

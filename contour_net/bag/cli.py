@@ -4,21 +4,9 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .play import DISCOVERY_WAIT_S
-
-
-def _size(text: str) -> int:
-    value = int(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f'must be >= 0, got {text}')
-    return value
-
-
-def _seconds(text: str) -> float:
-    value = float(text)
-    if not value >= 0:
-        raise argparse.ArgumentTypeError(f'must be >= 0, got {text}')
-    return value
+from contour_net.bag.play import DISCOVERY_WAIT_S
+from contour_net.cli.args import non_negative_int as _size
+from contour_net.cli.args import non_negative_seconds as _seconds
 
 
 def add_bag_verbs(parser: argparse.ArgumentParser) -> None:
@@ -73,12 +61,12 @@ def add_bag_verbs(parser: argparse.ArgumentParser) -> None:
 
 def run(args) -> int:
     if args.bag_func == 'record':
-        from .record import main_record
+        from contour_net.bag.record import main_record
         return main_record(args)
     if args.bag_func == 'play':
-        from .play import main_play
+        from contour_net.bag.play import main_play
         return main_play(args)
-    from .info import main_info, main_recover
+    from contour_net.bag.info import main_info, main_recover
     return main_info(args) if args.bag_func == 'info' else main_recover(args)
 
 

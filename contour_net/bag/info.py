@@ -6,7 +6,7 @@ from pathlib import Path
 
 import yaml
 
-from .storage import RECORDING_KEY, BagError, ReadReport, bag_files, read_file, recover
+from contour_net.bag.storage import RECORDING_KEY, BagError, ReadReport, bag_files, read_file, recover
 
 
 def bag_info(path) -> dict:

@@ -14,10 +14,10 @@ import threading
 import time
 from pathlib import Path
 
-from ..stop_signals import signals_set
-from .msgdefs import UnknownMessageType, message_class
-from .qos import parse_profiles, playback_qos
-from .storage import BagError, bag_contents, iter_log_time_order
+from contour_net.stop_signals import signals_set
+from contour_net.bag.msgdefs import UnknownMessageType, message_class
+from contour_net.bag.qos import parse_profiles, playback_qos
+from contour_net.bag.storage import BagError, bag_contents, iter_log_time_order
 
 
 # A sleeping process wakes up to about a millisecond late on a busy machine, so the player

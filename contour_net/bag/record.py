@@ -26,10 +26,10 @@ import sys
 import threading
 import time
 
-from ..stop_signals import signals_set
-from .msgdefs import UnknownMessageType, message_class, message_definition
-from .qos import parse_profiles, profiles_to_yaml, recording_qos
-from .storage import BagError, BagWriter, TopicInfo
+from contour_net.stop_signals import signals_set
+from contour_net.bag.msgdefs import UnknownMessageType, message_class, message_definition
+from contour_net.bag.qos import parse_profiles, profiles_to_yaml, recording_qos
+from contour_net.bag.storage import BagError, BagWriter, TopicInfo
 
 ALWAYS_EXCLUDED = ('/rosout', '/parameter_events')
 DRAIN_S = 3.0       # at most this long to write what had arrived (a supervisor waits 5 s, then SIGTERM)

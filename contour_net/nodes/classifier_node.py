@@ -1,4 +1,4 @@
-"""classifier_node: shape recognition from contact samples (contour_net.recognition) on ROS topics.
+"""classifier_node: shape recognition from contact samples (contour_net.recognition.live) on ROS topics.
 
 Subscribes ``antenna/oscillator_event`` (the CPG's (x', y') per contact event),
 ``antenna/contact_point`` and, in 3D, ``antenna/contact_distance`` (the antenna's readings);
@@ -27,15 +27,14 @@ from sensor_msgs.msg import JointState, Range
 from std_msgs.msg import Float32, String, UInt32
 from std_srvs.srv import Trigger
 
-from ..classifier import ShapeModel
-from ..node_settings import CLASSIFIER_NODE_SETTINGS, defaults
-from ..params import ParameterError
-from ..recognition import ContactScan, Recognizer
-from .node_shell import (CONTROL_QOS, LATCHED_QOS, OneSource, declare, refuse_fixed_changes, refuse_or_accept, run,
-                         say_on_exit, stamp_to_ns)
+from contour_net.recognition.classifier import ShapeModel
+from contour_net.nodes.settings import CLASSIFIER_NODE_SETTINGS, defaults
+from contour_net.model.params import ParameterError
+from contour_net.recognition.live import ContactScan, Recognizer
+from contour_net.nodes.node_shell import (CONTROL_QOS, LATCHED_QOS, OneSource, declare, refuse_or_accept, run,
+                                          say_on_exit, stamp_to_ns)
 
 WARN_EVERY_S = 2.0
-RUNTIME_SETTINGS = ('confidence_threshold', 'min_contacts', 'reject_unknown')
 
 
 class ClassifierNode(Node):
@@ -44,7 +43,7 @@ class ClassifierNode(Node):
     def __init__(self, **node_options):
         super().__init__(self.NODE_NAME, **node_options)
         s = self.settings = declare(self, CLASSIFIER_NODE_SETTINGS, defaults(CLASSIFIER_NODE_SETTINGS))
-        from ..models import model_path
+        from contour_net.recognition.models import model_path
         path = model_path(s['model'])
         self.model = ShapeModel.load(path)          # NpzFileError names the file and the problem
         self.model_path = str(path)
@@ -83,7 +82,6 @@ class ClassifierNode(Node):
             raise ParameterError('reject_unknown' if s['reject_unknown'] else 'min_contacts', str(exc)) from None
 
     def _check_changes(self, changes: dict) -> None:
-        refuse_fixed_changes(changes, self.settings, RUNTIME_SETTINGS)
         self._recognizer({**self.settings, **changes})
 
     def _apply_changes(self, parameters) -> None:

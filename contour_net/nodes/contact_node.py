@@ -1,11 +1,11 @@
-"""contact_node: contact sensed from the antenna's own motor currents (contour_net.contact_sensing).
+"""contact_node: contact sensed from the antenna's own motor currents (contour_net.hardware.contact_sensing).
 
 Subscribes ``antenna/joint_states`` (sensor_msgs/JointState from the servo driver: position
 [rad], velocity [rad/s], effort = motor current [A], one message per control period) and, for
 each, publishes what sim_node publishes for the CPG and the classifier: on contact periods
 ``antenna/contact_point`` and ``antenna/contact_distance`` (the tip's: current cannot tell where
 along the antenna the contact is) and ``antenna/contact_normal`` (estimated from the contact
-history, contour_net.surface_normal, once two contacts are known), then ``antenna/contact``
+history, contour_net.model.surface_normal, once two contacts are known), then ``antenna/contact``
 (std_msgs/Bool) every period,
 stamped with the joint state's time. The first ``calibration_periods`` periods fit the
 free-motion current model and report no contact. msg_docs/README.md has the contract.
@@ -22,13 +22,12 @@ from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState, Range
 from std_msgs.msg import Bool
 
-from ..antenna import AntennaModel
-from ..contact_sensing import AccelerometerContactSensor, CurrentContactSensor, Hysteresis
-from ..node_settings import CONTACT_NODE_SETTINGS, defaults
-from ..surface_normal import ContactNormalEstimator
-from ..params import ParameterError
-from .node_shell import (CONTROL_QOS, IMU_QOS, declare, joint_values, refuse_fixed_changes, refuse_or_accept, run, say_on_exit,
-                         stamp_to_ns)
+from contour_net.model.antenna import AntennaModel
+from contour_net.hardware.contact_sensing import AccelerometerContactSensor, CurrentContactSensor, Hysteresis
+from contour_net.nodes.settings import CONTACT_NODE_SETTINGS, defaults
+from contour_net.model.surface_normal import ContactNormalEstimator
+from contour_net.model.params import ParameterError
+from contour_net.nodes.node_shell import CONTROL_QOS, IMU_QOS, declare, joint_values, run, say_on_exit, stamp_to_ns
 
 WARN_EVERY_S = 2.0
 
@@ -54,9 +53,7 @@ class ContactNode(Node):
                                     min_off=max(1, int(round(s['imu_rate'] * 0.04)))))
             except ValueError as exc:
                 raise ParameterError('band_low', str(exc)) from None
-        specs = {spec.name: spec for spec in CONTACT_NODE_SETTINGS}
-        self.add_on_set_parameters_callback(
-            refuse_or_accept(specs, lambda changes: refuse_fixed_changes(changes, self.settings, ())))
+        # every setting is fixed at start: read_only in its descriptor, so rclpy refuses a change
         self.point_pub = self.create_publisher(PointStamped, 'antenna/contact_point', CONTROL_QOS)
         self.distance_pub = self.create_publisher(Range, 'antenna/contact_distance', CONTROL_QOS)
         self.normal_pub = self.create_publisher(Vector3Stamped, 'antenna/contact_normal', CONTROL_QOS)

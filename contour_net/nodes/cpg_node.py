@@ -1,4 +1,4 @@
-"""cpg_node: the Contour-Net controller (contour_net.controller) on ROS topics.
+"""cpg_node: the Contour-Net controller (contour_net.model.controller) on ROS topics.
 
 Subscribes ``antenna/contact`` (std_msgs/Bool, one per control step) and, for the
 surface-normal variant, ``antenna/contact_normal``; publishes ``antenna/joint_commands``
@@ -33,11 +33,12 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64MultiArray
 
-from ..controller import ContourNetController
-from ..node_settings import CPG_NODE_SETTINGS, defaults
-from ..params import CONTOUR_NET_PARAMS, ContourNetParams, ParameterError, default_params
-from .node_shell import (CONTROL_QOS, FLUSH_S, cdr_stamp_ns, declare, flush_publishers, instance_tag, ns_to_stamp,
-                         refuse_or_accept, run, say_on_exit, split_wait_entry, waiting_for)
+from contour_net.model.controller import ContourNetController
+from contour_net.nodes.settings import CPG_NODE_SETTINGS, defaults
+from contour_net.model.params import CONTOUR_NET_PARAMS, ContourNetParams, ParameterError, default_params
+from contour_net.nodes.node_shell import (CONTROL_QOS, FLUSH_S, cdr_stamp_ns, declare, flush_publishers, instance_tag,
+                                          ns_to_stamp, refuse_or_accept, run, say_on_exit, split_wait_entry,
+                                          waiting_for)
 
 OSCILLATOR_NAMES = ['hopf_x', 'hopf_y']
 WARN_EVERY_S = 2.0
@@ -105,9 +106,6 @@ class CpgNode(Node):
 
     # -- parameters ---------------------------------------------------------------------------
     def _check_changes(self, changes: dict) -> None:
-        for name in ('step_mode', 'command_interface', 'command_topic'):
-            if name in changes and changes[name] != self.settings[name]:
-                raise ParameterError(name, 'is fixed at start; restart the node to change it')
         if 'dt' in changes and self.settings['step_mode'] == 'timer' and changes['dt'] != self.params.dt:
             raise ParameterError('dt', 'is the timer period in timer mode; restart the node to change it')
         model = {**self.params.as_dict(), **{k: v for k, v in changes.items() if k in self.params.as_dict()}}

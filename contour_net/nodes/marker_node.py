@@ -20,10 +20,10 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import Marker, MarkerArray
 
-from ..antenna import AntennaModel
-from ..node_settings import MARKER_NODE_SETTINGS, defaults
-from .markers import antenna_marker, contacts_marker
-from .node_shell import CONTROL_QOS, LATCHED_QOS, OBSERVER_QOS, declare, joint_values, run
+from contour_net.model.antenna import AntennaModel
+from contour_net.nodes.settings import MARKER_NODE_SETTINGS, defaults
+from contour_net.nodes.markers import antenna_marker, contacts_marker
+from contour_net.nodes.node_shell import CONTROL_QOS, LATCHED_QOS, OBSERVER_QOS, declare, joint_values, run
 
 
 class MarkerNode(Node):

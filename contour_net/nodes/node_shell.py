@@ -22,8 +22,8 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 from rclpy.executors import ExternalShutdownException
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from ..params import ParameterError, ParamsFileError
-from ..stop_signals import StopSignals
+from contour_net.model.params import ParameterError, ParamsFileError
+from contour_net.stop_signals import StopSignals
 
 # The control loop: every contact and command matters (lock-step counts them), so reliable. The
 # depth is the writer's history too: a reliable KEEP_LAST writer overwrites what a slow reader
@@ -57,7 +57,7 @@ def descriptor_for(spec) -> ParameterDescriptor:
     if spec.choices:
         text += f'; one of: {", ".join(spec.choices)}'
     kind = _ARRAY_TYPES[spec.element] if spec.kind is list else _TYPES[spec.kind]
-    descriptor = ParameterDescriptor(name=spec.name, type=kind, description=text)
+    descriptor = ParameterDescriptor(name=spec.name, type=kind, description=text, read_only=not spec.runtime)
     if spec.kind is float and spec.low is not None and spec.high is not None:
         descriptor.floating_point_range = [FloatingPointRange(from_value=float(spec.low),
                                                               to_value=float(spec.high), step=0.0)]
@@ -104,15 +104,6 @@ def refuse_or_accept(specs_by_name: dict, check_all=None):
                 return SetParametersResult(successful=False, reason=str(exc))
         return SetParametersResult(successful=True)
     return callback
-
-
-def refuse_fixed_changes(changes: dict, current: dict, runtime_names, what: str = '') -> None:
-    """Settings outside ``runtime_names`` are fixed at start: a change to another value raises
-    ParameterError naming the first (``what`` says why they are fixed)."""
-    fixed = [name for name, value in changes.items() if name not in runtime_names and value != current[name]]
-    if fixed:
-        others = f'; only {", ".join(runtime_names)} change at run time' if runtime_names else ''
-        raise ParameterError(fixed[0], f'{what}is fixed at start{others}')
 
 
 def say_on_exit(node, text: str) -> None:

@@ -11,7 +11,7 @@
 
 Each harness has a Context of its own, so tests do not share ROS state, on the ROS domain of
 ``unique_domain_id``: under this package's pytest every test gets a domain of its own
-(test/conftest.py leases one, contour_net.ros_domain), so tests and test runs side by side do not
+(test/conftest.py leases one, contour_net.system.ros_domain), so tests and test runs side by side do not
 hear each other.
 """
 from __future__ import annotations

@@ -36,13 +36,12 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from ..actuation import command_velocity
-from ..node_settings import DYNAMIXEL_NODE_SETTINGS, defaults
-from ..nodes.node_shell import (CONTROL_QOS, declare, refuse_fixed_changes, refuse_or_accept, run, say_on_exit,
-                                stamp_to_ns)
-from ..params import ParameterError
-from .dynamixel import (DynamixelAntenna, DynamixelError, JointGuard, MountError, RebootBudget, ServoHardwareError,
-                        ServoMount, ServoSilent, latency_timer_warning)
+from contour_net.model.actuation import command_velocity
+from contour_net.nodes.settings import DYNAMIXEL_NODE_SETTINGS, defaults
+from contour_net.nodes.node_shell import CONTROL_QOS, declare, run, say_on_exit, stamp_to_ns
+from contour_net.model.params import ParameterError
+from contour_net.hardware.dynamixel import (DynamixelAntenna, DynamixelError, JointGuard, MountError, RebootBudget,
+                                            ServoHardwareError, ServoMount, ServoSilent, latency_timer_warning)
 
 WARN_EVERY_S = 2.0
 
@@ -62,9 +61,7 @@ class DynamixelNode(Node):
             self.guard = JointGuard(s['joint_lower'], s['joint_upper'], s['max_joint_velocity'])
         except ValueError as exc:
             raise ParameterError('joint_lower', str(exc)) from None
-        specs = {spec.name: spec for spec in DYNAMIXEL_NODE_SETTINGS}
-        self.add_on_set_parameters_callback(
-            refuse_or_accept(specs, lambda changes: refuse_fixed_changes(changes, self.settings, ())))
+        # every setting is fixed at start: read_only in its descriptor, so rclpy refuses a change
         self.exit_code = None
         latency = latency_timer_warning(s['port'])
         if latency:

@@ -16,9 +16,9 @@ from sklearn.multiclass import OneVsRestClassifier
 from sklearn.neural_network import MLPClassifier
 from sklearn.svm import SVC
 
-from .classifier import NoPropFast
-from .features import PaperFeatures
-from .parallel import run_tasks
+from contour_net.recognition.classifier import NoPropFast
+from contour_net.recognition.features import PaperFeatures
+from contour_net.experiments.parallel import run_tasks
 
 SVM_SIGMA = 4.2     # paper section 3.4: Matlab svmtrain rbf_sigma = 4.2, boxconstraint = 10
 
@@ -61,7 +61,7 @@ def cross_validate(estimator, dataset, components=(0, 1, 2), folds: int = 10, re
     it is fitted on each training part only. Training time counts the classifier's fit.
     groups: one id per scan (e.g. the trace it was cut from); scans of a group then stay in
     one fold (StratifiedGroupKFold), so no test scan has a sibling in training.
-    The folds x repeats fits are independent tasks (contour_net.parallel): each is seeded by
+    The folds x repeats fits are independent tasks (contour_net.experiments.parallel): each is seeded by
     its own (repeat, fold), so the accuracies are the same wherever they ran.
     """
     labels = dataset.labels
@@ -79,3 +79,16 @@ def cross_validate(estimator, dataset, components=(0, 1, 2), folds: int = 10, re
             'accuracy_max': float(accuracy.max()), 'accuracy_median': float(np.median(accuracy)),
             'train_s': float(np.mean(train_s)), 'train_s_sd': float(np.std(train_s)),
             'folds': folds, 'repeats': repeats, 'accuracies': accuracy.tolist()}
+
+
+def score_model(model, dataset) -> dict:
+    """A trained ShapeModel on a Dataset: accuracy and the confusion matrix (rows true, columns
+    predicted, in the model's class order). ValueError when the two name different classes."""
+    from sklearn.metrics import confusion_matrix
+    if tuple(dataset.class_names) != tuple(model.class_names):
+        raise ValueError(f'the dataset has classes {list(dataset.class_names)}, the model knows '
+                         f'{list(model.class_names)}')
+    predicted = model.predict_index(dataset)
+    confusion = confusion_matrix(dataset.labels, predicted, labels=np.arange(len(model.class_names)))
+    return {'accuracy': float(np.mean(predicted == dataset.labels)), 'n': int(len(predicted)),
+            'class_names': list(model.class_names), 'confusion': confusion.tolist()}

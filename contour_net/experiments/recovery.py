@@ -10,12 +10,13 @@ import dataclasses
 
 import numpy as np
 
-from .params import default_params
-from .shapes import WORLD_SHAPES
-from .tracing import antenna_world_for, perimeter_coverage, planar_world_for, run_batch
+from contour_net.model.params import default_params
+from contour_net.model.shapes import WORLD_SHAPES
+from contour_net.recognition.scans import SCAN_CONTACTS
+from contour_net.experiments.tracing import RECOVERY_STEP_BUDGET, antenna_world_for, perimeter_coverage, planar_world_for, run_batch
 
-CONTACTS = 35           # a scan's contacts (section 3)
-STEPS = {2: 4000, 3: 6000}
+CONTACTS = SCAN_CONTACTS
+STEPS = RECOVERY_STEP_BUDGET          # its reason: experiments.tracing
 COVERAGE = 0.95
 
 

@@ -8,11 +8,15 @@ from __future__ import annotations
 
 import numpy as np
 
+from contour_net.recognition.scans import SCAN_CONTACTS
+
+FEATURE_KINDS = ('paper', 'invariant')      # the paper's 105 raw inputs (PaperFeatures), or InvariantFeatures
+
 
 class ContactScaler:
     """Per-component min/max rescaling to [-1, 1], fitted on real (unpadded) contacts only."""
 
-    def __init__(self, components=(0, 1, 2), contacts: int = 35):
+    def __init__(self, components=(0, 1, 2), contacts: int = SCAN_CONTACTS):
         self.components = tuple(int(c) for c in components)
         self.contacts = int(contacts)
         self.low = self.high = None

@@ -16,8 +16,18 @@ import numpy as np
 from sim_bridge.planar_world import PlanarWorld, random_planar_start
 from sim_bridge.shapes2d import Contour
 
-from .controller import ContourNetController
-from .params import ContourNetParams
+from contour_net.model.controller import ContourNetController
+from contour_net.model.params import ContourNetParams
+from contour_net.model.shapes import WORLD_SHAPES
+
+# The step budgets, in one place with why they differ. A single trace runs the paper's figure
+# 2B length (TRACE_STEPS, 80 s). A dataset scan may take SCAN_STEP_BUDGET steps for its
+# SCAN_CONTACTS contacts (they take ~3000-3500: docs/MODEL.md), so nearly every scan is full. The
+# recovery study asks whether the 35th contact comes within the figure's length in 2D, where a
+# star that loses its surface shows as one that does not, and gives 3D the scans' budget.
+TRACE_STEPS = 4000
+SCAN_STEP_BUDGET = {2: 6000, 3: 6000}
+RECOVERY_STEP_BUDGET = {2: TRACE_STEPS, 3: SCAN_STEP_BUDGET[3]}
 
 
 @dataclass
@@ -212,7 +222,7 @@ def start_controller(params: ContourNetParams, starts) -> ContourNetController:
                                 phase=np.arctan2(direction[:, 1], direction[:, 0]))
 
 
-def trace_planar_shape(shape: str, params: ContourNetParams, seed: int = 0, steps: int = 4000,
+def trace_planar_shape(shape: str, params: ContourNetParams, seed: int = 0, steps: int = TRACE_STEPS,
                        scale=None, normal_source: str = 'subsample'):
     """One trace of figure 2B; returns (summary dict, start, run)."""
     rng = np.random.default_rng(seed)
@@ -251,7 +261,7 @@ def _trace_summary(dims, shape, seed, scale, params, controller, run, t0) -> dic
     }
 
 
-def trace_antenna_shape(shape: str, params: ContourNetParams, seed: int = 0, steps: int = 4000,
+def trace_antenna_shape(shape: str, params: ContourNetParams, seed: int = 0, steps: int = TRACE_STEPS,
                         scale=None, antenna=None):
     """One 3D trace of figure 4; returns (summary dict, scene, run)."""
     from sim_bridge.world3d import AntennaWorld, random_scene
@@ -275,6 +285,35 @@ def trace_antenna_shape(shape: str, params: ContourNetParams, seed: int = 0, ste
     return summary, scene, run
 
 
+SCALE_RANGE_3D = (1.0, 1.5)      # section 3.3: 3D objects are scaled within this
+
+
+
+def trace_shape(dims: int, shape: str, params: ContourNetParams, seed: int = 0, steps: int = TRACE_STEPS, scale=None,
+                normal_source: str = 'subsample', png=None) -> dict:
+    """One trace in the 2D or 3D world (figure 2B or 4), its summary (`contour-net trace --json`)
+    and, with ``png``, its figure. ValueError names what cannot be traced."""
+    if shape not in WORLD_SHAPES.get(dims, ()):
+        raise ValueError(f'{dims}D shapes are {", ".join(WORLD_SHAPES.get(dims, ()))}; got {shape!r}')
+    if dims == 3 and scale is not None and not SCALE_RANGE_3D[0] <= scale <= SCALE_RANGE_3D[1]:
+        raise ValueError(f'a 3D scale must be in [{SCALE_RANGE_3D[0]:g}, {SCALE_RANGE_3D[1]:g}] (section 3.3), '
+                         f'got {scale}')
+    if dims == 2:
+        summary, scene, run = trace_planar_shape(shape, params, seed=seed, steps=steps, scale=scale,
+                                                 normal_source=normal_source)
+    else:
+        summary, scene, run = trace_antenna_shape(shape, params, seed=seed, steps=steps, scale=scale)
+    if png:
+        from contour_net.experiments import plotting
+        _, points, _, distances = run.events.for_antenna(0)
+        title = f'{shape}, scale {scene.scale:.2f}, seed {seed}, {params.forward_rule}: {summary["contacts"]} contacts'
+        if dims == 2:
+            summary['png'] = plotting.plot_planar_trace(png, [scene.contour], run.path[:, 0], points, title)
+        else:
+            summary['png'] = plotting.plot_antenna_scan(png, scene, run.path[:, 0], points, distances, title)
+    return summary
+
+
 # -- batches over processes ------------------------------------------------------------------
 
 def planar_world_for(starts, params: ContourNetParams, normal_source: str = 'subsample'):
@@ -293,7 +332,7 @@ def antenna_world_for(scenes, params: ContourNetParams, antenna=None):
 def contact_history_normals(make_world, starts, params: ContourNetParams):
     """World factory for ``run_batch`` (with functools.partial): ``make_world``'s worlds with
     their surface normals estimated from the contact history, as on hardware."""
-    from .surface_normal import EstimatedNormals
+    from contour_net.model.surface_normal import EstimatedNormals
     return EstimatedNormals(make_world(starts, params))
 
 
@@ -336,7 +375,7 @@ def _merge(parts, offsets) -> tuple[ClosedLoopRun, np.ndarray]:
 def run_batch(make_world, starts, params: ContourNetParams, steps: int, *, workers: int | None = 1,
               record_path: bool = False, chunk_size: int | None = None, progress=None,
               enough_events: int | None = None):
-    """Trace every start for ``steps`` steps, in chunks run as tasks (contour_net.parallel)
+    """Trace every start for ``steps`` steps, in chunks run as tasks (contour_net.experiments.parallel)
     on ``workers`` local processes (None: wherever ``compute_on`` says).
 
     Antennas are independent, so splitting the batch changes nothing but the speed: the
@@ -344,7 +383,7 @@ def run_batch(make_world, starts, params: ContourNetParams, steps: int, *, worke
     chunk per worker, so ``progress(n_antennas_done)`` can report as chunks finish.
     Returns (run, phase_forwards per antenna).
     """
-    from .parallel import capacity, compute_on, run_tasks
+    from contour_net.experiments.parallel import capacity, compute_on, run_tasks
     starts = list(starts)
     place = compute_on(workers) if workers is not None else contextlib.nullcontext()
     with place:

@@ -98,7 +98,7 @@ def plot_antenna_trace(path, vertices, triangles, head, tip_path, contact_points
 def plot_antenna_scan(path, scene, joint_path, contact_points, distances, title=''):
     """Figure 4 for a 3D scene from what the antenna senses: the joint-angle path, the contact
     points and distances (the offline trace and the ROS demo both draw it this way)."""
-    from contour_net.antenna import AntennaModel
+    from contour_net.model.antenna import AntennaModel
 
     antenna = AntennaModel()
     directions = antenna.direction(np.asarray(joint_path, float).reshape(-1, 2))

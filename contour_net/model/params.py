@@ -17,6 +17,8 @@ from typing import Any, Mapping
 
 import yaml
 
+from contour_net.model.shapes import check_dims
+
 PACKAGE = 'contour_net'
 
 
@@ -39,7 +41,9 @@ class ParamSpec:
 
     The Contour-Net model parameters have no default here: Table 1's values live in the params
     files of config/ only. Node settings (topics, timeouts, modes) carry a ``default``, which
-    the params files of config/ repeat (a test keeps the two equal).
+    the params files of config/ repeat (a test keeps the two equal). ``runtime``: whether a
+    running node takes a new value (``ros2 param set``); every other parameter is fixed at start,
+    and its ROS descriptor says ``read_only`` so a ROS user sees that before trying.
     """
 
     name: str
@@ -52,6 +56,7 @@ class ParamSpec:
     default: Any = None
     choices: tuple = ()
     element: type = str  # list only: str (names), int or float (one number per joint)
+    runtime: bool = False  # may change while the node runs; otherwise fixed at start (ROS: read_only)
 
     def check(self, value: Any) -> Any:
         """Return the value converted to its type, or raise ParameterError with the reason."""
@@ -120,28 +125,28 @@ class ParamSpec:
 # full period without contact means the surface is lost; the margin covers the amplitude
 # transient after the switch. See docs/MODEL.md.
 CONTOUR_NET_PARAMS: tuple[ParamSpec, ...] = (
-    ParamSpec('gamma', float, 0.0, 1000.0, unit='1/s',
+    ParamSpec('gamma', float, 0.0, 1000.0, runtime=True, unit='1/s',
               description='Hopf convergence speed gamma (Table 1)'),
-    ParamSpec('mu_searching', float, 0.0, 100.0,
+    ParamSpec('mu_searching', float, 0.0, 100.0, runtime=True,
               description='limit-cycle amplitude in searching mode'),
-    ParamSpec('mu_sampling', float, 0.0, 100.0,
+    ParamSpec('mu_sampling', float, 0.0, 100.0, runtime=True,
               description='limit-cycle amplitude in sampling mode'),
-    ParamSpec('omega_searching', float, 0.0, 1000.0, unit='rad/s',
+    ParamSpec('omega_searching', float, 0.0, 1000.0, runtime=True, unit='rad/s',
               description='angular frequency in searching mode'),
-    ParamSpec('omega_sampling', float, 0.0, 1000.0, unit='rad/s',
+    ParamSpec('omega_sampling', float, 0.0, 1000.0, runtime=True, unit='rad/s',
               description='angular frequency in sampling mode'),
-    ParamSpec('dt', float, 0.0, 1.0, unit='s',
+    ParamSpec('dt', float, 0.0, 1.0, runtime=True, unit='s',
               description='fixed forward-Euler time step (the control period)'),
-    ParamSpec('s1', float, 0.0, 100.0,
+    ParamSpec('s1', float, 0.0, 100.0, runtime=True,
               description='velocity scale of joint 1: d(alpha)/dt = s1 * x'),
-    ParamSpec('s2', float, 0.0, 100.0,
+    ParamSpec('s2', float, 0.0, 100.0, runtime=True,
               description='velocity scale of joint 2: d(beta)/dt = s2 * y'),
-    ParamSpec('t_sampling', float, 0.0, 1.0e6, unit='s',
+    ParamSpec('t_sampling', float, 0.0, 1.0e6, runtime=True, unit='s',
               description='time without contact after which sampling mode returns to searching'),
-    ParamSpec('normal_phase', bool,
+    ParamSpec('normal_phase', bool, runtime=True,
               description='set the phase after a contact so the probe leaves along the surface '
                           'normal (paper section 3.2) instead of the fixed 180 degree forward'),
-    ParamSpec('search_recovery', bool, default=False,
+    ParamSpec('search_recovery', bool, runtime=True, default=False,
               description='beyond the paper: keep hold of the object. Each step leaves 20 degrees off the '
                           'surface direction the last step measured (its chord) instead of the 180 degree '
                           'forward; a sampling circle that went a whole period without contact is back at its '
@@ -266,7 +271,7 @@ def config_dir() -> Path:
     for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
         if prefix:
             candidates.append(Path(prefix) / 'share' / PACKAGE / 'config')
-    candidates.append(Path(__file__).resolve().parent.parent / 'config')
+    candidates.append(Path(__file__).resolve().parents[2] / 'config')     # the source tree
     candidates.append(Path(sys.prefix) / 'share' / PACKAGE / 'config')
     for candidate in candidates:
         if (candidate / 'contour_net_2d.yaml').is_file():
@@ -277,6 +282,5 @@ def config_dir() -> Path:
 
 def default_params(dims: int) -> ContourNetParams:
     """Table 1 of the paper, 2D or 3D column, from config/contour_net_<dims>d.yaml."""
-    if dims not in (2, 3):
-        raise ValueError(f'dims must be 2 or 3, got {dims!r}')
+    check_dims(dims)
     return ContourNetParams.from_file(config_dir() / f'contour_net_{dims}d.yaml')

@@ -14,6 +14,7 @@ import zipfile
 import numpy as np
 
 _FIXED_TIME = (1980, 1, 1, 0, 0, 0)
+ZIP_MAGIC = b'PK\x03\x04'         # an npz is a zip archive; its first local file header
 
 
 class NpzFileError(ValueError):
@@ -44,6 +45,16 @@ def save_npz(path, arrays: dict) -> str:
 def load_npz(path, required=(), kind: str = 'file') -> dict:
     """All arrays of an npz file; NpzFileError naming the file for anything wrong with it."""
     path = os.fspath(path)
+    try:
+        with open(path, 'rb') as stream:
+            head = stream.read(4)
+    except FileNotFoundError:
+        raise NpzFileError(f'{path}: no such {kind}') from None
+    except OSError as exc:
+        raise NpzFileError(f'{path}: not a readable {kind} ({exc})') from None
+    if head != ZIP_MAGIC:       # numpy would call anything that is not an archive "pickled data"
+        raise NpzFileError(f'{path}: not a {kind}: not an npz archive (it starts with {head!r}, an npz with '
+                           f'{ZIP_MAGIC!r})')
     try:
         with np.load(path, allow_pickle=False) as data:
             arrays = {name: data[name] for name in data.files}

@@ -36,8 +36,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .hopf import amplitude_and_phase, hopf_derivative, hopf_euler_step, state_from_phase
-from .params import ContourNetParams
+from contour_net.model.hopf import amplitude_and_phase, hopf_derivative, hopf_euler_step, state_from_phase
+from contour_net.model.params import ContourNetParams
 
 SEARCHING = 0
 SAMPLING = 1

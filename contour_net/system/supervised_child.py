@@ -1,5 +1,5 @@
 """Exec a node so that it dies with its supervisor:
-``python -m contour_net.supervised_child PID [--keep-signals-held] -- CMD...``.
+``python -m contour_net.system.supervised_child PID [--keep-signals-held] -- CMD...``.
 
 The supervisor starts every child through this shim. On Linux it asks the kernel for
 SIGTERM when the parent dies (prctl PR_SET_PDEATHSIG), checks that the parent is still the
@@ -20,7 +20,7 @@ import os
 import signal
 import sys
 
-from .stop_signals import release_held_stop_signals
+from contour_net.stop_signals import release_held_stop_signals
 
 PR_SET_PDEATHSIG = 1
 
@@ -31,7 +31,7 @@ def main(argv=None) -> int:
     if keep_held:
         argv = argv[:1] + argv[2:]
     if len(argv) < 3 or argv[1] != '--':
-        print('usage: python -m contour_net.supervised_child SUPERVISOR_PID [--keep-signals-held] -- '
+        print('usage: python -m contour_net.system.supervised_child SUPERVISOR_PID [--keep-signals-held] -- '
               'COMMAND [ARGS...]', file=sys.stderr)
         return 2
     supervisor, command = int(argv[0]), argv[2:]

@@ -2,7 +2,7 @@
 
 What ``ros2 launch`` does for a list of nodes, with what its users miss:
 
-- every child runs in a process group of its own, through ``contour_net.supervised_child``,
+- every child runs in a process group of its own, through ``contour_net.system.supervised_child``,
   so it gets SIGTERM when the supervisor dies, even by SIGKILL: no orphans;
 - SIGINT or SIGTERM to the supervisor: SIGINT to every child, SIGTERM after
   ``sigint_timeout``, SIGKILL after ``sigterm_timeout``, and every child is reaped;
@@ -14,7 +14,7 @@ What ``ros2 launch`` does for a list of nodes, with what its users miss:
   of a ``required`` node shuts the whole system down;
 - each output line is printed with a ``[name]`` prefix and written to ``<log_dir>/<run>/<name>.log``;
 - a bad system file is refused, naming the file and the line, before anything starts
-  (contour_net.system_file reads and checks it).
+  (contour_net.system.system_file reads and checks it).
 
 The exit status is 0 when the system was stopped on request and every child ended cleanly,
 1 when anything failed (a required node exited, a node did not come up, gave up respawning,
@@ -32,10 +32,10 @@ import threading
 import time
 from pathlib import Path
 
-from .ros_domain import VARIABLE as DOMAIN_VARIABLE
-from .ros_domain import DomainLease, user_domain
-from .stop_signals import StopSignals, held_stop_signals
-from .system_file import OWN_DOMAIN, NodeSpec, SystemFileError, SystemSpec, load_system, node_fqn
+from contour_net.system.ros_domain import VARIABLE as DOMAIN_VARIABLE
+from contour_net.system.ros_domain import DomainLease, user_domain
+from contour_net.stop_signals import StopSignals, held_stop_signals
+from contour_net.system.system_file import OWN_DOMAIN, NodeSpec, SystemFileError, SystemSpec, load_system, node_fqn
 
 CHILD_ENVIRONMENT = {'PYTHONUNBUFFERED': '1', 'RCUTILS_LOGGING_BUFFERED_STREAM': '0',
                      'RCUTILS_COLORIZED_OUTPUT': '0'}
@@ -192,7 +192,7 @@ class Supervisor:
     def _spawn(self, child: Child) -> None:
         spec = child.spec
         hold = ['--keep-signals-held'] if spec.enters_stop_signals else []
-        command = [sys.executable, '-m', 'contour_net.supervised_child', str(os.getpid()), *hold, '--',
+        command = [sys.executable, '-m', 'contour_net.system.supervised_child', str(os.getpid()), *hold, '--',
                    *spec.command, *spec.arguments, '--ros-args', *spec.ros_args]
         env = {**os.environ, **CHILD_ENVIRONMENT, **spec.environment}
         if self.domain_id is not None:
@@ -404,7 +404,7 @@ def _supervise(system: SystemSpec, domain: SystemDomain, stop: StopSignals, out)
 
 def main(argv=None) -> int:
     import argparse
-    parser = argparse.ArgumentParser(prog='python -m contour_net.supervisor',
+    parser = argparse.ArgumentParser(prog='python -m contour_net.system.supervisor',
                                      description='run a system of nodes (config/system_*.yaml)')
     parser.add_argument('system', help='system file, e.g. config/system_3d.yaml')
     args = parser.parse_args(argv)

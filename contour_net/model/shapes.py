@@ -17,10 +17,11 @@ RECOGNITION_SHAPES = {
     2: WORLD_SHAPES[2],
     3: ('soccer_ball', 'cube', 'tetrahedron'),
 }
-DIMS = tuple(WORLD_SHAPES)
+DIMS = tuple(WORLD_SHAPES)         # the worlds: planar (2) and the antenna's (3)
 
 
 def check_dims(dims) -> int:
-    if dims not in WORLD_SHAPES:
-        raise ValueError(f'dims must be 2 or 3, got {dims!r}')
+    """``dims`` if it is one of DIMS; ValueError otherwise (the one check of it)."""
+    if dims not in DIMS:
+        raise ValueError(f'dims must be {" or ".join(map(str, DIMS))}, got {dims!r}')
     return dims

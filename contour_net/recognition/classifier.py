@@ -18,11 +18,13 @@ from sklearn.base import BaseEstimator, ClassifierMixin
 from sklearn.utils.multiclass import check_classification_targets
 from sklearn.utils.validation import check_is_fitted, check_random_state, validate_data
 
-from .calibration import expected_calibration_error, fit_temperature, softmax
-from .features import PaperFeatures, features_from_dict, features_to_dict
-from .novelty import KNOWN_QUANTILE, SilhouetteNovelty
-from .npzio import NpzFileError, from_json_array, json_array, load_npz, save_npz
-from .scans import concatenate
+from contour_net.recognition.calibration import (CALIBRATION_FIRST_CONTACT, expected_calibration_error, fit_temperature,
+                                                 softmax)
+from contour_net.recognition.features import (FEATURE_KINDS, InvariantFeatures, PaperFeatures, features_from_dict,
+                                             features_to_dict)
+from contour_net.recognition.novelty import KNOWN_QUANTILE, SilhouetteNovelty
+from contour_net.recognition.npzio import NpzFileError, from_json_array, json_array, load_npz, save_npz
+from contour_net.recognition.scans import concatenate
 
 MODEL_FORMAT = 1
 
@@ -145,7 +147,7 @@ class ShapeModel:
 
     def fit_novelty(self, training, known_heldout, quantile=KNOWN_QUANTILE) -> SilhouetteNovelty:
         """The unknown-object detector: fitted on the training scans, its threshold set on
-        held-out scans of the known objects (contour_net.novelty)."""
+        held-out scans of the known objects (contour_net.recognition.novelty)."""
         novelty = SilhouetteNovelty().fit(training)
         novelty.set_threshold(known_heldout, quantile)
         self.novelty = novelty
@@ -200,3 +202,31 @@ class ShapeModel:
         network.classes_ = data['classes']
         network.n_features_in_ = weights.shape[0]
         return cls(network, features, [str(c) for c in data['class_names']], from_json_array(data['meta']), novelty)
+
+
+
+def fit_shape_model(dataset, heldout=None, novelty: bool = False, features: str = 'paper', components=(0, 1, 2),
+                    prefixes=None, tip_distance=None, **network_params) -> ShapeModel:
+    """What `contour-net train` does, callable from Python: a ShapeModel trained on ``dataset``;
+    with ``heldout`` (scans of a seed never used for training) its temperature calibrated on
+    them from contact CALIBRATION_FIRST_CONTACT on, and with ``novelty`` the unknown-object
+    detector's threshold set on them; ``tip_distance`` replaces every contact distance (as
+    contact_node reports it). ValueError names what does not fit."""
+    if features not in FEATURE_KINDS:
+        raise ValueError(f'features are one of {", ".join(FEATURE_KINDS)}, got {features!r}')
+    if novelty and heldout is None:
+        raise ValueError('the unknown-object detector sets its threshold on held-out scans: give them')
+    if heldout is not None and tuple(heldout.class_names) != tuple(dataset.class_names):
+        raise ValueError(f'the held-out scans have classes {list(heldout.class_names)}, the training scans '
+                         f'{list(dataset.class_names)}')
+    if tip_distance:
+        dataset = dataset.with_tip_distance(tip_distance)
+        heldout = heldout.with_tip_distance(tip_distance) if heldout is not None else None
+    chosen = PaperFeatures(components) if features == 'paper' else InvariantFeatures()
+    model = ShapeModel.train(dataset, features=chosen, prefixes=prefixes, **network_params)
+    if heldout is not None:
+        contacts = dataset.samples.shape[1]
+        model.calibrate(heldout, range(min(CALIBRATION_FIRST_CONTACT, contacts), contacts + 1))
+    if novelty:
+        model.fit_novelty(dataset, heldout)
+    return model

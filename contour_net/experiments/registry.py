@@ -1,7 +1,7 @@
 """The paper's classification experiments (figures 7C, 8, 10A, 10B, 11) as functions.
 
 Each takes datasets, runs ``cross_validate`` over its grid and returns a JSON-ready dict;
-``plot_*`` in contour_net.plotting draws the figure. ``EXPERIMENTS`` is the table
+``plot_*`` in contour_net.experiments.plotting draws the figure. ``EXPERIMENTS`` is the table
 `contour-net evaluate --experiment X` runs: for each figure, how to run it on datasets
 (generated on the spot unless given), draw it and print its table.
 """
@@ -13,9 +13,9 @@ from typing import Callable
 import numpy as np
 from sklearn.base import clone
 
-from .classifier import NoPropFast
-from .evaluation import cross_validate, paper_algorithms
-from .features import InvariantFeatures
+from contour_net.recognition.classifier import NoPropFast
+from contour_net.experiments.evaluation import cross_validate, paper_algorithms
+from contour_net.recognition.features import InvariantFeatures
 
 
 def _cv(estimator, dataset, components=(0, 1, 2), repeats=1, seed=0, progress=None):
@@ -138,7 +138,7 @@ def _run_fig11(scans, sizes, quick, repeats, seed, progress):
 
 
 def _plot_fig11(path, result, title):
-    from .plotting import plot_algorithms
+    from contour_net.experiments.plotting import plot_algorithms
     return plot_algorithms(path, {k: result[k] for k in ('noprop', 'svm', 'mlp')}, title)
 
 
@@ -154,7 +154,7 @@ def _run_fig7c(scans, sizes, quick, repeats, seed, progress):
 
 
 def _plot_fig7c(path, result, title):
-    from .plotting import plot_accuracy_curves
+    from contour_net.experiments.plotting import plot_accuracy_curves
     return plot_accuracy_curves(path, {'fixed 180° phase': result['fixed_phase'],
                                        'surface-normal phase': result['normal_phase']}, title)
 
@@ -172,7 +172,7 @@ def _run_fig8(scans, sizes, quick, repeats, seed, progress):
 
 
 def _plot_fig8(path, result, title):
-    from .plotting import plot_accuracy_grid
+    from contour_net.experiments.plotting import plot_accuracy_grid
     return plot_accuracy_grid(path, result['weight_ranges'], result['hidden_sizes'], result['accuracy_mean'], title)
 
 
@@ -189,7 +189,7 @@ def _run_fig10a(scans, sizes, quick, repeats, seed, progress):
 
 
 def _plot_fig10a(path, result, title):
-    from .plotting import plot_accuracy_curves
+    from contour_net.experiments.plotting import plot_accuracy_curves
     return plot_accuracy_curves(path, {f'{s} per shape': curve for s, curve in result['curves'].items()}, title)
 
 
@@ -204,7 +204,7 @@ def _run_fig10b(scans, sizes, quick, repeats, seed, progress):
 
 
 def _plot_fig10b(path, result, title):
-    from .plotting import plot_accuracy_curves
+    from contour_net.experiments.plotting import plot_accuracy_curves
     return plot_accuracy_curves(path, result['curves'], title)
 
 
@@ -220,7 +220,7 @@ def _beyond_rows(result):
 
 
 def _plot_beyond(path, result, title):
-    from .plotting import plot_algorithms
+    from contour_net.experiments.plotting import plot_algorithms
     return plot_algorithms(path, {k: result[k] for k in _beyond_rows(result)}, title)
 
 
@@ -230,14 +230,14 @@ def _lines_beyond(result):
 
 
 def _run_recovery(scans, sizes, quick, repeats, seed, progress):
-    from .recovery import recovery_table
+    from contour_net.experiments.recovery import recovery_table
     seeds_2d, trials_3d = (40, 10) if quick else (200, 100)
     result = recovery_table(seeds_2d, trials_3d, seed, progress)
     return result, f'search_recovery off / on: {seeds_2d} 2D star traces, {trials_3d} 3D trials per object'
 
 
 def _plot_recovery(path, result, title):
-    from .plotting import plot_step_curves
+    from contour_net.experiments.plotting import plot_step_curves
     star = {f'star, recovery {k}': v['curve'] for k, v in result['planar_star'].items()}
     objects = {f'{shape}, recovery {k}': result['antenna'][k][shape]['curve']
                for shape in result['antenna']['off'] for k in ('off', 'on')}
@@ -268,9 +268,9 @@ def _test_per_shape(quick):
 
 
 def _run_contacts(scans, sizes, quick, repeats, seed, progress):
-    from .classifier import ShapeModel
-    from .decision_study import contacts_study
-    from .models import model_path
+    from contour_net.recognition.classifier import ShapeModel
+    from contour_net.experiments.decision_study import contacts_study
+    from contour_net.recognition.models import model_path
     path = model_path('default')
     model = ShapeModel.load(path)
     per = _test_per_shape(quick)
@@ -301,14 +301,14 @@ def _lines_contacts(result):
 
 
 def _plot_contacts(path, result, title):
-    from .plotting import plot_contacts_study
+    from contour_net.experiments.plotting import plot_contacts_study
     return plot_contacts_study(path, result, title)
 
 
 def _run_unknown(scans, sizes, quick, repeats, seed, progress):
-    from .classifier import ShapeModel
-    from .decision_study import unknown_study
-    from .models import model_path
+    from contour_net.recognition.classifier import ShapeModel
+    from contour_net.experiments.decision_study import unknown_study
+    from contour_net.recognition.models import model_path
     path = model_path('default')
     model = ShapeModel.load(path)
     per = _test_per_shape(quick)
@@ -331,7 +331,7 @@ def _lines_unknown(result):
 
 
 def _plot_unknown(path, result, title):
-    from .plotting import plot_unknown_study
+    from contour_net.experiments.plotting import plot_unknown_study
     return plot_unknown_study(path, result, title)
 
 
@@ -348,3 +348,65 @@ EXPERIMENTS = {e.name: e for e in (
     Experiment('contacts', 'beyond_contacts.png', _run_contacts, _plot_contacts, _lines_contacts, counts=None),
     Experiment('unknown', 'beyond_unknown.png', _run_unknown, _plot_unknown, _lines_unknown, counts=None),
 )}
+
+
+DEFAULT_EXPERIMENT = {2: 'fig7c', 3: 'fig11'}
+
+
+class DatasetSource:
+    """The datasets an experiment asks for: a given one made with the asked settings (its seed
+    first; only that seed where ``held_out``, so held-out scans stay apart from training), else
+    one traced on the spot, with a progress bar on stderr unless ``progress`` is False."""
+
+    def __init__(self, given=(), progress: bool = True):
+        self.given, self.progress = list(given), progress
+
+    def __call__(self, dims, per_shape, normal_phase=False, seed=0, shapes=None, held_out=False):
+        import dataclasses
+        import sys
+
+        from tqdm import tqdm
+
+        from contour_net.experiments.dataset import generate_dataset
+        from contour_net.model.params import default_params
+        from contour_net.model.shapes import RECOGNITION_SHAPES
+        shapes = tuple(shapes or RECOGNITION_SHAPES[dims])
+        fitting = [ds for ds in self.given
+                   if (ds.meta['dims'], ds.meta['per_shape'], bool(ds.meta['params']['normal_phase']),
+                       tuple(ds.class_names)) == (dims, per_shape, normal_phase, shapes)]
+        fitting.sort(key=lambda ds: ds.meta['seed'] != seed)
+        if fitting and (fitting[0].meta['seed'] == seed or not held_out):
+            return fitting[0]
+        params = dataclasses.replace(default_params(dims), normal_phase=normal_phase)
+        with tqdm(total=per_shape * len(shapes), desc=f'tracing {dims}D scans', unit='scan', file=sys.stderr,
+                  disable=not self.progress) as bar:
+            return generate_dataset(dims, per_shape, params, seed=seed, progress=bar.update, shapes=shapes)
+
+
+def run_experiment(name: str, out_dir: str = 'out', quick: bool = False, repeats=None, seed: int = 0, data=(),
+                   progress: bool = True) -> dict:
+    """One experiment of EXPERIMENTS, as `contour-net evaluate --experiment NAME` runs it: its
+    result (JSON-ready, the figure's path under 'png') with the figure drawn. ``data``: Datasets
+    to use instead of tracing new ones where they fit (DatasetSource). The tasks run where the
+    enclosing ``parallel.compute_on`` puts them."""
+    import os
+    import sys
+    import warnings
+
+    from sklearn.exceptions import ConvergenceWarning
+    from tqdm import tqdm
+
+    from contour_net.experiments.parallel import where
+    if name not in EXPERIMENTS:
+        raise ValueError(f'no experiment {name!r}; one of {", ".join(EXPERIMENTS)}')
+    experiment = EXPERIMENTS[name]
+    repeats = repeats or (1 if quick else 25)
+    with warnings.catch_warnings():
+        warnings.filterwarnings('ignore', category=ConvergenceWarning)
+        with tqdm(desc=f'{experiment.name}: {experiment.counts}', unit='', file=sys.stderr,
+                  disable=not progress or experiment.counts is None) as bar:
+            result, title = experiment.run(DatasetSource(data, progress), QUICK if quick else PAPER, quick, repeats,
+                                           seed, bar.update)
+    png = experiment.plot(os.path.join(out_dir, experiment.png), result, title)
+    result.update({'png': png, 'quick': bool(quick), 'repeats': repeats, 'computed_on': where()})
+    return result

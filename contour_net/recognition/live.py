@@ -16,16 +16,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .novelty import UNKNOWN_ABOVE
-from .scans import single_scan
+from contour_net.model.shapes import check_dims
+from contour_net.recognition.novelty import UNKNOWN_ABOVE
+from contour_net.recognition.scans import SCAN_CONTACTS, single_scan
 
 
 class ContactScan:
     """The contact samples of one object, from CPG events and stamped antenna readings."""
 
-    def __init__(self, dims: int, dt: float, contacts: int = 35, object_size: float | None = None):
-        if dims not in (2, 3):
-            raise ValueError(f'dims must be 2 or 3, got {dims!r}')
+    def __init__(self, dims: int, dt: float, contacts: int = SCAN_CONTACTS, object_size: float | None = None):
+        check_dims(dims)
         if not (np.isfinite(dt) and dt > 0):
             raise ValueError(f'dt must be > 0, got {dt!r}')
         if dims == 2 and not (object_size and np.isfinite(object_size) and object_size > 0):
@@ -152,7 +152,7 @@ class Recognizer:
     """When to decide, and what: the configured number of contacts, or earlier when confident;
     with ``reject_unknown``, UNKNOWN for a scan unlike every trained object."""
 
-    def __init__(self, model, contacts: int = 35, confidence_threshold: float = 1.0, min_contacts: int = 10,
+    def __init__(self, model, contacts: int = SCAN_CONTACTS, confidence_threshold: float = 1.0, min_contacts: int = 10,
                  reject_unknown: bool = False):
         if not 1 <= min_contacts <= contacts:
             raise ValueError(f'need 1 <= min_contacts <= contacts, got {min_contacts}, {contacts}')
@@ -178,7 +178,7 @@ class Recognizer:
     def decides(self, count, confidence):
         """Whether a scan of ``count`` contacts whose best class has ``confidence`` is decided now:
         the whole scan always, a partial one once confident enough (array-friendly: the offline
-        study of early decisions, contour_net.decision_study, asks this same rule)."""
+        study of early decisions, contour_net.experiments.decision_study, asks this same rule)."""
         count = np.asarray(count)
         return self.worth_asking(count) & ((count >= self.contacts) | (np.asarray(confidence) >= self.confidence_threshold))
 

@@ -9,7 +9,7 @@ Every trace runs until its ``contacts``-th event, within a fixed step budget; a 
 fewer keeps what it has (``n_contacts``) and is zero-padded later by the features. Each
 sample's scene comes from its own seeded stream ([seed, class, index]), so the file for a
 seed is the same whatever the number of workers or where they run. The data type, ``Dataset``, lives in
-contour_net.scans (numpy only), so recognising a scan never loads the simulator.
+contour_net.recognition.scans (numpy only), so recognising a scan never loads the simulator.
 """
 from __future__ import annotations
 
@@ -20,14 +20,14 @@ import numpy as np
 
 from sim_bridge.planar_world import random_planar_start
 
-from .parallel import capacity, compute_on, run_tasks
-from .params import ContourNetParams
-from .scans import COMPONENT_NAMES, Dataset
-from .shapes import RECOGNITION_SHAPES, WORLD_SHAPES
-from .tracing import (antenna_world_for, contact_history_normals, planar_world_for, run_closed_loop,
-                      start_controller)
+from contour_net.experiments.parallel import capacity, compute_on, run_tasks
+from contour_net.model.params import ContourNetParams
+from contour_net.recognition.scans import COMPONENT_NAMES, SCAN_CONTACTS, Dataset
+from contour_net.model.shapes import RECOGNITION_SHAPES, WORLD_SHAPES, check_dims
+from contour_net.experiments.tracing import (SCAN_STEP_BUDGET, antenna_world_for, contact_history_normals, planar_world_for,
+                                             run_closed_loop, start_controller)
 
-STEP_BUDGET = {2: 6000, 3: 6000}     # 35 contacts take ~3000-3500 steps (docs/MODEL.md)
+STEP_BUDGET = SCAN_STEP_BUDGET        # a scan's step budget (its reason: experiments.tracing)
 
 
 def turns(angles: np.ndarray) -> float:
@@ -120,23 +120,22 @@ def trace_chunk(dims: int, per_shape: int, seed: int, rows: range, params: Conto
     return out
 
 
-def generate_dataset(dims: int, per_shape: int, params: ContourNetParams, contacts: int = 35,
+def generate_dataset(dims: int, per_shape: int, params: ContourNetParams, contacts: int = SCAN_CONTACTS,
                      seed: int = 0, workers: int | None = None, progress=None,
                      normal_from_contacts: bool = False, shapes=None, step_budget: int | None = None,
                      antenna=None) -> Dataset:
     """Trace ``per_shape`` random scenes of every class and collect their contact samples.
 
-    The scans go out in chunks (``trace_chunk``) to wherever contour_net.parallel says
+    The scans go out in chunks (``trace_chunk``) to wherever contour_net.experiments.parallel says
     (``workers``: that many local processes instead); each antenna leaves its batch once it
     has its ``contacts`` contacts.
     normal_from_contacts: with ``params.normal_phase``, the surface normal comes from the
-    contact history (contour_net.surface_normal, as on hardware) instead of the simulator.
+    contact history (contour_net.model.surface_normal, as on hardware) instead of the simulator.
     shapes: the objects to scan, as classes in this order (default: the recognition classes);
     any of the world's objects, e.g. ones a model never saw, to test its rejection of them.
     step_budget: steps a scan may take (default STEP_BUDGET: enough for 35 contacts).
     antenna: 3D, an AntennaModel other than the default (bench/figure11_gap.py: other lengths)."""
-    if dims not in (2, 3):
-        raise ValueError(f'dims must be 2 or 3, got {dims!r}')
+    check_dims(dims)
     if per_shape < 1 or contacts < 1:
         raise ValueError(f'per_shape and contacts must be >= 1, got {per_shape}, {contacts}')
     classes = scan_shapes(dims, shapes)
@@ -157,6 +156,13 @@ def generate_dataset(dims: int, per_shape: int, params: ContourNetParams, contac
                    labels=np.repeat(np.arange(len(classes), dtype=np.int64), per_shape),
                    class_names=tuple(classes), components=COMPONENT_NAMES[dims], encircled=merged['encircled'],
                    scale=merged['scale'], meta=meta, event_steps=merged['event_steps'], points=merged['points'])
+
+
+def dataset_summary(dataset: Dataset, contacts: int, path, wall_s: float) -> dict:
+    """What `contour-net dataset --json` reports of a dataset made and saved at ``path``."""
+    return {'output': path, 'samples': int(len(dataset.labels)), 'dims': dataset.dims,
+            'classes': list(dataset.class_names), 'full_scans': float((dataset.n_contacts >= contacts).mean()),
+            'encircled': float(dataset.encircled.mean()), 'wall_s': wall_s}
 
 
 def encircling_report(dataset: Dataset) -> list[str]:

@@ -1,7 +1,7 @@
 """Contact scans as data: the ``Dataset`` type, its file format, and one live scan laid out alike.
 
 Numpy only, so the recognition path (recognition, classifier, classifier_node) runs on the
-real antenna without loading the simulator; contour_net.dataset generates Datasets by tracing.
+real antenna without loading the simulator; contour_net.experiments.dataset generates Datasets by tracing.
 """
 from __future__ import annotations
 
@@ -9,9 +9,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .npzio import NpzFileError, from_json_array, json_array, load_npz, save_npz
+from contour_net.recognition.npzio import NpzFileError, from_json_array, json_array, load_npz, save_npz
 
 DATASET_FORMAT = 1
+SCAN_CONTACTS = 35          # contacts in a scan, the input of a recognition (section 3: 35 per object)
 # The three raw components of each contact sample, per world (sections 3.1 and 3.3).
 COMPONENT_NAMES = {2: ('xdot', 'ydot', 'size'), 3: ('xdot', 'ydot', 'distance')}
 
@@ -107,7 +108,8 @@ def concatenate(datasets) -> Dataset:
                    joined('encircled'), joined('scale'), dict(first.meta), joined('event_steps'), joined('points'))
 
 
-def single_scan(dims: int, derivatives, third, event_steps, points, class_names, contacts: int = 35) -> Dataset:
+def single_scan(dims: int, derivatives, third, event_steps, points, class_names,
+                contacts: int = SCAN_CONTACTS) -> Dataset:
     """One unlabelled scan as a 1-row Dataset, laid out exactly like generate_dataset's rows.
 
     derivatives (k, 2): oscillator (x', y') per event; third (k,): contact distance (3D) or

@@ -11,8 +11,10 @@ from __future__ import annotations
 import numpy as np
 from sklearn.metrics import roc_auc_score, roc_curve
 
-from .calibration import CALIBRATION_FIRST_CONTACT, confidence_bins, expected_calibration_error, softmax
-from .recognition import Recognizer
+from contour_net.recognition.calibration import (CALIBRATION_FIRST_CONTACT, confidence_bins, expected_calibration_error,
+                                                 softmax)
+from contour_net.recognition.live import Recognizer
+from contour_net.recognition.scans import SCAN_CONTACTS
 
 COUNTS = tuple(range(5, 36, 5))          # contact counts of the accuracy curve
 EARLY_THRESHOLDS = (0.9, 0.95, 0.98, 0.99, 0.995, 0.999)
@@ -48,7 +50,7 @@ def reliability(probabilities: np.ndarray, labels, bins: int = RELIABILITY_BINS)
     return {'confidence': list(confidence), 'accuracy': list(accuracy), 'share': list(share)}
 
 
-def contacts_study(model, test, full_scan_model=None, contacts: int = 35) -> dict:
+def contacts_study(model, test, full_scan_model=None, contacts: int = SCAN_CONTACTS) -> dict:
     """The shipped recogniser ``model`` on held-out scans ``test``; ``full_scan_model`` (the
     same network trained on whole scans only) for comparison."""
     labels = test.labels

@@ -7,7 +7,7 @@ counter-clockwise search circle curves down onto the surface. A trial succeeds w
 the probe passes the leftmost node (its x drops below the smallest node x) within the step
 budget: a probe trapped in a cavity, or wandering off, does not.
 
-The trials run as batches in PyBullet worlds, one a core (contour_net.parallel); every
+The trials run as batches in PyBullet worlds, one a core (contour_net.experiments.parallel); every
 trial's surface comes from its own seeded stream and keeps its place in the whole batch,
 so the results are the same however the trials are split.
 """
@@ -20,10 +20,10 @@ import numpy as np
 from sim_bridge.planar_world import PlanarWorld
 from sim_bridge.shapes2d import Contour, rough_surface
 
-from .controller import ContourNetController
-from .params import ContourNetParams
-from .parallel import capacity, run_tasks
-from .tracing import run_closed_loop
+from contour_net.model.controller import ContourNetController
+from contour_net.model.params import ContourNetParams
+from contour_net.experiments.parallel import capacity, run_tasks
+from contour_net.experiments.tracing import run_closed_loop
 
 START_ABOVE = 0.3
 REPORT_EVERY = 1000      # steps between a chunk's progress reports
@@ -89,10 +89,11 @@ def sweep_chunk(params: ContourNetParams, levels, trials: int, seed: int, budget
 
 
 def robustness_sweep(params: ContourNetParams, levels, trials: int = 100, seed: int = 0,
-                     budget_steps: int = 100000, progress=None) -> dict:
-    """Run the sweep; returns levels, success rates and per-trial outcomes.
+                     budget_steps: int = 100000, progress=None, png=None) -> dict:
+    """Run the sweep; returns levels, success rates and per-trial outcomes (with ``png``, figure
+    3B drawn there and its path under 'png').
 
-    The trials go out as one task per core (contour_net.parallel), each a mix of every level
+    The trials go out as one task per core (contour_net.experiments.parallel), each a mix of every level
     so they end together; progress(n): n more steps of the slowest chunk's budget done.
     """
     if trials < 1:
@@ -120,7 +121,7 @@ def robustness_sweep(params: ContourNetParams, levels, trials: int = 100, seed: 
         reached[rows], steps_needed[rows] = chunk_reached, chunk_steps
     success = reached.reshape(len(levels), trials)
     needed = steps_needed.reshape(len(levels), trials)
-    return {
+    result = {
         'levels': levels,
         'success_rate': [float(v) for v in success.mean(axis=1)],
         'trials': trials,
@@ -132,3 +133,7 @@ def robustness_sweep(params: ContourNetParams, levels, trials: int = 100, seed: 
         'search_recovery': params.search_recovery,
         'wall_s': time.perf_counter() - t0,
     }
+    if png:
+        from contour_net.experiments.plotting import plot_success_rate
+        result['png'] = plot_success_rate(png, result['levels'], result['success_rate'], trials, budget_steps)
+    return result

@@ -4,7 +4,7 @@ A classifier names one of its classes whatever it touches, and its confidence sa
 class, not whether any fits (on torus and octahedron scans the shape model's top probability
 separates them from the known objects with an AUROC of only 0.83, docs/REPRODUCTION.md). So the
 question goes to the geometry of the trace instead: each known class's silhouette harmonics
-(contour_net.features) are modelled as a Gaussian, and a scan's novelty is its smallest squared
+(contour_net.recognition.features) are modelled as a Gaussian, and a scan's novelty is its smallest squared
 Mahalanobis distance to a class. The threshold is a quantile of the novelty of held-out scans
 of the known objects: at 0.99, about 1 % of them are turned away as unknown.
 """
@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .features import SILHOUETTE_GRID, SILHOUETTE_HARMONICS, silhouette_harmonics
+from contour_net.recognition.features import SILHOUETTE_GRID, SILHOUETTE_HARMONICS, silhouette_harmonics
 
 COVARIANCE_RIDGE = 1e-3     # added to each standardised class covariance (its smallest variances are ~1e-3)
 KNOWN_QUANTILE = 0.99       # of held-out known scans' novelty: the threshold

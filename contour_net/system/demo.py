@@ -14,19 +14,19 @@ import time
 
 import numpy as np
 
-from .node_settings import CLASSIFIER_NODE_SETTINGS, SIM_NODE_SETTINGS, defaults
-from .params import config_dir
-from .shapes import RECOGNITION_SHAPES
-from .stop_signals import StopSignals
-from .supervisor import GraphWatcher, Supervisor, SystemDomain, refuse_if_taken
-from .system_file import SystemFileError, load_system
+from contour_net.nodes.settings import CLASSIFIER_NODE_SETTINGS, SIM_NODE_SETTINGS, defaults
+from contour_net.model.params import config_dir
+from contour_net.model.shapes import RECOGNITION_SHAPES
+from contour_net.stop_signals import StopSignals
+from contour_net.system.supervisor import GraphWatcher, Supervisor, SystemDomain, refuse_if_taken
+from contour_net.system.system_file import SystemFileError, load_system
 
 
 def _observer(context):
     from rclpy.node import Node
     from std_msgs.msg import Float32, String, UInt32
 
-    from .nodes.node_shell import LATCHED_QOS
+    from contour_net.nodes.node_shell import LATCHED_QOS
 
     class DemoObserver(Node):
         """What a user would watch: the label, its confidence and the contact it was decided at
@@ -59,8 +59,8 @@ def read_run(bag) -> dict:
     """The antenna's run from the bag: joint path, contact flags, contact points and distances."""
     from rclpy.serialization import deserialize_message
 
-    from .bag.msgdefs import message_class
-    from .bag.storage import read_bag
+    from contour_net.bag.msgdefs import message_class
+    from contour_net.bag.storage import read_bag
 
     wanted = {'/antenna/joint_states': 'joints', '/antenna/contact': 'contact',
               '/antenna/contact_point': 'points', '/antenna/contact_distance': 'distances'}
@@ -163,7 +163,7 @@ def _run(system, domain, shape, scene_seed, bag, recorder, stop, out_dir, timeou
     decided_at = edges[observer.contacts - 1] * dt if 0 < observer.contacts <= len(edges) else None
     png = None
     try:
-        from .plotting import plot_antenna_scan
+        from contour_net.experiments.plotting import plot_antenna_scan
         os.makedirs(out_dir, exist_ok=True)
         _, scene = scene_for(3, shape, scene_seed)
         png = plot_antenna_scan(os.path.join(out_dir, 'demo_trace.png'), scene, np.array(run['joints']),

@@ -7,22 +7,23 @@ from __future__ import annotations
 
 import math
 
-from .params import ParamSpec
-from .shapes import WORLD_SHAPES
+from contour_net.model.params import ParamSpec
+from contour_net.model.shapes import WORLD_SHAPES
+from contour_net.recognition.scans import SCAN_CONTACTS
 
 # How cpg_node hands its joint velocities on: its own JointState topic, or a ros2_control
 # velocity controller's Float64MultiArray (msg_docs/README.md, "ros2_control").
 COMMAND_INTERFACES = ('joint_state', 'ros2_control')
 
 CPG_NODE_SETTINGS: tuple[ParamSpec, ...] = (
-    ParamSpec('joint_names', list, 2, 2, default=['alpha', 'beta'],
+    ParamSpec('joint_names', list, 2, 2, runtime=True, default=['alpha', 'beta'],
               description='the two commanded joints, in order: joint 1 moves at s1 * x, joint 2 at s2 * y'),
     ParamSpec('step_mode', str, default='contact', choices=('contact', 'timer'),
               description='contact: one core step per contact message (lock-step with the antenna); '
                           'timer: one step per dt on the node clock with the latest contact'),
-    ParamSpec('contact_timeout', float, 0.0, 60.0, unit='s', default=0.5,
+    ParamSpec('contact_timeout', float, 0.0, 60.0, unit='s', runtime=True, default=0.5,
               description='no contact message for this long (steady clock) -> zero velocity and a warning'),
-    ParamSpec('max_joint_velocity', float, 0.0, 100.0, unit='rad/s', default=2.0,
+    ParamSpec('max_joint_velocity', float, 0.0, 100.0, unit='rad/s', runtime=True, default=2.0,
               description='each commanded joint velocity is clamped to +-this (above the model\'s own '
                           'maximum with Table 1, so it only acts on faults)'),
     ParamSpec('initial_phase', float, -math.pi, math.pi, low_inclusive=True, unit='rad', default=0.0,
@@ -30,7 +31,7 @@ CPG_NODE_SETTINGS: tuple[ParamSpec, ...] = (
     ParamSpec('wait_for_subscribers', list, 1, 8, default=['antenna/joint_commands'],
               description='the first contact message is answered only once each of these topics has a '
                           'subscriber (add antenna/oscillator_event when a classifier must see every contact)'),
-    ParamSpec('normal_wait', float, 0.0, 10.0, unit='s', default=0.05,
+    ParamSpec('normal_wait', float, 0.0, 10.0, unit='s', runtime=True, default=0.05,
               description='normal_phase only: how long a contact event waits for its surface normal '
                           'before falling back to the 180 degree forward'),
     ParamSpec('command_interface', str, default='joint_state', choices=COMMAND_INTERFACES,
@@ -53,13 +54,13 @@ SIM_NODE_SETTINGS: tuple[ParamSpec, ...] = (
               description='lockstep: step k+1 waits for the command of step k; realtime: one step per '
                           'dt of wall time with the latest command'),
     ParamSpec('joint_names', list, 2, 2, default=['alpha', 'beta'], description='the two joints'),
-    ParamSpec('command_timeout', float, 0.0, 60.0, unit='s', default=0.5,
+    ParamSpec('command_timeout', float, 0.0, 60.0, unit='s', runtime=True, default=0.5,
               description='realtime: a command older than this is replaced by zero velocity'),
     ParamSpec('wait_for_subscribers', list, 1, 16, default=['antenna/contact'],
               description='topics that must have a subscriber before step 0 is published'),
-    ParamSpec('max_steps', int, 0, 1e12, low_inclusive=True, default=0,
+    ParamSpec('max_steps', int, 0, 1e12, low_inclusive=True, runtime=True, default=0,
               description='stop stepping after this many steps; 0: no limit'),
-    ParamSpec('lockstep_timeout', float, 0.0, 3600.0, unit='s', default=2.0,
+    ParamSpec('lockstep_timeout', float, 0.0, 3600.0, unit='s', runtime=True, default=2.0,
               description='lockstep: warn when no command has come for this long; re-send the frame if a '
                           'new contact subscriber (a respawned cpg_node) appeared meanwhile'),
     ParamSpec('frame_id', str, default='antenna_base', description='frame of joint states and contact data'),
@@ -76,13 +77,13 @@ CLASSIFIER_NODE_SETTINGS: tuple[ParamSpec, ...] = (
     ParamSpec('dims', int, 2, 3, low_inclusive=True, default=3, description='2D or 3D contact samples'),
     ParamSpec('dt', float, 0.0, 1.0, unit='s', default=0.02,
               description='control period: readings further apart than 1.5 dt start a new contact'),
-    ParamSpec('contacts', int, 1, 1000, low_inclusive=True, default=35,
+    ParamSpec('contacts', int, 1, 1000, low_inclusive=True, default=SCAN_CONTACTS,
               description='contacts per recognition (the paper: 35)'),
-    ParamSpec('confidence_threshold', float, 0.0, 1.0, default=1.0,
+    ParamSpec('confidence_threshold', float, 0.0, 1.0, runtime=True, default=1.0,
               description='decide before `contacts` once the label\'s probability reaches this; 1: never early'),
-    ParamSpec('min_contacts', int, 1, 1000, low_inclusive=True, default=10,
+    ParamSpec('min_contacts', int, 1, 1000, low_inclusive=True, runtime=True, default=10,
               description='fewest contacts for an early decision'),
-    ParamSpec('reject_unknown', bool, default=False,
+    ParamSpec('reject_unknown', bool, runtime=True, default=False,
               description='publish `unknown` for a scan unlike every object the model was trained on (a model '
                           'with a detector, contour-net train --novelty; whole scans only: confidence_threshold 1)'),
     ParamSpec('object_size', float, 0.0, 1.0e6, low_inclusive=True, default=0.0,

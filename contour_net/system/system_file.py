@@ -16,7 +16,7 @@ from pathlib import Path
 
 import yaml
 
-from .params import PACKAGE, ParamsFileError, read_params_file
+from contour_net.model.params import PACKAGE, ParamsFileError, read_params_file
 
 SYSTEM_KEYS = {'name', 'log_dir', 'ready_timeout', 'sigint_timeout', 'sigterm_timeout', 'environment', 'domain_id'}
 # domain_id: a ROS domain id, or OWN_DOMAIN for one no other system on this machine holds (ros_domain.py)
@@ -178,6 +178,23 @@ def _find_executable(name: str):
 
 def _ros_value(value) -> str:
     return yaml.safe_dump(value, default_flow_style=True, width=1 << 20).strip().removesuffix('...').strip()
+
+
+def parameter_overrides(settings) -> dict:
+    """``NODE.NAME:=VALUE`` strings (``contour-net up -p``) as {node: {name: value}}; VALUE is
+    YAML, as after ``ros2 run ... -p``. ValueError names a malformed one."""
+    overrides = {}
+    for setting in settings or ():
+        target, sep, text = setting.partition(':=')
+        node, dot, name = target.partition('.')
+        if not sep or not dot or not node or not name:
+            raise ValueError(f'expected NODE.PARAMETER:=VALUE, got {setting!r}')
+        try:
+            value = yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            raise ValueError(f'{setting!r}: the value is not YAML: {exc}') from None
+        overrides.setdefault(node, {})[name] = value
+    return overrides
 
 
 def load_system(path, overrides: dict | None = None) -> SystemSpec:

@@ -1,0 +1,1 @@
+"""``contour-net VERB``: the command line. It parses and prints; the work is done below."""

@@ -1,0 +1,146 @@
+"""``contour-net train | score | evaluate``: shape models trained, scored, and the paper's
+experiments run."""
+from __future__ import annotations
+
+import sys
+import time
+
+from contour_net.cli.args import (add_json_option, add_place_options, components, contact_counts, emit, place,
+                                  positive_int, scale)
+
+
+def cmd_train(args) -> int:
+    from contour_net.recognition.classifier import fit_shape_model
+    from contour_net.recognition.scans import Dataset
+    if args.novelty and not args.calibrate:
+        print('contour-net train: --novelty sets its threshold on held-out scans: give --calibrate HELDOUT.npz',
+              file=sys.stderr)
+        return 2
+    dataset = Dataset.load(args.data)
+    heldout = Dataset.load(args.calibrate) if args.calibrate else None
+    t0 = time.perf_counter()
+    try:
+        model = fit_shape_model(dataset, heldout, novelty=args.novelty, features=args.features,
+                                components=args.components, prefixes=args.prefixes, tip_distance=args.tip_distance,
+                                n_hidden=args.hidden, weight_range=args.weight_range, ridge=args.ridge,
+                                random_state=args.seed)
+    except ValueError as exc:
+        print(f'contour-net train: {exc} (--data {args.data}, --calibrate {args.calibrate})', file=sys.stderr)
+        return 2
+    train_s = time.perf_counter() - t0
+    model.meta['trained_from'] = str(args.data)
+    path = model.save(args.output)
+    scored = dataset.with_tip_distance(args.tip_distance) if args.tip_distance else dataset
+    train_accuracy = float((model.predict_index(scored) == scored.labels).mean())
+    calibration = model.meta.get('calibration')
+    summary = {'output': path, 'samples': int(len(dataset.labels)), 'n_hidden': args.hidden, 'features': args.features,
+               'weight_range': args.weight_range, 'train_s': train_s, 'train_accuracy': train_accuracy,
+               'classes': list(dataset.class_names), 'prefixes': model.meta.get('prefixes'),
+               'calibration': calibration,
+               'novelty_threshold': model.novelty.threshold if model.novelty is not None else None}
+    lines = [f'trained No-Prop-fast ({args.hidden} hidden, ±{args.weight_range:g}) on {len(dataset.labels)} scans '
+             f'in {train_s:.2f} s; training accuracy {100 * train_accuracy:.1f} %; wrote {path}']
+    if calibration:
+        lines.append(f'calibrated on {calibration["scans"]} held-out scans ({args.calibrate}): temperature '
+                     f'{calibration["temperature_before"]:g} -> {calibration["temperature"]:.4f}, expected calibration '
+                     f'error {100 * calibration["ece_before"]:.2f} % -> {100 * calibration["ece_after"]:.2f} %')
+    if model.novelty is not None:
+        lines.append(f'unknown-object detector: threshold {model.novelty.threshold:.2f} (the '
+                     f'{100 * model.novelty.quantile:g}th percentile of the held-out scans\' novelty)')
+    emit(args, summary, lines)
+    return 0
+
+
+def cmd_score(args) -> int:
+    """Accuracy and confusion matrix of a trained model on a dataset."""
+    from contour_net.experiments.evaluation import score_model
+    from contour_net.recognition.classifier import ShapeModel
+    from contour_net.recognition.models import model_path
+    from contour_net.recognition.scans import Dataset
+    path = model_path(args.model)
+    model = ShapeModel.load(path)
+    dataset = Dataset.load(args.data)
+    if args.tip_distance:
+        dataset = dataset.with_tip_distance(args.tip_distance)
+    try:
+        score = score_model(model, dataset)
+    except ValueError as exc:
+        print(f'contour-net score: {args.data} against {path}: {exc}', file=sys.stderr)
+        return 2
+    summary = {'model': str(path), 'data': str(args.data), **score}
+    lines = [f'{path} on {args.data}: accuracy {100 * score["accuracy"]:.1f} % of {score["n"]} scans',
+             'confusion (rows: true, columns: predicted): ' + ', '.join(model.class_names)]
+    lines += [f'  {name:12s} ' + ' '.join(f'{v:6d}' for v in row)
+              for name, row in zip(model.class_names, score['confusion'])]
+    emit(args, summary, lines)
+    return 0
+
+
+def cmd_evaluate(args) -> int:
+    """One experiment of contour_net.experiments.registry: run it, draw it, print it."""
+    from contour_net.experiments.registry import DEFAULT_EXPERIMENT, EXPERIMENTS, run_experiment
+    from contour_net.recognition.scans import Dataset
+    name = args.experiment or DEFAULT_EXPERIMENT[args.dims]
+    if name not in EXPERIMENTS:
+        print(f'contour-net evaluate: no experiment {name!r}; one of {", ".join(EXPERIMENTS)}', file=sys.stderr)
+        return 2
+    given = [Dataset.load(path) for path in (args.data or [])]
+    with place(args):
+        result = run_experiment(name, out_dir=args.out_dir, quick=args.quick, repeats=args.repeats, seed=args.seed,
+                                data=given, progress=not args.no_progress)
+    emit(args, result, EXPERIMENTS[name].lines(result) + [f'figure: {result["png"]}'])
+    return 0
+
+
+def add_verbs(verbs) -> None:
+    from contour_net.recognition.features import FEATURE_KINDS
+    p = verbs.add_parser('train', help='train the No-Prop-fast shape model on a dataset')
+    p.add_argument('--data', required=True, metavar='FILE.npz')
+    p.add_argument('--tip-distance', type=scale, default=None, metavar='LENGTH',
+                   help='train on every contact distance replaced by LENGTH (the antenna tip: 38), as contact_node '
+                        'reports it for contact sensed by current or accelerometer')
+    p.add_argument('-o', '--output', required=True, metavar='MODEL.npz')
+    p.add_argument('--hidden', type=positive_int, default=3000, help='hidden units (default 3000)')
+    p.add_argument('--weight-range', type=scale, default=0.5, help='hidden weights ~ U(-w, w) (default 0.5)')
+    p.add_argument('--ridge', type=scale, default=1e-3, help='ridge term (default 1e-3)')
+    p.add_argument('--components', type=components, default=(0, 1, 2),
+                   help='contact components used, of 0 (xdot), 1 (ydot), 2 (size or distance)')
+    p.add_argument('--features', choices=FEATURE_KINDS, default='paper',
+                   help="the paper's 105 raw inputs, or position/size/rotation-invariant descriptors")
+    p.add_argument('--prefixes', type=contact_counts, metavar='K,...',
+                   help='beyond the paper: learn every scan also as it stood after its first K contacts, for early '
+                        'decisions (e.g. 5:35:5)')
+    p.add_argument('--calibrate', metavar='HELDOUT.npz',
+                   help='fit the softmax temperature on these held-out scans (a seed never used for --data), so that '
+                        'the confidence is a calibrated probability')
+    p.add_argument('--novelty', action='store_true',
+                   help='add the unknown-object detector, its threshold set on the --calibrate scans (reject_unknown)')
+    p.add_argument('--seed', type=int, default=0)
+    add_json_option(p)
+    p.set_defaults(func=cmd_train)
+
+    p = verbs.add_parser('evaluate', help="reproduce the paper's classification figures (10-fold CV)")
+    p.add_argument('--experiment', metavar='NAME',
+                   help='a figure of docs/REPRODUCTION.md (fig7c, fig8, ..., fig11; beyond: invariant descriptors); '
+                        'default: fig11 for --dims 3, fig7c for --dims 2')
+    p.add_argument('--dims', type=int, choices=(2, 3), default=3)
+    p.add_argument('--quick', action='store_true', help='small datasets, one repetition, small grids (CI)')
+    p.add_argument('--repeats', type=positive_int, help='repetitions of 10-fold CV (default 25; --quick 1)')
+    p.add_argument('--data', metavar='FILE.npz', nargs='+',
+                   help='datasets to use instead of tracing new ones (matched by dims, per-shape, phase and shapes, '
+                        'and seed where it keeps held-out scans apart)')
+    p.add_argument('--seed', type=int, default=0)
+    add_place_options(p)
+    p.add_argument('--out-dir', default='out', help='where the PNGs go (default out/)')
+    p.add_argument('--no-progress', action='store_true')
+    add_json_option(p)
+    p.set_defaults(func=cmd_evaluate)
+
+    p = verbs.add_parser('score', help='accuracy and confusion matrix of a trained model on a dataset')
+    p.add_argument('--model', required=True, metavar='MODEL.npz|default', help='a trained model, or the shipped one')
+    p.add_argument('--data', required=True, metavar='FILE.npz', help='a dataset (contour-net dataset)')
+    p.add_argument('--tip-distance', type=scale, default=None, metavar='LENGTH',
+                   help='score on every contact distance replaced by LENGTH (as contact_node reports it)')
+    add_json_option(p)
+    p.set_defaults(func=cmd_score)
+

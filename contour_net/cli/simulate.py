@@ -1,0 +1,140 @@
+"""``contour-net trace | robustness | dataset``: the simulated worlds, traced."""
+from __future__ import annotations
+
+import sys
+import time
+
+from contour_net.cli.args import add_model_options, add_place_options, emit, model_params, place, positive_int, scale
+from contour_net.model.shapes import WORLD_SHAPES
+from contour_net.recognition.scans import SCAN_CONTACTS
+
+
+def cmd_trace(args) -> int:
+    from contour_net.experiments.tracing import TRACE_STEPS, trace_shape
+    try:
+        summary = trace_shape(args.dims, args.shape, model_params(args), seed=args.seed, steps=args.steps or TRACE_STEPS,
+                              scale=args.scale, normal_source=args.normal_source, png=args.png)
+    except ValueError as exc:
+        print(f'contour-net trace: {exc}', file=sys.stderr)
+        return 2
+    emit(args, summary, trace_lines(summary))
+    return 0
+
+
+def trace_lines(s: dict) -> list:
+    recovery = (f' ({s["stride_forwards"]} of them strides, +{s["recovery_forwards"]} turns: search_recovery)'
+                if s['search_recovery'] else '')
+    if s['dims'] == 2:
+        where = f'2D, scale {s["scale"]:.2f}, rotation {s["rotation_deg"]:.0f} deg'
+        detail = (f'perimeter coverage {s["perimeter_coverage"]:.3f} (within {s["coverage_tolerance"]:.3g} of a '
+                  'contact)')
+    else:
+        where = f'3D, scale {s["scale"]:.2f}, centre ({", ".join(f"{v:.1f}" for v in s["position"])})'
+        d = s['contact_distance']
+        detail = 'contact distance ' + (f'{d["min"]:.2f} / {d["mean"]:.2f} / {d["max"]:.2f} (min / mean / max)'
+                                        if d['min'] is not None else 'none')
+    lines = [f'traced {s["shape"]} ({where}, seed {s["seed"]}) for {s["steps"]} steps = {s["sim_time_s"]:.1f} s '
+             'sim time',
+             f'  contacts {s["contacts"]}, phase forwards {s["phase_forwards"]}{recovery}, {detail}, '
+             f'wall {s["wall_s"]:.2f} s']
+    if 'png' in s:
+        lines.append(f'  figure: {s["png"]}')
+    return lines
+
+
+def cmd_robustness(args) -> int:
+    from tqdm import tqdm
+
+    from contour_net.experiments.robustness import parse_levels, robustness_sweep
+    try:
+        levels = parse_levels(args.levels)
+    except ValueError as exc:
+        print(f'contour-net robustness: {exc}', file=sys.stderr)
+        return 2
+    with place(args), tqdm(total=args.budget, desc=f'robustness ({len(levels)} levels x {args.trials} trials)',
+                           unit='step', file=sys.stderr, disable=args.no_progress) as bar:
+        result = robustness_sweep(model_params(args), levels, trials=args.trials, seed=args.seed,
+                                  budget_steps=args.budget, progress=bar.update, png=args.png)
+    lines = ['noise r   success']
+    lines += [f'{level:7.2f}   {100 * rate:6.1f} %' for level, rate in zip(result['levels'], result['success_rate'])]
+    if args.png:
+        lines.append(f'figure: {result["png"]}')
+    lines.append(f'{args.trials} trials per level, budget {args.budget} steps, wall {result["wall_s"]:.1f} s')
+    emit(args, result, lines)
+    return 0
+
+
+def cmd_dataset(args) -> int:
+    from tqdm import tqdm
+
+    from contour_net.experiments.dataset import dataset_summary, encircling_report, generate_dataset, scan_shapes
+    params = model_params(args)
+    try:
+        if args.normal_from_contacts and not params.normal_phase:
+            raise ValueError('--normal-from-contacts needs --normal-phase')
+        shapes = scan_shapes(args.dims, args.shapes.split(',') if args.shapes else None)
+    except ValueError as exc:
+        print(f'contour-net dataset: {exc}', file=sys.stderr)
+        return 2
+    t0 = time.perf_counter()
+    with place(args), tqdm(total=args.per_shape * len(shapes), desc=f'tracing {args.dims}D scans', unit='scan',
+                           file=sys.stderr, disable=args.no_progress) as bar:
+        dataset = generate_dataset(args.dims, args.per_shape, params, contacts=args.contacts, seed=args.seed,
+                                   progress=bar.update, normal_from_contacts=args.normal_from_contacts, shapes=shapes)
+    path = dataset.save(args.output)
+    summary = dataset_summary(dataset, args.contacts, path, time.perf_counter() - t0)
+    lines = [f'wrote {path}: {summary["samples"]} scans of {args.contacts} contacts x '
+             f'{", ".join(dataset.components)} ({summary["wall_s"]:.1f} s)'] + encircling_report(dataset)
+    if summary['encircled'] < 1.0:
+        lines.append(f'note: {100 * (1 - summary["encircled"]):.1f} % of scans did not go once round their object '
+                     'within the kept contacts (section 3.1 asks that all do)')
+    emit(args, summary, lines)
+    return 0
+
+
+def add_verbs(verbs) -> None:
+    p = verbs.add_parser('trace', help='trace one object and summarise the contacts (figure 2B)')
+    p.add_argument('--dims', type=int, choices=(2, 3), default=2)
+    p.add_argument('--shape', default='star', help=f'2D: {", ".join(WORLD_SHAPES[2])}; 3D: {", ".join(WORLD_SHAPES[3])}')
+    p.add_argument('--seed', type=int, default=0, help='seeds the pose and the start (default 0)')
+    p.add_argument('--steps', type=positive_int, default=None,
+                   help="control steps of dt to run (default: figure 2B's length, 80 s)")
+    p.add_argument('--scale', type=scale, default=None,
+                   help='object scale (default: random from the seed, in [1, 2] for 2D '
+                        '(section 3.1) and [1, 1.5] for 3D (section 3.3))')
+    p.add_argument('--normal-source', choices=('subsample', 'ray'), default='subsample',
+                   help='surface normal for --normal-phase: 360 degree sub-sampling as in the '
+                        "paper's footnote, or the ray hit's face normal")
+    p.add_argument('--png', metavar='FILE', help='write the trace as a figure like figure 2B (2D) or 4 (3D)')
+    add_model_options(p)
+    p.set_defaults(func=cmd_trace)
+
+    p = verbs.add_parser('robustness', help='rough-surface robustness sweep (section 2.3, figure 3B)')
+    p.add_argument('--trials', type=positive_int, default=100, help='trials per noise level (default 100)')
+    p.add_argument('--levels', default='0.5:10:0.5', help='noise levels r, start:stop:step (default 0.5:10:0.5)')
+    p.add_argument('--seed', type=int, default=0)
+    p.add_argument('--budget', type=positive_int, default=100000,
+                   help='step budget per trial (default 100000 = 2000 s sim time; docs/MODEL.md)')
+    p.add_argument('--png', metavar='FILE', help='write the success rates as a figure like figure 3B')
+    p.add_argument('--no-progress', action='store_true', help='no progress bar on stderr')
+    add_place_options(p)
+    add_model_options(p)
+    p.set_defaults(func=cmd_robustness, dims=2)
+
+    p = verbs.add_parser('dataset', help='trace random scenes into a shape-recognition dataset (sections 3.1, 3.3)')
+    p.add_argument('--dims', type=int, choices=(2, 3), required=True)
+    p.add_argument('--per-shape', type=positive_int, required=True, help='scans per class')
+    p.add_argument('--contacts', type=positive_int, default=SCAN_CONTACTS,
+                   help=f'contacts kept per scan (default {SCAN_CONTACTS})')
+    p.add_argument('--shapes', metavar='A,B,...',
+                   help='objects to scan, as the classes in this order (default: the recognition classes; '
+                        'e.g. torus,octahedron for objects a model never saw)')
+    p.add_argument('--seed', type=int, default=0)
+    add_place_options(p)
+    p.add_argument('-o', '--output', required=True, metavar='FILE.npz')
+    p.add_argument('--no-progress', action='store_true', help='no progress bar on stderr')
+    p.add_argument('--normal-from-contacts', action='store_true',
+                   help='with --normal-phase: estimate the surface normal from the contact history, as on '
+                        'hardware, instead of taking the simulator\'s')
+    add_model_options(p)
+    p.set_defaults(func=cmd_dataset)

@@ -1,0 +1,39 @@
+"""``contour-net demo | up``: whole systems under the supervisor."""
+from __future__ import annotations
+
+import sys
+
+
+def cmd_demo(args) -> int:
+    """The whole simulated system under the supervisor on a random object (``make demo``)."""
+    from contour_net.system.demo import run_demo
+    return run_demo(seed=args.seed, out_dir=args.out_dir, timeout=args.timeout, recover=args.recover)
+
+
+def cmd_up(args) -> int:
+    """Run a system file under the supervisor until Ctrl-C (``ros2 launch`` for contour_net)."""
+    from contour_net.system.supervisor import run_system
+    from contour_net.system.system_file import parameter_overrides
+    try:
+        overrides = parameter_overrides(args.param)
+    except ValueError as exc:
+        print(f'contour-net up: {exc}', file=sys.stderr)
+        return 2
+    return run_system(args.system, overrides)
+
+
+def add_verbs(verbs) -> None:
+    p = verbs.add_parser('demo', help='the demo run by `make demo`: the simulated 3D system on a random object')
+    p.add_argument('--seed', type=int, default=None, help='picks the object and its scene (default: random)')
+    p.add_argument('--out-dir', default='out', help='where the trace figure goes (default out/)')
+    p.add_argument('--timeout', type=float, default=120.0, help='give up after this many seconds (default 120)')
+    p.add_argument('--recover', action='store_true',
+                   help='beyond the paper: cpg_node with search_recovery, classifier_node with the model trained on '
+                        'its scans (the packaged search_recovery model)')
+    p.set_defaults(func=cmd_demo)
+
+    p = verbs.add_parser('up', help='run a system of nodes under the supervisor (config/system_*.yaml)')
+    p.add_argument('system', help='system file, e.g. config/system_3d.yaml')
+    p.add_argument('-p', '--param', action='append', metavar='NODE.NAME:=VALUE',
+                   help='set a node\'s parameter after its files, e.g. -p dynamixel_emulator.seed:=3 (repeatable)')
+    p.set_defaults(func=cmd_up, stops_quietly=True)

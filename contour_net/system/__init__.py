@@ -1,0 +1,1 @@
+"""Running a whole system: system files, the supervisor and its children, ROS domains, the demo."""
