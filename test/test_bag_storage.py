@@ -283,3 +283,28 @@ def test_a_damaged_chunk_in_a_finished_file_stops_playback_naming_the_file(tmp_p
     file.write_bytes(bytes(data))
     with pytest.raises(BagError, match=r'hurt_0\.mcap: damaged MCAP'):
         sum(1 for _ in iter_log_time_order(tmp_path / 'hurt'))
+
+
+def test_the_demo_reads_a_frame_sent_again_once_and_draws_up_to_the_decision(tmp_path):
+    """sim_node sends an unanswered frame again after lockstep_timeout (under load): the bag then
+    holds that frame's joint state and contact twice. The demo's reading counts it once, so the
+    10th contact's sim time is the frame's own (the old reading shifted it by a step: 20.86 s
+    printed as 20.9 instead of 20.84 in a loaded run), and stops the figure at a stamp."""
+    from contour_net.system.demo import read_run, up_to
+    frames = list(range(60))
+    sends = frames[:1] + frames[:3] + frames[3:]                      # frame 0 twice, then frame 2 twice
+    sends.insert(4, 2)
+    touching = {5, 6, 20, 21, 22, 40}
+    with BagWriter(tmp_path / 'resent', definitions=message_definition) as writer:
+        writer.add_topic(TopicInfo('/antenna/joint_states', 'sensor_msgs/msg/JointState', QOS))
+        writer.add_topic(TopicInfo('/antenna/contact', 'std_msgs/msg/Bool', QOS))
+        for n, i in enumerate(sends):
+            t = 1_700_000_000_000_000_000 + n * 1_000_000
+            writer.write('/antenna/joint_states', serialize_message(joint_state(i)), t)
+            writer.write('/antenna/contact', serialize_message(Bool(data=i in touching)), t + 1)
+    run = read_run(tmp_path / 'resent')
+    assert run['stamps'] == [i * 20_000_000 for i in frames] and len(sends) == len(frames) + 2
+    assert run['contact'] == [i in touching for i in frames]
+    assert [j[0] for j in run['joints']] == [0.001 * i for i in frames]
+    early = up_to(run, 21 * 20_000_000)
+    assert early['stamps'][-1] == 21 * 20_000_000 and len(early['joints']) == 22

@@ -56,29 +56,50 @@ def _observer(context):
 
 
 def read_run(bag) -> dict:
-    """The antenna's run from the bag: joint path, contact flags, contact points and distances."""
+    """The antenna's run from the bag, one entry per frame: joint path, contact flags, contact
+    points and distances, each with its frame's stamp [ns], up to ``until_ns`` if given.
+
+    A frame sim_node sent again (its lockstep_timeout, under load) is in the bag twice; it is
+    the same frame and counted once. Joint states and contact flags come from one publisher, one
+    of each per send, so the i-th of one topic is the i-th of the other."""
     from rclpy.serialization import deserialize_message
 
     from contour_net.bag.msgdefs import message_class
     from contour_net.bag.storage import read_bag
+    from contour_net.nodes.node_shell import stamp_to_ns
 
-    wanted = {'/antenna/joint_states': 'joints', '/antenna/contact': 'contact',
-              '/antenna/contact_point': 'points', '/antenna/contact_distance': 'distances'}
-    run = {key: [] for key in wanted.values()}
+    topics = {'/antenna/joint_states', '/antenna/contact', '/antenna/contact_point', '/antenna/contact_distance'}
+    sent = {topic: [] for topic in topics}
     classes = {}
-    for message in read_bag(bag, topics=set(wanted)):
+    for message in read_bag(bag, topics=topics):
         cls = classes.setdefault(message.type, message_class(message.type))
-        msg = deserialize_message(message.data, cls)
-        key = wanted[message.topic]
-        if key == 'joints':
-            run[key].append(list(msg.position))
-        elif key == 'contact':
-            run[key].append(bool(msg.data))
-        elif key == 'points':
-            run[key].append((msg.point.x, msg.point.y, msg.point.z))
-        else:
-            run[key].append(msg.range)
+        sent[message.topic].append(deserialize_message(message.data, cls))
+    stamps = [stamp_to_ns(m.header.stamp) for m in sent['/antenna/joint_states']]
+    flags = [bool(m.data) for m in sent['/antenna/contact']]
+    run = {'stamps': [], 'joints': [], 'contact': [], 'points': [], 'distances': []}
+    for stamp, state, flag in zip(stamps, sent['/antenna/joint_states'], flags):
+        if not run['stamps'] or stamp > run['stamps'][-1]:          # a frame sent again is skipped
+            run['stamps'].append(stamp)
+            run['joints'].append(list(state.position))
+            run['contact'].append(flag)
+    for key, topic, value in (('points', '/antenna/contact_point', lambda m: (m.point.x, m.point.y, m.point.z)),
+                              ('distances', '/antenna/contact_distance', lambda m: m.range)):
+        seen = {}
+        for m in sent[topic]:
+            seen.setdefault(stamp_to_ns(m.header.stamp), value(m))
+        run[key] = [seen[stamp] for stamp in sorted(seen)]
+        run[key + '_stamps'] = sorted(seen)
     return run
+
+
+def up_to(run: dict, until_ns: int) -> dict:
+    """The run's frames, points and distances stamped at or before ``until_ns``."""
+    frames = sum(stamp <= until_ns for stamp in run['stamps'])
+    out = {key: run[key][:frames] for key in ('stamps', 'joints', 'contact')}
+    for key in ('points', 'distances'):
+        kept = sum(stamp <= until_ns for stamp in run[key + '_stamps'])
+        out[key], out[key + '_stamps'] = run[key][:kept], run[key + '_stamps'][:kept]
+    return out
 
 
 # demo --recover: the controller that strides and turns (beyond the paper) and the recogniser
@@ -160,14 +181,16 @@ def _run(system, domain, shape, scene_seed, bag, recorder, stop, out_dir, timeou
     flags = np.array(run['contact'], dtype=bool)
     edges = np.flatnonzero(flags & ~np.concatenate([[False], flags[:-1]]))    # contact events
     needed = int(system.node('classifier_node').parameter('contacts', defaults(CLASSIFIER_NODE_SETTINGS)['contacts']))
-    decided_at = edges[observer.contacts - 1] * dt if 0 < observer.contacts <= len(edges) else None
+    decided = 0 < observer.contacts <= len(edges)
+    decided_at = run['stamps'][edges[observer.contacts - 1]] * 1e-9 if decided else None
     png = None
     try:
         from contour_net.experiments.plotting import plot_antenna_scan
         os.makedirs(out_dir, exist_ok=True)
         _, scene = scene_for(3, shape, scene_seed)
-        png = plot_antenna_scan(os.path.join(out_dir, 'demo_trace.png'), scene, np.array(run['joints']),
-                                np.array(run['points']).reshape(-1, 3), np.array(run['distances']),
+        shown = up_to(run, run['stamps'][edges[observer.contacts - 1]]) if decided else run   # what was recognised
+        png = plot_antenna_scan(os.path.join(out_dir, 'demo_trace.png'), scene, np.array(shown['joints']),
+                                np.array(shown['points']).reshape(-1, 3), np.array(shown['distances']),
                                 f'{shape}, seed {scene_seed}: recognised {observer.label} '
                                 f'({observer.confidence:.3f})')
     except (OSError, ValueError) as exc:
