@@ -96,27 +96,34 @@ def random_scene(shape: str, rng: np.random.Generator, antenna: AntennaModel = N
     being aimed (sim_node: the CPG node is not told the scene).
     """
     antenna = antenna or AntennaModel()
-    scale = float(rng.uniform(1.0, 1.5)) if scale is None else float(scale)
-    rotation = random_rotation(rng)
-    position = np.array([rng.uniform(20, 30), rng.uniform(-5, 5), rng.uniform(-5, 5)])
-    spec = dict(shape=shape, scale=scale, rotation=tuple(map(tuple, rotation)), position=tuple(position))
-    unplaced = Scene3D(joints=(0.0, 0.0), aim=(0.0, 0.0), **spec)
-    vertices, triangles = unplaced.mesh()
-    objects = placed_objects([unplaced])
-    a, b, c = (vertices[triangles[:, k]] for k in range(3))
-    outward = np.cross(b - a, c - a)
-    outward /= np.linalg.norm(outward, axis=1, keepdims=True)
-    inside = (a + b + c) / 3 - INSIDE_DEPTH * outward
-    for _attempt in range(1000):
-        target = joints_towards(inside[rng.integers(len(inside))])
-        side = rng.uniform(0, 2 * np.pi) if bearing is None else float(bearing)
-        joints = antenna.clamp(target + rng.uniform(*START_GAP) * np.array([np.cos(side), np.sin(side)]))
-        if not _shaft_blocked(objects, antenna, joints):
-            return Scene3D(joints=tuple(joints), aim=tuple(target), **spec)
-    raise RuntimeError(f'no clear start found for {shape} at {position}')
+    fixed_scale = scale
+    for _draw in range(SCENE_DRAWS):
+        scale = float(rng.uniform(1.0, 1.5)) if fixed_scale is None else float(fixed_scale)
+        rotation = random_rotation(rng)
+        position = np.array([rng.uniform(20, 30), rng.uniform(-5, 5), rng.uniform(-5, 5)])
+        spec = dict(shape=shape, scale=scale, rotation=tuple(map(tuple, rotation)), position=tuple(position))
+        unplaced = Scene3D(joints=(0.0, 0.0), aim=(0.0, 0.0), **spec)
+        vertices, triangles = unplaced.mesh()
+        objects = placed_objects([unplaced])
+        a, b, c = (vertices[triangles[:, k]] for k in range(3))
+        outward = np.cross(b - a, c - a)
+        outward /= np.linalg.norm(outward, axis=1, keepdims=True)
+        inside = (a + b + c) / 3 - INSIDE_DEPTH * outward
+        for _attempt in range(START_ATTEMPTS):
+            target = joints_towards(inside[rng.integers(len(inside))])
+            side = rng.uniform(0, 2 * np.pi) if bearing is None else float(bearing)
+            joints = antenna.clamp(target + rng.uniform(*START_GAP) * np.array([np.cos(side), np.sin(side)]))
+            if not _shaft_blocked(objects, antenna, joints):
+                return Scene3D(joints=tuple(joints), aim=tuple(target), **spec)
+    raise RuntimeError(f'no clear start found for {shape} in {SCENE_DRAWS} placements (bearing {bearing})')
 
 
 START_GAP = (0.03, 0.12)
+# Start poses tried per placement; a placement with none clear (seen for about 1 seed in 700: a
+# near, large tetrahedron with the start's side fixed by ``bearing``) is drawn again from the same
+# generator, so every seed has a scene and the scenes that had one are unchanged.
+START_ATTEMPTS = 1000
+SCENE_DRAWS = 20
 INSIDE_DEPTH = 0.3   # well inside the thinnest part (the torus tube, radius 0.35 * 3.5 = 1.2)
 
 

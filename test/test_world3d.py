@@ -302,3 +302,16 @@ def test_bad_joint_velocity_never_moves_the_antenna():
             with pytest.raises(ValueError):
                 world.step(bad)
         np.testing.assert_array_equal(world.joints, before)
+
+
+@pytest.mark.parametrize('seed', [819, 860, 1719])
+def test_every_sim_node_seed_has_a_clear_start(seed):
+    # These seeds drew a near, large tetrahedron with no clear start on the side sim_node fixes
+    # (sim_node refused to start); the scene is drawn again, still by section 3.3's rules.
+    from sim_bridge.simulated_antenna import scene_for
+    shape, scene = scene_for(3, 'random', seed)
+    assert 20 <= scene.position[0] <= 30 and np.abs(scene.position[1:]).max() <= 5
+    assert 1.0 <= scene.scale <= 1.5
+    with AntennaWorld([scene], dt=0.02) as world:      # PyBullet's rays refuse a start inside the object
+        assert not world.shaft_hits(np.zeros(1, int), world.joints).hit.any()
+    assert scene_for(3, 'random', seed) == (shape, scene)
