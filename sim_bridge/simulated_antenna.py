@@ -8,6 +8,8 @@ the offline equality test can run the very same object without ROS.
 Scenes are drawn so that a CPG starting at phase 0 runs into the object on its first
 searching circle (``random_scene(bearing=pi)`` / ``random_planar_start(heading=0)``): the CPG
 node is not told where the object is, unlike the offline tracers, which aim the first circle.
+That holds for the CPG ``placed_for`` names; ``contour-net up`` refuses a system whose cpg_node
+runs with other values (contour_net.system.system_file).
 """
 from __future__ import annotations
 
@@ -18,6 +20,8 @@ import numpy as np
 
 from contour_net.model.actuation import checked_velocity
 from contour_net.model.antenna import AntennaModel
+from contour_net.model.controller import FREE_MOTION_PARAMS, ContourNetController
+from contour_net.model.params import default_params
 from contour_net.model.resources import ClosesOnExit
 from contour_net.model.shapes import RECOGNITION_SHAPES, WORLD_SHAPES, check_dims
 
@@ -26,6 +30,14 @@ from sim_bridge.world3d import random_scene
 
 UNAIMED_BEARING_3D = np.pi     # start beside the aimed point, opposite the phase-0 heading (+alpha)
 UNAIMED_HEADING_2D = 0.0       # the phase-0 heading in the plane (+x)
+PLACED_FOR_PHASE = 0.0         # the CPG's initial phase the scenes are placed for
+
+
+def placed_for(dims: int) -> dict:
+    """The CPG values the scenes of ``dims`` are placed for: its initial phase and the parameters
+    its free motion depends on, Table 1's (a CPG with others misses or hits early)."""
+    params = default_params(dims)
+    return {'initial_phase': PLACED_FOR_PHASE, **{name: getattr(params, name) for name in FREE_MOTION_PARAMS}}
 
 
 @dataclass
@@ -55,8 +67,8 @@ def scene_for(dims: int, shape: str, seed: int, free_start_s: float = 0.0):
     """(shape, scene) that sim_node builds for these parameters: the paper's randomisation,
     with the start beside the object on the phase-0 heading (module docstring).
 
-    free_start_s > 0 (3D): the start is moved back along the path a phase-0 CPG with Table 1's
-    parameters takes in free space, so the first contact comes after about that many seconds of
+    free_start_s > 0 (3D): the start is moved back along the path the CPG of ``placed_for(3)``
+    takes in free space, so the first contact comes after about that many seconds of
     free motion, as a real antenna started away from the object has (a contact sensor that
     learns the free-motion current needs them)."""
     rng = np.random.default_rng(seed)
@@ -69,15 +81,13 @@ def scene_for(dims: int, shape: str, seed: int, free_start_s: float = 0.0):
 
 
 def _free_start_scene(shape: str, rng: np.random.Generator, free_start_s: float, attempts: int = 200):
-    """A paper scene whose aimed point the free CPG path reaches after ``free_start_s``; drawn
-    again until the first contact on that path comes between 0.7 and 1.3 times that."""
-    from contour_net.model.controller import ContourNetController
-    from contour_net.model.params import default_params
-
+    """A paper scene whose aimed point the free CPG path (``placed_for(3)``) reaches after
+    ``free_start_s``; drawn again until the first contact on that path comes between 0.7 and 1.3
+    times that."""
     from sim_bridge.world3d import AntennaWorld
     params = default_params(3)
     steps = int(round(1.3 * free_start_s / params.dt))
-    controller = ContourNetController(params, 1)
+    controller = ContourNetController(params, 1, phase=PLACED_FOR_PHASE)
     path = [np.zeros(2)]
     for _ in range(steps):
         path.append(path[-1] + params.dt * controller.step(np.zeros(1, bool)).velocity[0])

@@ -286,6 +286,41 @@ def test_the_shipped_system_files_load():
         assert driver.parameter(name) == emulated.node('dynamixel_emulator').parameter(name), name
 
 
+def first_contact_steps(phase, seeds, steps=400):
+    """Steps to the first contact of a CPG at ``phase`` against sim_node's scene of each seed."""
+    import numpy as np
+    from contour_net.model.controller import ContourNetController
+    from contour_net.model.params import default_params
+    from sim_bridge.simulated_antenna import SimulatedAntenna
+    params, firsts = default_params(3), []
+    for seed in seeds:
+        with SimulatedAntenna(3, 'random', seed, params.dt) as antenna:
+            controller, frame = ContourNetController(params, 1, phase=phase), antenna.frame
+            for step in range(1, steps + 1):
+                frame = antenna.step(controller.step(np.array([frame.contact])).velocity[0])
+                if frame.contact:
+                    break
+            firsts.append(step if frame.contact else None)
+    return firsts
+
+
+def test_a_cpg_the_world_did_not_place_its_object_for_is_refused():
+    # sim_node's scenes are placed for a CPG at phase 0: it meets the object at once, another misses
+    at_zero, other = first_contact_steps(0.0, range(8)), first_contact_steps(1.5, range(8))
+    assert all(step is not None and step <= 20 for step in at_zero), at_zero
+    assert sum(step is None or step > 20 for step in other) >= 5, other
+    with pytest.raises(SystemFileError, match=r"'cpg_node' runs with initial_phase=1\.5, but 'sim_node' places .*"
+                                              r"initial_phase=0\.0"):
+        load_system(os.path.join(CONFIG, 'system_3d.yaml'), overrides={'cpg_node': {'initial_phase': 1.5}})
+    with pytest.raises(SystemFileError, match=r"s1=0\.3.*'dynamixel_emulator' places .*s1=0\.5"):
+        load_system(os.path.join(CONFIG, 'system_dynamixel_emulated.yaml'), overrides={'cpg_node': {'s1': 0.3}})
+    with pytest.raises(SystemFileError, match=r"omega_searching=1\.5.* \(2D, Table 1\)"):
+        load_system(os.path.join(CONFIG, 'system_2d.yaml'), overrides={'cpg_node': {'omega_searching': 1.5}})
+    # what the free motion does not depend on may change; a system without a world is not checked
+    load_system(os.path.join(CONFIG, 'system_3d.yaml'), overrides={'cpg_node': {'omega_sampling': 3.0}})
+    load_system(os.path.join(CONFIG, 'system_real_antenna.yaml'), overrides={'cpg_node': {'initial_phase': 1.5}})
+
+
 def test_a_node_spec_tells_the_value_each_parameter_gets_as_ros_would(tmp_path):
     """-p overrides win over params files, a later file over an earlier one, a section for the
     node or /** alike; checked against the files read with yaml directly."""

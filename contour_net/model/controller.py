@@ -51,6 +51,10 @@ RECOVERY_FORWARDS = 8
 # flat one), the probe reaches into the tips the paper's 180 degree forward swings its circle round:
 # the largest of 15-35 degrees with all four 2D shapes covered (bench/stride_angle.py).
 STRIDE_ANGLE = np.radians(20.0)
+# What a CPG's path before its first contact depends on, besides its initial phase: the searching
+# oscillator, the step and the joint scales. A world that places its object on that path
+# (sim_bridge.simulated_antenna) is right only for the values it placed for.
+FREE_MOTION_PARAMS = ('gamma', 'mu_searching', 'omega_searching', 'dt', 's1', 's2')
 
 
 @dataclass

@@ -25,6 +25,12 @@ NODE_KEYS = {'name', 'executable', 'module', 'arguments', 'namespace', 'params_f
              'environment', 'respawn', 'respawn_delay', 'max_respawns', 'required', 'after', 'ready_timeout'}
 # Top-level packages whose programs enter stop_signals.StopSignals (so may start with signals held).
 OWN_PACKAGES = ('contour_net', 'sim_bridge')
+# Worlds that place their object on the CPG's first searching circle (sim_bridge.simulated_antenna),
+# by module and by executable, with the dims they place in (None: their `dims` parameter), and the
+# CPG they place for: a system pairing them with a cpg_node of other values is refused.
+PLACING_WORLDS = {'sim_bridge.sim_node': None, 'sim_node': None,
+                  'sim_bridge.emulator_node': 3, 'dynamixel_emulator': 3}
+CPG_PROGRAMS = ('contour_net.nodes.cpg_node', 'cpg_node')
 
 
 def node_fqn(namespace: str, name: str) -> str:
@@ -83,6 +89,7 @@ class NodeSpec:
     namespace: str = '/'
     line: int = 0
     enters_stop_signals: bool = False   # one of this package's programs: start it with stop signals held
+    program: str = ''                   # the module, or the executable's file name
 
     @property
     def fqn(self) -> str:
@@ -249,7 +256,33 @@ def load_system(path, overrides: dict | None = None) -> SystemSpec:
             if name not in seen:
                 _fail(path, node.line, f'node {node.name!r}: after names unknown node {name!r}')
     _check_acyclic(spec, path)
+    _check_placement(spec, path)
     return spec
+
+
+def _check_placement(spec: SystemSpec, path) -> None:
+    """Refuse a world that places its object for a CPG other than the system's cpg_node."""
+    worlds = [node for node in spec.nodes if node.program in PLACING_WORLDS]
+    cpgs = [node for node in spec.nodes if node.program in CPG_PROGRAMS]
+    if not worlds or not cpgs:
+        return
+    from contour_net.model.params import default_params
+    from contour_net.nodes.settings import CPG_NODE_SETTINGS, SIM_NODE_SETTINGS, defaults
+
+    from sim_bridge.simulated_antenna import placed_for
+    cpg_defaults = {**default_params(3).as_dict(), **defaults(CPG_NODE_SETTINGS)}   # as cpg_node declares them
+    for world in worlds:
+        dims = PLACING_WORLDS[world.program] or int(world.parameter('dims', defaults(SIM_NODE_SETTINGS)['dims']))
+        wanted = placed_for(dims)
+        for cpg in cpgs:
+            runs = {name: cpg.parameter(name, cpg_defaults[name]) for name in wanted}
+            differ = [name for name in wanted if abs(float(runs[name]) - wanted[name]) > 1e-12]
+            if differ:
+                _fail(path, cpg.line, f'node {cpg.name!r} runs with '
+                      f'{", ".join(f"{name}={runs[name]!r}" for name in differ)}, but {world.name!r} places its '
+                      f'object on the first searching circle of a CPG with '
+                      f'{", ".join(f"{name}={wanted[name]!r}" for name in differ)} ({dims}D, Table 1): its '
+                      f'first circle would miss the object or meet it elsewhere; give {cpg.name!r} those values')
 
 
 def _node_spec(entry, path, system, base_env, seen, overrides) -> NodeSpec:
@@ -276,6 +309,7 @@ def _node_spec(entry, path, system, base_env, seen, overrides) -> NodeSpec:
             _fail(path, entry.lines['module'], f'{what}: no Python module {module!r}')
         command = [sys.executable, '-m', module]
         ours = module.split('.')[0] in OWN_PACKAGES
+        program = module
     else:
         executable = _get(entry, 'executable', str, None, path, what)
         found = _find_executable(executable)
@@ -284,6 +318,7 @@ def _node_spec(entry, path, system, base_env, seen, overrides) -> NodeSpec:
                   f'<AMENT_PREFIX_PATH>/lib/{PACKAGE} or on PATH')
         command = [found]
         ours = Path(found).parent.name == PACKAGE and Path(found).parent.parent.name == 'lib'
+        program = Path(found).name
     arguments = list(_get(entry, 'arguments', list, [], path, what))      # before --ros-args
     namespace = _get(entry, 'namespace', str, '/', path, what)
     if not namespace.startswith('/'):
@@ -313,7 +348,7 @@ def _node_spec(entry, path, system, base_env, seen, overrides) -> NodeSpec:
         required=_get(entry, 'required', bool, False, path, what),
         after=list(_get(entry, 'after', list, [], path, what)),
         ready_timeout=_get(entry, 'ready_timeout', float, system.ready_timeout, path, what),
-        namespace=namespace, line=line, enters_stop_signals=ours)
+        namespace=namespace, line=line, enters_stop_signals=ours, program=program)
 
 
 def _check_acyclic(spec: SystemSpec, path) -> None:
