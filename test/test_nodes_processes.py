@@ -200,3 +200,36 @@ def test_a_node_process_stopped_at_any_moment_of_its_life_exits_0_without_a_trac
     print(f'{sig.name}: phases hit {sorted(phases)}')
     assert {'before the node was built', 'stepping'} <= phases or {'before the node was built',
                                                                      'after the last step'} <= phases, phases
+
+
+HUNG_TEARDOWN = '''
+import sys, time
+from rclpy.node import Node
+from contour_net.nodes import node_shell
+node_shell.STOP_DEADLINE_S = 1.0
+
+class HangsAtExit(Node):
+    NODE_NAME = 'hangs_at_exit'
+    def __init__(self):
+        super().__init__(self.NODE_NAME)
+        print('up', flush=True)
+    def destroy_node(self):
+        print('destroying', flush=True)
+        time.sleep(600)                     # a teardown that never returns
+
+sys.exit(node_shell.run(HangsAtExit))
+'''
+
+
+def test_a_node_whose_teardown_hangs_exits_1_with_its_stacks_within_the_deadline():
+    env = {**os.environ, 'ROS_DOMAIN_ID': str(unique_domain_id()), 'PYTHONUNBUFFERED': '1'}
+    proc = subprocess.Popen([sys.executable, '-c', HUNG_TEARDOWN], cwd=ROOT, env=env, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    assert proc.stdout.readline().strip() == 'up'
+    proc.send_signal(signal.SIGINT)
+    assert proc.stdout.readline().strip() == 'destroying'
+    t0 = time.monotonic()
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 1
+    assert 'Timeout (0:00:01)!' in stderr and 'in destroy_node' in stderr        # faulthandler's stack dump
+    assert time.monotonic() - t0 < 30

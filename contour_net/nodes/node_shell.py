@@ -8,6 +8,7 @@ are closed.
 """
 from __future__ import annotations
 
+import faulthandler
 import json
 import os
 import secrets
@@ -273,6 +274,11 @@ def waiting_for(node, waits) -> list:
 EXECUTOR_VARIABLE = 'CONTOUR_NET_EXECUTOR'
 # How often a spinning node process looks at its stop flag, at the longest.
 STOP_POLL_S = 0.1
+# From the end of spinning, the longest a node process may take to clean up and exit (flushing
+# its publishers takes up to FLUSH_S). Past it the process prints every thread's stack and exits 1:
+# a DDS teardown that never returns (seen once in a shared-domain test, after the node's last
+# line) is reported, not left hanging.
+STOP_DEADLINE_S = 15.0
 
 
 def node_executor_class():
@@ -364,6 +370,7 @@ def run(node_class, args=None, executor_class=None) -> int:
             except ExternalShutdownException:
                 pass                        # the context was shut down from inside (a node's own stop)
             finally:
+                faulthandler.dump_traceback_later(STOP_DEADLINE_S, exit=True)   # C-level: fires in a hung teardown
                 executor.shutdown()
                 node.destroy_node()
                 if timing is not None:
