@@ -16,6 +16,7 @@ import os
 import sys
 
 import numpy as np
+from sklearn.base import BaseEstimator
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
@@ -28,23 +29,23 @@ def real_contacts(dataset, contacts=35) -> np.ndarray:
     return np.arange(contacts)[None, :] < np.minimum(dataset.n_contacts, contacts)[:, None]
 
 
-class PerInputFeatures:
+class PerInputFeatures(BaseEstimator):
     """A range per input (contact index x component), padded contacts 0."""
 
     def fit(self, dataset):
         values = np.where(real_contacts(dataset)[:, :, None], dataset.samples[:, :35], np.nan).reshape(len(dataset.labels), -1)
-        self.low, self.high = np.nanmin(values, axis=0), np.nanmax(values, axis=0)
+        self.low_, self.high_ = np.nanmin(values, axis=0), np.nanmax(values, axis=0)
         return self
 
     def transform(self, dataset):
         values = dataset.samples[:, :35].reshape(len(dataset.labels), -1)
-        span = np.where(self.high > self.low, self.high - self.low, 1.0)
-        scaled = 2.0 * (values - self.low) / span - 1.0
+        span = np.where(self.high_ > self.low_, self.high_ - self.low_, 1.0)
+        scaled = 2.0 * (values - self.low_) / span - 1.0
         scaled[~np.repeat(real_contacts(dataset), 3, axis=1)] = 0.0
         return scaled
 
 
-class PerScanFeatures:
+class PerScanFeatures(BaseEstimator):
     """Each scan's components by the scan's own min/max; nothing is learnt from the training set."""
 
     def fit(self, dataset):

@@ -90,7 +90,7 @@ def test_novelty_threshold_turns_away_the_chosen_share_of_held_out_known_scans_a
     assert novelty.is_unknown(stranger).mean() > 0.9
     again = SilhouetteNovelty.from_dict(novelty.to_dict())
     np.testing.assert_array_equal(again.score(stranger), novelty.score(stranger))
-    assert again.threshold == threshold
+    assert again.threshold_ == threshold
 
 
 def test_first_contacts_is_the_scan_as_it_stood_then(small_3d):

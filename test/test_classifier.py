@@ -97,7 +97,8 @@ def test_a_calibrated_model_with_a_detector_round_trips_and_a_broken_detector_is
     model = ShapeModel.train(small_3d, features=InvariantFeatures(), prefixes=(10, 35), n_hidden=60, random_state=3)
     assert len(model.meta['prefixes']) == 2
     calibration = model.calibrate(small_3d, range(5, 36))
-    assert calibration['temperature'] == model.network.temperature != calibration['temperature_before']
+    assert calibration['temperature'] == model.temperature != calibration['temperature_before']
+    assert model.network.get_params()['temperature'] == calibration['temperature_before']   # the network's own is kept
     model.fit_novelty(small_3d, small_3d, quantile=0.9)
     loaded = ShapeModel.load(model.save(tmp_path / 'm.npz'))
     assert np.array_equal(loaded.probabilities(small_3d), model.probabilities(small_3d))
@@ -107,3 +108,29 @@ def test_a_calibrated_model_with_a_detector_round_trips_and_a_broken_detector_is
     arrays['novelty'] = json_array({**model.novelty.to_dict(), 'means': [[0.0, 1.0]]})
     with pytest.raises(NpzFileError, match='broken.npz: unreadable .*novelty'):
         ShapeModel.load(save_npz(tmp_path / 'broken.npz', arrays))
+
+
+def test_recognition_parts_follow_scikit_learns_conventions(small_3d):
+    """Fitted state ends in `_`, so clone gives an unfitted copy with the same parameters; every
+    fitted part saves itself and is found again by its kind; a shipped model file (saved before the
+    temperature was kept apart from the network's) loads with the calibrated temperature."""
+    from sklearn.base import clone
+    from sklearn.exceptions import NotFittedError
+    from contour_net.recognition.features import FEATURES, features_from_dict
+    from contour_net.recognition.models import model_path
+    from contour_net.recognition.novelty import SilhouetteNovelty
+    for features in (PaperFeatures(components=(0, 1)), InvariantFeatures(quantiles=5)):
+        fitted = features.fit(small_3d)
+        copy = clone(fitted)
+        assert copy.get_params() == fitted.get_params() and type(copy) is type(fitted)
+        with pytest.raises(NotFittedError):
+            copy.transform(small_3d)
+        again = features_from_dict(fitted.to_dict())
+        assert type(again) is FEATURES[fitted.to_dict()['kind']] is type(fitted)
+        assert np.array_equal(again.transform(small_3d), fitted.transform(small_3d))
+    novelty = SilhouetteNovelty().fit(small_3d)
+    assert not hasattr(clone(novelty), 'means_') and hasattr(novelty, 'means_')
+    shipped = ShapeModel.load(model_path('default'))
+    with np.load(model_path('default')) as data:
+        assert 'temperature' not in data.files                   # the old layout
+    assert shipped.temperature == shipped.meta['calibration']['temperature']

@@ -18,10 +18,13 @@ def cmd_train(args) -> int:
         return 2
     dataset = Dataset.load(args.data)
     heldout = Dataset.load(args.calibrate) if args.calibrate else None
+    if args.tip_distance:               # as contact_node reports a contact: at the tip
+        dataset = dataset.with_tip_distance(args.tip_distance)
+        heldout = heldout.with_tip_distance(args.tip_distance) if heldout is not None else None
     t0 = time.perf_counter()
     try:
         model = fit_shape_model(dataset, heldout, novelty=args.novelty, features=args.features,
-                                components=args.components, prefixes=args.prefixes, tip_distance=args.tip_distance,
+                                components=args.components, prefixes=args.prefixes,
                                 n_hidden=args.hidden, weight_range=args.weight_range, ridge=args.ridge,
                                 random_state=args.seed)
     except ValueError as exc:
@@ -30,14 +33,13 @@ def cmd_train(args) -> int:
     train_s = time.perf_counter() - t0
     model.meta['trained_from'] = str(args.data)
     path = model.save(args.output)
-    scored = dataset.with_tip_distance(args.tip_distance) if args.tip_distance else dataset
-    train_accuracy = float((model.predict_index(scored) == scored.labels).mean())
+    train_accuracy = float((model.predict_index(dataset) == dataset.labels).mean())
     calibration = model.meta.get('calibration')
     summary = {'output': path, 'samples': int(len(dataset.labels)), 'n_hidden': args.hidden, 'features': args.features,
                'weight_range': args.weight_range, 'train_s': train_s, 'train_accuracy': train_accuracy,
                'classes': list(dataset.class_names), 'prefixes': model.meta.get('prefixes'),
                'calibration': calibration,
-               'novelty_threshold': model.novelty.threshold if model.novelty is not None else None}
+               'novelty_threshold': model.novelty.threshold_ if model.novelty is not None else None}
     lines = [f'trained No-Prop-fast ({args.hidden} hidden, ±{args.weight_range:g}) on {len(dataset.labels)} scans '
              f'in {train_s:.2f} s; training accuracy {100 * train_accuracy:.1f} %; wrote {path}']
     if calibration:
@@ -45,8 +47,8 @@ def cmd_train(args) -> int:
                      f'{calibration["temperature_before"]:g} -> {calibration["temperature"]:.4f}, expected calibration '
                      f'error {100 * calibration["ece_before"]:.2f} % -> {100 * calibration["ece_after"]:.2f} %')
     if model.novelty is not None:
-        lines.append(f'unknown-object detector: threshold {model.novelty.threshold:.2f} (the '
-                     f'{100 * model.novelty.quantile:g}th percentile of the held-out scans\' novelty)')
+        lines.append(f'unknown-object detector: threshold {model.novelty.threshold_:.2f} (the '
+                     f'{100 * model.novelty.quantile_:g}th percentile of the held-out scans\' novelty)')
     emit(args, summary, lines)
     return 0
 

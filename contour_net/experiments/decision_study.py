@@ -56,7 +56,7 @@ def contacts_study(model, test, full_scan_model=None, contacts: int = SCAN_CONTA
     labels = test.labels
     every = list(range(1, contacts + 1))
     scores = scores_by_count(model, test, every)
-    temperature = float(model.network.temperature)
+    temperature = model.temperature
     before = float(model.meta.get('calibration', {}).get('temperature_before', temperature))
     pooled = scores[:, CALIBRATION_FIRST_CONTACT - 1:].reshape(-1, scores.shape[2])   # as the model was calibrated
     pooled_labels = np.repeat(labels, contacts - CALIBRATION_FIRST_CONTACT + 1)
@@ -89,7 +89,7 @@ def unknown_study(model, known, unknown) -> dict:
     fpr, tpr, _ = roc_curve(is_unknown, scores)
     keep = np.unique(np.linspace(0, len(fpr) - 1, 200).astype(int))
     guess = model.predict_index(known)
-    accepted = known_scores <= novelty.threshold
+    accepted = known_scores <= novelty.threshold_
     top_known = model.probabilities(known).max(axis=1)
     top_unknown = model.probabilities(unknown).max(axis=1)
     return {
@@ -100,11 +100,11 @@ def unknown_study(model, known, unknown) -> dict:
             np.r_[np.zeros(len(known_scores)), np.ones(int((unknown.labels == c).sum()))],
             np.r_[known_scores, unknown_scores[unknown.labels == c]])) for c, name in enumerate(unknown.class_names)},
         'auroc_top_probability': float(roc_auc_score(is_unknown, -np.r_[top_known, top_unknown])),
-        'threshold': float(novelty.threshold), 'threshold_quantile': novelty.quantile,
+        'threshold': float(novelty.threshold_), 'threshold_quantile': novelty.quantile_,
         'known_accuracy': float(np.mean(accepted & (guess == known.labels))),
         'known_accuracy_without_rejection': float(np.mean(guess == known.labels)),
         'known_rejected': float(np.mean(~accepted)),
-        'unknown_rejected': float(np.mean(unknown_scores > novelty.threshold)),
+        'unknown_rejected': float(np.mean(unknown_scores > novelty.threshold_)),
         'roc': {'false_positive_rate': fpr[keep].tolist(), 'true_positive_rate': tpr[keep].tolist()},
         'novelty_known': np.quantile(known_scores, np.linspace(0, 1, 101)).tolist(),
         'novelty_unknown': np.quantile(unknown_scores, np.linspace(0, 1, 101)).tolist(),

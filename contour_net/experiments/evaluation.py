@@ -6,7 +6,6 @@ fold's training part only, so the test fold never informs it.
 """
 from __future__ import annotations
 
-import copy
 import time
 
 import numpy as np
@@ -40,7 +39,7 @@ def paper_algorithms(random_state=0) -> dict:
 def fit_and_score(estimator, dataset, features, components, train, test, random_state):
     """One fold: fit the features and a clone of the estimator on ``train``, score on ``test``.
     Returns (accuracy, seconds the classifier's fit took). A task of ``cross_validate``."""
-    extractor = copy.deepcopy(features) if features is not None else PaperFeatures(components)
+    extractor = clone(features) if features is not None else PaperFeatures(components)
     train_set, test_set = dataset.subset(train), dataset.subset(test)
     x_train = extractor.fit(train_set).transform(train_set)
     model = clone(estimator)

@@ -280,7 +280,7 @@ def _run_contacts(scans, sizes, quick, repeats, seed, progress):
                      held_out=True)
     # the same network on the same (or, --quick, fewer) scans, whole ones only
     params = model.network.get_params()
-    full = ShapeModel.train(training, features=type(model.features)(), n_hidden=params['n_hidden'],
+    full = ShapeModel.train(training, features=clone(model.features), n_hidden=params['n_hidden'],
                             weight_range=params['weight_range'], ridge=params['ridge'],
                             random_state=params['random_state'])
     result = contacts_study(model, test, full)

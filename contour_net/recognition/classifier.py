@@ -20,8 +20,7 @@ from sklearn.utils.validation import check_is_fitted, check_random_state, valida
 
 from contour_net.recognition.calibration import (CALIBRATION_FIRST_CONTACT, expected_calibration_error, fit_temperature,
                                                  softmax)
-from contour_net.recognition.features import (FEATURE_KINDS, InvariantFeatures, PaperFeatures, features_from_dict,
-                                             features_to_dict)
+from contour_net.recognition.features import FEATURE_KINDS, FEATURES, PaperFeatures, features_from_dict
 from contour_net.recognition.novelty import KNOWN_QUANTILE, SilhouetteNovelty
 from contour_net.recognition.npzio import NpzFileError, from_json_array, json_array, load_npz, save_npz
 from contour_net.recognition.scans import concatenate
@@ -70,22 +69,23 @@ class NoPropFast(ClassifierMixin, BaseEstimator):
                                          hidden.T @ targets, check_finite=False)
         return self
 
-    def _scores(self, X):
-        """The linear outputs, one column per class (fitted and input shape checked)."""
+    def outputs(self, X):
+        """The linear outputs, one column per class (fitted and input shape checked): what the
+        softmax of ``predict_proba`` scales, and what a calibration refits its temperature on."""
         check_is_fitted(self)
         X = validate_data(self, X, dtype=np.float64, reset=False)
         return self._hidden(X) @ self.output_weights_
 
     def decision_function(self, X):
-        scores = self._scores(X)
+        scores = self.outputs(X)
         return scores[:, 1] - scores[:, 0] if len(self.classes_) == 2 else scores    # scikit-learn's shape
 
     def predict(self, X):
-        scores = self._scores(X)        # checks fitted before classes_ is touched
+        scores = self.outputs(X)        # checks fitted before classes_ is touched
         return self.classes_[np.argmax(scores, axis=1)]
 
     def predict_proba(self, X):
-        return softmax(self._scores(X), self.temperature)
+        return softmax(self.outputs(X), self.temperature)
 
 
 class ShapeModel:
@@ -96,14 +96,18 @@ class ShapeModel:
     Beyond the paper, optionally: trained on partial scans too (``prefixes``), a softmax
     temperature fitted on held-out scans (``calibrate``), and a detector of objects it was not
     trained on (``fit_novelty``).
+
+    temperature: the softmax temperature of ``probabilities``; the network's own (its
+    constructor argument) until ``calibrate`` fits one, which leaves the network unchanged.
     """
 
-    def __init__(self, network: NoPropFast, features, class_names, meta=None, novelty=None):
+    def __init__(self, network: NoPropFast, features, class_names, meta=None, novelty=None, temperature=None):
         self.network = network
         self.features = features
         self.class_names = tuple(class_names)
         self.meta = dict(meta or {})
         self.novelty = novelty
+        self.temperature = float(network.temperature if temperature is None else temperature)
 
     @classmethod
     def train(cls, dataset, features=None, prefixes=None, **network_params) -> 'ShapeModel':
@@ -119,7 +123,7 @@ class ShapeModel:
 
     def scores(self, dataset) -> np.ndarray:
         """(N, n_classes) the network's linear outputs (before the softmax) for the scans of a Dataset."""
-        raw = self.network._scores(self.features.transform(dataset))
+        raw = self.network.outputs(self.features.transform(dataset))
         full = np.full((len(raw), len(self.class_names)), -np.inf)
         full[:, self.network.classes_] = raw
         return full
@@ -127,7 +131,7 @@ class ShapeModel:
     def probabilities(self, dataset) -> np.ndarray:
         """(N, n_classes) class probabilities for the scans of a Dataset (calibrated if
         ``calibrate`` was run: then a confidence of p is right about a share p of the time)."""
-        return softmax(self.scores(dataset), self.network.temperature)
+        return softmax(self.scores(dataset), self.temperature)
 
     def calibrate(self, heldout, contacts) -> dict:
         """Fit the softmax temperature on held-out scans (never used in training), each seen after
@@ -135,9 +139,9 @@ class ShapeModel:
         contacts = sorted({int(k) for k in contacts})
         scores = np.concatenate([self.scores(heldout.first_contacts(k)) for k in contacts])
         labels = np.tile(heldout.labels, len(contacts))
-        before = float(self.network.temperature)
+        before = self.temperature
         after = fit_temperature(scores, labels)
-        self.network.temperature = after
+        self.temperature = after
         self.meta['calibration'] = {
             'temperature': after, 'temperature_before': before, 'contacts': [contacts[0], contacts[-1]],
             'scans': int(len(heldout.labels)), 'heldout': dict(heldout.meta),
@@ -168,8 +172,8 @@ class ShapeModel:
             'kind': np.array('contour_net.NoPropFast'),
             'hidden_weights': net.hidden_weights_, 'hidden_bias': net.hidden_bias_,
             'output_weights': net.output_weights_, 'classes': net.classes_,
-            'network_params': json_array(net.get_params()),
-            'features': json_array(features_to_dict(self.features)),
+            'network_params': json_array(net.get_params()), 'temperature': np.array(self.temperature),
+            'features': json_array(self.features.to_dict()),
             'class_names': np.array(self.class_names), 'meta': json_array(self.meta),
         }
         if self.novelty is not None:
@@ -201,17 +205,19 @@ class ShapeModel:
         network.hidden_weights_, network.hidden_bias_, network.output_weights_ = weights, bias, output
         network.classes_ = data['classes']
         network.n_features_in_ = weights.shape[0]
-        return cls(network, features, [str(c) for c in data['class_names']], from_json_array(data['meta']), novelty)
+        # files before the temperature was kept apart have the calibrated one in network_params
+        temperature = float(data['temperature']) if 'temperature' in data else None
+        return cls(network, features, [str(c) for c in data['class_names']], from_json_array(data['meta']), novelty,
+                   temperature)
 
 
 
 def fit_shape_model(dataset, heldout=None, novelty: bool = False, features: str = 'paper', components=(0, 1, 2),
-                    prefixes=None, tip_distance=None, **network_params) -> ShapeModel:
+                    prefixes=None, **network_params) -> ShapeModel:
     """What `contour-net train` does, callable from Python: a ShapeModel trained on ``dataset``;
     with ``heldout`` (scans of a seed never used for training) its temperature calibrated on
     them from contact CALIBRATION_FIRST_CONTACT on, and with ``novelty`` the unknown-object
-    detector's threshold set on them; ``tip_distance`` replaces every contact distance (as
-    contact_node reports it). ValueError names what does not fit."""
+    detector's threshold set on them. ValueError names what does not fit."""
     if features not in FEATURE_KINDS:
         raise ValueError(f'features are one of {", ".join(FEATURE_KINDS)}, got {features!r}')
     if novelty and heldout is None:
@@ -219,10 +225,7 @@ def fit_shape_model(dataset, heldout=None, novelty: bool = False, features: str 
     if heldout is not None and tuple(heldout.class_names) != tuple(dataset.class_names):
         raise ValueError(f'the held-out scans have classes {list(heldout.class_names)}, the training scans '
                          f'{list(dataset.class_names)}')
-    if tip_distance:
-        dataset = dataset.with_tip_distance(tip_distance)
-        heldout = heldout.with_tip_distance(tip_distance) if heldout is not None else None
-    chosen = PaperFeatures(components) if features == 'paper' else InvariantFeatures()
+    chosen = PaperFeatures(components) if features == 'paper' else FEATURES[features]()
     model = ShapeModel.train(dataset, features=chosen, prefixes=prefixes, **network_params)
     if heldout is not None:
         contacts = dataset.samples.shape[1]

@@ -3,14 +3,19 @@
 The paper's features: the contacts' components serialised (35 x 3 = 105 inputs), each
 component rescaled to [-1, 1] with ranges fitted on the training data only, shorter scans
 zero-padded. ``components`` picks a subset (figure 10B drops the contact distance).
+
+The feature classes are scikit-learn transformers on Datasets (fitted state ends in ``_``, so
+``sklearn.base.clone`` gives an unfitted copy); each saves itself as plain JSON data
+(``to_dict`` / ``from_dict``), found again by its ``kind`` in ``FEATURES``.
 """
 from __future__ import annotations
 
 import numpy as np
+from sklearn.base import BaseEstimator, TransformerMixin
+from sklearn.exceptions import NotFittedError
+from sklearn.utils.validation import check_is_fitted
 
 from contour_net.recognition.scans import SCAN_CONTACTS
-
-FEATURE_KINDS = ('paper', 'invariant')      # the paper's 105 raw inputs (PaperFeatures), or InvariantFeatures
 
 
 class ContactScaler:
@@ -19,28 +24,27 @@ class ContactScaler:
     def __init__(self, components=(0, 1, 2), contacts: int = SCAN_CONTACTS):
         self.components = tuple(int(c) for c in components)
         self.contacts = int(contacts)
-        self.low = self.high = None
 
     def fit(self, samples: np.ndarray, n_contacts: np.ndarray) -> 'ContactScaler':
         real = _real_mask(samples, n_contacts, self.contacts)
         values = samples[:, :self.contacts, self.components][real]
         if len(values) == 0:
             raise ValueError('no contacts to fit the feature ranges on')
-        self.low = values.min(axis=0)
-        self.high = values.max(axis=0)
+        self.low_ = values.min(axis=0)
+        self.high_ = values.max(axis=0)
         return self
 
     def transform(self, samples: np.ndarray, n_contacts: np.ndarray) -> np.ndarray:
         """(N, contacts * len(components)) inputs; padded contacts are exactly 0."""
-        if self.low is None:
-            raise RuntimeError('ContactScaler is not fitted')
+        if not hasattr(self, 'low_'):
+            raise NotFittedError('ContactScaler is not fitted')
         samples = np.asarray(samples, float)
         if samples.shape[1] < self.contacts:
             pad = np.zeros((len(samples), self.contacts - samples.shape[1], samples.shape[2]))
             samples = np.concatenate([samples, pad], axis=1)
         values = samples[:, :self.contacts, self.components]
-        span = np.where(self.high > self.low, self.high - self.low, 1.0)
-        scaled = 2.0 * (values - self.low) / span - 1.0
+        span = np.where(self.high_ > self.low_, self.high_ - self.low_, 1.0)
+        scaled = 2.0 * (values - self.low_) / span - 1.0
         scaled[~_real_mask(samples, n_contacts, self.contacts)] = 0.0
         return scaled.reshape(len(samples), -1)
 
@@ -49,22 +53,40 @@ def _real_mask(samples, n_contacts, contacts) -> np.ndarray:
     return np.arange(contacts)[None, :] < np.minimum(np.asarray(n_contacts), contacts)[:, None]
 
 
-class PaperFeatures:
+class PaperFeatures(TransformerMixin, BaseEstimator):
     """The paper's inputs for a Dataset: serialised, rescaled contact components."""
 
-    def __init__(self, components=(0, 1, 2)):
-        self.components = tuple(components)
+    kind = 'paper'
 
-    def fit(self, dataset) -> 'PaperFeatures':
-        self.scaler = ContactScaler(self.components, dataset.samples.shape[1]).fit(dataset.samples, dataset.n_contacts)
+    def __init__(self, components=(0, 1, 2)):
+        self.components = components
+
+    def fit(self, dataset, y=None) -> 'PaperFeatures':
+        self.scaler_ = ContactScaler(self.components, dataset.samples.shape[1]).fit(dataset.samples, dataset.n_contacts)
         return self
 
     def transform(self, dataset) -> np.ndarray:
-        return self.scaler.transform(dataset.samples, dataset.n_contacts)
+        check_is_fitted(self, 'scaler_')
+        return self.scaler_.transform(dataset.samples, dataset.n_contacts)
 
     @property
     def n_inputs(self) -> int:
-        return self.scaler.contacts * len(self.components)
+        return self.scaler_.contacts * len(self.scaler_.components)
+
+    def to_dict(self) -> dict:
+        check_is_fitted(self, 'scaler_')
+        s = self.scaler_
+        return {'kind': self.kind, 'components': list(s.components), 'contacts': s.contacts,
+                'low': s.low_.tolist(), 'high': s.high_.tolist()}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> 'PaperFeatures':
+        features = cls(tuple(int(c) for c in data['components']))
+        features.scaler_ = ContactScaler(data['components'], data['contacts'])
+        features.scaler_.low_, features.scaler_.high_ = np.array(data['low']), np.array(data['high'])
+        if not len(features.scaler_.low_) == len(features.scaler_.high_) == len(features.components):
+            raise ValueError('paper feature ranges do not match the components')
+        return features
 
 
 def _sorted_padded(values: np.ndarray, count: np.ndarray, width: int) -> np.ndarray:
@@ -172,49 +194,51 @@ def silhouette_harmonics(dataset, harmonics: int = SILHOUETTE_HARMONICS, grid: i
     return out
 
 
-class InvariantFeatures:
+class InvariantFeatures(TransformerMixin, BaseEstimator):
     """``contact_descriptors`` rescaled to [-1, 1] with training ranges (beyond the paper)."""
+
+    kind = 'invariant'
 
     def __init__(self, quantiles: int = 9):
         self.quantiles = quantiles
 
-    def fit(self, dataset) -> 'InvariantFeatures':
+    def fit(self, dataset, y=None) -> 'InvariantFeatures':
         values = contact_descriptors(dataset, self.quantiles)
-        self.low, self.high = values.min(axis=0), values.max(axis=0)
+        self.low_, self.high_ = values.min(axis=0), values.max(axis=0)
         return self
 
     def transform(self, dataset) -> np.ndarray:
+        check_is_fitted(self, 'low_')
         values = contact_descriptors(dataset, self.quantiles)
-        span = np.where(self.high > self.low, self.high - self.low, 1.0)
-        return 2.0 * (values - self.low) / span - 1.0
+        span = np.where(self.high_ > self.low_, self.high_ - self.low_, 1.0)
+        return 2.0 * (values - self.low_) / span - 1.0
 
     @property
     def n_inputs(self) -> int:
-        return len(self.low)
+        return len(self.low_)
+
+    def to_dict(self) -> dict:
+        check_is_fitted(self, 'low_')
+        return {'kind': self.kind, 'quantiles': self.quantiles, 'low': self.low_.tolist(), 'high': self.high_.tolist()}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> 'InvariantFeatures':
+        features = cls(int(data['quantiles']))
+        features.low_, features.high_ = np.array(data['low']), np.array(data['high'])
+        if features.low_.shape != features.high_.shape:
+            raise ValueError('invariant feature ranges differ in length')
+        return features
 
 
-def features_to_dict(features) -> dict:
-    """A fitted feature object as plain JSON data (models are saved without pickle)."""
-    if isinstance(features, PaperFeatures):
-        s = features.scaler
-        return {'kind': 'paper', 'components': list(s.components), 'contacts': s.contacts,
-                'low': s.low.tolist(), 'high': s.high.tolist()}
-    if isinstance(features, InvariantFeatures):
-        return {'kind': 'invariant', 'quantiles': features.quantiles,
-                'low': features.low.tolist(), 'high': features.high.tolist()}
-    raise TypeError(f'cannot save features of type {type(features).__name__}')
+# The feature kinds a model can be trained with and saved as, by name: the paper's 105 raw
+# inputs, or the invariant descriptors (beyond the paper).
+FEATURES = {cls.kind: cls for cls in (PaperFeatures, InvariantFeatures)}
+FEATURE_KINDS = tuple(FEATURES)
 
 
 def features_from_dict(data: dict):
-    if data['kind'] == 'paper':
-        features = PaperFeatures(tuple(data['components']))
-        features.scaler = ContactScaler(data['components'], data['contacts'])
-        features.scaler.low, features.scaler.high = np.array(data['low']), np.array(data['high'])
-        if len(features.scaler.low) != len(features.components):
-            raise ValueError('paper feature ranges do not match the components')
-        return features
-    if data['kind'] == 'invariant':
-        features = InvariantFeatures(int(data['quantiles']))
-        features.low, features.high = np.array(data['low']), np.array(data['high'])
-        return features
-    raise ValueError(f'unknown feature kind {data["kind"]!r}')
+    """The fitted feature object ``to_dict`` described (ValueError for an unknown kind)."""
+    kind = data.get('kind')
+    if kind not in FEATURES:
+        raise ValueError(f'unknown feature kind {kind!r} (known: {", ".join(FEATURE_KINDS)})')
+    return FEATURES[kind].from_dict(data)

@@ -160,7 +160,7 @@ class Recognizer:
             raise ValueError(f'confidence_threshold must be in (0, 1], got {confidence_threshold}')
         if reject_unknown:
             novelty = getattr(model, 'novelty', None)
-            if novelty is None or novelty.threshold is None:
+            if novelty is None or getattr(novelty, 'threshold_', None) is None:
                 raise ValueError('reject_unknown needs a model with an unknown-object detector '
                                  '(contour-net train --novelty)')
             if confidence_threshold < 1.0:
