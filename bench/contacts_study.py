@@ -13,8 +13,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from contour_net.recognition.classifier import ShapeModel  # noqa: E402
 from contour_net.experiments.dataset import Dataset  # noqa: E402
-from contour_net.experiments.decision_study import contacts_study  # noqa: E402
-from contour_net.experiments.registry import EXPERIMENTS  # noqa: E402
+from contour_net.experiments.decision_study import contacts_lines, contacts_study  # noqa: E402
 from contour_net.recognition.models import model_path  # noqa: E402
 
 
@@ -26,7 +25,7 @@ def main():
     model = ShapeModel.load(model_path(args.model))
     test = Dataset.load(args.data)
     print(f'{model_path(args.model)} on {len(test.labels)} scans of {args.data}')
-    print('\n'.join(EXPERIMENTS['contacts'].lines(contacts_study(model, test))))
+    print('\n'.join(contacts_lines(contacts_study(model, test))))
 
 
 if __name__ == '__main__':

@@ -82,7 +82,7 @@ def test_evaluate_recovery_quick_tables_both_behaviours_on_the_same_starts(tmp_p
     from contour_net.experiments.parallel import compute_on
     from contour_net.experiments.registry import run_experiment
     with compute_on(workers=2):
-        from_python = run_experiment('recovery', out_dir=str(tmp_path / 'python'), quick=True, progress=False)
+        from_python = run_experiment('recovery', out_dir=str(tmp_path / 'python'), quick=True, progress=False).result
     assert from_python.pop('png') == str(tmp_path / 'python' / 'beyond_recovery.png')
     result.pop('png')
     assert json.loads(json.dumps(from_python, sort_keys=True)) == result

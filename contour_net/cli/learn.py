@@ -88,9 +88,9 @@ def cmd_evaluate(args) -> int:
         return 2
     given = [Dataset.load(path) for path in (args.data or [])]
     with place(args):
-        result = run_experiment(name, out_dir=args.out_dir, quick=args.quick, repeats=args.repeats, seed=args.seed,
+        report = run_experiment(name, out_dir=args.out_dir, quick=args.quick, repeats=args.repeats, seed=args.seed,
                                 data=given, progress=not args.no_progress)
-    emit(args, result, EXPERIMENTS[name].lines(result) + [f'figure: {result["png"]}'])
+    emit(args, report.result, report.lines)
     return 0
 
 

@@ -109,3 +109,28 @@ def unknown_study(model, known, unknown) -> dict:
         'novelty_known': np.quantile(known_scores, np.linspace(0, 1, 101)).tolist(),
         'novelty_unknown': np.quantile(unknown_scores, np.linspace(0, 1, 101)).tolist(),
     }
+
+
+def contacts_lines(result) -> list:
+    """The table `contour-net evaluate --experiment contacts` prints with its figure."""
+    lines = ['contacts   ' + ' '.join(f'{k:6d}' for k in result['contacts']),
+             'accuracy % ' + ' '.join(f'{100 * a:6.1f}' for a in result['accuracy'])]
+    if 'accuracy_full_scan_model' in result:
+        lines.append('whole-scan ' + ' '.join(f'{100 * a:6.1f}' for a in result['accuracy_full_scan_model']))
+    lines.append(f'expected calibration error {100 * result["ece_before"]:.2f} % (T {result["temperature_before"]:g}) '
+                 f'-> {100 * result["ece_after"]:.2f} % (T {result["temperature"]:.4f})')
+    lines.append(f'early decisions from {result["early"][0]["min_contacts"]} contacts: threshold, accuracy, mean contacts')
+    lines += [f'  {p["threshold"]:6g}   {100 * p["accuracy"]:5.1f} %   {p["mean_contacts"]:5.1f}' for p in result['early']]
+    return lines
+
+
+def unknown_lines(result) -> list:
+    """The table `contour-net evaluate --experiment unknown` prints with its figure."""
+    by_object = ', '.join(f'{k} {v:.3f}' for k, v in result['auroc_by_unknown_object'].items())
+    return [f'AUROC known vs unknown {result["auroc"]:.3f} ({by_object}); top class probability alone '
+            f'{result["auroc_top_probability"]:.3f}',
+            f'threshold {result["threshold"]:.2f} ({100 * result["threshold_quantile"]:g}th percentile of held-out '
+            'known scans)',
+            f'known objects: accuracy {100 * result["known_accuracy"]:.1f} % ({100 * result["known_rejected"]:.1f} % '
+            f'called unknown; {100 * result["known_accuracy_without_rejection"]:.1f} % without rejection)',
+            f'unknown objects called unknown: {100 * result["unknown_rejected"]:.1f} %']
