@@ -10,6 +10,7 @@ dynamixel_emulator:
     ids: [1, 2]                                 # the two servos' ids, alpha then beta
     zero_offsets: [2048, 1024]                  # Present Position at joint angle 0, per servo (how the horns are mounted)
     directions: [1, -1]                         # +1 or -1 per servo: the sign from servo ticks to joint angle
+    model: XM430-W350                           # the servos' model: address 126 as Present Current in its unit (XM430 2.69 mA, XH430 1.34 mA) or Present Load (XL430)
     write_log: ''                               # a file to log every write on the bus to (JSON lines); empty: none
     silent_servo: 0                             # fault: this servo stops answering silent_after s after torque on; 0: none
     silent_after: 0.0                           # when silent_servo goes silent [s]

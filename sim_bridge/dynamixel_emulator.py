@@ -54,7 +54,10 @@ TICK_S = 0.005                           # physics step: 200 Hz, four ticks per 
 MAX_BEHIND_S = 0.1                       # further behind real time than this, the physics skips ahead
 VELOCITY_UNIT = 0.229 * 2 * math.pi / 60  # rad/s per Goal/Present Velocity unit (0.229 rpm)
 POSITION_UNIT = 2 * math.pi / 4096        # rad per Present Position unit
-CURRENT_UNIT = 2.69e-3                    # A per Present Current unit (XM430)
+# The models emulated: model number and what address 126 holds, Present Current in A per unit, or
+# (None) Present Load in 0.1 % of LOAD_FULL_SCALE_A, as the XL430 reports (ROBOTIS e-Manual).
+EMULATED_MODELS = {'XM430-W350': (1020, 2.69e-3), 'XH430-W350': (1010, 1.34e-3), 'XL430-W250': (1060, None)}
+LOAD_FULL_SCALE_A = 1.4                   # the emulated load's 100 %: about an XL430's stall current
 
 # X-series control table, protocol 2.0 (XM430-W350): name -> (address, size, writable, eeprom)
 FIELDS = {
@@ -72,7 +75,6 @@ FIELDS = {
     'present_temperature': (146, 1, False, False),
 }
 TABLE_SIZE = 147
-MODEL_XM430_W350 = 1020
 
 
 def _crc_table() -> list:
@@ -168,18 +170,28 @@ def _signed(value: int, size: int) -> int:
 class EmulatedServo:
     """One X-series servo's control table and the access rules of protocol 2.0."""
 
-    def __init__(self, servo_id: int, mounting_zero: int, mounting_direction: int):
+    def __init__(self, servo_id: int, mounting_zero: int, mounting_direction: int, model: str = 'XM430-W350'):
+        if model not in EMULATED_MODELS:
+            raise ValueError(f'no emulated model {model!r}; one of {", ".join(EMULATED_MODELS)}')
         self.id = int(servo_id)
+        self.model = model
+        number, self.current_unit = EMULATED_MODELS[model]
         self.table = bytearray(TABLE_SIZE)
         self.zero = int(mounting_zero)              # Present Position at joint angle 0 [units]
         self.direction = int(mounting_direction)    # +1: joint angle grows with Present Position
-        for name, value in (('model_number', MODEL_XM430_W350), ('firmware_version', 48), ('id', servo_id),
+        for name, value in (('model_number', number), ('firmware_version', 48), ('id', servo_id),
                             ('baud_rate', 3), ('operating_mode', 3), ('current_limit', 1193),
                             ('velocity_limit', 200), ('max_position_limit', 4095), ('min_position_limit', 0),
                             ('status_return_level', 2), ('present_input_voltage', 120),
                             ('present_temperature', 32)):
             self.set(name, value)
         self.silent = False                         # stopped answering (a fault on demand)
+
+    def present_126(self, current: float) -> int:
+        """Address 126 for this motor current [A]: Present Current in the model's unit, or its Present Load."""
+        if self.current_unit is None:
+            return int(round(1000 * current / LOAD_FULL_SCALE_A))
+        return int(round(current / self.current_unit))
 
     def get(self, name: str) -> int:
         address, size, _, _ = FIELDS[name]
@@ -501,7 +513,7 @@ class EmulatedAntennaBus:
             servo = self.servos[servo_id]
             servo.set('present_position', servo.zero + servo.direction * int(round(joints[j] / POSITION_UNIT)))
             servo.set('present_velocity', servo.direction * int(round(self.velocity[j] / VELOCITY_UNIT)))
-            servo.set('present_current', servo.direction * int(round(self.current[j] / CURRENT_UNIT)))
+            servo.set('present_current', servo.direction * servo.present_126(self.current[j]))
             servo.set('moving', int(abs(self.velocity[j]) > VELOCITY_UNIT))
             servo.set('realtime_tick', int(self.ticks * TICK_S * 1000) % 32768)
 

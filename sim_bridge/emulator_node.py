@@ -56,7 +56,7 @@ class EmulatorNode(Node):
         faults = Faults(silent_after={s['silent_servo']: s['silent_after']} if s['silent_servo'] else {},
                         silent_for={s['silent_servo']: s['silent_for']} if s['silent_servo'] and s['silent_for'] else {},
                         overload_after={s['overload_servo']: s['overload_after']} if s['overload_servo'] else {})
-        servos = [EmulatedServo(i, z, d) for i, z, d in zip(s['ids'], s['zero_offsets'], s['directions'])]
+        servos = [EmulatedServo(i, z, d, s['model']) for i, z, d in zip(s['ids'], s['zero_offsets'], s['directions'])]
         self.bus = EmulatedAntennaBus(self.antenna, servos, faults=faults, log=WriteLog(s['write_log'] or None),
                                       seed=seed)
         link = s['link']
@@ -72,7 +72,7 @@ class EmulatorNode(Node):
         self.create_timer(TRUE_CONTACT_PERIOD_S, self._publish_true_contact,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
         scene = self.antenna.scene
-        self.get_logger().info(f'emulated servos {s["ids"]} on {port} ({self.bus.slave_path}); '
+        self.get_logger().info(f'emulated {s["model"]} servos {s["ids"]} on {port} ({self.bus.slave_path}); '
                                f'scene: {self.antenna.shape}, scale {scene.scale:.3f}, position '
                                f'{np.round(scene.position, 2).tolist()}, seed {seed}')
 

@@ -78,3 +78,17 @@ def test_readme_and_docs_name_no_path_of_a_developers_machine():
                               if MACHINE_PATHS.search(line)]
     assert not found, '\n'.join(found)
     assert MACHINE_PATHS.search('model /work/main/contour_net/x.npz') and not MACHINE_PATHS.search('~/contour_net/x')
+
+
+def test_the_readmes_servos_are_the_drivers_table():
+    """README's real-antenna section offers, for current sensing, exactly the families of
+    hardware.dynamixel.SERVO_MODELS that report motor current, and names those that report load."""
+    from contour_net.hardware.dynamixel import SERVO_MODELS, models_reporting_current
+    text = open(os.path.join(ROOT, 'README.md')).read()
+    offered = re.search(r'Two Dynamixel X-series servos \(([^,]+(?:, [^,]+)*) or (\w+), protocol 2\.0', text)
+    assert offered, 'README no longer lists the servos'
+    families = [*offered.group(1).split(', '), offered.group(2)]
+    assert families == models_reporting_current()
+    load = {m.name.split('-')[0].lstrip('2') for m in SERVO_MODELS.values() if not m.reports_current}
+    sentence = text[offered.end():offered.end() + 300]
+    assert all(family in sentence for family in load), (load, sentence)

@@ -505,3 +505,64 @@ def test_an_exception_in_a_callback_still_leaves_torque_off(tmp_path, ros):
     for servo_id in (1, 2):
         assert torque_writes(bus, servo_id, 0, after=on), f'servo {servo_id} left with torque on:\n{out}'
         assert not bus.servos[servo_id].torque_on
+
+
+# --- servo models --------------------------------------------------------------------------------
+
+class HeldCurrentBus(EmulatedAntennaBus):
+    """The emulated bus with its motor currents held at known values (the servos still answer)."""
+    HELD = np.array([0.5, -0.8])                    # A
+
+    def tick(self) -> None:
+        with self._lock:
+            self.current = self.HELD.copy()
+            self._sync_present()
+
+
+@pytest.mark.parametrize('model, unit', [('XM430-W350', 2.69e-3), ('XH430-W350', 1.34e-3), ('XL430-W250', None)])
+def test_each_model_reads_in_its_own_current_unit_and_a_load_servo_gives_no_current(tmp_path, model, unit):
+    from contour_net.hardware.dynamixel import DynamixelAntenna, ServoMount
+    antenna = SimulatedAntenna(3, 'cube', 1, TICK_S, free_start_s=4.0)
+    bus = HeldCurrentBus(antenna, [EmulatedServo(*m, model=model) for m in MOUNTS], log=WriteLog(None))
+    bus.tick()                                      # the held currents are in the tables before the first read
+    port = bus.open(str(tmp_path / 'bus'))
+    bus.start()
+    driver = DynamixelAntenna(port, 1_000_000, [ServoMount(*m) for m in MOUNTS], patience_s=0.5)
+    try:
+        driver.open()
+        assert [m.name for m in driver.models.values()] == [model, model]
+        reading = driver.read(patient=True)
+    finally:
+        driver.close()
+        bus.stop()
+        antenna.close()
+    if unit is None:
+        assert not driver.reports_current and np.isnan(reading.current).all()
+    else:
+        assert driver.reports_current
+        np.testing.assert_allclose(reading.current, HeldCurrentBus.HELD, atol=unit / 2 + 1e-12)
+
+
+def test_contact_from_current_refuses_a_servo_that_reports_load_naming_its_model(tmp_path, ros):
+    harness, commander = ros
+    domain = harness.context.get_domain_id()
+    antenna = SimulatedAntenna(3, 'cube', 1, TICK_S, free_start_s=4.0)
+    bus = EmulatedAntennaBus(antenna, [EmulatedServo(*m, model='XL430-W250') for m in MOUNTS], log=WriteLog(None))
+    port = bus.open(str(tmp_path / 'bus'))
+    bus.start()
+    env = {**os.environ, 'ROS_DOMAIN_ID': str(domain), 'PYTHONUNBUFFERED': '1', 'RCUTILS_LOGGING_BUFFERED_STREAM': '0'}
+    driver = start_driver(port, domain=domain)
+    contact = subprocess.Popen([sys.executable, '-m', 'contour_net.nodes.contact_node'], cwd=ROOT, env=env,
+                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        assert harness.spin_until(lambda: commander.states, timeout=60)
+        code, out = finish(contact, timeout=60)
+    finally:
+        driver.send_signal(signal.SIGINT)
+        driver_code, driver_out = finish(driver, timeout=30)
+        bus.stop(linger_s=3.0)
+        antenna.close()
+    assert code == 2, out
+    assert 'servo 1 (alpha) is an XL430-W250, which reports load, not motor current' in out, out
+    assert commander.states[-1].effort.tolist() == [] and len(commander.states[-1].position) == 2
+    assert driver_code == 0 and '1: XL430-W250 (load, not current)' in driver_out, driver_out

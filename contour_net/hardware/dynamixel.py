@@ -29,7 +29,6 @@ PRESENT_LENGTH = 10
 VELOCITY_MODE = 1
 VELOCITY_UNIT = 0.229 * 2 * math.pi / 60    # rad/s per velocity unit (0.229 rev/min)
 POSITION_UNIT = 2 * math.pi / 4096          # rad per position unit
-CURRENT_UNIT = 2.69e-3                      # A per current unit (XM430; the XL430 reports load instead)
 TORQUE_OFF_ATTEMPTS = 3                      # a torque-off write not confirmed is sent again, this often in all
 REBOOT_TIMEOUT_S = 2.0                       # a rebooted servo answers again within this (X series: ~0.5 s)
 ALERT_BIT = 0x80                             # status error field: a hardware error is latched
@@ -37,9 +36,35 @@ HARDWARE_ERROR_BITS = {0: 'input voltage', 2: 'overheating', 3: 'motor encoder',
                        5: 'overload'}
 STATUS_ERRORS = {1: 'result fail', 2: 'instruction error', 3: 'CRC error', 4: 'data range error',
                  5: 'data length error', 6: 'data limit error', 7: 'access error'}
-X_SERIES_MODELS = {1020: 'XM430-W350', 1030: 'XM430-W210', 1060: 'XL430-W250', 1010: 'XH430-W350',
-                   1000: 'XH430-W210', 1120: 'XM540-W270', 1130: 'XM540-W150', 1200: 'XL330-M288',
-                   1190: 'XL330-M077', 1090: '2XL430-W250', 1160: '2XC430-W250', 1070: 'XC430-W150'}
+
+
+@dataclass(frozen=True)
+class ServoModel:
+    """What the driver needs to know of an X-series model: its name, and what address 126 holds."""
+
+    name: str
+    current_unit: float | None      # A per Present Current unit; None: it is Present Load (0.1 %), not current
+
+    @property
+    def reports_current(self) -> bool:
+        return self.current_unit is not None
+
+
+# The X-series servos this driver knows, by the model number each answers a ping with (ROBOTIS
+# e-Manual control tables). The XL430 and XC430 families report load, not motor current.
+SERVO_MODELS = {
+    1020: ServoModel('XM430-W350', 2.69e-3), 1030: ServoModel('XM430-W210', 2.69e-3),
+    1120: ServoModel('XM540-W270', 2.69e-3), 1130: ServoModel('XM540-W150', 2.69e-3),
+    1010: ServoModel('XH430-W350', 1.34e-3), 1000: ServoModel('XH430-W210', 1.34e-3),
+    1200: ServoModel('XL330-M288', 1.0e-3), 1190: ServoModel('XL330-M077', 1.0e-3),
+    1060: ServoModel('XL430-W250', None), 1090: ServoModel('2XL430-W250', None),
+    1070: ServoModel('XC430-W150', None), 1160: ServoModel('2XC430-W250', None),
+}
+
+
+def models_reporting_current() -> list:
+    """The families (XM430, ...) of SERVO_MODELS whose servos report motor current."""
+    return list(dict.fromkeys(m.name.split('-')[0] for m in SERVO_MODELS.values() if m.reports_current))
 
 
 class DynamixelError(RuntimeError):
@@ -90,7 +115,7 @@ class ServoMount:
 class JointReading:
     position: np.ndarray     # rad
     velocity: np.ndarray     # rad/s
-    current: np.ndarray      # A
+    current: np.ndarray      # A; NaN for a servo that reports load, not current
     alerts: list             # ids whose status had the hardware-error alert bit
 
 
@@ -122,7 +147,7 @@ class DynamixelAntenna:
             self.reader.addParam(servo_id)
             self.writer.addParam(servo_id, bytes(4))
         self.velocity_limit = {}            # id -> velocity units
-        self.models = {}
+        self.models = {}                    # id -> ServoModel, from the ping at open
         self.torque = {servo_id: False for servo_id in self.ids}
         self.is_open = False
         self.patience_s = float(patience_s)
@@ -145,11 +170,17 @@ class DynamixelAntenna:
             if result != self.sdk.COMM_SUCCESS:
                 raise DynamixelError(f'servo {servo_id} does not answer on {self.port_name} at {self.baud_rate} baud '
                                      f'({self.packets.getTxRxResult(result)}): check its id, baud rate and power')
-            self.models[servo_id] = X_SERIES_MODELS.get(model, f'model {model}')
-            if model not in X_SERIES_MODELS:
-                raise DynamixelError(f'servo {servo_id} is a model {model}, not an X-series servo this driver knows')
+            if model not in SERVO_MODELS:
+                raise DynamixelError(f'servo {servo_id} is a model {model}, not an X-series servo this driver knows '
+                                     f'({", ".join(m.name for m in SERVO_MODELS.values())})')
+            self.models[servo_id] = SERVO_MODELS[model]
             if error & ALERT_BIT:
                 raise ServoHardwareError(servo_id, self._read(servo_id, ADDR_HARDWARE_ERROR, 1))
+
+    @property
+    def reports_current(self) -> bool:
+        """Whether every servo reports motor current (else ``JointReading.current`` is NaN for some)."""
+        return all(model.reports_current for model in self.models.values())
 
     def configure(self) -> None:
         """Torque off, velocity operating mode, and the servos' own velocity limits read back."""
@@ -192,7 +223,8 @@ class DynamixelAntenna:
             if result != self.sdk.COMM_SUCCESS:
                 raise ServoSilent(mount.servo_id, self.packets.getTxRxResult(result))
             raw = bytes(data)
-            current[j] = mount.direction * _signed(int.from_bytes(raw[0:2], 'little'), 16) * CURRENT_UNIT
+            unit = self.models[mount.servo_id].current_unit
+            current[j] = mount.direction * _signed(int.from_bytes(raw[0:2], 'little'), 16) * unit if unit else np.nan
             velocity[j] = mount.direction * _signed(int.from_bytes(raw[2:6], 'little'), 32) * VELOCITY_UNIT
             ticks = _signed(int.from_bytes(raw[6:10], 'little'), 32)
             position[j] = mount.direction * (ticks - mount.zero) * POSITION_UNIT

@@ -20,6 +20,7 @@ import numpy as np
 from geometry_msgs.msg import PointStamped, Vector3Stamped
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState, Range
+from diagnostic_msgs.msg import DiagnosticArray
 from std_msgs.msg import Bool
 
 from contour_net.model.antenna import AntennaModel
@@ -27,7 +28,9 @@ from contour_net.hardware.contact_sensing import AccelerometerContactSensor, Cur
 from contour_net.nodes.settings import CONTACT_NODE_SETTINGS, defaults
 from contour_net.model.surface_normal import ContactNormalEstimator
 from contour_net.model.params import ParameterError
-from contour_net.nodes.node_shell import CONTROL_QOS, IMU_QOS, declare, joint_values, run, say_on_exit, stamp_to_ns
+from contour_net.hardware.dynamixel import models_reporting_current
+from contour_net.nodes.node_shell import (CONTROL_QOS, IMU_QOS, LATCHED_QOS, declare, joint_values, run, say_on_exit,
+                                          stamp_to_ns)
 
 WARN_EVERY_S = 2.0
 
@@ -60,6 +63,9 @@ class ContactNode(Node):
         self.normals = ContactNormalEstimator(1)
         self.contact_pub = self.create_publisher(Bool, 'antenna/contact', CONTROL_QOS)
         self.create_subscription(JointState, 'antenna/joint_states', self._on_joint_states, CONTROL_QOS)
+        self.exit_code = None
+        if self.vibration is None:      # the driver says which servos report current (dynamixel_node)
+            self.create_subscription(DiagnosticArray, 'diagnostics', self._on_diagnostics, LATCHED_QOS)
         self.periods = self.contact_periods = self.dropped = self.imu_samples = 0
         if self.vibration is not None:
             self.create_subscription(Imu, s['imu_topic'], self._on_imu, IMU_QOS)
@@ -69,6 +75,19 @@ class ContactNode(Node):
         else:
             self.get_logger().info(f'contact from motor current: calibrating on the first {s["calibration_periods"]} '
                                    f'periods in motion, then contact beyond {s["on_sigma"]:g} sigma')
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        """Refuse (exit 2) a servo of our joints that reports load, not motor current, naming its model."""
+        for status in msg.status:
+            values = {kv.key: kv.value for kv in status.values}
+            if values.get('joint') in self.settings['joint_names'] and values.get('reports_current') == 'false':
+                self.get_logger().error(
+                    f'refused: servo {values.get("servo_id", "?")} ({values["joint"]}) is an '
+                    f'{values.get("model", status.hardware_id)}, which reports load, not motor current: contact '
+                    f'cannot be sensed from its current (signal: accelerometer with a tip Imu can, or a servo that '
+                    f'reports current: {", ".join(models_reporting_current())})')
+                self.exit_code = 2
+                return
 
     def _on_imu(self, msg: Imu) -> None:
         a = msg.linear_acceleration

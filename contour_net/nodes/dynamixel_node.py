@@ -2,7 +2,10 @@
 
 Each period (``rate``, 50 Hz by default) one sync read of Present Current, Velocity and
 Position, published as ``antenna/joint_states`` (position [rad], velocity [rad/s], effort =
-motor current [A]). Commands (``antenna/joint_commands`` JointState, or with
+motor current [A], in each model's unit; no effort where a servo reports load instead, as the
+XL430 does). What each servo is goes out once, latched, on ``diagnostics`` (one
+diagnostic_msgs/DiagnosticStatus per servo), so contact sensing can refuse a servo without
+current by its model. Commands (``antenna/joint_commands`` JointState, or with
 ``command_interface: ros2_control`` a Float64MultiArray on ``command_topic``) go to the bus at
 once as one sync write of Goal Velocity, after the checks: NaN/inf, wrong length or wrong
 joint names are dropped; each velocity is clamped to ``max_joint_velocity``; a joint at its
@@ -33,12 +36,13 @@ import time
 import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from contour_net.model.actuation import command_velocity
 from contour_net.nodes.settings import DYNAMIXEL_NODE_SETTINGS, defaults
-from contour_net.nodes.node_shell import CONTROL_QOS, declare, run, say_on_exit, stamp_to_ns
+from contour_net.nodes.node_shell import CONTROL_QOS, LATCHED_QOS, declare, run, say_on_exit, stamp_to_ns
 from contour_net.model.params import ParameterError
 from contour_net.hardware.dynamixel import (DynamixelAntenna, DynamixelError, JointGuard, MountError, RebootBudget,
                                             ServoHardwareError, ServoMount, ServoSilent, latency_timer_warning)
@@ -92,9 +96,31 @@ class DynamixelNode(Node):
         self.tick_times = []
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.timer = self.create_timer(1.0 / s['rate'], self._on_period, clock=steady)
-        models = ', '.join(f'{i}: {self.bus.models[i]}' for i in self.bus.ids)
+        self.diagnostics_pub = self.create_publisher(DiagnosticArray, 'diagnostics', LATCHED_QOS)
+        self.diagnostics_pub.publish(self._servo_diagnostics())
+        models = ', '.join(f'{i}: {m.name} ({f"current in {1000 * m.current_unit:g} mA units" if m.reports_current else "load, not current"})'
+                           for i, m in self.bus.models.items())
         self.get_logger().info(f'servos {models} on {s["port"]} at {s["baud_rate"]} baud, velocity mode, '
                                f'{s["rate"]:g} Hz; torque off until the first command')
+        if not self.bus.reports_current:
+            self.get_logger().warning('joint states carry no effort: a servo reports load, not motor current, so '
+                                      'contact_node cannot sense contact from current (signal: accelerometer can)')
+
+    def _servo_diagnostics(self) -> DiagnosticArray:
+        """One status per servo: its joint, model and whether effort is its motor current."""
+        msg = DiagnosticArray()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        for joint, (servo_id, model) in zip(self.settings['joint_names'], self.bus.models.items()):
+            values = [KeyValue(key='joint', value=joint), KeyValue(key='servo_id', value=str(servo_id)),
+                      KeyValue(key='model', value=model.name),
+                      KeyValue(key='reports_current', value=str(model.reports_current).lower())]
+            if model.reports_current:
+                values.append(KeyValue(key='current_unit_A', value=f'{model.current_unit:g}'))
+            msg.status.append(DiagnosticStatus(
+                level=DiagnosticStatus.OK, name=f'{self.get_name()}: servo {servo_id}', hardware_id=model.name,
+                message='effort is motor current' if model.reports_current else 'reports load, not motor current',
+                values=values))
+        return msg
 
     # -- commands -----------------------------------------------------------------------------
     def _on_joint_command(self, msg: JointState) -> None:
@@ -169,7 +195,8 @@ class DynamixelNode(Node):
         self.reading = reading
         self.periods += 1
         msg = JointState(name=self.settings['joint_names'], position=reading.position.tolist(),
-                         velocity=reading.velocity.tolist(), effort=reading.current.tolist())
+                         velocity=reading.velocity.tolist(),
+                         effort=reading.current.tolist() if self.bus.reports_current else [])
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.header.frame_id = self.settings['frame_id']
         self.state_pub.publish(msg)

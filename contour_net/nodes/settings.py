@@ -191,6 +191,9 @@ EMULATOR_NODE_SETTINGS: tuple[ParamSpec, ...] = (
               description='Present Position at joint angle 0, per servo (how the horns are mounted)'),
     ParamSpec('directions', list, 2, 2, element=int, default=[1, -1],
               description='+1 or -1 per servo: the sign from servo ticks to joint angle'),
+    ParamSpec('model', str, default='XM430-W350', choices=('XM430-W350', 'XH430-W350', 'XL430-W250'),
+              description='the servos\' model: its model number, and address 126 as Present Current in its unit '
+                          '(XM430 2.69 mA, XH430 1.34 mA) or Present Load (XL430)'),
     ParamSpec('write_log', str, default='', description='a file to log every write on the bus to (JSON lines); empty: none'),
     ParamSpec('silent_servo', int, 0, 252, low_inclusive=True, default=0,
               description='fault: this servo stops answering silent_after s after torque on; 0: none'),
