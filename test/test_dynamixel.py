@@ -351,7 +351,7 @@ def test_a_bus_that_loses_every_third_status_from_power_on_is_ridden_out_start_u
         proc = start_driver(port, domain=harness.context.get_domain_id())
         try:
             assert harness.spin_until(lambda: len(commander.states) >= 1, timeout=60), finish(proc)[1]
-            assert bus.statuses_lost[1] >= 1                         # lost in the start-up, as arranged
+            assert bus.faults.statuses_lost[1] >= 1                         # lost in the start-up, as arranged
             commander.velocity = [0.1, 0.1]
             assert harness.spin_until(lambda: bus.servos[1].torque_on and bus.servos[2].torque_on, timeout=30)
             count = len(commander.states)
@@ -365,7 +365,7 @@ def test_a_bus_that_loses_every_third_status_from_power_on_is_ridden_out_start_u
     asked_again = int(re.search(r'(\d+) statuses lost and asked again', out).group(1))
     missed = int(re.search(r'(\d+) reads missed', out).group(1))
     assert asked_again >= 1 and missed >= 10, out                    # both kinds of loss were met
-    assert bus.statuses_lost[1] >= 3 and 2 not in bus.statuses_lost
+    assert bus.faults.statuses_lost[1] >= 3 and 2 not in bus.faults.statuses_lost
     assert not bus.servos[1].torque_on and not bus.servos[2].torque_on
 
 
@@ -377,7 +377,7 @@ def test_an_overload_is_cleared_by_a_reboot_and_torque_waits_for_a_fresh_command
         assert harness.spin_until(lambda: bus.first_torque_on is not None, timeout=60), finish(proc)[1]
         # the overload latches (the servo turns its own torque off); only a REBOOT clears it, and
         # the commands that keep coming turn torque on again
-        assert harness.spin_until(lambda: 1 in bus.overloaded and not bus.servos[1].get('hardware_error_status')
+        assert harness.spin_until(lambda: 1 in bus.faults.overloaded and not bus.servos[1].get('hardware_error_status')
                                   and bus.servos[1].torque_on, timeout=30), finish(proc)[1]
         assert proc.poll() is None
         commander.velocity = None

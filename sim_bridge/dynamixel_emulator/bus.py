@@ -1,0 +1,238 @@
+"""The emulated bus: two servos on one pseudo-terminal, answering the driver and stepping the
+3D antenna world in real time (the physics tick), with faults on demand."""
+from __future__ import annotations
+
+import os
+import select
+import threading
+import time
+import tty
+
+import numpy as np
+
+from sim_bridge.dynamixel_emulator.faults import FaultInjector, Faults
+from sim_bridge.dynamixel_emulator.physics import ServoPhysics
+from sim_bridge.dynamixel_emulator.protocol import (BROADCAST_ID, CRC_ERROR, DATA_LENGTH_ERROR, INSTRUCTION_ERROR, PING,
+                                                    READ, REBOOT, SYNC_READ, SYNC_WRITE, WRITE, PacketReader, Received,
+                                                    status_packet)
+from sim_bridge.dynamixel_emulator.servo import POSITION_UNIT, VELOCITY_UNIT, EmulatedServo, WriteLog
+from sim_bridge.simulated_antenna import SimulatedAntenna
+
+TICK_S = 0.005                           # physics step: 200 Hz, four ticks per 50 Hz driver period
+MAX_BEHIND_S = 0.1                       # further behind real time than this, the physics skips ahead
+
+
+class EmulatedAntennaBus:
+    """Two servos on one pseudo-terminal, driving one simulated 3D antenna in real time."""
+
+    def __init__(self, antenna: SimulatedAntenna, servos: list, physics: ServoPhysics | None = None,
+                 faults: Faults | None = None, log: WriteLog | None = None, seed: int = 0):
+        if len(servos) != 2:
+            raise ValueError(f'the antenna has two joints: need 2 servos, got {len(servos)}')
+        if antenna.dt != TICK_S:
+            raise ValueError(f'the antenna world must step at the physics tick {TICK_S} s, not {antenna.dt}')
+        self.antenna = antenna
+        self.servos = {servo.id: servo for servo in servos}
+        self.order = [servo.id for servo in servos]          # joint order: alpha, beta
+        self.physics = physics or ServoPhysics()
+        self.faults = FaultInjector(faults or Faults())
+        self.log = log or WriteLog(None)
+        self.rng = np.random.default_rng(seed)
+        self.velocity = np.zeros(2)                          # actual joint velocities [rad/s]
+        self.current = np.zeros(2)                           # motor currents [A]
+        self.contact = False                                 # the world's contact at the latest tick
+        self.contact_ticks = 0
+        self.ticks = 0
+        self.first_torque_on = None
+        self.reader = PacketReader()
+        self.master = self.slave = self.slave_path = None
+        self.link = None
+        self.attached = False                                # a driver has the port open and has spoken
+        self._stop = threading.Event()
+        self._thread = None
+        self._lock = threading.Lock()
+        self._sync_present()
+
+    # --- the pseudo-terminal -------------------------------------------------------------------
+    def open(self, link: str | None = None) -> str:
+        """Open the pty (raw, no echo); return the port path, also made available at ``link``."""
+        self.master, self.slave = os.openpty()
+        tty.setraw(self.slave)                          # raw: no echo, no line editing, 8 bits through
+        path = self.slave_path = os.ttyname(self.slave)
+        if link:
+            tmp = f'{link}.tmp{os.getpid()}'
+            os.symlink(path, tmp)
+            os.replace(tmp, link)                              # appears whole, like socat's link
+            self.link = link
+        return link or path
+
+    def start(self) -> None:
+        self._thread = threading.Thread(target=self.serve, name='dynamixel-bus', daemon=True)
+        self._thread.start()
+
+    def stop(self, linger_s: float = 0.0) -> None:
+        """Stop serving; first, for up to ``linger_s``, serve on until the driver has closed the
+        port, as servos stay powered while their driver shuts down (its torque-off must land)."""
+        deadline = time.monotonic() + linger_s
+        while self.attached and time.monotonic() < deadline and self._thread and self._thread.is_alive():
+            time.sleep(0.01)
+        self._stop.set()
+        if self._thread:
+            self._thread.join(timeout=5)
+        if self.link and os.path.islink(self.link):
+            os.unlink(self.link)
+        for fd in (self.master, self.slave):
+            if fd is not None:
+                os.close(fd)
+        self.master = self.slave = None
+        self.slave_path = None
+        self.log.close()
+
+    def serve(self) -> None:
+        """Answer packets as they come and step the physics every TICK_S of wall time."""
+        next_tick = time.monotonic() + TICK_S
+        while not self._stop.is_set():
+            timeout = max(0.0, next_tick - time.monotonic())
+            ready, _, _ = select.select([self.master], [], [], timeout)
+            if ready:
+                try:
+                    data = os.read(self.master, 4096)
+                except OSError:                 # EIO: no process has the port open
+                    data = b''
+                    self.attached = False
+                    time.sleep(timeout)
+                if data and not self.attached:
+                    self.attached = True
+                    if self.slave is not None:  # from now on the driver's close is seen (EIO)
+                        os.close(self.slave)
+                        self.slave = None
+                for received in self.reader.feed(data):
+                    for reply in self.handle(received):
+                        os.write(self.master, reply)
+            now = time.monotonic()
+            if now >= next_tick:          # one tick, then the port again: a packet waits one tick at most
+                self.tick()
+                next_tick += TICK_S
+                if now - next_tick > MAX_BEHIND_S:
+                    next_tick = now + TICK_S                     # starved of CPU: skip ahead, stay real time
+
+    # --- the protocol --------------------------------------------------------------------------
+    def handle(self, received: Received) -> list:
+        """The status packets to send back for one received packet."""
+        with self._lock:
+            replies = self._handle(received)
+            return [reply for reply in replies if not self.faults.loses(reply[4])]
+
+    def _answering(self, servo_id: int) -> EmulatedServo | None:
+        servo = self.servos.get(servo_id)
+        return servo if servo is not None and not servo.silent else None
+
+    def _handle(self, r: Received) -> list:
+        if r.servo_id == BROADCAST_ID:
+            if not r.crc_ok:
+                return []
+            if r.instruction == SYNC_WRITE:
+                self._sync_write(r.params)
+                return []
+            if r.instruction == SYNC_READ:
+                return self._sync_read(r.params)
+            if r.instruction == PING:
+                return [status_packet(s.id, s.alert(), s.table[0:2] + s.table[6:7])
+                        for s in self.servos.values() if not s.silent]
+            return []
+        servo = self._answering(r.servo_id)
+        if servo is None:
+            return []
+        if not r.crc_ok:
+            return [status_packet(servo.id, CRC_ERROR | servo.alert())]
+        if r.instruction == PING:
+            return [status_packet(servo.id, servo.alert(), servo.table[0:2] + servo.table[6:7])]
+        if r.instruction == READ:
+            if len(r.params) != 4:
+                return [status_packet(servo.id, DATA_LENGTH_ERROR | servo.alert())]
+            address, length = int.from_bytes(r.params[0:2], 'little'), int.from_bytes(r.params[2:4], 'little')
+            error, data = servo.read(address, length)
+            return [status_packet(servo.id, error | servo.alert(), data)]
+        if r.instruction == WRITE:
+            if len(r.params) < 3:
+                return [status_packet(servo.id, DATA_LENGTH_ERROR | servo.alert())]
+            address, data = int.from_bytes(r.params[0:2], 'little'), r.params[2:]
+            error = servo.write(address, data)
+            self.log.add(servo.id, address, data, error, 'write')
+            self._on_write(servo)
+            return [status_packet(servo.id, error | servo.alert())]
+        if r.instruction == REBOOT:
+            servo.set('hardware_error_status', 0)
+            servo.set('torque_enable', 0)
+            return [status_packet(servo.id, 0)]
+        return [status_packet(servo.id, INSTRUCTION_ERROR | servo.alert())]
+
+    def _sync_write(self, params: bytes) -> None:
+        if len(params) < 4:
+            return
+        address, length = int.from_bytes(params[0:2], 'little'), int.from_bytes(params[2:4], 'little')
+        chunk = 1 + length
+        for start in range(4, len(params) - chunk + 1, chunk):
+            servo = self._answering(params[start])
+            if servo is not None:                      # a sync write has no status: refusals are only logged
+                data = params[start + 1:start + chunk]
+                error = servo.write(address, data)
+                self.log.add(servo.id, address, data, error, 'sync_write')
+                self._on_write(servo)
+
+    def _sync_read(self, params: bytes) -> list:
+        if len(params) < 5:
+            return []
+        address, length = int.from_bytes(params[0:2], 'little'), int.from_bytes(params[2:4], 'little')
+        replies = []
+        for servo_id in params[4:]:                    # each answers in the order asked, after the one before
+            servo = self._answering(servo_id)
+            if servo is None:
+                break                                  # the next waits for a status that never comes
+            error, data = servo.read(address, length)
+            replies.append(status_packet(servo.id, error | servo.alert(), data))
+        return replies
+
+    def _on_write(self, servo: EmulatedServo) -> None:
+        if servo.torque_on and self.first_torque_on is None:
+            self.first_torque_on = time.monotonic()
+
+    # --- the physics ---------------------------------------------------------------------------
+    def goal_velocity(self) -> np.ndarray:
+        """The joint velocities the servos are asked for [rad/s]: 0 where torque is off or not in velocity mode."""
+        goal = np.zeros(2)
+        for j, servo_id in enumerate(self.order):
+            servo = self.servos[servo_id]
+            if servo.torque_on and servo.get('operating_mode') == 1:
+                goal[j] = servo.direction * servo.get('goal_velocity') * VELOCITY_UNIT
+        return goal
+
+    def tick(self) -> None:
+        """One physics step of TICK_S."""
+        with self._lock:
+            if self.first_torque_on is not None:
+                self.faults.apply(self.servos, time.monotonic() - self.first_torque_on)
+            goal = self.goal_velocity()
+            wanted = self.physics.lagged(self.velocity, goal, TICK_S)
+            before = self.antenna.frame.joints.copy()
+            frame = self.antenna.step(wanted)
+            self.contact = frame.contact
+            self.contact_ticks += int(frame.contact)
+            moved = (frame.joints - before) / TICK_S                  # clamped at the world's joint limits too
+            acceleration = (moved - self.velocity) / TICK_S
+            self.velocity = moved
+            blocked = frame.contact or np.any(np.abs(moved - wanted) > 1e-9)
+            torque = np.array([self.servos[i].torque_on for i in self.order])
+            self.current = self.physics.current(goal, moved, acceleration, blocked, torque, self.rng)
+            self.ticks += 1
+            self._sync_present()
+
+    def _sync_present(self) -> None:
+        joints = self.antenna.frame.joints
+        for j, servo_id in enumerate(self.order):
+            servo = self.servos[servo_id]
+            servo.set('present_position', servo.zero + servo.direction * int(round(joints[j] / POSITION_UNIT)))
+            servo.set('present_velocity', servo.direction * int(round(self.velocity[j] / VELOCITY_UNIT)))
+            servo.set('present_current', servo.direction * servo.present_126(self.current[j]))
+            servo.set('moving', int(abs(self.velocity[j]) > VELOCITY_UNIT))
+            servo.set('realtime_tick', int(self.ticks * TICK_S * 1000) % 32768)
