@@ -39,7 +39,8 @@ from std_msgs.msg import String  # noqa: E402
 
 from contour_net.bag.info import bag_info  # noqa: E402
 from contour_net.bag.msgdefs import message_definition  # noqa: E402
-from contour_net.bag.storage import BagWriter, TopicInfo  # noqa: E402
+from contour_net.bag.format import TopicInfo  # noqa: E402
+from contour_net.bag.writer import BagWriter  # noqa: E402
 from contour_net.nodes.node_shell import OBSERVER_QOS  # noqa: E402
 from contour_net.nodes.testing import RosHarness  # noqa: E402
 
@@ -173,7 +174,7 @@ def publish_lateness(workdir, domain, count=5000, period_ns=1_000_000, rounds=3)
     import rclpy
     from rclpy.context import Context
     from contour_net.bag.play import _ReadAhead, _publish_on_time
-    from contour_net.bag.storage import iter_log_time_order
+    from contour_net.bag.reader import iter_log_time_order
     path = os.path.join(workdir, 'readahead')
     with BagWriter(path, definitions=message_definition, chunk_size=64 * 1024) as writer:
         writer.add_topic(TopicInfo('/timed', 'std_msgs/msg/String', '- history: 1\n  depth: 10\n  reliability: 1\n  durability: 2\n'))

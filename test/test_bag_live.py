@@ -23,7 +23,9 @@ from std_msgs.msg import Bool, String  # noqa: E402
 
 from contour_net.bag.msgdefs import message_definition  # noqa: E402
 from contour_net.bag.play import play  # noqa: E402
-from contour_net.bag.storage import BagError, BagWriter, TopicInfo, read_bag  # noqa: E402
+from contour_net.bag.format import BagError, TopicInfo  # noqa: E402
+from contour_net.bag.reader import read_bag  # noqa: E402
+from contour_net.bag.writer import BagWriter  # noqa: E402
 from contour_net.nodes.cpg_node import CpgNode  # noqa: E402
 from contour_net.nodes.node_shell import CONTROL_QOS, OBSERVER_QOS  # noqa: E402
 from sim_bridge.sim_node import SimNode  # noqa: E402

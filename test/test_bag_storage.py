@@ -20,7 +20,10 @@ from std_msgs.msg import Bool  # noqa: E402
 
 from contour_net.bag.info import bag_info  # noqa: E402
 from contour_net.bag.msgdefs import UnknownMessageType, message_definition  # noqa: E402
-from contour_net.bag.storage import BagError, BagWriter, TopicInfo, read_bag, recover  # noqa: E402
+from contour_net.bag.format import BagError, TopicInfo  # noqa: E402
+from contour_net.bag.reader import read_bag  # noqa: E402
+from contour_net.bag.recovery import recover  # noqa: E402
+from contour_net.bag.writer import BagWriter  # noqa: E402
 
 QOS = '- history: 1\n  depth: 50\n  reliability: 1\n  durability: 2\n'
 
@@ -188,7 +191,7 @@ def test_playback_order_is_log_time_across_files_and_chunks(tmp_path):
     """Messages written out of log-time order (two topics with their own delays, as a recorder
     sees them), in small chunks and split over files: the player's reader gives them back sorted
     by log time, each exactly once; topics and start time come from the summaries."""
-    from contour_net.bag.storage import bag_contents, iter_log_time_order
+    from contour_net.bag.reader import bag_contents, iter_log_time_order
     rng = np.random.default_rng(7)
     written = []
     with BagWriter(tmp_path / 'shuffled', definitions=message_definition, chunk_size=4096,
@@ -221,7 +224,7 @@ def test_playback_order_is_log_time_across_files_and_chunks(tmp_path):
 def test_playback_reads_a_long_bag_a_chunk_at_a_time(tmp_path):
     """Peak memory while reading a 100 000-message bag for playback, against holding it in a list."""
     import tracemalloc
-    from contour_net.bag.storage import iter_log_time_order
+    from contour_net.bag.reader import iter_log_time_order
     with BagWriter(tmp_path / 'long', definitions=message_definition) as writer:
         writer.add_topic(TopicInfo('/antenna/contact', 'std_msgs/msg/Bool', QOS))
         for i in range(100_000):
@@ -240,7 +243,7 @@ def test_playback_reads_a_long_bag_a_chunk_at_a_time(tmp_path):
 
 
 def test_playing_an_unfinished_file_names_it_and_recover(tmp_path):
-    from contour_net.bag.storage import bag_contents
+    from contour_net.bag.reader import bag_contents
     write_bag(tmp_path / 'whole', count=500)
     source = next((tmp_path / 'whole').glob('*.mcap'))
     cut = tmp_path / 'cut.mcap'
@@ -254,7 +257,7 @@ def test_an_unchunked_file_without_statistics_plays_in_log_time_order(tmp_path):
     reading the file once, and the messages still come in log-time order."""
     from mcap.writer import Writer
 
-    from contour_net.bag.storage import bag_contents, iter_log_time_order
+    from contour_net.bag.reader import bag_contents, iter_log_time_order
     times = [5, 3, 9, 1, 7]
     with open(tmp_path / 'plain.mcap', 'wb') as stream:
         writer = Writer(stream, use_chunking=False, use_statistics=False)
@@ -272,7 +275,7 @@ def test_an_unchunked_file_without_statistics_plays_in_log_time_order(tmp_path):
 
 def test_a_damaged_chunk_in_a_finished_file_stops_playback_naming_the_file(tmp_path):
     """The summary is intact, a chunk is not: its CRC catches it (no garbage messages played)."""
-    from contour_net.bag.storage import iter_log_time_order
+    from contour_net.bag.reader import iter_log_time_order
     with BagWriter(tmp_path / 'hurt', definitions=message_definition, chunk_size=4096) as writer:
         writer.add_topic(TopicInfo('/antenna/contact', 'std_msgs/msg/Bool', QOS))
         for i in range(5000):

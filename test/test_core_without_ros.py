@@ -20,7 +20,7 @@ import contour_net, contour_net.model.hopf, contour_net.model.controller, contou
 import contour_net.experiments.tracing, contour_net.experiments.robustness, contour_net.cli.main
 import sim_bridge.planar_world, sim_bridge.shapes2d
 import contour_net.recognition.live, contour_net.nodes.settings, sim_bridge.simulated_antenna
-import contour_net.bag.storage, contour_net.bag.msgdefs, contour_net.bag.info, contour_net.system.supervisor
+import contour_net.bag.format, contour_net.bag.reader, contour_net.bag.writer, contour_net.bag.recovery, contour_net.bag.msgdefs, contour_net.bag.info, contour_net.system.supervisor
 from contour_net.model.params import default_params
 from contour_net.experiments.tracing import trace_planar_shape
 summary, _, _ = trace_planar_shape('circle', default_params(2), seed=1, steps=800)

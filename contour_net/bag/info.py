@@ -6,7 +6,9 @@ from pathlib import Path
 
 import yaml
 
-from contour_net.bag.storage import RECORDING_KEY, BagError, ReadReport, bag_files, read_file, recover
+from contour_net.bag.format import RECORDING_KEY, BagError, bag_files
+from contour_net.bag.reader import ReadReport, read_file
+from contour_net.bag.recovery import recover
 
 
 def bag_info(path) -> dict:

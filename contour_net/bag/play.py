@@ -17,7 +17,8 @@ from pathlib import Path
 from contour_net.stop_signals import signals_set
 from contour_net.bag.msgdefs import UnknownMessageType, message_class
 from contour_net.bag.qos import parse_profiles, playback_qos
-from contour_net.bag.storage import BagError, bag_contents, iter_log_time_order
+from contour_net.bag.format import BagError
+from contour_net.bag.reader import bag_contents, iter_log_time_order
 
 
 # A sleeping process wakes up to about a millisecond late on a busy machine, so the player

@@ -29,7 +29,8 @@ import time
 from contour_net.stop_signals import signals_set
 from contour_net.bag.msgdefs import UnknownMessageType, message_class, message_definition
 from contour_net.bag.qos import parse_profiles, profiles_to_yaml, recording_qos
-from contour_net.bag.storage import BagError, BagWriter, TopicInfo
+from contour_net.bag.format import BagError, TopicInfo
+from contour_net.bag.writer import BagWriter
 
 ALWAYS_EXCLUDED = ('/rosout', '/parameter_events')
 DRAIN_S = 3.0       # at most this long to write what had arrived (a supervisor waits 5 s, then SIGTERM)

@@ -65,7 +65,7 @@ def read_run(bag) -> dict:
     from rclpy.serialization import deserialize_message
 
     from contour_net.bag.msgdefs import message_class
-    from contour_net.bag.storage import read_bag
+    from contour_net.bag.reader import read_bag
     from contour_net.nodes.node_shell import stamp_to_ns
 
     topics = {'/antenna/joint_states', '/antenna/contact', '/antenna/contact_point', '/antenna/contact_distance'}

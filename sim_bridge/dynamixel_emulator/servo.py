@@ -6,7 +6,7 @@ import json
 import math
 import time
 
-from sim_bridge.dynamixel_emulator.protocol import ACCESS_ERROR, ALERT, DATA_LIMIT_ERROR, DATA_RANGE_ERROR
+from sim_bridge.dynamixel_emulator.protocol import ACCESS_ERROR, ALERT, DATA_LIMIT_ERROR, DATA_RANGE_ERROR, RESULT_FAIL
 
 # Hardware Error Status bits (address 70)
 OVERLOAD_ERROR = 0x20
