@@ -110,3 +110,22 @@ def test_evaluate_quick_on_a_dask_cluster_gives_the_local_accuracies(tmp_path):
         for key in ('accuracy_mean', 'accuracy_min', 'accuracy_max', 'accuracy_median'):
             assert on_cluster[name][key] == here[name][key], (name, key)
     assert np.isfinite(here['svm']['accuracy_mean']) and here['svm']['accuracy_mean'] > 0.4
+
+
+def test_the_engine_runs_where_the_enclosing_compute_on_says_unless_told_otherwise():
+    """run_batch's default defers to compute_on (2 processes: the batch in 2 chunks, their progress
+    reported apart), an explicit workers=1 runs it in one; the traces are the same either way."""
+    from contour_net.experiments.tracing import planar_world_for, run_batch
+    from contour_net.model.params import default_params
+    from sim_bridge.planar_world import random_planar_start
+    rng = np.random.default_rng(3)
+    starts = [random_planar_start('circle', rng) for _ in range(4)]
+    reports = {}
+    with compute_on(workers=2):
+        for workers in (None, 1):
+            reports[workers] = []
+            run, _ = run_batch(planar_world_for, starts, default_params(2), 200, workers=workers,
+                               progress=reports[workers].append)
+            reports[workers, 'contacts'] = run.contact.sum(axis=0).tolist()
+    assert sorted(reports[None]) == [2, 2] and reports[1] == [4]
+    assert reports[None, 'contacts'] == reports[1, 'contacts']

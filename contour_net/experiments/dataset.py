@@ -13,14 +13,13 @@ contour_net.recognition.scans (numpy only), so recognising a scan never loads th
 """
 from __future__ import annotations
 
-import contextlib
 import functools
 
 import numpy as np
 
 from sim_bridge.planar_world import random_planar_start
 
-from contour_net.experiments.parallel import capacity, compute_on, run_tasks
+from contour_net.experiments.parallel import capacity, on_workers, run_tasks
 from contour_net.model.params import ContourNetParams
 from contour_net.recognition.scans import COMPONENT_NAMES, SCAN_CONTACTS, Dataset
 from contour_net.model.shapes import RECOGNITION_SHAPES, WORLD_SHAPES, check_dims
@@ -140,8 +139,7 @@ def generate_dataset(dims: int, per_shape: int, params: ContourNetParams, contac
         raise ValueError(f'per_shape and contacts must be >= 1, got {per_shape}, {contacts}')
     classes = scan_shapes(dims, shapes)
     total = per_shape * len(classes)
-    place = compute_on(workers) if workers is not None else contextlib.nullcontext()
-    with place:
+    with on_workers(workers):
         size = chunk_size(dims, total)
         chunks = [range(lo, min(lo + size, total)) for lo in range(0, total, size)]
         parts = run_tasks(trace_chunk, [(dims, per_shape, seed, rows, params, contacts, normal_from_contacts,

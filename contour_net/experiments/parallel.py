@@ -48,6 +48,12 @@ def compute_on(workers: int = 1, scheduler: str | None = None):
         client.close()
 
 
+def on_workers(workers: int | None):
+    """``compute_on(workers)`` where a number is given, else wherever the enclosing ``compute_on``
+    says (one process outside any): how the engine's ``workers=None`` defaults defer to the caller."""
+    return compute_on(workers) if workers is not None else contextlib.nullcontext()
+
+
 def capacity() -> int:
     """How many tasks run at once where ``run_tasks`` runs now (local processes, or the
     cluster's worker threads when ``compute_on`` connected): for sizing the tasks."""

@@ -44,7 +44,7 @@ def planar_star(seeds, recover: bool, progress=None) -> dict:
     from sim_bridge.planar_world import random_planar_start
     params = dataclasses.replace(default_params(2), search_recovery=recover)
     starts = [random_planar_start('star', np.random.default_rng(seed)) for seed in seeds]
-    run, _ = run_batch(planar_world_for, starts, params, STEPS[2], workers=None, progress=progress)
+    run, _ = run_batch(planar_world_for, starts, params, STEPS[2], progress=progress)
     nth, covered = [], []
     for start, (steps, points, _, _) in zip(starts, run.events.per_antenna(len(starts))):
         nth.append(int(steps[CONTACTS - 1]) if len(steps) >= CONTACTS else None)
@@ -62,7 +62,7 @@ def antenna_objects(trials: int, seed: int, recover: bool, progress=None) -> dic
     params = dataclasses.replace(default_params(3), search_recovery=recover)
     shapes = WORLD_SHAPES[3]
     scenes = [random_scene(shape, np.random.default_rng([seed, t])) for shape in shapes for t in range(trials)]
-    run, _ = run_batch(antenna_world_for, scenes, params, STEPS[3], workers=None, progress=progress,
+    run, _ = run_batch(antenna_world_for, scenes, params, STEPS[3], progress=progress,
                        enough_events=CONTACTS)
     steps = _event_steps(run, len(scenes))
     result = {}

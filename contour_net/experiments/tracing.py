@@ -7,7 +7,6 @@ the robustness sweep (figure 3B) and the datasets.
 """
 from __future__ import annotations
 
-import contextlib
 import time
 from dataclasses import dataclass, field
 
@@ -372,21 +371,20 @@ def _merge(parts, offsets) -> tuple[ClosedLoopRun, np.ndarray]:
     return merged, np.concatenate([forwards for _, forwards in parts])
 
 
-def run_batch(make_world, starts, params: ContourNetParams, steps: int, *, workers: int | None = 1,
+def run_batch(make_world, starts, params: ContourNetParams, steps: int, *, workers: int | None = None,
               record_path: bool = False, chunk_size: int | None = None, progress=None,
               enough_events: int | None = None):
     """Trace every start for ``steps`` steps, in chunks run as tasks (contour_net.experiments.parallel)
-    on ``workers`` local processes (None: wherever ``compute_on`` says).
+    on ``workers`` local processes (None, the default: wherever an enclosing ``compute_on`` says).
 
     Antennas are independent, so splitting the batch changes nothing but the speed: the
     result equals one batch of all starts. ``chunk_size`` splits the work finer than one
     chunk per worker, so ``progress(n_antennas_done)`` can report as chunks finish.
     Returns (run, phase_forwards per antenna).
     """
-    from contour_net.experiments.parallel import capacity, compute_on, run_tasks
+    from contour_net.experiments.parallel import capacity, on_workers, run_tasks
     starts = list(starts)
-    place = compute_on(workers) if workers is not None else contextlib.nullcontext()
-    with place:
+    with on_workers(workers):
         chunk_size = chunk_size or -(-len(starts) // min(capacity(), len(starts)))
         bounds = list(range(0, len(starts), chunk_size)) + [len(starts)]
         chunks = list(zip(bounds[:-1], bounds[1:]))
