@@ -37,8 +37,8 @@ ROBOT_PATH = ('contour_net.model', 'contour_net.recognition', 'contour_net.hardw
 TEST_EQUIPMENT = ('sim_bridge.dynamixel_emulator', 'sim_bridge.emulator_node')
 DRIVER = ('contour_net.hardware', 'contour_net.nodes.dynamixel_node', 'dynamixel_sdk', 'serial')
 SIMULATOR = ('pybullet', 'sim_bridge')
-ROS = ('rclpy', 'std_msgs', 'sensor_msgs', 'geometry_msgs', 'std_srvs', 'rosgraph_msgs', 'rcl_interfaces',
-       'builtin_interfaces', 'rosidl_runtime_py')
+ROS = ('rclpy', 'std_msgs', 'sensor_msgs', 'geometry_msgs', 'diagnostic_msgs', 'visualization_msgs', 'std_srvs',
+       'rosgraph_msgs', 'rcl_interfaces', 'builtin_interfaces', 'rosidl_runtime_py')
 
 
 def module_name(path: Path) -> str:
