@@ -233,3 +233,28 @@ def test_a_node_whose_teardown_hangs_exits_1_with_its_stacks_within_the_deadline
     assert proc.returncode == 1
     assert 'Timeout (0:00:01)!' in stderr and 'in destroy_node' in stderr        # faulthandler's stack dump
     assert time.monotonic() - t0 < 30
+
+
+ENDS_AT_ONCE_IN_PROCESS = '''
+import sys, time
+from rclpy.node import Node
+from contour_net.nodes import node_shell
+node_shell.STOP_DEADLINE_S = 1.0
+
+class EndsAtOnce(Node):
+    NODE_NAME = 'ends_at_once'
+    def __init__(self):
+        super().__init__(self.NODE_NAME)
+        self.exit_code = 0                  # ends itself: run() cleans up and returns
+
+code = node_shell.run(EndsAtOnce)
+time.sleep(2.5)                             # past the deadline: a caller in-process goes on
+print('alive', code, flush=True)
+'''
+
+
+def test_a_clean_stop_cancels_the_deadline_so_an_in_process_caller_goes_on():
+    env = {**os.environ, 'ROS_DOMAIN_ID': str(unique_domain_id())}
+    proc = subprocess.run([sys.executable, '-c', ENDS_AT_ONCE_IN_PROCESS], cwd=ROOT, env=env, text=True,
+                          capture_output=True, timeout=60)
+    assert proc.returncode == 0 and proc.stdout.strip() == 'alive 0', proc.stdout + proc.stderr

@@ -274,10 +274,10 @@ def waiting_for(node, waits) -> list:
 EXECUTOR_VARIABLE = 'CONTOUR_NET_EXECUTOR'
 # How often a spinning node process looks at its stop flag, at the longest.
 STOP_POLL_S = 0.1
-# From the end of spinning, the longest a node process may take to clean up and exit (flushing
-# its publishers takes up to FLUSH_S). Past it the process prints every thread's stack and exits 1:
-# a DDS teardown that never returns (seen once in a shared-domain test, after the node's last
-# line) is reported, not left hanging.
+# From the end of spinning, the longest a node may take to clean up (destroy_node, which flushes its
+# publishers for up to FLUSH_S, and rclpy's shutdown). Past it the process prints every thread's
+# stack and exits 1: a DDS teardown that never returns (seen once in a shared-domain test, after
+# the node's last line) is reported, not left hanging. A cleanup that ends cancels it.
 STOP_DEADLINE_S = 15.0
 
 
@@ -377,4 +377,5 @@ def run(node_class, args=None, executor_class=None) -> int:
                     timing.write()
         finally:
             rclpy.try_shutdown()
+            faulthandler.cancel_dump_traceback_later()     # cleaned up: a caller in-process goes on
     return getattr(node, 'exit_code', None) or 0
