@@ -96,26 +96,40 @@ def random_scene(shape: str, rng: np.random.Generator, antenna: AntennaModel = N
     being aimed (sim_node: the CPG node is not told the scene).
     """
     antenna = antenna or AntennaModel()
-    fixed_scale = scale
     for _draw in range(SCENE_DRAWS):
-        scale = float(rng.uniform(1.0, 1.5)) if fixed_scale is None else float(fixed_scale)
-        rotation = random_rotation(rng)
-        position = np.array([rng.uniform(20, 30), rng.uniform(-5, 5), rng.uniform(-5, 5)])
-        spec = dict(shape=shape, scale=scale, rotation=tuple(map(tuple, rotation)), position=tuple(position))
-        unplaced = Scene3D(joints=(0.0, 0.0), aim=(0.0, 0.0), **spec)
-        vertices, triangles = unplaced.mesh()
-        objects = placed_objects([unplaced])
-        a, b, c = (vertices[triangles[:, k]] for k in range(3))
-        outward = np.cross(b - a, c - a)
-        outward /= np.linalg.norm(outward, axis=1, keepdims=True)
-        inside = (a + b + c) / 3 - INSIDE_DEPTH * outward
-        for _attempt in range(START_ATTEMPTS):
-            target = joints_towards(inside[rng.integers(len(inside))])
-            side = rng.uniform(0, 2 * np.pi) if bearing is None else float(bearing)
-            joints = antenna.clamp(target + rng.uniform(*START_GAP) * np.array([np.cos(side), np.sin(side)]))
-            if not _shaft_blocked(objects, antenna, joints):
-                return Scene3D(joints=tuple(joints), aim=tuple(target), **spec)
+        spec = random_object(shape, rng, scale)
+        start = aimed_start(spec, rng, antenna, bearing)
+        if start is not None:
+            return Scene3D(joints=start[0], aim=start[1], **spec)
     raise RuntimeError(f'no clear start found for {shape} in {SCENE_DRAWS} placements (bearing {bearing})')
+
+
+def random_object(shape: str, rng: np.random.Generator, scale=None) -> dict:
+    """Section 3.3's placement of one object (scale, rotation, position in the head frame), as
+    Scene3D's fields."""
+    scale = float(rng.uniform(1.0, 1.5)) if scale is None else float(scale)
+    rotation = random_rotation(rng)
+    position = np.array([rng.uniform(20, 30), rng.uniform(-5, 5), rng.uniform(-5, 5)])
+    return dict(shape=shape, scale=scale, rotation=tuple(map(tuple, rotation)), position=tuple(position))
+
+
+def aimed_start(spec: dict, rng: np.random.Generator, antenna: AntennaModel, bearing=None):
+    """(joints, aim) of a start beside a random point inside the object ``spec`` (given from the
+    antenna's base) whose shaft is clear of it (``random_scene``), or None if none was found."""
+    unplaced = Scene3D(joints=(0.0, 0.0), aim=(0.0, 0.0), **spec)
+    vertices, triangles = unplaced.mesh()
+    objects = placed_objects([unplaced])
+    a, b, c = (vertices[triangles[:, k]] for k in range(3))
+    outward = np.cross(b - a, c - a)
+    outward /= np.linalg.norm(outward, axis=1, keepdims=True)
+    inside = (a + b + c) / 3 - INSIDE_DEPTH * outward
+    for _attempt in range(START_ATTEMPTS):
+        target = antenna.pointing_at(inside[rng.integers(len(inside))])
+        side = rng.uniform(0, 2 * np.pi) if bearing is None else float(bearing)
+        joints = antenna.clamp(target + rng.uniform(*START_GAP) * np.array([np.cos(side), np.sin(side)]))
+        if not _shaft_blocked(objects, antenna, joints):
+            return tuple(joints), tuple(target)
+    return None
 
 
 START_GAP = (0.03, 0.12)

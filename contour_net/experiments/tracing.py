@@ -115,13 +115,15 @@ def run_closed_loop(controller: ContourNetController, world, steps: int, *,
     finished = np.zeros(n, dtype=bool)      # global: done, out of the run
     event_count = np.zeros(n, dtype=np.int64)
     watching = done is not None or enough_events is not None
+    needs_pose = getattr(controller, 'needs_pose', False)   # a pair's coupling works on joints and contact points
     held = finished[live]                   # the rows done but not yet dropped (each step's ``leaving``)
     any_held = 0                            # count_nonzero(held): cheaper than .any() on small arrays
     t0 = time.perf_counter()
     for k in range(steps):
         if any_held:
             contact = contact & ~held       # a held antenna senses nothing new
-        out = working.step(contact, normal)
+        out = working.step(contact, normal, joints=state_all[live], points=point) if needs_pose else \
+            working.step(contact, normal)
         if (record_events or enough_events is not None) and np.count_nonzero(out.event):
             fresh = out.event & ~held
             event_count[live] += fresh

@@ -45,11 +45,16 @@ def direction_jacobian(alpha, beta) -> np.ndarray:
 
 @dataclass
 class AntennaModel:
-    """Head pose, antenna length and joint limits (shared by all antennas of a batch)."""
+    """Head pose, antenna length and joint limits (shared by all antennas of a batch).
+
+    ``mirror``: joint 1 turns the other way (u(-alpha, beta)): the right antenna of a pair, a
+    mirror image of the left, so one controller and one model serve both (contour_net.model.pair).
+    """
 
     length: float = DEFAULT_LENGTH
     head_rotation: np.ndarray = None       # (3, 3) head frame in world; identity by default
     joint_limit: float = DEFAULT_JOINT_LIMIT  # |alpha|, |beta| <= joint_limit
+    mirror: bool = False
 
     def __post_init__(self):
         if not (np.isfinite(self.length) and self.length > 0):
@@ -58,17 +63,33 @@ class AntennaModel:
             raise ValueError(f'joint_limit must be in (0, pi/2], got {self.joint_limit!r}')
         self.head_rotation = np.eye(3) if self.head_rotation is None else np.asarray(self.head_rotation, float)
 
+    @property
+    def _alpha_sign(self) -> float:
+        return -1.0 if self.mirror else 1.0
+
     def direction(self, joints: np.ndarray) -> np.ndarray:
         """(N, 3) world-frame unit vectors along the antennas for joints (N, 2)."""
-        return antenna_direction(joints[..., 0], joints[..., 1]) @ self.head_rotation.T
+        return antenna_direction(self._alpha_sign * joints[..., 0], joints[..., 1]) @ self.head_rotation.T
 
     def tip(self, head: np.ndarray, joints: np.ndarray) -> np.ndarray:
         return head + self.length * self.direction(joints)
 
     def tip_jacobian(self, joints: np.ndarray) -> np.ndarray:
         """(N, 3, 2) d tip / d (alpha, beta) in the world frame."""
-        return self.length * np.einsum('ij,njk->nik', self.head_rotation,
-                                       direction_jacobian(joints[..., 0], joints[..., 1]))
+        sign = self._alpha_sign
+        jacobian = direction_jacobian(sign * joints[..., 0], joints[..., 1])
+        if self.mirror:
+            jacobian = jacobian * np.array([sign, 1.0])
+        return self.length * np.einsum('ij,njk->nik', self.head_rotation, jacobian)
+
+    def pointing_at(self, points: np.ndarray) -> np.ndarray:
+        """Joint angles (N, 2) that point the antenna at ``points`` (N, 3), given from its base
+        in the world frame (the inverse of ``direction``, within the joint angles' range)."""
+        points = np.asarray(points, float)
+        if self.mirror or not np.array_equal(self.head_rotation, np.eye(3)):
+            points = points @ self.head_rotation                 # into the head frame: R^T p
+        x, y, z = points[..., 0], points[..., 1], points[..., 2]
+        return np.stack([self._alpha_sign * np.arctan2(y, x), np.arctan2(z, np.hypot(x, y))], axis=-1)
 
     def normal_in_joint_space(self, joints: np.ndarray, normal: np.ndarray) -> np.ndarray:
         """Joint velocity directions (N, 2) that move the antenna along the world normals

@@ -15,7 +15,7 @@ from sklearn.base import BaseEstimator, TransformerMixin
 from sklearn.exceptions import NotFittedError
 from sklearn.utils.validation import check_is_fitted
 
-from contour_net.recognition.scans import SCAN_CONTACTS
+from contour_net.recognition.scans import SCAN_CONTACTS, Dataset
 
 
 class ContactScaler:
@@ -230,9 +230,70 @@ class InvariantFeatures(TransformerMixin, BaseEstimator):
         return features
 
 
+class PairFeatures(TransformerMixin, BaseEstimator):
+    """Early fusion: the invariant descriptors of each antenna's contacts in a pair scan, side by
+    side ([first antenna | other]), rescaled to [-1, 1] with training ranges."""
+
+    kind = 'pair'
+
+    def __init__(self, quantiles: int = 9):
+        self.quantiles = quantiles
+
+    def _describe(self, dataset) -> np.ndarray:
+        return np.hstack([contact_descriptors(part, self.quantiles) for part in split_pair_scans(dataset)])
+
+    def fit(self, dataset, y=None) -> 'PairFeatures':
+        values = self._describe(dataset)
+        self.low_, self.high_ = values.min(axis=0), values.max(axis=0)
+        return self
+
+    def transform(self, dataset) -> np.ndarray:
+        check_is_fitted(self, 'low_')
+        values = self._describe(dataset)
+        span = np.where(self.high_ > self.low_, self.high_ - self.low_, 1.0)
+        return 2.0 * (values - self.low_) / span - 1.0
+
+    @property
+    def n_inputs(self) -> int:
+        return len(self.low_)
+
+    def to_dict(self) -> dict:
+        check_is_fitted(self, 'low_')
+        return {'kind': self.kind, 'quantiles': self.quantiles, 'low': self.low_.tolist(), 'high': self.high_.tolist()}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> 'PairFeatures':
+        features = cls(int(data['quantiles']))
+        features.low_, features.high_ = np.array(data['low']), np.array(data['high'])
+        if features.low_.shape != features.high_.shape:
+            raise ValueError('pair feature ranges differ in length')
+        return features
+
+
+def split_pair_scans(dataset: Dataset):
+    """(first antenna's scans, the other's) of a pair Dataset, each laid out as a single antenna's
+    (its contacts in order, zero-padded). The first antenna of a scan is the one of its first contact."""
+    if dataset.antenna is None:
+        raise ValueError('a pair scan needs each contact\'s antenna (Dataset.antenna)')
+    n, width = dataset.antenna.shape
+    real = np.arange(width)[None, :] < dataset.n_contacts[:, None]
+    first = np.where(dataset.n_contacts > 0, dataset.antenna[:, 0], 0)
+    parts = []
+    for mine in (dataset.antenna == first[:, None], dataset.antenna == 1 - first[:, None]):
+        mine &= real
+        order = np.argsort(~mine, axis=1, kind='stable')                   # its contacts first, in order
+        count = mine.sum(axis=1)
+        kept = np.arange(width)[None, :] < count[:, None]
+        take = lambda a: np.take_along_axis(a, order[..., None] if a.ndim == 3 else order, axis=1)  # noqa: E731
+        parts.append(Dataset(take(dataset.samples) * kept[..., None], count, dataset.labels, dataset.class_names,
+                             dataset.components, dataset.encircled, dataset.scale, dict(dataset.meta),
+                             np.where(kept, take(dataset.event_steps), -1), take(dataset.points) * kept[..., None]))
+    return parts
+
+
 # The feature kinds a model can be trained with and saved as, by name: the paper's 105 raw
-# inputs, or the invariant descriptors (beyond the paper).
-FEATURES = {cls.kind: cls for cls in (PaperFeatures, InvariantFeatures)}
+# inputs, the invariant descriptors (beyond the paper), or both antennae's of a pair scan.
+FEATURES = {cls.kind: cls for cls in (PaperFeatures, InvariantFeatures, PairFeatures)}
 FEATURE_KINDS = tuple(FEATURES)
 
 

@@ -31,6 +31,8 @@ class Dataset:
     meta: dict               # generation parameters (dims, per_shape, seed, ...)
     event_steps: np.ndarray = None   # (N, contacts) control step of each contact event, -1 padding
     points: np.ndarray = None        # (N, contacts, 3) contact points in the scene frame, 0 padding
+    antenna: np.ndarray = None       # pair scans: (N, contacts) which antenna made each contact (0 left,
+                                     # 1 right), -1 padding; their points are in that antenna's own frame
 
     @property
     def dims(self) -> int:
@@ -43,6 +45,7 @@ class Dataset:
             'class_names': np.array(self.class_names), 'components': np.array(self.components),
             'encircled': self.encircled, 'scale': self.scale, 'meta': json_array(self.meta),
             'event_steps': self.event_steps, 'points': self.points,
+            **({'antenna': self.antenna} if self.antenna is not None else {}),
         })
 
     @classmethod
@@ -61,7 +64,7 @@ class Dataset:
                    class_names=tuple(str(c) for c in data['class_names']),
                    components=tuple(str(c) for c in data['components']),
                    encircled=data['encircled'], scale=data['scale'], meta=from_json_array(data['meta']),
-                   event_steps=data['event_steps'], points=data['points'])
+                   event_steps=data['event_steps'], points=data['points'], antenna=data.get('antenna'))
 
     def with_tip_distance(self, length: float) -> 'Dataset':
         """The same scans with every contact's distance replaced by the antenna's length: what an
@@ -73,7 +76,7 @@ class Dataset:
         samples[:, :, 2] = np.where(real, float(length), 0.0)
         return Dataset(samples, self.n_contacts, self.labels, self.class_names, self.components, self.encircled,
                        self.scale, {**self.meta, 'contact_distance': f'tip ({length:g})'}, self.event_steps,
-                       self.points)
+                       self.points, self.antenna)
 
     def first_contacts(self, k: int) -> 'Dataset':
         """Every scan as it stood after its first ``k`` contacts (a partial scan, laid out and
@@ -84,13 +87,14 @@ class Dataset:
         kept = np.arange(self.samples.shape[1])[None, :] < n[:, None]
         return Dataset(self.samples * kept[..., None], n, self.labels, self.class_names, self.components,
                        self.encircled, self.scale, {**self.meta, 'first_contacts': int(k)},
-                       np.where(kept, self.event_steps, -1), self.points * kept[..., None])
+                       np.where(kept, self.event_steps, -1), self.points * kept[..., None],
+                       None if self.antenna is None else np.where(kept, self.antenna, -1))
 
     def subset(self, rows) -> 'Dataset':
         rows = np.asarray(rows)
         return Dataset(self.samples[rows], self.n_contacts[rows], self.labels[rows], self.class_names,
                        self.components, self.encircled[rows], self.scale[rows], dict(self.meta),
-                       self.event_steps[rows], self.points[rows])
+                       self.event_steps[rows], self.points[rows], None if self.antenna is None else self.antenna[rows])
 
 
 def concatenate(datasets) -> Dataset:
@@ -104,8 +108,12 @@ def concatenate(datasets) -> Dataset:
 
     def joined(name):
         return np.concatenate([getattr(d, name) for d in datasets])
+    pairs = [d.antenna is not None for d in datasets]
+    if any(pairs) and not all(pairs):
+        raise ValueError('cannot join pair scans (with antenna tags) and single-antenna scans')
     return Dataset(joined('samples'), joined('n_contacts'), joined('labels'), first.class_names, first.components,
-                   joined('encircled'), joined('scale'), dict(first.meta), joined('event_steps'), joined('points'))
+                   joined('encircled'), joined('scale'), dict(first.meta), joined('event_steps'), joined('points'),
+                   joined('antenna') if all(pairs) else None)
 
 
 def single_scan(dims: int, derivatives, third, event_steps, points, class_names,

@@ -1,0 +1,251 @@
+"""A pair of feelers traced and measured offline (beyond the paper; contour_net.model.pair).
+
+``trace_pairs`` runs heads of two antennae against section 3.3's objects (``random_pair_scene``:
+one antenna starts beside the object as a single antenna does, the other at rest) in one
+coordination mode, each antenna until its SCAN_CONTACTS contacts or the step budget, in chunks
+wherever contour_net.experiments.parallel says. ``pair_study`` compares, over the same scenes,
+one antenna (the one that touches first, alone: what it does in ``independent`` mode, which a
+test checks bit for bit) with the pair in every mode: the accuracy of the calibrated early
+decision (``Recognizer``'s rule on the fused evidence, late fusion of the shipped model's
+posteriors, and early fusion with a model trained on pair scans), the sim time it takes, the
+contacts per antenna, and how often the shafts crossed.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from contour_net.experiments.parallel import capacity, run_tasks
+from contour_net.model.pair import COORDINATION_MODES, HEAD_PAIR, PairCoordinator, PairParams
+from contour_net.model.params import ContourNetParams
+from contour_net.model.shapes import RECOGNITION_SHAPES
+from contour_net.recognition.calibration import softmax
+from contour_net.recognition.fusion import fuse_posteriors
+from contour_net.recognition.live import Recognizer
+from contour_net.recognition.scans import COMPONENT_NAMES, SCAN_CONTACTS, Dataset
+
+# A pair's step budget: 60 s, three times one antenna's median decision time (docs/REPRODUCTION.md).
+PAIR_STEP_BUDGET = 3000
+PAIR_CHUNK = 50          # heads per task
+
+
+def pair_scenes(per_shape: int, seed: int, shapes=None):
+    """(scenes, labels): ``per_shape`` pair scenes of every shape, each from its own stream."""
+    from sim_bridge.pair_world import random_pair_scene
+    shapes = tuple(shapes or RECOGNITION_SHAPES[3])
+    rows = [(label, k) for label in range(len(shapes)) for k in range(per_shape)]
+    return ([random_pair_scene(shapes[label], np.random.default_rng([seed, label, k, 2])) for label, k in rows],
+            np.array([label for label, _ in rows]))
+
+
+def trace_pair_chunk(scenes, params: ContourNetParams, pair: PairParams, steps: int, contacts: int) -> dict:
+    """One task: trace ``scenes`` as heads of two antennae; per antenna row (2h + side) its first
+    ``contacts`` contacts (oscillator derivative, distance, step, point in its own frame)."""
+    from contour_net.experiments.tracing import run_closed_loop, start_controller
+    from sim_bridge.pair_world import PairWorld
+    starts = [scene.seen_by(side) for scene in scenes for side in (0, 1)]
+    coordinator = PairCoordinator(params, pair, start_controller(params, starts))
+    with PairWorld(scenes, params.dt) as world:
+        run = run_closed_loop(coordinator, world, steps, record_path=False, enough_events=contacts)
+        crossings, min_clearance = world.crossings.copy(), world.min_clearance.copy()
+    n = 2 * len(scenes)
+    out = {'samples': np.zeros((n, contacts, 3)), 'n_contacts': np.zeros(n, np.int64),
+           'event_steps': np.full((n, contacts), -1, np.int64), 'points': np.zeros((n, contacts, 3)),
+           'crossings': crossings, 'min_clearance': min_clearance, 'guarded_steps': coordinator.guarded_steps.copy(),
+           'forwards': coordinator.phase_forwards.copy()}
+    for row, (event_steps, points, derivative, distance) in enumerate(run.events.per_antenna(n)):
+        k = min(len(event_steps), contacts)
+        out['n_contacts'][row] = k
+        out['samples'][row, :k, :2] = derivative[:k]
+        out['samples'][row, :k, 2] = distance[:k]
+        out['event_steps'][row, :k] = event_steps[:k]
+        if k:
+            out['points'][row, :k] = HEAD_PAIR[row % 2].own_frame(points[:k])
+    return out
+
+
+def trace_pairs(scenes, params: ContourNetParams, pair: PairParams, steps: int = PAIR_STEP_BUDGET,
+                contacts: int = SCAN_CONTACTS, progress=None) -> dict:
+    """``trace_pair_chunk`` over all ``scenes`` in tasks, merged (rows stay in scene order)."""
+    size = max(1, min(PAIR_CHUNK, -(-len(scenes) // max(1, 2 * capacity()))))
+    bounds = list(range(0, len(scenes), size)) + [len(scenes)]
+    chunks = [scenes[lo:hi] for lo, hi in zip(bounds[:-1], bounds[1:])]
+    parts = run_tasks(trace_pair_chunk, [(chunk, params, pair, steps, contacts) for chunk in chunks],
+                      progress=progress, sizes=[len(c) for c in chunks])
+    return {key: np.concatenate([part[key] for part in parts]) for key in parts[0]}
+
+
+def antenna_scans(traced: dict, labels, rows, class_names=RECOGNITION_SHAPES[3]) -> Dataset:
+    """The scans of antenna ``rows`` (one per head) as single-antenna scans, in their own frames."""
+    n = len(rows)
+    return Dataset(traced['samples'][rows], traced['n_contacts'][rows], np.asarray(labels), tuple(class_names),
+                   COMPONENT_NAMES[3], np.zeros(n, bool), np.ones(n), {'dims': 3, 'pair': True},
+                   traced['event_steps'][rows], traced['points'][rows])
+
+
+def pair_scans(traced: dict, labels, contacts: int = SCAN_CONTACTS, class_names=RECOGNITION_SHAPES[3]) -> Dataset:
+    """Each head's contacts of both antennae in event order (left first at the same step), the
+    first ``contacts`` of them, tagged with their antenna: the scans of early fusion."""
+    heads = len(labels)
+    out = Dataset(np.zeros((heads, contacts, 3)), np.zeros(heads, np.int64), np.asarray(labels), tuple(class_names),
+                  COMPONENT_NAMES[3], np.zeros(heads, bool), np.ones(heads), {'dims': 3, 'pair': True},
+                  np.full((heads, contacts), -1, np.int64), np.zeros((heads, contacts, 3)),
+                  np.full((heads, contacts), -1, np.int64))
+    for h in range(heads):
+        merged = sorted((traced['event_steps'][2 * h + side, i], side, i) for side in (0, 1)
+                        for i in range(traced['n_contacts'][2 * h + side]))[:contacts]
+        for j, (step, side, i) in enumerate(merged):
+            out.samples[h, j] = traced['samples'][2 * h + side, i]
+            out.points[h, j] = traced['points'][2 * h + side, i]
+            out.event_steps[h, j], out.antenna[h, j] = step, side
+        out.n_contacts[h] = len(merged)
+    return out
+
+
+def _posteriors_by_count(model, scans: Dataset, contacts: int) -> np.ndarray:
+    """(N, contacts + 1, C): the model's calibrated posterior after 0..contacts contacts (0: uniform)."""
+    classes = len(model.class_names)
+    by_count = [np.full((len(scans.labels), classes), 1.0 / classes)]
+    by_count += [softmax(model.scores(scans.first_contacts(k)), model.temperature) for k in range(1, contacts + 1)]
+    return np.stack(by_count, axis=1)
+
+
+def _decide_along(event_steps, posteriors, totals, recognizer: Recognizer, labels, steps: int, dt: float) -> dict:
+    """Where ``recognizer`` decides each head along its events: (H, E) step of each event (-1:
+    none), the posterior after it (H, E, C), and the contacts counted by then (H, E)."""
+    heads, events = event_steps.shape
+    decided_at = np.full(heads, steps)
+    guess = np.zeros(heads, dtype=np.int64)
+    decided = np.zeros(heads, dtype=bool)
+    for e in range(events):
+        real = event_steps[:, e] >= 0
+        confidence = posteriors[:, e].max(axis=1)
+        now = real & ~decided & recognizer.decides(np.minimum(totals[:, e], recognizer.contacts), confidence)
+        decided_at[now] = event_steps[now, e]
+        guess[now] = posteriors[now, e].argmax(axis=1)
+        decided |= now
+        last = real & ~decided
+        guess[last] = posteriors[last, e].argmax(axis=1)        # undecided: the last guess, at the budget's end
+    times = decided_at * dt
+    return {'accuracy': float(np.mean(guess == labels)), 'median_decision_s': float(np.median(times)),
+            'p90_decision_s': float(np.quantile(times, 0.9)), 'decided_share': float(decided.mean()),
+            'decision_s': times, 'correct': guess == labels}
+
+
+def _merged_late_fusion(traced, first_rows, other_rows, post_first, post_other):
+    """Per head, along the merged events of both antennae: the step, the fused posterior and the total."""
+    heads = len(first_rows)
+    n_first, n_other = traced['n_contacts'][first_rows], traced['n_contacts'][other_rows]
+    width = int((n_first + n_other).max()) if heads else 0
+    steps = np.full((heads, width), -1, np.int64)
+    fused = np.zeros((heads, width, post_first.shape[2]))
+    totals = np.zeros((heads, width), np.int64)
+    for h in range(heads):
+        merged = sorted([(traced['event_steps'][first_rows[h], i], 0) for i in range(n_first[h])]
+                        + [(traced['event_steps'][other_rows[h], i], 1) for i in range(n_other[h])])
+        counts = [0, 0]
+        for e, (step, side) in enumerate(merged):
+            counts[side] += 1
+            steps[h, e], totals[h, e] = step, counts[0] + counts[1]
+            fused[h, e] = fuse_posteriors([post_first[h:h + 1, counts[0]], post_other[h:h + 1, counts[1]]],
+                                          [np.array([counts[0]]), np.array([counts[1]])])[0]
+    return steps, fused, totals
+
+
+def mode_summary(traced, labels, model, recognizer: Recognizer, steps: int, dt: float, single: bool = False):
+    """(row, decisions) of one mode (late fusion with ``model``), or, with ``single``, of the antenna
+    that touched first, alone."""
+    heads = len(labels)
+    first = 2 * np.arange(heads) + np.asarray(traced['first'], dtype=np.int64)
+    other = first ^ 1
+    contacts = recognizer.contacts
+    post_first = _posteriors_by_count(model, antenna_scans(traced, labels, first), contacts)
+    if single:
+        event_steps = traced['event_steps'][first]
+        totals = np.tile(np.arange(1, event_steps.shape[1] + 1), (heads, 1))
+        decision = _decide_along(event_steps, post_first[:, 1:], totals, recognizer, labels, steps, dt)
+        row = {'contacts_per_antenna': [float(traced['n_contacts'][first].mean())]}
+    else:
+        post_other = _posteriors_by_count(model, antenna_scans(traced, labels, other), contacts)
+        merged_steps, fused, totals = _merged_late_fusion(traced, first, other, post_first, post_other)
+        decision = _decide_along(merged_steps, fused, totals, recognizer, labels, steps, dt)
+        row = {'contacts_per_antenna': [float(traced['n_contacts'][first].mean()),
+                                        float(traced['n_contacts'][other].mean())],
+               'crossings': int(traced['crossings'].sum()), 'heads_crossed': int((traced['crossings'] > 0).sum()),
+               'min_clearance': float(traced['min_clearance'].min()),
+               'second_reached': float(np.mean(traced['n_contacts'][other] > 0)),
+               'guarded_share': float(traced['guarded_steps'].sum() / (heads * steps))}
+    return {**{k: v for k, v in decision.items() if k not in ('decision_s', 'correct')}, **row}, decision
+
+
+def accuracy_over_time(decision: dict, grid) -> list:
+    """Share of heads decided and right by each sim time of ``grid``."""
+    return [float(np.mean(decision['correct'] & (decision['decision_s'] <= t))) for t in grid]
+
+
+def pair_study(scenes, labels, params: ContourNetParams, recognizer: Recognizer, late_models: dict,
+               early_models: dict | None = None, modes=COORDINATION_MODES, steps: int = PAIR_STEP_BUDGET,
+               progress=None) -> dict:
+    """The table of issue 24: one antenna and the pair in each mode over the same scenes.
+
+    late_models: {'single' or mode: a single-antenna model}: the one antenna alone is recognised by
+    ``late_models['single']`` (the shipped model), each mode's late fusion by its own entry (a model
+    trained on the antenna scans of that mode's pairs; the single one where absent). early_models:
+    {mode: a model on pair scans (PairFeatures)}, rows ``early_fusion_<mode>``."""
+    result = {'experiment': 'pair', 'heads': len(labels), 'step_budget': steps, 'dt': params.dt,
+              'threshold': recognizer.confidence_threshold, 'min_contacts': recognizer.min_contacts, 'modes': {}}
+    curves, grid = {}, np.linspace(0.0, steps * params.dt, 121)
+    firsts = np.array([scene.first for scene in scenes])
+
+    def add(name, row, decision):
+        result['modes'][name], curves[name] = row, accuracy_over_time(decision, grid)
+
+    for mode in modes:
+        traced = trace_pairs(scenes, params, PairParams(coordination=mode), steps, recognizer.contacts, progress)
+        traced['first'] = firsts
+        if mode == 'independent':
+            add('single', *mode_summary(traced, labels, late_models['single'], Recognizer(
+                late_models['single'], recognizer.contacts, recognizer.confidence_threshold, recognizer.min_contacts),
+                steps, params.dt, single=True))
+        model = late_models.get(mode, late_models['single'])
+        row, decision = mode_summary(traced, labels, model, _rule(recognizer, model), steps, params.dt)
+        add(mode, row, decision)
+        if early_models and mode in early_models:
+            fused_model = early_models[mode]
+            scans = pair_scans(traced, labels, recognizer.contacts)
+            posteriors = _posteriors_by_count(fused_model, scans, recognizer.contacts)[:, 1:]
+            totals = np.tile(np.arange(1, recognizer.contacts + 1), (len(labels), 1))
+            decision = _decide_along(scans.event_steps, posteriors, totals, _rule(recognizer, fused_model), labels,
+                                     steps, params.dt)
+            add(f'early_fusion_{mode}', {**{k: v for k, v in decision.items() if k not in ('decision_s', 'correct')},
+                                         'crossings': row['crossings']}, decision)
+    single = result['modes']['single']['median_decision_s']
+    for row in result['modes'].values():
+        row['median_vs_single'] = row['median_decision_s'] / single if single else None
+    result['curves'] = {'time_s': grid.tolist(), **curves}
+    return result
+
+
+def _rule(recognizer: Recognizer, model) -> Recognizer:
+    return Recognizer(model, recognizer.contacts, recognizer.confidence_threshold, recognizer.min_contacts)
+
+
+def pair_antenna_scans(traced: dict, labels) -> 'Dataset':
+    """Both antennae's scans of traced pairs as single-antenna scans (late fusion's training data:
+    a right antenna is a mirrored left, so one model learns both)."""
+    from contour_net.recognition.scans import concatenate
+    rows = np.arange(len(labels))
+    return concatenate([antenna_scans(traced, labels, 2 * rows + side) for side in (0, 1)])
+
+
+def pair_training_scans(per_shape: int, seed: int, params: ContourNetParams, mode: str, contacts: int = SCAN_CONTACTS,
+                        steps: int = PAIR_STEP_BUDGET, progress=None):
+    """(pair scans, antenna scans) of fresh scenes of ``seed`` traced in ``mode``: early fusion's
+    and late fusion's training data."""
+    scenes, labels = pair_scenes(per_shape, seed)
+    traced = trace_pairs(scenes, params, PairParams(coordination=mode), steps, contacts, progress)
+    meta = {'per_shape': per_shape, 'seed': seed, 'coordination': mode, 'params': params.as_dict(),
+            'contacts': contacts, 'step_budget': steps}
+    pairs, antennae = pair_scans(traced, labels, contacts), pair_antenna_scans(traced, labels)
+    pairs.meta.update(meta)
+    antennae.meta.update(meta)
+    return pairs, antennae

@@ -1,0 +1,231 @@
+"""A pair of feelers: two antennae on one head, coordinated (beyond the paper).
+
+The paper's first sentence models "a pair of insectoid feelers" and its conclusion leaves "two
+or more antennae including mutual coordination" for later. Here each head carries a left and a
+right antenna (``HEAD_PAIR``): each has its own base on the head and turns outward by its own
+yaw, and the right one is the mirror image of the left (``AntennaModel(mirror=True)``: its
+joint 1 turns outward for positive alpha), so one Contour-Net controller and one shape model
+serve both, and a mirrored scene gives mirrored traces. docs/MODEL.md, "A pair of feelers",
+says how the mounts were chosen.
+
+``PairCoordinator`` runs one controller row per antenna (row 2h is head h's left antenna, 2h + 1
+its right) and couples them, after ``respond`` and before ``advance``, only through the
+velocity commands: a contact event forwards the phase of its own antenna once, as for a single
+antenna, whatever the coordination. The modes (``COORDINATION_MODES``):
+
+- ``independent``: two Contour-Net CPGs, each on its own contact (the baseline; nothing stops
+  the shafts from meeting);
+- ``attention``: contact-induced attention, as in the stick insect, where one antenna's touch
+  changes the other's movement (Krause & Duerr 2012): an antenna that searches drifts, at
+  ``attention_speed``, towards the latest contact point of the other one (through its own
+  kinematics), so both sample the object soon; while it samples the coupling is off;
+- ``attention_beside``: the same, but towards that point moved by the two bases' offset, so
+  the antennae reach the object side by side, each on its own side of the touched region.
+
+The coupled modes also keep the shafts apart (``shaft_guard``): a command that would bring the
+two shafts of a head closer than the guard is not carried out (that antenna holds still for
+the period while its oscillator goes on), which keeps every head above ``SHAFT_CLEARANCE``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from contour_net.model.antenna import DEFAULT_LENGTH, AntennaModel
+from contour_net.model.controller import ContourNetController, StepOutput
+from contour_net.model.params import ContourNetParams, ParamSpec
+
+SIDES = ('left', 'right')
+# The bases sit this far either side of the head's centre, each antenna turned this far outward:
+# the smallest of the suggested +-2-4 units and 15-30 degrees with which both antennae reach every
+# point of section 3.3's object space within their joint limits and length (docs/MODEL.md).
+MOUNT_OFFSET = 2.0
+MOUNT_YAW = math.radians(15.0)
+# Two shafts whose closest distance is below this touch (each antenna ~0.5 units thick): a crossing.
+SHAFT_CLEARANCE = 1.0
+
+
+def _yaw(angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+@dataclass(frozen=True)
+class Mount:
+    """Where an antenna sits on the head: its base (head frame), outward yaw, and mirroring."""
+
+    base: tuple
+    yaw: float
+    mirror: bool = False
+
+    def antenna(self, length: float = DEFAULT_LENGTH) -> AntennaModel:
+        """The antenna's kinematics from its base, in the head frame."""
+        return AntennaModel(length=length, head_rotation=_yaw(self.yaw), mirror=self.mirror)
+
+    def own_frame(self, points: np.ndarray) -> np.ndarray:
+        """Head-frame points (N, 3) as this antenna sees them: from its base, turned back by its
+        yaw, and mirrored for a mirrored antenna, so its scans look like a single antenna's."""
+        own = (np.asarray(points, float) - np.asarray(self.base, float)) @ _yaw(self.yaw)
+        if self.mirror:
+            own = own * np.array([1.0, -1.0, 1.0])
+        return own
+
+    def shaft(self, joints: np.ndarray, length: float = DEFAULT_LENGTH):
+        """(base (N, 3), tip (N, 3)) of the shafts at ``joints`` (N, 2), head frame."""
+        base = np.broadcast_to(np.asarray(self.base, float), (len(joints), 3))
+        return base, self.antenna(length).tip(base, np.asarray(joints, float))
+
+
+HEAD_PAIR = (Mount((0.0, MOUNT_OFFSET, 0.0), MOUNT_YAW),
+             Mount((0.0, -MOUNT_OFFSET, 0.0), -MOUNT_YAW, mirror=True))
+
+
+def segment_distance(p0, p1, q0, q1) -> np.ndarray:
+    """(N,) closest distance between segments p0-p1 and q0-q1 (each (N, 3)).
+
+    Minimises |p0 + s (p1 - p0) - q0 - t (q1 - q0)| over s, t in [0, 1]: the unconstrained
+    minimum in s is clamped, t follows from it and is clamped, and s is found again for a
+    clamped t. Shafts have length > 0, so neither segment is a point."""
+    p0, p1, q0, q1 = (np.asarray(v, float) for v in (p0, p1, q0, q1))
+    d1, d2, r = p1 - p0, q1 - q0, p0 - q0
+    a = np.einsum('ij,ij->i', d1, d1)
+    e = np.einsum('ij,ij->i', d2, d2)
+    b = np.einsum('ij,ij->i', d1, d2)
+    c = np.einsum('ij,ij->i', d1, r)
+    f = np.einsum('ij,ij->i', d2, r)
+    denom = a * e - b * b
+    parallel = denom <= 1e-12 * a * e
+    with np.errstate(divide='ignore', invalid='ignore'):
+        s = np.where(parallel, 0.0, np.clip((b * f - c * e) / np.where(parallel, 1.0, denom), 0.0, 1.0))
+    t = (b * s + f) / e
+    below, above = t < 0.0, t > 1.0
+    s = np.where(below, np.clip(-c / a, 0.0, 1.0), np.where(above, np.clip((b - c) / a, 0.0, 1.0), s))
+    t = np.clip(t, 0.0, 1.0)
+    gap = (p0 + s[:, None] * d1) - (q0 + t[:, None] * d2)
+    return np.linalg.norm(gap, axis=1)
+
+
+def shaft_distance(joints: np.ndarray, mounts=HEAD_PAIR, length: float = DEFAULT_LENGTH) -> np.ndarray:
+    """(H,) closest distance between the two shafts of each head, joints (2H, 2) in row order."""
+    joints = np.asarray(joints, float)
+    left, right = mounts[0].shaft(joints[0::2], length), mounts[1].shaft(joints[1::2], length)
+    return segment_distance(left[0], left[1], right[0], right[1])
+
+
+COORDINATION_MODES = ('independent', 'attention', 'attention_beside')
+
+PAIR_PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec('coordination', str, default='attention_beside', choices=COORDINATION_MODES,
+              description='how the two antennae of a head are coupled: independent (two CPGs), attention (the '
+                          'searching one drifts to the other\'s latest contact), attention_beside (to beside it)'),
+    ParamSpec('attention_speed', float, 0.0, 2.0, low_inclusive=True, unit='rad/s', default=0.25,
+              description='how fast a searching antenna drifts towards its target (Table 1\'s searching speed)'),
+    ParamSpec('shaft_guard', float, SHAFT_CLEARANCE, 20.0, low_inclusive=True, default=2.0,
+              description='coupled modes: a command that would bring the shafts closer than this is not carried out '
+                          '(above SHAFT_CLEARANCE by two periods\' motion of a tip)'),
+)
+PAIR_SPECS = {spec.name: spec for spec in PAIR_PARAMS}
+
+
+@dataclass(frozen=True)
+class PairParams:
+    """Validated coordination of a head's two antennae (``PAIR_PARAMS``; config/pair_3d.yaml)."""
+
+    coordination: str = 'attention_beside'
+    attention_speed: float = 0.25
+    shaft_guard: float = 2.0
+
+    def __post_init__(self):
+        for f in fields(self):
+            object.__setattr__(self, f.name, PAIR_SPECS[f.name].check(getattr(self, f.name)))
+
+
+class PairCoordinator:
+    """Contour-Net for ``heads`` heads of two antennae, coordinated as ``pair.coordination`` says.
+
+    Quacks like ContourNetController where the closed loop needs it (``n``, ``params``,
+    ``step``); ``needs_pose`` asks the loop for each antenna's joints and contact point (head
+    frame), which the coupling works on."""
+
+    needs_pose = True
+
+    def __init__(self, params: ContourNetParams, pair: PairParams, controller: ContourNetController,
+                 mounts=HEAD_PAIR, length: float = DEFAULT_LENGTH):
+        if controller.n % 2:
+            raise ValueError(f'a pair coordinator needs two controller rows per head, got {controller.n}')
+        self.params, self.pair, self.controller = params, pair, controller
+        self.mounts, self.length = tuple(mounts), float(length)
+        self.n = controller.n
+        self.heads = self.n // 2
+        self.models = [mount.antenna(length) for mount in self.mounts]
+        self.target = np.full((self.n, 3), np.nan)     # attention: where each antenna is drawn (head frame)
+        self.guarded_steps = np.zeros(self.heads, dtype=np.int64)   # periods a head's guard held an antenna
+
+    def step(self, contact, normal=None, joints=None, points=None) -> StepOutput:
+        out = self.controller.respond(contact, normal)
+        if self.pair.coordination != 'independent':
+            if joints is None:
+                raise ValueError('coupled modes need each antenna\'s joints (and contact points)')
+            joints = np.asarray(joints, float)
+            if points is not None:
+                self._aim_partners(out.event, np.asarray(points, float))
+            velocity = out.velocity + self._attention(joints, out.sampling)
+            out.velocity = self._guard(joints, velocity)
+        self.controller.advance()
+        return out
+
+    @property
+    def phase_forwards(self) -> np.ndarray:
+        return self.controller.phase_forwards
+
+    def _aim_partners(self, event: np.ndarray, points: np.ndarray) -> None:
+        """Each contact event sets the other antenna's target: the point, or beside it."""
+        for row in np.flatnonzero(event & np.isfinite(points).all(axis=1)):
+            partner = row ^ 1
+            target = points[row].copy()
+            if self.pair.coordination == 'attention_beside':
+                target += np.subtract(self.mounts[partner % 2].base, self.mounts[row % 2].base)
+            self.target[partner] = target
+
+    def _attention(self, joints: np.ndarray, sampling: np.ndarray) -> np.ndarray:
+        """Drift velocities (N, 2) of the searching antennae towards their targets."""
+        drift = np.zeros((self.n, 2))
+        for side in (0, 1):
+            rows = np.arange(side, self.n, 2)
+            rows = rows[~sampling[rows] & np.isfinite(self.target[rows]).all(axis=1)]
+            if not len(rows):
+                continue
+            model = self.models[side]
+            wanted = model.clamp(model.pointing_at(self.target[rows] - np.asarray(self.mounts[side].base)))
+            gap = wanted - joints[rows]
+            norm = np.linalg.norm(gap, axis=1)
+            speed = np.minimum(self.pair.attention_speed, norm / self.params.dt)   # stop at the target
+            with np.errstate(invalid='ignore', divide='ignore'):
+                drift[rows] = np.where(norm[:, None] > 0, gap / norm[:, None] * speed[:, None], 0.0)
+        return drift
+
+    def _guard(self, joints: np.ndarray, velocity: np.ndarray) -> np.ndarray:
+        """The commands with any move that would bring a head's shafts within the guard held back."""
+        dt, guard = self.params.dt, self.pair.shaft_guard
+        after = joints + dt * velocity
+        now = shaft_distance(joints, self.mounts, self.length)
+
+        def keeps(candidate):
+            distance = shaft_distance(candidate, self.mounts, self.length)
+            return (distance >= guard) | (distance >= now)
+
+        both = keeps(after)
+        left_only, right_only = after.copy(), after.copy()
+        left_only[1::2], right_only[0::2] = joints[1::2], joints[0::2]
+        left_may, right_may = keeps(left_only), keeps(right_only)
+        # the one whose move alone keeps the guard goes on; otherwise both hold (the same rule mirrored)
+        hold_right = ~both & left_may & ~right_may
+        hold_left = ~both & right_may & ~left_may
+        hold_both = ~both & ~hold_right & ~hold_left
+        held = velocity.copy()
+        held[0::2][hold_left | hold_both] = 0.0
+        held[1::2][hold_right | hold_both] = 0.0
+        self.guarded_steps += ~both
+        return held

@@ -1,0 +1,57 @@
+"""Recognising with a pair of feelers: the evidence of both antennae of a head, fused (beyond the paper).
+
+Late fusion (``fuse_posteriors``): each antenna's scan goes to the same single-antenna model
+(a right antenna is a mirrored left: contour_net.model.pair), and the calibrated posteriors of
+the antennae that have their CALIBRATION_FIRST_CONTACT contacts multiply (independent views of
+one object, uniform prior). ``PairRecognizer`` decides on that product by ``Recognizer``'s rule,
+counting the contacts of both.
+
+Early fusion is a feature kind (contour_net.recognition.features.PairFeatures): one scan of both
+antennae's contacts in event order, each tagged with its antenna, into one model trained on pair scans.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from contour_net.recognition.calibration import CALIBRATION_FIRST_CONTACT
+from contour_net.recognition.live import Recognition, Recognizer
+
+
+def fuse_posteriors(probabilities, counts, informative_from: int = CALIBRATION_FIRST_CONTACT) -> np.ndarray:
+    """(N, C) product of the posteriors (each (N, C)) of the antennae with at least
+    ``informative_from`` contacts (``counts``, each (N,)), normalised; where none has, the
+    posterior of the antenna with the most contacts."""
+    probabilities = [np.asarray(p, float) for p in probabilities]
+    counts = np.stack([np.asarray(c) for c in counts])                     # (sides, N)
+    log = np.zeros_like(probabilities[0])
+    for p, count in zip(probabilities, counts):
+        log += np.where((count >= informative_from)[:, None], np.log(np.maximum(p, 1e-300)), 0.0)
+    fused = np.exp(log - log.max(axis=1, keepdims=True))
+    fused /= fused.sum(axis=1, keepdims=True)
+    none = ~(counts >= informative_from).any(axis=0)
+    if none.any():
+        best = np.argmax(counts, axis=0)
+        stacked = np.stack(probabilities)                                   # (sides, N, C)
+        fused[none] = stacked[best[none], np.flatnonzero(none)]
+    return fused
+
+
+class PairRecognizer:
+    """``Recognizer``'s decision on the fused evidence of a head's two antennae (late fusion)."""
+
+    def __init__(self, recognizer: Recognizer):
+        self.recognizer = recognizer
+        self.model = recognizer.model
+
+    def decide(self, scans) -> Recognition | None:
+        """scans: the two antennae's ContactScans (each in its own antenna's frame)."""
+        counts = [len(scan) for scan in scans]
+        if not self.recognizer.worth_asking(sum(counts)):
+            return None
+        posteriors = [self.model.probabilities(scan.dataset(self.model.class_names)) if len(scan) else
+                      np.full((1, len(self.model.class_names)), 1.0 / len(self.model.class_names)) for scan in scans]
+        fused = fuse_posteriors(posteriors, [np.array([c]) for c in counts])[0]
+        best = int(np.argmax(fused))
+        if not self.recognizer.decides(min(sum(counts), self.recognizer.contacts), fused[best]):
+            return None
+        return Recognition(self.model.class_names[best], float(fused[best]), sum(counts), fused.tolist())

@@ -1,0 +1,179 @@
+"""A head with two antennae against one object per scene, batched over heads (beyond the paper).
+
+Each antenna is stepped by an ``AntennaWorld`` of its own in which the head's objects are seen
+from that antenna's base (moved by ``-base``) and the antenna has its mount's yaw and mirroring
+(contour_net.model.pair): the same ray casts, culling and batching as one antenna, so an
+antenna-step costs what it costs alone. Contact points and normals come back in the head frame.
+Row 2h is head h's left antenna, 2h + 1 its right.
+
+The shafts are not obstacles to each other (a shaft touching the other antenna is no object
+contact); the world measures their closest distance every step (segment to segment) and counts
+a **crossing** each time a head's distance falls below ``clearance``, and keeps each head's
+smallest distance.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from contour_net.model.antenna import DEFAULT_LENGTH
+from contour_net.model.pair import HEAD_PAIR, SHAFT_CLEARANCE, shaft_distance
+
+from sim_bridge.world3d import AntennaStep, AntennaWorld, Scene3D, _shaft_blocked, aimed_start, placed_objects, \
+    random_object
+
+SECOND_START_ATTEMPTS = 200
+# The antenna that does not touch first starts from rest (joints 0: along its mount's yaw) or, where
+# that shaft meets the object, from a random pose this far around rest.
+SECOND_START_SPREAD = 0.5
+
+
+@dataclass(frozen=True)
+class PairScene:
+    """One object (head frame) and where each antenna starts: ``joints[side]`` and, for the one
+    that touches first (``first``), the point its first circle is aimed through (``aim``)."""
+
+    shape: str
+    scale: float
+    rotation: tuple
+    position: tuple
+    joints: tuple            # ((alpha, beta) left, (alpha, beta) right), each in its own mount's convention
+    aim: tuple               # the first antenna's aim; the other's circle starts unaimed
+    first: int = 0           # 0: the left antenna touches first, 1: the right
+
+    def seen_by(self, side: int, mounts=HEAD_PAIR) -> Scene3D:
+        """The scene as antenna ``side``'s own world has it: the object from its base."""
+        position = tuple(np.subtract(self.position, mounts[side].base))
+        aim = self.aim if side == self.first else self.joints[side]
+        return Scene3D(self.shape, self.scale, self.rotation, position, tuple(self.joints[side]), tuple(aim))
+
+    @property
+    def origin(self):
+        return self.joints[self.first]
+
+    def mirrored(self) -> 'PairScene':
+        """The scene mirrored in the head's mid-plane (y -> -y): left and right swap roles. Only for
+        objects whose unit mesh is its own mirror image (the cube, the soccer ball)."""
+        m = np.diag([1.0, -1.0, 1.0])
+        rotation = tuple(map(tuple, m @ np.array(self.rotation) @ m))
+        return PairScene(self.shape, self.scale, rotation, tuple(m @ np.array(self.position)),
+                         (self.joints[1], self.joints[0]), self.aim, 1 - self.first)
+
+
+def random_pair_scene(shape: str, rng: np.random.Generator, mounts=HEAD_PAIR, length: float = DEFAULT_LENGTH,
+                      first: int | None = None) -> PairScene:
+    """Section 3.3's object in the head frame; one antenna (left or right at random, or ``first``)
+    starts aimed beside it as a single antenna does (``aimed_start``), the other at rest."""
+    first = int(rng.integers(2)) if first is None else int(first)
+    for _draw in range(20):
+        spec = random_object(shape, rng)
+        seen = dict(spec, position=tuple(np.subtract(spec['position'], mounts[first].base)))
+        start = aimed_start(seen, rng, mounts[first].antenna(length))
+        if start is None:
+            continue
+        other = 1 - first
+        model = mounts[other].antenna(length)
+        unplaced = Scene3D(**dict(spec, position=tuple(np.subtract(spec['position'], mounts[other].base))),
+                           joints=(0.0, 0.0), aim=(0.0, 0.0))
+        objects = placed_objects([unplaced])
+        rest = np.zeros(2)
+        for _attempt in range(SECOND_START_ATTEMPTS):
+            if not _shaft_blocked(objects, model, rest):
+                joints = [None, None]
+                joints[first], joints[other] = start[0], tuple(rest)
+                candidate = PairScene(aim=start[1], joints=tuple(joints), first=first, **spec)
+                if shaft_distance(np.array(candidate.joints), mounts, length)[0] > 2 * SHAFT_CLEARANCE:
+                    return candidate
+            rest = rng.uniform(-SECOND_START_SPREAD, SECOND_START_SPREAD, 2)
+    raise RuntimeError(f'no pair start found for {shape}')
+
+
+@dataclass
+class PairStep(AntennaStep):
+    """An AntennaStep of 2H antennae (head frame) and each head's shaft distance after the step."""
+
+    shaft_distance: np.ndarray = None      # (H,)
+
+
+class PairWorld:
+    """H heads of two antennae, each head against its own object, stepped together."""
+
+    def __init__(self, scenes, dt: float, mounts=HEAD_PAIR, length: float = DEFAULT_LENGTH,
+                 clearance: float = SHAFT_CLEARANCE):
+        self.scenes_spec = list(scenes)
+        self.heads = len(self.scenes_spec)
+        self.n = 2 * self.heads
+        self.dt = float(dt)
+        self.mounts, self.length, self.clearance = tuple(mounts), float(length), float(clearance)
+        self.bases = np.array([m.base for m in self.mounts], float)
+        self.sides = []
+        try:
+            for side in (0, 1):
+                self.sides.append(AntennaWorld([s.seen_by(side, self.mounts) for s in self.scenes_spec], dt,
+                                               self.mounts[side].antenna(self.length)))
+        except BaseException:
+            self.close()
+            raise
+        self.distance = shaft_distance(self.state(), self.mounts, self.length)
+        self.min_clearance = self.distance.copy()
+        self.crossings = np.zeros(self.heads, dtype=np.int64)
+        self._touching = self.distance < self.clearance
+        self._last = None
+
+    def state(self) -> np.ndarray:
+        """(2H, 2) joint angles, rows in head order (left, right, left, ...)."""
+        joints = np.empty((self.n, 2))
+        joints[0::2], joints[1::2] = self.sides[0].state(), self.sides[1].state()
+        return joints
+
+    def step(self, joint_velocity) -> PairStep:
+        velocity = np.asarray(joint_velocity, float).reshape(self.n, 2)
+        results = [world.step(velocity[side::2]) for side, world in enumerate(self.sides)]
+        self._last = results
+        out = PairStep(contact=np.empty(self.n, bool), distance=np.empty(self.n), point=np.empty((self.n, 3)),
+                       normal=np.empty((self.n, 3)), joints=np.empty((self.n, 2)))
+        for side, result in enumerate(results):
+            out.contact[side::2] = result.contact
+            out.distance[side::2] = result.distance
+            out.point[side::2] = result.point + self.bases[side]        # head frame (NaN stays NaN)
+            out.normal[side::2] = result.normal
+            out.joints[side::2] = result.joints
+        self.distance = shaft_distance(out.joints, self.mounts, self.length)
+        touching = self.distance < self.clearance
+        self.crossings += touching & ~self._touching
+        self._touching = touching
+        self.min_clearance = np.minimum(self.min_clearance, self.distance)
+        out.shaft_distance = self.distance.copy()
+        return out
+
+    def control_normals(self, result: PairStep) -> np.ndarray:
+        """Surface normals in each antenna's own command space (its mount's kinematics)."""
+        normals = np.full((self.n, 2), np.nan)
+        for side, (world, own) in enumerate(zip(self.sides, self._last)):
+            normals[side::2] = world.control_normals(own)
+        return normals
+
+    def close(self) -> None:
+        for world in self.sides:
+            world.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def single_scene(scene: PairScene, mounts=HEAD_PAIR) -> Scene3D:
+    """The scene of the antenna that touches first, alone on the head: a single antenna's run on
+    it is what that antenna of the pair does in ``independent`` mode."""
+    return scene.seen_by(scene.first, mounts)
+
+
+def replace_joints(scene: PairScene, side: int, joints) -> PairScene:
+    """``scene`` with antenna ``side`` starting at ``joints``."""
+    both = list(scene.joints)
+    both[side] = tuple(joints)
+    return dataclasses.replace(scene, joints=tuple(both))

@@ -1,0 +1,137 @@
+"""A pair of feelers (contour_net.model.pair, sim_bridge.pair_world) against geometry computed
+another way, the single antenna it must equal, and its mirror image."""
+import numpy as np
+import pytest
+from scipy.optimize import minimize
+
+from contour_net.experiments.tracing import count_rising_edges, run_closed_loop, start_controller
+from contour_net.model.pair import (COORDINATION_MODES, HEAD_PAIR, SHAFT_CLEARANCE, PairCoordinator, PairParams,
+                                    segment_distance, shaft_distance)
+from contour_net.model.params import default_params
+from sim_bridge.pair_world import PairWorld, random_pair_scene, replace_joints, single_scene
+from sim_bridge.world3d import AntennaWorld
+
+P3 = default_params(3)
+
+
+def brute_segment_distance(p0, p1, q0, q1):
+    """The closest distance by bounded numerical minimisation from a grid's best point."""
+    s = np.linspace(0, 1, 101)
+    points_p = p0 + s[:, None] * (p1 - p0)
+    points_q = q0 + s[:, None] * (q1 - q0)
+    grid = np.linalg.norm(points_p[:, None] - points_q[None], axis=2)
+    i, j = np.unravel_index(np.argmin(grid), grid.shape)
+
+    def gap(st):
+        return np.sum((p0 + st[0] * (p1 - p0) - q0 - st[1] * (q1 - q0)) ** 2)
+    found = minimize(gap, [s[i], s[j]], bounds=[(0, 1), (0, 1)], method='L-BFGS-B', options={'ftol': 1e-15,
+                                                                                           'gtol': 1e-12})
+    return float(np.sqrt(min(found.fun, grid.min() ** 2)))
+
+
+def test_segment_distance_matches_a_numerical_minimum_crossing_parallel_and_apart():
+    rng = np.random.default_rng(0)
+    cases = [rng.normal(size=(4, 3)) * 5 for _ in range(60)]
+    cases.append(np.array([[0, 0, 0], [10, 0, 0], [5, -5, 1], [5, 5, 1]], float))      # cross at height 1
+    cases.append(np.array([[0, 0, 0], [10, 0, 0], [0, 2, 0], [10, 2, 0]], float))      # parallel, 2 apart
+    cases.append(np.array([[0, 0, 0], [10, 0, 0], [12, 0, 0], [20, 0, 0]], float))     # collinear, 2 apart
+    p0, p1, q0, q1 = (np.array([c[k] for c in cases]) for k in range(4))
+    ours = segment_distance(p0, p1, q0, q1)
+    reference = np.array([brute_segment_distance(*c) for c in cases])
+    np.testing.assert_allclose(ours, reference, atol=1e-6)
+    np.testing.assert_allclose(ours[-3:], [1.0, 2.0, 2.0], atol=1e-12)
+
+
+def test_the_mounts_are_mirror_images_and_the_right_antenna_turns_outward():
+    m = np.diag([1.0, -1.0, 1.0])
+    joints = np.random.default_rng(1).uniform(-1, 1, (20, 2))
+    left_base, left_tip = HEAD_PAIR[0].shaft(joints)
+    right_base, right_tip = HEAD_PAIR[1].shaft(joints)
+    np.testing.assert_allclose(right_base, left_base @ m, atol=1e-12)
+    np.testing.assert_allclose(right_tip, left_tip @ m, atol=1e-12)
+    # positive alpha turns each antenna outward (left to +y, right to -y)
+    assert HEAD_PAIR[0].shaft(np.array([[0.5, 0.0]]))[1][0, 1] > HEAD_PAIR[0].shaft(np.zeros((1, 2)))[1][0, 1]
+    assert HEAD_PAIR[1].shaft(np.array([[0.5, 0.0]]))[1][0, 1] < HEAD_PAIR[1].shaft(np.zeros((1, 2)))[1][0, 1]
+    # a point seen in an antenna's own frame is where its kinematics point
+    model = HEAD_PAIR[1].antenna()
+    point = np.array([[25.0, -3.0, 2.0]])
+    own = HEAD_PAIR[1].own_frame(point)
+    direction = model.direction(model.pointing_at(point - HEAD_PAIR[1].base))
+    np.testing.assert_allclose(direction[0], (point - HEAD_PAIR[1].base)[0] / np.linalg.norm(point - HEAD_PAIR[1].base),
+                               atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(own), np.linalg.norm(point - HEAD_PAIR[1].base), atol=1e-12)
+
+
+def test_the_world_counts_crossings_from_shaft_distances_computed_another_way():
+    scene = random_pair_scene('cube', np.random.default_rng([5, 1]))
+    with PairWorld([scene], P3.dt) as world:
+        sweep = np.array([[-1.2, 0.0], [0.0, 0.0]])           # the left antenna swings inward, across the right
+        distances = []
+        for _ in range(60):
+            result = world.step(sweep)
+            distances.append(result.shaft_distance[0])
+            # another way: the closest of points sampled densely along both shafts
+            s = np.linspace(0, 1, 400)[:, None]
+            (lb, lt), (rb, rt) = (HEAD_PAIR[k].shaft(result.joints[k:k + 1]) for k in (0, 1))
+            dense = np.linalg.norm((lb + s * (lt - lb))[:, None] - (rb + s * (rt - rb))[None], axis=2).min()
+            assert abs(dense - result.shaft_distance[0]) < 38 / 400
+        below = np.array(distances) < SHAFT_CLEARANCE
+        entries = int(np.sum(below[1:] & ~below[:-1]) + below[0])
+        assert entries >= 1 and world.crossings[0] == entries
+        assert world.min_clearance[0] == pytest.approx(min(distances))
+
+
+def test_independent_first_antenna_equals_a_single_antenna_bit_for_bit():
+    """The second antenna turned away never reaches the object: the first one's run is today's."""
+    scenes = [random_pair_scene(shape, np.random.default_rng([3, k]), first=0)
+              for k, shape in enumerate(('soccer_ball', 'cube', 'tetrahedron'))]
+    scenes = [replace_joints(s, 1, (1.0, 1.0)) for s in scenes]            # outward and up, far from it
+    starts = [s.seen_by(side) for s in scenes for side in (0, 1)]
+    pair = PairCoordinator(P3, PairParams(coordination='independent'), start_controller(P3, starts))
+    with PairWorld(scenes, P3.dt) as world:
+        paired = run_closed_loop(pair, world, 1200, record_path=True)
+    single = start_controller(P3, [single_scene(s) for s in scenes])
+    with AntennaWorld([single_scene(s) for s in scenes], P3.dt, HEAD_PAIR[0].antenna()) as world:
+        alone = run_closed_loop(single, world, 1200, record_path=True)
+    assert np.array_equal(paired.path[:, 0::2], alone.path)
+    for h in range(3):
+        mine = paired.events.for_antenna(2 * h)
+        theirs = alone.events.for_antenna(h)
+        assert np.array_equal(mine[0], theirs[0]) and np.array_equal(mine[2], theirs[2])   # steps, (x', y')
+        assert np.array_equal(mine[3], theirs[3])                                          # distances
+        np.testing.assert_array_equal(mine[1], theirs[1] + HEAD_PAIR[0].base)              # points, head frame
+        assert len(paired.events.for_antenna(2 * h + 1)[0]) == 0
+    assert len(alone.events.step) > 30
+
+
+@pytest.mark.parametrize('shape, mode', [('cube', 'independent'), ('soccer_ball', 'attention_beside'),
+                                         ('cube', 'attention')])
+def test_a_mirrored_scene_gives_mirrored_traces(shape, mode):
+    scene = random_pair_scene(shape, np.random.default_rng([11, len(shape)]))
+    runs = []
+    for s in (scene, scene.mirrored()):
+        starts = [s.seen_by(side) for side in (0, 1)]
+        pair = PairCoordinator(P3, PairParams(coordination=mode), start_controller(P3, starts))
+        with PairWorld([s], P3.dt) as world:
+            runs.append(run_closed_loop(pair, world, 600, record_path=True))
+    original, mirrored = runs
+    np.testing.assert_allclose(original.path[:, 0], mirrored.path[:, 1], atol=1e-7)
+    np.testing.assert_allclose(original.path[:, 1], mirrored.path[:, 0], atol=1e-7)
+    assert np.array_equal(original.contact[:, 0], mirrored.contact[:, 1]) and original.contact.any()
+
+
+@pytest.mark.parametrize('mode', COORDINATION_MODES)
+def test_one_forward_per_contact_event_per_antenna_in_every_mode(mode):
+    scenes = [random_pair_scene(shape, np.random.default_rng([21, k])) for k, shape in
+              enumerate(('soccer_ball', 'cube', 'tetrahedron', 'cube'))]
+    starts = [s.seen_by(side) for s in scenes for side in (0, 1)]
+    pair = PairCoordinator(P3, PairParams(coordination=mode), start_controller(P3, starts))
+    with PairWorld(scenes, P3.dt) as world:
+        run = run_closed_loop(pair, world, 1500, record_path=False)
+        crossings, clearance = world.crossings.copy(), world.min_clearance.copy()
+    flags = count_rising_edges(run.contact[:-1])           # events counted from the contact flags alone
+    events = np.bincount(np.asarray(run.events.antenna), minlength=8)
+    assert np.array_equal(pair.phase_forwards, flags) and np.array_equal(events, flags) and flags.sum() > 20
+    if mode != 'independent':
+        assert crossings.sum() == 0 and clearance.min() >= SHAFT_CLEARANCE
+        assert np.all(shaft_distance(world.state()) >= SHAFT_CLEARANCE)
