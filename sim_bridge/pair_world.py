@@ -40,18 +40,14 @@ class PairScene:
     rotation: tuple
     position: tuple
     joints: tuple            # ((alpha, beta) left, (alpha, beta) right), each in its own mount's convention
-    aim: tuple               # the first antenna's aim; the other's circle starts unaimed
-    first: int = 0           # 0: the left antenna touches first, 1: the right
+    aim: tuple               # per antenna, the point its first circle passes through (its start: unaimed)
+    first: int = 0           # 0: the left antenna is the one a single antenna's run is compared with
 
     def seen_by(self, side: int, mounts=HEAD_PAIR) -> Scene3D:
         """The scene as antenna ``side``'s own world has it: the object from its base."""
         position = tuple(np.subtract(self.position, mounts[side].base))
-        aim = self.aim if side == self.first else self.joints[side]
-        return Scene3D(self.shape, self.scale, self.rotation, position, tuple(self.joints[side]), tuple(aim))
-
-    @property
-    def origin(self):
-        return self.joints[self.first]
+        return Scene3D(self.shape, self.scale, self.rotation, position, tuple(self.joints[side]),
+                       tuple(self.aim[side]))
 
     def mirrored(self) -> 'PairScene':
         """The scene mirrored in the head's mid-plane (y -> -y): left and right swap roles. Only for
@@ -59,13 +55,14 @@ class PairScene:
         m = np.diag([1.0, -1.0, 1.0])
         rotation = tuple(map(tuple, m @ np.array(self.rotation) @ m))
         return PairScene(self.shape, self.scale, rotation, tuple(m @ np.array(self.position)),
-                         (self.joints[1], self.joints[0]), self.aim, 1 - self.first)
+                         (self.joints[1], self.joints[0]), (self.aim[1], self.aim[0]), 1 - self.first)
 
 
 def random_pair_scene(shape: str, rng: np.random.Generator, mounts=HEAD_PAIR, length: float = DEFAULT_LENGTH,
-                      first: int | None = None) -> PairScene:
+                      first: int | None = None, second: str = 'aimed') -> PairScene:
     """Section 3.3's object in the head frame; one antenna (left or right at random, or ``first``)
-    starts aimed beside it as a single antenna does (``aimed_start``), the other at rest."""
+    starts aimed beside it as a single antenna does (``aimed_start``); the other (``second``)
+    aimed beside it too (the head faces the object), or at rest (it has to find it)."""
     first = int(rng.integers(2)) if first is None else int(first)
     for _draw in range(20):
         spec = random_object(shape, rng)
@@ -75,6 +72,20 @@ def random_pair_scene(shape: str, rng: np.random.Generator, mounts=HEAD_PAIR, le
             continue
         other = 1 - first
         model = mounts[other].antenna(length)
+        if second == 'aimed':
+            seen_other = dict(spec, position=tuple(np.subtract(spec['position'], mounts[other].base)))
+            for _attempt in range(SECOND_START_ATTEMPTS):
+                other_start = aimed_start(seen_other, rng, model)
+                if other_start is None:
+                    break
+                joints = [None, None]
+                joints[first], joints[other] = start[0], other_start[0]
+                aims = [None, None]
+                aims[first], aims[other] = start[1], other_start[1]
+                candidate = PairScene(aim=tuple(aims), joints=tuple(joints), first=first, **spec)
+                if shaft_distance(np.array(candidate.joints), mounts, length)[0] > 2 * SHAFT_CLEARANCE:
+                    return candidate
+            continue
         unplaced = Scene3D(**dict(spec, position=tuple(np.subtract(spec['position'], mounts[other].base))),
                            joints=(0.0, 0.0), aim=(0.0, 0.0))
         objects = placed_objects([unplaced])
@@ -83,7 +94,9 @@ def random_pair_scene(shape: str, rng: np.random.Generator, mounts=HEAD_PAIR, le
             if not _shaft_blocked(objects, model, rest):
                 joints = [None, None]
                 joints[first], joints[other] = start[0], tuple(rest)
-                candidate = PairScene(aim=start[1], joints=tuple(joints), first=first, **spec)
+                aims = [None, None]
+                aims[first], aims[other] = start[1], tuple(rest)      # unaimed: a circle from rest
+                candidate = PairScene(aim=tuple(aims), joints=tuple(joints), first=first, **spec)
                 if shaft_distance(np.array(candidate.joints), mounts, length)[0] > 2 * SHAFT_CLEARANCE:
                     return candidate
             rest = rng.uniform(-SECOND_START_SPREAD, SECOND_START_SPREAD, 2)
@@ -173,7 +186,7 @@ def single_scene(scene: PairScene, mounts=HEAD_PAIR) -> Scene3D:
 
 
 def replace_joints(scene: PairScene, side: int, joints) -> PairScene:
-    """``scene`` with antenna ``side`` starting at ``joints``."""
-    both = list(scene.joints)
-    both[side] = tuple(joints)
-    return dataclasses.replace(scene, joints=tuple(both))
+    """``scene`` with antenna ``side`` starting at ``joints``, unaimed (its first circle from there)."""
+    both, aims = list(scene.joints), list(scene.aim)
+    both[side] = aims[side] = tuple(joints)
+    return dataclasses.replace(scene, joints=tuple(both), aim=tuple(aims))

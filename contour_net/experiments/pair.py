@@ -28,13 +28,14 @@ PAIR_STEP_BUDGET = 3000
 PAIR_CHUNK = 50          # heads per task
 
 
-def pair_scenes(per_shape: int, seed: int, shapes=None):
-    """(scenes, labels): ``per_shape`` pair scenes of every shape, each from its own stream."""
+def pair_scenes(per_shape: int, seed: int, shapes=None, second: str = 'aimed'):
+    """(scenes, labels): ``per_shape`` pair scenes of every shape, each from its own stream
+    (``second``: the other antenna starts aimed too, or at rest)."""
     from sim_bridge.pair_world import random_pair_scene
     shapes = tuple(shapes or RECOGNITION_SHAPES[3])
     rows = [(label, k) for label in range(len(shapes)) for k in range(per_shape)]
-    return ([random_pair_scene(shapes[label], np.random.default_rng([seed, label, k, 2])) for label, k in rows],
-            np.array([label for label, _ in rows]))
+    return ([random_pair_scene(shapes[label], np.random.default_rng([seed, label, k, 2]), second=second)
+             for label, k in rows], np.array([label for label, _ in rows]))
 
 
 def trace_pair_chunk(scenes, params: ContourNetParams, pair: PairParams, steps: int, contacts: int) -> dict:
@@ -238,10 +239,10 @@ def pair_antenna_scans(traced: dict, labels) -> 'Dataset':
 
 
 def pair_training_scans(per_shape: int, seed: int, params: ContourNetParams, mode: str, contacts: int = SCAN_CONTACTS,
-                        steps: int = PAIR_STEP_BUDGET, progress=None):
+                        steps: int = PAIR_STEP_BUDGET, progress=None, second: str = 'aimed'):
     """(pair scans, antenna scans) of fresh scenes of ``seed`` traced in ``mode``: early fusion's
     and late fusion's training data."""
-    scenes, labels = pair_scenes(per_shape, seed)
+    scenes, labels = pair_scenes(per_shape, seed, second=second)
     traced = trace_pairs(scenes, params, PairParams(coordination=mode), steps, contacts, progress)
     meta = {'per_shape': per_shape, 'seed': seed, 'coordination': mode, 'params': params.as_dict(),
             'contacts': contacts, 'step_budget': steps}

@@ -22,9 +22,10 @@ antenna, whatever the coordination. The modes (``COORDINATION_MODES``):
 - ``attention_beside``: the same, but towards that point moved by the two bases' offset, so
   the antennae reach the object side by side, each on its own side of the touched region.
 
-The coupled modes also keep the shafts apart (``shaft_guard``): a command that would bring the
-two shafts of a head closer than the guard is not carried out (that antenna holds still for
-the period while its oscillator goes on), which keeps every head above ``SHAFT_CLEARANCE``.
+The coupled modes also keep the shafts apart: within ``shaft_guard`` of the other shaft an
+antenna's command loses the part that would bring them closer (it slides along the other one),
+and a move that would still end half-way to ``SHAFT_CLEARANCE`` is held back for the period, so
+no head's shafts come within the clearance.
 """
 from __future__ import annotations
 
@@ -122,9 +123,9 @@ PAIR_PARAMS: tuple[ParamSpec, ...] = (
                           'searching one drifts to the other\'s latest contact), attention_beside (to beside it)'),
     ParamSpec('attention_speed', float, 0.0, 2.0, low_inclusive=True, unit='rad/s', default=0.25,
               description='how fast a searching antenna drifts towards its target (Table 1\'s searching speed)'),
-    ParamSpec('shaft_guard', float, SHAFT_CLEARANCE, 20.0, low_inclusive=True, default=2.0,
-              description='coupled modes: a command that would bring the shafts closer than this is not carried out '
-                          '(above SHAFT_CLEARANCE by two periods\' motion of a tip)'),
+    ParamSpec('shaft_guard', float, SHAFT_CLEARANCE, 20.0, default=2.0,
+              description='coupled modes: within this distance of the other shaft an antenna slides along it instead '
+                          'of closing in (above SHAFT_CLEARANCE by several periods\' motion of a tip)'),
 )
 PAIR_SPECS = {spec.name: spec for spec in PAIR_PARAMS}
 
@@ -207,25 +208,27 @@ class PairCoordinator:
         return drift
 
     def _guard(self, joints: np.ndarray, velocity: np.ndarray) -> np.ndarray:
-        """The commands with any move that would bring a head's shafts within the guard held back."""
+        """Within the guard, each antenna's command loses the part that brings the shafts closer
+        (it slides along the other); a move that would still end within half-way from the guard
+        to SHAFT_CLEARANCE is held back."""
         dt, guard = self.params.dt, self.pair.shaft_guard
-        after = joints + dt * velocity
         now = shaft_distance(joints, self.mounts, self.length)
-
-        def keeps(candidate):
-            distance = shaft_distance(candidate, self.mounts, self.length)
-            return (distance >= guard) | (distance >= now)
-
-        both = keeps(after)
-        left_only, right_only = after.copy(), after.copy()
-        left_only[1::2], right_only[0::2] = joints[1::2], joints[0::2]
-        left_may, right_may = keeps(left_only), keeps(right_only)
-        # the one whose move alone keeps the guard goes on; otherwise both hold (the same rule mirrored)
-        hold_right = ~both & left_may & ~right_may
-        hold_left = ~both & right_may & ~left_may
-        hold_both = ~both & ~hold_right & ~hold_left
-        held = velocity.copy()
-        held[0::2][hold_left | hold_both] = 0.0
-        held[1::2][hold_right | hold_both] = 0.0
-        self.guarded_steps += ~both
-        return held
+        close = np.repeat(now < guard, 2)
+        if close.any():
+            gradient = np.zeros((self.n, 2))
+            h = 1e-6
+            for row_side in (0, 1):
+                for joint in (0, 1):
+                    moved = joints.copy()
+                    moved[row_side::2, joint] += h
+                    gradient[row_side::2, joint] = (shaft_distance(moved, self.mounts, self.length) - now) / h
+            approach = np.einsum('ij,ij->i', gradient, velocity)
+            norm2 = np.einsum('ij,ij->i', gradient, gradient)
+            slide = close & (approach < 0) & (norm2 > 0)
+            velocity = velocity.copy()
+            velocity[slide] -= (approach[slide] / norm2[slide])[:, None] * gradient[slide]
+        floor = 0.5 * (guard + SHAFT_CLEARANCE)
+        after = shaft_distance(joints + dt * velocity, self.mounts, self.length)
+        hold = np.repeat((after < floor) & (after < now), 2)
+        self.guarded_steps += hold[0::2]
+        return np.where(hold[:, None], 0.0, velocity)
