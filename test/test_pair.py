@@ -135,3 +135,18 @@ def test_one_forward_per_contact_event_per_antenna_in_every_mode(mode):
     if mode != 'independent':
         assert crossings.sum() == 0 and clearance.min() >= SHAFT_CLEARANCE
         assert np.all(shaft_distance(world.state()) >= SHAFT_CLEARANCE)
+
+
+def test_the_pair_params_file_holds_the_declared_defaults_and_bad_values_are_refused(tmp_path):
+    import os
+    from contour_net.model.pair import PAIR_PARAMS
+    from contour_net.model.params import ParamsFileError
+    path = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'config', 'pair_3d.yaml')
+    assert PairParams.from_file(path) == PairParams(**{spec.name: spec.default for spec in PAIR_PARAMS})
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('pair:\n  ros__parameters:\n    coordination: telepathy\n')
+    with pytest.raises(ParamsFileError, match='bad.yaml.*coordination'):
+        PairParams.from_file(bad)
+    bad.write_text('pair:\n  ros__parameters:\n    shaft_guard: 0.5\n')
+    with pytest.raises(ParamsFileError, match='shaft_guard'):
+        PairParams.from_file(bad)

@@ -36,7 +36,8 @@ import numpy as np
 
 from contour_net.model.antenna import DEFAULT_LENGTH, AntennaModel
 from contour_net.model.controller import ContourNetController, StepOutput
-from contour_net.model.params import ContourNetParams, ParamSpec
+from contour_net.model.params import (ContourNetParams, ParameterError, ParamsFileError, ParamSpec,
+                                     read_node_settings)
 
 SIDES = ('left', 'right')
 # The bases sit this far either side of the head's centre, each antenna turned this far outward:
@@ -141,6 +142,19 @@ class PairParams:
     def __post_init__(self):
         for f in fields(self):
             object.__setattr__(self, f.name, PAIR_SPECS[f.name].check(getattr(self, f.name)))
+
+    @classmethod
+    def from_file(cls, path) -> 'PairParams':
+        """The ``pair`` section of a params file (config/pair_3d.yaml); unknown names refused."""
+        values = read_node_settings(path, 'pair')
+        unknown = sorted(set(values) - set(PAIR_SPECS))
+        if unknown:
+            raise ParamsFileError(f'{path}: unknown pair parameter(s) {", ".join(unknown)}; known: '
+                                  f'{", ".join(PAIR_SPECS)}')
+        try:
+            return cls(**values)
+        except ParameterError as exc:
+            raise ParamsFileError(f'{path}: {exc}') from exc
 
 
 class PairCoordinator:
