@@ -43,6 +43,19 @@ def _pool_of_this_session(pid: str) -> bool:
     return any(helper in command for helper in SESSION_HELPERS)
 
 
+def _environ_of(pid: str, tries: int = 50) -> bytes:
+    """A process's environment block; one caught inside execve reads as empty for that moment
+    (its memory is being replaced), so it is read again, a few milliseconds apart."""
+    import time
+    for _ in range(tries):
+        with open(f'/proc/{pid}/environ', 'rb') as handle:
+            environ = handle.read()
+        if environ:
+            return environ
+        time.sleep(0.002)
+    return environ
+
+
 def _processes_marked(mark: str) -> list:
     """Pids whose environment (as exec'd) carries ``TEST_MARK=mark``: what this test started,
     and what that started in turn."""
@@ -52,8 +65,7 @@ def _processes_marked(mark: str) -> list:
         if not entry.isdigit() or int(entry) == os.getpid():
             continue
         try:
-            with open(f'/proc/{entry}/environ', 'rb') as handle:
-                environ = handle.read() + b'\0'
+            environ = _environ_of(entry) + b'\0'
             with open(f'/proc/{entry}/stat', 'rb') as handle:
                 zombie = handle.read().rsplit(b')', 1)[1].split()[0] == b'Z'
         except OSError:
