@@ -150,3 +150,9 @@ def test_the_pair_params_file_holds_the_declared_defaults_and_bad_values_are_ref
     bad.write_text('pair:\n  ros__parameters:\n    shaft_guard: 0.5\n')
     with pytest.raises(ParamsFileError, match='shaft_guard'):
         PairParams.from_file(bad)
+
+
+def test_the_shaft_distance_of_a_head_is_the_segment_distance_of_its_shafts():
+    joints = np.random.default_rng(4).uniform(-1.0, 1.0, (400, 2))
+    (lb, lt), (rb, rt) = HEAD_PAIR[0].shaft(joints[0::2]), HEAD_PAIR[1].shaft(joints[1::2])
+    np.testing.assert_allclose(shaft_distance(joints), segment_distance(lb, lt, rb, rt), atol=1e-9)

@@ -29,6 +29,7 @@ no head's shafts come within the clearance.
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, fields
 
@@ -63,8 +64,8 @@ class Mount:
     mirror: bool = False
 
     def antenna(self, length: float = DEFAULT_LENGTH) -> AntennaModel:
-        """The antenna's kinematics from its base, in the head frame."""
-        return AntennaModel(length=length, head_rotation=_yaw(self.yaw), mirror=self.mirror)
+        """The antenna's kinematics from its base, in the head frame (one object per mount and length)."""
+        return _mounted_antenna(self, float(length))
 
     def own_frame(self, points: np.ndarray) -> np.ndarray:
         """Head-frame points (N, 3) as this antenna sees them: from its base, turned back by its
@@ -76,8 +77,13 @@ class Mount:
 
     def shaft(self, joints: np.ndarray, length: float = DEFAULT_LENGTH):
         """(base (N, 3), tip (N, 3)) of the shafts at ``joints`` (N, 2), head frame."""
-        base = np.broadcast_to(np.asarray(self.base, float), (len(joints), 3))
-        return base, self.antenna(length).tip(base, np.asarray(joints, float))
+        base = np.asarray(self.base, float)
+        return np.broadcast_to(base, (len(joints), 3)), self.antenna(length).tip(base, np.asarray(joints, float))
+
+
+@functools.lru_cache(maxsize=64)
+def _mounted_antenna(mount: Mount, length: float) -> AntennaModel:
+    return AntennaModel(length=length, head_rotation=_yaw(mount.yaw), mirror=mount.mirror)
 
 
 HEAD_PAIR = (Mount((0.0, MOUNT_OFFSET, 0.0), MOUNT_YAW),
@@ -110,10 +116,28 @@ def segment_distance(p0, p1, q0, q1) -> np.ndarray:
 
 
 def shaft_distance(joints: np.ndarray, mounts=HEAD_PAIR, length: float = DEFAULT_LENGTH) -> np.ndarray:
-    """(H,) closest distance between the two shafts of each head, joints (2H, 2) in row order."""
+    """(H,) closest distance between the two shafts of each head, joints (2H, 2) in row order.
+
+    ``segment_distance`` for two shafts of one length from fixed bases: with unit directions u, v
+    and r = base_left - base_right, |d1|^2 = |d2|^2 = L^2 and only u.v, u.r and v.r vary (the
+    world asks this every step of every head)."""
     joints = np.asarray(joints, float)
-    left, right = mounts[0].shaft(joints[0::2], length), mounts[1].shaft(joints[1::2], length)
-    return segment_distance(left[0], left[1], right[0], right[1])
+    u = mounts[0].antenna(length).direction(joints[0::2])
+    v = mounts[1].antenna(length).direction(joints[1::2])
+    r = np.subtract(mounts[0].base, mounts[1].base)
+    a = length * length
+    b = a * np.einsum('ij,ij->i', u, v)
+    c = length * (u @ r)
+    f = length * (v @ r)
+    denom = a * a - b * b
+    parallel = denom <= 1e-12 * a * a
+    s = np.clip((b * f - c * a) / np.where(parallel, 1.0, denom), 0.0, 1.0)
+    s[parallel] = 0.0
+    t = (b * s + f) / a
+    s = np.where(t < 0.0, np.clip(-c / a, 0.0, 1.0), np.where(t > 1.0, np.clip((b - c) / a, 0.0, 1.0), s))
+    t = np.clip(t, 0.0, 1.0)
+    gap = r + length * (s[:, None] * u - t[:, None] * v)
+    return np.sqrt(np.einsum('ij,ij->i', gap, gap))
 
 
 COORDINATION_MODES = ('independent', 'attention', 'attention_beside')
@@ -162,9 +186,7 @@ class PairCoordinator:
 
     Quacks like ContourNetController where the closed loop needs it (``n``, ``params``,
     ``step``); ``needs_pose`` asks the loop for each antenna's joints and contact point (head
-    frame), which the coupling works on."""
-
-    needs_pose = True
+    frame), which the coupled modes work on."""
 
     def __init__(self, params: ContourNetParams, pair: PairParams, controller: ContourNetController,
                  mounts=HEAD_PAIR, length: float = DEFAULT_LENGTH):
@@ -177,6 +199,7 @@ class PairCoordinator:
         self.models = [mount.antenna(length) for mount in self.mounts]
         self.target = np.full((self.n, 3), np.nan)     # attention: where each antenna is drawn (head frame)
         self.guarded_steps = np.zeros(self.heads, dtype=np.int64)   # periods a head's guard held an antenna
+        self.needs_pose = pair.coordination != 'independent'
 
     def step(self, contact, normal=None, joints=None, points=None) -> StepOutput:
         out = self.controller.respond(contact, normal)
