@@ -156,3 +156,43 @@ def test_the_shaft_distance_of_a_head_is_the_segment_distance_of_its_shafts():
     joints = np.random.default_rng(4).uniform(-1.0, 1.0, (400, 2))
     (lb, lt), (rb, rt) = HEAD_PAIR[0].shaft(joints[0::2]), HEAD_PAIR[1].shaft(joints[1::2])
     np.testing.assert_allclose(shaft_distance(joints), segment_distance(lb, lt, rb, rt), atol=1e-9)
+
+
+def test_late_fusion_multiplies_the_informative_posteriors_only():
+    from contour_net.recognition.fusion import fuse_posteriors
+    left = np.array([[0.7, 0.2, 0.1], [0.5, 0.25, 0.25]])
+    right = np.array([[0.6, 0.3, 0.1], [0.1, 0.8, 0.1]])
+    fused = fuse_posteriors([left, right], [np.array([10, 12]), np.array([10, 2])], informative_from=5)
+    product = left[0] * right[0]
+    np.testing.assert_allclose(fused[0], product / product.sum())
+    np.testing.assert_allclose(fused[1], left[1])                 # the right had 2 contacts: not yet evidence
+    none = fuse_posteriors([left, right], [np.array([1, 1]), np.array([3, 0])], informative_from=5)
+    np.testing.assert_allclose(none, [right[0], left[1]])          # none informative: the one with more contacts
+
+
+def test_early_fusion_splits_a_pair_scan_by_antenna_and_saves_like_any_feature_kind():
+    from sklearn.base import clone
+    from contour_net.recognition.features import PairFeatures, features_from_dict, split_pair_scans
+    from contour_net.recognition.scans import Dataset
+    rng = np.random.default_rng(2)
+    n, width = 12, 8
+    antenna = rng.integers(0, 2, (n, width))
+    counts = rng.integers(4, width + 1, n)
+    real = np.arange(width)[None, :] < counts[:, None]
+    antenna = np.where(real, antenna, -1)
+    samples = rng.normal(size=(n, width, 3)) * real[..., None]
+    steps = np.where(real, np.cumsum(rng.integers(1, 50, (n, width)), axis=1), -1)
+    points = (rng.normal(size=(n, width, 3)) + [25, 0, 0]) * real[..., None]
+    scans = Dataset(samples, counts, rng.integers(0, 3, n), ('soccer_ball', 'cube', 'tetrahedron'),
+                    ('xdot', 'ydot', 'distance'), np.zeros(n, bool), np.ones(n), {'dims': 3}, steps, points, antenna)
+    first, other = split_pair_scans(scans)
+    for h in range(n):
+        mine = antenna[h, :counts[h]] == antenna[h, 0]
+        assert first.n_contacts[h] + other.n_contacts[h] == counts[h]
+        np.testing.assert_array_equal(first.samples[h, :first.n_contacts[h]], samples[h, :counts[h]][mine])
+        np.testing.assert_array_equal(other.event_steps[h, :other.n_contacts[h]], steps[h, :counts[h]][~mine])
+    features = PairFeatures(quantiles=5).fit(scans)
+    assert features.transform(scans).shape == (n, features.n_inputs)
+    again = features_from_dict(features.to_dict())
+    assert type(again) is PairFeatures and np.array_equal(again.transform(scans), features.transform(scans))
+    assert not hasattr(clone(features), 'low_')

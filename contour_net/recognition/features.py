@@ -195,21 +195,25 @@ def silhouette_harmonics(dataset, harmonics: int = SILHOUETTE_HARMONICS, grid: i
 
 
 class InvariantFeatures(TransformerMixin, BaseEstimator):
-    """``contact_descriptors`` rescaled to [-1, 1] with training ranges (beyond the paper)."""
+    """``contact_descriptors`` rescaled to [-1, 1] with training ranges (beyond the paper).
+    A subclass describes scans its own way (``_describe``) and is scaled and saved alike."""
 
     kind = 'invariant'
 
     def __init__(self, quantiles: int = 9):
         self.quantiles = quantiles
 
+    def _describe(self, dataset) -> np.ndarray:
+        return contact_descriptors(dataset, self.quantiles)
+
     def fit(self, dataset, y=None) -> 'InvariantFeatures':
-        values = contact_descriptors(dataset, self.quantiles)
+        values = self._describe(dataset)
         self.low_, self.high_ = values.min(axis=0), values.max(axis=0)
         return self
 
     def transform(self, dataset) -> np.ndarray:
         check_is_fitted(self, 'low_')
-        values = contact_descriptors(dataset, self.quantiles)
+        values = self._describe(dataset)
         span = np.where(self.high_ > self.low_, self.high_ - self.low_, 1.0)
         return 2.0 * (values - self.low_) / span - 1.0
 
@@ -226,48 +230,18 @@ class InvariantFeatures(TransformerMixin, BaseEstimator):
         features = cls(int(data['quantiles']))
         features.low_, features.high_ = np.array(data['low']), np.array(data['high'])
         if features.low_.shape != features.high_.shape:
-            raise ValueError('invariant feature ranges differ in length')
+            raise ValueError(f'{cls.kind} feature ranges differ in length')
         return features
 
 
-class PairFeatures(TransformerMixin, BaseEstimator):
+class PairFeatures(InvariantFeatures):
     """Early fusion: the invariant descriptors of each antenna's contacts in a pair scan, side by
     side ([first antenna | other]), rescaled to [-1, 1] with training ranges."""
 
     kind = 'pair'
 
-    def __init__(self, quantiles: int = 9):
-        self.quantiles = quantiles
-
     def _describe(self, dataset) -> np.ndarray:
         return np.hstack([contact_descriptors(part, self.quantiles) for part in split_pair_scans(dataset)])
-
-    def fit(self, dataset, y=None) -> 'PairFeatures':
-        values = self._describe(dataset)
-        self.low_, self.high_ = values.min(axis=0), values.max(axis=0)
-        return self
-
-    def transform(self, dataset) -> np.ndarray:
-        check_is_fitted(self, 'low_')
-        values = self._describe(dataset)
-        span = np.where(self.high_ > self.low_, self.high_ - self.low_, 1.0)
-        return 2.0 * (values - self.low_) / span - 1.0
-
-    @property
-    def n_inputs(self) -> int:
-        return len(self.low_)
-
-    def to_dict(self) -> dict:
-        check_is_fitted(self, 'low_')
-        return {'kind': self.kind, 'quantiles': self.quantiles, 'low': self.low_.tolist(), 'high': self.high_.tolist()}
-
-    @classmethod
-    def from_dict(cls, data: dict) -> 'PairFeatures':
-        features = cls(int(data['quantiles']))
-        features.low_, features.high_ = np.array(data['low']), np.array(data['high'])
-        if features.low_.shape != features.high_.shape:
-            raise ValueError('pair feature ranges differ in length')
-        return features
 
 
 def split_pair_scans(dataset: Dataset):
