@@ -49,6 +49,10 @@ class PairScene:
         return Scene3D(self.shape, self.scale, self.rotation, position, tuple(self.joints[side]),
                        tuple(self.aim[side]))
 
+    def mesh(self):
+        """The object's (vertices, triangles) in the head frame."""
+        return Scene3D(self.shape, self.scale, self.rotation, self.position, (0.0, 0.0), (0.0, 0.0)).mesh()
+
     def mirrored(self) -> 'PairScene':
         """The scene mirrored in the head's mid-plane (y -> -y): left and right swap roles. Only for
         objects whose unit mesh is its own mirror image (the cube, the soccer ball)."""

@@ -197,3 +197,17 @@ def test_dataset_refuses_shapes_its_world_does_not_have(tmp_path):
     proc = run_cli('dataset', '--dims', '3', '--per-shape', '1', '--shapes', 'torus,star', '-o', str(tmp_path / 'd.npz'),
                    check=False)
     assert proc.returncode == 2 and 'torus, octahedron, soccer_ball' in proc.stderr and not (tmp_path / 'd.npz').exists()
+
+
+def test_trace_pair_reports_each_antennas_contacts_and_the_crossings(tmp_path):
+    proc = run_cli('trace', '--dims', '3', '--pair', '--shape', 'cube', '--seed', '4', '--steps', '1500', '--json',
+                   '--png', str(tmp_path / 'pair.png'))
+    assert proc.returncode == 0, proc.stderr
+    summary = last_json(proc)
+    assert summary['antennas'] == ['left', 'right'] and len(summary['contacts']) == 2
+    assert summary['contacts'] == summary['phase_forwards'] and min(summary['contacts']) > 5
+    assert summary['coordination'] == 'attention_beside' and summary['crossings'] == 0
+    assert summary['min_clearance'] >= 1.0
+    assert (tmp_path / 'pair.png').read_bytes()[:4] == b'\x89PNG'
+    refused = run_cli('trace', '--dims', '2', '--pair', check=False)
+    assert refused.returncode == 2 and 'give --dims 3' in refused.stderr

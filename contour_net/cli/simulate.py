@@ -5,13 +5,23 @@ import sys
 import time
 
 from contour_net.cli.args import add_model_options, add_place_options, emit, model_params, place, positive_int, scale
+from contour_net.model.pair import COORDINATION_MODES
 from contour_net.model.shapes import WORLD_SHAPES
 from contour_net.recognition.scans import SCAN_CONTACTS
 
 
 def cmd_trace(args) -> int:
+    from contour_net.experiments.pair import trace_pair
     from contour_net.experiments.tracing import TRACE_STEPS, trace_shape
+    from contour_net.model.pair import PairParams
     try:
+        if args.pair:
+            if args.dims != 3:
+                raise ValueError('a pair of feelers traces in 3D: give --dims 3')
+            summary = trace_pair(args.shape, model_params(args), PairParams(coordination=args.coordination),
+                                 seed=args.seed, steps=args.steps, png=args.png)
+            emit(args, summary, pair_trace_lines(summary))
+            return 0
         summary = trace_shape(args.dims, args.shape, model_params(args), seed=args.seed, steps=args.steps or TRACE_STEPS,
                               scale=args.scale, normal_source=args.normal_source, png=args.png)
     except ValueError as exc:
@@ -19,6 +29,16 @@ def cmd_trace(args) -> int:
         return 2
     emit(args, summary, trace_lines(summary))
     return 0
+
+
+def pair_trace_lines(s: dict) -> list:
+    lines = [f'traced {s["shape"]} with a pair of feelers ({s["coordination"]}, scale {s["scale"]:.2f}, seed '
+             f'{s["seed"]}) for {s["steps"]} steps = {s["sim_time_s"]:.1f} s sim time',
+             f'  contacts {" + ".join(f"{c} ({a})" for c, a in zip(s["contacts"], s["antennas"]))}, '
+             f'{s["crossings"]} crossings, closest shafts {s["min_clearance"]:.2f}, wall {s["wall_s"]:.2f} s']
+    if 'png' in s:
+        lines.append(f'  figure: {s["png"]}')
+    return lines
 
 
 def trace_lines(s: dict) -> list:
@@ -106,6 +126,10 @@ def add_verbs(verbs) -> None:
                    help='surface normal for --normal-phase: 360 degree sub-sampling as in the '
                         "paper's footnote, or the ray hit's face normal")
     p.add_argument('--png', metavar='FILE', help='write the trace as a figure like figure 2B (2D) or 4 (3D)')
+    p.add_argument('--pair', action='store_true',
+                   help='3D, beyond the paper: a head with two antennae (docs/MODEL.md, "A pair of feelers")')
+    p.add_argument('--coordination', choices=COORDINATION_MODES, default='attention_beside',
+                   help='--pair: how the two are coupled (default attention_beside)')
     add_model_options(p)
     p.set_defaults(func=cmd_trace)
 

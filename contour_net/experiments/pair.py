@@ -250,3 +250,38 @@ def pair_training_scans(per_shape: int, seed: int, params: ContourNetParams, mod
     pairs.meta.update(meta)
     antennae.meta.update(meta)
     return pairs, antennae
+
+
+def trace_pair(shape: str, params: ContourNetParams, pair: PairParams, seed: int = 0, steps: int | None = None,
+               png=None) -> dict:
+    """One head of two antennae against one object (`contour-net trace --dims 3 --pair`): its
+    summary (contacts per antenna, crossings, smallest shaft distance) and, with ``png``, its figure."""
+    import time
+
+    from contour_net.experiments.tracing import TRACE_STEPS, count_rising_edges, run_closed_loop, start_controller
+    from contour_net.model.pair import SIDES
+    from contour_net.model.shapes import WORLD_SHAPES
+    from sim_bridge.pair_world import PairWorld, random_pair_scene
+    if shape not in WORLD_SHAPES[3]:
+        raise ValueError(f'3D shapes are {", ".join(WORLD_SHAPES[3])}; got {shape!r}')
+    steps = steps or TRACE_STEPS
+    scene = random_pair_scene(shape, np.random.default_rng(seed))
+    t0 = time.perf_counter()
+    coordinator = PairCoordinator(params, pair, start_controller(params, [scene.seen_by(side) for side in (0, 1)]))
+    with PairWorld([scene], params.dt) as world:
+        run = run_closed_loop(coordinator, world, steps)
+        crossings, clearance = int(world.crossings[0]), float(world.min_clearance[0])
+    events = [run.events.for_antenna(side) for side in (0, 1)]
+    summary = {'dims': 3, 'pair': True, 'shape': shape, 'seed': seed, 'scale': scene.scale,
+               'position': list(scene.position), 'coordination': pair.coordination, 'steps': run.steps,
+               'sim_time_s': run.steps * params.dt, 'antennas': list(SIDES),
+               'contacts': [int(c) for c in count_rising_edges(run.contact[:-1])],
+               'phase_forwards': [int(f) for f in coordinator.phase_forwards],
+               'crossings': crossings, 'min_clearance': clearance, 'wall_s': time.perf_counter() - t0}
+    if png:
+        from contour_net.experiments.plotting import plot_pair_scan
+        title = (f'{shape}, scale {scene.scale:.2f}, seed {seed}, {pair.coordination}: contacts '
+                 f'{summary["contacts"][0]} + {summary["contacts"][1]}, {crossings} crossings')
+        summary['png'] = plot_pair_scan(png, scene, [run.path[:, side] for side in (0, 1)],
+                                        [e[1] for e in events], [e[3] for e in events], title)
+    return summary

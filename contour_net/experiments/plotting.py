@@ -63,13 +63,7 @@ def plot_antenna_trace(path, vertices, triangles, head, tip_path, contact_points
     The antenna reaches past the object, so its tip's path lies behind it; ``depth_path``
     (the antenna point at the mean contact distance) shows the scan on the object instead.
     """
-    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
-
-    fig = plt.figure(figsize=(6, 5.5))
-    ax = fig.add_subplot(projection='3d')
-    faces = np.asarray(vertices)[np.asarray(triangles)]
-    ax.add_collection3d(Poly3DCollection(faces, facecolor='0.75', edgecolor='0.55', linewidth=0.2,
-                                         alpha=0.45))
+    fig, ax, faces = _object_figure(vertices, triangles)
     trace = np.asarray(depth_path if depth_path is not None else tip_path)
     ax.plot(trace[:, 0], trace[:, 1], trace[:, 2], color='tab:blue', lw=0.7,
             label='antenna path at contact depth' if depth_path is not None else 'tip path')
@@ -80,7 +74,21 @@ def plot_antenna_trace(path, vertices, triangles, head, tip_path, contact_points
     if antenna_end is not None:
         seg = np.stack([head, antenna_end])
         ax.plot(seg[:, 0], seg[:, 1], seg[:, 2], color='green', lw=1.5)
-    pts = np.vstack([faces.reshape(-1, 3), trace])
+    return _finish_object_figure(fig, ax, np.vstack([faces.reshape(-1, 3), trace]), title, path)
+
+
+def _object_figure(vertices, triangles):
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    fig = plt.figure(figsize=(6, 5.5))
+    ax = fig.add_subplot(projection='3d')
+    faces = np.asarray(vertices)[np.asarray(triangles)]
+    ax.add_collection3d(Poly3DCollection(faces, facecolor='0.75', edgecolor='0.55', linewidth=0.2,
+                                         alpha=0.45))
+    return fig, ax, faces
+
+
+def _finish_object_figure(fig, ax, pts, title, path):
     centre = pts.mean(axis=0)
     span = (pts.max(axis=0) - pts.min(axis=0)).max() / 2 * 1.1
     ax.set_xlim(centre[0] - span, centre[0] + span)
@@ -93,6 +101,34 @@ def plot_antenna_trace(path, vertices, triangles, head, tip_path, contact_points
     ax.set_title(title, fontsize=9)
     ax.legend(loc='upper left', fontsize=7)
     return _save(fig, path)
+
+
+def plot_pair_scan(path, scene, joint_paths, contact_points, distances, title=''):
+    """Figure 4 for a head of two antennae (contour_net.model.pair): each antenna's path at its
+    mean contact depth from its base, its contacts, and its last pose, the left in blue, the
+    right in orange. joint_paths, contact_points (head frame), distances: one per antenna."""
+    from contour_net.model.pair import HEAD_PAIR, SIDES
+    vertices, triangles = scene.mesh()
+    fig, ax, faces = _object_figure(vertices, triangles)
+    drawn = [faces.reshape(-1, 3)]
+    for side, (joints, points, distance, colour, dot) in enumerate(zip(
+            joint_paths, contact_points, distances, ('tab:blue', 'tab:orange'), ('red', 'purple'))):
+        mount = HEAD_PAIR[side]
+        model = mount.antenna()
+        directions = model.direction(np.asarray(joints, float).reshape(-1, 2))
+        depth = float(np.mean(distance)) if len(distance) else model.length
+        trace = np.asarray(mount.base) + depth * directions
+        ax.plot(trace[:, 0], trace[:, 1], trace[:, 2], color=colour, lw=0.7,
+                label=f'{SIDES[side]} antenna at contact depth')
+        cp = np.asarray(points).reshape(-1, 3)
+        if len(cp):
+            ax.scatter(cp[:, 0], cp[:, 1], cp[:, 2], color=dot, s=9, depthshade=False, label=f'{SIDES[side]} contacts')
+        seg = np.stack([mount.base, trace[-1]])
+        ax.plot(seg[:, 0], seg[:, 1], seg[:, 2], color='green', lw=1.5)
+        drawn.append(trace)
+    bases = np.array([m.base for m in HEAD_PAIR])
+    ax.scatter(bases[:, 0], bases[:, 1], bases[:, 2], color='green', s=60, label='antenna bases')
+    return _finish_object_figure(fig, ax, np.vstack(drawn), title, path)
 
 
 def plot_antenna_scan(path, scene, joint_path, contact_points, distances, title=''):
