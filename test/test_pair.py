@@ -196,3 +196,24 @@ def test_early_fusion_splits_a_pair_scan_by_antenna_and_saves_like_any_feature_k
     again = features_from_dict(features.to_dict())
     assert type(again) is PairFeatures and np.array_equal(again.transform(scans), features.transform(scans))
     assert not hasattr(clone(features), 'low_')
+
+
+def test_the_pair_study_compares_one_antenna_with_the_pair_on_the_same_scenes():
+    from contour_net.experiments.pair import pair_scenes, pair_study
+    from contour_net.recognition.classifier import ShapeModel
+    from contour_net.recognition.live import Recognizer
+    from contour_net.recognition.models import model_path
+    shipped = ShapeModel.load(model_path('default'))
+    scenes, labels = pair_scenes(1, 7)
+    result = pair_study(scenes, labels, P3, Recognizer(shipped, 35, 0.99, 10), {'single': shipped},
+                        modes=('independent', 'attention'), steps=900)
+    assert set(result['modes']) == {'single', 'independent', 'attention'}
+    for name, row in result['modes'].items():
+        assert {'accuracy', 'median_decision_s', 'p90_decision_s', 'crossings'} <= set(row), name
+        assert 0 <= row['median_decision_s'] <= row['p90_decision_s'] <= 900 * P3.dt
+    single, independent = result['modes']['single'], result['modes']['independent']
+    assert single['median_vs_single'] == 1.0 and single['crossings'] == 0
+    # the antenna that touches first runs alike alone and in an independent pair: the pair's contacts add to it
+    assert independent['contacts_per_antenna'][0] == single['contacts_per_antenna'][0]
+    assert result['modes']['attention']['crossings'] == 0
+    assert len(result['curves']['time_s']) == len(result['curves']['single'])

@@ -89,6 +89,8 @@ def cmd_dataset(args) -> int:
 
     from contour_net.experiments.dataset import dataset_summary, encircling_report, generate_dataset, scan_shapes
     params = model_params(args)
+    if args.pair:
+        return cmd_pair_dataset(args, params)
     try:
         if args.normal_from_contacts and not params.normal_phase:
             raise ValueError('--normal-from-contacts needs --normal-phase')
@@ -109,6 +111,30 @@ def cmd_dataset(args) -> int:
         lines.append(f'note: {100 * (1 - summary["encircled"]):.1f} % of scans did not go once round their object '
                      'within the kept contacts (section 3.1 asks that all do)')
     emit(args, summary, lines)
+    return 0
+
+
+def cmd_pair_dataset(args, params) -> int:
+    """`contour-net dataset --dims 3 --pair`: pair scans (both antennae's contacts, tagged), early fusion's data."""
+    from tqdm import tqdm
+
+    from contour_net.experiments.pair import pair_training_scans
+    if args.dims != 3 or args.shapes or args.normal_from_contacts:
+        print('contour-net dataset: --pair scans the 3D recognition objects: give --dims 3, no --shapes or '
+              '--normal-from-contacts', file=sys.stderr)
+        return 2
+    t0 = time.perf_counter()
+    with place(args), tqdm(total=3 * args.per_shape, desc='tracing pair scans', unit='head', file=sys.stderr,
+                           disable=args.no_progress) as bar:
+        scans, _ = pair_training_scans(args.per_shape, args.seed, params, args.coordination, contacts=args.contacts,
+                                       progress=bar.update)
+    path = scans.save(args.output)
+    per_antenna = [float(((scans.antenna == side) & (scans.antenna >= 0)).sum(axis=1).mean()) for side in (0, 1)]
+    summary = {'output': path, 'samples': int(len(scans.labels)), 'pair': True, 'coordination': args.coordination,
+               'contacts': args.contacts, 'contacts_per_antenna': per_antenna, 'wall_s': time.perf_counter() - t0}
+    emit(args, summary, [f'wrote {path}: {summary["samples"]} pair scans of {args.contacts} contacts '
+                         f'({per_antenna[0]:.1f} left + {per_antenna[1]:.1f} right on average, {args.coordination}; '
+                         f'{summary["wall_s"]:.1f} s)'])
     return 0
 
 
@@ -160,5 +186,8 @@ def add_verbs(verbs) -> None:
     p.add_argument('--normal-from-contacts', action='store_true',
                    help='with --normal-phase: estimate the surface normal from the contact history, as on '
                         'hardware, instead of taking the simulator\'s')
+    p.add_argument('--pair', action='store_true', help='3D, beyond the paper: pair scans of a head with two antennae')
+    p.add_argument('--coordination', choices=COORDINATION_MODES, default='attention_beside',
+                   help='--pair: how the two are coupled (default attention_beside)')
     add_model_options(p)
     p.set_defaults(func=cmd_dataset)

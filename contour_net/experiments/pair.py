@@ -204,9 +204,9 @@ def pair_study(scenes, labels, params: ContourNetParams, recognizer: Recognizer,
         traced = trace_pairs(scenes, params, PairParams(coordination=mode), steps, recognizer.contacts, progress)
         traced['first'] = firsts
         if mode == 'independent':
-            add('single', *mode_summary(traced, labels, late_models['single'], Recognizer(
+            add('single', *_one_antenna(mode_summary(traced, labels, late_models['single'], Recognizer(
                 late_models['single'], recognizer.contacts, recognizer.confidence_threshold, recognizer.min_contacts),
-                steps, params.dt, single=True))
+                steps, params.dt, single=True)))
         model = late_models.get(mode, late_models['single'])
         row, decision = mode_summary(traced, labels, model, _rule(recognizer, model), steps, params.dt)
         add(mode, row, decision)
@@ -224,6 +224,11 @@ def pair_study(scenes, labels, params: ContourNetParams, recognizer: Recognizer,
         row['median_vs_single'] = row['median_decision_s'] / single if single else None
     result['curves'] = {'time_s': grid.tolist(), **curves}
     return result
+
+
+def _one_antenna(summary):
+    row, decision = summary
+    return {**row, 'crossings': 0}, decision            # one antenna has no other to cross
 
 
 def _rule(recognizer: Recognizer, model) -> Recognizer:

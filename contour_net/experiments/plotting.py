@@ -272,3 +272,22 @@ def plot_unknown_study(path, result, title: str):
         ax.grid(alpha=0.3)
     fig.suptitle(title, fontsize=9)
     return _save(fig, path)
+
+
+def plot_pair_study(path, result, title: str):
+    """A pair of feelers: the share of heads decided and right by each sim time, one curve per
+    mode (one antenna dashed), each mode's median decision time marked."""
+    fig, ax = plt.subplots(figsize=(6.5, 4))
+    time_s = np.asarray(result['curves']['time_s'])
+    for k, (name, row) in enumerate(result['modes'].items()):
+        style = '--' if name == 'single' else '-'
+        ax.plot(time_s, 100 * np.asarray(result['curves'][name]), style, color=f'C{k}',
+                label=f'{name}: {100 * row["accuracy"]:.1f} %, median {row["median_decision_s"]:.1f} s')
+        ax.axvline(row['median_decision_s'], color=f'C{k}', lw=0.6, ls=':')
+    ax.set_xlabel('sim time [s]')
+    ax.set_ylabel('decided and right [%]')
+    ax.set_ylim(0, 102)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc='lower right')
+    ax.set_title(title, fontsize=9)
+    return _save(fig, path)

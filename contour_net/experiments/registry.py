@@ -254,6 +254,49 @@ def unknown(run: Protocol) -> Report:
                   unknown_lines(result), lambda png, title: plot_unknown_study(png, result, title))
 
 
+# A pair's study: unseen test scenes (TEST_SEED's stream) and, per mode, training and calibration
+# pair scans of seeds never used for the shipped model (3 and 8 are its).
+PAIR_SIZES = {'quick': {'test': 10, 'train': 40, 'calibrate': 20}, 'paper': {'test': 100, 'train': 300, 'calibrate': 100}}
+PAIR_TRAIN_SEED, PAIR_CALIBRATION_SEED = 13, 14
+
+
+def pair(run: Protocol) -> Report:
+    """A pair of feelers (beyond the paper): one antenna and the pair in each coordination mode over
+    the same unseen scenes; late fusion (the shipped model for one antenna and independent pairs,
+    a model trained on that mode's antenna scans for the coupled ones) and early fusion."""
+    from contour_net.experiments.pair import pair_scenes, pair_study, pair_training_scans
+    from contour_net.experiments.plotting import plot_pair_study
+    from contour_net.model.pair import COORDINATION_MODES
+    from contour_net.model.params import default_params
+    from contour_net.recognition.classifier import ShapeModel, fit_shape_model
+    from contour_net.recognition.live import Recognizer
+    from contour_net.recognition.models import model_path
+    sizes, params = PAIR_SIZES['quick' if run.quick else 'paper'], default_params(3)
+    shipped = ShapeModel.load(model_path('default'))
+    late, early = {'single': shipped}, {}
+    network = dict(prefixes=tuple(range(5, 36, 5)), n_hidden=BEYOND_HIDDEN, ridge=1e-2, random_state=run.seed)
+    for mode in COORDINATION_MODES:
+        pairs, antennae = pair_training_scans(sizes['train'], PAIR_TRAIN_SEED, params, mode, progress=run.progress)
+        held_pairs, held_antennae = pair_training_scans(sizes['calibrate'], PAIR_CALIBRATION_SEED, params, mode,
+                                                        progress=run.progress)
+        if mode != 'independent':
+            late[mode] = fit_shape_model(antennae, held_antennae, features='invariant', **network)
+        early[mode] = fit_shape_model(pairs, held_pairs, features='pair', **network)
+    scenes, labels = pair_scenes(sizes['test'], TEST_SEED)
+    result = pair_study(scenes, labels, params, Recognizer(shipped, 35, 0.99, 10), late, early, progress=run.progress)
+    lines = ['mode                            accuracy   median / p90 decision   x single   crossings']
+    lines += [f'{name:30s}  {100 * row["accuracy"]:6.1f} %   {row["median_decision_s"]:6.1f} / '
+              f'{row["p90_decision_s"]:5.1f} s        {row["median_vs_single"]:.2f}      {row.get("crossings", 0)}'
+              for name, row in result['modes'].items()]
+    return Report(result, f'a pair of feelers: {len(labels)} unseen scenes, calibrated decisions at '
+                          f'{recognizer_text(result)}', lines,
+                  lambda png, title: plot_pair_study(png, result, title))
+
+
+def recognizer_text(result) -> str:
+    return f'{result["threshold"]:g} from {result["min_contacts"]} contacts'
+
+
 @dataclass(frozen=True)
 class Experiment:
     """A row of the table `contour-net evaluate --experiment NAME` runs: the experiment's function,
@@ -274,6 +317,7 @@ EXPERIMENTS = {e.name: e for e in (
     Experiment('recovery', 'beyond_recovery.png', recovery, counts='traces'),
     Experiment('contacts', 'beyond_contacts.png', contacts, counts=None),
     Experiment('unknown', 'beyond_unknown.png', unknown, counts=None),
+    Experiment('pair', 'beyond_pair.png', pair, counts='heads traced'),
 )}
 
 
