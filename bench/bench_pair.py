@@ -68,7 +68,7 @@ def timed(kind, scenes, params, steps, mode):
         world = TwoSingles(scenes, params.dt)
     else:
         world = PairWorld(scenes, params.dt)
-        controller = PairCoordinator(params, PairParams(coordination='independent' if kind == 'pair' else mode),
+        controller = PairCoordinator(PairParams(coordination='independent' if kind == 'pair' else mode),
                                      controller)
     try:
         run_closed_loop(controller, world, steps, record_path=False)

@@ -87,7 +87,7 @@ def test_independent_first_antenna_equals_a_single_antenna_bit_for_bit():
               for k, shape in enumerate(('soccer_ball', 'cube', 'tetrahedron'))]
     scenes = [replace_joints(s, 1, (1.0, 1.0)) for s in scenes]            # outward and up, far from it
     starts = [s.seen_by(side) for s in scenes for side in (0, 1)]
-    pair = PairCoordinator(P3, PairParams(coordination='independent'), start_controller(P3, starts))
+    pair = PairCoordinator(PairParams(coordination='independent'), start_controller(P3, starts))
     with PairWorld(scenes, P3.dt) as world:
         paired = run_closed_loop(pair, world, 1200, record_path=True)
     single = start_controller(P3, [single_scene(s) for s in scenes])
@@ -111,7 +111,7 @@ def test_a_mirrored_scene_gives_mirrored_traces(shape, mode):
     runs = []
     for s in (scene, scene.mirrored()):
         starts = [s.seen_by(side) for side in (0, 1)]
-        pair = PairCoordinator(P3, PairParams(coordination=mode), start_controller(P3, starts))
+        pair = PairCoordinator(PairParams(coordination=mode), start_controller(P3, starts))
         with PairWorld([s], P3.dt) as world:
             runs.append(run_closed_loop(pair, world, 600, record_path=True))
     original, mirrored = runs
@@ -125,7 +125,7 @@ def test_one_forward_per_contact_event_per_antenna_in_every_mode(mode):
     scenes = [random_pair_scene(shape, np.random.default_rng([21, k])) for k, shape in
               enumerate(('soccer_ball', 'cube', 'tetrahedron', 'cube'))]
     starts = [s.seen_by(side) for s in scenes for side in (0, 1)]
-    pair = PairCoordinator(P3, PairParams(coordination=mode), start_controller(P3, starts))
+    pair = PairCoordinator(PairParams(coordination=mode), start_controller(P3, starts))
     with PairWorld(scenes, P3.dt) as world:
         run = run_closed_loop(pair, world, 1500, record_path=False)
         crossings, clearance = world.crossings.copy(), world.min_clearance.copy()

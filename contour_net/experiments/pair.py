@@ -44,7 +44,7 @@ def trace_pair_chunk(scenes, params: ContourNetParams, pair: PairParams, steps: 
     from contour_net.experiments.tracing import run_closed_loop, start_controller
     from sim_bridge.pair_world import PairWorld
     starts = [scene.seen_by(side) for scene in scenes for side in (0, 1)]
-    coordinator = PairCoordinator(params, pair, start_controller(params, starts))
+    coordinator = PairCoordinator(pair, start_controller(params, starts))
     with PairWorld(scenes, params.dt) as world:
         run = run_closed_loop(coordinator, world, steps, record_path=False, enough_events=contacts)
         crossings, min_clearance = world.crossings.copy(), world.min_clearance.copy()
@@ -272,7 +272,7 @@ def trace_pair(shape: str, params: ContourNetParams, pair: PairParams, seed: int
     steps = steps or TRACE_STEPS
     scene = random_pair_scene(shape, np.random.default_rng(seed))
     t0 = time.perf_counter()
-    coordinator = PairCoordinator(params, pair, start_controller(params, [scene.seen_by(side) for side in (0, 1)]))
+    coordinator = PairCoordinator(pair, start_controller(params, [scene.seen_by(side) for side in (0, 1)]))
     with PairWorld([scene], params.dt) as world:
         run = run_closed_loop(coordinator, world, steps)
         crossings, clearance = int(world.crossings[0]), float(world.min_clearance[0])

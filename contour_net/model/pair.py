@@ -37,7 +37,7 @@ import numpy as np
 
 from contour_net.model.antenna import DEFAULT_LENGTH, AntennaModel
 from contour_net.model.controller import ContourNetController, StepOutput
-from contour_net.model.params import (ContourNetParams, ParameterError, ParamsFileError, ParamSpec,
+from contour_net.model.params import (ParameterError, ParamsFileError, ParamSpec,
                                      read_node_settings)
 
 SIDES = ('left', 'right')
@@ -188,11 +188,11 @@ class PairCoordinator:
     ``step``); ``needs_pose`` asks the loop for each antenna's joints and contact point (head
     frame), which the coupled modes work on."""
 
-    def __init__(self, params: ContourNetParams, pair: PairParams, controller: ContourNetController,
-                 mounts=HEAD_PAIR, length: float = DEFAULT_LENGTH):
+    def __init__(self, pair: PairParams, controller: ContourNetController, mounts=HEAD_PAIR,
+                 length: float = DEFAULT_LENGTH):
         if controller.n % 2:
             raise ValueError(f'a pair coordinator needs two controller rows per head, got {controller.n}')
-        self.params, self.pair, self.controller = params, pair, controller
+        self.params, self.pair, self.controller = controller.params, pair, controller
         self.mounts, self.length = tuple(mounts), float(length)
         self.n = controller.n
         self.heads = self.n // 2
