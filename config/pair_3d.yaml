@@ -4,6 +4,6 @@
 # in contour_net_3d.yaml.
 pair:
   ros__parameters:
-    coordination: attention_beside  # independent | attention | attention_beside
+    coordination: attention_beside  # independent | territory | attention | attention_beside
     attention_speed: 0.25           # how fast a searching antenna drifts to its target [rad/s]
     shaft_guard: 2.0                # coupled modes: within this of the other shaft an antenna slides along it

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from contour_net.model.antenna import DEFAULT_LENGTH
-from contour_net.model.pair import HEAD_PAIR, SHAFT_CLEARANCE, shaft_distance
+from contour_net.model.pair import HEAD_PAIR, SHAFT_CLEARANCE, shaft_distance, territory_walls
 
 from sim_bridge.world3d import AntennaStep, AntennaWorld, Scene3D, _shaft_blocked, aimed_start, placed_objects, \
     random_object
@@ -28,6 +28,10 @@ SECOND_START_ATTEMPTS = 200
 # The antenna that does not touch first starts from rest (joints 0: along its mount's yaw) or, where
 # that shaft meets the object, from a random pose this far around rest.
 SECOND_START_SPREAD = 0.5
+# Aimed, the two start on their own sides of a vertical plane through the head's centre, each shaft
+# this far from it (the head faces the object, left antenna left): so far that the shafts start
+# SHAFT_CLEARANCE apart with room to spare, and a territory (contour_net.model.pair) holds from the start.
+START_ROOM = SHAFT_CLEARANCE
 
 
 @dataclass(frozen=True)
@@ -87,7 +91,7 @@ def random_pair_scene(shape: str, rng: np.random.Generator, mounts=HEAD_PAIR, le
                 aims = [None, None]
                 aims[first], aims[other] = start[1], other_start[1]
                 candidate = PairScene(aim=tuple(aims), joints=tuple(joints), first=first, **spec)
-                if shaft_distance(np.array(candidate.joints), mounts, length)[0] > 2 * SHAFT_CLEARANCE:
+                if territory_walls(np.array(candidate.joints), mounts, length)[1][0] >= START_ROOM:
                     return candidate
             continue
         unplaced = Scene3D(**dict(spec, position=tuple(np.subtract(spec['position'], mounts[other].base))),

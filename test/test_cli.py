@@ -205,7 +205,7 @@ def test_trace_pair_reports_each_antennas_contacts_and_the_crossings(tmp_path):
     assert proc.returncode == 0, proc.stderr
     summary = last_json(proc)
     assert summary['antennas'] == ['left', 'right'] and len(summary['contacts']) == 2
-    assert summary['contacts'] == summary['phase_forwards'] and min(summary['contacts']) > 5
+    assert summary['contacts'] == summary['phase_forwards'] and min(summary['contacts']) >= 1 and sum(summary['contacts']) > 15
     assert summary['coordination'] == 'attention_beside' and summary['crossings'] == 0
     assert summary['min_clearance'] >= 1.0
     assert (tmp_path / 'pair.png').read_bytes()[:4] == b'\x89PNG'

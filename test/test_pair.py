@@ -105,7 +105,7 @@ def test_independent_first_antenna_equals_a_single_antenna_bit_for_bit():
 
 
 @pytest.mark.parametrize('shape, mode', [('cube', 'independent'), ('soccer_ball', 'attention_beside'),
-                                         ('cube', 'attention')])
+                                         ('cube', 'attention'), ('soccer_ball', 'territory')])
 def test_a_mirrored_scene_gives_mirrored_traces(shape, mode):
     scene = random_pair_scene(shape, np.random.default_rng([11, len(shape)]))
     runs = []
@@ -168,6 +168,39 @@ def test_late_fusion_multiplies_the_informative_posteriors_only():
     np.testing.assert_allclose(fused[1], left[1])                 # the right had 2 contacts: not yet evidence
     none = fuse_posteriors([left, right], [np.array([1, 1]), np.array([3, 0])], informative_from=5)
     np.testing.assert_allclose(none, [right[0], left[1]])          # none informative: the one with more contacts
+
+
+def test_the_fusion_weight_fitted_on_two_antennae_that_say_the_same_is_one_half():
+    # Two antennae reporting the same calibrated posterior carry one antenna's evidence: the product
+    # must be p ** (2 w) = p, so the fitted weight is 1/2 (labels drawn from p: p is calibrated).
+    from contour_net.recognition.fusion import fit_fusion_weight, fuse_posteriors
+    rng = np.random.default_rng(5)
+    logits = rng.normal(0.0, 2.5, (4000, 3))
+    p = np.exp(logits) / np.exp(logits).sum(axis=1, keepdims=True)
+    labels = np.array([rng.choice(3, p=row) for row in p])
+    counts = np.full(len(p), 10)
+    assert fit_fusion_weight([p, p], [counts, counts], labels) == pytest.approx(0.5, abs=0.05)
+    np.testing.assert_allclose(fuse_posteriors([p, p], [counts, counts], weight=0.5), p, atol=1e-12)
+    # independent antennae (each sees its own draw of the evidence): the weight stays near 1
+    other_logits = logits + rng.normal(0.0, 2.5, logits.shape)
+    q = np.exp(other_logits) / np.exp(other_logits).sum(axis=1, keepdims=True)
+    truth = p * q / (p * q).sum(axis=1, keepdims=True)
+    labels = np.array([rng.choice(3, p=row) for row in truth])
+    assert fit_fusion_weight([p, q], [counts, counts], labels) == pytest.approx(1.0, abs=0.1)
+
+
+def test_territory_walls_put_each_start_shaft_on_its_own_side_of_a_plane_through_the_head_centre():
+    from contour_net.model.pair import TERRITORY_MARGIN, territory_walls
+    scenes = [random_pair_scene(shape, np.random.default_rng([31, k])) for k, shape in
+              enumerate(('soccer_ball', 'cube', 'tetrahedron') * 4)]
+    joints = np.array([j for s in scenes for j in s.joints])
+    normals, room = territory_walls(joints)
+    assert np.all(room > TERRITORY_MARGIN) and np.allclose(normals[:, 2], 0.0)
+    for side, sign in ((0, 1.0), (1, -1.0)):
+        base, tip = HEAD_PAIR[side].shaft(joints[side::2])
+        for t in np.linspace(0.0, 1.0, 11):              # points along the shaft, not only its ends
+            signed = np.einsum('ij,ij->i', normals, base + t * (tip - base))
+            assert np.all(sign * signed >= room - 1e-9)
 
 
 def test_early_fusion_splits_a_pair_scan_by_antenna_and_saves_like_any_feature_kind():

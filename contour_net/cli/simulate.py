@@ -118,7 +118,7 @@ def cmd_pair_dataset(args, params) -> int:
     """`contour-net dataset --dims 3 --pair`: pair scans (both antennae's contacts, tagged), early fusion's data."""
     from tqdm import tqdm
 
-    from contour_net.experiments.pair import pair_training_scans
+    from contour_net.experiments.pair import pair_training_scans, trace_training_pairs
     if args.dims != 3 or args.shapes or args.normal_from_contacts:
         print('contour-net dataset: --pair scans the 3D recognition objects: give --dims 3, no --shapes or '
               '--normal-from-contacts', file=sys.stderr)
@@ -126,8 +126,8 @@ def cmd_pair_dataset(args, params) -> int:
     t0 = time.perf_counter()
     with place(args), tqdm(total=3 * args.per_shape, desc='tracing pair scans', unit='head', file=sys.stderr,
                            disable=args.no_progress) as bar:
-        scans, _ = pair_training_scans(args.per_shape, args.seed, params, args.coordination, contacts=args.contacts,
-                                       progress=bar.update)
+        scans, _ = pair_training_scans(*trace_training_pairs(args.per_shape, args.seed, params, args.coordination,
+                                                             contacts=args.contacts, progress=bar.update))
     path = scans.save(args.output)
     per_antenna = [float(((scans.antenna == side) & (scans.antenna >= 0)).sum(axis=1).mean()) for side in (0, 1)]
     summary = {'output': path, 'samples': int(len(scans.labels)), 'pair': True, 'coordination': args.coordination,

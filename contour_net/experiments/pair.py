@@ -19,7 +19,7 @@ from contour_net.model.pair import COORDINATION_MODES, HEAD_PAIR, PairCoordinato
 from contour_net.model.params import ContourNetParams
 from contour_net.model.shapes import RECOGNITION_SHAPES
 from contour_net.recognition.calibration import softmax
-from contour_net.recognition.fusion import fuse_posteriors
+from contour_net.recognition.fusion import fit_fusion_weight, fuse_posteriors
 from contour_net.recognition.live import Recognizer
 from contour_net.recognition.scans import COMPONENT_NAMES, SCAN_CONTACTS, Dataset
 
@@ -132,29 +132,52 @@ def _decide_along(event_steps, posteriors, totals, recognizer: Recognizer, label
             'decision_s': times, 'correct': guess == labels}
 
 
-def _merged_late_fusion(traced, first_rows, other_rows, post_first, post_other):
-    """Per head, along the merged events of both antennae: the step, the fused posterior and the total."""
+def _merged_events(traced, first_rows, other_rows, post_first, post_other):
+    """Per head, along the merged events of both antennae: (H, E) step (-1: none), each antenna's
+    posterior by then ((H, E, C) twice), its contacts by then ((H, E) twice), and their total."""
     heads = len(first_rows)
     n_first, n_other = traced['n_contacts'][first_rows], traced['n_contacts'][other_rows]
     width = int((n_first + n_other).max()) if heads else 0
     steps = np.full((heads, width), -1, np.int64)
-    fused = np.zeros((heads, width, post_first.shape[2]))
-    totals = np.zeros((heads, width), np.int64)
+    counts = np.zeros((2, heads, width), np.int64)
     for h in range(heads):
         merged = sorted([(traced['event_steps'][first_rows[h], i], 0) for i in range(n_first[h])]
                         + [(traced['event_steps'][other_rows[h], i], 1) for i in range(n_other[h])])
-        counts = [0, 0]
         for e, (step, side) in enumerate(merged):
-            counts[side] += 1
-            steps[h, e], totals[h, e] = step, counts[0] + counts[1]
-            fused[h, e] = fuse_posteriors([post_first[h:h + 1, counts[0]], post_other[h:h + 1, counts[1]]],
-                                          [np.array([counts[0]]), np.array([counts[1]])])[0]
+            steps[h, e] = step
+            counts[side, h, e:] += 1
+    parts = [np.take_along_axis(post, np.minimum(count, post.shape[1] - 1)[:, :, None], axis=1)
+             for post, count in zip((post_first, post_other), counts)]
+    return steps, parts, counts, counts.sum(axis=0)
+
+
+def _late_fusion(traced, first_rows, other_rows, post_first, post_other, weight: float):
+    """(steps (H, E), fused posterior (H, E, C), total contacts (H, E)) along the merged events."""
+    steps, parts, counts, totals = _merged_events(traced, first_rows, other_rows, post_first, post_other)
+    heads, width, classes = parts[0].shape
+    fused = fuse_posteriors([part.reshape(-1, classes) for part in parts], [count.ravel() for count in counts],
+                            weight=weight).reshape(heads, width, classes)
     return steps, fused, totals
 
 
-def mode_summary(traced, labels, model, recognizer: Recognizer, steps: int, dt: float, single: bool = False):
-    """(row, decisions) of one mode (late fusion with ``model``), or, with ``single``, of the antenna
-    that touched first, alone."""
+def fusion_weight(traced, labels, model, recognizer: Recognizer) -> float:
+    """Late fusion's weight for pairs traced like ``traced`` (calibration pairs, never the test
+    ones): fitted on every moment at which ``recognizer`` may decide (from its min_contacts on)."""
+    heads = len(labels)
+    first = 2 * np.arange(heads) + np.asarray(traced['first'], dtype=np.int64)
+    other = first ^ 1
+    posteriors = [_posteriors_by_count(model, antenna_scans(traced, labels, rows), recognizer.contacts)
+                  for rows in (first, other)]
+    steps, parts, counts, totals = _merged_events(traced, first, other, *posteriors)
+    moments = (steps >= 0) & (totals >= recognizer.min_contacts)
+    return fit_fusion_weight([part[moments] for part in parts], [count[moments] for count in counts],
+                             np.broadcast_to(np.asarray(labels)[:, None], steps.shape)[moments])
+
+
+def mode_summary(traced, labels, model, recognizer: Recognizer, steps: int, dt: float, single: bool = False,
+                 weight: float = 1.0):
+    """(row, decisions) of one mode (late fusion with ``model`` and fusion ``weight``), or, with
+    ``single``, of the antenna that touched first, alone."""
     heads = len(labels)
     first = 2 * np.arange(heads) + np.asarray(traced['first'], dtype=np.int64)
     other = first ^ 1
@@ -167,9 +190,9 @@ def mode_summary(traced, labels, model, recognizer: Recognizer, steps: int, dt: 
         row = {'contacts_per_antenna': [float(traced['n_contacts'][first].mean())]}
     else:
         post_other = _posteriors_by_count(model, antenna_scans(traced, labels, other), contacts)
-        merged_steps, fused, totals = _merged_late_fusion(traced, first, other, post_first, post_other)
+        merged_steps, fused, totals = _late_fusion(traced, first, other, post_first, post_other, weight)
         decision = _decide_along(merged_steps, fused, totals, recognizer, labels, steps, dt)
-        row = {'contacts_per_antenna': [float(traced['n_contacts'][first].mean()),
+        row = {'fusion_weight': weight, 'contacts_per_antenna': [float(traced['n_contacts'][first].mean()),
                                         float(traced['n_contacts'][other].mean())],
                'crossings': int(traced['crossings'].sum()), 'heads_crossed': int((traced['crossings'] > 0).sum()),
                'min_clearance': float(traced['min_clearance'].min()),
@@ -185,13 +208,14 @@ def accuracy_over_time(decision: dict, grid) -> list:
 
 def pair_study(scenes, labels, params: ContourNetParams, recognizer: Recognizer, late_models: dict,
                early_models: dict | None = None, modes=COORDINATION_MODES, steps: int = PAIR_STEP_BUDGET,
-               progress=None) -> dict:
+               progress=None, fusion_weights: dict | None = None) -> dict:
     """The table of issue 24: one antenna and the pair in each mode over the same scenes.
 
     late_models: {'single' or mode: a single-antenna model}: the one antenna alone is recognised by
     ``late_models['single']`` (the shipped model), each mode's late fusion by its own entry (a model
     trained on the antenna scans of that mode's pairs; the single one where absent). early_models:
-    {mode: a model on pair scans (PairFeatures)}, rows ``early_fusion_<mode>``."""
+    {mode: a model on pair scans (PairFeatures)}, rows ``early_fusion_<mode>``. fusion_weights:
+    {mode: late fusion's weight (``fusion_weight`` on calibration pairs)}; 1 where absent."""
     result = {'experiment': 'pair', 'heads': len(labels), 'step_budget': steps, 'dt': params.dt,
               'threshold': recognizer.confidence_threshold, 'min_contacts': recognizer.min_contacts, 'modes': {}}
     curves, grid = {}, np.linspace(0.0, steps * params.dt, 121)
@@ -208,7 +232,8 @@ def pair_study(scenes, labels, params: ContourNetParams, recognizer: Recognizer,
                 late_models['single'], recognizer.contacts, recognizer.confidence_threshold, recognizer.min_contacts),
                 steps, params.dt, single=True)))
         model = late_models.get(mode, late_models['single'])
-        row, decision = mode_summary(traced, labels, model, _rule(recognizer, model), steps, params.dt)
+        row, decision = mode_summary(traced, labels, model, _rule(recognizer, model), steps, params.dt,
+                                     weight=(fusion_weights or {}).get(mode, 1.0))
         add(mode, row, decision)
         if early_models and mode in early_models:
             fused_model = early_models[mode]
@@ -243,17 +268,25 @@ def pair_antenna_scans(traced: dict, labels) -> 'Dataset':
     return concatenate([antenna_scans(traced, labels, 2 * rows + side) for side in (0, 1)])
 
 
-def pair_training_scans(per_shape: int, seed: int, params: ContourNetParams, mode: str, contacts: int = SCAN_CONTACTS,
-                        steps: int = PAIR_STEP_BUDGET, progress=None, second: str = 'aimed'):
-    """(pair scans, antenna scans) of fresh scenes of ``seed`` traced in ``mode``: early fusion's
-    and late fusion's training data."""
+def trace_training_pairs(per_shape: int, seed: int, params: ContourNetParams, mode: str,
+                         contacts: int = SCAN_CONTACTS, steps: int = PAIR_STEP_BUDGET, progress=None,
+                         second: str = 'aimed') -> tuple[dict, np.ndarray]:
+    """(traced, labels): fresh pair scenes of ``seed`` traced in ``mode`` (training or calibration pairs)."""
     scenes, labels = pair_scenes(per_shape, seed, second=second)
     traced = trace_pairs(scenes, params, PairParams(coordination=mode), steps, contacts, progress)
-    meta = {'per_shape': per_shape, 'seed': seed, 'coordination': mode, 'params': params.as_dict(),
-            'contacts': contacts, 'step_budget': steps}
-    pairs, antennae = pair_scans(traced, labels, contacts), pair_antenna_scans(traced, labels)
-    pairs.meta.update(meta)
-    antennae.meta.update(meta)
+    traced['first'] = np.array([scene.first for scene in scenes])
+    traced['meta'] = {'per_shape': per_shape, 'seed': seed, 'coordination': mode, 'params': params.as_dict(),
+                      'contacts': contacts, 'step_budget': steps}
+    return traced, labels
+
+
+def pair_training_scans(traced: dict, labels):
+    """(pair scans, antenna scans) of ``trace_training_pairs``'s pairs: early fusion's and late
+    fusion's training data."""
+    pairs = pair_scans(traced, labels, traced['meta']['contacts'])
+    antennae = pair_antenna_scans(traced, labels)
+    pairs.meta.update(traced['meta'])
+    antennae.meta.update(traced['meta'])
     return pairs, antennae
 
 

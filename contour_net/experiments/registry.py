@@ -264,7 +264,8 @@ def pair(run: Protocol) -> Report:
     """A pair of feelers (beyond the paper): one antenna and the pair in each coordination mode over
     the same unseen scenes; late fusion (the shipped model for one antenna and independent pairs,
     a model trained on that mode's antenna scans for the coupled ones) and early fusion."""
-    from contour_net.experiments.pair import pair_scenes, pair_study, pair_training_scans
+    from contour_net.experiments.pair import (fusion_weight, pair_scenes, pair_study, pair_training_scans,
+                                              trace_training_pairs)
     from contour_net.experiments.plotting import plot_pair_study
     from contour_net.model.pair import COORDINATION_MODES
     from contour_net.model.params import default_params
@@ -273,20 +274,25 @@ def pair(run: Protocol) -> Report:
     from contour_net.recognition.models import model_path
     sizes, params = PAIR_SIZES['quick' if run.quick else 'paper'], default_params(3)
     shipped = ShapeModel.load(model_path('default'))
-    late, early = {'single': shipped}, {}
+    late, early, weights = {'single': shipped}, {}, {}
+    rule = Recognizer(shipped, 35, 0.99, 10)
     network = dict(prefixes=tuple(range(5, 36, 5)), n_hidden=BEYOND_HIDDEN, ridge=1e-2, random_state=run.seed)
     for mode in COORDINATION_MODES:
-        pairs, antennae = pair_training_scans(sizes['train'], PAIR_TRAIN_SEED, params, mode, progress=run.progress)
-        held_pairs, held_antennae = pair_training_scans(sizes['calibrate'], PAIR_CALIBRATION_SEED, params, mode,
-                                                        progress=run.progress)
+        pairs, antennae = pair_training_scans(*trace_training_pairs(sizes['train'], PAIR_TRAIN_SEED, params, mode,
+                                                                    progress=run.progress))
+        held = trace_training_pairs(sizes['calibrate'], PAIR_CALIBRATION_SEED, params, mode, progress=run.progress)
+        held_pairs, held_antennae = pair_training_scans(*held)
         if mode != 'independent':
             late[mode] = fit_shape_model(antennae, held_antennae, features='invariant', **network)
         early[mode] = fit_shape_model(pairs, held_pairs, features='pair', **network)
+        model = late.get(mode, shipped)
+        weights[mode] = fusion_weight(*held, model, Recognizer(model, 35, 0.99, 10))
     scenes, labels = pair_scenes(sizes['test'], TEST_SEED)
-    result = pair_study(scenes, labels, params, Recognizer(shipped, 35, 0.99, 10), late, early, progress=run.progress)
-    lines = ['mode                            accuracy   median / p90 decision   x single   crossings']
+    result = pair_study(scenes, labels, params, rule, late, early, progress=run.progress, fusion_weights=weights)
+    lines = ['mode                            accuracy   median / p90 decision   x single   crossings   fusion weight']
     lines += [f'{name:30s}  {100 * row["accuracy"]:6.1f} %   {row["median_decision_s"]:6.1f} / '
-              f'{row["p90_decision_s"]:5.1f} s        {row["median_vs_single"]:.2f}      {row.get("crossings", 0)}'
+              f'{row["p90_decision_s"]:5.1f} s        {row["median_vs_single"]:.2f}      {row.get("crossings", 0):9d}'
+              f'   {row["fusion_weight"] if "fusion_weight" in row else "":>13}'
               for name, row in result['modes'].items()]
     return Report(result, f'a pair of feelers: {len(labels)} unseen scenes, calibrated decisions at '
                           f'{recognizer_text(result)}', lines,

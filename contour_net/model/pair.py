@@ -20,9 +20,12 @@ antenna, whatever the coordination. The modes (``COORDINATION_MODES``):
   ``attention_speed``, towards the latest contact point of the other one (through its own
   kinematics), so both sample the object soon; while it samples the coupling is off;
 - ``attention_beside``: the same, but towards that point moved by the two bases' offset, so
-  the antennae reach the object side by side, each on its own side of the touched region.
+  the antennae reach the object side by side, each on its own side of the touched region;
+- ``territory``: each antenna keeps to its own side of a vertical plane through the head's
+  centre, set between the two shafts at the start (``territory_walls``): no guard on the other
+  shaft is needed, for two half-spaces TERRITORY_MARGIN deep cannot hold shafts that meet.
 
-The coupled modes also keep the shafts apart: within ``shaft_guard`` of the other shaft an
+The attention modes also keep the shafts apart: within ``shaft_guard`` of the other shaft an
 antenna's command loses the part that would bring them closer (it slides along the other one),
 and a move that would still end half-way to ``SHAFT_CLEARANCE`` is held back for the period, so
 no head's shafts come within the clearance.
@@ -140,12 +143,36 @@ def shaft_distance(joints: np.ndarray, mounts=HEAD_PAIR, length: float = DEFAULT
     return np.sqrt(np.einsum('ij,ij->i', gap, gap))
 
 
-COORDINATION_MODES = ('independent', 'attention', 'attention_beside')
+COORDINATION_MODES = ('independent', 'territory', 'attention', 'attention_beside')
+# territory: each shaft keeps this far on its own side of the head's dividing plane, so two shafts
+# are never closer than twice it (SHAFT_CLEARANCE, with a hair for rounding).
+TERRITORY_MARGIN = 0.5 * SHAFT_CLEARANCE * 1.01
+# The dividing plane's azimuths tried at the start (radians either side of straight ahead).
+_WALL_AZIMUTHS = np.linspace(-math.pi / 3, math.pi / 3, 1201)
+
+
+def territory_walls(joints: np.ndarray, mounts=HEAD_PAIR, length: float = DEFAULT_LENGTH):
+    """(H, 3) unit normals (pointing to the left antenna's side) of each head's dividing plane: the
+    vertical plane through the head's centre that leaves the most room to both shafts at ``joints``
+    (2H, 2); and (H,) that room (the smaller of the two shafts' distances to it).
+
+    Both bases lie on the head's y axis, either side of the centre, so every such plane has one base
+    on each side; of the planes, the one whose nearest shaft end is farthest away."""
+    joints = np.asarray(joints, float)
+    normals = np.stack([-np.sin(_WALL_AZIMUTHS), np.cos(_WALL_AZIMUTHS), np.zeros_like(_WALL_AZIMUTHS)], axis=1)
+    room = np.full((len(joints) // 2, len(_WALL_AZIMUTHS)), np.inf)
+    for side, sign in ((0, 1.0), (1, -1.0)):
+        base, tips = mounts[side].shaft(joints[side::2], length)
+        for end in (base, tips):
+            room = np.minimum(room, sign * end @ normals.T)
+    best = room.argmax(axis=1)
+    return normals[best], room[np.arange(len(best)), best]
 
 PAIR_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('coordination', str, default='attention_beside', choices=COORDINATION_MODES,
               description='how the two antennae of a head are coupled: independent (two CPGs), attention (the '
-                          'searching one drifts to the other\'s latest contact), attention_beside (to beside it)'),
+                          'searching one drifts to the other\'s latest contact), attention_beside (to beside it), '
+                          'territory (each keeps to its side of a plane through the head\'s centre)'),
     ParamSpec('attention_speed', float, 0.0, 2.0, low_inclusive=True, unit='rad/s', default=0.25,
               description='how fast a searching antenna drifts towards its target (Table 1\'s searching speed)'),
     ParamSpec('shaft_guard', float, SHAFT_CLEARANCE, 20.0, default=2.0,
@@ -200,10 +227,15 @@ class PairCoordinator:
         self.target = np.full((self.n, 3), np.nan)     # attention: where each antenna is drawn (head frame)
         self.guarded_steps = np.zeros(self.heads, dtype=np.int64)   # periods a head's guard held an antenna
         self.needs_pose = pair.coordination != 'independent'
+        self.walls = None                              # territory: (H, 3) each head's dividing plane
 
     def step(self, contact, normal=None, joints=None, points=None) -> StepOutput:
         out = self.controller.respond(contact, normal)
-        if self.pair.coordination != 'independent':
+        if self.pair.coordination == 'territory':
+            if joints is None:
+                raise ValueError('coupled modes need each antenna\'s joints (and contact points)')
+            out.velocity = self._keep_to_territory(np.asarray(joints, float), out.velocity)
+        elif self.pair.coordination != 'independent':
             if joints is None:
                 raise ValueError('coupled modes need each antenna\'s joints (and contact points)')
             joints = np.asarray(joints, float)
@@ -217,6 +249,40 @@ class PairCoordinator:
     @property
     def phase_forwards(self) -> np.ndarray:
         return self.controller.phase_forwards
+
+    def _keep_to_territory(self, joints: np.ndarray, velocity: np.ndarray) -> np.ndarray:
+        """Each antenna's command, kept to its side of the head's dividing plane (set from the
+        start): a step that would bring its tip within TERRITORY_MARGIN of the plane loses the part
+        that does (it slides along the plane); one still short of it is held. An antenna that
+        started inside the margin may not go deeper. Both bases are more than the margin from any
+        such plane and a shaft is straight, so every point of each shaft keeps to its side: the
+        shafts stay SHAFT_CLEARANCE apart."""
+        if self.walls is None:
+            self.walls, _room = territory_walls(joints, self.mounts, self.length)
+        dt = self.params.dt
+        velocity = velocity.copy()
+        for side, sign in ((0, 1.0), (1, -1.0)):
+            rows = slice(side, None, 2)
+            model, base, inward = self.models[side], np.asarray(self.mounts[side].base), sign * self.walls
+
+            def room(j):
+                return np.einsum('ij,ij->i', inward, base + model.tip(np.zeros(3), j)) - TERRITORY_MARGIN
+
+            own, v = joints[rows], velocity[rows]
+            now = room(own)
+            floor = np.minimum(now, 0.0)
+            short = room(model.clamp(own + dt * v)) < floor
+            if not short.any():
+                continue
+            gradient = np.einsum('ij,ijk->ik', inward[short], model.tip_jacobian(own[short]))
+            gain = dt * np.einsum('ij,ij->i', gradient, v[short])
+            need = floor[short] - now[short] + 1e-6 - gain
+            v[short] += (need / (dt * np.einsum('ij,ij->i', gradient, gradient)))[:, None] * gradient
+            still = room(model.clamp(own + dt * v)) < floor
+            v[still] = 0.0
+            velocity[rows] = v
+            self.guarded_steps += short
+        return velocity
 
     def _aim_partners(self, event: np.ndarray, points: np.ndarray) -> None:
         """Each contact event sets the other antenna's target: the point, or beside it."""

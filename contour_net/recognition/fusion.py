@@ -2,9 +2,12 @@
 
 Late fusion (``fuse_posteriors``): each antenna's scan goes to the same single-antenna model
 (a right antenna is a mirrored left: contour_net.model.pair), and the calibrated posteriors of
-the antennae that have their CALIBRATION_FIRST_CONTACT contacts multiply (independent views of
-one object, uniform prior). ``PairRecognizer`` decides on that product by ``Recognizer``'s rule,
-counting the contacts of both.
+the antennae that have their CALIBRATION_FIRST_CONTACT contacts multiply (views of one object,
+uniform prior), each raised to the fusion weight: two antennae on one object in one pose
+are not independent witnesses, and the plain product (weight 1) counts what they share
+twice, deciding too early and too often wrongly. ``fit_fusion_weight`` finds the
+weight on calibration pairs as ``calibrate`` finds a model's temperature. ``PairRecognizer`` decides on
+the fused posterior by ``Recognizer``'s rule, counting the contacts of both.
 
 Early fusion is a feature kind (contour_net.recognition.features.PairFeatures): one scan of both
 antennae's contacts in event order, each tagged with its antenna, into one model trained on pair scans.
@@ -17,15 +20,21 @@ from contour_net.recognition.calibration import CALIBRATION_FIRST_CONTACT
 from contour_net.recognition.live import Recognition, Recognizer
 
 
-def fuse_posteriors(probabilities, counts, informative_from: int = CALIBRATION_FIRST_CONTACT) -> np.ndarray:
+# Fusion weights tried by ``fit_fusion_weight``: from a product barely stronger than one
+# antenna (0.3) to one that trusts each antenna more than its own calibration (1.5).
+FUSION_WEIGHTS = np.round(np.arange(0.3, 1.5001, 0.05), 2)
+
+
+def fuse_posteriors(probabilities, counts, informative_from: int = CALIBRATION_FIRST_CONTACT,
+                    weight: float = 1.0) -> np.ndarray:
     """(N, C) product of the posteriors (each (N, C)) of the antennae with at least
-    ``informative_from`` contacts (``counts``, each (N,)), normalised; where none has, the
-    posterior of the antenna with the most contacts."""
+    ``informative_from`` contacts (``counts``, each (N,)), each to the power ``weight``,
+    normalised; where none has, the posterior of the antenna with the most contacts."""
     probabilities = [np.asarray(p, float) for p in probabilities]
     counts = np.stack([np.asarray(c) for c in counts])                     # (sides, N)
     log = np.zeros_like(probabilities[0])
     for p, count in zip(probabilities, counts):
-        log += np.where((count >= informative_from)[:, None], np.log(np.maximum(p, 1e-300)), 0.0)
+        log += np.where((count >= informative_from)[:, None], weight * np.log(np.maximum(p, 1e-300)), 0.0)
     fused = np.exp(log - log.max(axis=1, keepdims=True))
     fused /= fused.sum(axis=1, keepdims=True)
     none = ~(counts >= informative_from).any(axis=0)
@@ -36,11 +45,26 @@ def fuse_posteriors(probabilities, counts, informative_from: int = CALIBRATION_F
     return fused
 
 
+def fit_fusion_weight(probabilities, counts, labels, candidates=FUSION_WEIGHTS) -> float:
+    """The weight of ``candidates`` whose fused posteriors give the calibration moments (rows:
+    each antenna's posterior (M, C) and contacts (M,) at one moment of a calibration pair, the
+    true class ``labels`` (M,)) the smallest negative log-likelihood (the first of equals)."""
+    labels = np.asarray(labels)
+    if not len(labels):
+        raise ValueError('fitting a fusion weight needs calibration moments')
+    rows = np.arange(len(labels))
+    losses = [-np.mean(np.log(np.maximum(fuse_posteriors(probabilities, counts, weight=w)[rows, labels], 1e-300)))
+              for w in candidates]
+    return float(candidates[int(np.argmin(losses))])
+
+
 class PairRecognizer:
     """``Recognizer``'s decision on the fused evidence of a head's two antennae (late fusion)."""
 
-    def __init__(self, recognizer: Recognizer):
-        self.recognizer = recognizer
+    def __init__(self, recognizer: Recognizer, weight: float = 1.0):
+        if not (np.isfinite(weight) and weight > 0):
+            raise ValueError(f'the fusion weight must be > 0, got {weight!r}')
+        self.recognizer, self.weight = recognizer, float(weight)
         self.model = recognizer.model
 
     def decide(self, scans) -> Recognition | None:
@@ -50,7 +74,7 @@ class PairRecognizer:
             return None
         posteriors = [self.model.probabilities(scan.dataset(self.model.class_names)) if len(scan) else
                       np.full((1, len(self.model.class_names)), 1.0 / len(self.model.class_names)) for scan in scans]
-        fused = fuse_posteriors(posteriors, [np.array([c]) for c in counts])[0]
+        fused = fuse_posteriors(posteriors, [np.array([c]) for c in counts], weight=self.weight)[0]
         best = int(np.argmax(fused))
         if not self.recognizer.decides(min(sum(counts), self.recognizer.contacts), fused[best]):
             return None
