@@ -235,6 +235,43 @@ def test_a_node_whose_teardown_hangs_exits_1_with_its_stacks_within_the_deadline
     assert time.monotonic() - t0 < 30
 
 
+HUNG_AFTER_ITS_LAST_LINE = '''
+import sys, time
+from rclpy.node import Node
+from contour_net.nodes import node_shell
+
+class HangsInRclpy(Node):
+    NODE_NAME = 'hangs_in_rclpy'
+    def __init__(self):
+        super().__init__(self.NODE_NAME)
+        self.exit_code = None
+        print('up', flush=True)
+    def destroy_node(self):
+        node_shell.say_on_exit(self, 'own cleanup done')
+        time.sleep(600)                     # as rclpy's DDS teardown once did, after the node's last line
+        return super().destroy_node()
+
+sys.exit(node_shell.run(HangsInRclpy))
+'''
+
+
+def test_a_teardown_that_hangs_after_the_nodes_own_cleanup_exits_0_within_the_supervisors_sigint_timeout():
+    from contour_net.nodes.node_shell import RCLPY_TEARDOWN_S, STOP_DEADLINE_S
+    from contour_net.system.system_file import SystemSpec
+    env = {**os.environ, 'ROS_DOMAIN_ID': str(unique_domain_id()), 'PYTHONUNBUFFERED': '1'}
+    proc = subprocess.Popen([sys.executable, '-c', HUNG_AFTER_ITS_LAST_LINE], cwd=ROOT, env=env, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    assert proc.stdout.readline().strip() == 'up'
+    t0 = time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=60)
+    took = time.monotonic() - t0
+    assert proc.returncode == 0, stderr
+    assert 'own cleanup done' in stderr and "rclpy's teardown has not returned" in stderr, stderr
+    assert took < STOP_DEADLINE_S                           # not the deadline's exit 1: the bound's exit 0
+    assert RCLPY_TEARDOWN_S < SystemSpec.__dataclass_fields__['sigint_timeout'].default
+
+
 ENDS_AT_ONCE_IN_PROCESS = '''
 import sys, time
 from rclpy.node import Node

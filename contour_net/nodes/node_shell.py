@@ -13,6 +13,7 @@ import json
 import os
 import secrets
 import sys
+import threading
 import time
 
 import numpy as np
@@ -21,6 +22,7 @@ from builtin_interfaces.msg import Time as TimeMsg
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType,
                                 SetParametersResult)
 from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from contour_net.model.params import ParameterError, ParamsFileError
@@ -115,6 +117,7 @@ def say_on_exit(node, text: str) -> None:
         print(f'[INFO] [{node.get_name()}]: {text}', file=sys.stderr, flush=True)
     except OSError:
         pass     # nobody reads the pipe (a supervisor killed): the node must still be destroyed
+    node._said_goodbye_at = time.monotonic()       # its own cleanup is done: run() may bound rclpy's
 
 
 # How long a node that is stopping waits for its readers to have every message it sent.
@@ -279,6 +282,11 @@ STOP_POLL_S = 0.1
 # stack and exits 1: a DDS teardown that never returns (seen once in a shared-domain test, after
 # the node's last line) is reported, not left hanging. A cleanup that ends cancels it.
 STOP_DEADLINE_S = 15.0
+# After a node's own cleanup (its last line, ``say_on_exit``), the longest rclpy's part of the
+# teardown (the node's DDS entities, the context) may take before the process exits without it:
+# once, under load, it never returned, and the supervisor killed a driver whose torque was already
+# off. Its own cleanup plus this stays inside the supervisor's 5 s SIGINT timeout.
+RCLPY_TEARDOWN_S = 2.0
 
 
 def node_executor_class():
@@ -372,10 +380,36 @@ def run(node_class, args=None, executor_class=None) -> int:
             finally:
                 faulthandler.dump_traceback_later(STOP_DEADLINE_S, exit=True)   # C-level: fires in a hung teardown
                 executor.shutdown()
-                node.destroy_node()
-                if timing is not None:
-                    timing.write()
+                _tear_down(node, timing)
         finally:
             rclpy.try_shutdown()
             faulthandler.cancel_dump_traceback_later()     # cleaned up: a caller in-process goes on
     return getattr(node, 'exit_code', None) or 0
+
+
+def _tear_down(node, timing) -> None:
+    """``destroy_node`` (the node's own cleanup, then rclpy's) and rclpy's shutdown, in a thread
+    this one waits on. Once the node has said its last line, rclpy's part gets RCLPY_TEARDOWN_S;
+    past that the process exits with the node's code and says so, for everything the node owns
+    is finished (a DDS teardown that never returns is no reason to be killed). A node without a
+    cleanup of its own has nothing to finish. Before its last line nothing is cut short: a hang
+    there is STOP_DEADLINE_S's."""
+    def tear_down():
+        node.destroy_node()
+        if timing is not None:
+            timing.write()
+        rclpy.try_shutdown()
+
+    name = node.get_name()
+    worker = threading.Thread(target=tear_down, name='teardown', daemon=True)
+    worker.start()
+    own_cleanup = type(node).destroy_node is not Node.destroy_node
+    started = time.monotonic()
+    while worker.is_alive():
+        worker.join(STOP_POLL_S)
+        said = getattr(node, '_said_goodbye_at', None if own_cleanup else started)
+        if worker.is_alive() and said is not None and time.monotonic() - said > RCLPY_TEARDOWN_S:
+            print(f'[WARN] [{name}]: rclpy\'s teardown has not returned {RCLPY_TEARDOWN_S:g} s after the '
+                  f'node\'s own cleanup; exiting without it', file=sys.stderr, flush=True)
+            sys.stdout.flush()
+            os._exit(getattr(node, 'exit_code', None) or 0)
