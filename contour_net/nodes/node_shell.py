@@ -394,11 +394,16 @@ def _tear_down(node, timing) -> None:
     is finished (a DDS teardown that never returns is no reason to be killed). A node without a
     cleanup of its own has nothing to finish. Before its last line nothing is cut short: a hang
     there is STOP_DEADLINE_S's."""
+    failed = []
+
     def tear_down():
-        node.destroy_node()
-        if timing is not None:
-            timing.write()
-        rclpy.try_shutdown()
+        try:
+            node.destroy_node()
+            if timing is not None:
+                timing.write()
+            rclpy.try_shutdown()
+        except BaseException as exc:           # raised again in the main thread, as it was raised there
+            failed.append(exc)
 
     name = node.get_name()
     worker = threading.Thread(target=tear_down, name='teardown', daemon=True)
@@ -413,3 +418,5 @@ def _tear_down(node, timing) -> None:
                   f'node\'s own cleanup; exiting without it', file=sys.stderr, flush=True)
             sys.stdout.flush()
             os._exit(getattr(node, 'exit_code', None) or 0)
+    if failed:
+        raise failed[0]
