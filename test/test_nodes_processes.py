@@ -221,11 +221,17 @@ sys.exit(node_shell.run(HangsAtExit))
 '''
 
 
-def test_a_node_whose_teardown_hangs_exits_1_with_its_stacks_within_the_deadline():
+def start_node_script(script: str) -> subprocess.Popen:
+    """A node process from ``script`` on a domain of its own, once it has printed 'up'."""
     env = {**os.environ, 'ROS_DOMAIN_ID': str(unique_domain_id()), 'PYTHONUNBUFFERED': '1'}
-    proc = subprocess.Popen([sys.executable, '-c', HUNG_TEARDOWN], cwd=ROOT, env=env, text=True,
+    proc = subprocess.Popen([sys.executable, '-c', script], cwd=ROOT, env=env, text=True,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     assert proc.stdout.readline().strip() == 'up'
+    return proc
+
+
+def test_a_node_whose_teardown_hangs_exits_1_with_its_stacks_within_the_deadline():
+    proc = start_node_script(HUNG_TEARDOWN)
     proc.send_signal(signal.SIGINT)
     assert proc.stdout.readline().strip() == 'destroying'
     t0 = time.monotonic()
@@ -258,10 +264,7 @@ sys.exit(node_shell.run(HangsInRclpy))
 def test_a_teardown_that_hangs_after_the_nodes_own_cleanup_exits_0_within_the_supervisors_sigint_timeout():
     from contour_net.nodes.node_shell import RCLPY_TEARDOWN_S, STOP_DEADLINE_S
     from contour_net.system.system_file import SystemSpec
-    env = {**os.environ, 'ROS_DOMAIN_ID': str(unique_domain_id()), 'PYTHONUNBUFFERED': '1'}
-    proc = subprocess.Popen([sys.executable, '-c', HUNG_AFTER_ITS_LAST_LINE], cwd=ROOT, env=env, text=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    assert proc.stdout.readline().strip() == 'up'
+    proc = start_node_script(HUNG_AFTER_ITS_LAST_LINE)
     t0 = time.monotonic()
     proc.send_signal(signal.SIGINT)
     _, stderr = proc.communicate(timeout=60)
