@@ -231,13 +231,11 @@ class PairCoordinator:
 
     def step(self, contact, normal=None, joints=None, points=None) -> StepOutput:
         out = self.controller.respond(contact, normal)
+        if self.needs_pose and joints is None:
+            raise ValueError('coupled modes need each antenna\'s joints (and contact points)')
         if self.pair.coordination == 'territory':
-            if joints is None:
-                raise ValueError('coupled modes need each antenna\'s joints (and contact points)')
             out.velocity = self._keep_to_territory(np.asarray(joints, float), out.velocity)
         elif self.pair.coordination != 'independent':
-            if joints is None:
-                raise ValueError('coupled modes need each antenna\'s joints (and contact points)')
             joints = np.asarray(joints, float)
             if points is not None:
                 self._aim_partners(out.event, np.asarray(points, float))
@@ -261,6 +259,7 @@ class PairCoordinator:
             self.walls, _room = territory_walls(joints, self.mounts, self.length)
         dt = self.params.dt
         velocity = velocity.copy()
+        guarded = np.zeros(self.heads, dtype=bool)
         for side, sign in ((0, 1.0), (1, -1.0)):
             rows = slice(side, None, 2)
             model, base, inward = self.models[side], np.asarray(self.mounts[side].base), sign * self.walls
@@ -281,7 +280,8 @@ class PairCoordinator:
             still = room(model.clamp(own + dt * v)) < floor
             v[still] = 0.0
             velocity[rows] = v
-            self.guarded_steps += short
+            guarded |= short
+        self.guarded_steps += guarded
         return velocity
 
     def _aim_partners(self, event: np.ndarray, points: np.ndarray) -> None:
