@@ -162,7 +162,8 @@ def _late_fusion(traced, first_rows, other_rows, post_first, post_other, weight:
 
 def fusion_weight(traced, labels, model, recognizer: Recognizer) -> float:
     """Late fusion's weight for pairs traced like ``traced`` (calibration pairs, never the test
-    ones): fitted on every moment at which ``recognizer`` may decide (from its min_contacts on)."""
+    ones) and recognised by ``model``: fitted on every moment at which ``recognizer``'s rule may
+    decide (from its min_contacts on; only its counts are used)."""
     heads = len(labels)
     first = 2 * np.arange(heads) + np.asarray(traced['first'], dtype=np.int64)
     other = first ^ 1

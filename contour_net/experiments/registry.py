@@ -285,8 +285,7 @@ def pair(run: Protocol) -> Report:
         if mode != 'independent':
             late[mode] = fit_shape_model(antennae, held_antennae, features='invariant', **network)
         early[mode] = fit_shape_model(pairs, held_pairs, features='pair', **network)
-        model = late.get(mode, shipped)
-        weights[mode] = fusion_weight(*held, model, Recognizer(model, 35, 0.99, 10))
+        weights[mode] = fusion_weight(*held, late.get(mode, shipped), rule)
     scenes, labels = pair_scenes(sizes['test'], TEST_SEED)
     result = pair_study(scenes, labels, params, rule, late, early, progress=run.progress, fusion_weights=weights)
     lines = ['mode                            accuracy   median / p90 decision   x single   crossings   fusion weight']
