@@ -2,6 +2,7 @@
 sim_node:
   ros__parameters:
     dims: 3                                     # 2: planar probe, 3: antenna
+    head: single                                # single: one antenna; pair (3D): a head of two, on left/ and right/
     shape: random                               # object
     seed: -1                                    # scene randomisation
     dt: 0.02                                    # control period = sim step [s]

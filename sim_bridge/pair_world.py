@@ -67,15 +67,18 @@ class PairScene:
 
 
 def random_pair_scene(shape: str, rng: np.random.Generator, mounts=HEAD_PAIR, length: float = DEFAULT_LENGTH,
-                      first: int | None = None, second: str = 'aimed') -> PairScene:
+                      first: int | None = None, second: str = 'aimed', bearing=None) -> PairScene:
     """Section 3.3's object in the head frame; one antenna (left or right at random, or ``first``)
     starts aimed beside it as a single antenna does (``aimed_start``); the other (``second``)
-    aimed beside it too (the head faces the object), or at rest (it has to find it)."""
+    aimed beside it too (the head faces the object), or at rest (it has to find it).
+
+    bearing: as for ``random_scene``, the side of each aimed start; ``pi`` places the object on
+    the first searching circle of a CPG that starts at phase 0 (sim_node's head: pair)."""
     first = int(rng.integers(2)) if first is None else int(first)
     for _draw in range(20):
         spec = random_object(shape, rng)
         seen = dict(spec, position=tuple(np.subtract(spec['position'], mounts[first].base)))
-        start = aimed_start(seen, rng, mounts[first].antenna(length))
+        start = aimed_start(seen, rng, mounts[first].antenna(length), bearing)
         if start is None:
             continue
         other = 1 - first
@@ -83,7 +86,7 @@ def random_pair_scene(shape: str, rng: np.random.Generator, mounts=HEAD_PAIR, le
         if second == 'aimed':
             seen_other = dict(spec, position=tuple(np.subtract(spec['position'], mounts[other].base)))
             for _attempt in range(SECOND_START_ATTEMPTS):
-                other_start = aimed_start(seen_other, rng, model)
+                other_start = aimed_start(seen_other, rng, model, bearing)
                 if other_start is None:
                     break
                 joints = [None, None]

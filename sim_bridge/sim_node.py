@@ -18,6 +18,12 @@ dropped and counted, and a second commander is named in a warning. It runs as fa
 latest command, or zero velocity when there is none younger than ``command_timeout``.
 A command with NaN/inf, the wrong length or the wrong joint names is dropped with a
 throttled warning and never moves the antenna.
+
+``head: pair`` (3D, beyond the paper) simulates a head of two antennae against one object
+(sim_bridge.simulated_head): each antenna has the topics above under its side's namespace
+(``left/antenna/...``, ``right/antenna/...``), its joints are ``left_<name>`` and ``right_<name>``,
+its commander is the one node in that namespace, and lock-step takes one command per antenna per
+frame: step k+1 waits for both antennae's commands of step k. Contact points are in the head frame.
 """
 from __future__ import annotations
 
@@ -48,9 +54,38 @@ from contour_net.nodes.node_shell import (CLOCK_QOS, CONTROL_QOS, FLUSH_S, LATCH
 from contour_net.model.params import ParameterError
 
 from sim_bridge.simulated_antenna import SimulatedAntenna
+from sim_bridge.simulated_head import SimulatedHead
 
 WARN_EVERY_S = 2.0
 FIRST_FRAME_RESEND_S = 0.5
+
+
+class AntennaPort:
+    """One antenna's topics on sim_node: its publishers under ``prefix`` ('' for the single antenna,
+    'left/' or 'right/' on a head), its joint names, the node its commands are taken from, and, in
+    lock-step, the command it has sent for the awaited frame."""
+
+    def __init__(self, node: Node, prefix: str, joint_names: list, commander: str):
+        self.prefix, self.joint_names = prefix, list(joint_names)
+        qos = CONTROL_QOS
+        self.joint_pub = node.create_publisher(JointState, prefix + 'antenna/joint_states', qos)
+        self.point_pub = node.create_publisher(PointStamped, prefix + 'antenna/contact_point', qos)
+        self.distance_pub = node.create_publisher(Range, prefix + 'antenna/contact_distance', qos)
+        self.normal_pub = node.create_publisher(Vector3Stamped, prefix + 'antenna/contact_normal', qos)
+        self.contact_pub = node.create_publisher(
+            Bool, prefix + 'antenna/contact', qos,
+            event_callbacks=PublisherEventCallbacks(matched=node._on_contact_matched))
+        self.publishers = {prefix + 'antenna/joint_states': self.joint_pub,
+                           prefix + 'antenna/contact_point': self.point_pub,
+                           prefix + 'antenna/contact_distance': self.distance_pub,
+                           prefix + 'antenna/contact_normal': self.normal_pub,
+                           prefix + 'antenna/contact': self.contact_pub}
+        self.commander = OneSource(f'{prefix}joint commands', commander)
+        self.command_sub = node.create_subscription(JointState, prefix + 'antenna/joint_commands',
+                                                    lambda msg: node._on_command(self, msg), qos)
+        self.pending = None          # lockstep: the velocity taken for the awaited frame
+        self.candidate = None        # lockstep: (tag, velocity) a same-named new commander sent for the awaited frame
+        self.latest = None           # realtime: (velocity, monotonic time received)
 
 
 class SimNode(Node):
@@ -64,46 +99,43 @@ class SimNode(Node):
         self.add_post_set_parameters_callback(self._apply_changes)
         s = self.settings
         seed = s['seed'] if s['seed'] >= 0 else int.from_bytes(os.urandom(4), 'little') >> 1
+        pair = s['head'] == 'pair'
+        if pair and s['dims'] != 3:
+            raise ParameterError('head', f'a head of two antennae is simulated in 3D only, not with dims {s["dims"]}')
         try:
-            self.antenna = SimulatedAntenna(s['dims'], s['shape'], seed, s['dt'])
+            self.antenna = SimulatedHead(s['shape'], seed, s['dt']) if pair else \
+                SimulatedAntenna(s['dims'], s['shape'], seed, s['dt'])
         except ValueError as exc:
             raise ParameterError('shape', str(exc)) from None
         self.seed = seed
 
         self.clock_pub = self.create_publisher(ClockMsg, '/clock', CLOCK_QOS)
-        self.joint_pub = self.create_publisher(JointState, 'antenna/joint_states', CONTROL_QOS)
-        self.point_pub = self.create_publisher(PointStamped, 'antenna/contact_point', CONTROL_QOS)
-        self.distance_pub = self.create_publisher(Range, 'antenna/contact_distance', CONTROL_QOS)
-        self.normal_pub = self.create_publisher(Vector3Stamped, 'antenna/contact_normal', CONTROL_QOS)
-        self.contact_pub = self.create_publisher(
-            Bool, 'antenna/contact', CONTROL_QOS,
-            event_callbacks=PublisherEventCallbacks(matched=self._on_contact_matched))
-        publishers = {'antenna/joint_states': self.joint_pub, 'antenna/contact_point': self.point_pub,
-                      'antenna/contact_distance': self.distance_pub, 'antenna/contact_normal': self.normal_pub,
-                      'antenna/contact': self.contact_pub}
+        self.new_listener = False         # a contact subscriber matched since the current frame went out
+        self.ports = []
+        for side in self.antenna.sides:
+            prefix = f'{side}/' if side else ''
+            names = [f'{side}_{name}' for name in s['joint_names']] if side else list(s['joint_names'])
+            commander = f'/{side}/{s["commander"]}' if side and s['commander'] and '/' not in s['commander'] \
+                else s['commander']
+            self.ports.append(AntennaPort(self, prefix, names, commander))
+        publishers = {topic: pub for port in self.ports for topic, pub in port.publishers.items()}
         waits = [(entry, *split_wait_entry(entry)) for entry in s['wait_for_subscribers']]
         unknown = [topic for _, topic, _ in waits if topic not in publishers]
         if unknown:
             raise ParameterError('wait_for_subscribers', f'{unknown} are not topics of sim_node; '
                                  f'known: {", ".join(publishers)}')
         self.waited_for = [(entry, publishers[topic], node) for entry, topic, node in waits]
-        self.command_sub = self.create_subscription(JointState, 'antenna/joint_commands', self._on_command,
-                                                    CONTROL_QOS)
         self.object_pub = self.create_publisher(Marker, 'antenna/object_marker', LATCHED_QOS)
         self.object_pub.publish(self._object_marker())      # latched: viewers and marker_node get it later
 
-        self.awaiting_command = False     # lockstep: the current frame is out, its command is not in
+        self.awaiting_command = False     # lockstep: the current frame is out, its commands are not all in
         self.frame_sent_s = None
-        self.latest_command = None        # realtime: (velocity, monotonic time received)
         self.dropped_commands = 0         # not a usable velocity
         self.commands_received = 0
-        self.awaited_ns = None            # lockstep: the stamp of the frame whose command is awaited
+        self.awaited_ns = None            # lockstep: the stamp of the frame whose commands are awaited
         self.other_frames = 0             # lockstep: commands stamped for another frame than the awaited one
-        self.commander = OneSource('joint commands', s['commander'])
-        self.candidate = None             # lockstep: (tag, velocity) a same-named new commander sent for the awaited frame
         self.finished = False
         self.started = False
-        self.new_listener = False         # a contact subscriber matched since the current frame went out
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.start_timer = self.create_timer(0.02, self._start_when_subscribed, clock=steady)
         if s['mode'] == 'lockstep':
@@ -111,8 +143,14 @@ class SimNode(Node):
         scene = self.antenna.scene
         where = (f'position {np.round(scene.position, 2).tolist()}' if s['dims'] == 3
                  else f'rotation {np.degrees(scene.rotation):.0f} deg')
+        head = ', a head of two antennae (left/, right/)' if pair else ''
         self.get_logger().info(f'{s["dims"]}D scene: {self.antenna.shape}, scale {scene.scale:.3f}, {where}, '
-                               f'seed {seed}; {s["mode"]} at dt={s["dt"]:g} s')
+                               f'seed {seed}{head}; {s["mode"]} at dt={s["dt"]:g} s')
+
+    @property
+    def commander(self) -> OneSource:
+        """The single antenna's commander (a head has one per port: ``ports[i].commander``)."""
+        return self.ports[0].commander
 
     def _object_marker(self) -> Marker:
         scene, stamp, frame = self.antenna.scene, Time().to_msg(), self.settings['frame_id']
@@ -132,7 +170,8 @@ class SimNode(Node):
         # A flag, not only destroy_timer: an executor may still hold a queued tick of this timer.
         # In lock-step a commander must be matched too: a recorder alone can satisfy the topic
         # counts, and the CPG's first command would then find no reader here.
-        commander = self.settings['mode'] != 'lockstep' or self.command_sub.get_publisher_count() > 0
+        commander = self.settings['mode'] != 'lockstep' or all(port.command_sub.get_publisher_count() > 0
+                                                                for port in self.ports)
         if not self.started and commander and not waiting_for(self, self.waited_for):
             self.started = True
             self.start_timer.cancel()
@@ -140,46 +179,55 @@ class SimNode(Node):
             if self.settings['mode'] == 'realtime':
                 self.create_timer(self.settings['dt'], self._on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
-    def _on_command(self, msg: JointState) -> None:
+    def _on_command(self, port: AntennaPort, msg: JointState) -> None:
         try:
-            velocity = command_velocity(msg.name, msg.velocity, self.settings['joint_names'])
+            velocity = command_velocity(msg.name, msg.velocity, port.joint_names)
         except ValueError as exc:
             self.dropped_commands += 1
-            self.get_logger().warning(f'dropped a joint command: {exc} ({self.dropped_commands} so far)',
+            self.get_logger().warning(f'dropped a {port.prefix}joint command: {exc} ({self.dropped_commands} so far)',
                                       throttle_duration_sec=WARN_EVERY_S)
             return
         self.commands_received += 1
         lockstep = self.settings['mode'] == 'lockstep'
-        if lockstep and not (self.awaiting_command and stamp_to_ns(msg.header.stamp) == self.awaited_ns):
+        if lockstep and not (self.awaiting_command and port.pending is None
+                             and stamp_to_ns(msg.header.stamp) == self.awaited_ns):
             self.other_frames += 1
             return
         tag = msg.header.frame_id
-        taken, line = self.commander.accepts(tag)
+        taken, line = port.commander.accepts(tag)
         if line:
-            self.get_logger().warning(line + self._commanders())
+            self.get_logger().warning(line + self._commanders(port))
         if not taken:
             if lockstep:
-                self.candidate = (tag, velocity)
+                port.candidate = (tag, velocity)
             return
         if lockstep:
-            self._advance(velocity)
+            port.pending = velocity
+            self._step_when_all_in()
         else:
-            self.latest_command = (velocity, time.monotonic())
+            port.latest = (velocity, time.monotonic())
 
-    def _commanders(self) -> str:
-        publishers = self.get_publishers_info_by_topic(self.command_sub.topic_name)
+    def _step_when_all_in(self) -> None:
+        """Lock-step: the frame's step once every antenna's command for it is in."""
+        if all(port.pending is not None for port in self.ports):
+            self._advance(np.array([port.pending for port in self.ports]))
+
+    def _commanders(self, port: AntennaPort) -> str:
+        publishers = self.get_publishers_info_by_topic(port.command_sub.topic_name)
         names = sorted(info.node_namespace.rstrip('/') + '/' + info.node_name for info in publishers)
-        return f'; publishers of {self.command_sub.topic_name}: {", ".join(names)}'
+        return f'; publishers of {port.command_sub.topic_name}: {", ".join(names)}'
 
     def _on_tick(self) -> None:
-        velocity = np.zeros(2)
-        if self.latest_command is not None:
-            command, received = self.latest_command
-            if time.monotonic() - received <= self.settings['command_timeout']:
-                velocity = command
-        self._advance(velocity)
+        velocities = np.zeros((len(self.ports), 2))
+        for row, port in enumerate(self.ports):
+            if port.latest is not None:
+                command, received = port.latest
+                if time.monotonic() - received <= self.settings['command_timeout']:
+                    velocities[row] = command
+        self._advance(velocities)
 
-    def _advance(self, velocity: np.ndarray) -> None:
+    def _advance(self, velocities: np.ndarray) -> None:
+        """One step with each antenna's velocity ((ports, 2)), then the new frame out."""
         if self.finished:
             return
         max_steps = self.settings['max_steps']
@@ -188,42 +236,51 @@ class SimNode(Node):
             self.awaiting_command = False
             self.get_logger().info(f'max_steps {max_steps} reached; holding still')
             return
-        self.antenna.step(velocity)
+        self.antenna.step_all(velocities)
+        for port in self.ports:
+            port.pending = port.candidate = None
         self._publish_frame()
 
     def _publish_frame(self) -> None:
-        """The frame's messages, those cpg_node answers first: its joint state (the stamp a command
-        answers), the surface normal it may wait for, then the contact that makes it step; the
-        clock and the classifier's readings after, off the lock-step's critical path."""
-        frame = self.antenna.frame
-        stamp = Time(nanoseconds=self.antenna.stamp_ns(frame.step)).to_msg()
+        """The frame's messages, per antenna those cpg_node answers first: its joint state (the
+        stamp a command answers), the surface normal it may wait for, then the contact that makes
+        it step; the clock and the classifier's readings after, off the lock-step's critical path."""
+        frames = self.antenna.frames
+        stamp = Time(nanoseconds=self.antenna.stamp_ns(frames[0].step)).to_msg()
         frame_id = self.settings['frame_id']
-        joints = JointState(name=list(self.settings['joint_names']), position=frame.joints.tolist(),
-                            velocity=frame.velocity.tolist())
-        joints.header.stamp, joints.header.frame_id = stamp, frame_id
-        self.joint_pub.publish(joints)
-        if frame.contact and np.all(np.isfinite(frame.normal)):
-            normal = Vector3Stamped()
-            normal.header.stamp, normal.header.frame_id = stamp, 'joint_space'
-            normal.vector.x, normal.vector.y = float(frame.normal[0]), float(frame.normal[1])
-            self.normal_pub.publish(normal)
-        self.contact_pub.publish(Bool(data=frame.contact))
+        for port, frame in zip(self.ports, frames):
+            joints = JointState(name=port.joint_names, position=frame.joints.tolist(),
+                                velocity=frame.velocity.tolist())
+            joints.header.stamp, joints.header.frame_id = stamp, frame_id
+            port.joint_pub.publish(joints)
+            if frame.contact and np.all(np.isfinite(frame.normal)):
+                normal = Vector3Stamped()
+                normal.header.stamp, normal.header.frame_id = stamp, 'joint_space'
+                normal.vector.x, normal.vector.y = float(frame.normal[0]), float(frame.normal[1])
+                port.normal_pub.publish(normal)
+            port.contact_pub.publish(Bool(data=frame.contact))
         self.clock_pub.publish(ClockMsg(clock=stamp))
-        if frame.contact:
+        for port, frame in zip(self.ports, frames):
+            if not frame.contact:
+                continue
             point = PointStamped()
             point.header.stamp, point.header.frame_id = stamp, frame_id
             point.point.x, point.point.y, point.point.z = (float(v) for v in frame.point)
-            self.point_pub.publish(point)
+            port.point_pub.publish(point)
             if self.antenna.dims == 3:
                 distance = Range(radiation_type=Range.INFRARED, field_of_view=0.0, min_range=0.0,
-                                 max_range=float(self.antenna.world.antenna.length), range=frame.distance)
+                                 max_range=float(self._antenna_length), range=frame.distance)
                 distance.header.stamp, distance.header.frame_id = stamp, frame_id
-                self.distance_pub.publish(distance)
+                port.distance_pub.publish(distance)
         self.awaiting_command = self.settings['mode'] == 'lockstep'
-        self.awaited_ns = self.antenna.stamp_ns(frame.step)
-        self.candidate = None
+        self.awaited_ns = self.antenna.stamp_ns(frames[0].step)
         self.frame_sent_s = time.monotonic()
         self.new_listener = False
+
+    @property
+    def _antenna_length(self) -> float:
+        world = self.antenna.world
+        return world.length if hasattr(world, 'length') else world.antenna.length
 
     def _on_contact_matched(self, status) -> None:
         if status.current_count_change > 0:
@@ -233,14 +290,17 @@ class SimNode(Node):
         if not (self.awaiting_command and self.frame_sent_s is not None):
             return
         waited = time.monotonic() - self.frame_sent_s
-        if self.candidate is not None:
-            # a new instance of the commander's name answered this frame; the bound one may be gone
-            tag, velocity = self.candidate
-            line = self.commander.take_over(tag)
-            if line:
-                self.get_logger().warning(line)
-                self._advance(velocity)
-                return
+        for port in self.ports:
+            if port.pending is None and port.candidate is not None:
+                # a new instance of the commander's name answered this frame; the bound one may be gone
+                tag, velocity = port.candidate
+                line = port.commander.take_over(tag)
+                if line:
+                    self.get_logger().warning(line)
+                    port.pending, port.candidate = velocity, None
+        if all(port.pending is not None for port in self.ports):
+            self._step_when_all_in()
+            return
         # Step 0 can go out while a subscriber's match is still under way (a recorder's
         # subscription can complete the counts first), and a respawned cpg_node never saw the
         # frame out: both are sent it again sooner than a frame whose command is merely late.
@@ -264,8 +324,7 @@ class SimNode(Node):
         counts = [f'{self.commands_received} commands received']
         if self.other_frames:
             counts.append(f'{self.other_frames} for another frame than the awaited one dropped')
-        if self.commander.refused:
-            counts.append(self.commander.summary())
+        counts += [port.commander.summary() for port in self.ports if port.commander.refused]
         late = flush_publishers(self)
         if late:
             counts.append(f'not every reader had {", ".join(late)} within {FLUSH_S:g} s')

@@ -141,6 +141,17 @@ class SimulatedAntenna(ClosesOnExit):
         """The latest frame (step 0: the start pose, no contact)."""
         return self._frame
 
+    sides = ('',)          # one antenna, on the topics without a prefix (SimulatedHead has two)
+
+    @property
+    def frames(self) -> list:
+        """[the latest frame]: the shape of SimulatedHead's frames, one per antenna."""
+        return [self._frame]
+
+    def step_all(self, velocities) -> list:
+        """``step`` with the velocities of every antenna ((1, 2)), as SimulatedHead.step_all."""
+        return [self.step(np.asarray(velocities, float).reshape(-1))]
+
     def step(self, velocity) -> SensorFrame:
         """Apply one period of joint velocity (2,) and sense; a bad command raises ValueError."""
         velocity = checked_velocity(np.asarray(velocity, float).reshape(1, -1), 1, 'joint velocity')[0]

@@ -149,7 +149,7 @@ def test_sim_node_waits_for_the_named_listener_not_for_any(ros):
     sim = ros.add(SimNode, {'dims': 3, 'seed': 0, 'max_steps': 50,
                             'wait_for_subscribers': ['antenna/contact@cpg_node', 'antenna/joint_states@cpg_node']})
     probe = ros.add_node(Probe(ros.context))                 # subscribes contact and joint states, publishes commands
-    assert ros.spin_until(lambda: sim.contact_pub.get_subscription_count() >= 1, timeout=10)
+    assert ros.spin_until(lambda: sim.ports[0].contact_pub.get_subscription_count() >= 1, timeout=10)
     assert not ros.spin_until(lambda: probe.joint_states, timeout=1.0)   # bounded: the state that must last
     assert not sim.started
     ros.add(CpgNode, {'contact_timeout': 30.0})

@@ -44,6 +44,10 @@ CPG_NODE_SETTINGS: tuple[ParamSpec, ...] = (
 
 SIM_NODE_SETTINGS: tuple[ParamSpec, ...] = (
     ParamSpec('dims', int, 2, 3, low_inclusive=True, default=3, description='2: planar probe, 3: antenna'),
+    ParamSpec('head', str, default='single', choices=('single', 'pair'),
+              description='single: one antenna on antenna/...; pair (3D): a head of two antennae against one '
+                          'object, on left/antenna/... and right/antenna/..., joints named left_<name>, '
+                          'right_<name>, one lock-step over both'),
     ParamSpec('shape', str, default='random',
               choices=('random', *WORLD_SHAPES[2], *WORLD_SHAPES[3]),
               description='object; random: one of the recognition shapes of dims'),

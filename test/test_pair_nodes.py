@@ -1,0 +1,125 @@
+"""A head of two antennae on ROS (issue 25): sim_node ``head: pair`` and a cpg_node per antenna, in
+their namespaces, against the offline pair (contour_net.model.pair, run_closed_loop).
+
+Independent truth: the offline closed loop over the same SimulatedHead scene with a controller of
+two rows at the same initial phase; the ROS run is watched from outside by a probe subscribed to
+both antennae's topics.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip('rclpy')
+
+from rclpy.node import Node  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import Bool  # noqa: E402
+
+from contour_net.experiments.tracing import run_closed_loop  # noqa: E402
+from contour_net.model.controller import ContourNetController  # noqa: E402
+from contour_net.model.pair import SIDES, PairCoordinator, PairParams, shaft_distance  # noqa: E402
+from contour_net.model.params import ParameterError, default_params  # noqa: E402
+from contour_net.nodes.cpg_node import CpgNode  # noqa: E402
+from contour_net.nodes.node_shell import CONTROL_QOS, stamp_to_ns  # noqa: E402
+from contour_net.nodes.testing import RosHarness  # noqa: E402
+from sim_bridge.sim_node import SimNode  # noqa: E402
+from sim_bridge.simulated_head import HEAD_PLACED_FOR_PHASE, SimulatedHead  # noqa: E402
+
+
+class HeadProbe(Node):
+    """Records each antenna's joint states, contacts and commands as any subscriber sees them."""
+
+    def __init__(self, context):
+        super().__init__('head_probe', context=context)
+        self.joint_states = {side: [] for side in SIDES}
+        self.contacts = {side: [] for side in SIDES}
+        self.commands = {side: [] for side in SIDES}
+        for side in SIDES:
+            self.create_subscription(JointState, f'{side}/antenna/joint_states', self.joint_states[side].append,
+                                     CONTROL_QOS)
+            self.create_subscription(Bool, f'{side}/antenna/contact',
+                                     lambda m, side=side: self.contacts[side].append(m.data), CONTROL_QOS)
+            self.create_subscription(JointState, f'{side}/antenna/joint_commands', self.commands[side].append,
+                                     CONTROL_QOS)
+
+
+@pytest.fixture
+def ros():
+    harness = RosHarness()
+    yield harness
+    harness.close()
+
+
+def offline_pair(seed, steps, params):
+    with SimulatedHead('random', seed, params.dt) as head:
+        coordinator = PairCoordinator(PairParams(coordination='independent'),
+                                      ContourNetController(params, 2, phase=HEAD_PLACED_FOR_PHASE))
+        run = run_closed_loop(coordinator, head.world, steps)
+        return head.shape, run, coordinator.phase_forwards.copy(), head.world.crossings[0]
+
+
+def head_system(ros, seed, steps):
+    sim = ros.add(SimNode, {'head': 'pair', 'dims': 3, 'seed': seed, 'max_steps': steps, 'joint_names': ['j1', 'j2'],
+                            'commander': 'cpg_node',
+                            'wait_for_subscribers': [f'{side}/antenna/{topic}@cpg_node' for side in SIDES
+                                                     for topic in ('contact', 'joint_states')]})
+    cpgs = [ros.add(CpgNode, {'joint_names': [f'{side}_j1', f'{side}_j2'], 'contact_timeout': 30.0,
+                              'initial_phase': HEAD_PLACED_FOR_PHASE,
+                              'wait_for_subscribers': ['antenna/joint_commands@sim_node']}, namespace=side)
+            for side in SIDES]
+    probe = ros.add_node(HeadProbe(ros.context))
+    return sim, cpgs, probe
+
+
+def test_the_pair_over_dds_equals_the_offline_pair(ros):
+    params, seed, steps = default_params(3), 4, 1200
+    sim, cpgs, probe = head_system(ros, seed, steps)
+    assert ros.spin_until(lambda: all(len(probe.joint_states[side]) == steps + 1 for side in SIDES), timeout=180)
+    ros.spin_for(0.2)                                        # nothing more may come
+
+    shape, run, forwards, crossings = offline_pair(seed, steps, params)
+    assert sim.antenna.shape == shape
+    for row, (side, cpg) in enumerate(zip(SIDES, cpgs)):
+        states = probe.joint_states[side]
+        assert all(m.name == [f'{side}_j1', f'{side}_j2'] for m in states)
+        path = np.array([m.position for m in states])
+        stamps = np.array([stamp_to_ns(m.header.stamp) for m in states])
+        np.testing.assert_array_equal(np.diff(stamps), int(round(params.dt * 1e9)))
+        assert np.max(np.abs(path - run.path[:, row, :])) <= 1e-9
+        np.testing.assert_array_equal(np.array(probe.contacts[side][1:]), run.contact[:, row])
+        offline_steps, *_ = run.events.for_antenna(row)
+        assert len(offline_steps) >= 5                       # both antennae trace the object
+        assert cpg.controller.phase_forwards[0] == forwards[row]
+        assert cpg.get_namespace() == f'/{side}'
+        assert len(probe.commands[side]) == steps + 1        # one command per frame from each
+    # the shafts' distance from the ROS joint states, by the core's function, as the world measured it
+    joints = np.empty((steps + 1, 2, 2))
+    for row, side in enumerate(SIDES):
+        joints[:, row] = [m.position for m in probe.joint_states[side]]
+    distances = shaft_distance(joints.reshape(-1, 2))
+    assert np.isclose(distances[-1], sim.antenna.shaft_distance)
+    assert sim.antenna.world.crossings[0] == crossings
+
+
+def test_a_head_needs_3d_and_each_antenna_needs_its_own_commander(ros):
+    with pytest.raises(ParameterError, match='3D only'):
+        ros.add(SimNode, {'head': 'pair', 'dims': 2})
+    sim = ros.add(SimNode, {'head': 'pair', 'seed': 2, 'commander': 'cpg_node',
+                            'wait_for_subscribers': ['left/antenna/contact']})
+    assert [port.commander.name for port in sim.ports] == ['/left/cpg_node', '/right/cpg_node']
+    wanted = {'/left/antenna/joint_states', '/right/antenna/contact', '/antenna/object_marker'}
+    assert ros.spin_until(lambda: wanted <= {name for name, _ in sim.get_topic_names_and_types()}, timeout=10)
+    # the left antenna's CPG, and a stand-in for the right's that answers when told: frame 0's step
+    # waits for both commands
+    ros.add(CpgNode, {'joint_names': ['left_alpha', 'left_beta'], 'contact_timeout': 30.0,
+                      'initial_phase': HEAD_PLACED_FOR_PHASE}, namespace='left')
+    right = ros.add_node(Node('stand_in', context=ros.context))
+    command_pub = right.create_publisher(JointState, 'right/antenna/joint_commands', CONTROL_QOS)
+    assert ros.spin_until(lambda: sim.ports[0].pending is not None, timeout=30)
+    assert sim.antenna.step_count == 0 and sim.ports[1].pending is None
+    command = JointState(name=['right_alpha', 'right_beta'], velocity=[0.1, 0.0])
+    command.header.frame_id = '/right/cpg_node#stand-in'           # the tag of a node of the commander's name
+    command_pub.publish(command)                                   # stamped 0: frame 0's
+    assert ros.spin_until(lambda: sim.antenna.step_count == 1, timeout=30)
+    assert np.allclose(sim.antenna.frames[1].velocity, [0.1, 0.0])
