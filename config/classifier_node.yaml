@@ -10,3 +10,5 @@ classifier_node:
     reject_unknown: false                       # publish `unknown` for an object unlike the trained ones (whole scans)
     object_size: 0.0                            # 2D only: the object size, the paper's third 2D component
     event_source: ''                            # the node whose oscillator events are taken; empty: the first that sends one
+    head: single                                # single: antenna/...; pair: a head's two antennae (left/, right/), fused
+    fusion_weight: 0.75                         # head pair: each antenna's posterior to this power before they multiply

@@ -27,3 +27,5 @@ classifier_node:
     reject_unknown: false           # true: `unknown` for objects unlike the trained ones (whole scans only)
     object_size: 0.0
     event_source: cpg_node          # oscillator events from this node only
+    head: single                    # one antenna's topics (pair: a head's two, on left/ and right/)
+    fusion_weight: 0.75             # head pair only

@@ -250,3 +250,46 @@ def test_the_pair_study_compares_one_antenna_with_the_pair_on_the_same_scenes():
     assert independent['contacts_per_antenna'][0] == single['contacts_per_antenna'][0]
     assert result['modes']['attention']['crossings'] == 0
     assert len(result['curves']['time_s']) == len(result['curves']['single'])
+
+
+class _ByScan:
+    """A model whose posterior is fixed per scan length: p(x) for a scan of n contacts."""
+    class_names = ('x', 'y')
+
+    def __init__(self, p_of_n):
+        self.p_of_n = p_of_n
+
+    def probabilities(self, dataset):
+        n = int(np.count_nonzero(dataset.samples[0].any(axis=1)))
+        p = self.p_of_n(n)
+        return np.array([[p, 1 - p]])
+
+
+def _scan_of(n):
+    from contour_net.recognition.live import ContactScan
+    scan = ContactScan(3, 0.02, contacts=35)
+    for k in range(n):
+        scan.add_event([1.0, 0.5])
+        scan.add_reading(k * 100_000_000, point=[1.0, 0.0, 0.0], distance=2.0 + k)
+    return scan
+
+
+def test_the_pair_recognizer_decides_on_the_fused_posterior_counting_both_antennae():
+    from contour_net.recognition.fusion import PairRecognizer
+    from contour_net.recognition.live import Recognizer
+    model = _ByScan(lambda n: 0.9)
+    rule = Recognizer(model, contacts=35, confidence_threshold=0.98, min_contacts=10)
+    # 6 + 6 contacts: 12 >= min_contacts; with weight 1 the fused p(x) is 0.81 / (0.81 + 0.01)
+    result = PairRecognizer(rule, weight=1.0).decide([_scan_of(6), _scan_of(6)])
+    assert result.label == 'x' and result.confidence == pytest.approx(0.81 / 0.82)
+    assert result.contacts == 12 and result.early and result.probabilities['y'] == pytest.approx(0.01 / 0.82)
+    # weight 1/2: two antennae that say the same are one witness, 0.9 < 0.98: no decision yet
+    assert PairRecognizer(rule, weight=0.5).decide([_scan_of(6), _scan_of(6)]) is None
+    # 5 + 4 contacts: below min_contacts together
+    assert PairRecognizer(rule, weight=1.0).decide([_scan_of(5), _scan_of(4)]) is None
+    # 30 + 10: the whole scan (35) decides whatever the confidence
+    whole = PairRecognizer(Recognizer(_ByScan(lambda n: 0.6), 35, 0.99, 10), weight=0.5).decide(
+        [_scan_of(30), _scan_of(10)])
+    assert whole.contacts == 35 and not whole.early and whole.confidence == pytest.approx(0.6)
+    with pytest.raises(ValueError, match='weight'):
+        PairRecognizer(rule, weight=0.0)

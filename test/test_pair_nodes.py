@@ -14,14 +14,19 @@ pytest.importorskip('rclpy')
 
 from rclpy.node import Node  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
-from std_msgs.msg import Bool  # noqa: E402
+from std_msgs.msg import Bool, String, UInt32MultiArray  # noqa: E402
 
 from contour_net.experiments.tracing import run_closed_loop  # noqa: E402
 from contour_net.model.controller import ContourNetController  # noqa: E402
-from contour_net.model.pair import SIDES, PairCoordinator, PairParams, shaft_distance  # noqa: E402
+from contour_net.model.pair import HEAD_PAIR, SIDES, PairCoordinator, PairParams, shaft_distance  # noqa: E402
+from contour_net.recognition.classifier import ShapeModel  # noqa: E402
+from contour_net.recognition.fusion import PAIR_FUSION_WEIGHT, fuse_posteriors  # noqa: E402
+from contour_net.recognition.models import default_model_path  # noqa: E402
+from contour_net.recognition.scans import single_scan  # noqa: E402
 from contour_net.model.params import ParameterError, default_params  # noqa: E402
 from contour_net.nodes.cpg_node import CpgNode  # noqa: E402
-from contour_net.nodes.node_shell import CONTROL_QOS, stamp_to_ns  # noqa: E402
+from contour_net.nodes.classifier_node import ClassifierNode  # noqa: E402
+from contour_net.nodes.node_shell import CONTROL_QOS, LATCHED_QOS, stamp_to_ns  # noqa: E402
 from contour_net.nodes.testing import RosHarness  # noqa: E402
 from sim_bridge.sim_node import SimNode  # noqa: E402
 from sim_bridge.simulated_head import HEAD_PLACED_FOR_PHASE, SimulatedHead  # noqa: E402
@@ -42,6 +47,10 @@ class HeadProbe(Node):
                                      lambda m, side=side: self.contacts[side].append(m.data), CONTROL_QOS)
             self.create_subscription(JointState, f'{side}/antenna/joint_commands', self.commands[side].append,
                                      CONTROL_QOS)
+        self.labels, self.antenna_contacts = [], []
+        self.create_subscription(String, 'antenna/shape_label', lambda m: self.labels.append(m.data), LATCHED_QOS)
+        self.create_subscription(UInt32MultiArray, 'antenna/shape_antenna_contacts',
+                                 lambda m: self.antenna_contacts.append(list(m.data)), LATCHED_QOS)
 
 
 @pytest.fixture
@@ -59,22 +68,27 @@ def offline_pair(seed, steps, params):
         return head.shape, run, coordinator.phase_forwards.copy(), head.world.crossings[0]
 
 
-def head_system(ros, seed, steps):
+def head_system(ros, seed, steps, classifier=False):
+    readings = [f'{side}/antenna/{topic}@classifier_node' for side in SIDES
+                for topic in ('contact_point', 'contact_distance')] if classifier else []
     sim = ros.add(SimNode, {'head': 'pair', 'dims': 3, 'seed': seed, 'max_steps': steps, 'joint_names': ['j1', 'j2'],
                             'commander': 'cpg_node',
                             'wait_for_subscribers': [f'{side}/antenna/{topic}@cpg_node' for side in SIDES
-                                                     for topic in ('contact', 'joint_states')]})
+                                                     for topic in ('contact', 'joint_states')] + readings})
     cpgs = [ros.add(CpgNode, {'joint_names': [f'{side}_j1', f'{side}_j2'], 'contact_timeout': 30.0,
                               'initial_phase': HEAD_PLACED_FOR_PHASE,
-                              'wait_for_subscribers': ['antenna/joint_commands@sim_node']}, namespace=side)
+                              'wait_for_subscribers': ['antenna/joint_commands@sim_node']
+                              + (['antenna/oscillator_event@classifier_node'] if classifier else [])}, namespace=side)
             for side in SIDES]
+    cls = ros.add(ClassifierNode, {'head': 'pair', 'confidence_threshold': 0.99, 'min_contacts': 10,
+                                   'event_source': 'cpg_node'}) if classifier else None
     probe = ros.add_node(HeadProbe(ros.context))
-    return sim, cpgs, probe
+    return sim, cpgs, cls, probe
 
 
 def test_the_pair_over_dds_equals_the_offline_pair(ros):
     params, seed, steps = default_params(3), 4, 1200
-    sim, cpgs, probe = head_system(ros, seed, steps)
+    sim, cpgs, _, probe = head_system(ros, seed, steps)
     assert ros.spin_until(lambda: all(len(probe.joint_states[side]) == steps + 1 for side in SIDES), timeout=180)
     ros.spin_for(0.2)                                        # nothing more may come
 
@@ -123,3 +137,24 @@ def test_a_head_needs_3d_and_each_antenna_needs_its_own_commander(ros):
     command_pub.publish(command)                                   # stamped 0: frame 0's
     assert ros.spin_until(lambda: sim.antenna.step_count == 1, timeout=30)
     assert np.allclose(sim.antenna.frames[1].velocity, [0.1, 0.0])
+
+
+def test_classifier_node_recognises_the_head_from_both_antennae_as_the_offline_fusion(ros):
+    sim, _cpgs, cls, probe = head_system(ros, 7, 0, classifier=True)
+    assert ros.spin_until(lambda: probe.labels and probe.antenna_contacts, timeout=180), 'no label published'
+    counts = probe.antenna_contacts[0]
+    assert counts == [len(scan) for scan in cls.scans] and sum(counts) == cls.result.contacts >= 10
+    assert all(counts), 'both antennae contributed'
+    # offline: the same head, each antenna's first contacts as its own scan (its own frame), fused
+    _shape, run, _, _ = offline_pair(7, sim.antenna.step_count, default_params(3))
+    model = ShapeModel.load(default_model_path())
+    posteriors = []
+    for row, n in enumerate(counts):
+        steps, points, derivatives, distances = (column[:n] for column in run.events.for_antenna(row))
+        own = HEAD_PAIR[row].own_frame(points)
+        scan = single_scan(3, derivatives, distances.astype(np.float32).astype(float), steps, own, model.class_names)
+        posteriors.append(model.probabilities(scan))
+    fused = fuse_posteriors(posteriors, [np.array([n]) for n in counts], weight=PAIR_FUSION_WEIGHT)[0]
+    assert probe.labels == [model.class_names[int(np.argmax(fused))]] == [cls.result.label]
+    assert cls.result.confidence == pytest.approx(float(fused.max()), abs=1e-12) and fused.max() >= 0.99
+    assert cls.result.label == sim.antenna.shape

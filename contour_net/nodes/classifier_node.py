@@ -13,6 +13,13 @@ latched. The service ``~/reset`` (std_srvs/Trigger) clears the samples for a new
 Events are taken from one CPG instance (its tag in frame_id; a stray cpg_node beside it is refused
 and counted) and paired with readings by stamp: a contact whose event or readings were lost is
 left out and said so in a warning, never paired with another contact's half.
+
+``head: pair`` (beyond the paper) recognises a head's two antennae together: each antenna's topics
+under its namespace (``left/antenna/...``, ``right/antenna/...``; contact points in the head frame,
+turned into the antenna's own frame as the offline pair does), one scan each, decided on their
+fused posterior (contour_net.recognition.fusion.PairRecognizer, ``fusion_weight``). The label,
+confidence and contact count are the head's; ``antenna/shape_antenna_contacts``
+(std_msgs/UInt32MultiArray, left then right) says how many contacts each antenna gave.
 """
 from __future__ import annotations
 
@@ -24,12 +31,14 @@ import numpy as np
 from geometry_msgs.msg import PointStamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState, Range
-from std_msgs.msg import Float32, String, UInt32
+from std_msgs.msg import Float32, MultiArrayDimension, String, UInt32, UInt32MultiArray
 from std_srvs.srv import Trigger
 
 from contour_net.recognition.classifier import ShapeModel
 from contour_net.nodes.settings import CLASSIFIER_NODE_SETTINGS, defaults
 from contour_net.model.params import ParameterError
+from contour_net.model.pair import HEAD_PAIR, SIDES
+from contour_net.recognition.fusion import PairRecognizer
 from contour_net.recognition.live import ContactScan, Recognizer
 from contour_net.nodes.node_shell import (CONTROL_QOS, LATCHED_QOS, OneSource, declare, refuse_or_accept, run,
                                           say_on_exit, stamp_to_ns)
@@ -49,7 +58,11 @@ class ClassifierNode(Node):
         self.model_path = str(path)
         if int(self.model.meta.get('dims', s['dims'])) != s['dims']:
             raise ParameterError('model', f'{path} is a {self.model.meta["dims"]}D model; dims is {s["dims"]}')
-        self.scan = ContactScan(s['dims'], s['dt'], s['contacts'], s['object_size'] or None)
+        self.pair = s['head'] == 'pair'
+        if self.pair and s['dims'] != 3:
+            raise ParameterError('head', f'a head of two antennae is recognised in 3D only, not with dims {s["dims"]}')
+        self.sides = SIDES if self.pair else ('',)
+        self.scans = [ContactScan(s['dims'], s['dt'], s['contacts'], s['object_size'] or None) for _ in self.sides]
         self.recognizer = self._recognizer(s)
         specs = {spec.name: spec for spec in CLASSIFIER_NODE_SETTINGS}
         self.add_on_set_parameters_callback(refuse_or_accept(specs, self._check_changes))
@@ -59,27 +72,50 @@ class ClassifierNode(Node):
         self.confidence_pub = self.create_publisher(Float32, 'antenna/shape_confidence', LATCHED_QOS)
         self.contacts_pub = self.create_publisher(UInt32, 'antenna/shape_contacts', LATCHED_QOS)
         self.novelty_pub = self.create_publisher(Float32, 'antenna/shape_novelty', LATCHED_QOS)
-        self.create_subscription(JointState, 'antenna/oscillator_event', self._on_event, CONTROL_QOS)
-        self.create_subscription(PointStamped, 'antenna/contact_point', self._on_point, CONTROL_QOS)
-        if s['dims'] == 3:
-            self.create_subscription(Range, 'antenna/contact_distance', self._on_distance, CONTROL_QOS)
+        self.antenna_contacts_pub = (self.create_publisher(UInt32MultiArray, 'antenna/shape_antenna_contacts',
+                                                           LATCHED_QOS) if self.pair else None)
+        self.cpgs = []
+        for row, side in enumerate(self.sides):
+            prefix = f'{side}/' if side else ''
+            self.create_subscription(JointState, prefix + 'antenna/oscillator_event',
+                                     lambda msg, row=row: self._on_event(row, msg), CONTROL_QOS)
+            self.create_subscription(PointStamped, prefix + 'antenna/contact_point',
+                                     lambda msg, row=row: self._on_point(row, msg), CONTROL_QOS)
+            if s['dims'] == 3:
+                self.create_subscription(Range, prefix + 'antenna/contact_distance',
+                                         lambda msg, row=row: self._on_distance(row, msg), CONTROL_QOS)
+            source = (f'/{side}/{s["event_source"]}' if side and s['event_source'] and '/' not in s['event_source']
+                      else s['event_source'])
+            self.cpgs.append(OneSource(f'{prefix}oscillator events', source))
         self.create_service(Trigger, '~/reset', self._on_reset)
         self.result = None
         self.dropped = 0
-        self.cpg = OneSource('oscillator events', s['event_source'])
         self.unpaired = (0, 0)           # (contacts without their event, events without their readings)
         early = (f', early from {s["min_contacts"]} at confidence {s["confidence_threshold"]:g}'
                  if s['confidence_threshold'] < 1.0 else '')
         unknown = '; unknown objects rejected' if s['reject_unknown'] else ''
+        head = f'; a head of two antennae ({", ".join(SIDES)}), fused with weight {s["fusion_weight"]:g}' if self.pair else ''
         self.get_logger().info(f'model {self.model_path}: classes {", ".join(self.model.class_names)}; '
-                               f'deciding after {s["contacts"]} contacts{early}{unknown}')
+                               f'deciding after {s["contacts"]} contacts{early}{unknown}{head}')
 
-    def _recognizer(self, s: dict) -> Recognizer:
+    @property
+    def scan(self) -> ContactScan:
+        """The single antenna's scan (a head has one per antenna: ``scans``)."""
+        return self.scans[0]
+
+    @property
+    def cpg(self) -> OneSource:
+        return self.cpgs[0]
+
+    def _recognizer(self, s: dict):
+        if s['head'] == 'pair' and s['reject_unknown']:
+            raise ParameterError('reject_unknown', 'unknown objects are rejected for one antenna\'s scan, not a head\'s')
         try:
-            return Recognizer(self.model, s['contacts'], s['confidence_threshold'], s['min_contacts'],
+            rule = Recognizer(self.model, s['contacts'], s['confidence_threshold'], s['min_contacts'],
                               s['reject_unknown'])
         except ValueError as exc:
             raise ParameterError('reject_unknown' if s['reject_unknown'] else 'min_contacts', str(exc)) from None
+        return PairRecognizer(rule, s['fusion_weight']) if s['head'] == 'pair' else rule
 
     def _check_changes(self, changes: dict) -> None:
         self._recognizer({**self.settings, **changes})
@@ -94,43 +130,54 @@ class ClassifierNode(Node):
         self.dropped += 1
         self.get_logger().warning(f'dropped {what} ({self.dropped} so far)', throttle_duration_sec=WARN_EVERY_S)
 
-    def _on_event(self, msg: JointState) -> None:
+    def _on_event(self, row: int, msg: JointState) -> None:
         derivative = np.array(msg.velocity, float)
         if derivative.shape != (2,) or not np.all(np.isfinite(derivative)):
             return self._drop(f'an oscillator event that is not two finite numbers: {derivative.tolist()}')
-        taken, line = self.cpg.accepts(msg.header.frame_id)
+        taken, line = self.cpgs[row].accepts(msg.header.frame_id)
         if line:
             self.get_logger().warning(line)
         if taken and self.result is None:
-            self.scan.add_event(derivative, stamp_to_ns(msg.header.stamp))
+            self.scans[row].add_event(derivative, stamp_to_ns(msg.header.stamp))
             self._maybe_decide()
 
-    def _on_point(self, msg: PointStamped) -> None:
+    def _on_point(self, row: int, msg: PointStamped) -> None:
         point = np.array([msg.point.x, msg.point.y, msg.point.z])
         if not np.all(np.isfinite(point)):
             return self._drop(f'a contact point that is not finite: {point.tolist()}')
+        if self.pair:                      # head frame -> the antenna's own, as its scans were trained
+            point = HEAD_PAIR[row].own_frame(point[None])[0]
         if self.result is None:
-            self.scan.add_reading(stamp_to_ns(msg.header.stamp), point=point)
+            self.scans[row].add_reading(stamp_to_ns(msg.header.stamp), point=point)
             self._maybe_decide()
 
-    def _on_distance(self, msg: Range) -> None:
+    def _on_distance(self, row: int, msg: Range) -> None:
         if not np.isfinite(msg.range) or msg.range < 0:
             return self._drop(f'a contact distance that is not a finite length: {msg.range}')
         if self.result is None:
-            self.scan.add_reading(stamp_to_ns(msg.header.stamp), distance=msg.range)
+            self.scans[row].add_reading(stamp_to_ns(msg.header.stamp), distance=msg.range)
             self._maybe_decide()
 
     def _maybe_decide(self) -> None:
-        unpaired = self.scan.unpaired()
+        unpaired = tuple(int(sum(parts)) for parts in zip(*(scan.unpaired() for scan in self.scans)))
         if unpaired != self.unpaired:
             self.unpaired = unpaired
             self.get_logger().warning(
                 f'messages were lost: {unpaired[0]} contacts came without their CPG event and {unpaired[1]} '
                 'events without their contact readings; those contacts are left out of the scan')
-        result = self.recognizer.decide(self.scan)
+        result = self.recognizer.decide(self.scans if self.pair else self.scan)
         if result is None:
             return
         self.result = result
+        per_antenna = ''
+        if self.pair:
+            counts = [len(scan) for scan in self.scans]
+            message = UInt32MultiArray(data=counts)
+            message.layout.dim = [MultiArrayDimension(label='antenna: ' + ', '.join(SIDES), size=len(counts),
+                                                      stride=len(counts))]
+            self.antenna_contacts_pub.publish(message)
+            per_antenna = ' (' + ', '.join(f'{side} {n}' for side, n in zip(SIDES, counts)) + ')'
+
         self.label_pub.publish(String(data=result.label))
         self.confidence_pub.publish(Float32(data=result.confidence))
         self.contacts_pub.publish(UInt32(data=result.contacts))
@@ -140,11 +187,12 @@ class ClassifierNode(Node):
             novelty = f', novelty {result.novelty:.2f} x the threshold'
         when = 'early, at contact ' if result.early else 'at contact '
         self.get_logger().info(f'recognised {result.label} (confidence {result.confidence:.3f}{novelty}; '
-                               f'{when}{result.contacts})')
+                               f'{when}{result.contacts}{per_antenna})')
 
     def _on_reset(self, request, response):
-        contacts = len(self.scan)
-        self.scan.clear()
+        contacts = sum(len(scan) for scan in self.scans)
+        for scan in self.scans:
+            scan.clear()
         self.result = None
         self.unpaired = (0, 0)
         response.success = True
@@ -156,8 +204,9 @@ class ClassifierNode(Node):
     def destroy_node(self):
         lost = (f'; {self.unpaired[0]} contacts without their event, {self.unpaired[1]} events without their '
                 'readings' if any(self.unpaired) else '')
-        refused = f'; {self.cpg.summary()}' if self.cpg.refused else ''
-        say_on_exit(self, f'stopped with {len(self.scan)} contacts paired{lost}{refused}')
+        refused = ''.join(f'; {cpg.summary()}' for cpg in self.cpgs if cpg.refused)
+        paired = ', '.join(f'{side} {len(scan)}' for side, scan in zip(SIDES, self.scans)) if self.pair else len(self.scan)
+        say_on_exit(self, f'stopped with {paired} contacts paired{lost}{refused}')
         return super().destroy_node()
 
 

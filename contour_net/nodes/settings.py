@@ -9,6 +9,7 @@ import math
 
 from contour_net.model.params import ParamSpec
 from contour_net.model.shapes import WORLD_SHAPES
+from contour_net.recognition.fusion import PAIR_FUSION_WEIGHT
 from contour_net.recognition.scans import SCAN_CONTACTS
 
 # How cpg_node hands its joint velocities on: its own JointState topic, or a ros2_control
@@ -94,7 +95,14 @@ CLASSIFIER_NODE_SETTINGS: tuple[ParamSpec, ...] = (
               description='2D only: the object size, the paper\'s third 2D component (unused in 3D)'),
     ParamSpec('event_source', str, default='',
               description='the node whose oscillator events are taken (cpg_node); empty: the first that sends one; '
-                          'events from another node, or a second instance beside the one taken, are dropped'),
+                          'events from another node, or a second instance beside the one taken, are dropped; with '
+                          'head pair, the node of that name in each antenna\'s namespace'),
+    ParamSpec('head', str, default='single', choices=('single', 'pair'),
+              description='single: one antenna\'s antenna/... topics; pair: a head\'s two antennae (left/antenna/..., '
+                          'right/antenna/..., points in the head frame), recognised together by late fusion'),
+    ParamSpec('fusion_weight', float, 0.0, 2.0, runtime=True, default=PAIR_FUSION_WEIGHT,
+              description='head pair: each antenna\'s calibrated posterior is raised to this before they multiply '
+                          '(two antennae on one object are not independent witnesses; the pair study fits it)'),
 )
 
 CONTACT_NODE_SETTINGS: tuple[ParamSpec, ...] = (

@@ -58,24 +58,34 @@ def fit_fusion_weight(probabilities, counts, labels, candidates=FUSION_WEIGHTS) 
     return float(candidates[int(np.argmin(losses))])
 
 
-class PairRecognizer:
-    """``Recognizer``'s decision on the fused evidence of a head's two antennae (late fusion)."""
+# The weight the pair study fitted for `independent` pairs on its calibration pairs (docs/REPRODUCTION.md,
+# "A pair of feelers"): classifier_node's default for a head.
+PAIR_FUSION_WEIGHT = 0.75
 
-    def __init__(self, recognizer: Recognizer, weight: float = 1.0):
+
+class PairRecognizer:
+    """``Recognizer``'s decision on the fused evidence of a head's antennae (late fusion): the
+    contacts of all count towards ``min_contacts`` and ``contacts``."""
+
+    def __init__(self, recognizer: Recognizer, weight: float = PAIR_FUSION_WEIGHT):
         if not (np.isfinite(weight) and weight > 0):
             raise ValueError(f'the fusion weight must be > 0, got {weight!r}')
         self.recognizer, self.weight = recognizer, float(weight)
         self.model = recognizer.model
 
     def decide(self, scans) -> Recognition | None:
-        """scans: the two antennae's ContactScans (each in its own antenna's frame)."""
+        """scans: each antenna's ContactScan (contact points in its own antenna's frame)."""
         counts = [len(scan) for scan in scans]
-        if not self.recognizer.worth_asking(sum(counts)):
+        total = sum(counts)
+        if not self.recognizer.worth_asking(total):
             return None
-        posteriors = [self.model.probabilities(scan.dataset(self.model.class_names)) if len(scan) else
-                      np.full((1, len(self.model.class_names)), 1.0 / len(self.model.class_names)) for scan in scans]
+        names = self.model.class_names
+        posteriors = [self.model.probabilities(scan.dataset(names)) if len(scan) else
+                      np.full((1, len(names)), 1.0 / len(names)) for scan in scans]
         fused = fuse_posteriors(posteriors, [np.array([c]) for c in counts], weight=self.weight)[0]
         best = int(np.argmax(fused))
-        if not self.recognizer.decides(min(sum(counts), self.recognizer.contacts), fused[best]):
+        contacts = min(total, self.recognizer.contacts)
+        if not self.recognizer.decides(contacts, fused[best]):
             return None
-        return Recognition(self.model.class_names[best], float(fused[best]), sum(counts), fused.tolist())
+        return Recognition(names[best], float(fused[best]), {n: float(p) for n, p in zip(names, fused)}, contacts,
+                           total < self.recognizer.contacts)
