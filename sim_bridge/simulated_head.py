@@ -18,10 +18,15 @@ from contour_net.model.pair import HEAD_PAIR, SIDES
 from contour_net.model.resources import ClosesOnExit
 
 from sim_bridge.pair_world import PairWorld, random_pair_scene
-from sim_bridge.simulated_antenna import SensorFrame, pick_shape
+from sim_bridge.simulated_antenna import SensorFrame, pick_shape, placed_for
 
 HEAD_START_BEARING = 0.0          # each start on the +alpha (outward) side of its aimed point
 HEAD_PLACED_FOR_PHASE = -np.pi    # the cpg_nodes' initial phase the head's scenes are placed for: along -alpha
+
+
+def head_placed_for() -> dict:
+    """The CPG values the head's scenes are placed for (``placed_for``'s, at HEAD_PLACED_FOR_PHASE)."""
+    return {**placed_for(3), 'initial_phase': HEAD_PLACED_FOR_PHASE}
 
 
 def head_scene_for(shape: str, seed: int):

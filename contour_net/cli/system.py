@@ -7,7 +7,8 @@ import sys
 def cmd_demo(args) -> int:
     """The whole simulated system under the supervisor on a random object (``make demo``)."""
     from contour_net.system.demo import run_demo
-    return run_demo(seed=args.seed, out_dir=args.out_dir, timeout=args.timeout, recover=args.recover)
+    return run_demo(seed=args.seed, out_dir=args.out_dir, timeout=args.timeout, recover=args.recover,
+                    pair=args.pair)
 
 
 def cmd_up(args) -> int:
@@ -30,6 +31,8 @@ def add_verbs(verbs) -> None:
     p.add_argument('--recover', action='store_true',
                    help='beyond the paper: cpg_node with search_recovery, classifier_node with the model trained on '
                         'its scans (the packaged search_recovery model)')
+    p.add_argument('--pair', action='store_true',
+                   help='beyond the paper: a head of two antennae (config/system_pair_3d.yaml), recognising together')
     p.set_defaults(func=cmd_demo)
 
     p = verbs.add_parser('up', help='run a system of nodes under the supervisor (config/system_*.yaml)')

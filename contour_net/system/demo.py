@@ -4,6 +4,9 @@ config/system_3d.yaml runs with sim_node told a random object (soccer ball, cube
 tetrahedron) and seed, and its recorder writing the run to out/bags/; a small observer node
 in this process waits for the label, stops the system, then the demo reads the bag, prints
 the true object beside the recognised one and draws the trace (figure 4).
+
+``--pair`` runs config/system_pair_3d.yaml instead: a head of two antennae (beyond the paper),
+one bag with both, and the contacts each antenna gave to the fused decision.
 """
 from __future__ import annotations
 
@@ -24,7 +27,7 @@ from contour_net.system.system_file import SystemFileError, load_system
 
 def _observer(context):
     from rclpy.node import Node
-    from std_msgs.msg import Float32, String, UInt32
+    from std_msgs.msg import Float32, String, UInt32, UInt32MultiArray
 
     from contour_net.nodes.node_shell import LATCHED_QOS
 
@@ -35,9 +38,15 @@ def _observer(context):
         def __init__(self):
             super().__init__('demo_observer', context=context, start_parameter_services=False)
             self.label = self.confidence = self.contacts = None
+            self.antenna_contacts = None            # a head: the contacts of each antenna in the decision
             self.create_subscription(String, 'antenna/shape_label', self._label, LATCHED_QOS)
             self.create_subscription(Float32, 'antenna/shape_confidence', self._confidence, LATCHED_QOS)
             self.create_subscription(UInt32, 'antenna/shape_contacts', self._contacts, LATCHED_QOS)
+            self.create_subscription(UInt32MultiArray, 'antenna/shape_antenna_contacts', self._antenna_contacts,
+                                     LATCHED_QOS)
+
+        def _antenna_contacts(self, msg):
+            self.antenna_contacts = list(msg.data)
 
         def _label(self, msg):
             self.label = msg.data
@@ -55,9 +64,10 @@ def _observer(context):
     return DemoObserver()
 
 
-def read_run(bag) -> dict:
+def read_run(bag, prefix: str = '') -> dict:
     """The antenna's run from the bag, one entry per frame: joint path, contact flags, contact
-    points and distances, each with its frame's stamp [ns], up to ``until_ns`` if given.
+    points and distances, each with its frame's stamp [ns]. ``prefix``: a head's antenna
+    ('left/' or 'right/').
 
     A frame sim_node sent again (its lockstep_timeout, under load) is in the bag twice; it is
     the same frame and counted once. Joint states and contact flags come from one publisher, one
@@ -68,22 +78,24 @@ def read_run(bag) -> dict:
     from contour_net.bag.reader import read_bag
     from contour_net.nodes.node_shell import stamp_to_ns
 
-    topics = {'/antenna/joint_states', '/antenna/contact', '/antenna/contact_point', '/antenna/contact_distance'}
+    names = ('joint_states', 'contact', 'contact_point', 'contact_distance')
+    topic_of = {name: f'/{prefix}antenna/{name}' for name in names}
+    topics = set(topic_of.values())
     sent = {topic: [] for topic in topics}
     classes = {}
     for message in read_bag(bag, topics=topics):
         cls = classes.setdefault(message.type, message_class(message.type))
         sent[message.topic].append(deserialize_message(message.data, cls))
-    stamps = [stamp_to_ns(m.header.stamp) for m in sent['/antenna/joint_states']]
-    flags = [bool(m.data) for m in sent['/antenna/contact']]
+    stamps = [stamp_to_ns(m.header.stamp) for m in sent[topic_of['joint_states']]]
+    flags = [bool(m.data) for m in sent[topic_of['contact']]]
     run = {'stamps': [], 'joints': [], 'contact': [], 'points': [], 'distances': []}
-    for stamp, state, flag in zip(stamps, sent['/antenna/joint_states'], flags):
+    for stamp, state, flag in zip(stamps, sent[topic_of['joint_states']], flags):
         if not run['stamps'] or stamp > run['stamps'][-1]:          # a frame sent again is skipped
             run['stamps'].append(stamp)
             run['joints'].append(list(state.position))
             run['contact'].append(flag)
-    for key, topic, value in (('points', '/antenna/contact_point', lambda m: (m.point.x, m.point.y, m.point.z)),
-                              ('distances', '/antenna/contact_distance', lambda m: m.range)):
+    for key, topic, value in (('points', topic_of['contact_point'], lambda m: (m.point.x, m.point.y, m.point.z)),
+                              ('distances', topic_of['contact_distance'], lambda m: m.range)):
         seen = {}
         for m in sent[topic]:
             seen.setdefault(stamp_to_ns(m.header.stamp), value(m))
@@ -107,14 +119,14 @@ def up_to(run: dict, until_ns: int) -> dict:
 RECOVER_OVERRIDES = {'cpg_node': {'search_recovery': True}, 'classifier_node': {'model': 'search_recovery'}}
 
 
-def run_demo(seed=None, out_dir='out', timeout=120.0, recover=False) -> int:
+def run_demo(seed=None, out_dir='out', timeout=120.0, recover=False, pair=False) -> int:
 
     rng = np.random.default_rng(seed)
     shape = str(rng.choice(RECOGNITION_SHAPES[3]))
     scene_seed = int(rng.integers(0, 2 ** 31 - 1))
     try:
         overrides = {'sim_node': {'shape': shape, 'seed': scene_seed}, **(RECOVER_OVERRIDES if recover else {})}
-        system = load_system(config_dir() / 'system_3d.yaml', overrides=overrides)
+        system = load_system(config_dir() / ('system_pair_3d.yaml' if pair else 'system_3d.yaml'), overrides=overrides)
     except SystemFileError as exc:
         print(f'demo: {exc}', file=sys.stderr)
         return 2
@@ -129,15 +141,14 @@ def run_demo(seed=None, out_dir='out', timeout=120.0, recover=False) -> int:
         return 2
     try:
         with StopSignals() as stop:
-            return _run(system, domain, shape, scene_seed, bag, recorder, stop, out_dir, timeout)
+            return _run(system, domain, shape, scene_seed, bag, recorder, stop, out_dir, timeout, pair)
     finally:
         domain.close()
 
 
-def _run(system, domain, shape, scene_seed, bag, recorder, stop, out_dir, timeout) -> int:
+def _run(system, domain, shape, scene_seed, bag, recorder, stop, out_dir, timeout, pair=False) -> int:
     from rclpy.executors import SingleThreadedExecutor
 
-    from sim_bridge.simulated_antenna import scene_for
     graph = GraphWatcher(domain.domain_id)
     if refuse_if_taken(graph, system, domain, sys.stderr):
         graph.close()
@@ -153,7 +164,8 @@ def _run(system, domain, shape, scene_seed, bag, recorder, stop, out_dir, timeou
         model = system.node('classifier_node').parameter('model', 'default')
         recovering = f', cpg_node with search_recovery, classifier model {model}'
     supervisor.say(f'demo on {domain.describe()}')
-    supervisor.say(f'demo: a {shape} (seed {scene_seed}) for the antenna to find; system {system.path}{recovering}')
+    who = 'a head of two antennae' if pair else 'the antenna'
+    supervisor.say(f'demo: a {shape} (seed {scene_seed}) for {who} to find; system {system.path}{recovering}')
     t0 = time.monotonic()
     try:
         while not supervisor.finished and not stop.requested and time.monotonic() - t0 < timeout:
@@ -177,9 +189,21 @@ def _run(system, domain, shape, scene_seed, bag, recorder, stop, out_dir, timeou
     if recorder is None:
         print(f'\ntrue object:  {shape}\nrecognised:   {observer.label}, confidence {observer.confidence:.3f}')
         return supervisor.exit_code
+    report = _report_pair if pair else _report_single
+    return report(system, observer, shape, scene_seed, bag, out_dir, dt, wall, supervisor)
+
+
+def _contact_events(run: dict) -> np.ndarray:
+    """The frames of a run at which a contact begins (rising edges of its contact flags)."""
+    flags = np.array(run['contact'], dtype=bool)
+    return np.flatnonzero(flags & ~np.concatenate([[False], flags[:-1]]))
+
+
+def _report_single(system, observer, shape, scene_seed, bag, out_dir, dt, wall, supervisor) -> int:
+    from sim_bridge.simulated_antenna import scene_for
     run = read_run(bag)
     flags = np.array(run['contact'], dtype=bool)
-    edges = np.flatnonzero(flags & ~np.concatenate([[False], flags[:-1]]))    # contact events
+    edges = _contact_events(run)
     needed = int(system.node('classifier_node').parameter('contacts', defaults(CLASSIFIER_NODE_SETTINGS)['contacts']))
     decided = 0 < observer.contacts <= len(edges)
     decided_at = run['stamps'][edges[observer.contacts - 1]] * 1e-9 if decided else None
@@ -202,9 +226,51 @@ def _run(system, domain, shape, scene_seed, bag, recorder, stop, out_dir, timeou
     when = f', {decided_at:.1f} s of sim time' if decided_at is not None else ''
     print(f'contacts:     {len(edges)} in {len(flags) * dt:.1f} s of sim time ({len(flags)} steps); '
           f'the classifier decided at contact {observer.contacts} ({early}{when})')
+    _print_where(wall, png, bag, supervisor)
+    return supervisor.exit_code
+
+
+def _report_pair(system, observer, shape, scene_seed, bag, out_dir, dt, wall, supervisor) -> int:
+    """The single demo's lines for a head, and each antenna's contacts: the decision's sim time is
+    when the later of the two reached the contacts it gave (shape_antenna_contacts)."""
+    from contour_net.model.pair import SIDES
+    from sim_bridge.simulated_head import head_scene_for
+    runs = [read_run(bag, f'{side}/') for side in SIDES]
+    edges = [_contact_events(run) for run in runs]
+    needed = int(system.node('classifier_node').parameter('contacts', defaults(CLASSIFIER_NODE_SETTINGS)['contacts']))
+    given = observer.antenna_contacts or []
+    decided = len(given) == len(SIDES) and all(n <= len(e) for n, e in zip(given, edges))
+    until = (max(run['stamps'][e[n - 1]] for run, e, n in zip(runs, edges, given) if n) if decided and any(given)
+             else None)
+    png = None
+    try:
+        from contour_net.experiments.plotting import plot_pair_scan
+        os.makedirs(out_dir, exist_ok=True)
+        _, scene = head_scene_for(shape, scene_seed)
+        shown = [up_to(run, until) if until is not None else run for run in runs]
+        png = plot_pair_scan(os.path.join(out_dir, 'demo_pair_trace.png'), scene,
+                             [np.array(r['joints']) for r in shown], [np.array(r['points']).reshape(-1, 3) for r in shown],
+                             [np.array(r['distances']) for r in shown],
+                             f'{shape}, seed {scene_seed}: recognised {observer.label} ({observer.confidence:.3f})')
+    except (OSError, ValueError) as exc:
+        print(f'demo: no figure: {exc}', file=sys.stderr)
+    frames = len(runs[0]['contact'])
+    verdict = 'correct' if observer.label == shape else 'WRONG'
+    print(f'\ntrue object:  {shape} (seed {scene_seed}, section 3.3 randomisation, a head of two antennae)')
+    print(f'recognised:   {observer.label}, confidence {observer.confidence:.3f} ({verdict})')
+    early = f'early, of {needed}' if observer.contacts < needed else f'of {needed}'
+    when = f', {until * 1e-9:.1f} s of sim time' if until is not None else ''
+    print(f'contacts:     {" + ".join(str(len(e)) for e in edges)} ({", ".join(SIDES)}) in {frames * dt:.1f} s of sim '
+          f'time ({frames} steps); the classifier decided at contact {observer.contacts} ({early}{when})')
+    if decided:
+        print(f'per antenna:  {", ".join(f"{side} {n}" for side, n in zip(SIDES, given))} contacts in the decision')
+    _print_where(wall, png, bag, supervisor)
+    return supervisor.exit_code
+
+
+def _print_where(wall, png, bag, supervisor) -> None:
     print(f'wall time:    {wall:.1f} s with start-up and shutdown')
     if png:
         print(f'trace:        {png}')
     print(f'bag:          {bag} (contour-net bag info {bag})')
     print(f'logs:         {supervisor.log_dir}')
-    return supervisor.exit_code

@@ -160,7 +160,7 @@ class Supervisor:
         self.system = system
         self.domain_id = domain_id
         self.out = out or sys.stdout
-        self.children = {spec.name: Child(spec) for spec in system.nodes}
+        self.children = {spec.key: Child(spec) for spec in system.nodes}
         self.graph = graph
         self.failed = False
         self.stopping = False
@@ -184,9 +184,9 @@ class Supervisor:
             log.write(f'{time.time():.6f} {line}\n')
 
     def _pump(self, child: Child, proc) -> None:
-        with open(self.log_dir / f'{child.spec.name}.log', 'a', buffering=1) as log:
+        with open(self.log_dir / f'{child.spec.key.replace("/", ".")}.log', 'a', buffering=1) as log:
             for raw in proc.stdout:
-                self._emit(child.spec.name, raw.rstrip('\n'), log)
+                self._emit(child.spec.key, raw.rstrip('\n'), log)
 
     # -- starting -------------------------------------------------------------------------------
     def _spawn(self, child: Child) -> None:
@@ -209,7 +209,7 @@ class Supervisor:
         thread.start()
         self._threads.append(thread)
         again = f' (respawn {child.respawns})' if child.respawns else ''
-        self.say(f'started {spec.name} (pid {proc.pid}){again}')
+        self.say(f'started {spec.key} (pid {proc.pid}){again}')
 
     def _came_up(self, child: Child, present: set) -> bool:
         """In the graph, and (after a SIGKILL its old instance may linger) as a new instance."""
@@ -239,9 +239,9 @@ class Supervisor:
                     present = self.graph.present() if self.graph is not None else set()
                 if self.graph is None or self._came_up(child, present):
                     child.state = ChildState.UP
-                    self.say(f'{child.spec.name} is up ({now - child.started_at:.1f} s)')
+                    self.say(f'{child.spec.key} is up ({now - child.started_at:.1f} s)')
                 elif now - child.started_at > child.spec.ready_timeout:
-                    self.say(f'ERROR: {child.spec.name} did not appear in the ROS graph within '
+                    self.say(f'ERROR: {child.spec.key} did not appear in the ROS graph within '
                              f'{child.spec.ready_timeout:g} s; shutting down')
                     self.failed = True
                     self.shutdown()
@@ -255,10 +255,10 @@ class Supervisor:
         child.exit_codes.append(code)
         spec = child.spec
         was_starting = child.state is ChildState.STARTING
-        self.say(f'{spec.name} (pid {child.proc.pid}) exited with {_describe(code)}')
+        self.say(f'{spec.key} (pid {child.proc.pid}) exited with {_describe(code)}')
         child.proc = None
         if spec.required:
-            self.say(f'{spec.name} is required: shutting the system down')
+            self.say(f'{spec.key} is required: shutting the system down')
             self.failed = True
             child.state = ChildState.FAILED
             self.shutdown()
@@ -267,10 +267,10 @@ class Supervisor:
             child.respawns += 1
             child.respawn_at = time.monotonic() + delay
             child.state = ChildState.RESPAWN_PENDING
-            self.say(f'respawning {spec.name} in {delay:g} s ({child.respawns} of '
+            self.say(f'respawning {spec.key} in {delay:g} s ({child.respawns} of '
                      f'{"unlimited" if spec.max_respawns < 0 else spec.max_respawns})')
         elif spec.respawn:
-            self.say(f'ERROR: {spec.name} exited {child.respawns + 1} times; giving up '
+            self.say(f'ERROR: {spec.key} exited {child.respawns + 1} times; giving up '
                      f'(max_respawns {spec.max_respawns})')
             self.failed = True
             child.state = ChildState.FAILED
@@ -278,9 +278,9 @@ class Supervisor:
             child.state = ChildState.STOPPED
             if code != 0:
                 self.failed = True
-        waiting = [c.spec.name for c in self.children.values() if c.state is ChildState.WAITING and spec.name in c.spec.after]
+        waiting = [c.spec.key for c in self.children.values() if c.state is ChildState.WAITING and spec.key in c.spec.after]
         if was_starting and child.state in (ChildState.STOPPED, ChildState.FAILED) and waiting and not self.stopping:
-            self.say(f'ERROR: {spec.name} exited before it came up; {", ".join(waiting)} cannot start: shutting down')
+            self.say(f'ERROR: {spec.key} exited before it came up; {", ".join(waiting)} cannot start: shutting down')
             self.failed = True
             self.shutdown()
 
@@ -299,7 +299,7 @@ class Supervisor:
                 break
             if sig != signal.SIGINT:
                 self.failed = True
-                self.say(f'{", ".join(c.spec.name for c in alive)} still running: sending {sig.name}')
+                self.say(f'{", ".join(c.spec.key for c in alive)} still running: sending {sig.name}')
             for child in alive:
                 _signal_group(child.proc, sig)
             deadline = time.monotonic() + timeout
@@ -312,12 +312,12 @@ class Supervisor:
                 if child.state is ChildState.STARTING and code != 0:
                     # SIGINT can land in Python's start-up, before the node has a handler: a
                     # traceback and exit 1 then mean "stopped before it came up", not a fault
-                    self.say(f'{child.spec.name} (pid {child.proc.pid}) stopped before it came up: '
+                    self.say(f'{child.spec.key} (pid {child.proc.pid}) stopped before it came up: '
                              f'{_describe(code)}')
                 else:
                     if code not in (0, -signal.SIGINT):
                         self.failed = True
-                    self.say(f'{child.spec.name} (pid {child.proc.pid}) stopped: {_describe(code)}')
+                    self.say(f'{child.spec.key} (pid {child.proc.pid}) stopped: {_describe(code)}')
                 child.proc = None
                 child.state = ChildState.STOPPED
         for thread in self._threads:
@@ -382,7 +382,7 @@ def _supervise(system: SystemSpec, domain: SystemDomain, stop: StopSignals, out)
         return 2
     supervisor = Supervisor(system, out=out, graph=graph, domain_id=domain.domain_id)
     supervisor.say(f'system {system.name} from {system.path} on {domain.describe()}: '
-                   f'{", ".join(n.name for n in system.nodes)}')
+                   f'{", ".join(n.key for n in system.nodes)}')
     try:
         while not supervisor.finished:
             if stop.requested:

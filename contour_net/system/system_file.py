@@ -96,6 +96,13 @@ class NodeSpec:
         return node_fqn(self.namespace, self.name)
 
     @property
+    def key(self) -> str:
+        """What names the node in the system file (``after``, overrides, logs): its name in the root
+        namespace, ``ns/name`` in another, so two nodes of one name may run in two namespaces
+        (a head's ``left/cpg_node`` and ``right/cpg_node``)."""
+        return self.fqn.lstrip('/')
+
+    @property
     def ros_args(self) -> list:
         """Everything after ``--ros-args``: name, namespace, params files, -p, remappings."""
         args = ['-r', f'__node:={self.name}', '-r', f'__ns:={self.namespace}']
@@ -132,8 +139,10 @@ class SystemSpec:
     domain_id: int | str | None = None      # None: ROS_DOMAIN_ID or the ROS default; OWN_DOMAIN: a lease
 
     def node(self, name: str) -> NodeSpec | None:
-        """The node called ``name``, or None."""
-        return next((node for node in self.nodes if node.name == name), None)
+        """The node whose key (``ns/name``, or its name in the root namespace) is ``name``, else the
+        first called ``name``, or None."""
+        return next((node for node in self.nodes if node.key == name), None) or \
+            next((node for node in self.nodes if node.name == name), None)
 
 
 def _fail(path, line, message):
@@ -248,7 +257,7 @@ def load_system(path, overrides: dict | None = None) -> SystemSpec:
         if not isinstance(entry, dict):
             _fail(path, data.lines['nodes'], f'each node must be a mapping, got {entry!r}')
         spec.nodes.append(_node_spec(entry, path, spec, base_env, seen, (overrides or {})))
-    unknown_overrides = set(overrides or {}) - set(seen)
+    unknown_overrides = set(overrides or {}) - set(seen) - {node.name for node in spec.nodes}
     if unknown_overrides:
         raise SystemFileError(f'{path}: overrides for nodes not in the system: {sorted(unknown_overrides)}')
     for node in spec.nodes:
@@ -270,10 +279,13 @@ def _check_placement(spec: SystemSpec, path) -> None:
     from contour_net.nodes.settings import CPG_NODE_SETTINGS, SIM_NODE_SETTINGS, defaults
 
     from sim_bridge.simulated_antenna import placed_for
+    from sim_bridge.simulated_head import head_placed_for
     cpg_defaults = {**default_params(3).as_dict(), **defaults(CPG_NODE_SETTINGS)}   # as cpg_node declares them
     for world in worlds:
         dims = PLACING_WORLDS[world.program] or int(world.parameter('dims', defaults(SIM_NODE_SETTINGS)['dims']))
-        wanted = placed_for(dims)
+        head = PLACING_WORLDS[world.program] is None and \
+            world.parameter('head', defaults(SIM_NODE_SETTINGS)['head']) == 'pair'
+        wanted = head_placed_for() if head else placed_for(dims)
         for cpg in cpgs:
             runs = {name: cpg.parameter(name, cpg_defaults[name]) for name in wanted}
             differ = [name for name in wanted if abs(float(runs[name]) - wanted[name]) > 1e-12]
@@ -294,9 +306,6 @@ def _node_spec(entry, path, system, base_env, seen, overrides) -> NodeSpec:
         _fail(path, line, 'node without a name')
     name = _get(entry, 'name', str, None, path, 'node')
     what = f'node {name!r}'
-    if name in seen:
-        _fail(path, entry.lines['name'], f'duplicate node name {name!r} (first at line {seen[name]})')
-    seen[name] = entry.lines['name']
     if ('executable' in entry) == ('module' in entry):
         _fail(path, line, f'{what}: give exactly one of executable and module')
     if 'module' in entry:
@@ -323,6 +332,10 @@ def _node_spec(entry, path, system, base_env, seen, overrides) -> NodeSpec:
     namespace = _get(entry, 'namespace', str, '/', path, what)
     if not namespace.startswith('/'):
         _fail(path, entry.lines['namespace'], f'{what}: namespace must start with /, got {namespace!r}')
+    key = node_fqn(namespace, name).lstrip('/')
+    if key in seen:
+        _fail(path, entry.lines['name'], f'duplicate node name {key!r} (first at line {seen[key]})')
+    seen[key] = entry.lines['name']
     params_files = []
     for params_file in _get(entry, 'params_files', list, [], path, what):
         file = (path.parent / params_file).resolve()
@@ -337,6 +350,8 @@ def _node_spec(entry, path, system, base_env, seen, overrides) -> NodeSpec:
         params_files.append(file)
     parameters = dict(_get(entry, 'parameters', dict, {}, path, what))
     parameters.update(overrides.get(name, {}))
+    if key != name:
+        parameters.update(overrides.get(key, {}))        # ns/name: this node only
     remappings = {str(k): str(v) for k, v in _get(entry, 'remappings', dict, {}, path, what).items()}
     environment = {**base_env, **{str(k): str(v) for k, v in _get(entry, 'environment', dict, {}, path, what).items()}}
     return NodeSpec(
@@ -352,14 +367,14 @@ def _node_spec(entry, path, system, base_env, seen, overrides) -> NodeSpec:
 
 
 def _check_acyclic(spec: SystemSpec, path) -> None:
-    after = {n.name: n.after for n in spec.nodes}
+    after = {n.key: n.after for n in spec.nodes}
     state = {}
 
     def visit(name, chain):
         if state.get(name) == 'done':
             return
         if state.get(name) == 'visiting':
-            line = next(n.line for n in spec.nodes if n.name == name)
+            line = next(n.line for n in spec.nodes if n.key == name)
             _fail(path, line, f'after forms a cycle: {" -> ".join(chain + [name])}')
         state[name] = 'visiting'
         for other in after[name]:
@@ -367,6 +382,6 @@ def _check_acyclic(spec: SystemSpec, path) -> None:
         state[name] = 'done'
 
     for node in spec.nodes:
-        visit(node.name, [])
+        visit(node.key, [])
 
 
