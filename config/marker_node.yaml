@@ -7,3 +7,4 @@ marker_node:
     max_contacts: 500                           # the newest this many contact points are drawn
     antenna_length: 38.0                        # base to tip, in the contact points' units (the simulator's antenna: 38)
     frame_id: antenna_base                      # frame of the markers
+    head: single                                # single: antenna/...; pair: a head's two antennae (left/, right/), one colour each

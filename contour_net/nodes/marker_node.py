@@ -5,6 +5,10 @@ its object, ``antenna/object_marker`` (latched); publishes at ``rate`` (a few Hz
 needs no more) one MarkerArray with the antenna (base to tip at the latest joint angles),
 the last ``max_contacts`` contact points and the object. RViz2 and Foxglove show it live,
 and from a bag of the run. Works the same on the real antenna (no object then).
+
+``head: pair`` draws a head's two antennae (``left/antenna/...``, ``right/antenna/...``), each from
+its mount (contour_net.model.pair.HEAD_PAIR) in the head frame, and each antenna's contacts,
+one colour per antenna.
 """
 from __future__ import annotations
 
@@ -21,6 +25,7 @@ from sensor_msgs.msg import JointState
 from visualization_msgs.msg import Marker, MarkerArray
 
 from contour_net.model.antenna import AntennaModel
+from contour_net.model.pair import HEAD_PAIR, SIDES
 from contour_net.nodes.settings import MARKER_NODE_SETTINGS, defaults
 from contour_net.nodes.markers import antenna_marker, contacts_marker
 from contour_net.nodes.node_shell import CONTROL_QOS, LATCHED_QOS, OBSERVER_QOS, declare, joint_values, run
@@ -32,34 +37,47 @@ class MarkerNode(Node):
     def __init__(self, **node_options):
         super().__init__(self.NODE_NAME, **node_options)
         s = self.settings = declare(self, MARKER_NODE_SETTINGS, defaults(MARKER_NODE_SETTINGS))
-        self.antenna = AntennaModel(length=s['antenna_length'])
-        self.joints = None
-        self.contacts = deque(maxlen=s['max_contacts'])
+        pair = s['head'] == 'pair'
+        self.sides = SIDES if pair else ('',)
+        self.bases = [np.asarray(m.base, float) for m in HEAD_PAIR] if pair else [np.zeros(3)]
+        self.antennae = ([m.antenna(s['antenna_length']) for m in HEAD_PAIR] if pair
+                         else [AntennaModel(length=s['antenna_length'])])
+        self.joints = [None] * len(self.sides)
+        self.contacts = [deque(maxlen=s['max_contacts']) for _ in self.sides]
         self.object = None
-        self.create_subscription(JointState, 'antenna/joint_states', self._on_joints, OBSERVER_QOS)
-        self.create_subscription(PointStamped, 'antenna/contact_point', self._on_point, OBSERVER_QOS)
+        for row, side in enumerate(self.sides):
+            prefix = f'{side}/' if side else ''
+            names = [f'{side}_{name}' for name in s['joint_names']] if side else list(s['joint_names'])
+            self.create_subscription(JointState, prefix + 'antenna/joint_states',
+                                     lambda msg, row=row, names=names: self._on_joints(row, names, msg), OBSERVER_QOS)
+            self.create_subscription(PointStamped, prefix + 'antenna/contact_point',
+                                     lambda msg, row=row: self._on_point(row, msg), OBSERVER_QOS)
         self.create_subscription(Marker, 'antenna/object_marker', self._on_object, LATCHED_QOS)
         self.markers_pub = self.create_publisher(MarkerArray, 'antenna/markers', CONTROL_QOS)
         self.create_timer(1.0 / s['rate'], self._publish)
 
-    def _on_joints(self, msg: JointState) -> None:
-        values = joint_values(msg, self.settings['joint_names'], 'position')
+    def _on_joints(self, row: int, names: list, msg: JointState) -> None:
+        values = joint_values(msg, names, 'position')
         if values is not None:
-            self.joints = values[0]
+            self.joints[row] = values[0]
 
-    def _on_point(self, msg: PointStamped) -> None:
-        self.contacts.append((msg.point.x, msg.point.y, msg.point.z))
+    def _on_point(self, row: int, msg: PointStamped) -> None:
+        self.contacts[row].append((msg.point.x, msg.point.y, msg.point.z))
 
     def _on_object(self, msg: Marker) -> None:
         self.object = msg
 
     def _publish(self) -> None:
-        if self.joints is None:
+        if all(joints is None for joints in self.joints):
             return
         stamp, frame = self.get_clock().now().to_msg(), self.settings['frame_id']
-        width = 0.005 * self.antenna.length
-        markers = [antenna_marker(np.zeros(3), self.antenna.tip(np.zeros(3), self.joints), width, frame, stamp),
-                   contacts_marker(list(self.contacts), 3 * width, frame, stamp)]
+        width = 0.005 * self.antennae[0].length
+        markers = []
+        for side, base, antenna, joints, contacts in zip(self.sides, self.bases, self.antennae, self.joints,
+                                                         self.contacts):
+            if joints is not None:
+                markers.append(antenna_marker(base, antenna.tip(base, joints), width, frame, stamp, side))
+            markers.append(contacts_marker(list(contacts), 3 * width, frame, stamp, side))
         if self.object is not None:
             markers.append(self.object)
         self.markers_pub.publish(MarkerArray(markers=markers))

@@ -228,6 +228,9 @@ MARKER_NODE_SETTINGS: tuple[ParamSpec, ...] = (
     ParamSpec('antenna_length', float, 0.0, 1.0e6, default=38.0,
               description='base to tip, in the contact points\' units (the simulator\'s antenna: 38)'),
     ParamSpec('frame_id', str, default='antenna_base', description='frame of the markers'),
+    ParamSpec('head', str, default='single', choices=('single', 'pair'),
+              description='single: one antenna from antenna/...; pair: a head\'s two antennae from left/antenna/... '
+                          'and right/antenna/... (joints left_<name>, right_<name>), each from its mount, one colour each'),
 )
 
 
