@@ -271,7 +271,7 @@ def test_a_file_with_nodes_only_takes_the_defaults(tmp_path):
 
 def test_the_shipped_system_files_load():
     for name in ('system_3d.yaml', 'system_2d.yaml', 'system_real_antenna.yaml', 'system_dynamixel.yaml',
-                 'system_dynamixel_emulated.yaml'):
+                 'system_dynamixel_emulated.yaml', 'system_pair_3d.yaml'):
         system = load_system(os.path.join(CONFIG, name))
         assert system.nodes and all(node.command for node in system.nodes)
     real = load_system(os.path.join(CONFIG, 'system_real_antenna.yaml'))
@@ -319,6 +319,28 @@ def test_a_cpg_the_world_did_not_place_its_object_for_is_refused():
     # what the free motion does not depend on may change; a system without a world is not checked
     load_system(os.path.join(CONFIG, 'system_3d.yaml'), overrides={'cpg_node': {'omega_sampling': 3.0}})
     load_system(os.path.join(CONFIG, 'system_real_antenna.yaml'), overrides={'cpg_node': {'initial_phase': 1.5}})
+    # a head's scenes are placed for phase -pi: one antenna's CPG at phase 0 is refused, by its ns/name
+    with pytest.raises(SystemFileError, match=r"'cpg_node' runs with initial_phase=0\.0, but 'sim_node' places .*"
+                                              r"initial_phase=-3\.14159"):
+        load_system(os.path.join(CONFIG, 'system_pair_3d.yaml'), overrides={'right/cpg_node': {'initial_phase': 0.0}})
+
+
+def test_two_nodes_of_one_name_run_in_two_namespaces_and_are_named_by_both(tmp_path):
+    pair = load_system(os.path.join(CONFIG, 'system_pair_3d.yaml'), overrides={'left/cpg_node': {'s2': 0.5},
+                                                                              'cpg_node': {'contact_timeout': 9.0}})
+    assert [n.key for n in pair.nodes] == ['recorder', 'classifier_node', 'left/cpg_node', 'right/cpg_node', 'sim_node']
+    left, right = pair.node('left/cpg_node'), pair.node('right/cpg_node')
+    assert (left.fqn, right.fqn) == ('/left/cpg_node', '/right/cpg_node')
+    assert left.ros_args[:4] == ['-r', '__node:=cpg_node', '-r', '__ns:=/left']
+    assert left.parameter('s2') == 0.5 and 's2' not in right.parameters               # ns/name: that node only
+    assert left.parameter('contact_timeout') == right.parameter('contact_timeout') == 9.0   # the plain name: both
+    assert pair.node('sim_node').after == ['left/cpg_node', 'right/cpg_node']
+    text = open(os.path.join(CONFIG, 'system_pair_3d.yaml')).read().replace('namespace: /right', 'namespace: /left')
+    (tmp_path / 'same.yaml').write_text(text)
+    for name in ('classifier_node.yaml', 'contour_net_3d.yaml', 'cpg_node.yaml', 'sim_node_3d.yaml'):
+        (tmp_path / name).write_text(open(os.path.join(CONFIG, name)).read())
+    with pytest.raises(SystemFileError, match=r"same\.yaml:\d+: duplicate node name 'left/cpg_node'"):
+        load_system(tmp_path / 'same.yaml')
 
 
 def test_a_node_spec_tells_the_value_each_parameter_gets_as_ros_would(tmp_path):
@@ -372,11 +394,13 @@ def test_a_node_still_starting_when_the_system_stops_is_no_failure(tmp_path, env
         run.close()
 
 
-@pytest.mark.parametrize('recover', [False, True], ids=['paper', 'search_recovery'])
-def test_the_demo_recognises_its_object_and_exits_cleanly(tmp_path, env, recover):
+@pytest.mark.parametrize('variant', ['paper', 'search_recovery', 'pair'])
+def test_the_demo_recognises_its_object_and_exits_cleanly(tmp_path, env, variant):
+    flags = {'paper': [], 'search_recovery': ['--recover'], 'pair': ['--pair']}[variant]
     proc = subprocess.run([sys.executable, '-m', 'contour_net', 'demo', '--seed', '7', '--out-dir', str(tmp_path)]
-                          + ['--recover'] * recover, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=180)
+                          + flags, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=180)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    recover = variant == 'search_recovery'
     assert ('cpg_node with search_recovery, classifier model search_recovery' in proc.stdout) == recover
     truth = re.search(r'true object:\s+(\w+)', proc.stdout).group(1)
     label = re.search(r'recognised:\s+(\w+), confidence ([\d.]+)', proc.stdout)
@@ -384,7 +408,13 @@ def test_the_demo_recognises_its_object_and_exits_cleanly(tmp_path, env, recover
     assert label.group(1) == truth and 0.5 < float(label.group(2)) <= 1.0
     decided = re.search(r'the classifier decided at contact (\d+) \((early, )?of 35, ([\d.]+) s of sim time\)', proc.stdout)
     assert decided and 10 <= int(decided.group(1)) <= 35         # early decisions from the 10th contact on
-    assert (tmp_path / 'demo_trace.png').stat().st_size > 10_000
+    if variant == 'pair':                                          # both antennae gave contacts, and they add up
+        given = re.search(r'per antenna:\s+left (\d+), right (\d+) contacts in the decision', proc.stdout)
+        assert given and min(map(int, given.groups())) >= 1
+        assert int(given.group(1)) + int(given.group(2)) == int(decided.group(1))
+        assert '[left/cpg_node]' in proc.stdout and '[right/cpg_node]' in proc.stdout
+    png = tmp_path / ('demo_pair_trace.png' if variant == 'pair' else 'demo_trace.png')
+    assert png.stat().st_size > 10_000
     assert 'stopped cleanly' in proc.stdout
 
 
