@@ -233,7 +233,7 @@ def test_nan_wrong_and_excessive_commands_never_reach_the_bus(tmp_path, ros):
             assert harness.spin_until(lambda: len(commander.states) >= 2, timeout=60), finish(proc)[1]
             start, before_bad = len(bus.log.entries), time.monotonic()
             bad = [([math.nan, 0.1], ('alpha', 'beta')), ([math.inf, 0.1], ('alpha', 'beta')),
-                   ([0.1], ('alpha',)), ([0.1, 0.1, 0.1], ('alpha', 'beta', 'gamma')),
+                   ([0.1], ('alpha', 'beta')), ([0.1, 0.1, 0.1], ('alpha', 'beta', 'gamma')),
                    ([0.1, 0.1], ('alpha', 'delta'))]
             for velocity, names in bad:
                 commander.send(velocity, names)

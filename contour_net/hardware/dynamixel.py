@@ -1,9 +1,10 @@
-"""Two Dynamixel X-series servos as the antenna's joints, through the vendor's dynamixel-sdk (protocol 2.0).
+"""Dynamixel X-series servos as the antenna's joints, through the vendor's dynamixel-sdk (protocol 2.0).
 
 The ROS-free core of dynamixel_node: joint angles, velocities and currents in SI units out,
 joint velocities in, and the safety rules that keep the servos from hurting the antenna
-(``JointGuard``). Per control period the driver sends one SYNC_READ (Present Current, Velocity
-and Position of both servos: 10 bytes each from address 126) and one SYNC_WRITE (Goal Velocity).
+(``JointGuard``). One antenna has two servos, a head of two antennae four, all on one bus. Per
+control period the driver sends one SYNC_READ (Present Current, Velocity and Position of every
+servo: 10 bytes each from address 126) and one SYNC_WRITE (Goal Velocity of every servo).
 
 Mounting: joint angle = direction * (Present Position - zero) * 2 pi / 4096, so the servo's
 horn may sit at any tick for the antenna's straight-ahead pose and turn either way.
@@ -34,6 +35,7 @@ REBOOT_TIMEOUT_S = 2.0                       # a rebooted servo answers again wi
 ALERT_BIT = 0x80                             # status error field: a hardware error is latched
 HARDWARE_ERROR_BITS = {0: 'input voltage', 2: 'overheating', 3: 'motor encoder', 4: 'electrical shock',
                        5: 'overload'}
+SERVO_COUNTS = (2, 4)                        # one antenna's two joints, or a head's four
 STATUS_ERRORS = {1: 'result fail', 2: 'instruction error', 3: 'CRC error', 4: 'data range error',
                  5: 'data length error', 6: 'data limit error', 7: 'access error'}
 
@@ -124,7 +126,8 @@ def _signed(value: int, bits: int) -> int:
 
 
 class DynamixelAntenna:
-    """The two joint servos on one port. Every failure raises DynamixelError naming the servo.
+    """The joint servos on one port (two: an antenna; four: a head of two). Every failure raises
+    DynamixelError naming the servo.
 
     A noisy bus loses a status now and then: a one-servo transaction (ping, read, write) whose
     status did not come, or came corrupt, is asked again for up to ``patience_s`` (the driver's
@@ -134,8 +137,9 @@ class DynamixelAntenna:
     def __init__(self, port: str, baud_rate: int, mounts: list, patience_s: float = 0.0):
         import dynamixel_sdk as sdk      # the vendor's SDK (pyserial underneath)
         self.sdk = sdk
-        if len(mounts) != 2 or len({m.servo_id for m in mounts}) != 2:
-            raise ValueError(f'the antenna needs two servos with different ids, got {[m.servo_id for m in mounts]}')
+        if len(mounts) not in SERVO_COUNTS or len({m.servo_id for m in mounts}) != len(mounts):
+            raise ValueError(f'an antenna needs two servos and a head of two four, each with its own id; got ids '
+                             f'{[m.servo_id for m in mounts]}')
         self.mounts = list(mounts)
         self.ids = [m.servo_id for m in mounts]
         self.port_name, self.baud_rate = port, int(baud_rate)
@@ -156,7 +160,7 @@ class DynamixelAntenna:
 
     # --- start ---------------------------------------------------------------------------------
     def open(self) -> None:
-        """Open the port and find both servos; refuse with the reason if anything is missing."""
+        """Open the port and find every servo; refuse with the reason if anything is missing."""
         try:
             opened = self.port.openPort()
         except Exception as exc:                              # pyserial's SerialException, OSError
@@ -200,7 +204,7 @@ class DynamixelAntenna:
             raise PortLost(f'port {self.port_name} failed: {exc}') from None
 
     def read(self, patient: bool = False) -> JointReading:
-        """One SYNC_READ of both servos; ServoSilent names the first one that did not answer.
+        """One SYNC_READ of every servo; ServoSilent names the first one that did not answer.
         ``patient``: asked again within patience_s (the start-up's first read; each period
         has its own window, error_timeout over missed reads, in the driver)."""
         deadline = time.monotonic() + (self.patience_s if patient else 0.0)
@@ -217,7 +221,8 @@ class DynamixelAntenna:
         result = self.reader.txPacket()
         if result != self.sdk.COMM_SUCCESS:
             raise DynamixelError(f'sync read not sent on {self.port_name}: {self.packets.getTxRxResult(result)}')
-        position, velocity, current, alerts = np.zeros(2), np.zeros(2), np.zeros(2), []
+        n = len(self.mounts)
+        position, velocity, current, alerts = np.zeros(n), np.zeros(n), np.zeros(n), []
         for j, mount in enumerate(self.mounts):
             data, result, error = self.packets.readRx(self.port, mount.servo_id, PRESENT_LENGTH)
             if result != self.sdk.COMM_SUCCESS:
@@ -243,8 +248,8 @@ class DynamixelAntenna:
     def write_velocity(self, velocity) -> None:
         """One SYNC_WRITE of Goal Velocity (no answer comes: a sync write has no status)."""
         velocity = np.asarray(velocity, float)
-        if velocity.shape != (2,) or not np.all(np.isfinite(velocity)):
-            raise ValueError(f'joint velocity must be two finite numbers, got {velocity.tolist()}')
+        if velocity.shape != (len(self.mounts),) or not np.all(np.isfinite(velocity)):
+            raise ValueError(f'joint velocity must be {len(self.mounts)} finite numbers, got {velocity.tolist()}')
         for servo_id, units in zip(self.ids, self.goal_units(velocity)):
             self.writer.changeParam(servo_id, (units % (1 << 32)).to_bytes(4, 'little'))
         with self._port():
@@ -381,8 +386,8 @@ class JointGuard:
 
     def __init__(self, lower, upper, max_velocity: float):
         self.lower, self.upper = np.asarray(lower, float), np.asarray(upper, float)
-        if self.lower.shape != (2,) or self.upper.shape != (2,) or not np.all(self.lower < self.upper):
-            raise ValueError(f'joint limits need lower < upper for both joints, got {self.lower.tolist()}, '
+        if self.lower.ndim != 1 or self.lower.shape != self.upper.shape or not np.all(self.lower < self.upper):
+            raise ValueError(f'joint limits need lower < upper for every joint, got {self.lower.tolist()}, '
                              f'{self.upper.tolist()}')
         if not (math.isfinite(max_velocity) and max_velocity > 0):
             raise ValueError(f'max_joint_velocity must be > 0, got {max_velocity!r}')

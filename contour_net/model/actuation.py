@@ -36,3 +36,22 @@ def command_velocity(names, velocity, joint_names) -> np.ndarray:
             raise ValueError(f'joint names {names} do not match {list(joint_names)}')
         velocity = velocity[[names.index(j) for j in joint_names]]
     return velocity
+
+
+def named_velocities(names, velocity, joint_names) -> tuple[np.ndarray, np.ndarray]:
+    """(indices into ``joint_names``, their velocities) of a command that names some of the joints:
+    a driver of several antennae (a head's four joints) takes each antenna's command for its own
+    joints. No names: every joint, in order. ValueError for an unknown or repeated name, a
+    count that does not match, or a velocity that is not finite."""
+    velocity = np.asarray(list(velocity), dtype=float)
+    names = list(names)
+    if not names:
+        return np.arange(len(joint_names)), command_velocity((), velocity, joint_names)
+    if velocity.shape != (len(names),):
+        raise ValueError(f'{len(names)} joint names but {velocity.size} velocities')
+    if not np.all(np.isfinite(velocity)):
+        raise ValueError(f'velocity not finite: {velocity.tolist()}')
+    unknown = [name for name in names if name not in joint_names]
+    if unknown or len(set(names)) != len(names):
+        raise ValueError(f'joint names {names} are not distinct joints of {list(joint_names)}')
+    return np.array([list(joint_names).index(name) for name in names]), velocity

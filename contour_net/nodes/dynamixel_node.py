@@ -1,4 +1,10 @@
-"""dynamixel_node: the antenna's two Dynamixel X-series servos as a ROS driver (protocol 2.0, velocity mode).
+"""dynamixel_node: the antenna's Dynamixel X-series servos as a ROS driver (protocol 2.0, velocity mode).
+
+Two servos for one antenna, or four for a head of two antennae on one bus (``ids``,
+``joint_names``: ``left_alpha, left_beta, right_alpha, right_beta``); one sync read and one sync
+write per period for all. A command naming some of the joints moves those (each antenna's
+cpg_node names its own two), the command watchdog holds per joint, so an antenna whose CPG
+falls silent stops alone, and a servo's fault or silence stops and torques off every one.
 
 Each period (``rate``, 50 Hz by default) one sync read of Present Current, Velocity and
 Position, published as ``antenna/joint_states`` (position [rad], velocity [rad/s], effort =
@@ -40,12 +46,15 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from contour_net.model.actuation import command_velocity
+from contour_net.model.actuation import named_velocities
 from contour_net.nodes.settings import DYNAMIXEL_NODE_SETTINGS, defaults
 from contour_net.nodes.node_shell import CONTROL_QOS, LATCHED_QOS, declare, run, say_on_exit, stamp_to_ns
 from contour_net.model.params import ParameterError
-from contour_net.hardware.dynamixel import (DynamixelAntenna, DynamixelError, JointGuard, MountError, RebootBudget,
-                                            ServoHardwareError, ServoMount, ServoSilent, latency_timer_warning)
+from contour_net.hardware.dynamixel import (SERVO_COUNTS, DynamixelAntenna, DynamixelError, JointGuard, MountError,
+                                            RebootBudget, ServoHardwareError, ServoMount, ServoSilent,
+                                            latency_timer_warning)
+
+PER_JOINT_SETTINGS = ('joint_names', 'zero_offsets', 'directions', 'joint_lower', 'joint_upper')
 
 WARN_EVERY_S = 2.0
 
@@ -57,6 +66,14 @@ class DynamixelNode(Node):
     def __init__(self, **node_options):
         super().__init__(self.NODE_NAME, **node_options)
         s = self.settings = declare(self, DYNAMIXEL_NODE_SETTINGS, defaults(DYNAMIXEL_NODE_SETTINGS))
+        n = len(s['ids'])
+        if n not in SERVO_COUNTS:
+            raise ParameterError('ids', f'two servos for an antenna or four for a head of two, got {n}: {s["ids"]}')
+        for name in PER_JOINT_SETTINGS:
+            if len(s[name]) != n:
+                raise ParameterError(name, f'one entry per servo of ids ({n}), got {len(s[name])}: {s[name]}')
+        if len(set(s['joint_names'])) != n:
+            raise ParameterError('joint_names', f'each joint needs its own name, got {s["joint_names"]}')
         try:
             mounts = [ServoMount(i, z, d) for i, z, d in zip(s['ids'], s['zero_offsets'], s['directions'])]
         except MountError as exc:
@@ -75,7 +92,7 @@ class DynamixelNode(Node):
             self.bus.open()
             self.bus.configure()
             self.reading = self.bus.read(patient=True)
-            self.bus.write_velocity(np.zeros(2))      # torque comes on with the first command
+            self.bus.write_velocity(np.zeros(n))      # torque comes on with the first command
         except BaseException:
             self._release_bus()
             raise
@@ -84,9 +101,9 @@ class DynamixelNode(Node):
             self.create_subscription(Float64MultiArray, s['command_topic'], self._on_array_command, CONTROL_QOS)
         else:
             self.create_subscription(JointState, 'antenna/joint_commands', self._on_joint_command, CONTROL_QOS)
-        self.command = np.zeros(2)
-        self.last_command_s = time.monotonic()
-        self.idle = True                        # torque off: no command yet, or the watchdog fired
+        self.command = np.zeros(n)
+        self.last_command_s = np.full(n, time.monotonic())   # each joint's latest command
+        self.idle = np.ones(n, bool)            # torque off: no command for the joint yet, or its watchdog fired
         self.heard_s = dict.fromkeys(self.bus.ids, time.monotonic())   # each servo's last answer
         self.missed_reads = 0
         self.reboots = RebootBudget(s['max_reboots'], s['reboot_window'])
@@ -128,36 +145,41 @@ class DynamixelNode(Node):
         if self.stale_before_ns is not None and 0 < stamp < self.stale_before_ns:
             self.dropped += 1           # answers a joint state from before a reboot: not a fresh command
             return
-        self._apply(lambda: command_velocity(msg.name, msg.velocity, self.settings['joint_names']))
+        self._apply(lambda: named_velocities(msg.name, msg.velocity, self.settings['joint_names']))
 
     def _on_array_command(self, msg: Float64MultiArray) -> None:
-        self._apply(lambda: command_velocity((), msg.data, self.settings['joint_names']))
+        self._apply(lambda: named_velocities((), msg.data, self.settings['joint_names']))
 
     def _apply(self, checked) -> None:
         if self.exit_code is not None:
             return
         try:
-            velocity = checked()
+            joints, velocity = checked()
         except ValueError as exc:
             self.dropped += 1
             self.get_logger().warning(f'dropped a command: {exc} ({self.dropped} so far)',
                                       throttle_duration_sec=WARN_EVERY_S)
             return
-        self.command, self.last_command_s = velocity, time.monotonic()
+        self.command[joints], self.last_command_s[joints] = velocity, time.monotonic()
         self.commands += 1
-        if self.idle:
-            self.idle = False
-            self.get_logger().info('commands resumed: torque on' if self.commands > 1 else 'first command: torque on')
+        if self.idle[joints].any():
+            first = self.commands == 1
+            self.idle[joints] = False
+            names = '' if len(joints) == len(self.idle) else f' for {[self.settings["joint_names"][j] for j in joints]}'
+            self.get_logger().info(f'first command{names}: torque on' if first else f'commands resumed{names}: torque on')
         self._drive()
 
     def _drive(self) -> None:
-        """Send the command through the guard, with each servo's torque as the guard allows."""
+        """Send the command through the guard, with each servo's torque as the guard allows (and
+        off for a joint whose commands stopped)."""
         try:
             velocity, allowed = self.guard.apply(self.reading.position, self.command)
-            for servo_id, ok in zip(self.bus.ids, allowed):
+            allowed &= ~self.idle
+            velocity = np.where(self.idle, 0.0, velocity)
+            for servo_id, ok, idle in zip(self.bus.ids, allowed, self.idle):
                 if self.bus.torque[servo_id] != bool(ok):
                     self.bus.set_torque(servo_id, bool(ok))
-                    if not ok:
+                    if not ok and not idle:
                         self.get_logger().warning(f'servo {servo_id} at its joint limit: torque off until '
                                                   'commanded back', throttle_duration_sec=WARN_EVERY_S)
             self.bus.write_velocity(velocity)
@@ -201,20 +223,21 @@ class DynamixelNode(Node):
         msg.header.frame_id = self.settings['frame_id']
         self.state_pub.publish(msg)
         silent = time.monotonic() - self.last_command_s
-        if not self.idle and silent > self.settings['command_timeout']:
-            self.idle = True
-            self.command = np.zeros(2)
-            try:
-                self.bus.write_velocity(np.zeros(2))
-            except DynamixelError as exc:
-                self._fail(exc)
+        stopped = ~self.idle & (silent > self.settings['command_timeout'])
+        if stopped.any():
+            self.idle |= stopped
+            self.command[stopped] = 0.0
+            self._drive()                       # zero velocity, torque off on those joints' servos
+            if self.exit_code is not None:
                 return
-            off = self.bus.torque_off_all()
-            self.get_logger().warning(f'no command for {silent:.2f} s (command_timeout '
+            off = [servo_id for servo_id, out in zip(self.bus.ids, stopped) if out and not self.bus.torque[servo_id]]
+            names = '' if stopped.all() else f' for {[j for j, out in zip(self.settings["joint_names"], stopped) if out]}'
+            self.get_logger().warning(f'no command{names} for {silent[stopped].max():.2f} s (command_timeout '
                                       f'{self.settings["command_timeout"]:g} s): torque off on servos {off}')
-        elif not self.idle:
+        elif not self.idle.all():
             _, allowed = self.guard.apply(reading.position, self.command)
-            if not np.all(allowed) or any(not self.bus.torque[i] for i in self.bus.ids):
+            moving = ~self.idle
+            if not np.all(allowed[moving]) or any(not self.bus.torque[i] for i, m in zip(self.bus.ids, moving) if m):
                 self._drive()                   # a limit reached or left since the last command
 
     def _reboot(self, error: ServoHardwareError) -> None:
@@ -230,8 +253,8 @@ class DynamixelNode(Node):
             self._fail(DynamixelError(f'{error}; the reboot failed: {exc}'))
             return
         self.rebooted += 1
-        self.idle = True
-        self.command = np.zeros(2)
+        self.idle[:] = True
+        self.command[:] = 0.0
         self.stale_before_ns = self.get_clock().now().nanoseconds
         self.heard_s = dict.fromkeys(self.heard_s, time.monotonic())
         self.get_logger().warning(f'{error}; torque off on servos {off}, servo {error.servo_id} rebooted '
