@@ -3,6 +3,7 @@
 # contour_net/nodes/settings.py; msg_docs/README.md ("Hardware in the loop") explains each.
 dynamixel_emulator:
   ros__parameters:
+    head: single                                # single: an antenna, two servos; pair: a head of two, four servos
     shape: random                               # object; random: one of the 3D recognition shapes
     seed: -1                                    # scene randomisation; -1: a fresh random seed
     free_start: 4.0                             # about this long of free motion before the first contact [s]

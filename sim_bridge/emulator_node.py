@@ -9,6 +9,10 @@ exists before the node joins the ROS graph.
 Publishes the object (``antenna/object_marker``, latched, as sim_node does) and, for
 measurements only, ``emulator/true_contact`` (std_msgs/Bool at 50 Hz: did the world report a
 contact since the last message); nothing on the robot's path may use the latter.
+
+``head: pair`` emulates four servos on the bus moving a head of two antennae
+(sim_bridge.simulated_head, left antenna's alpha and beta, then the right's), the object in the
+head frame.
 """
 from __future__ import annotations
 
@@ -32,6 +36,7 @@ from contour_net.model.params import ParameterError
 
 from sim_bridge.dynamixel_emulator import TICK_S, EmulatedAntennaBus, EmulatedServo, Faults, WriteLog
 from sim_bridge.simulated_antenna import SimulatedAntenna
+from sim_bridge.simulated_head import SimulatedHead
 
 TRUE_CONTACT_PERIOD_S = 0.02
 # On a stop, serve on until the driver has closed the port (its torque-off writes land), at most this.
@@ -45,12 +50,19 @@ class EmulatorNode(Node):
         super().__init__(self.NODE_NAME, **node_options)
         s = self.settings = declare(self, EMULATOR_NODE_SETTINGS, defaults(EMULATOR_NODE_SETTINGS))
         # every setting is fixed at start: read_only in its descriptor, so rclpy refuses a change
-        if any(d not in (1, -1) for d in s['directions']) or len(set(s['ids'])) != 2:
-            raise ParameterError('directions', f'need two different ids and directions of +-1, got ids {s["ids"]}, '
+        pair = s['head'] == 'pair'
+        n = 4 if pair else 2
+        if any(len(s[name]) != n for name in ('ids', 'zero_offsets', 'directions')):
+            raise ParameterError('ids', f'{"a head" if pair else "an antenna"} has {n} servos: ids, zero_offsets and '
+                                 f'directions need {n} entries each, got {s["ids"]}, {s["zero_offsets"]}, '
+                                 f'{s["directions"]}')
+        if any(d not in (1, -1) for d in s['directions']) or len(set(s['ids'])) != n:
+            raise ParameterError('directions', f'need {n} different ids and directions of +-1, got ids {s["ids"]}, '
                                  f'directions {s["directions"]}')
         seed = s['seed'] if s['seed'] >= 0 else int.from_bytes(os.urandom(4), 'little') >> 1
         try:
-            self.antenna = SimulatedAntenna(3, s['shape'], seed, TICK_S, free_start_s=s['free_start'])
+            self.antenna = (SimulatedHead(s['shape'], seed, TICK_S, free_start_s=s['free_start']) if pair else
+                            SimulatedAntenna(3, s['shape'], seed, TICK_S, free_start_s=s['free_start']))
         except (ValueError, RuntimeError) as exc:
             raise ParameterError('shape', str(exc)) from None
         faults = Faults(silent_after={s['silent_servo']: s['silent_after']} if s['silent_servo'] else {},

@@ -84,33 +84,47 @@ def _free_start_scene(shape: str, rng: np.random.Generator, free_start_s: float,
     """A paper scene whose aimed point the free CPG path (``placed_for(3)``) reaches after
     ``free_start_s``; drawn again until the first contact on that path comes between 0.7 and 1.3
     times that."""
-    from sim_bridge.world3d import AntennaWorld
-    params = default_params(3)
-    steps = int(round(1.3 * free_start_s / params.dt))
-    controller = ContourNetController(params, 1, phase=PLACED_FOR_PHASE)
-    path = [np.zeros(2)]
-    for _ in range(steps):
-        path.append(path[-1] + params.dt * controller.step(np.zeros(1, bool)).velocity[0])
-    reach = path[int(round(free_start_s / params.dt))]
+    path = free_path(free_start_s, PLACED_FOR_PHASE)
+    reach = path[int(round(free_start_s / default_params(3).dt))]
     for _attempt in range(attempts):
         scene = random_scene(shape, rng)
         start = np.asarray(scene.aim) - reach
-        if np.any(np.abs(start) > 0.9 * AntennaModel().joint_limit):
-            continue
         candidate = dataclasses.replace(scene, joints=tuple(start))
-        world = None
-        try:
-            world = AntennaWorld([candidate], dt=params.dt)
-            hits = world.shaft_hits(np.zeros(len(path), int), start + np.array(path))
-        except ValueError:                          # the start itself is blocked
-            continue
-        finally:
-            if world is not None:
-                world.close()
-        first = int(np.argmax(hits.hit)) if hits.hit.any() else None
-        if first is not None and 0.7 * free_start_s <= first * params.dt:
+        if reaches_in(candidate, AntennaModel(), path, free_start_s):
             return candidate
     raise RuntimeError(f'no {shape} scene with {free_start_s} s of free motion found in {attempts} draws')
+
+
+def free_path(free_start_s: float, phase: float) -> np.ndarray:
+    """(K, 2) joint offsets from the start of a CPG of ``placed_for(3)``'s values at ``phase`` in free
+    space, for 1.3 times ``free_start_s``."""
+    params = default_params(3)
+    steps = int(round(1.3 * free_start_s / params.dt))
+    controller = ContourNetController(params, 1, phase=phase)
+    path = [np.zeros(2)]
+    for _ in range(steps):
+        path.append(path[-1] + params.dt * controller.step(np.zeros(1, bool)).velocity[0])
+    return np.array(path)
+
+
+def reaches_in(scene, antenna: AntennaModel, path: np.ndarray, free_start_s: float) -> bool:
+    """Whether ``antenna`` from ``scene.joints`` along ``path`` (free_path's) first meets the scene's
+    object between 0.7 and 1.3 times ``free_start_s``, its start inside 90 % of the joint range and clear."""
+    from sim_bridge.world3d import AntennaWorld
+    start = np.asarray(scene.joints, float)
+    if np.any(np.abs(start) > 0.9 * antenna.joint_limit):
+        return False
+    world = None
+    try:
+        world = AntennaWorld([scene], dt=default_params(3).dt, antenna=antenna)
+        hits = world.shaft_hits(np.zeros(len(path), int), start + path)
+    except ValueError:                          # the start itself is blocked
+        return False
+    finally:
+        if world is not None:
+            world.close()
+    first = int(np.argmax(hits.hit)) if hits.hit.any() else None
+    return first is not None and 0.7 * free_start_s <= first * default_params(3).dt
 
 
 class SimulatedAntenna(ClosesOnExit):

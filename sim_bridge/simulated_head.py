@@ -11,29 +11,59 @@ of the head, as the offline pair scenes do (``START_ROOM``); a CPG at phase -pi 
 """
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from contour_net.model.actuation import checked_velocity
-from contour_net.model.pair import HEAD_PAIR, SIDES
+from contour_net.model.pair import HEAD_PAIR, SHAFT_CLEARANCE, SIDES, shaft_distance
+from contour_net.model.params import default_params
 from contour_net.model.resources import ClosesOnExit
 
-from sim_bridge.pair_world import PairWorld, random_pair_scene
-from sim_bridge.simulated_antenna import SensorFrame, pick_shape, placed_for
+from sim_bridge.pair_world import PairScene, PairWorld, random_pair_scene
+from sim_bridge.simulated_antenna import SensorFrame, free_path, pick_shape, placed_for, reaches_in
 
 HEAD_START_BEARING = 0.0          # each start on the +alpha (outward) side of its aimed point
 HEAD_PLACED_FOR_PHASE = -np.pi    # the cpg_nodes' initial phase the head's scenes are placed for: along -alpha
+# With a free start (the emulated servos) the CPGs start at phase 0 instead: a circle begun along +alpha
+# has come back past its start 4 s later, so each start lies outward of (and below) its aimed point
+# and the two start on their own sides; from phase -pi both would start inward, their shafts crossed.
+HEAD_FREE_START_PHASE = 0.0
 
 
-def head_placed_for() -> dict:
-    """The CPG values the head's scenes are placed for (``placed_for``'s, at HEAD_PLACED_FOR_PHASE)."""
-    return {**placed_for(3), 'initial_phase': HEAD_PLACED_FOR_PHASE}
+def head_placed_for(free_start: bool = False) -> dict:
+    """The CPG values the head's scenes are placed for: ``placed_for``'s, at HEAD_PLACED_FOR_PHASE,
+    or with a free start at HEAD_FREE_START_PHASE."""
+    return {**placed_for(3), 'initial_phase': HEAD_FREE_START_PHASE if free_start else HEAD_PLACED_FOR_PHASE}
 
 
-def head_scene_for(shape: str, seed: int):
-    """(shape, PairScene) that sim_node builds with ``head: pair`` for these parameters."""
+def head_scene_for(shape: str, seed: int, free_start_s: float = 0.0):
+    """(shape, PairScene) that sim_node builds with ``head: pair`` for these parameters.
+
+    free_start_s > 0: each antenna's start is moved back along the path its CPG (``head_placed_for``)
+    takes in free space, so its first contact comes after about that long (as for one antenna,
+    ``scene_for``): a contact sensor that learns the free-motion current needs it."""
     rng = np.random.default_rng(seed)
     shape = pick_shape(3, shape, rng)
+    if free_start_s > 0:
+        return shape, _free_start_head(shape, rng, free_start_s)
     return shape, random_pair_scene(shape, rng, bearing=HEAD_START_BEARING)
+
+
+def _free_start_head(shape: str, rng: np.random.Generator, free_start_s: float, attempts: int = 200) -> PairScene:
+    """A head scene whose two aimed points the free CPG paths reach after ``free_start_s``, each
+    antenna's first contact on that path between 0.7 and 1.3 times it, the shafts apart at the start."""
+    path = free_path(free_start_s, HEAD_FREE_START_PHASE)
+    reach = path[int(round(free_start_s / default_params(3).dt))]
+    for _attempt in range(attempts):
+        scene = random_pair_scene(shape, rng, bearing=HEAD_START_BEARING)
+        starts = tuple(tuple(np.asarray(aim) - reach) for aim in scene.aim)
+        candidate = dataclasses.replace(scene, joints=starts)
+        if shaft_distance(np.array(starts))[0] <= 2 * SHAFT_CLEARANCE:
+            continue
+        if all(reaches_in(candidate.seen_by(side), HEAD_PAIR[side].antenna(), path, free_start_s) for side in (0, 1)):
+            return candidate
+    raise RuntimeError(f'no {shape} head scene with {free_start_s} s of free motion found in {attempts} draws')
 
 
 class SimulatedHead(ClosesOnExit):
@@ -42,10 +72,10 @@ class SimulatedHead(ClosesOnExit):
     dims = 3
     sides = SIDES
 
-    def __init__(self, shape: str, seed: int, dt: float):
+    def __init__(self, shape: str, seed: int, dt: float, free_start_s: float = 0.0):
         if not (np.isfinite(dt) and dt > 0):
             raise ValueError(f'dt must be > 0, got {dt!r}')
-        self.shape, self.scene = head_scene_for(shape, seed)
+        self.shape, self.scene = head_scene_for(shape, seed, free_start_s)
         self.dt = float(dt)
         self.step_count = 0
         self.mounts = HEAD_PAIR

@@ -9,6 +9,9 @@ history, contour_net.model.surface_normal, once two contacts are known), then ``
 (std_msgs/Bool) every period,
 stamped with the joint state's time. The first ``calibration_periods`` periods fit the
 free-motion current model and report no contact. msg_docs/README.md has the contract.
+
+On a head (``head_side`` left or right, the node in that antenna's namespace) it reads its two
+joints by name from a driver's joint states of all four, and reports the tip in the head frame.
 """
 from __future__ import annotations
 
@@ -24,6 +27,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from std_msgs.msg import Bool
 
 from contour_net.model.antenna import AntennaModel
+from contour_net.model.pair import HEAD_PAIR, SIDES
 from contour_net.hardware.contact_sensing import AccelerometerContactSensor, CurrentContactSensor, Hysteresis
 from contour_net.nodes.settings import CONTACT_NODE_SETTINGS, defaults
 from contour_net.model.surface_normal import ContactNormalEstimator
@@ -43,7 +47,11 @@ class ContactNode(Node):
         s = self.settings = declare(self, CONTACT_NODE_SETTINGS, defaults(CONTACT_NODE_SETTINGS))
         try:
             rule = Hysteresis(on=s['on_sigma'], off=s['off_sigma'], min_on=s['min_on'], min_off=s['min_off'])
-            self.antenna = AntennaModel(length=s['antenna_length'])
+            if s['head_side'] == 'none':
+                self.antenna, self.base = AntennaModel(length=s['antenna_length']), np.zeros(3)
+            else:                                   # a head's antenna: its tip in the head frame
+                mount = HEAD_PAIR[SIDES.index(s['head_side'])]
+                self.antenna, self.base = mount.antenna(s['antenna_length']), np.asarray(mount.base, float)
         except ValueError as exc:
             raise ParameterError('on_sigma', str(exc)) from None
         self.sensor = CurrentContactSensor(s['calibration_periods'], rule, s['velocity_deadband'])
@@ -129,7 +137,7 @@ class ContactNode(Node):
         self.periods += 1
         if contact:
             self.contact_periods += 1
-            tip = self.antenna.tip(np.zeros(3), position)
+            tip = self.antenna.tip(self.base, position)
             point = PointStamped()
             point.header.stamp, point.header.frame_id = msg.header.stamp, self.settings['frame_id']
             point.point.x, point.point.y, point.point.z = (float(c) for c in tip)

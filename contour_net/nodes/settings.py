@@ -147,6 +147,9 @@ CONTACT_NODE_SETTINGS: tuple[ParamSpec, ...] = (
               description='publish antenna/contact_normal estimated from the contact history (the chord from the '
                           'previous contact), for cpg_node\'s surface-normal phase'),
     ParamSpec('frame_id', str, default='antenna_base', description='frame of the contact point'),
+    ParamSpec('head_side', str, default='none', choices=('none', 'left', 'right'),
+              description='none: the contact point in the antenna\'s own base frame; left, right: the antenna is '
+                          'that side of a head (contour_net.model.pair), the point in the head frame'),
 )
 
 DYNAMIXEL_NODE_SETTINGS: tuple[ParamSpec, ...] = (
@@ -202,10 +205,14 @@ EMULATOR_NODE_SETTINGS: tuple[ParamSpec, ...] = (
                           'learns the free-motion current meanwhile); 0: start beside the object'),
     ParamSpec('link', str, default='out/dynamixel_bus',
               description='path of a symlink to the pseudo-terminal: the port dynamixel_node opens'),
-    ParamSpec('ids', list, 2, 2, element=int, default=[1, 2], description='the two servos\' ids, alpha then beta'),
-    ParamSpec('zero_offsets', list, 2, 2, element=int, default=[2048, 1024],
+    ParamSpec('head', str, default='single', choices=('single', 'pair'),
+              description='single: one antenna, two servos; pair: a head of two antennae, four servos on the bus '
+                          '(left alpha, left beta, right alpha, right beta)'),
+    ParamSpec('ids', list, 2, 4, element=int, default=[1, 2],
+              description='the servos\' ids, alpha then beta (a head: the left antenna\'s, then the right\'s)'),
+    ParamSpec('zero_offsets', list, 2, 4, element=int, default=[2048, 1024],
               description='Present Position at joint angle 0, per servo (how the horns are mounted)'),
-    ParamSpec('directions', list, 2, 2, element=int, default=[1, -1],
+    ParamSpec('directions', list, 2, 4, element=int, default=[1, -1],
               description='+1 or -1 per servo: the sign from servo ticks to joint angle'),
     ParamSpec('model', str, default='XM430-W350', choices=('XM430-W350', 'XH430-W350', 'XL430-W250'),
               description='the servos\' model: its model number, and address 126 as Present Current in its unit '

@@ -276,16 +276,18 @@ def _check_placement(spec: SystemSpec, path) -> None:
     if not worlds or not cpgs:
         return
     from contour_net.model.params import default_params
-    from contour_net.nodes.settings import CPG_NODE_SETTINGS, SIM_NODE_SETTINGS, defaults
+    from contour_net.nodes.settings import CPG_NODE_SETTINGS, EMULATOR_NODE_SETTINGS, SIM_NODE_SETTINGS, defaults
 
     from sim_bridge.simulated_antenna import placed_for
     from sim_bridge.simulated_head import head_placed_for
     cpg_defaults = {**default_params(3).as_dict(), **defaults(CPG_NODE_SETTINGS)}   # as cpg_node declares them
     for world in worlds:
-        dims = PLACING_WORLDS[world.program] or int(world.parameter('dims', defaults(SIM_NODE_SETTINGS)['dims']))
-        head = PLACING_WORLDS[world.program] is None and \
-            world.parameter('head', defaults(SIM_NODE_SETTINGS)['head']) == 'pair'
-        wanted = head_placed_for() if head else placed_for(dims)
+        emulator = PLACING_WORLDS[world.program] is not None
+        settings = defaults(EMULATOR_NODE_SETTINGS if emulator else SIM_NODE_SETTINGS)
+        dims = PLACING_WORLDS[world.program] or int(world.parameter('dims', settings['dims']))
+        head = world.parameter('head', settings['head']) == 'pair'
+        free_start = emulator and float(world.parameter('free_start', settings['free_start'])) > 0
+        wanted = head_placed_for(free_start) if head else placed_for(dims)
         for cpg in cpgs:
             runs = {name: cpg.parameter(name, cpg_defaults[name]) for name in wanted}
             differ = [name for name in wanted if abs(float(runs[name]) - wanted[name]) > 1e-12]

@@ -1,5 +1,6 @@
-"""The emulated bus: two servos on one pseudo-terminal, answering the driver and stepping the
-3D antenna world in real time (the physics tick), with faults on demand."""
+"""The emulated bus: the servos on one pseudo-terminal (two for an antenna, four for a head of
+two), answering the driver and stepping the 3D world in real time (the physics tick), with
+faults on demand."""
 from __future__ import annotations
 
 import os
@@ -23,24 +24,27 @@ MAX_BEHIND_S = 0.1                       # further behind real time than this, t
 
 
 class EmulatedAntennaBus:
-    """Two servos on one pseudo-terminal, driving one simulated 3D antenna in real time."""
+    """Servos on one pseudo-terminal, driving a simulated 3D antenna (``SimulatedAntenna``: two
+    servos) or a head of two (``SimulatedHead``: four, left antenna's first) in real time."""
 
     def __init__(self, antenna: SimulatedAntenna, servos: list, physics: ServoPhysics | None = None,
                  faults: Faults | None = None, log: WriteLog | None = None, seed: int = 0):
-        if len(servos) != 2:
-            raise ValueError(f'the antenna has two joints: need 2 servos, got {len(servos)}')
+        joints = 2 * len(antenna.sides)
+        if len(servos) != joints:
+            raise ValueError(f'{"a head of two antennae" if joints == 4 else "the antenna"} has {joints} joints: '
+                             f'need {joints} servos, got {len(servos)}')
         if antenna.dt != TICK_S:
             raise ValueError(f'the antenna world must step at the physics tick {TICK_S} s, not {antenna.dt}')
         self.antenna = antenna
         self.servos = {servo.id: servo for servo in servos}
-        self.order = [servo.id for servo in servos]          # joint order: alpha, beta
+        self.order = [servo.id for servo in servos]          # joint order: alpha, beta (of each antenna)
         self.physics = physics or ServoPhysics()
         self.faults = FaultInjector(faults or Faults())
         self.log = log or WriteLog(None)
         self.rng = np.random.default_rng(seed)
-        self.velocity = np.zeros(2)                          # actual joint velocities [rad/s]
-        self.current = np.zeros(2)                           # motor currents [A]
-        self.contact = False                                 # the world's contact at the latest tick
+        self.velocity = np.zeros(joints)                     # actual joint velocities [rad/s]
+        self.current = np.zeros(joints)                      # motor currents [A]
+        self.contact = False                                 # the world's contact at the latest tick (any antenna)
         self.contact_ticks = 0
         self.ticks = 0
         self.first_torque_on = None
@@ -200,7 +204,7 @@ class EmulatedAntennaBus:
     # --- the physics ---------------------------------------------------------------------------
     def goal_velocity(self) -> np.ndarray:
         """The joint velocities the servos are asked for [rad/s]: 0 where torque is off or not in velocity mode."""
-        goal = np.zeros(2)
+        goal = np.zeros(len(self.order))
         for j, servo_id in enumerate(self.order):
             servo = self.servos[servo_id]
             if servo.torque_on and servo.get('operating_mode') == 1:
@@ -214,21 +218,28 @@ class EmulatedAntennaBus:
                 self.faults.apply(self.servos, time.monotonic() - self.first_torque_on)
             goal = self.goal_velocity()
             wanted = self.physics.lagged(self.velocity, goal, TICK_S)
-            before = self.antenna.frame.joints.copy()
-            frame = self.antenna.step(wanted)
-            self.contact = frame.contact
-            self.contact_ticks += int(frame.contact)
-            moved = (frame.joints - before) / TICK_S                  # clamped at the world's joint limits too
+            before = self.joints()
+            frames = self.antenna.step_all(wanted.reshape(-1, 2))
+            contact = np.array([frame.contact for frame in frames])
+            self.contact = bool(contact.any())
+            self.contact_ticks += int(self.contact)
+            moved = (self.joints() - before) / TICK_S                 # clamped at the world's joint limits too
             acceleration = (moved - self.velocity) / TICK_S
             self.velocity = moved
-            blocked = frame.contact or np.any(np.abs(moved - wanted) > 1e-9)
+            # an antenna's two motors push against what stops it: its object, or a joint limit
+            stopped = contact | (np.abs(moved - wanted) > 1e-9).reshape(-1, 2).any(axis=1)
+            blocked = np.repeat(stopped, 2)
             torque = np.array([self.servos[i].torque_on for i in self.order])
             self.current = self.physics.current(goal, moved, acceleration, blocked, torque, self.rng)
             self.ticks += 1
             self._sync_present()
 
+    def joints(self) -> np.ndarray:
+        """Every joint angle [rad], in servo order."""
+        return np.concatenate([frame.joints for frame in self.antenna.frames])
+
     def _sync_present(self) -> None:
-        joints = self.antenna.frame.joints
+        joints = self.joints()
         for j, servo_id in enumerate(self.order):
             servo = self.servos[servo_id]
             servo.set('present_position', servo.zero + servo.direction * int(round(joints[j] / POSITION_UNIT)))

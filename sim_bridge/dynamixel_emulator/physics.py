@@ -24,11 +24,12 @@ class ServoPhysics:
         """The joint velocities the velocity loop reaches from ``velocity`` towards ``goal`` in ``dt``."""
         return velocity + (goal - velocity) * min(1.0, dt / self.lag_s)
 
-    def current(self, goal, moved, acceleration, blocked: bool, torque, rng) -> np.ndarray:
-        """Each motor's current [A] for one step: free motion, or pushing against what blocks it;
-        zero without torque; then the reading's noise and the current limit."""
+    def current(self, goal, moved, acceleration, blocked, torque, rng) -> np.ndarray:
+        """Each motor's current [A] for one step: free motion, or pushing against what blocks it
+        (``blocked``: for all, or per motor); zero without torque; then the reading's noise and the
+        current limit."""
         free = self.kv * moved + self.kc * np.sign(moved) + self.ka * np.clip(acceleration, -5, 5)
         push = self.kc * np.sign(goal) + self.k_stall * (goal - moved)
         current = np.where(blocked & (np.abs(goal) > 0), push, free)
-        current = np.where(torque, current, 0.0) + rng.normal(0.0, self.noise, 2)
+        current = np.where(torque, current, 0.0) + rng.normal(0.0, self.noise, len(current))
         return np.clip(current, -self.limit, self.limit)

@@ -1,0 +1,73 @@
+# A head of two antennae on four real Dynamixel servos, one bus (beyond the paper; issue 25):
+# dynamixel_node (ids 1-4: left alpha, left beta, right alpha, right beta), a contact_node and a
+# cpg_node per antenna in its namespace (/left, /right), one classifier fusing both:
+#   contour-net up config/system_pair_dynamixel.yaml      (Ctrl-C stops it: torque off on all four)
+# Wiring and set-up: README.md ("A real antenna"); the emulated bus: system_pair_dynamixel_emulated.yaml.
+# The driver publishes all four joints on /antenna/joint_states and takes /antenna/joint_commands
+# by joint name: each antenna's nodes are remapped to those two topics and pick their own joints;
+# everything else of an antenna is in its namespace (msg_docs/README.md, "A head of two antennae").
+system:
+  name: contour_net_pair_dynamixel
+  log_dir: out/logs
+  ready_timeout: 30.0
+  sigint_timeout: 5.0
+  sigterm_timeout: 5.0
+nodes:
+  - name: classifier_node
+    module: contour_net.nodes.classifier_node
+    params_files: [real_antenna.yaml]
+    parameters:
+      model: tip_distance                       # contact_node reports the tip as the contact distance
+      head: pair
+      confidence_threshold: 0.99                # decide from the 10th contact of both on, as the simulated pair
+    required: true
+  - name: contact_node
+    namespace: /left
+    module: contour_net.nodes.contact_node
+    params_files: [contact_node.yaml]
+    parameters:
+      joint_names: [left_alpha, left_beta]
+      head_side: left                          # the tip in the head frame
+    remappings: {antenna/joint_states: /antenna/joint_states, diagnostics: /diagnostics}
+    after: [classifier_node]
+    required: true
+  - name: contact_node
+    namespace: /right
+    module: contour_net.nodes.contact_node
+    params_files: [contact_node.yaml]
+    parameters:
+      joint_names: [right_alpha, right_beta]
+      head_side: right                          # the tip in the head frame
+    remappings: {antenna/joint_states: /antenna/joint_states, diagnostics: /diagnostics}
+    after: [classifier_node]
+    required: true
+  - name: cpg_node
+    namespace: /left
+    module: contour_net.nodes.cpg_node
+    params_files: [contour_net_3d.yaml, real_antenna.yaml]
+    parameters:
+      joint_names: [left_alpha, left_beta]
+    remappings: {antenna/joint_commands: /antenna/joint_commands, antenna/joint_states: /antenna/joint_states}
+    after: [classifier_node, left/contact_node, right/contact_node]
+    required: true
+  - name: cpg_node
+    namespace: /right
+    module: contour_net.nodes.cpg_node
+    params_files: [contour_net_3d.yaml, real_antenna.yaml]
+    parameters:
+      joint_names: [right_alpha, right_beta]
+    remappings: {antenna/joint_commands: /antenna/joint_commands, antenna/joint_states: /antenna/joint_states}
+    after: [classifier_node, left/contact_node, right/contact_node]
+    required: true
+  - name: dynamixel_node
+    module: contour_net.nodes.dynamixel_node
+    params_files: [dynamixel_node.yaml]
+    parameters:
+      ids: [1, 2, 3, 4]
+      joint_names: [left_alpha, left_beta, right_alpha, right_beta]
+      joint_lower: [-1.0, -1.0, -1.0, -1.0]
+      joint_upper: [1.0, 1.0, 1.0, 1.0]
+      zero_offsets: [2048, 2048, 2048, 2048]    # each horn's tick at the straight-ahead pose (README: calibrate)
+      directions: [1, 1, 1, 1]
+    after: [left/cpg_node, right/cpg_node]
+    required: true

@@ -1,0 +1,88 @@
+# Hardware in the loop for a head of two antennae (beyond the paper; issue 25): the real driver
+# (dynamixel_node, dynamixel-sdk) on an emulated bus of four Dynamixel servos (a pseudo-terminal)
+# moving a head of two PyBullet antennae, contact sensed from each antenna's motor currents (a
+# contact_node per antenna), a cpg_node per antenna and one classifier fusing both, at real time:
+#   contour-net up config/system_pair_dynamixel_emulated.yaml      (Ctrl-C stops it)
+# The same system on a real port: system_pair_dynamixel.yaml.
+# The driver publishes all four joints on /antenna/joint_states and takes /antenna/joint_commands
+# by joint name: each antenna's nodes are remapped to those two topics and pick their own joints;
+# everything else of an antenna is in its namespace (msg_docs/README.md, "A head of two antennae").
+system:
+  name: contour_net_pair_dynamixel_emulated
+  log_dir: out/logs
+  ready_timeout: 30.0
+  sigint_timeout: 5.0
+  sigterm_timeout: 5.0
+nodes:
+  - name: dynamixel_emulator
+    module: sim_bridge.emulator_node
+    params_files: [dynamixel_emulator.yaml]
+    parameters:
+      head: pair                                # four servos moving a head of two antennae
+      ids: [1, 2, 3, 4]
+      zero_offsets: [2048, 1024, 2048, 1024]
+      directions: [1, -1, 1, -1]
+    required: true
+  - name: classifier_node
+    module: contour_net.nodes.classifier_node
+    params_files: [real_antenna.yaml]
+    parameters:
+      model: tip_distance                       # contact_node reports the tip as the contact distance
+      head: pair
+      confidence_threshold: 0.99                # decide from the 10th contact of both on, as the simulated pair
+    required: true
+  - name: contact_node
+    namespace: /left
+    module: contour_net.nodes.contact_node
+    params_files: [contact_node.yaml]
+    parameters:
+      joint_names: [left_alpha, left_beta]
+      head_side: left                          # the tip in the head frame
+      calibration_periods: 150                  # 3 s of the ~4 s of free motion the emulator starts with
+    remappings: {antenna/joint_states: /antenna/joint_states, diagnostics: /diagnostics}
+    after: [classifier_node]
+    required: true
+  - name: contact_node
+    namespace: /right
+    module: contour_net.nodes.contact_node
+    params_files: [contact_node.yaml]
+    parameters:
+      joint_names: [right_alpha, right_beta]
+      head_side: right                          # the tip in the head frame
+      calibration_periods: 150                  # 3 s of the ~4 s of free motion the emulator starts with
+    remappings: {antenna/joint_states: /antenna/joint_states, diagnostics: /diagnostics}
+    after: [classifier_node]
+    required: true
+  - name: cpg_node
+    namespace: /left
+    module: contour_net.nodes.cpg_node
+    params_files: [contour_net_3d.yaml, real_antenna.yaml]
+    parameters:
+      joint_names: [left_alpha, left_beta]
+      initial_phase: 0.0                        # the emulated head is placed for phase 0 with its free start
+    remappings: {antenna/joint_commands: /antenna/joint_commands, antenna/joint_states: /antenna/joint_states}
+    after: [classifier_node, left/contact_node, right/contact_node]
+    required: true
+  - name: cpg_node
+    namespace: /right
+    module: contour_net.nodes.cpg_node
+    params_files: [contour_net_3d.yaml, real_antenna.yaml]
+    parameters:
+      joint_names: [right_alpha, right_beta]
+      initial_phase: 0.0                        # the emulated head is placed for phase 0 with its free start
+    remappings: {antenna/joint_commands: /antenna/joint_commands, antenna/joint_states: /antenna/joint_states}
+    after: [classifier_node, left/contact_node, right/contact_node]
+    required: true
+  - name: dynamixel_node
+    module: contour_net.nodes.dynamixel_node
+    params_files: [dynamixel_node.yaml]
+    parameters:
+      ids: [1, 2, 3, 4]
+      joint_names: [left_alpha, left_beta, right_alpha, right_beta]
+      joint_lower: [-1.0, -1.0, -1.0, -1.0]
+      joint_upper: [1.0, 1.0, 1.0, 1.0]
+      port: out/dynamixel_bus                   # the emulator's link (relative to where contour-net up runs)
+      zero_offsets: [2048, 1024, 2048, 1024]    # as the emulator mounts its servos
+      directions: [1, -1, 1, -1]
+    after: [dynamixel_emulator, left/cpg_node, right/cpg_node]
+    required: true
