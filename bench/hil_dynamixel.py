@@ -7,7 +7,10 @@ driver's control period (p50/p99/max over the run, at 50 Hz and 1 Mbaud on the p
 torque-off, the contact periods sensed from current against the emulator's true contact
 ticks, and every exit code. Objects alternate soccer ball / cube / tetrahedron.
 
-    .venv/bin/python bench/hil_dynamixel.py [--runs 10] [--seed 100] [--timeout 240] [--busy N] [--json]
+    .venv/bin/python bench/hil_dynamixel.py [--runs 10] [--seed 100] [--timeout 240] [--busy N] [--json] [--pair]
+
+``--pair``: config/system_pair_dynamixel_emulated.yaml, a head of two antennae on four servos
+(a contact_node and a cpg_node per antenna, one classifier fusing both).
 
 Results: docs/BENCHMARKS.md ("Hardware in the loop").
 """
@@ -26,20 +29,21 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-SYSTEM = ROOT / 'config' / 'system_dynamixel_emulated.yaml'
+SYSTEMS = {False: ROOT / 'config' / 'system_dynamixel_emulated.yaml',
+           True: ROOT / 'config' / 'system_pair_dynamixel_emulated.yaml'}
 SHAPES = ('soccer_ball', 'cube', 'tetrahedron')
-RECOGNISED = re.compile(r'\[classifier_node\]: recognised (\w+) \(confidence ([\d.]+); (\d+) contacts\)')
+RECOGNISED = re.compile(r'\[classifier_node\]: recognised (\w+) \(confidence ([\d.]+)[^;]*; (?:early, )?at contact (\d+)')
 PERIOD = re.compile(r'\[dynamixel_node\]: torque off on servos \[([\d, ]*)\].*period p50 ([\d.]+) ms, '
                     r'p99 ([\d.]+) ms, max ([\d.]+) ms')
-STOPPED = re.compile(r'^\[supervisor\] (\w+) \(pid \d+\) stopped: code (-?\d+)')
+STOPPED = re.compile(r'^\[supervisor\] ([\w/]+) \(pid \d+\) stopped: code (-?\d+)')
 TRUE_CONTACTS = re.compile(r'\[dynamixel_emulator\]: bus closed after (\d+) ticks, (\d+) writes, (\d+) contact ticks')
 SENSED = re.compile(r'\[contact_node\]: stopped after (\d+) periods, (\d+) in contact')
 
 
-def one_run(index: int, shape: str, seed: int, timeout: float, workdir: Path) -> dict:
+def one_run(index: int, shape: str, seed: int, timeout: float, workdir: Path, pair: bool = False) -> dict:
     env = {**os.environ, 'ROS_DOMAIN_ID': str(100 + (os.getpid() + index) % 100), 'PYTHONUNBUFFERED': '1'}
     link = workdir / f'bus{index}'
-    command = [sys.executable, '-m', 'contour_net', 'up', str(SYSTEM),
+    command = [sys.executable, '-m', 'contour_net', 'up', str(SYSTEMS[pair]),
                '-p', f'dynamixel_emulator.seed:={seed}', '-p', f'dynamixel_emulator.shape:={shape}',
                '-p', f'dynamixel_emulator.link:={link}', '-p', f'dynamixel_node.port:={link}']
     start = time.monotonic()
@@ -52,7 +56,7 @@ def one_run(index: int, shape: str, seed: int, timeout: float, workdir: Path) ->
             lines.append(line.rstrip('\n'))
             match = RECOGNISED.search(line)
             if match and 'label' not in result:
-                result.update(label=match.group(1), confidence=float(match.group(2)),
+                result.update(label=match.group(1), confidence=float(match.group(2)), contacts=int(match.group(3)),
                               decided_s=round(time.monotonic() - start, 1))
                 found.set()
 
@@ -79,11 +83,11 @@ def one_run(index: int, shape: str, seed: int, timeout: float, workdir: Path) ->
             codes[m.group(1)] = int(m.group(2))
         if (m := TRUE_CONTACTS.search(line)):
             result['true_contact_ticks'] = int(m.group(3))
-        if (m := SENSED.search(line)):
-            result['sensed_contact_periods'] = int(m.group(2))
+        if (m := SENSED.search(line)):                      # a head: one contact_node per antenna
+            result['sensed_contact_periods'] = result.get('sensed_contact_periods', 0) + int(m.group(2))
     result['node_codes'] = codes
     result['correct'] = result.get('label') == shape
-    result['clean'] = result['exit_code'] == 0 and len(codes) == 5 and not any(codes.values()) \
+    result['clean'] = result['exit_code'] == 0 and len(codes) == (7 if pair else 5) and not any(codes.values()) \
         and not any('Traceback' in line for line in lines)
     if not result['correct'] or not result['clean']:
         result['tail'] = lines[-25:]
@@ -97,17 +101,18 @@ def main() -> int:
     parser.add_argument('--timeout', type=float, default=240.0, help='s to wait for a decision per run')
     parser.add_argument('--busy', type=int, default=0, help='CPU-hogging processes beside the runs')
     parser.add_argument('--json', action='store_true', help='print the results as one JSON object last')
+    parser.add_argument('--pair', action='store_true', help='a head of two antennae on four servos')
     args = parser.parse_args()
     workdir = ROOT / 'out' / 'hil'
     workdir.mkdir(parents=True, exist_ok=True)
     hogs = [subprocess.Popen([sys.executable, '-c', 'while True: pass']) for _ in range(args.busy)]
     print(f'# {platform.node()}, {os.cpu_count()} cores, Python {platform.python_version()}, '
-          f'{args.busy} busy loops beside; {args.runs} runs of {SYSTEM.name}', flush=True)
+          f'{args.busy} busy loops beside; {args.runs} runs of {SYSTEMS[args.pair].name}', flush=True)
     results = []
     try:
         for i in range(args.runs):
             shape = SHAPES[i % len(SHAPES)]
-            r = one_run(i, shape, args.seed + i, args.timeout, workdir)
+            r = one_run(i, shape, args.seed + i, args.timeout, workdir, args.pair)
             results.append(r)
             print(f'run {i + 1:2d}/{args.runs}: {shape:12s} seed {r["seed"]}: recognised {r.get("label", "-"):12s} '
                   f'({r.get("confidence", 0):.3f}) after {r.get("decided_s", float("nan")):5.1f} s; '

@@ -19,7 +19,7 @@ nodes:
     parameters:
       model: tip_distance                       # contact_node reports the tip as the contact distance
       head: pair
-      confidence_threshold: 0.99                # decide from the 10th contact of both on, as the simulated pair
+      confidence_threshold: 1.0                 # the whole scan (35 contacts of both), as the one antenna on servos
     required: true
   - name: contact_node
     namespace: /left
