@@ -88,6 +88,10 @@ def read_run(bag, prefix: str = '') -> dict:
         sent[message.topic].append(deserialize_message(message.data, cls))
     stamps = [stamp_to_ns(m.header.stamp) for m in sent[topic_of['joint_states']]]
     flags = [bool(m.data) for m in sent[topic_of['contact']]]
+    if len(stamps) != len(flags):          # one of each per frame went out: the bag lacks some
+        print(f'demo: {bag} holds {len(stamps)} {topic_of["joint_states"]} but {len(flags)} '
+              f'{topic_of["contact"]} messages: the recorder lost some (contour-net bag info {bag}); the run '
+              f'below is cut to the frames it has both of', file=sys.stderr)
     run = {'stamps': [], 'joints': [], 'contact': [], 'points': [], 'distances': []}
     for stamp, state, flag in zip(stamps, sent[topic_of['joint_states']], flags):
         if not run['stamps'] or stamp > run['stamps'][-1]:          # a frame sent again is skipped
