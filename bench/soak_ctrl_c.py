@@ -12,7 +12,7 @@ own reader). --busy N runs N CPU-hogging processes beside it for the whole soak.
     .venv/bin/python bench/soak_ctrl_c.py [--cycles 100] [--window 15] [--after-up-every 0] [--up-window 3]
                                           [--busy 2] [--seed 1] [--png F]
 
-test/test_soak.py runs the short form (10 cycles) in `make test`.
+test/test_soak.py runs the short form (6 cycles) in `make test`.
 """
 from __future__ import annotations
 

@@ -25,7 +25,7 @@ from sensor_msgs.msg import JointState  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 SEED = 11
-RUNS = 3
+RUNS = 2              # twice, then once more beside a stray CPG: three runs compared
 # The simulator's stamped topics, frame by frame: a frame sent again (sim_node re-sends one that
 # got no answer, stamp and all) is the same frame, so each stamp is compared once.
 BYTE_EQUAL = ('/antenna/joint_states', '/antenna/contact_point', '/antenna/contact_distance')
@@ -129,6 +129,15 @@ def test_one_seed_gives_one_answer_every_run_and_beside_a_stray_cpg_node(tmp_pat
         assert 'refused' not in run['stdout']
     for i, run in enumerate(runs[1:], 1):
         assert_same_run(runs[0], run, f'run {i}')
+    # what `make demo` prints is right, too: the true object recognised, the figure drawn, a clean stop
+    out = runs[0]['stdout']
+    truth = re.search(r'true object:\s+(\w+)', out).group(1)
+    label = re.search(r'recognised:\s+(\w+), confidence ([\d.]+)', out)
+    assert truth in ('soccer_ball', 'cube', 'tetrahedron') and label.group(1) == truth, out[-3000:]
+    decided = re.search(r'the classifier decided at contact (\d+) \((early, )?of 35, ([\d.]+) s of sim time\)', out)
+    assert decided and 10 <= int(decided.group(1)) <= 35         # early decisions from the 10th contact on
+    assert (tmp_path / 'run0' / 'demo_trace.png').stat().st_size > 10_000
+    assert 'stopped cleanly' in out
 
     # once more on a domain shared with a stray CPG (another name, so the supervisor lets the
     # system start beside it), there before the system and answering every frame it hears

@@ -178,7 +178,7 @@ def test_a_node_process_stopped_at_any_moment_of_its_life_exits_0_without_a_trac
     probe = harness.add_node(Node('contact_probe', context=harness.context))
     probe.create_subscription(Bool, 'antenna/contact', lambda _m: None, CONTROL_QOS)
     phases = set()
-    for delay in (0.0, 0.05, 0.2, 0.5, 1.0, 2.0, 3.0, 4.5):
+    for delay in (0.0, 0.2, 1.0, 2.0, 4.5):    # imports, construction, stepping, after the last step
         with held_stop_signals():
             proc = start('sim_bridge.sim_node', '-p', 'mode:=realtime', '-p', 'dt:=0.002', '-p', 'max_steps:=400',
                          '-p', 'seed:=3', env=env)

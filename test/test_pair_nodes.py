@@ -86,11 +86,21 @@ def head_system(ros, seed, steps, classifier=False):
     return sim, cpgs, cls, probe
 
 
-def test_the_pair_over_dds_equals_the_offline_pair(ros):
+def test_the_pair_over_dds_equals_the_offline_pair_and_marker_node_draws_it(ros):
+    from geometry_msgs.msg import PointStamped
+    from visualization_msgs.msg import MarkerArray
+
+    from contour_net.nodes.marker_node import MarkerNode
     params, seed, steps = default_params(3), 4, 1200
     sim, cpgs, _, probe = head_system(ros, seed, steps)
+    ros.add(MarkerNode, {'head': 'pair', 'rate': 20.0, 'joint_names': ['j1', 'j2']})
+    arrays, points = [], {side: [] for side in SIDES}
+    probe.create_subscription(MarkerArray, 'antenna/markers', arrays.append, CONTROL_QOS)
+    for side in SIDES:
+        probe.create_subscription(PointStamped, f'{side}/antenna/contact_point', points[side].append, CONTROL_QOS)
     assert ros.spin_until(lambda: all(len(probe.joint_states[side]) == steps + 1 for side in SIDES), timeout=180)
-    ros.spin_for(0.2)                                        # nothing more may come
+    count = len(arrays)
+    assert ros.spin_until(lambda: len(arrays) >= count + 3, timeout=10)      # drawn after the last step
 
     shape, run, forwards, crossings = offline_pair(seed, steps, params)
     assert sim.antenna.shape == shape
@@ -114,6 +124,33 @@ def test_the_pair_over_dds_equals_the_offline_pair(ros):
     distances = shaft_distance(joints.reshape(-1, 2))
     assert np.isclose(distances[-1], sim.antenna.shaft_distance)
     assert sim.antenna.world.crossings[0] == crossings
+    check_markers(arrays[-1], probe, points)
+
+
+def check_markers(array, probe, points):
+    """marker_node's last MarkerArray: both antennae from their mounts, each antenna's contacts,
+    one colour per antenna; each tip computed another way (the antenna's own direction, mirrored
+    for the right one, turned by its mount's yaw)."""
+    from visualization_msgs.msg import Marker
+
+    from contour_net.model.antenna import DEFAULT_LENGTH
+    from contour_net.model.pair import MOUNT_OFFSET, MOUNT_YAW
+    left, left_contacts, right, right_contacts, mesh = array.markers
+    for marker, side, sign in ((left, 'left', 1.0), (right, 'right', -1.0)):
+        a, b = probe.joint_states[side][-1].position
+        own = np.array([np.cos(b) * np.cos(a), sign * np.cos(b) * np.sin(a), np.sin(b)])
+        yaw = sign * MOUNT_YAW
+        turned = np.array([[np.cos(yaw), -np.sin(yaw), 0.0], [np.sin(yaw), np.cos(yaw), 0.0], [0.0, 0.0, 1.0]]) @ own
+        base = np.array([0.0, sign * MOUNT_OFFSET, 0.0])
+        np.testing.assert_allclose([[p.x, p.y, p.z] for p in marker.points], [base, base + DEFAULT_LENGTH * turned],
+                                   atol=1e-9)
+        assert marker.ns == f'{side}/antenna'
+    for marker, side in ((left_contacts, 'left'), (right_contacts, 'right')):
+        assert marker.type == Marker.SPHERE_LIST and marker.ns == f'{side}/contacts' and len(points[side]) >= 3
+        np.testing.assert_allclose([[p.x, p.y, p.z] for p in marker.points],
+                                   [[p.point.x, p.point.y, p.point.z] for p in points[side]], atol=1e-12)
+    assert left.color != right.color and left_contacts.color != right_contacts.color
+    assert mesh.type == Marker.TRIANGLE_LIST
 
 
 def test_a_head_needs_3d_and_each_antenna_needs_its_own_commander(ros):
@@ -158,39 +195,3 @@ def test_classifier_node_recognises_the_head_from_both_antennae_as_the_offline_f
     assert probe.labels == [model.class_names[int(np.argmax(fused))]] == [cls.result.label]
     assert cls.result.confidence == pytest.approx(float(fused.max()), abs=1e-12) and fused.max() >= 0.99
     assert cls.result.label == sim.antenna.shape
-
-
-def test_marker_node_draws_both_antennae_from_their_mounts_in_one_colour_each(ros):
-    from geometry_msgs.msg import PointStamped
-    from visualization_msgs.msg import Marker, MarkerArray
-
-    from contour_net.model.antenna import DEFAULT_LENGTH
-    from contour_net.model.pair import MOUNT_OFFSET, MOUNT_YAW
-    from contour_net.nodes.marker_node import MarkerNode
-    steps = 600
-    sim, _cpgs, _, probe = head_system(ros, 4, steps)
-    ros.add(MarkerNode, {'head': 'pair', 'rate': 20.0, 'joint_names': ['j1', 'j2']})
-    arrays, points = [], {side: [] for side in SIDES}
-    probe.create_subscription(MarkerArray, 'antenna/markers', arrays.append, CONTROL_QOS)
-    for side in SIDES:
-        probe.create_subscription(PointStamped, f'{side}/antenna/contact_point', points[side].append, CONTROL_QOS)
-    assert ros.spin_until(lambda: sim.finished or sim.antenna.step_count >= steps, timeout=120)
-    count = len(arrays)
-    assert ros.spin_until(lambda: len(arrays) >= count + 3, timeout=10)      # drawn after the last step
-    left, left_contacts, right, right_contacts, mesh = arrays[-1].markers
-    # each tip another way: the antenna's own direction, mirrored for the right one, turned by its yaw
-    for marker, side, sign in ((left, 'left', 1.0), (right, 'right', -1.0)):
-        a, b = probe.joint_states[side][-1].position
-        own = np.array([np.cos(b) * np.cos(a), sign * np.cos(b) * np.sin(a), np.sin(b)])
-        yaw = sign * MOUNT_YAW
-        turned = np.array([[np.cos(yaw), -np.sin(yaw), 0.0], [np.sin(yaw), np.cos(yaw), 0.0], [0.0, 0.0, 1.0]]) @ own
-        base = np.array([0.0, sign * MOUNT_OFFSET, 0.0])
-        np.testing.assert_allclose([[p.x, p.y, p.z] for p in marker.points], [base, base + DEFAULT_LENGTH * turned],
-                                   atol=1e-9)
-        assert marker.ns == f'{side}/antenna'
-    for marker, side in ((left_contacts, 'left'), (right_contacts, 'right')):
-        assert marker.type == Marker.SPHERE_LIST and marker.ns == f'{side}/contacts' and len(points[side]) >= 3
-        np.testing.assert_allclose([[p.x, p.y, p.z] for p in marker.points],
-                                   [[p.point.x, p.point.y, p.point.z] for p in points[side]], atol=1e-12)
-    assert left.color != right.color and left_contacts.color != right_contacts.color
-    assert mesh.type == Marker.TRIANGLE_LIST

@@ -394,9 +394,10 @@ def test_a_node_still_starting_when_the_system_stops_is_no_failure(tmp_path, env
         run.close()
 
 
-@pytest.mark.parametrize('variant', ['paper', 'search_recovery', 'pair'])
+# the paper's demo itself: test_determinism.py, which runs it three times and checks what it prints
+@pytest.mark.parametrize('variant', ['search_recovery', 'pair'])
 def test_the_demo_recognises_its_object_and_exits_cleanly(tmp_path, env, variant):
-    flags = {'paper': [], 'search_recovery': ['--recover'], 'pair': ['--pair']}[variant]
+    flags = {'search_recovery': ['--recover'], 'pair': ['--pair']}[variant]
     proc = subprocess.run([sys.executable, '-m', 'contour_net', 'demo', '--seed', '7', '--out-dir', str(tmp_path)]
                           + flags, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=180)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
