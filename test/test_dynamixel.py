@@ -86,9 +86,11 @@ def test_emulated_servo_answers_as_an_x_series_does():
 # --- the driver on the emulated bus -------------------------------------------------------------
 
 @contextmanager
-def emulated_bus(tmp_path, faults=Faults(), shape='cube', seed=1):
-    antenna = SimulatedAntenna(3, shape, seed, TICK_S, free_start_s=4.0)
-    bus = EmulatedAntennaBus(antenna, [EmulatedServo(*m) for m in MOUNTS], faults=faults, log=WriteLog(None), seed=seed)
+def emulated_bus(tmp_path, faults=Faults(), shape='cube', seed=1, world=None, mounts=MOUNTS):
+    """The emulated bus on a pty in this process: ``mounts``' servos moving ``world`` (by default
+    one antenna against ``shape``, with 4 s of free motion first)."""
+    antenna = world or SimulatedAntenna(3, shape, seed, TICK_S, free_start_s=4.0)
+    bus = EmulatedAntennaBus(antenna, [EmulatedServo(*m) for m in mounts], faults=faults, log=WriteLog(None), seed=seed)
     port = bus.open(str(tmp_path / 'bus'))
     bus.start()
     try:

@@ -8,12 +8,11 @@ from __future__ import annotations
 
 import signal
 import time
-from contextlib import contextmanager
 
 import numpy as np
 import pytest
 
-from sim_bridge.dynamixel_emulator import TICK_S, VELOCITY_UNIT, EmulatedAntennaBus, EmulatedServo, Faults, WriteLog
+from sim_bridge.dynamixel_emulator import TICK_S, VELOCITY_UNIT, Faults
 from sim_bridge.simulated_head import SimulatedHead
 
 pytest.importorskip('rclpy')
@@ -24,7 +23,7 @@ from sensor_msgs.msg import JointState  # noqa: E402
 
 from contour_net.nodes.node_shell import CONTROL_QOS  # noqa: E402
 from contour_net.nodes.testing import RosHarness, unique_domain_id  # noqa: E402
-from test_dynamixel import finish, goal_writes, start_driver, torque_writes  # noqa: E402
+from test_dynamixel import emulated_bus, finish, goal_writes, start_driver, torque_writes  # noqa: E402
 
 MOUNTS = [(1, 2048, 1), (2, 1024, -1), (3, 2048, 1), (4, 1024, -1)]
 JOINTS = ['left_alpha', 'left_beta', 'right_alpha', 'right_beta']
@@ -34,17 +33,10 @@ HEAD_ARGS = ['-p', 'ids:=[1, 2, 3, 4]', '-p', f'joint_names:={JOINTS}'.replace("
 SERVOS = {'left': (1, 2), 'right': (3, 4)}
 
 
-@contextmanager
 def emulated_head(tmp_path, faults=Faults(), shape='cube', seed=2):
-    head = SimulatedHead(shape, seed, TICK_S, free_start_s=4.0)
-    bus = EmulatedAntennaBus(head, [EmulatedServo(*m) for m in MOUNTS], faults=faults, log=WriteLog(None), seed=seed)
-    port = bus.open(str(tmp_path / 'bus'))
-    bus.start()
-    try:
-        yield bus, port
-    finally:
-        bus.stop(linger_s=3.0)
-        head.close()
+    """Four servos on the emulated bus moving a head of two antennae, 4 s of free motion first."""
+    return emulated_bus(tmp_path, faults, seed=seed, world=SimulatedHead(shape, seed, TICK_S, free_start_s=4.0),
+                        mounts=MOUNTS)
 
 
 class HeadCommander(Node):

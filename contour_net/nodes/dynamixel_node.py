@@ -170,19 +170,19 @@ class DynamixelNode(Node):
         self._drive()
 
     def _drive(self) -> None:
-        """Send the command through the guard, with each servo's torque as the guard allows (and
-        off for a joint whose commands stopped)."""
+        """Send the command through the guard, then each servo's torque as the guard allows (and
+        off for a joint whose commands stopped): a joint that loses torque has its zero velocity
+        first."""
         try:
             velocity, allowed = self.guard.apply(self.reading.position, self.command)
             allowed &= ~self.idle
-            velocity = np.where(self.idle, 0.0, velocity)
+            self.bus.write_velocity(np.where(self.idle, 0.0, velocity))
             for servo_id, ok, idle in zip(self.bus.ids, allowed, self.idle):
                 if self.bus.torque[servo_id] != bool(ok):
                     self.bus.set_torque(servo_id, bool(ok))
                     if not ok and not idle:
                         self.get_logger().warning(f'servo {servo_id} at its joint limit: torque off until '
                                                   'commanded back', throttle_duration_sec=WARN_EVERY_S)
-            self.bus.write_velocity(velocity)
         except DynamixelError as exc:
             self._fail(exc)
 

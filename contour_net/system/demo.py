@@ -223,13 +223,8 @@ def _report_single(system, observer, shape, scene_seed, bag, out_dir, dt, wall, 
                                 f'({observer.confidence:.3f})')
     except (OSError, ValueError) as exc:
         print(f'demo: no figure: {exc}', file=sys.stderr)
-    verdict = 'correct' if observer.label == shape else 'WRONG'
-    print(f'\ntrue object:  {shape} (seed {scene_seed}, section 3.3 randomisation)')
-    print(f'recognised:   {observer.label}, confidence {observer.confidence:.3f} ({verdict})')
-    early = f'early, of {needed}' if observer.contacts < needed else f'of {needed}'
-    when = f', {decided_at:.1f} s of sim time' if decided_at is not None else ''
-    print(f'contacts:     {len(edges)} in {len(flags) * dt:.1f} s of sim time ({len(flags)} steps); '
-          f'the classifier decided at contact {observer.contacts} ({early}{when})')
+    _print_decision(observer, shape, f'seed {scene_seed}, section 3.3 randomisation', needed, decided_at,
+                    str(len(edges)), len(flags), dt)
     _print_where(wall, png, bag, supervisor)
     return supervisor.exit_code
 
@@ -258,18 +253,24 @@ def _report_pair(system, observer, shape, scene_seed, bag, out_dir, dt, wall, su
                              f'{shape}, seed {scene_seed}: recognised {observer.label} ({observer.confidence:.3f})')
     except (OSError, ValueError) as exc:
         print(f'demo: no figure: {exc}', file=sys.stderr)
-    frames = len(runs[0]['contact'])
-    verdict = 'correct' if observer.label == shape else 'WRONG'
-    print(f'\ntrue object:  {shape} (seed {scene_seed}, section 3.3 randomisation, a head of two antennae)')
-    print(f'recognised:   {observer.label}, confidence {observer.confidence:.3f} ({verdict})')
-    early = f'early, of {needed}' if observer.contacts < needed else f'of {needed}'
-    when = f', {until * 1e-9:.1f} s of sim time' if until is not None else ''
-    print(f'contacts:     {" + ".join(str(len(e)) for e in edges)} ({", ".join(SIDES)}) in {frames * dt:.1f} s of sim '
-          f'time ({frames} steps); the classifier decided at contact {observer.contacts} ({early}{when})')
+    _print_decision(observer, shape, f'seed {scene_seed}, section 3.3 randomisation, a head of two antennae',
+                    needed, until * 1e-9 if until is not None else None,
+                    f'{" + ".join(str(len(e)) for e in edges)} ({", ".join(SIDES)})', len(runs[0]['contact']), dt)
     if decided:
         print(f'per antenna:  {", ".join(f"{side} {n}" for side, n in zip(SIDES, given))} contacts in the decision')
     _print_where(wall, png, bag, supervisor)
     return supervisor.exit_code
+
+
+def _print_decision(observer, shape, scene, needed, decided_at_s, contacts, frames, dt) -> None:
+    """The truth beside the label, and the contacts and sim time the decision took."""
+    verdict = 'correct' if observer.label == shape else 'WRONG'
+    print(f'\ntrue object:  {shape} ({scene})')
+    print(f'recognised:   {observer.label}, confidence {observer.confidence:.3f} ({verdict})')
+    early = f'early, of {needed}' if observer.contacts < needed else f'of {needed}'
+    when = f', {decided_at_s:.1f} s of sim time' if decided_at_s is not None else ''
+    print(f'contacts:     {contacts} in {frames * dt:.1f} s of sim time ({frames} steps); '
+          f'the classifier decided at contact {observer.contacts} ({early}{when})')
 
 
 def _print_where(wall, png, bag, supervisor) -> None:
