@@ -51,6 +51,7 @@ from contour_net.nodes.markers import mesh_marker, outline_marker
 from contour_net.nodes.node_shell import (CLOCK_QOS, CONTROL_QOS, FLUSH_S, LATCHED_QOS, OneSource, declare,
                                           flush_publishers, refuse_or_accept, run, say_on_exit, split_wait_entry,
                                           stamp_to_ns, waiting_for)
+from contour_net.model.pair import side_joint_names, side_node, topic_prefix
 from contour_net.model.params import ParameterError
 
 from sim_bridge.simulated_antenna import SimulatedAntenna
@@ -113,11 +114,8 @@ class SimNode(Node):
         self.new_listener = False         # a contact subscriber matched since the current frame went out
         self.ports = []
         for side in self.antenna.sides:
-            prefix = f'{side}/' if side else ''
-            names = [f'{side}_{name}' for name in s['joint_names']] if side else list(s['joint_names'])
-            commander = f'/{side}/{s["commander"]}' if side and s['commander'] and '/' not in s['commander'] \
-                else s['commander']
-            self.ports.append(AntennaPort(self, prefix, names, commander))
+            self.ports.append(AntennaPort(self, topic_prefix(side), side_joint_names(side, s['joint_names']),
+                                          side_node(side, s['commander'])))
         publishers = {topic: pub for port in self.ports for topic, pub in port.publishers.items()}
         waits = [(entry, *split_wait_entry(entry)) for entry in s['wait_for_subscribers']]
         unknown = [topic for _, topic, _ in waits if topic not in publishers]

@@ -44,6 +44,25 @@ from contour_net.model.params import (ParameterError, ParamsFileError, ParamSpec
                                      read_node_settings)
 
 SIDES = ('left', 'right')
+
+
+# How a head's antennae are named on ROS (msg_docs/README.md, "A head of two antennae"): each
+# antenna's topics under its side's namespace and its joints prefixed with its side. The side ''
+# is the single antenna, named as ever. One home for the convention every node of a head uses.
+def topic_prefix(side: str) -> str:
+    """'left/' for the left antenna's topics (left/antenna/contact, ...); '' for a single antenna."""
+    return f'{side}/' if side else ''
+
+
+def side_joint_names(side: str, joint_names) -> list:
+    """The antenna's joints as a head names them: left_alpha, left_beta; unchanged for a single antenna."""
+    return [f'{side}_{name}' for name in joint_names] if side else list(joint_names)
+
+
+def side_node(side: str, name: str) -> str:
+    """The node ``name`` in the side's namespace (/left/cpg_node), where ``name`` is a plain name;
+    a full name, an empty one or a single antenna's: ``name`` itself."""
+    return f'/{side}/{name}' if side and name and '/' not in name else name
 # The bases sit this far either side of the head's centre, each antenna turned this far outward:
 # the smallest of the suggested +-2-4 units and 15-30 degrees with which both antennae reach every
 # point of section 3.3's object space within their joint limits and length (docs/MODEL.md).

@@ -37,7 +37,7 @@ from std_srvs.srv import Trigger
 from contour_net.recognition.classifier import ShapeModel
 from contour_net.nodes.settings import CLASSIFIER_NODE_SETTINGS, defaults
 from contour_net.model.params import ParameterError
-from contour_net.model.pair import HEAD_PAIR, SIDES
+from contour_net.model.pair import HEAD_PAIR, SIDES, side_node, topic_prefix
 from contour_net.recognition.fusion import PairRecognizer
 from contour_net.recognition.live import ContactScan, Recognizer
 from contour_net.nodes.node_shell import (CONTROL_QOS, LATCHED_QOS, OneSource, declare, refuse_or_accept, run,
@@ -76,7 +76,7 @@ class ClassifierNode(Node):
                                                            LATCHED_QOS) if self.pair else None)
         self.cpgs = []
         for row, side in enumerate(self.sides):
-            prefix = f'{side}/' if side else ''
+            prefix = topic_prefix(side)
             self.create_subscription(JointState, prefix + 'antenna/oscillator_event',
                                      lambda msg, row=row: self._on_event(row, msg), CONTROL_QOS)
             self.create_subscription(PointStamped, prefix + 'antenna/contact_point',
@@ -84,9 +84,7 @@ class ClassifierNode(Node):
             if s['dims'] == 3:
                 self.create_subscription(Range, prefix + 'antenna/contact_distance',
                                          lambda msg, row=row: self._on_distance(row, msg), CONTROL_QOS)
-            source = (f'/{side}/{s["event_source"]}' if side and s['event_source'] and '/' not in s['event_source']
-                      else s['event_source'])
-            self.cpgs.append(OneSource(f'{prefix}oscillator events', source))
+            self.cpgs.append(OneSource(f'{prefix}oscillator events', side_node(side, s['event_source'])))
         self.create_service(Trigger, '~/reset', self._on_reset)
         self.result = None
         self.dropped = 0

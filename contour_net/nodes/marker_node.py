@@ -25,7 +25,7 @@ from sensor_msgs.msg import JointState
 from visualization_msgs.msg import Marker, MarkerArray
 
 from contour_net.model.antenna import AntennaModel
-from contour_net.model.pair import HEAD_PAIR, SIDES
+from contour_net.model.pair import HEAD_PAIR, SIDES, side_joint_names, topic_prefix
 from contour_net.nodes.settings import MARKER_NODE_SETTINGS, defaults
 from contour_net.nodes.markers import antenna_marker, contacts_marker
 from contour_net.nodes.node_shell import CONTROL_QOS, LATCHED_QOS, OBSERVER_QOS, declare, joint_values, run
@@ -46,8 +46,7 @@ class MarkerNode(Node):
         self.contacts = [deque(maxlen=s['max_contacts']) for _ in self.sides]
         self.object = None
         for row, side in enumerate(self.sides):
-            prefix = f'{side}/' if side else ''
-            names = [f'{side}_{name}' for name in s['joint_names']] if side else list(s['joint_names'])
+            prefix, names = topic_prefix(side), side_joint_names(side, s['joint_names'])
             self.create_subscription(JointState, prefix + 'antenna/joint_states',
                                      lambda msg, row=row, names=names: self._on_joints(row, names, msg), OBSERVER_QOS)
             self.create_subscription(PointStamped, prefix + 'antenna/contact_point',

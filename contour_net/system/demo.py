@@ -232,9 +232,9 @@ def _report_single(system, observer, shape, scene_seed, bag, out_dir, dt, wall, 
 def _report_pair(system, observer, shape, scene_seed, bag, out_dir, dt, wall, supervisor) -> int:
     """The single demo's lines for a head, and each antenna's contacts: the decision's sim time is
     when the later of the two reached the contacts it gave (shape_antenna_contacts)."""
-    from contour_net.model.pair import SIDES
+    from contour_net.model.pair import SIDES, topic_prefix
     from sim_bridge.simulated_head import head_scene_for
-    runs = [read_run(bag, f'{side}/') for side in SIDES]
+    runs = [read_run(bag, topic_prefix(side)) for side in SIDES]
     edges = [_contact_events(run) for run in runs]
     needed = int(system.node('classifier_node').parameter('contacts', defaults(CLASSIFIER_NODE_SETTINGS)['contacts']))
     given = observer.antenna_contacts or []
