@@ -112,8 +112,8 @@ def test_a_calibrated_model_with_a_detector_round_trips_and_a_broken_detector_is
 
 def test_recognition_parts_follow_scikit_learns_conventions(small_3d):
     """Fitted state ends in `_`, so clone gives an unfitted copy with the same parameters; every
-    fitted part saves itself and is found again by its kind; a shipped model file (saved before the
-    temperature was kept apart from the network's) loads with the calibrated temperature."""
+    fitted part saves itself and is found again by its kind; a shipped model file of format 1 (saved
+    before the temperature was kept apart from the network's) loads with the calibrated temperature."""
     from sklearn.base import clone
     from sklearn.exceptions import NotFittedError
     from contour_net.recognition.features import FEATURES, features_from_dict
@@ -130,7 +130,8 @@ def test_recognition_parts_follow_scikit_learns_conventions(small_3d):
         assert np.array_equal(again.transform(small_3d), fitted.transform(small_3d))
     novelty = SilhouetteNovelty().fit(small_3d)
     assert not hasattr(clone(novelty), 'means_') and hasattr(novelty, 'means_')
-    shipped = ShapeModel.load(model_path('default'))
-    with np.load(model_path('default')) as data:
-        assert 'temperature' not in data.files                   # the old layout
+    shipped = ShapeModel.load(model_path('search_recovery'))
+    with np.load(model_path('search_recovery')) as data:
+        assert 'temperature' not in data.files and int(data['format_version']) == 1      # the old layout
+    assert not shipped.learnable
     assert shipped.temperature == shipped.meta['calibration']['temperature']

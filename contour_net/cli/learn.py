@@ -1,5 +1,5 @@
-"""``contour-net train | score | evaluate``: shape models trained, scored, and the paper's
-experiments run."""
+"""``contour-net train | learn | score | evaluate``: shape models trained, taught more, scored,
+and the paper's experiments run."""
 from __future__ import annotations
 
 import sys
@@ -49,6 +49,38 @@ def cmd_train(args) -> int:
     if model.novelty is not None:
         lines.append(f'unknown-object detector: threshold {model.novelty.threshold_:.2f} (the '
                      f'{100 * model.novelty.quantile_:g}th percentile of the held-out scans\' novelty)')
+    emit(args, summary, lines)
+    return 0
+
+
+def cmd_learn(args) -> int:
+    """Teach a model more scans (and their class, if new), exactly as if it had been trained on them."""
+    from contour_net.recognition.classifier import ShapeModel
+    from contour_net.recognition.models import model_path
+    from contour_net.recognition.npzio import NpzFileError
+    from contour_net.recognition.scans import Dataset
+    try:
+        path = model_path(args.model)
+        model = ShapeModel.load(path)
+        dataset = Dataset.load(args.data)
+    except NpzFileError as exc:
+        print(f'contour-net learn: {exc}', file=sys.stderr)
+        return 2
+    t0 = time.perf_counter()
+    try:
+        record = model.learn(dataset, label=args.label, scan_weight=args.scan_weight)
+    except ValueError as exc:
+        print(f'contour-net learn: {path} cannot learn {args.data}: {exc}', file=sys.stderr)
+        return 2
+    learn_s = time.perf_counter() - t0
+    record['from_file'] = str(args.data)
+    out = model.save(args.output)
+    summary = {'output': out, 'model': str(path), 'data': str(args.data), 'learn_s': learn_s,
+               'classes': list(model.class_names), **record}
+    lines = [f'learnt {record["scans"]} scans ('
+             + ', '.join(f'{n} {name}' for name, n in record['per_class'].items()) + f') in {learn_s:.2f} s; '
+             + (f'new classes: {", ".join(record["new_classes"])}; ' if record['new_classes'] else '')
+             + f'wrote {out} ({len(model.class_names)} classes: {", ".join(model.class_names)})']
     emit(args, summary, lines)
     return 0
 
@@ -137,6 +169,19 @@ def add_verbs(verbs) -> None:
     p.add_argument('--no-progress', action='store_true')
     add_json_option(p)
     p.set_defaults(func=cmd_evaluate)
+
+    p = verbs.add_parser('learn', help='teach a trained model more scans, and new objects, without its training data')
+    p.add_argument('--model', required=True, metavar='MODEL.npz|default', help='a trained model (format 2), or the '
+                   'shipped one')
+    p.add_argument('--data', required=True, metavar='NEW.npz', help='the scans to learn (contour-net dataset)')
+    p.add_argument('--label', metavar='NAME', help='learn every scan as this object (default: each under its own '
+                   'class name); a name the model does not know becomes a new class')
+    p.add_argument('--scan-weight', type=scale, default=None, metavar='W',
+                   help='how many times each learnt scan counts in the network\'s least squares (default 30: a few '
+                        'scans of a new object against thousands of each trained one)')
+    p.add_argument('-o', '--output', required=True, metavar='MODEL2.npz')
+    add_json_option(p)
+    p.set_defaults(func=cmd_learn)
 
     p = verbs.add_parser('score', help='accuracy and confusion matrix of a trained model on a dataset')
     p.add_argument('--model', required=True, metavar='MODEL.npz|default', help='a trained model, or the shipped one')

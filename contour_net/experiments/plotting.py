@@ -291,3 +291,26 @@ def plot_pair_study(path, result, title: str):
     ax.legend(fontsize=7, loc='lower right')
     ax.set_title(title, fontsize=9)
     return _save(fig, path)
+
+
+def plot_learn_study(path, result, title: str):
+    """Learning a new object: accuracy on unseen scans of it and of the old objects against the
+    number of scans it was taught from (the network alone dotted)."""
+    fig, ax = plt.subplots(figsize=(6, 4))
+    shots = result['shots']
+    ax.plot(shots, 100 * np.asarray(result['new_accuracy']), 'o-', label=f'new: {result["new_object"]}')
+    ax.plot(shots, 100 * np.asarray(result['new_accuracy_network']), 'o:', color='C0', alpha=0.6,
+            label=f'new, the network alone')
+    ax.plot(shots, 100 * np.asarray(result['old_accuracy']), 's-', color='C1',
+            label=f'old: {", ".join(result["old_objects"])}')
+    ax.axhline(100 * result['old_accuracy_before'], color='C1', ls='--', lw=1, label='old, before teaching')
+    ax.set_xscale('log')
+    ax.set_xticks(shots)
+    ax.set_xticklabels([str(k) for k in shots])
+    ax.set_xlabel('scans of the new object taught')
+    ax.set_ylabel('accuracy on unseen whole scans (%)')
+    ax.set_ylim(0, 101)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc='lower right')
+    fig.suptitle(title, fontsize=9)
+    return _save(fig, path)

@@ -254,6 +254,29 @@ def unknown(run: Protocol) -> Report:
                   unknown_lines(result), lambda png, title: plot_unknown_study(png, result, title))
 
 
+# Learning on the robot: the new object's scans to teach from and to test on, seeds never used
+# for the shipped model (3, 8), its tests (7) or the unknown objects (9).
+LEARN_SHAPE, LEARN_TEACH_SEED, LEARN_TEST_SEED = 'torus', 21, 22
+
+
+def learn(run: Protocol) -> Report:
+    """The shipped recogniser taught a new object (the torus) from a few scans, without its training data."""
+    from contour_net.experiments.learning import LEARN_SHOTS, learn_lines, learn_study
+    from contour_net.experiments.plotting import plot_learn_study
+    from contour_net.recognition.classifier import ShapeModel
+    from contour_net.recognition.models import model_path
+    path = model_path('default')
+    per = 300 if not run.quick else 100
+    teach = run.scans(3, max(LEARN_SHOTS), seed=LEARN_TEACH_SEED, shapes=(LEARN_SHAPE,), held_out=True)
+    new_test = run.scans(3, per, seed=LEARN_TEST_SEED, shapes=(LEARN_SHAPE,), held_out=True)
+    old_test = run.scans(3, per // 3 if run.quick else 100, seed=TEST_SEED, held_out=True)
+    result = {**learn_study(ShapeModel.load(path), teach, new_test, old_test, progress=run.progress),
+              'model': str(path)}
+    return Report(result, f'shipped recogniser taught the {LEARN_SHAPE}: {per} unseen {LEARN_SHAPE} scans (seed '
+                          f'{LEARN_TEST_SEED}), {len(old_test.labels)} of the old objects (seed {TEST_SEED})',
+                  learn_lines(result), lambda png, title: plot_learn_study(png, result, title))
+
+
 # A pair's study: unseen test scenes (TEST_SEED's stream) and, per mode, training and calibration
 # pair scans of seeds never used for the shipped model (3 and 8 are its).
 PAIR_SIZES = {'quick': {'test': 10, 'train': 40, 'calibrate': 20}, 'paper': {'test': 100, 'train': 300, 'calibrate': 100}}
@@ -323,6 +346,7 @@ EXPERIMENTS = {e.name: e for e in (
     Experiment('contacts', 'beyond_contacts.png', contacts, counts=None),
     Experiment('unknown', 'beyond_unknown.png', unknown, counts=None),
     Experiment('pair', 'beyond_pair.png', pair, counts='heads traced'),
+    Experiment('learn', 'beyond_learn.png', learn, counts='models taught'),
 )}
 
 

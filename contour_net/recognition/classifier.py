@@ -21,11 +21,18 @@ from sklearn.utils.validation import check_is_fitted, check_random_state, valida
 from contour_net.recognition.calibration import (CALIBRATION_FIRST_CONTACT, expected_calibration_error, fit_temperature,
                                                  softmax)
 from contour_net.recognition.features import FEATURE_KINDS, FEATURES, PaperFeatures, features_from_dict
-from contour_net.recognition.novelty import KNOWN_QUANTILE, SilhouetteNovelty
+from contour_net.recognition.novelty import KNOWN_QUANTILE, SilhouetteClasses, SilhouetteNovelty
 from contour_net.recognition.npzio import NpzFileError, from_json_array, json_array, load_npz, save_npz
 from contour_net.recognition.scans import concatenate
 
-MODEL_FORMAT = 1
+# 2: the network's training statistics (H'H, H'T, the weight learnt per class) are kept, so a
+# model can learn more (ShapeModel.learn); format 1 files still load, and cannot learn.
+MODEL_FORMAT = 2
+READABLE_FORMATS = (1, 2)
+# Each row of a learnt scan counts this many times in the network's least squares: a new object's
+# few scans against the thousands of each trained one (from 100 scans of a torus, weight 30 lets
+# the network name 95 % of unseen tori, weight 3 83 %; docs/REPRODUCTION.md).
+LEARN_SCAN_WEIGHT = 30.0
 
 
 class NoPropFast(ClassifierMixin, BaseEstimator):
@@ -48,26 +55,69 @@ class NoPropFast(ClassifierMixin, BaseEstimator):
     def _hidden(self, X):
         return np.tanh(X @ self.hidden_weights_ + self.hidden_bias_)
 
-    def fit(self, X, y):
+    def fit(self, X, y, sample_weight=None):
+        """Draw the hidden layer and solve the output layer on (X, y); ``sample_weight`` (N,)
+        weighs each row's squared error (1 each by default)."""
         X, y = validate_data(self, X, y, dtype=np.float64)
         check_classification_targets(y)
         for name in ('n_hidden', 'weight_range', 'ridge', 'temperature'):
             value = getattr(self, name)
             if not np.isfinite(value) or value <= 0:
                 raise ValueError(f'{name} must be > 0, got {value!r}')
-        self.classes_, encoded = np.unique(y, return_inverse=True)
         rng = check_random_state(self.random_state)
         w = float(self.weight_range)
         self.hidden_weights_ = rng.uniform(-w, w, (X.shape[1], int(self.n_hidden)))
         self.hidden_bias_ = rng.uniform(-w, w, int(self.n_hidden))
+        self.classes_ = np.unique(y)[:0]
+        self.gram_ = np.zeros((int(self.n_hidden), int(self.n_hidden)))
+        self.cross_ = np.zeros((int(self.n_hidden), 0))
+        self.class_weight_ = np.zeros(0)
+        self._accumulate(X, y, sample_weight)
+        return self
+
+    def learn(self, X, y, sample_weight=None):
+        """Learn more rows, exactly as if ``fit`` had seen them with the first ones: the output
+        layer is the ridge solution of (H'H + ridge I) beta = H'T, and H'H and H'T are sums over
+        rows, so the new rows' terms are added and the system solved again. A label not yet
+        known becomes a new class (its column of H'T: zero for every earlier row). The hidden
+        layer stays as drawn; X must have the fitted number of inputs."""
+        check_is_fitted(self)
+        if getattr(self, 'gram_', None) is None:
+            raise ValueError('this network keeps no training statistics (H\'H, H\'T), so it cannot learn more: '
+                             'train it again')
+        X = validate_data(self, X, dtype=np.float64, reset=False)
+        y = np.asarray(y)
+        check_classification_targets(y)
+        if len(y) != len(X):
+            raise ValueError(f'{len(X)} rows but {len(y)} labels')
+        self._accumulate(X, y, sample_weight)
+        return self
+
+    def _accumulate(self, X, y, sample_weight):
+        weight = np.ones(len(X)) if sample_weight is None else np.asarray(sample_weight, dtype=np.float64)
+        if weight.shape != (len(X),) or not np.all(np.isfinite(weight)) or np.any(weight < 0):
+            raise ValueError(f'sample_weight must be {len(X)} finite values >= 0')
+        if not weight.sum() > 0:
+            raise ValueError('sample_weight is zero for every row: nothing to learn from')
+        classes = np.union1d(self.classes_, y)
+        if len(classes) > len(self.classes_):       # new classes: columns of zeros for the rows so far
+            old = np.searchsorted(classes, self.classes_)
+            cross = np.zeros((self.cross_.shape[0], len(classes)))
+            cross[:, old] = self.cross_
+            class_weight = np.zeros(len(classes))
+            class_weight[old] = self.class_weight_
+            self.classes_, self.cross_, self.class_weight_ = classes, cross, class_weight
+        encoded = np.searchsorted(self.classes_, y)
         hidden = self._hidden(X)
         targets = np.zeros((len(X), len(self.classes_)))
-        targets[np.arange(len(X)), encoded] = 1.0          # one-out-of-n coding
-        gram = hidden.T @ hidden
+        targets[np.arange(len(X)), encoded] = weight          # one-out-of-n coding, weighted
+        self.gram_ += hidden.T @ (hidden if sample_weight is None else hidden * weight[:, None])
+        self.cross_ += hidden.T @ targets
+        self.class_weight_ += targets.sum(axis=0)
+        gram = self.gram_.copy()
         gram[np.diag_indices_from(gram)] += self.ridge
-        self.output_weights_ = cho_solve(cho_factor(gram, lower=False, check_finite=False),
-                                         hidden.T @ targets, check_finite=False)
-        return self
+        self.output_weights_ = cho_solve(cho_factor(gram, lower=False, check_finite=False), self.cross_,
+                                         check_finite=False)
 
     def outputs(self, X):
         """The linear outputs, one column per class (fitted and input shape checked): what the
@@ -101,12 +151,14 @@ class ShapeModel:
     constructor argument) until ``calibrate`` fits one, which leaves the network unchanged.
     """
 
-    def __init__(self, network: NoPropFast, features, class_names, meta=None, novelty=None, temperature=None):
+    def __init__(self, network: NoPropFast, features, class_names, meta=None, novelty=None, temperature=None,
+                 silhouettes=None):
         self.network = network
         self.features = features
         self.class_names = tuple(class_names)
         self.meta = dict(meta or {})
         self.novelty = novelty
+        self.silhouettes = silhouettes      # SilhouetteClasses: what names a class learnt from few scans
         self.temperature = float(network.temperature if temperature is None else temperature)
 
     @classmethod
@@ -121,6 +173,53 @@ class ShapeModel:
         network = NoPropFast(**network_params).fit(features.transform(dataset), dataset.labels)
         return cls(network, features, dataset.class_names, meta)
 
+    @property
+    def learnable(self) -> bool:
+        """Whether the model keeps what learning more needs (its network's H'H and H'T)."""
+        return getattr(self.network, 'gram_', None) is not None
+
+    def learn(self, dataset, label: str | None = None, scan_weight: float = None) -> dict:
+        """Learn ``dataset``'s scans as well, exactly as if the model had been trained on them
+        too with the same input scaling (``NoPropFast.learn``): each scan under its own class
+        name, or all under ``label``; a name the model does not know becomes a new class. Each
+        scan is learnt at the model's prefixes, as in training, each row weighed ``scan_weight``
+        (a few scans of a new object against thousands of the old ones: LEARN_SCAN_WEIGHT).
+        The unknown-object detector learns the scans too (``SilhouetteNovelty.learn``); the
+        softmax temperature stays as calibrated (``calibrate`` refits it on held-out scans).
+        Returns what was learnt, as kept in ``meta['learned']``."""
+        if not self.learnable:
+            raise ValueError('this model keeps no training statistics (model files before format 2 do not): '
+                             'it cannot learn more; train it again with contour-net train')
+        if self.silhouettes is None and self.novelty is not None:
+            raise ValueError('this model has an unknown-object detector but no silhouette classes to learn '
+                             'a new object from a few scans: train it again with --novelty')
+        if dataset.dims != self.meta.get('dims', dataset.dims):
+            raise ValueError(f'the model is for {self.meta["dims"]}D scans, the data are {dataset.dims}D')
+        scan_weight = LEARN_SCAN_WEIGHT if scan_weight is None else float(scan_weight)
+        if not np.isfinite(scan_weight) or scan_weight <= 0:
+            raise ValueError(f'scan_weight must be > 0, got {scan_weight!r}')
+        if len(dataset.labels) == 0:
+            raise ValueError('no scans to learn')
+        names = ([str(label)] * len(dataset.labels) if label is not None
+                 else [dataset.class_names[i] for i in dataset.labels])
+        added = [name for name in dict.fromkeys(names) if name not in self.class_names]
+        class_names = self.class_names + tuple(added)
+        labels = np.array([class_names.index(name) for name in names])
+        relabelled = dataset.with_labels(labels, class_names)
+        rows = concatenate([relabelled.first_contacts(k) for k in self.meta['prefixes']]) \
+            if self.meta.get('prefixes') else relabelled
+        self.network.learn(self.features.transform(rows), rows.labels, np.full(len(rows.labels), float(scan_weight)))
+        self.class_names = class_names
+        if self.novelty is not None:
+            self.novelty.learn(relabelled)
+        if self.silhouettes is not None:
+            self.silhouettes.learn(relabelled)
+        record = {'scans': int(len(labels)), 'new_classes': added, 'scan_weight': float(scan_weight),
+                  'per_class': {name: names.count(name) for name in dict.fromkeys(names)},
+                  'from': dict(dataset.meta)}
+        self.meta.setdefault('learned', []).append(record)
+        return record
+
     def scores(self, dataset) -> np.ndarray:
         """(N, n_classes) the network's linear outputs (before the softmax) for the scans of a Dataset."""
         raw = self.network.outputs(self.features.transform(dataset))
@@ -131,7 +230,16 @@ class ShapeModel:
     def probabilities(self, dataset) -> np.ndarray:
         """(N, n_classes) class probabilities for the scans of a Dataset (calibrated if
         ``calibrate`` was run: then a confidence of p is right about a share p of the time)."""
-        return softmax(self.scores(dataset), self.temperature)
+        probabilities = softmax(self.scores(dataset), self.temperature)
+        if self.silhouettes is not None:
+            probabilities = self.silhouettes.few_shot_posterior(dataset, probabilities)
+        return probabilities
+
+    def fit_silhouettes(self, training) -> SilhouetteClasses:
+        """Each class's silhouette Gaussians at the model's prefixes, from its training scans:
+        what lets it learn a new class from a few scans (``learn``)."""
+        self.silhouettes = SilhouetteClasses(self.meta.get('prefixes') or (training.samples.shape[1],)).fit(training)
+        return self.silhouettes
 
     def calibrate(self, heldout, contacts) -> dict:
         """Fit the softmax temperature on held-out scans (never used in training), each seen after
@@ -178,6 +286,13 @@ class ShapeModel:
         }
         if self.novelty is not None:
             arrays['novelty'] = json_array(self.novelty.to_dict())
+        if self.silhouettes is not None:
+            arrays['silhouettes'] = json_array(self.silhouettes.to_dict())
+        if self.learnable:      # H'H is symmetric: its upper triangle, row by row
+            arrays['gram_upper'] = net.gram_[np.triu_indices(len(net.gram_))]
+            arrays['cross'], arrays['class_weight'] = net.cross_, net.class_weight_
+        else:
+            arrays['format_version'] = np.array(1)
         return save_npz(path, arrays)
 
     @classmethod
@@ -186,14 +301,20 @@ class ShapeModel:
                     'classes', 'network_params', 'features', 'class_names', 'meta')
         data = load_npz(path, required=required, kind='contour_net model')
         version = int(data['format_version'])
-        if version != MODEL_FORMAT:
-            raise NpzFileError(f'{path}: model format {version}, this version reads {MODEL_FORMAT}')
+        if version not in READABLE_FORMATS:
+            raise NpzFileError(f'{path}: model format {version}, this version reads '
+                               f'{", ".join(map(str, READABLE_FORMATS))}')
+        if version >= 2 and not {'gram_upper', 'cross', 'class_weight'} <= set(data):
+            raise NpzFileError(f'{path}: a format {version} model without its training statistics '
+                               f'(gram_upper, cross, class_weight)')
         if str(data['kind']) != 'contour_net.NoPropFast':
             raise NpzFileError(f'{path}: model kind {str(data["kind"])!r}, expected contour_net.NoPropFast')
         try:
             features = features_from_dict(from_json_array(data['features']))
             params = from_json_array(data['network_params'])
             novelty = SilhouetteNovelty.from_dict(from_json_array(data['novelty'])) if 'novelty' in data else None
+            silhouettes = (SilhouetteClasses.from_dict(from_json_array(data['silhouettes']))
+                           if 'silhouettes' in data else None)
         except (ValueError, KeyError, TypeError) as exc:
             raise NpzFileError(f'{path}: unreadable feature, network or novelty description: {exc}') from None
         weights, bias, output = data['hidden_weights'], data['hidden_bias'], data['output_weights']
@@ -205,10 +326,22 @@ class ShapeModel:
         network.hidden_weights_, network.hidden_bias_, network.output_weights_ = weights, bias, output
         network.classes_ = data['classes']
         network.n_features_in_ = weights.shape[0]
+        network.gram_ = None
+        if version >= 2:
+            hidden = weights.shape[1]
+            upper, cross, class_weight = data['gram_upper'], data['cross'], data['class_weight']
+            if (upper.shape != (hidden * (hidden + 1) // 2,) or cross.shape != output.shape
+                    or class_weight.shape != (output.shape[1],)):
+                raise NpzFileError(f'{path}: training statistics of shapes {upper.shape}, {cross.shape}, '
+                                   f'{class_weight.shape} do not fit {hidden} hidden units and {output.shape[1]} classes')
+            gram = np.zeros((hidden, hidden))
+            gram[np.triu_indices(hidden)] = upper
+            network.gram_ = gram + np.triu(gram, 1).T
+            network.cross_, network.class_weight_ = cross, class_weight
         # files before the temperature was kept apart have the calibrated one in network_params
         temperature = float(data['temperature']) if 'temperature' in data else None
         return cls(network, features, [str(c) for c in data['class_names']], from_json_array(data['meta']), novelty,
-                   temperature)
+                   temperature, silhouettes)
 
 
 
@@ -232,4 +365,5 @@ def fit_shape_model(dataset, heldout=None, novelty: bool = False, features: str 
         model.calibrate(heldout, range(min(CALIBRATION_FIRST_CONTACT, contacts), contacts + 1))
     if novelty:
         model.fit_novelty(dataset, heldout)
+        model.fit_silhouettes(dataset)
     return model

@@ -90,6 +90,15 @@ class Dataset:
                        np.where(kept, self.event_steps, -1), self.points * kept[..., None],
                        None if self.antenna is None else np.where(kept, self.antenna, -1))
 
+    def with_labels(self, labels, class_names) -> 'Dataset':
+        """The same scans under other labels and class names (a model that learns them names
+        their classes its own way)."""
+        labels = np.asarray(labels, dtype=np.int64)
+        if labels.shape != self.labels.shape or (len(labels) and not 0 <= labels.min() <= labels.max() < len(class_names)):
+            raise ValueError(f'{len(self.labels)} scans need as many labels indexing {len(class_names)} classes')
+        return Dataset(self.samples, self.n_contacts, labels, tuple(class_names), self.components, self.encircled,
+                       self.scale, dict(self.meta), self.event_steps, self.points, self.antenna)
+
     def subset(self, rows) -> 'Dataset':
         rows = np.asarray(rows)
         return Dataset(self.samples[rows], self.n_contacts[rows], self.labels[rows], self.class_names,
