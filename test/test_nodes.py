@@ -180,6 +180,7 @@ class ScanPlayer(Node):
     def __init__(self, context, dataset, row, dt=0.02):
         super().__init__('scan_player', context=context)
         self.dataset, self.row, self.dt, self.sent = dataset, row, dt, 0
+        self.offset_s = 0.0            # a later scan of the same run: its stamps after the earlier ones'
         self.answers = {'label': [], 'confidence': [], 'contacts': [], 'novelty': []}
         for key, kind in (('label', String), ('confidence', Float32), ('contacts', UInt32), ('novelty', Float32)):
             self.create_subscription(kind, f'antenna/shape_{key}', lambda m, key=key: self.answers[key].append(m.data),
@@ -190,7 +191,7 @@ class ScanPlayer(Node):
 
     def send_next(self) -> None:
         i, ds = self.sent, self.dataset
-        stamp = Time(nanoseconds=int(round(ds.event_steps[self.row, i] * self.dt * 1e9))).to_msg()
+        stamp = Time(nanoseconds=int(round((ds.event_steps[self.row, i] * self.dt + self.offset_s) * 1e9))).to_msg()
         event = JointState(name=['hopf_x', 'hopf_y'], velocity=ds.samples[self.row, i, :2].tolist())
         event.header.stamp = stamp                     # as cpg_node stamps it: the frame it answered
         self.event_pub.publish(event)
@@ -283,6 +284,79 @@ def test_classifier_reset_service_clears_the_scan(ros):
     assert ros.spin_until(future.done, timeout=10)
     assert future.result().success and 'cleared 1 contact samples' in future.result().message
     assert len(cls.scan) == 0 and cls.scan.events == []
+
+
+@pytest.fixture(scope='module')
+def torus_scans():
+    """Ten torus scans to teach from and three unseen ones, of seeds the shipped model never saw."""
+    from contour_net.experiments.dataset import generate_dataset
+    params = default_params(3)
+    return (generate_dataset(3, 10, params, seed=31, workers=1, shapes=('torus',)),
+            generate_dataset(3, 3, params, seed=32, workers=1, shapes=('torus',)))
+
+
+def test_an_object_rejected_as_unknown_is_taught_over_antenna_teach_then_named_and_saved(ros, torus_scans, tmp_path):
+    import subprocess
+    import sys
+    teach, unseen = torus_scans
+    shipped = ShapeModel.load(default_model_path())
+    offline = ShapeModel.load(default_model_path())
+    offline.learn(teach, label='torus')                # the same ten scans, learnt offline
+    rejected = shipped.novelty.relative(unseen) > 1
+    named = offline.predict(unseen) == 'torus'
+    row = int(np.flatnonzero(rejected & named)[0])     # unknown to the shipped model, a torus once taught
+    cls = ros.add(ClassifierNode, {'reject_unknown': True, 'teach_scans': 10,
+                                   'save_path': str(tmp_path / 'taught.npz')})
+    player = ros.add_node(ScanPlayer(ros.context, unseen, row))
+    status = []
+    player.create_subscription(String, 'antenna/teach_status', lambda m: status.append(m.data), LATCHED_QOS)
+    assert play_until_answered(ros, player, answers=WITH_NOVELTY)['label'] == ['unknown']
+
+    teacher = player.create_publisher(String, 'antenna/teach', LATCHED_QOS)
+    teacher.publish(String(data='torus'))
+    assert ros.spin_until(lambda: cls.teaching == ('torus', 0), timeout=10)
+    for k in range(len(teach.labels)):                 # ten whole scans, one after the other
+        player.dataset, player.row, player.sent, player.offset_s = teach, k, 0, 1000.0 * (k + 1)
+        while player.sent < 35:
+            player.send_next()
+            assert ros.spin_until(lambda: len(cls.scan) == player.sent % 35 and status, timeout=10)
+        assert ros.spin_until(lambda: status[-1] in (f'torus: {k + 1} of 10 scans learnt', 'torus: learnt from 10 scans'),
+                              timeout=10), status
+    assert status[-1] == 'torus: learnt from 10 scans' and cls.teaching is None
+    assert cls.model.class_names == shipped.class_names + ('torus',)
+
+    client = player.create_client(Trigger, 'classifier_node/reset')
+    assert ros.spin_until(client.service_is_ready, timeout=10)
+    done = client.call_async(Trigger.Request())
+    assert ros.spin_until(done.done, timeout=10)
+    player.dataset, player.row, player.sent, player.offset_s = unseen, row, 0, 20000.0
+    before = len(player.answers['label'])
+    while len(player.answers['label']) == before and player.sent < 35:
+        player.send_next()
+        assert ros.spin_until(lambda: len(cls.scan) == player.sent or len(player.answers['label']) > before, timeout=10)
+    assert ros.spin_until(lambda: len(player.answers['label']) > before, timeout=10)
+    assert player.answers['label'][-1] == 'torus'
+
+    saver = player.create_client(Trigger, 'classifier_node/save_model')
+    assert ros.spin_until(saver.service_is_ready, timeout=10)
+    saved = saver.call_async(Trigger.Request())
+    assert ros.spin_until(saved.done, timeout=30)
+    assert saved.result().success, saved.result().message
+    data = unseen.save(tmp_path / 'tori.npz')
+    out = subprocess.run([sys.executable, '-m', 'contour_net', 'score', '--model', str(tmp_path / 'taught.npz'),
+                          '--data', data, '--json'], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert 'torus' in out.stdout and ShapeModel.load(tmp_path / 'taught.npz').class_names[-1] == 'torus'
+
+
+def test_save_model_without_a_save_path_refuses_saying_so(ros):
+    ros.add(ClassifierNode)
+    client_node = ros.add_node(Node('client', context=ros.context))
+    saver = client_node.create_client(Trigger, 'classifier_node/save_model')
+    assert ros.spin_until(saver.service_is_ready, timeout=10)
+    saved = saver.call_async(Trigger.Request())
+    assert ros.spin_until(saved.done, timeout=10)
+    assert not saved.result().success and 'save_path is not set' in saved.result().message
 
 
 # -- refusals --------------------------------------------------------------------------------------

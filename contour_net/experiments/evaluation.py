@@ -82,12 +82,16 @@ def cross_validate(estimator, dataset, components=(0, 1, 2), folds: int = 10, re
 
 def score_model(model, dataset) -> dict:
     """A trained ShapeModel on a Dataset: accuracy and the confusion matrix (rows true, columns
-    predicted, in the model's class order). ValueError when the two name different classes."""
+    predicted, in the model's class order). The dataset's classes are matched to the model's by
+    name (scans of some of its objects, e.g. of one it learnt, are scored too); ValueError when the
+    dataset has a class the model does not know."""
     from sklearn.metrics import confusion_matrix
-    if tuple(dataset.class_names) != tuple(model.class_names):
+    unknown = [name for name in dataset.class_names if name not in model.class_names]
+    if unknown:
         raise ValueError(f'the dataset has classes {list(dataset.class_names)}, the model knows '
-                         f'{list(model.class_names)}')
+                         f'{list(model.class_names)}: not {", ".join(unknown)}')
+    truth = np.array([list(model.class_names).index(name) for name in dataset.class_names])[dataset.labels]
     predicted = model.predict_index(dataset)
-    confusion = confusion_matrix(dataset.labels, predicted, labels=np.arange(len(model.class_names)))
-    return {'accuracy': float(np.mean(predicted == dataset.labels)), 'n': int(len(predicted)),
+    confusion = confusion_matrix(truth, predicted, labels=np.arange(len(model.class_names)))
+    return {'accuracy': float(np.mean(predicted == truth)), 'n': int(len(predicted)),
             'class_names': list(model.class_names), 'confusion': confusion.tolist()}

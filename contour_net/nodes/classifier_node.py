@@ -10,6 +10,13 @@ model is confident enough) publishes ``antenna/shape_label`` (std_msgs/String; `
 ``antenna/shape_novelty`` (std_msgs/Float32, novelty over its threshold: > 1 is unknown), all
 latched. The service ``~/reset`` (std_srvs/Trigger) clears the samples for a new object.
 
+Learning on the robot (beyond the paper): a name on ``antenna/teach`` (std_msgs/String) makes the
+next ``teach_scans`` whole scans of the antenna (``contacts`` each, no early decisions) be learnt
+as that object (ShapeModel.learn: a new name becomes a new class), each scan cleared once learnt
+so the antenna goes on tracing; ``antenna/teach_status`` (std_msgs/String, latched) says how far
+it is, and an empty name stops. ``~/save_model`` (std_srvs/Trigger) writes the model to
+``save_path``, and ``save_on_exit`` does so when the node stops.
+
 Events are taken from one CPG instance (its tag in frame_id; a stray cpg_node beside it is refused
 and counted) and paired with readings by stamp: a contact whose event or readings were lost is
 left out and said so in a warning, never paired with another contact's half.
@@ -86,6 +93,11 @@ class ClassifierNode(Node):
                                          lambda msg, row=row: self._on_distance(row, msg), CONTROL_QOS)
             self.cpgs.append(OneSource(f'{prefix}oscillator events', side_node(side, s['event_source'])))
         self.create_service(Trigger, '~/reset', self._on_reset)
+        self.teach_status_pub = self.create_publisher(String, 'antenna/teach_status', LATCHED_QOS)
+        self.create_subscription(String, 'antenna/teach', self._on_teach, LATCHED_QOS)
+        self.create_service(Trigger, '~/save_model', self._on_save_model)
+        self.teaching = None             # (name, scans learnt so far) while a name is being taught
+        self.unsaved = 0                 # scans learnt since the model was loaded or last saved
         self.result = None
         self.dropped = 0
         self.unpaired = (0, 0)           # (contacts without their event, events without their readings)
@@ -163,6 +175,8 @@ class ClassifierNode(Node):
             self.get_logger().warning(
                 f'messages were lost: {unpaired[0]} contacts came without their CPG event and {unpaired[1]} '
                 'events without their contact readings; those contacts are left out of the scan')
+        if self.teaching is not None:
+            return self._maybe_learn()
         result = self.recognizer.decide(self.scans if self.pair else self.scan)
         if result is None:
             return
@@ -187,6 +201,73 @@ class ClassifierNode(Node):
         self.get_logger().info(f'recognised {result.label} (confidence {result.confidence:.3f}{novelty}; '
                                f'{when}{result.contacts}{per_antenna})')
 
+    def _on_teach(self, msg: String) -> None:
+        name = msg.data.strip()
+        if not name:
+            if self.teaching is not None:
+                self._teach_status(f'{self.teaching[0]}: stopped after {self.teaching[1]} scans')
+            self.teaching = None
+            return
+        refusal = ('a head\'s two antennae are not taught (one antenna\'s scans are)' if self.pair else
+                   '' if self.model.learnable else f'{self.model_path} keeps no training statistics (a model file '
+                   'before format 2): it cannot learn; train it again with contour-net train')
+        if not refusal and name == 'unknown':
+            refusal = '"unknown" is what an object unlike all known ones is called, not a name to teach'
+        if refusal:
+            self.get_logger().error(f'cannot teach {name!r}: {refusal}')
+            return self._teach_status(f'{name}: refused: {refusal}')
+        for scan in self.scans:
+            scan.clear()
+        self.result = None
+        self.teaching = (name, 0)
+        known = 'more scans of' if name in self.model.class_names else 'a new object,'
+        self._teach_status(f'{name}: 0 of {self.settings["teach_scans"]} scans learnt')
+        self.get_logger().info(f'teaching {known} {name}: the next {self.settings["teach_scans"]} whole scans of '
+                               f'{self.settings["contacts"]} contacts')
+
+    def _maybe_learn(self) -> None:
+        """While teaching: a whole scan is learnt as the taught name, then cleared for the next."""
+        if len(self.scan) < self.settings['contacts']:
+            return
+        name, done = self.teaching
+        record = self.model.learn(self.scan.dataset(self.model.class_names), label=name)
+        done += 1
+        self.unsaved += 1
+        self.scan.clear()
+        if done >= self.settings['teach_scans']:
+            self.teaching = None
+            self._teach_status(f'{name}: learnt from {done} scans')
+            self.get_logger().info(f'learnt {name} from {done} scans; classes now {", ".join(self.model.class_names)}')
+        else:
+            self.teaching = (name, done)
+            self._teach_status(f'{name}: {done} of {self.settings["teach_scans"]} scans learnt')
+            if record['new_classes']:
+                self.get_logger().info(f'{name} is a new class: {", ".join(self.model.class_names)}')
+
+    def _teach_status(self, text: str) -> None:
+        self.teach_status_pub.publish(String(data=text))
+
+    def _save_model(self) -> str:
+        """Write the model to save_path (atomically); the path, or ValueError saying why not."""
+        path = self.settings['save_path']
+        if not path:
+            raise ValueError('save_path is not set')
+        written = self.model.save(path)
+        self.unsaved = 0
+        return written
+
+    def _on_save_model(self, request, response):
+        try:
+            path = self._save_model()
+        except (ValueError, OSError) as exc:
+            response.success, response.message = False, f'model not saved: {exc}'
+            self.get_logger().error(response.message)
+            return response
+        response.success = True
+        response.message = f'wrote {path} ({len(self.model.class_names)} classes: {", ".join(self.model.class_names)})'
+        self.get_logger().info(response.message)
+        return response
+
     def _on_reset(self, request, response):
         contacts = sum(len(scan) for scan in self.scans)
         for scan in self.scans:
@@ -200,6 +281,11 @@ class ClassifierNode(Node):
 
 
     def destroy_node(self):
+        if self.settings['save_on_exit'] and self.unsaved:
+            try:
+                say_on_exit(self, f'saved the model it learnt to {self._save_model()}')
+            except (ValueError, OSError) as exc:
+                say_on_exit(self, f'could not save the model it learnt: {exc}')
         lost = (f'; {self.unpaired[0]} contacts without their event, {self.unpaired[1]} events without their '
                 'readings' if any(self.unpaired) else '')
         refused = ''.join(f'; {cpg.summary()}' for cpg in self.cpgs if cpg.refused)

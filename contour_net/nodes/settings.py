@@ -103,6 +103,14 @@ CLASSIFIER_NODE_SETTINGS: tuple[ParamSpec, ...] = (
     ParamSpec('fusion_weight', float, 0.0, 2.0, runtime=True, default=PAIR_FUSION_WEIGHT,
               description='head pair: each antenna\'s calibrated posterior is raised to this before they multiply '
                           '(two antennae on one object are not independent witnesses; the pair study fits it)'),
+    ParamSpec('teach_scans', int, 1, 1000, low_inclusive=True, runtime=True, default=10,
+              description='after a name on antenna/teach, this many whole scans (each `contacts` long, one after '
+                          'the other) are learnt as that object'),
+    ParamSpec('save_path', str, runtime=True, default='',
+              description='where the save_model service writes the model it has learnt (an .npz, written '
+                          'atomically); empty: save_model refuses, saying so'),
+    ParamSpec('save_on_exit', bool, runtime=True, default=False,
+              description='write the model to save_path when the node stops, if it has learnt since the last save'),
 )
 
 CONTACT_NODE_SETTINGS: tuple[ParamSpec, ...] = (
