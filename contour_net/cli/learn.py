@@ -1,5 +1,5 @@
-"""``contour-net train | learn | score | evaluate``: shape models trained, taught more, scored,
-and the paper's experiments run."""
+"""``contour-net train | learn | cluster | score | evaluate``: shape models trained, taught more,
+scans grouped without labels, models scored, and the paper's experiments run."""
 from __future__ import annotations
 
 import sys
@@ -85,6 +85,35 @@ def cmd_learn(args) -> int:
     return 0
 
 
+def cmd_cluster(args) -> int:
+    """Group a dataset's scans without their labels; name each cluster from one of its scans and
+    score both against the labels the file has."""
+    from contour_net.recognition.clustering import CLUSTERS_PER_OBJECT, clustering_scores
+    from contour_net.recognition.npzio import NpzFileError
+    from contour_net.recognition.scans import Dataset
+    try:
+        dataset = Dataset.load(args.data)
+    except NpzFileError as exc:
+        print(f'contour-net cluster: {exc}', file=sys.stderr)
+        return 2
+    clusters = args.clusters or CLUSTERS_PER_OBJECT * len(dataset.class_names)
+    t0 = time.perf_counter()
+    try:
+        scores = clustering_scores(dataset, clusters, args.method, args.seed)
+    except ValueError as exc:
+        print(f'contour-net cluster: {args.data}: {exc}', file=sys.stderr)
+        return 2
+    summary = {'data': str(args.data), 'objects': list(dataset.class_names), 'cluster_s': time.perf_counter() - t0,
+               **scores}
+    lines = [f'{scores["scans"]} scans of {args.data} in {clusters} clusters ({args.method}), found without their '
+             f'labels: adjusted Rand index {scores["ari_clusters"]:.3f} against the {len(dataset.class_names)} objects',
+             f'each cluster named from one of its scans ({scores["labelled_scans"]} labelled): adjusted Rand index '
+             f'{scores["ari_named"]:.3f}, {100 * scores["named_accuracy"]:.1f} % of scans named right; clusters '
+             f'{100 * scores["purity"]:.1f} % pure']
+    emit(args, summary, lines)
+    return 0
+
+
 def cmd_score(args) -> int:
     """Accuracy and confusion matrix of a trained model on a dataset."""
     from contour_net.experiments.evaluation import score_model
@@ -127,6 +156,7 @@ def cmd_evaluate(args) -> int:
 
 
 def add_verbs(verbs) -> None:
+    from contour_net.recognition.clustering import CLUSTER_METHODS
     from contour_net.recognition.features import FEATURE_KINDS
     p = verbs.add_parser('train', help='train the No-Prop-fast shape model on a dataset')
     p.add_argument('--data', required=True, metavar='FILE.npz')
@@ -182,6 +212,18 @@ def add_verbs(verbs) -> None:
     p.add_argument('-o', '--output', required=True, metavar='MODEL2.npz')
     add_json_option(p)
     p.set_defaults(func=cmd_learn)
+
+    p = verbs.add_parser('cluster', help='group scans without labels, each cluster named later from one scan')
+    p.add_argument('--data', required=True, metavar='FILE.npz', help='scans (contour-net dataset); their labels are '
+                   'used only to score the clusters and to name each from one of its scans')
+    p.add_argument('--clusters', type=positive_int, metavar='K',
+                   help='clusters to find (default: 10 per object of the file: one object traces several outlines)')
+    p.add_argument('--method', choices=CLUSTER_METHODS, default='kmeans',
+                   help='kmeans (default, the best measured), gmm (a Gaussian mixture), rbm (a Bernoulli restricted '
+                        'Boltzmann machine, then k-means)')
+    p.add_argument('--seed', type=int, default=0, help='for the clustering and the scan that names each cluster')
+    add_json_option(p)
+    p.set_defaults(func=cmd_cluster)
 
     p = verbs.add_parser('score', help='accuracy and confusion matrix of a trained model on a dataset')
     p.add_argument('--model', required=True, metavar='MODEL.npz|default', help='a trained model, or the shipped one')

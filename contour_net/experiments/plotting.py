@@ -314,3 +314,26 @@ def plot_learn_study(path, result, title: str):
     ax.legend(fontsize=7, loc='lower right')
     fig.suptitle(title, fontsize=9)
     return _save(fig, path)
+
+
+def plot_cluster_study(path, result, title: str):
+    """Groups found without labels: the adjusted Rand index of each method's clusters as found
+    (as many as objects) and named from one scan each (ten per object), for 3 and 5 objects."""
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
+    for ax, objects in zip(axes, (3, 5)):
+        rows = [r for r in result['rows'] if r['objects'] == objects]
+        methods = list(dict.fromkeys(r['method'] for r in rows))
+        found = [next(r['ari_clusters'] for r in rows if r['method'] == m and r['clusters'] == objects) for m in methods]
+        named = [max(r['ari_named'] for r in rows if r['method'] == m) for m in methods]
+        x = np.arange(len(methods))
+        ax.bar(x - 0.2, found, 0.4, label=f'{objects} clusters, as found')
+        ax.bar(x + 0.2, named, 0.4, label='10 per object, each named from one scan')
+        ax.set_xticks(x)
+        ax.set_xticklabels(methods)
+        ax.set_title(f'{objects} objects: {", ".join(result["objects"][str(objects)])}', fontsize=8)
+        ax.set_ylim(0, 1.02)
+        ax.grid(alpha=0.3, axis='y')
+    axes[0].set_ylabel('adjusted Rand index against the objects')
+    axes[0].legend(fontsize=7, loc='upper right')
+    fig.suptitle(title, fontsize=9)
+    return _save(fig, path)

@@ -277,6 +277,35 @@ def learn(run: Protocol) -> Report:
                   learn_lines(result), lambda png, title: plot_learn_study(png, result, title))
 
 
+def cluster(run: Protocol) -> Report:
+    """Groups found without labels (beyond the paper): every method of CLUSTER_METHODS on the three
+    objects and on five (with the torus and octahedron), with as many clusters as objects and with
+    CLUSTERS_PER_OBJECT per object, each cluster named from one of its scans."""
+    from contour_net.experiments.plotting import plot_cluster_study
+    from contour_net.model.shapes import RECOGNITION_SHAPES
+    from contour_net.recognition.clustering import CLUSTER_METHODS, CLUSTERS_PER_OBJECT, clustering_scores
+    from contour_net.recognition.scans import concatenate
+    per = 50 if run.quick else 300
+    three = run.scans(3, per, seed=TEST_SEED, held_out=True)
+    two = run.scans(3, per, seed=TEST_SEED, shapes=UNKNOWN_SHAPES, held_out=True)
+    names = tuple(RECOGNITION_SHAPES[3]) + UNKNOWN_SHAPES
+    five = concatenate([three.with_labels(three.labels, names), two.with_labels(two.labels + len(three.class_names), names)])
+    rows = []
+    for objects, data in ((3, three), (5, five)):
+        for method in CLUSTER_METHODS:
+            for clusters in (objects, CLUSTERS_PER_OBJECT * objects):
+                rows.append({'objects': objects, **clustering_scores(data, clusters, method, run.seed)})
+                if run.progress:
+                    run.progress(1)
+    result = {'experiment': 'cluster', 'per_object': per, 'rows': rows, 'objects': {'3': list(three.class_names),
+                                                                                   '5': list(names)}}
+    lines = ['objects  method  clusters   ARI as found   ARI named   named right   pure']
+    lines += [f'{r["objects"]:7d}  {r["method"]:6s}  {r["clusters"]:8d}   {r["ari_clusters"]:12.3f}   '
+              f'{r["ari_named"]:9.3f}   {100 * r["named_accuracy"]:9.1f} %   {100 * r["purity"]:4.1f} %' for r in rows]
+    return Report(result, f'{per} unseen scans per object (seed {TEST_SEED}), grouped without labels',
+                  lines, lambda png, title: plot_cluster_study(png, result, title))
+
+
 # A pair's study: unseen test scenes (TEST_SEED's stream) and, per mode, training and calibration
 # pair scans of seeds never used for the shipped model (3 and 8 are its).
 PAIR_SIZES = {'quick': {'test': 10, 'train': 40, 'calibrate': 20}, 'paper': {'test': 100, 'train': 300, 'calibrate': 100}}
@@ -347,6 +376,7 @@ EXPERIMENTS = {e.name: e for e in (
     Experiment('unknown', 'beyond_unknown.png', unknown, counts=None),
     Experiment('pair', 'beyond_pair.png', pair, counts='heads traced'),
     Experiment('learn', 'beyond_learn.png', learn, counts='models taught'),
+    Experiment('cluster', 'beyond_cluster.png', cluster, counts='clusterings'),
 )}
 
 
