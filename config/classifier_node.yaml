@@ -12,3 +12,6 @@ classifier_node:
     event_source: ''                            # the node whose oscillator events are taken; empty: the first that sends one
     head: single                                # single: antenna/...; pair: a head's two antennae (left/, right/), fused
     fusion_weight: 0.75                         # head pair: each antenna's posterior to this power before they multiply
+    teach_scans: 10                             # after a name on antenna/teach, this many whole scans are learnt as it
+    save_path: ''                               # where ~/save_model writes the learnt model (.npz); empty: it refuses
+    save_on_exit: false                         # write the model to save_path on stop, if it learnt since the last save

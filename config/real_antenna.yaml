@@ -29,3 +29,6 @@ classifier_node:
     event_source: cpg_node          # oscillator events from this node only
     head: single                    # one antenna's topics (pair: a head's two, on left/ and right/)
     fusion_weight: 0.75             # head pair only
+    teach_scans: 10                 # a name on antenna/teach: this many whole scans learnt as that object
+    save_path: taught_model.npz     # ~/save_model writes the learnt model here (relative: the node's working directory)
+    save_on_exit: true              # keep what the robot learnt when it stops

@@ -326,7 +326,7 @@ def plot_cluster_study(path, result, title: str):
         found = [next(r['ari_clusters'] for r in rows if r['method'] == m and r['clusters'] == objects) for m in methods]
         named = [max(r['ari_named'] for r in rows if r['method'] == m) for m in methods]
         x = np.arange(len(methods))
-        ax.bar(x - 0.2, found, 0.4, label=f'{objects} clusters, as found')
+        ax.bar(x - 0.2, found, 0.4, label='as many clusters as objects, as found')
         ax.bar(x + 0.2, named, 0.4, label='10 per object, each named from one scan')
         ax.set_xticks(x)
         ax.set_xticklabels(methods)
@@ -334,6 +334,6 @@ def plot_cluster_study(path, result, title: str):
         ax.set_ylim(0, 1.02)
         ax.grid(alpha=0.3, axis='y')
     axes[0].set_ylabel('adjusted Rand index against the objects')
-    axes[0].legend(fontsize=7, loc='upper right')
+    axes[1].legend(fontsize=7, loc='center right')
     fig.suptitle(title, fontsize=9)
     return _save(fig, path)
