@@ -188,6 +188,26 @@ def test_evaluate_unknown_quick_separates_objects_the_model_never_saw(tmp_path):
     assert (tmp_path / 'beyond_unknown.png').read_bytes()[:4] == b'\x89PNG'
 
 
+def test_evaluate_learn_quick_teaches_the_shipped_model_a_torus_keeping_the_old_objects(tmp_path):
+    result = last_json(run_cli('evaluate', '--experiment', 'learn', '--quick', '--no-progress', '--json',
+                               '--out-dir', str(tmp_path)))
+    assert result['shots'] == [1, 3, 10, 30] and result['new_object'] == 'torus'
+    at_10 = result['shots'].index(10)
+    assert result['new_accuracy'][at_10] >= 0.85 > result['new_accuracy_network'][at_10]   # 94.0 / 49.3 % full
+    assert min(result['old_accuracy']) >= 0.95                                             # 98.7 % full
+    assert (tmp_path / 'beyond_learn.png').read_bytes()[:4] == b'\x89PNG'
+
+
+def test_evaluate_cluster_quick_finds_the_objects_once_clusters_are_named(tmp_path):
+    result = last_json(run_cli('evaluate', '--experiment', 'cluster', '--quick', '--no-progress', '--json',
+                               '--out-dir', str(tmp_path)))
+    rows = {(r['objects'], r['method'], r['clusters']): r for r in result['rows']}
+    assert set(result['objects']['5']) == {'soccer_ball', 'cube', 'tetrahedron', 'torus', 'octahedron'}
+    assert rows[3, 'kmeans', 30]['ari_named'] >= 0.9 and rows[5, 'kmeans', 50]['ari_named'] >= 0.8
+    assert rows[3, 'kmeans', 3]['ari_clusters'] < 0.8          # as many clusters as objects do not find them
+    assert (tmp_path / 'beyond_cluster.png').read_bytes()[:4] == b'\x89PNG'
+
+
 def test_train_novelty_without_held_out_scans_is_refused(tmp_path):
     proc = run_cli('train', '--data', 'nowhere.npz', '--novelty', '-o', str(tmp_path / 'm.npz'), check=False)
     assert proc.returncode == 2 and 'give --calibrate' in proc.stderr and not (tmp_path / 'm.npz').exists()
