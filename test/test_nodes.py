@@ -349,6 +349,24 @@ def test_an_object_rejected_as_unknown_is_taught_over_antenna_teach_then_named_a
     assert 'torus' in out.stdout and ShapeModel.load(tmp_path / 'taught.npz').class_names[-1] == 'torus'
 
 
+def test_with_save_on_exit_a_node_that_learnt_leaves_its_model_when_it_stops(ros, torus_scans, tmp_path):
+    teach, _ = torus_scans
+    path = tmp_path / 'kept.npz'
+    cls = ros.add(ClassifierNode, {'teach_scans': 1, 'save_path': str(path), 'save_on_exit': True})
+    player = ros.add_node(ScanPlayer(ros.context, teach, 0))
+    teacher = player.create_publisher(String, 'antenna/teach', LATCHED_QOS)
+    teacher.publish(String(data='ring'))
+    assert ros.spin_until(lambda: cls.teaching == ('ring', 0), timeout=10)
+    assert ros.spin_until(lambda: player.event_pub.get_subscription_count() > 0, timeout=10)
+    while player.sent < 35:
+        player.send_next()
+        assert ros.spin_until(lambda: len(cls.scan) == player.sent % 35 and (player.sent < 35 or cls.teaching is None),
+                              timeout=10)
+    assert cls.model.class_names[-1] == 'ring' and not path.exists()
+    ros.remove(cls)                                   # the node stops: it writes what it learnt
+    assert ShapeModel.load(path).class_names[-1] == 'ring'
+
+
 def test_save_model_without_a_save_path_refuses_saying_so(ros):
     ros.add(ClassifierNode)
     client_node = ros.add_node(Node('client', context=ros.context))
