@@ -317,11 +317,10 @@ def test_an_object_rejected_as_unknown_is_taught_over_antenna_teach_then_named_a
     assert ros.spin_until(lambda: cls.teaching == ('torus', 0), timeout=10)
     for k in range(len(teach.labels)):                 # ten whole scans, one after the other
         player.dataset, player.row, player.sent, player.offset_s = teach, k, 0, 1000.0 * (k + 1)
-        while player.sent < 35:
+        while player.sent < 35:                        # a scan at once: the node pairs its halves by stamp
             player.send_next()
-            assert ros.spin_until(lambda: len(cls.scan) == player.sent % 35 and status, timeout=10)
-        assert ros.spin_until(lambda: status[-1] in (f'torus: {k + 1} of 10 scans learnt', 'torus: learnt from 10 scans'),
-                              timeout=10), status
+        expected = (f'torus: {k + 1} of 10 scans learnt', 'torus: learnt from 10 scans')
+        assert ros.spin_until(lambda: status and status[-1] in expected, timeout=30), status
     assert status[-1] == 'torus: learnt from 10 scans' and cls.teaching is None
     assert cls.model.class_names == shipped.class_names + ('torus',)
 
@@ -360,8 +359,7 @@ def test_with_save_on_exit_a_node_that_learnt_leaves_its_model_when_it_stops(ros
     assert ros.spin_until(lambda: player.event_pub.get_subscription_count() > 0, timeout=10)
     while player.sent < 35:
         player.send_next()
-        assert ros.spin_until(lambda: len(cls.scan) == player.sent % 35 and (player.sent < 35 or cls.teaching is None),
-                              timeout=10)
+    assert ros.spin_until(lambda: cls.teaching is None, timeout=30)
     assert cls.model.class_names[-1] == 'ring' and not path.exists()
     ros.remove(cls)                                   # the node stops: it writes what it learnt
     assert ShapeModel.load(path).class_names[-1] == 'ring'

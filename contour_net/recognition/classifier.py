@@ -82,9 +82,14 @@ class NoPropFast(ClassifierMixin, BaseEstimator):
         known becomes a new class (its column of H'T: zero for every earlier row). The hidden
         layer stays as drawn; X must have the fitted number of inputs."""
         check_is_fitted(self)
-        if getattr(self, 'gram_', None) is None:
+        if not self.keeps_statistics:
             raise ValueError('this network keeps no training statistics (H\'H, H\'T), so it cannot learn more: '
                              'train it again')
+        if getattr(self, 'gram_', None) is None:        # loaded packed (ShapeModel.load): unpack once, to learn
+            n = len(self.cross_)
+            gram = np.zeros((n, n))
+            gram[np.triu_indices(n)] = self.gram_upper_
+            self.gram_, self.gram_upper_ = gram + np.triu(gram, 1).T, None
         X = validate_data(self, X, dtype=np.float64, reset=False)
         y = np.asarray(y)
         check_classification_targets(y)
@@ -92,6 +97,17 @@ class NoPropFast(ClassifierMixin, BaseEstimator):
             raise ValueError(f'{len(X)} rows but {len(y)} labels')
         self._accumulate(X, y, sample_weight)
         return self
+
+    @property
+    def keeps_statistics(self) -> bool:
+        """Whether H'H and H'T are kept (fitted here, or loaded from a format 2 file), so ``learn`` works."""
+        return getattr(self, 'gram_', None) is not None or getattr(self, 'gram_upper_', None) is not None
+
+    def packed_gram(self) -> np.ndarray:
+        """H'H's upper triangle, row by row (H'H is symmetric): what a model file keeps."""
+        if getattr(self, 'gram_', None) is None:
+            return self.gram_upper_
+        return self.gram_[np.triu_indices(len(self.gram_))]
 
     def _accumulate(self, X, y, sample_weight):
         weight = np.ones(len(X)) if sample_weight is None else np.asarray(sample_weight, dtype=np.float64)
@@ -176,7 +192,7 @@ class ShapeModel:
     @property
     def learnable(self) -> bool:
         """Whether the model keeps what learning more needs (its network's H'H and H'T)."""
-        return getattr(self.network, 'gram_', None) is not None
+        return self.network.keeps_statistics
 
     def learn(self, dataset, label: str | None = None, scan_weight: float = None) -> dict:
         """Learn ``dataset``'s scans as well, exactly as if the model had been trained on them
@@ -289,11 +305,11 @@ class ShapeModel:
         if self.silhouettes is not None:
             arrays['silhouettes'] = json_array(self.silhouettes.to_dict())
         if self.learnable:      # H'H is symmetric: its upper triangle, row by row
-            arrays['gram_upper'] = net.gram_[np.triu_indices(len(net.gram_))]
+            arrays['gram_upper'] = net.packed_gram()
             arrays['cross'], arrays['class_weight'] = net.cross_, net.class_weight_
         else:
             arrays['format_version'] = np.array(1)
-        return save_npz(path, arrays)
+        return save_npz(path, arrays, stored=('gram_upper',))
 
     @classmethod
     def load(cls, path) -> 'ShapeModel':
@@ -326,7 +342,7 @@ class ShapeModel:
         network.hidden_weights_, network.hidden_bias_, network.output_weights_ = weights, bias, output
         network.classes_ = data['classes']
         network.n_features_in_ = weights.shape[0]
-        network.gram_ = None
+        network.gram_ = network.gram_upper_ = None
         if version >= 2:
             hidden = weights.shape[1]
             upper, cross, class_weight = data['gram_upper'], data['cross'], data['class_weight']
@@ -334,9 +350,7 @@ class ShapeModel:
                     or class_weight.shape != (output.shape[1],)):
                 raise NpzFileError(f'{path}: training statistics of shapes {upper.shape}, {cross.shape}, '
                                    f'{class_weight.shape} do not fit {hidden} hidden units and {output.shape[1]} classes')
-            gram = np.zeros((hidden, hidden))
-            gram[np.triu_indices(hidden)] = upper
-            network.gram_ = gram + np.triu(gram, 1).T
+            network.gram_upper_ = upper           # unpacked by the first learn, so loading for recognition stays quick
             network.cross_, network.class_weight_ = cross, class_weight
         # files before the temperature was kept apart have the calibrated one in network_params
         temperature = float(data['temperature']) if 'temperature' in data else None

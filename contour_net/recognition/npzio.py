@@ -21,7 +21,10 @@ class NpzFileError(ValueError):
     """A file that is not a usable npz of the expected kind; the message names it."""
 
 
-def save_npz(path, arrays: dict) -> str:
+def save_npz(path, arrays: dict, stored=()) -> str:
+    """Write ``arrays`` to ``path``; members named in ``stored`` are not compressed (a model's
+    16 MB of training statistics: doubles barely compress, and inflating them would cost every
+    node that loads the model a fifth of a second)."""
     path = os.fspath(path)
     directory = os.path.dirname(path)
     if directory:
@@ -31,7 +34,7 @@ def save_npz(path, arrays: dict) -> str:
         with zipfile.ZipFile(tmp, 'w', compression=zipfile.ZIP_DEFLATED) as archive:
             for name in sorted(arrays):
                 info = zipfile.ZipInfo(name + '.npy', date_time=_FIXED_TIME)
-                info.compress_type = zipfile.ZIP_DEFLATED
+                info.compress_type = zipfile.ZIP_STORED if name in stored else zipfile.ZIP_DEFLATED
                 with archive.open(info, 'w', force_zip64=True) as member:
                     np.lib.format.write_array(member, np.asanyarray(arrays[name]), allow_pickle=False)
         os.replace(tmp, path)
