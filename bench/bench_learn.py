@@ -4,7 +4,8 @@
             process (start-up, loading the 16 MB model, learning, writing the file);
   retrain - what a user without `learn` runs: `contour-net train` on the shipped model's 9000
             training scans with the new ones added, with the shipped model's options
-            (--features invariant --hidden 2000 --prefixes 5:35:5 --calibrate HELD --novelty).
+            (--features invariant --hidden 2000 --prefixes 5:35:5 --calibrate HELD --novelty; the
+            held-out scans with 10 tori of another seed, as calibration needs every class).
 
 Both teach the same NEW scans (10 of the torus, seed 21). Wall time of each, alternated, and
 the ratio of the medians; also what each model then names on 300 unseen tori and 300 scans of
@@ -53,20 +54,24 @@ def main() -> int:
             print(f'missing {path}: make it as docs/REPRODUCTION.md says', file=sys.stderr)
             return 2
     with tempfile.TemporaryDirectory() as tmp:
-        new, tori, old = (os.path.join(tmp, f) for f in ('new.npz', 'tori.npz', 'old.npz'))
+        new, tori, old, held_new = (os.path.join(tmp, f) for f in ('new.npz', 'tori.npz', 'old.npz', 'held_new.npz'))
         for out, extra in ((new, ['--shapes', 'torus', '--per-shape', '10', '--seed', '21']),
+                           (held_new, ['--shapes', 'torus', '--per-shape', '10', '--seed', '25']),
                            (tori, ['--shapes', 'torus', '--per-shape', '300', '--seed', '22']),
                            (old, ['--per-shape', '100', '--seed', '7'])):
             subprocess.run(CLI + ['dataset', '--dims', '3', *extra, '-o', out], check=True, capture_output=True, cwd=ROOT)
         base = Dataset.load(training)
         torus = Dataset.load(new)
         names = base.class_names + ('torus',)
-        joined = os.path.join(tmp, 'joined.npz')
+        joined, held_joined = os.path.join(tmp, 'joined.npz'), os.path.join(tmp, 'held_joined.npz')
         concatenate([base.with_labels(base.labels, names), torus.with_labels(torus.labels + 3, names)]).save(joined)
+        held_old, held_torus = Dataset.load(held), Dataset.load(held_new)    # calibration needs every class
+        concatenate([held_old.with_labels(held_old.labels, names),
+                     held_torus.with_labels(held_torus.labels + 3, names)]).save(held_joined)
         learn_cmd = CLI + ['learn', '--model', 'default', '--data', new, '--label', 'torus', '-o',
                            os.path.join(tmp, 'learnt.npz')]
         retrain_cmd = CLI + ['train', '--data', joined, '--features', 'invariant', '--hidden', '2000', '--prefixes',
-                             '5:35:5', '--calibrate', held, '--novelty', '-o', os.path.join(tmp, 'retrained.npz')]
+                             '5:35:5', '--calibrate', held_joined, '--novelty', '-o', os.path.join(tmp, 'retrained.npz')]
         learn_s, retrain_s = [], []
         for k in range(max(args.learn_runs, args.retrain_runs)):
             if k < args.learn_runs:

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from contour_net.model.antenna import DEFAULT_LENGTH
-from contour_net.model.pair import HEAD_PAIR, SHAFT_CLEARANCE, shaft_distance, territory_walls
+from contour_net.model.pair import HEAD_PAIR, SHAFT_CLEARANCE, shaft_distance, shaft_distance_along, territory_walls
 
 from sim_bridge.world3d import AntennaStep, AntennaWorld, Scene3D, _shaft_blocked, aimed_start, placed_objects, \
     random_object
@@ -164,12 +164,14 @@ class PairWorld:
             out.point[side::2] = result.point + self.bases[side]        # head frame (NaN stays NaN)
             out.normal[side::2] = result.normal
             out.joints[side::2] = result.joints
-        self.distance = shaft_distance(out.joints, self.mounts, self.length)
+        self.distance = shaft_distance_along(self.sides[0].directions, self.sides[1].directions, self.mounts,
+                                             self.length)
         touching = self.distance < self.clearance
-        self.crossings += touching & ~self._touching
+        if np.count_nonzero(touching):
+            self.crossings += touching & ~self._touching
         self._touching = touching
-        self.min_clearance = np.minimum(self.min_clearance, self.distance)
-        out.shaft_distance = self.distance.copy()
+        np.minimum(self.min_clearance, self.distance, out=self.min_clearance)
+        out.shaft_distance = self.distance            # a fresh array each step: the step's own
         return out
 
     def control_normals(self, result: PairStep) -> np.ndarray:

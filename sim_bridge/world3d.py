@@ -242,7 +242,7 @@ class AntennaStep:
 class AntennaWorld(OwnsScenes):
     """N antenna-object pairs stepped together with batched ray casts."""
 
-    PER_ANTENNA = ('joints', 'scene_ids')
+    PER_ANTENNA = ('joints', 'directions', 'scene_ids')
     PER_ANTENNA_LISTS = ('scenes_spec',)
     PER_ANTENNA_PARTS = ('cull',)
 
@@ -258,14 +258,16 @@ class AntennaWorld(OwnsScenes):
         self.cull = SilhouetteCull(self.head, [s.mesh()[0] for s in self.scenes_spec])
         self.scenes = placed_objects(self.scenes_spec)
         self.scene_ids = np.arange(self.n)        # antenna row -> its scene (rows go as antennas finish)
-        blocked = self.shaft_hits(np.arange(self.n), self.joints).hit
+        self.directions = self.antenna.direction(self.joints)    # (N, 3) each shaft's unit vector, kept current
+        blocked = self.shaft_hits(np.arange(self.n), self.joints, self.directions).hit
         if blocked.any():
             raise ValueError(f'antenna starts inside or through an object in scene(s) '
                              f'{np.flatnonzero(blocked).tolist()}')
 
-    def shaft_hits(self, index: np.ndarray, joints: np.ndarray) -> RayHits:
-        """Ray casts of the antenna shafts (head to tip) of scenes ``index`` at ``joints``."""
-        direction = self.antenna.direction(joints)
+    def shaft_hits(self, index: np.ndarray, joints: np.ndarray, direction=None) -> RayHits:
+        """Ray casts of the antenna shafts (head to tip) of scenes ``index`` at ``joints`` (their
+        unit ``direction``, when the caller has it)."""
+        direction = self.antenna.direction(joints) if direction is None else direction
         near = np.flatnonzero(self.cull.may_hit(index, direction))
         hits = RayHits.empty(len(index))
         if len(near):
@@ -302,9 +304,11 @@ class AntennaWorld(OwnsScenes):
         point = np.full((self.n, 3), np.nan)
         normal = np.full((self.n, 3), np.nan)
         if len(moving):
-            hits = self.shaft_hits(moving, target[moving])
+            direction = self.antenna.direction(target[moving])
+            hits = self.shaft_hits(moving, target[moving], direction)
             free = moving[~hits.hit]
             self.joints[free] = target[free]
+            self.directions[free] = direction[~hits.hit]
             if hits.hit.any():
                 idx = moving[hits.hit]
                 contact[idx] = True

@@ -144,22 +144,47 @@ def shaft_distance(joints: np.ndarray, mounts=HEAD_PAIR, length: float = DEFAULT
     and r = base_left - base_right, |d1|^2 = |d2|^2 = L^2 and only u.v, u.r and v.r vary (the
     world asks this every step of every head)."""
     joints = np.asarray(joints, float)
-    u = mounts[0].antenna(length).direction(joints[0::2])
-    v = mounts[1].antenna(length).direction(joints[1::2])
-    r = np.subtract(mounts[0].base, mounts[1].base)
-    a = length * length
-    b = a * np.einsum('ij,ij->i', u, v)
-    c = length * (u @ r)
-    f = length * (v @ r)
-    denom = a * a - b * b
-    parallel = denom <= 1e-12 * a * a
-    s = np.clip((b * f - c * a) / np.where(parallel, 1.0, denom), 0.0, 1.0)
-    s[parallel] = 0.0
-    t = (b * s + f) / a
-    s = np.where(t < 0.0, np.clip(-c / a, 0.0, 1.0), np.where(t > 1.0, np.clip((b - c) / a, 0.0, 1.0), s))
-    t = np.clip(t, 0.0, 1.0)
-    gap = r + length * (s[:, None] * u - t[:, None] * v)
-    return np.sqrt(np.einsum('ij,ij->i', gap, gap))
+    return shaft_distance_along(mounts[0].antenna(length).direction(joints[0::2]),
+                                mounts[1].antenna(length).direction(joints[1::2]), mounts, length)
+
+
+def shaft_distance_along(u: np.ndarray, v: np.ndarray, mounts=HEAD_PAIR, length: float = DEFAULT_LENGTH) -> np.ndarray:
+    """``shaft_distance`` for shafts along unit vectors u (left, (H, 3)) and v (right): a world
+    that keeps its shafts' directions (AntennaWorld.directions) does not compute them again.
+
+    With r = base_left - base_right and points base + s L u, base + t L v, everything is in
+    u.v, u.r and v.r: the clamped minimiser of ``segment_distance`` in those, and the squared
+    gap |r|^2 + L^2 (s^2 + t^2 - 2 s t u.v) + 2 L (s u.r - t v.r) without a 3-vector per head."""
+    r = _base_offset(mounts)
+    L = float(length)
+    uv = np.einsum('ij,ij->i', u, v)
+    ur, vr = u @ r, v @ r
+    sine2 = 1.0 - uv * uv
+    parallel = sine2 <= 1e-12
+    if np.count_nonzero(parallel):      # (every numpy call counts here: the world asks each step)
+        sine2[parallel] = np.inf        # s = 0
+    s = (uv * vr - ur) / (L * sine2)
+    _unit_interval(s)
+    t = uv * s + vr / L
+    below, above = t < 0.0, t > 1.0
+    if np.count_nonzero(below):
+        s[below] = _unit_interval(-ur[below] / L)
+    if np.count_nonzero(above):
+        s[above] = _unit_interval(uv[above] - ur[above] / L)
+    _unit_interval(t)
+    gap2 = r @ r + L * L * (s * s + t * t - 2.0 * s * t * uv) + 2.0 * L * (s * ur - t * vr)
+    return np.sqrt(np.maximum(gap2, 0.0, out=gap2), out=gap2)
+
+
+def _unit_interval(x: np.ndarray) -> np.ndarray:
+    """x clipped to [0, 1] in place (np.clip costs several times two ufuncs on small arrays)."""
+    np.maximum(x, 0.0, out=x)
+    return np.minimum(x, 1.0, out=x)
+
+
+@functools.lru_cache(maxsize=16)
+def _base_offset(mounts) -> np.ndarray:
+    return np.subtract(mounts[0].base, mounts[1].base)
 
 
 COORDINATION_MODES = ('independent', 'territory', 'attention', 'attention_beside')
