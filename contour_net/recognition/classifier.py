@@ -31,7 +31,7 @@ MODEL_FORMAT = 2
 READABLE_FORMATS = (1, 2)
 # Each row of a learnt scan counts this many times in the network's least squares: a new object's
 # few scans against the thousands of each trained one (from 100 scans of a torus, weight 30 lets
-# the network name 95 % of unseen tori, weight 3 83 %; docs/REPRODUCTION.md).
+# the network name 95 % of unseen tori, weight 3 83 %; docs/MODEL.md, "Learning on the robot").
 LEARN_SCAN_WEIGHT = 30.0
 
 

@@ -81,6 +81,7 @@ class SilhouetteNovelty(BaseEstimator):
         ridge = COVARIANCE_RIDGE * np.eye(self.prior_.shape[0])
         self.precisions_ = np.stack([np.linalg.inv((s + PRIOR_SCANS * self.prior_) / (n - 1 + PRIOR_SCANS) + ridge)
                                      for s, n in zip(self.scatters_, self.counts_)])
+        self.log_dets_ = np.array([np.linalg.slogdet(p)[1] for p in self.precisions_])   # log |precision|
 
     def score(self, dataset) -> np.ndarray:
         """(N,) novelty of each scan: larger is less like any known class."""
@@ -133,6 +134,7 @@ class SilhouetteNovelty(BaseEstimator):
             novelty.prior_ = np.array(data['prior'])
             if novelty.counts_.shape != (len(novelty.means_),) or novelty.scatters_.shape != novelty.precisions_.shape:
                 raise ValueError('novelty model counts and scatters do not match its classes')
+            novelty.log_dets_ = np.array([np.linalg.slogdet(p)[1] for p in novelty.precisions_])
         return novelty
 
 
@@ -143,8 +145,8 @@ def _scatter(values: np.ndarray) -> np.ndarray:
 
 
 # A class the model has learnt from fewer scans than this is named by its silhouettes
-# (SilhouetteClasses), not by the network: from 10 scans of a torus its silhouette Gaussians
-# name 97 % of unseen tori, the network 47 % (docs/REPRODUCTION.md, "learning on the robot").
+# (SilhouetteClasses), not by the network: taught the torus from 10 scans, the shipped model so
+# names 94 % of unseen tori, its network alone 49 % (docs/REPRODUCTION.md, "learning on the robot").
 FEW_SHOT_SCANS = 100
 
 
@@ -182,9 +184,8 @@ class SilhouetteClasses:
             rows = np.flatnonzero(use == k)
             g = self.by_prefix[k]
             values = g._describe(dataset.subset(rows))
-            logdet = np.array([np.linalg.slogdet(p)[1] for p in g.precisions_])
             out[rows] = np.stack([-0.5 * np.einsum('ni,ij,nj->n', values - m, p, values - m) + 0.5 * d
-                                  for m, p, d in zip(g.means_, g.precisions_, logdet)], axis=1)
+                                  for m, p, d in zip(g.means_, g.precisions_, g.log_dets_)], axis=1)
         return out
 
     def few_shot_posterior(self, dataset, network_probabilities: np.ndarray) -> np.ndarray:
