@@ -365,6 +365,16 @@ def test_with_save_on_exit_a_node_that_learnt_leaves_its_model_when_it_stops(ros
     assert ShapeModel.load(path).class_names[-1] == 'ring'
 
 
+def test_teaching_a_model_that_cannot_learn_is_refused_on_teach_status_and_recognition_goes_on(ros):
+    cls = ros.add(ClassifierNode, {'model': 'search_recovery'})          # a packaged model of format 1
+    client_node = ros.add_node(Node('teacher', context=ros.context))
+    status = []
+    client_node.create_subscription(String, 'antenna/teach_status', lambda m: status.append(m.data), LATCHED_QOS)
+    client_node.create_publisher(String, 'antenna/teach', LATCHED_QOS).publish(String(data='torus'))
+    assert ros.spin_until(lambda: status, timeout=10)
+    assert status[0].startswith('torus: refused:') and 'format 2' in status[0] and cls.teaching is None
+
+
 def test_save_model_without_a_save_path_refuses_saying_so(ros):
     ros.add(ClassifierNode)
     client_node = ros.add_node(Node('client', context=ros.context))

@@ -46,7 +46,7 @@ from contour_net.nodes.settings import CLASSIFIER_NODE_SETTINGS, defaults
 from contour_net.model.params import ParameterError
 from contour_net.model.pair import HEAD_PAIR, SIDES, side_node, topic_prefix
 from contour_net.recognition.fusion import PairRecognizer
-from contour_net.recognition.live import ContactScan, Recognizer
+from contour_net.recognition.live import UNKNOWN, ContactScan, Recognizer
 from contour_net.nodes.node_shell import (CONTROL_QOS, LATCHED_QOS, OneSource, declare, refuse_or_accept, run,
                                           say_on_exit, stamp_to_ns)
 
@@ -208,14 +208,9 @@ class ClassifierNode(Node):
                 self._teach_status(f'{self.teaching[0]}: stopped after {self.teaching[1]} scans')
             self.teaching = None
             return
-        refusal = ('a head\'s two antennae are not taught (one antenna\'s scans are)' if self.pair else
-                   '' if self.model.learnable else f'{self.model_path} keeps no training statistics (a model file '
-                   'before format 2): it cannot learn; train it again with contour-net train')
-        if not refusal and name == 'unknown':
-            refusal = '"unknown" is what an object unlike all known ones is called, not a name to teach'
+        refusal = self._teach_refusal(name)
         if refusal:
-            self.get_logger().error(f'cannot teach {name!r}: {refusal}')
-            return self._teach_status(f'{name}: refused: {refusal}')
+            return self._refuse_teaching(name, refusal)
         for scan in self.scans:
             scan.clear()
         self.result = None
@@ -225,12 +220,32 @@ class ClassifierNode(Node):
         self.get_logger().info(f'teaching {known} {name}: the next {self.settings["teach_scans"]} whole scans of '
                                f'{self.settings["contacts"]} contacts')
 
+    def _teach_refusal(self, name: str) -> str:
+        """Why ``name`` cannot be taught ('' if it can)."""
+        if self.pair:
+            return 'a head\'s two antennae are not taught (one antenna\'s scans are)'
+        if not self.model.learnable:
+            return (f'{self.model_path} keeps no training statistics (a model file before format 2): it cannot '
+                    'learn; train it again with contour-net train')
+        if name == UNKNOWN:
+            return f'"{UNKNOWN}" is what an object unlike all known ones is called, not a name to teach'
+        return ''
+
+    def _refuse_teaching(self, name: str, reason: str) -> None:
+        self.teaching = None
+        self.get_logger().error(f'cannot teach {name!r}: {reason}')
+        self._teach_status(f'{name}: refused: {reason}')
+
     def _maybe_learn(self) -> None:
         """While teaching: a whole scan is learnt as the taught name, then cleared for the next."""
         if len(self.scan) < self.settings['contacts']:
             return
         name, done = self.teaching
-        record = self.model.learn(self.scan.dataset(self.model.class_names), label=name)
+        try:
+            record = self.model.learn(self.scan.dataset(self.model.class_names), label=name)
+        except ValueError as exc:       # a model that cannot learn this (it says why); the node goes on
+            self.scan.clear()
+            return self._refuse_teaching(name, str(exc))
         done += 1
         self.unsaved += 1
         self.scan.clear()
