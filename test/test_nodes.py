@@ -365,7 +365,7 @@ def test_with_save_on_exit_a_node_that_learnt_leaves_its_model_when_it_stops(ros
     assert ShapeModel.load(path).class_names[-1] == 'ring'
 
 
-def test_teaching_a_model_that_cannot_learn_is_refused_on_teach_status_and_recognition_goes_on(ros):
+def test_teaching_a_model_that_cannot_learn_is_refused_with_the_reason_on_teach_status(ros):
     cls = ros.add(ClassifierNode, {'model': 'search_recovery'})          # a packaged model of format 1
     client_node = ros.add_node(Node('teacher', context=ros.context))
     status = []
