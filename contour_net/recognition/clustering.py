@@ -43,8 +43,9 @@ class ScanClusters:
             raise ValueError(f'need at least 2 clusters, got {clusters}')
         self.clusters, self.method, self.random_state = int(clusters), method, int(random_state)
 
-    def _values(self, dataset) -> np.ndarray:
-        return self.scaler_.transform(silhouette_harmonics(dataset))
+    def _embed(self, values: np.ndarray) -> np.ndarray:
+        """What the clusters are found in: the standardised harmonics, or the RBM's hidden units."""
+        return self.rbm_.transform(self.unit_.transform(values)) if self.method == 'rbm' else values
 
     def fit(self, dataset) -> 'ScanClusters':
         """Group ``dataset``'s scans (their labels are not looked at)."""
@@ -62,18 +63,14 @@ class ScanClusters:
             self.unit_ = MinMaxScaler(clip=True).fit(values)
             self.rbm_ = BernoulliRBM(n_components=RBM_HIDDEN, learning_rate=0.05, n_iter=50,
                                      random_state=self.random_state).fit(self.unit_.transform(values))
-            self.model_ = KMeans(self.clusters, n_init=10, random_state=self.random_state).fit(
-                self.rbm_.transform(self.unit_.transform(values)))
-        self.labels_ = self.predict(dataset)
+            self.model_ = KMeans(self.clusters, n_init=10, random_state=self.random_state).fit(self._embed(values))
+        self.labels_ = self.model_.predict(self._embed(values))
         self.names_ = [None] * self.clusters
         return self
 
     def predict(self, dataset) -> np.ndarray:
         """The cluster of each scan."""
-        values = self._values(dataset)
-        if self.method == 'rbm':
-            values = self.rbm_.transform(self.unit_.transform(values))
-        return self.model_.predict(values)
+        return self.model_.predict(self._embed(self.scaler_.transform(silhouette_harmonics(dataset))))
 
     def name_from(self, cluster_of_scan: np.ndarray, names) -> list:
         """Delayed categorization: each cluster takes the name of the labelled scan in it
