@@ -300,7 +300,7 @@ def plot_learn_study(path, result, title: str):
     shots = result['shots']
     ax.plot(shots, 100 * np.asarray(result['new_accuracy']), 'o-', label=f'new: {result["new_object"]}')
     ax.plot(shots, 100 * np.asarray(result['new_accuracy_network']), 'o:', color='C0', alpha=0.6,
-            label=f'new, the network alone')
+            label='new, the network alone')
     ax.plot(shots, 100 * np.asarray(result['old_accuracy']), 's-', color='C1',
             label=f'old: {", ".join(result["old_objects"])}')
     ax.axhline(100 * result['old_accuracy_before'], color='C1', ls='--', lw=1, label='old, before teaching')
