@@ -32,7 +32,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
 from contour_net.recognition.classifier import ShapeModel  # noqa: E402
-from contour_net.recognition.scans import Dataset, concatenate  # noqa: E402
+from contour_net.recognition.scans import Dataset, join_objects  # noqa: E402
 
 CLI = [sys.executable, '-m', 'contour_net']
 
@@ -60,14 +60,9 @@ def main() -> int:
                            (tori, ['--shapes', 'torus', '--per-shape', '300', '--seed', '22']),
                            (old, ['--per-shape', '100', '--seed', '7'])):
             subprocess.run(CLI + ['dataset', '--dims', '3', *extra, '-o', out], check=True, capture_output=True, cwd=ROOT)
-        base = Dataset.load(training)
-        torus = Dataset.load(new)
-        names = base.class_names + ('torus',)
         joined, held_joined = os.path.join(tmp, 'joined.npz'), os.path.join(tmp, 'held_joined.npz')
-        concatenate([base.with_labels(base.labels, names), torus.with_labels(torus.labels + 3, names)]).save(joined)
-        held_old, held_torus = Dataset.load(held), Dataset.load(held_new)    # calibration needs every class
-        concatenate([held_old.with_labels(held_old.labels, names),
-                     held_torus.with_labels(held_torus.labels + 3, names)]).save(held_joined)
+        join_objects([Dataset.load(training), Dataset.load(new)]).save(joined)
+        join_objects([Dataset.load(held), Dataset.load(held_new)]).save(held_joined)   # calibration needs every class
         learn_cmd = CLI + ['learn', '--model', 'default', '--data', new, '--label', 'torus', '-o',
                            os.path.join(tmp, 'learnt.npz')]
         retrain_cmd = CLI + ['train', '--data', joined, '--features', 'invariant', '--hidden', '2000', '--prefixes',

@@ -117,3 +117,16 @@ def test_contour_net_learn_adds_a_class_to_a_model_file_that_score_then_reads(sm
     taught = ShapeModel.load(tmp_path / 'three.npz')
     assert taught.class_names == two.class_names + ('mystery',)
     assert np.mean(taught.predict(third) == 'mystery') > 0.5        # its own scans, learnt at weight 30
+
+
+def test_scans_of_different_objects_join_under_all_their_names_and_refuse_a_list_without_theirs(small_3d):
+    from contour_net.recognition.scans import join_objects
+    two, third = _split(small_3d)
+    alone = third.with_labels(np.zeros_like(third.labels), small_3d.class_names[2:])
+    joined = join_objects([two, alone])
+    assert joined.class_names == small_3d.class_names
+    assert list(np.asarray(joined.class_names)[joined.labels]) == (
+        list(np.asarray(two.class_names)[two.labels]) + [small_3d.class_names[2]] * len(third.labels))
+    assert list(alone.labels_in(('x',) + small_3d.class_names)) == [3] * len(third.labels)
+    with pytest.raises(ValueError, match=f'not {small_3d.class_names[2]}'):
+        alone.labels_in(two.class_names)

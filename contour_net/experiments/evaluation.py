@@ -86,11 +86,7 @@ def score_model(model, dataset) -> dict:
     name (scans of some of its objects, e.g. of one it learnt, are scored too); ValueError when the
     dataset has a class the model does not know."""
     from sklearn.metrics import confusion_matrix
-    unknown = [name for name in dataset.class_names if name not in model.class_names]
-    if unknown:
-        raise ValueError(f'the dataset has classes {list(dataset.class_names)}, the model knows '
-                         f'{list(model.class_names)}: not {", ".join(unknown)}')
-    truth = np.array([list(model.class_names).index(name) for name in dataset.class_names])[dataset.labels]
+    truth = dataset.labels_in(model.class_names)
     predicted = model.predict_index(dataset)
     confusion = confusion_matrix(truth, predicted, labels=np.arange(len(model.class_names)))
     return {'accuracy': float(np.mean(predicted == truth)), 'n': int(len(predicted)),

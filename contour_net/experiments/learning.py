@@ -21,10 +21,8 @@ CALIBRATION_CONTACTS = tuple(range(5, 36, 5))
 
 def _old_calibration(model, old) -> float:
     """ECE of the confidence on the old objects' scans seen after every CALIBRATION_CONTACTS count."""
-    names = np.asarray(model.class_names)
-    truth = np.asarray(old.class_names)[old.labels]
     probabilities = np.concatenate([model.probabilities(old.first_contacts(k)) for k in CALIBRATION_CONTACTS])
-    labels = np.tile([list(names).index(t) for t in truth], len(CALIBRATION_CONTACTS))
+    labels = np.tile(old.labels_in(model.class_names), len(CALIBRATION_CONTACTS))
     return expected_calibration_error(probabilities, labels)
 
 

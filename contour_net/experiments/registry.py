@@ -282,14 +282,11 @@ def cluster(run: Protocol) -> Report:
     objects and on five (with the torus and octahedron), with as many clusters as objects and with
     CLUSTERS_PER_OBJECT per object, each cluster named from one of its scans."""
     from contour_net.experiments.plotting import plot_cluster_study
-    from contour_net.model.shapes import RECOGNITION_SHAPES
     from contour_net.recognition.clustering import CLUSTER_METHODS, CLUSTERS_PER_OBJECT, clustering_scores
-    from contour_net.recognition.scans import concatenate
+    from contour_net.recognition.scans import join_objects
     per = 50 if run.quick else 300
     three = run.scans(3, per, seed=TEST_SEED, held_out=True)
-    two = run.scans(3, per, seed=TEST_SEED, shapes=UNKNOWN_SHAPES, held_out=True)
-    names = tuple(RECOGNITION_SHAPES[3]) + UNKNOWN_SHAPES
-    five = concatenate([three.with_labels(three.labels, names), two.with_labels(two.labels + len(three.class_names), names)])
+    five = join_objects([three, run.scans(3, per, seed=TEST_SEED, shapes=UNKNOWN_SHAPES, held_out=True)])
     rows = []
     for objects, data in ((3, three), (5, five)):
         for method in CLUSTER_METHODS:
@@ -298,7 +295,7 @@ def cluster(run: Protocol) -> Report:
                 if run.progress:
                     run.progress(1)
     result = {'experiment': 'cluster', 'per_object': per, 'rows': rows, 'objects': {'3': list(three.class_names),
-                                                                                   '5': list(names)}}
+                                                                                   '5': list(five.class_names)}}
     lines = ['objects  method  clusters   ARI as found   ARI named   named right   pure']
     lines += [f'{r["objects"]:7d}  {r["method"]:6s}  {r["clusters"]:8d}   {r["ari_clusters"]:12.3f}   '
               f'{r["ari_named"]:9.3f}   {100 * r["named_accuracy"]:9.1f} %   {100 * r["purity"]:4.1f} %' for r in rows]

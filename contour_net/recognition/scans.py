@@ -99,11 +99,29 @@ class Dataset:
         return Dataset(self.samples, self.n_contacts, labels, tuple(class_names), self.components, self.encircled,
                        self.scale, dict(self.meta), self.event_steps, self.points, self.antenna)
 
+    def labels_in(self, class_names) -> np.ndarray:
+        """Each scan's class as an index into ``class_names`` (another order, or more classes:
+        a model's); ValueError naming the classes that are not there."""
+        class_names = list(class_names)
+        missing = [name for name in self.class_names if name not in class_names]
+        if missing:
+            raise ValueError(f'the scans\' classes {list(self.class_names)} are not all among {class_names}: '
+                             f'not {", ".join(missing)}')
+        return np.array([class_names.index(name) for name in self.class_names], dtype=np.int64)[self.labels]
+
     def subset(self, rows) -> 'Dataset':
         rows = np.asarray(rows)
         return Dataset(self.samples[rows], self.n_contacts[rows], self.labels[rows], self.class_names,
                        self.components, self.encircled[rows], self.scale[rows], dict(self.meta),
                        self.event_steps[rows], self.points[rows], None if self.antenna is None else self.antenna[rows])
+
+
+def join_objects(datasets) -> Dataset:
+    """Scans of different objects as one Dataset: the class names of all, in the order they come
+    (three objects' scans and two others' make five classes)."""
+    datasets = list(datasets)
+    names = tuple(dict.fromkeys(name for d in datasets for name in d.class_names))
+    return concatenate([d.with_labels(d.labels_in(names), names) for d in datasets])
 
 
 def concatenate(datasets) -> Dataset:
