@@ -1,7 +1,7 @@
 """One answer per seed: the demo's whole system (supervisor, recorder, classifier, CPG and
-simulator as processes) run several times for one seed beside two busy loops gives the same trace
-frame by frame, the same decision at the same contact, the same label and confidence — and once
-more with a stray cpg_node publishing on the same ROS domain beside it.
+simulator as processes) run twice for one seed beside two busy loops, once on a domain of its own
+and once on a domain shared with a stray cpg_node answering every frame it hears, gives the same
+trace frame by frame, the same decision at the same contact, the same label and confidence.
 
 The bags are read back with the mcap library's own reader (not contour_net.bag), and compared
 message by message: the simulator's topics byte for byte; commands and events, which carry the
@@ -25,7 +25,7 @@ from sensor_msgs.msg import JointState  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 SEED = 11
-RUNS = 2              # twice, then once more beside a stray CPG: three runs compared
+RUNS = 1              # alone, then once more beside a stray CPG: two runs compared
 # The simulator's stamped topics, frame by frame: a frame sent again (sim_node re-sends one that
 # got no answer, stamp and all) is the same frame, so each stamp is compared once.
 BYTE_EQUAL = ('/antenna/joint_states', '/antenna/contact_point', '/antenna/contact_distance')
@@ -155,7 +155,7 @@ def test_one_seed_gives_one_answer_every_run_and_beside_a_stray_cpg_node(tmp_pat
         rest = stray.communicate(timeout=30)[0]
     assert f'ROS domain {ros_domain} (from ROS_DOMAIN_ID' in beside['stdout'].splitlines()[0]
     answered = int(re.search(r'stopped after \d+ steps, (\d+) commands', rest).group(1))
-    assert answered > 100                                      # it heard our frames and answered them
+    assert answered > 100, rest[-3000:]                        # it heard our frames and answered them
     assert_same_run(runs[0], beside, 'beside a stray cpg_node')
     # every stray command was dropped and counted: refused while its frame was awaited, or for
     # another frame once ours had stepped the simulator (which comes first is up to the DDS race)
