@@ -11,3 +11,8 @@ cpg_node:
     normal_wait: 0.05                           # normal_phase only: how long a contact event waits for its surface normal before falling back to the 180 degree forward [s]
     command_interface: joint_state              # joint_state: JointState on antenna/joint_commands; ros2_control: Float64MultiArray on command_topic
     command_topic: velocity_controller/commands # ros2_control only: the velocity controller's command topic
+    head_side: none                             # none: a single antenna; left, right: that side's antenna of a head
+    coordination: independent                   # independent | territory | attention | attention_beside (a head's antennae coupled over antenna/coordination)
+    attention_speed: 0.25                       # how fast a searching antenna drifts towards its target [rad/s]
+    shaft_guard: 2.0                            # coupled modes: within this of the other shaft an antenna slides along it
+    partner_timeout: 1.0                        # coupled modes: how long a step waits for the partner's state of the frame before [s]

@@ -16,6 +16,11 @@ cpg_node:
     normal_wait: 0.01               # half a period at 50 Hz
     command_interface: joint_state  # ros2_control: Float64MultiArray to a JointGroupVelocityController (msg_docs)
     command_topic: velocity_controller/commands
+    head_side: none                             # one antenna; a head's: left or right (then coordination may couple them)
+    coordination: independent                   # a head's coupled modes over antenna/coordination (msg_docs/README.md)
+    attention_speed: 0.25
+    shaft_guard: 2.0
+    partner_timeout: 1.0                        # coupled: a step waits this long at most for the partner's state [s]
 classifier_node:
   ros__parameters:
     model: default

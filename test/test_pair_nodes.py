@@ -18,7 +18,7 @@ from std_msgs.msg import Bool, String, UInt32MultiArray  # noqa: E402
 
 from contour_net.experiments.tracing import run_closed_loop  # noqa: E402
 from contour_net.model.controller import ContourNetController  # noqa: E402
-from contour_net.model.pair import HEAD_PAIR, SIDES, PairCoordinator, PairParams, shaft_distance  # noqa: E402
+from contour_net.model.pair import HEAD_PAIR, SHAFT_CLEARANCE, SIDES, PairCoordinator, PairParams, shaft_distance  # noqa: E402
 from contour_net.recognition.classifier import ShapeModel  # noqa: E402
 from contour_net.recognition.fusion import PAIR_FUSION_WEIGHT, fuse_posteriors  # noqa: E402
 from contour_net.recognition.models import default_model_path  # noqa: E402
@@ -60,23 +60,25 @@ def ros():
     harness.close()
 
 
-def offline_pair(seed, steps, params):
+def offline_pair(seed, steps, params, coordination='independent'):
     with SimulatedHead('random', seed, params.dt) as head:
-        coordinator = PairCoordinator(PairParams(coordination='independent'),
+        coordinator = PairCoordinator(PairParams(coordination=coordination),
                                       ContourNetController(params, 2, phase=HEAD_PLACED_FOR_PHASE))
         run = run_closed_loop(coordinator, head.world, steps)
         return head.shape, run, coordinator.phase_forwards.copy(), head.world.crossings[0]
 
 
-def head_system(ros, seed, steps, classifier=False):
+def head_system(ros, seed, steps, classifier=False, coordination='independent'):
     readings = [f'{side}/antenna/{topic}@classifier_node' for side in SIDES
                 for topic in ('contact_point', 'contact_distance')] if classifier else []
     sim = ros.add(SimNode, {'head': 'pair', 'dims': 3, 'seed': seed, 'max_steps': steps, 'joint_names': ['j1', 'j2'],
                             'commander': 'cpg_node',
                             'wait_for_subscribers': [f'{side}/antenna/{topic}@cpg_node' for side in SIDES
                                                      for topic in ('contact', 'joint_states')] + readings})
+    def coupling(side):
+        return {'coordination': coordination, 'head_side': side} if coordination != 'independent' else {}
     cpgs = [ros.add(CpgNode, {'joint_names': [f'{side}_j1', f'{side}_j2'], 'contact_timeout': 30.0,
-                              'initial_phase': HEAD_PLACED_FOR_PHASE,
+                              'initial_phase': HEAD_PLACED_FOR_PHASE, **coupling(side),
                               'wait_for_subscribers': ['antenna/joint_commands@sim_node']
                               + (['antenna/oscillator_event@classifier_node'] if classifier else [])}, namespace=side)
             for side in SIDES]
@@ -125,6 +127,60 @@ def test_the_pair_over_dds_equals_the_offline_pair_and_marker_node_draws_it(ros)
     assert np.isclose(distances[-1], sim.antenna.shaft_distance)
     assert sim.antenna.world.crossings[0] == crossings
     check_markers(arrays[-1], probe, points)
+
+
+@pytest.mark.parametrize('coordination', ['attention_beside', 'territory'])
+def test_a_coupled_pair_over_dds_coordinates_as_the_offline_pair_each_cpg_hearing_only_its_partner(ros, coordination):
+    """Two cpg_nodes coupled over antenna/coordination (each hears only what the other said of
+    itself, one frame late) move the head as the offline PairCoordinator does, to 1e-9, with
+    no crossing; each says one state per frame, and a touch once it has touched."""
+    params, seed, steps = default_params(3), 5, 900
+    sim, cpgs, _, probe = head_system(ros, seed, steps, coordination=coordination)
+    said = {side: [] for side in SIDES}
+    for side in SIDES:
+        probe.create_subscription(JointState, f'{side}/antenna/coordination', said[side].append, CONTROL_QOS)
+    assert ros.spin_until(lambda: all(len(probe.joint_states[side]) == steps + 1 for side in SIDES)
+                          and all(len(said[side]) == steps + 1 for side in SIDES), timeout=180)
+    shape, run, forwards, crossings = offline_pair(seed, steps, params, coordination)
+    independent = offline_pair(seed, steps, params)[1]
+    assert sim.antenna.shape == shape and crossings == 0 == sim.antenna.world.crossings[0]
+    for row, (side, cpg) in enumerate(zip(SIDES, cpgs)):
+        path = np.array([m.position for m in probe.joint_states[side]])
+        assert np.max(np.abs(path - run.path[:, row, :])) <= 1e-9
+        assert np.max(np.abs(path - independent.path[:, row, :])) > 1e-3     # the coupling changed the paths
+        assert cpg.controller.phase_forwards[0] == forwards[row] > 0
+        # what it said: its joints and command of each frame, stamped with the frame
+        states = said[side]
+        assert [stamp_to_ns(m.header.stamp) for m in states] == [stamp_to_ns(m.header.stamp)
+                                                                  for m in probe.joint_states[side]]
+        np.testing.assert_array_equal([m.position[:2] for m in states], path)
+        np.testing.assert_array_equal([m.velocity[:2] for m in states], [m.velocity for m in probe.commands[side]])
+        assert states[0].name == [f'{side}_j1', f'{side}_j2', 'touch_x', 'touch_y', 'touch_z']
+        touched = [m for m in states if np.isfinite(m.position[2:]).all()]
+        assert touched and np.isnan(states[0].position[2:]).all()
+        assert cpg.uncoupled_steps == 1                     # frame 0 only: nothing heard before it
+    distances = shaft_distance(np.stack([[m.position for m in probe.joint_states[side]] for side in SIDES],
+                                        axis=1).reshape(-1, 2))
+    assert distances.min() >= SHAFT_CLEARANCE
+
+
+def test_a_coupled_cpg_node_needs_its_side_and_refuses_a_malformed_partner_state(ros):
+    with pytest.raises(ParameterError, match='set head_side'):
+        ros.add(CpgNode, {'coordination': 'attention'})
+    cpg = ros.add(CpgNode, {'coordination': 'attention', 'head_side': 'left', 'joint_names': ['left_a', 'left_b']},
+                  namespace='left')
+    stranger = ros.add_node(Node('partner_stand_in', context=ros.context))
+    pub = stranger.create_publisher(JointState, '/right/antenna/coordination', CONTROL_QOS)
+    assert ros.spin_until(lambda: pub.get_subscription_count() > 0, timeout=30)
+    bad = JointState(name=['right_a', 'right_b', 'touch_x', 'touch_y', 'touch_z'],
+                     position=[float('nan'), 0.0, 1.0, 2.0, 3.0], velocity=[0.0] * 5)
+    bad.header.frame_id = '/right/cpg_node#stand-in'
+    pub.publish(bad)
+    short = JointState(name=['right_a'], position=[0.1], velocity=[0.0])
+    short.header.frame_id = '/right/cpg_node#stand-in'
+    pub.publish(short)
+    assert ros.spin_until(lambda: cpg.dropped_partner == 2, timeout=30)
+    assert not cpg.partner_said                             # neither reached the coupling
 
 
 def check_markers(array, probe, points):

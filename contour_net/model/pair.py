@@ -252,61 +252,139 @@ class PairParams:
             raise ParamsFileError(f'{path}: {exc}') from exc
 
 
-class PairCoordinator:
-    """Contour-Net for ``heads`` heads of two antennae, coordinated as ``pair.coordination`` says.
+@dataclass
+class PartnerStates:
+    """What antennae say of themselves each step, row by row: what a partner hears one step later.
 
-    Quacks like ContourNetController where the closed loop needs it (``n``, ``params``,
-    ``step``); ``needs_pose`` asks the loop for each antenna's joints and contact point (head
-    frame), which the coupled modes work on."""
+    Over ROS this is each cpg_node's ``antenna/coordination`` message (msg_docs/README.md); the
+    offline pair passes it from row to row the same way, so the two runs are one run. NaN where
+    nothing has been said yet (before an antenna's first step, or its first touch)."""
 
-    def __init__(self, pair: PairParams, controller: ContourNetController, mounts=HEAD_PAIR,
-                 length: float = DEFAULT_LENGTH):
-        if controller.n % 2:
-            raise ValueError(f'a pair coordinator needs two controller rows per head, got {controller.n}')
-        self.params, self.pair, self.controller = controller.params, pair, controller
+    joints: np.ndarray                 # (N, 2) its joints at that step
+    velocity: np.ndarray               # (N, 2) the command it sent for that step
+    touch: np.ndarray                  # (N, 3) its latest contact event point (head frame)
+
+    @classmethod
+    def unheard(cls, n: int) -> 'PartnerStates':
+        return cls(np.full((n, 2), np.nan), np.full((n, 2), np.nan), np.full((n, 3), np.nan))
+
+    def swapped(self) -> 'PartnerStates':
+        """Row r gets row r ^ 1's state: what each antenna of a head hears of the other."""
+        order = np.arange(len(self.joints)) ^ 1
+        return PartnerStates(self.joints[order], self.velocity[order], self.touch[order])
+
+
+class AntennaCoupling:
+    """The coupled modes for rows of antennae, each on its own side (``sides``: 0 left, 1 right),
+    knowing its own joints and what its partner said at the previous step (``PartnerStates``)
+    and nothing else: so two cpg_nodes on two computers coordinate as the offline pair does
+    (PairCoordinator). One step's delay is the price of that.
+
+    - attention: a searching antenna drifts towards its partner's latest touch (or beside it);
+    - the guard (attention modes): the partner is where its last command takes it; within
+      ``shaft_guard`` of that shaft an antenna's command loses the part that closes in, and a
+      move that would still end half-way to SHAFT_CLEARANCE is held back;
+    - territory: the dividing plane is set from both antennae's first poses, once the partner's
+      first one is heard (``territory_walls``); each antenna keeps its tip TERRITORY_MARGIN off it.
+    """
+
+    def __init__(self, pair: PairParams, sides, dt: float, mounts=HEAD_PAIR, length: float = DEFAULT_LENGTH):
+        self.pair, self.dt = pair, float(dt)
+        self.sides = np.asarray(sides, dtype=np.int64)
+        if not np.isin(self.sides, (0, 1)).all():
+            raise ValueError(f'sides are 0 (left) or 1 (right), got {self.sides.tolist()}')
+        self.n = len(self.sides)
         self.mounts, self.length = tuple(mounts), float(length)
-        self.n = controller.n
-        self.heads = self.n // 2
         self.models = [mount.antenna(length) for mount in self.mounts]
-        self.target = np.full((self.n, 3), np.nan)     # attention: where each antenna is drawn (head frame)
-        self.guarded_steps = np.zeros(self.heads, dtype=np.int64)   # periods a head's guard held an antenna
-        self.needs_pose = pair.coordination != 'independent'
-        self.walls = None                              # territory: (H, 3) each head's dividing plane
+        self.first_joints = np.full((self.n, 2), np.nan)    # territory: each antenna's first pose
+        self.walls = np.full((self.n, 3), np.nan)           # territory: each row's dividing plane, once set
 
-    def step(self, contact, normal=None, joints=None, points=None) -> StepOutput:
-        out = self.controller.respond(contact, normal)
-        if self.needs_pose and joints is None:
-            raise ValueError('coupled modes need each antenna\'s joints (and contact points)')
+    def command(self, velocity: np.ndarray, sampling: np.ndarray, joints: np.ndarray,
+                heard: PartnerStates) -> tuple[np.ndarray, np.ndarray]:
+        """The coupled commands (N, 2) for the controller's ``velocity``, and which rows the
+        coupling held back or bent this step."""
+        joints = np.asarray(joints, float)
         if self.pair.coordination == 'territory':
-            out.velocity = self._keep_to_territory(np.asarray(joints, float), out.velocity)
-        elif self.pair.coordination != 'independent':
-            joints = np.asarray(joints, float)
-            if points is not None:
-                self._aim_partners(out.event, np.asarray(points, float))
-            velocity = out.velocity + self._attention(joints, out.sampling)
-            out.velocity = self._guard(joints, velocity)
-        self.controller.advance()
-        return out
+            return self._keep_to_territory(joints, velocity, heard)
+        velocity = velocity + self._attention(joints, sampling, heard)
+        return self._guard(joints, velocity, heard)
 
-    @property
-    def phase_forwards(self) -> np.ndarray:
-        return self.controller.phase_forwards
+    # -- the two shafts of a row's head, its own and its partner's --------------------------------
+    def _head_rows(self, own: np.ndarray, partner: np.ndarray) -> np.ndarray:
+        """(2N, 2) joints in head row order (left, right) for each row and its partner."""
+        left = self.sides[:, None] == 0
+        both = np.empty((2 * self.n, 2))
+        both[0::2] = np.where(left, own, partner)
+        both[1::2] = np.where(left, partner, own)
+        return both
 
-    def _keep_to_territory(self, joints: np.ndarray, velocity: np.ndarray) -> np.ndarray:
-        """Each antenna's command, kept to its side of the head's dividing plane (set from the
-        start): a step that would bring its tip within TERRITORY_MARGIN of the plane loses the part
-        that does (it slides along the plane); one still short of it is held. An antenna that
-        started inside the margin may not go deeper. Both bases are more than the margin from any
-        such plane and a shaft is straight, so every point of each shaft keeps to its side: the
-        shafts stay SHAFT_CLEARANCE apart."""
-        if self.walls is None:
-            self.walls, _room = territory_walls(joints, self.mounts, self.length)
-        dt = self.params.dt
+    def _distance(self, own: np.ndarray, partner: np.ndarray) -> np.ndarray:
+        return shaft_distance(self._head_rows(own, partner), self.mounts, self.length)
+
+    # -- the modes ------------------------------------------------------------------------------
+    def _attention(self, joints: np.ndarray, sampling: np.ndarray, heard: PartnerStates) -> np.ndarray:
+        """Drift velocities (N, 2) of the searching antennae towards their partners' latest touch."""
+        drift = np.zeros((self.n, 2))
+        for side in (0, 1):
+            rows = np.flatnonzero((self.sides == side) & ~sampling & np.isfinite(heard.touch).all(axis=1))
+            if not len(rows):
+                continue
+            target = heard.touch[rows]
+            if self.pair.coordination == 'attention_beside':     # beside it: moved by the bases' offset
+                target = target + np.subtract(self.mounts[side].base, self.mounts[1 - side].base)
+            model = self.models[side]
+            wanted = model.clamp(model.pointing_at(target - np.asarray(self.mounts[side].base)))
+            gap = wanted - joints[rows]
+            norm = np.linalg.norm(gap, axis=1)
+            speed = np.minimum(self.pair.attention_speed, norm / self.dt)   # stop at the target
+            with np.errstate(invalid='ignore', divide='ignore'):
+                drift[rows] = np.where(norm[:, None] > 0, gap / norm[:, None] * speed[:, None], 0.0)
+        return drift
+
+    def _guard(self, joints: np.ndarray, velocity: np.ndarray, heard: PartnerStates):
+        dt, guard = self.dt, self.pair.shaft_guard
+        partner_now = heard.joints + dt * heard.velocity       # NaN (no guard) until the partner is heard
+        now = self._distance(joints, partner_now)
+        close = now < guard
         velocity = velocity.copy()
-        guarded = np.zeros(self.heads, dtype=bool)
+        if close.any():
+            gradient = np.zeros((self.n, 2))
+            h = 1e-6
+            for joint in (0, 1):
+                moved = joints.copy()
+                moved[:, joint] += h
+                gradient[:, joint] = (self._distance(moved, partner_now) - now) / h
+            approach = np.einsum('ij,ij->i', gradient, velocity)
+            norm2 = np.einsum('ij,ij->i', gradient, gradient)
+            slide = close & (approach < 0) & (norm2 > 0)
+            velocity[slide] -= (approach[slide] / norm2[slide])[:, None] * gradient[slide]
+        floor = 0.5 * (guard + SHAFT_CLEARANCE)
+        after = self._distance(joints + dt * velocity, partner_now + dt * heard.velocity)
+        hold = (after < floor) & (after < now)
+        velocity[hold] = 0.0
+        return velocity, hold
+
+    def _keep_to_territory(self, joints: np.ndarray, velocity: np.ndarray, heard: PartnerStates):
+        """Each antenna's command kept to its side of its head's dividing plane: a step that would
+        bring its tip within TERRITORY_MARGIN of the plane loses the part that does (it slides
+        along the plane); one still short of it is held. An antenna that started inside the
+        margin may not go deeper. Both bases are more than the margin from any such plane and a
+        shaft is straight, so every point of each shaft keeps to its side: the shafts stay
+        SHAFT_CLEARANCE apart."""
+        first = np.isnan(self.first_joints).any(axis=1)
+        self.first_joints[first] = joints[first]
+        unset = np.isnan(self.walls).any(axis=1) & np.isfinite(heard.joints).all(axis=1)
+        if unset.any():        # the partner's first pose is the first it said (both rows get one plane)
+            walls, _room = territory_walls(self._head_rows(self.first_joints, heard.joints), self.mounts, self.length)
+            self.walls[unset] = walls[unset]
+        dt = self.dt
+        velocity = velocity.copy()
+        guarded = np.zeros(self.n, dtype=bool)
         for side, sign in ((0, 1.0), (1, -1.0)):
-            rows = slice(side, None, 2)
-            model, base, inward = self.models[side], np.asarray(self.mounts[side].base), sign * self.walls
+            rows = np.flatnonzero((self.sides == side) & np.isfinite(self.walls).all(axis=1))
+            if not len(rows):
+                continue
+            model, base, inward = self.models[side], np.asarray(self.mounts[side].base), sign * self.walls[rows]
 
             def room(j):
                 return np.einsum('ij,ij->i', inward, base + model.tip(np.zeros(3), j)) - TERRITORY_MARGIN
@@ -324,58 +402,53 @@ class PairCoordinator:
             still = room(model.clamp(own + dt * v)) < floor
             v[still] = 0.0
             velocity[rows] = v
-            guarded |= short
-        self.guarded_steps += guarded
-        return velocity
+            guarded[rows] = short
+        return velocity, guarded
 
-    def _aim_partners(self, event: np.ndarray, points: np.ndarray) -> None:
-        """Each contact event sets the other antenna's target: the point, or beside it."""
-        for row in np.flatnonzero(event & np.isfinite(points).all(axis=1)):
-            partner = row ^ 1
-            target = points[row].copy()
-            if self.pair.coordination == 'attention_beside':
-                target += np.subtract(self.mounts[partner % 2].base, self.mounts[row % 2].base)
-            self.target[partner] = target
 
-    def _attention(self, joints: np.ndarray, sampling: np.ndarray) -> np.ndarray:
-        """Drift velocities (N, 2) of the searching antennae towards their targets."""
-        drift = np.zeros((self.n, 2))
-        for side in (0, 1):
-            rows = np.arange(side, self.n, 2)
-            rows = rows[~sampling[rows] & np.isfinite(self.target[rows]).all(axis=1)]
-            if not len(rows):
-                continue
-            model = self.models[side]
-            wanted = model.clamp(model.pointing_at(self.target[rows] - np.asarray(self.mounts[side].base)))
-            gap = wanted - joints[rows]
-            norm = np.linalg.norm(gap, axis=1)
-            speed = np.minimum(self.pair.attention_speed, norm / self.params.dt)   # stop at the target
-            with np.errstate(invalid='ignore', divide='ignore'):
-                drift[rows] = np.where(norm[:, None] > 0, gap / norm[:, None] * speed[:, None], 0.0)
-        return drift
+def said_of_itself(joints: np.ndarray, velocity: np.ndarray, event: np.ndarray, points,
+                   touch: np.ndarray) -> PartnerStates:
+    """What antennae at ``joints`` say after sending ``velocity``: their latest touch is this
+    step's contact point where this step was a contact event, else the one before (``touch``)."""
+    touch = touch.copy()
+    if points is not None:
+        points = np.asarray(points, float)
+        fresh = event & np.isfinite(points).all(axis=1)
+        touch[fresh] = points[fresh]
+    return PartnerStates(np.array(joints, float), np.array(velocity, float), touch)
 
-    def _guard(self, joints: np.ndarray, velocity: np.ndarray) -> np.ndarray:
-        """Within the guard, each antenna's command loses the part that brings the shafts closer
-        (it slides along the other); a move that would still end within half-way from the guard
-        to SHAFT_CLEARANCE is held back."""
-        dt, guard = self.params.dt, self.pair.shaft_guard
-        now = shaft_distance(joints, self.mounts, self.length)
-        close = np.repeat(now < guard, 2)
-        if close.any():
-            gradient = np.zeros((self.n, 2))
-            h = 1e-6
-            for row_side in (0, 1):
-                for joint in (0, 1):
-                    moved = joints.copy()
-                    moved[row_side::2, joint] += h
-                    gradient[row_side::2, joint] = (shaft_distance(moved, self.mounts, self.length) - now) / h
-            approach = np.einsum('ij,ij->i', gradient, velocity)
-            norm2 = np.einsum('ij,ij->i', gradient, gradient)
-            slide = close & (approach < 0) & (norm2 > 0)
-            velocity = velocity.copy()
-            velocity[slide] -= (approach[slide] / norm2[slide])[:, None] * gradient[slide]
-        floor = 0.5 * (guard + SHAFT_CLEARANCE)
-        after = shaft_distance(joints + dt * velocity, self.mounts, self.length)
-        hold = np.repeat((after < floor) & (after < now), 2)
-        self.guarded_steps += hold[0::2]
-        return np.where(hold[:, None], 0.0, velocity)
+
+class PairCoordinator:
+    """Contour-Net for ``heads`` heads of two antennae, coordinated as ``pair.coordination`` says.
+
+    Quacks like ContourNetController where the closed loop needs it (``n``, ``params``,
+    ``step``); ``needs_pose`` asks the loop for each antenna's joints and contact point (head
+    frame), which the coupled modes work on. Each antenna hears its partner's state of the step
+    before (``AntennaCoupling``), as two cpg_nodes do over ROS."""
+
+    def __init__(self, pair: PairParams, controller: ContourNetController, mounts=HEAD_PAIR,
+                 length: float = DEFAULT_LENGTH):
+        if controller.n % 2:
+            raise ValueError(f'a pair coordinator needs two controller rows per head, got {controller.n}')
+        self.params, self.pair, self.controller = controller.params, pair, controller
+        self.n = controller.n
+        self.heads = self.n // 2
+        self.coupling = AntennaCoupling(pair, np.arange(self.n) % 2, controller.params.dt, mounts, length)
+        self.said = PartnerStates.unheard(self.n)      # what each antenna said at the step before
+        self.guarded_steps = np.zeros(self.heads, dtype=np.int64)   # periods the coupling held or bent a head's antenna
+        self.needs_pose = pair.coordination != 'independent'
+
+    def step(self, contact, normal=None, joints=None, points=None) -> StepOutput:
+        out = self.controller.respond(contact, normal)
+        if self.needs_pose:
+            if joints is None:
+                raise ValueError('coupled modes need each antenna\'s joints (and contact points)')
+            out.velocity, guarded = self.coupling.command(out.velocity, out.sampling, joints, self.said.swapped())
+            self.guarded_steps += guarded[0::2] | guarded[1::2]
+            self.said = said_of_itself(joints, out.velocity, out.event, points, self.said.touch)
+        self.controller.advance()
+        return out
+
+    @property
+    def phase_forwards(self) -> np.ndarray:
+        return self.controller.phase_forwards

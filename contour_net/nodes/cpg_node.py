@@ -13,6 +13,13 @@ awaits, from this node (msg_docs/README.md, "Lock-step"). A contact whose frame 
 already (a frame sent again) is not stepped twice. Without a joint-state publisher (a bare
 contact source) commands carry the node's clock.
 
+On a head (``head_side`` left or right, the node in that antenna's namespace) the coupled modes
+of contour_net.model.pair (``coordination``) go over a topic: each step the node says its joints,
+its command and its latest touch on ``antenna/coordination`` and hears its partner's on
+``/<other side>/antenna/coordination``; a frame is stepped once the partner's state of the frame
+before is in (``AntennaCoupling``: what the offline pair does), or after ``partner_timeout``
+uncoupled. msg_docs/README.md, "A head of two antennae".
+
 Safety for hardware: no contact message for ``contact_timeout`` -> one zero-velocity command
 and a warning, until messages resume; every command is clamped to ``max_joint_velocity`` and
 checked finite; a normal with NaN/inf is dropped with a throttled warning.
@@ -27,20 +34,25 @@ import math
 import time
 
 import numpy as np
-from geometry_msgs.msg import Vector3Stamped
+from geometry_msgs.msg import PointStamped, Vector3Stamped
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64MultiArray
 
 from contour_net.model.controller import ContourNetController
+from contour_net.model.pair import PAIR_PARAMS, SIDES, AntennaCoupling, PairParams, PartnerStates
 from contour_net.nodes.settings import CPG_NODE_SETTINGS, defaults
 from contour_net.model.params import CONTOUR_NET_PARAMS, ContourNetParams, ParameterError, default_params
 from contour_net.nodes.node_shell import (CONTROL_QOS, FLUSH_S, cdr_stamp_ns, declare, flush_publishers, instance_tag,
                                           ns_to_stamp, refuse_or_accept, run, say_on_exit, split_wait_entry,
-                                          waiting_for)
+                                          stamp_to_ns, tag_node, waiting_for)
 
 OSCILLATOR_NAMES = ['hopf_x', 'hopf_y']
+# antenna/coordination: the antenna's two joints, then its latest touch (head frame) as three named values
+TOUCH_NAMES = ['touch_x', 'touch_y', 'touch_z']
+PARTNER_FRAMES_KEPT = 8          # the partner's latest states, by frame stamp
 WARN_EVERY_S = 2.0
 
 
@@ -53,6 +65,12 @@ class CpgNode(Node):
         self.params = ContourNetParams(**model)
         self.settings = declare(self, CPG_NODE_SETTINGS, defaults(CPG_NODE_SETTINGS))
         self.controller = ContourNetController(self.params, 1, phase=self.settings['initial_phase'])
+        # a single antenna, or one of a head: independent unless told to couple with its partner
+        self.pair = PairParams(**{spec.name: self.settings[spec.name] for spec in PAIR_PARAMS})
+        self.coupled = self.pair.coordination != 'independent'
+        if self.coupled and self.settings['head_side'] == 'none':
+            raise ParameterError('coordination', f'{self.pair.coordination} couples the two antennae of a head: '
+                                 'set head_side (left or right) to say which this one is')
         specs = {s.name: s for s in CONTOUR_NET_PARAMS + CPG_NODE_SETTINGS}
         self.add_on_set_parameters_callback(refuse_or_accept(specs, self._check_changes))
         self.add_post_set_parameters_callback(self._apply_changes)
@@ -79,6 +97,8 @@ class CpgNode(Node):
         if unknown:
             raise ParameterError('wait_for_subscribers', f'{unknown} are not topics cpg_node publishes; '
                                  f'known: {", ".join(outputs)}')
+        if self.coupled:
+            self._set_up_coupling(outputs, waits)
         self.waited_for = [(entry, outputs[topic], node) for entry, topic, node in waits]
         self.frame_ns = None             # stamp of the latest joint state: the frame a contact belongs to
         self.answered_ns = None          # the frame the last step answered
@@ -95,6 +115,7 @@ class CpgNode(Node):
         self.stopped = False             # the watchdog has zeroed the command
         self.dropped_normals = 0
         self.commands_sent = 0
+        self.frame_joints = np.full(2, np.nan)   # coupled: the joints of the frame stepped (its joint state)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(min(0.05, self.settings['contact_timeout'] / 4), self._watchdog, clock=steady)
         if self.settings['step_mode'] == 'timer':
@@ -102,7 +123,32 @@ class CpgNode(Node):
         self.get_logger().info(
             f'Contour-Net CPG: {self.settings["step_mode"]} stepping at dt={self.params.dt:g} s, '
             f'{self.params.forward_rule}, '
-            f'joints {self.settings["joint_names"]}')
+            f'joints {self.settings["joint_names"]}'
+            + (f', {self.pair.coordination} with {self.partner_topic}' if self.coupled else ''))
+
+    def _set_up_coupling(self, outputs: dict, waits: list) -> None:
+        """The coordination topics of a head's antenna, and a wait for the partner to listen."""
+        side = SIDES.index(self.settings['head_side'])
+        self.coupling = AntennaCoupling(self.pair, [side], self.params.dt)
+        self.coordination_pub = self.create_publisher(JointState, 'antenna/coordination', CONTROL_QOS)
+        outputs['antenna/coordination'] = self.coordination_pub
+        partner_ns = f'/{SIDES[1 - side]}'
+        self.partner_topic = f'{partner_ns}/antenna/coordination'
+        waits.append((f'antenna/coordination@{partner_ns}/{self.get_name()}', 'antenna/coordination',
+                      f'{partner_ns}/{self.get_name()}'))
+        self.partner_said = {}           # frame stamp -> PartnerStates (one row) the partner said for it
+        self.partner_tag = None          # the partner instance heard (a respawned one of its name takes over)
+        self.partner_silent = False      # it let a step wait partner_timeout: steps go on uncoupled till it speaks
+        self.partner_held = None         # a contact held until the partner's state of the frame before is in
+        self.partner_timer = None
+        self.previous_ns = None          # the frame answered before the one under way
+        self.touch = np.full(3, np.nan)  # this antenna's latest touch (head frame)
+        self.points = {}                 # frame stamp -> this antenna's contact point of that frame
+        self.saying = None               # (stamp, joints, velocity) of an event frame waiting for its point
+        self.say_timer = None
+        self.partner_waits = self.uncoupled_steps = self.refused_partner = self.dropped_partner = 0
+        self.create_subscription(JointState, self.partner_topic, self._on_partner, CONTROL_QOS)
+        self.create_subscription(PointStamped, 'antenna/contact_point', self._on_point, CONTROL_QOS)
 
     # -- parameters ---------------------------------------------------------------------------
     def _check_changes(self, changes: dict) -> None:
@@ -120,6 +166,8 @@ class CpgNode(Node):
                 self.settings[parameter.name] = parameter.value
         self.params = ContourNetParams(**model)
         self.controller.set_params(self.params)
+        if self.coupled:
+            self.coupling.dt = self.params.dt
 
     # -- inputs -----------------------------------------------------------------------------
     def _on_normal(self, msg: Vector3Stamped) -> None:
@@ -136,6 +184,14 @@ class CpgNode(Node):
 
     def _on_joint_state(self, raw: bytes) -> None:
         self.frame_ns = cdr_stamp_ns(raw)
+        if self.coupled:                 # the coupling works on the joints too: this antenna's, by name
+            msg = deserialize_message(raw, JointState)
+            try:
+                self.frame_joints = np.array([msg.position[msg.name.index(n)] for n in self.settings['joint_names']])
+            except (ValueError, IndexError):
+                self.frame_joints = np.full(2, np.nan)
+                self.get_logger().warning(f'a joint state without positions of {self.settings["joint_names"]}: '
+                                          'this frame is stepped uncoupled', throttle_duration_sec=WARN_EVERY_S)
         if self.unstamped_contact is not None:     # the contact that came first (a new subscription)
             msg, self.unstamped_contact = self.unstamped_contact, None
             self._on_contact(msg)
@@ -182,8 +238,20 @@ class CpgNode(Node):
             if self.frame_ns == self.answered_ns:
                 self.repeated_frames += 1    # the same frame again (a simulator re-sending it): answered
                 return
+            if self.coupled:
+                self.previous_ns = self.answered_ns
             self.answered_ns = self.frame_ns
         self.step_ns = self.frame_ns
+        if self.coupled and not self._partner_in():
+            self.partner_held = contact      # stepped by _on_partner, or uncoupled at partner_timeout
+            self.partner_waits += 1
+            self.partner_timer = self.create_timer(self.settings['partner_timeout'], self._partner_missing,
+                                                   clock=Clock(clock_type=ClockType.STEADY_TIME))
+            return
+        self._step_frame(contact)
+
+    def _step_frame(self, contact: bool) -> None:
+        """The frame's step, once its inputs are in (a rising edge may still wait for its normal)."""
         rising = contact and not self.controller.in_contact[0]
         if rising and self.params.normal_phase and self.normal is None:
             self.pending_event = True
@@ -218,7 +286,15 @@ class CpgNode(Node):
         out = self.controller.respond(contact, normal)
         self.normal = None               # a normal serves one step; the next edge needs its own
         stamp = ns_to_stamp(self.step_ns) if self.step_ns is not None else self.get_clock().now().to_msg()
-        self._publish_command(out.velocity[0], stamp)
+        if self.coupled:
+            heard = self._heard()
+            if not np.isfinite(heard.joints).all():
+                self.uncoupled_steps += 1
+            velocity, _held = self.coupling.command(out.velocity, out.sampling, self.frame_joints[None], heard)
+            sent = self._publish_command(velocity[0], stamp)
+            self._say(stamp, sent, bool(out.event[0]))
+        else:
+            self._publish_command(out.velocity[0], stamp)
         if out.event[0]:
             event = JointState(name=OSCILLATOR_NAMES, velocity=out.state_derivative[0].tolist())
             event.header.stamp, event.header.frame_id = stamp, self.tag
@@ -241,6 +317,103 @@ class CpgNode(Node):
             msg.header.frame_id = self.tag
         self.command_pub.publish(msg)
         self.commands_sent += 1
+        return clamped
+
+    # -- the partner (coupled modes) ---------------------------------------------------------
+    def _partner_in(self) -> bool:
+        """Whether the partner's state of the frame before this one is in (or no wait is due)."""
+        if self.previous_ns is None or self.partner_silent or self.step_ns is None:
+            return True
+        return any(stamp >= self.previous_ns for stamp in self.partner_said)
+
+    def _heard(self) -> PartnerStates:
+        """The partner's latest state said for a frame before this one (one row; NaN: none)."""
+        before = [stamp for stamp in self.partner_said if self.step_ns is None or stamp < self.step_ns]
+        return self.partner_said[max(before)] if before else PartnerStates.unheard(1)
+
+    def _on_partner(self, msg: JointState) -> None:
+        tag = msg.header.frame_id
+        if self.partner_tag is not None and tag_node(tag) != tag_node(self.partner_tag):
+            self.refused_partner += 1
+            self.get_logger().warning(f'refused a coordination message from {tag} (the partner is '
+                                      f'{tag_node(self.partner_tag)})', throttle_duration_sec=WARN_EVERY_S)
+            return
+        values = np.array(msg.position, float), np.array(msg.velocity, float)
+        if any(len(v) != 5 for v in values) or not (np.isfinite(values[0][:2]).all() and np.isfinite(values[1][:2]).all()):
+            self.dropped_partner += 1
+            self.get_logger().warning(f'dropped a coordination message from {tag}: it must hold two finite joint '
+                                      f'positions and velocities and a touch point ({len(msg.position)} positions, '
+                                      f'{len(msg.velocity)} velocities)', throttle_duration_sec=WARN_EVERY_S)
+            return
+        self.partner_tag = tag
+        stamp = stamp_to_ns(msg.header.stamp)
+        self.partner_said[stamp] = PartnerStates(values[0][None, :2], values[1][None, :2], values[0][None, 2:])
+        for old in sorted(self.partner_said)[:-PARTNER_FRAMES_KEPT]:
+            del self.partner_said[old]
+        if self.partner_silent:
+            self.partner_silent = False
+            self.get_logger().info(f'{self.partner_topic} heard again: coupled once more')
+        if self.partner_held is not None and self._partner_in():
+            self._resume_held()
+
+    def _partner_missing(self) -> None:
+        if self.partner_held is None:
+            return
+        self.partner_silent = True
+        self.get_logger().warning(f'no state from the partner on {self.partner_topic} within '
+                                  f'{self.settings["partner_timeout"]:g} s: stepping uncoupled until it is heard')
+        self._resume_held()
+
+    def _resume_held(self) -> None:
+        contact, self.partner_held = self.partner_held, None
+        if self.partner_timer is not None:
+            self.destroy_timer(self.partner_timer)
+            self.partner_timer = None
+        self._step_frame(contact)
+
+    def _on_point(self, msg: PointStamped) -> None:
+        """This antenna's contact point of a frame: the touch its partner hears of at an event."""
+        stamp = stamp_to_ns(msg.header.stamp)
+        point = np.array([msg.point.x, msg.point.y, msg.point.z])
+        if self.saying is not None and self.saying[0] == stamp:
+            self.touch = point if np.isfinite(point).all() else self.touch
+            self._send_saying()
+            return
+        self.points[stamp] = point
+        for old in sorted(self.points)[:-PARTNER_FRAMES_KEPT]:
+            del self.points[old]
+
+    def _say(self, stamp, velocity: list, event: bool) -> None:
+        """This antenna's state of the frame, for its partner: at an event once its point is in."""
+        ns = stamp_to_ns(stamp)
+        self.saying = (ns, self.frame_joints.copy(), list(velocity))
+        if not event:
+            self._send_saying()
+            return
+        point = self.points.pop(ns, None)
+        if point is not None:
+            self.touch = point if np.isfinite(point).all() else self.touch
+            self._send_saying()
+        else:                            # the point comes after the contact (sim_node, contact_node)
+            self.say_timer = self.create_timer(self.settings['partner_timeout'], self._point_missing,
+                                               clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _point_missing(self) -> None:
+        if self.saying is not None:
+            self.get_logger().warning('no contact point for a contact event within partner_timeout: the partner '
+                                      'hears the touch before', throttle_duration_sec=WARN_EVERY_S)
+            self._send_saying()
+
+    def _send_saying(self) -> None:
+        ns, joints, velocity = self.saying
+        self.saying = None
+        if self.say_timer is not None:
+            self.destroy_timer(self.say_timer)
+            self.say_timer = None
+        msg = JointState(name=list(self.settings['joint_names']) + TOUCH_NAMES,
+                         position=joints.tolist() + self.touch.tolist(), velocity=list(velocity) + [0.0, 0.0, 0.0])
+        msg.header.stamp, msg.header.frame_id = ns_to_stamp(ns), self.tag
+        self.coordination_pub.publish(msg)
 
     def _watchdog(self) -> None:
         if self.last_contact_s is None or self.stopped:
@@ -256,6 +429,11 @@ class CpgNode(Node):
 
     def destroy_node(self):
         repeated = f', {self.repeated_frames} repeated frames not stepped again' if self.repeated_frames else ''
+        if self.coupled:
+            repeated += (f'; {self.pair.coordination} with {self.partner_topic}: waited for it {self.partner_waits} '
+                         f'times, {self.uncoupled_steps} steps without its state'
+                         + (f', refused {self.refused_partner} messages from others' if self.refused_partner else '')
+                         + (f', dropped {self.dropped_partner} malformed' if self.dropped_partner else ''))
         late = flush_publishers(self)
         repeated += f'; not every reader had {", ".join(late)} within {FLUSH_S:g} s' if late else ''
         say_on_exit(self, f'stopped after {self.controller.steps} steps, {self.commands_sent} commands{repeated}')

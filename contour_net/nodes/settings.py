@@ -7,6 +7,9 @@ from __future__ import annotations
 
 import math
 
+import dataclasses
+
+from contour_net.model.pair import PAIR_SPECS, SIDES
 from contour_net.model.params import ParamSpec
 from contour_net.model.shapes import WORLD_SHAPES
 from contour_net.recognition.fusion import PAIR_FUSION_WEIGHT
@@ -15,6 +18,11 @@ from contour_net.recognition.scans import SCAN_CONTACTS
 # How cpg_node hands its joint velocities on: its own JointState topic, or a ros2_control
 # velocity controller's Float64MultiArray (msg_docs/README.md, "ros2_control").
 COMMAND_INTERFACES = ('joint_state', 'ros2_control')
+
+# Which antenna of a head a node serves (contour_net.model.pair): one spec for every node that asks.
+HEAD_SIDE = ParamSpec('head_side', str, default='none', choices=('none', *SIDES),
+                      description='none: a single antenna; left, right: that side\'s antenna of a head (contour_net.model.pair): '
+                                  'contact_node gives its points in the head frame, cpg_node couples with the other side')
 
 CPG_NODE_SETTINGS: tuple[ParamSpec, ...] = (
     ParamSpec('joint_names', list, 2, 2, runtime=True, default=['alpha', 'beta'],
@@ -41,6 +49,14 @@ CPG_NODE_SETTINGS: tuple[ParamSpec, ...] = (
                           'on command_topic (a JointGroupVelocityController); fixed at start'),
     ParamSpec('command_topic', str, default='velocity_controller/commands',
               description='ros2_control only: the velocity controller\'s command topic; fixed at start'),
+    HEAD_SIDE,
+    # the coupled modes of a head (contour_net.model.pair): a cpg_node is independent unless told
+    dataclasses.replace(PAIR_SPECS['coordination'], default='independent'),
+    PAIR_SPECS['attention_speed'],
+    PAIR_SPECS['shaft_guard'],
+    ParamSpec('partner_timeout', float, 0.0, 60.0, unit='s', runtime=True, default=1.0,
+              description='coupled modes: how long a step waits for the partner\'s state of the frame before; '
+                          'past it the antenna steps uncoupled, with a warning, until the partner is heard again'),
 )
 
 SIM_NODE_SETTINGS: tuple[ParamSpec, ...] = (
@@ -155,9 +171,7 @@ CONTACT_NODE_SETTINGS: tuple[ParamSpec, ...] = (
               description='publish antenna/contact_normal estimated from the contact history (the chord from the '
                           'previous contact), for cpg_node\'s surface-normal phase'),
     ParamSpec('frame_id', str, default='antenna_base', description='frame of the contact point'),
-    ParamSpec('head_side', str, default='none', choices=('none', 'left', 'right'),
-              description='none: the contact point in the antenna\'s own base frame; left, right: the antenna is '
-                          'that side of a head (contour_net.model.pair), the point in the head frame'),
+    HEAD_SIDE,
 )
 
 DYNAMIXEL_NODE_SETTINGS: tuple[ParamSpec, ...] = (
