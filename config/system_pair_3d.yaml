@@ -30,6 +30,7 @@ nodes:
     params_files: [contour_net_3d.yaml, cpg_node.yaml]
     parameters:
       joint_names: [left_alpha, left_beta]
+      head_side: left                  # which antenna of the head (coordination: independent; a coupled mode needs it)
       initial_phase: -3.141592653589793    # the head's scenes are placed for phase -pi (sim_bridge.simulated_head)
       wait_for_subscribers: [antenna/joint_commands@sim_node, antenna/oscillator_event@classifier_node,
                              antenna/joint_commands@recorder, antenna/oscillator_event@recorder]
@@ -43,6 +44,7 @@ nodes:
     params_files: [contour_net_3d.yaml, cpg_node.yaml]
     parameters:
       joint_names: [right_alpha, right_beta]
+      head_side: right                 # which antenna of the head (coordination: independent; a coupled mode needs it)
       initial_phase: -3.141592653589793
       wait_for_subscribers: [antenna/joint_commands@sim_node, antenna/oscillator_event@classifier_node,
                              antenna/joint_commands@recorder, antenna/oscillator_event@recorder]

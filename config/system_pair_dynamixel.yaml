@@ -47,6 +47,7 @@ nodes:
     params_files: [contour_net_3d.yaml, real_antenna.yaml]
     parameters:
       joint_names: [left_alpha, left_beta]
+      head_side: left                  # which antenna of the head (coordination: independent; a coupled mode needs it)
     remappings: {antenna/joint_commands: /antenna/joint_commands, antenna/joint_states: /antenna/joint_states}
     after: [classifier_node, left/contact_node, right/contact_node]
     required: true
@@ -56,6 +57,7 @@ nodes:
     params_files: [contour_net_3d.yaml, real_antenna.yaml]
     parameters:
       joint_names: [right_alpha, right_beta]
+      head_side: right                 # which antenna of the head (coordination: independent; a coupled mode needs it)
     remappings: {antenna/joint_commands: /antenna/joint_commands, antenna/joint_states: /antenna/joint_states}
     after: [classifier_node, left/contact_node, right/contact_node]
     required: true

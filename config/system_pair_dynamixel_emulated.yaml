@@ -59,6 +59,7 @@ nodes:
     params_files: [contour_net_3d.yaml, real_antenna.yaml]
     parameters:
       joint_names: [left_alpha, left_beta]
+      head_side: left                  # which antenna of the head (coordination: independent; a coupled mode needs it)
       initial_phase: 0.0                        # the emulated head is placed for phase 0 with its free start
     remappings: {antenna/joint_commands: /antenna/joint_commands, antenna/joint_states: /antenna/joint_states}
     after: [classifier_node, left/contact_node, right/contact_node]
@@ -69,6 +70,7 @@ nodes:
     params_files: [contour_net_3d.yaml, real_antenna.yaml]
     parameters:
       joint_names: [right_alpha, right_beta]
+      head_side: right                 # which antenna of the head (coordination: independent; a coupled mode needs it)
       initial_phase: 0.0                        # the emulated head is placed for phase 0 with its free start
     remappings: {antenna/joint_commands: /antenna/joint_commands, antenna/joint_states: /antenna/joint_states}
     after: [classifier_node, left/contact_node, right/contact_node]

@@ -286,6 +286,18 @@ def test_the_shipped_system_files_load():
         assert driver.parameter(name) == emulated.node('dynamixel_emulator').parameter(name), name
 
 
+def test_the_pair_systems_name_each_cpg_nodes_side_and_the_demo_couples_both_or_refuses_saying_why(tmp_path):
+    from contour_net.system.demo import coordination_overrides
+    for name in ('system_pair_3d.yaml', 'system_pair_dynamixel.yaml', 'system_pair_dynamixel_emulated.yaml'):
+        system = load_system(os.path.join(CONFIG, name), overrides=coordination_overrides('attention'))
+        for side in ('left', 'right'):
+            cpg = system.node(f'{side}/cpg_node')
+            assert (cpg.parameter('head_side'), cpg.parameter('coordination')) == (side, 'attention'), name
+    proc = subprocess.run([sys.executable, '-m', 'contour_net', 'demo', '--coordination', 'territory'], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and 'couples the two antennae of a head: add --pair' in proc.stderr
+
+
 def first_contact_steps(phase, seeds, steps=400):
     """Steps to the first contact of a CPG at ``phase`` against sim_node's scene of each seed."""
     import numpy as np

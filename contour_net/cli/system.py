@@ -3,12 +3,14 @@ from __future__ import annotations
 
 import sys
 
+from contour_net.model.pair import COORDINATION_MODES
+
 
 def cmd_demo(args) -> int:
     """The whole simulated system under the supervisor on a random object (``make demo``)."""
     from contour_net.system.demo import run_demo
     return run_demo(seed=args.seed, out_dir=args.out_dir, timeout=args.timeout, recover=args.recover,
-                    pair=args.pair)
+                    pair=args.pair, coordination=args.coordination)
 
 
 def cmd_up(args) -> int:
@@ -33,6 +35,9 @@ def add_verbs(verbs) -> None:
                         'its scans (the packaged search_recovery model)')
     p.add_argument('--pair', action='store_true',
                    help='beyond the paper: a head of two antennae (config/system_pair_3d.yaml), recognising together')
+    p.add_argument('--coordination', choices=COORDINATION_MODES, default='independent',
+                   help='with --pair: how its two cpg_nodes are coupled (docs/MODEL.md, "A pair of feelers"; '
+                        'default independent, the fastest to a right decision)')
     p.set_defaults(func=cmd_demo)
 
     p = verbs.add_parser('up', help='run a system of nodes under the supervisor (config/system_*.yaml)')

@@ -6,7 +6,8 @@ in this process waits for the label, stops the system, then the demo reads the b
 the true object beside the recognised one and draws the trace (figure 4).
 
 ``--pair`` runs config/system_pair_3d.yaml instead: a head of two antennae (beyond the paper),
-one bag with both, and the contacts each antenna gave to the fused decision.
+one bag with both, and the contacts each antenna gave to the fused decision; ``coordination``
+couples its two cpg_nodes (over antenna/coordination) in one of the coupled modes.
 """
 from __future__ import annotations
 
@@ -123,13 +124,23 @@ def up_to(run: dict, until_ns: int) -> dict:
 RECOVER_OVERRIDES = {'cpg_node': {'search_recovery': True}, 'classifier_node': {'model': 'search_recovery'}}
 
 
-def run_demo(seed=None, out_dir='out', timeout=120.0, recover=False, pair=False) -> int:
+def coordination_overrides(coordination: str) -> dict:
+    """Both cpg_nodes of the pair system in one coordination mode (their sides are in the file)."""
+    from contour_net.model.pair import SIDES
+    return {f'{side}/cpg_node': {'coordination': coordination} for side in SIDES}
+
+
+def run_demo(seed=None, out_dir='out', timeout=120.0, recover=False, pair=False, coordination='independent') -> int:
 
     rng = np.random.default_rng(seed)
     shape = str(rng.choice(RECOGNITION_SHAPES[3]))
     scene_seed = int(rng.integers(0, 2 ** 31 - 1))
     try:
         overrides = {'sim_node': {'shape': shape, 'seed': scene_seed}, **(RECOVER_OVERRIDES if recover else {})}
+        if coordination != 'independent':
+            if not pair:
+                raise SystemFileError(f'--coordination {coordination} couples the two antennae of a head: add --pair')
+            overrides.update(coordination_overrides(coordination))
         system = load_system(config_dir() / ('system_pair_3d.yaml' if pair else 'system_3d.yaml'), overrides=overrides)
     except SystemFileError as exc:
         print(f'demo: {exc}', file=sys.stderr)
@@ -169,6 +180,9 @@ def _run(system, domain, shape, scene_seed, bag, recorder, stop, out_dir, timeou
         recovering = f', cpg_node with search_recovery, classifier model {model}'
     supervisor.say(f'demo on {domain.describe()}')
     who = 'a head of two antennae' if pair else 'the antenna'
+    if pair:
+        mode = system.node('left/cpg_node').parameter('coordination', 'independent')
+        who += f' ({mode})'
     supervisor.say(f'demo: a {shape} (seed {scene_seed}) for {who} to find; system {system.path}{recovering}')
     t0 = time.monotonic()
     try:
