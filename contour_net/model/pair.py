@@ -286,6 +286,11 @@ class AntennaCoupling:
       move that would still end half-way to SHAFT_CLEARANCE is held back;
     - territory: the dividing plane is set from both antennae's first poses, once the partner's
       first one is heard (``territory_walls``); each antenna keeps its tip TERRITORY_MARGIN off it.
+
+    Split as the controller is: ``prepare`` takes the step's joints and what was heard, and does
+    all that does not depend on the controller's output (a cpg_node calls it once the frame's
+    joint state is in, before the contact); ``command`` bends the controller's velocity, the
+    little left on the contact-to-command path.
     """
 
     def __init__(self, pair: PairParams, sides, dt: float, mounts=HEAD_PAIR, length: float = DEFAULT_LENGTH):
@@ -296,110 +301,144 @@ class AntennaCoupling:
         self.n = len(self.sides)
         self.mounts, self.length = tuple(mounts), float(length)
         self.models = [mount.antenna(length) for mount in self.mounts]
+        self.side_rows = [np.flatnonzero(self.sides == side) for side in (0, 1)]
         self.first_joints = np.full((self.n, 2), np.nan)    # territory: each antenna's first pose
         self.walls = np.full((self.n, 3), np.nan)           # territory: each row's dividing plane, once set
+        self.prepared = None                                # this step's part of the work done ahead
 
-    def command(self, velocity: np.ndarray, sampling: np.ndarray, joints: np.ndarray,
-                heard: PartnerStates) -> tuple[np.ndarray, np.ndarray]:
-        """The coupled commands (N, 2) for the controller's ``velocity``, and which rows the
-        coupling held back or bent this step."""
+    def prepare(self, joints: np.ndarray, heard: PartnerStates) -> None:
+        """This step's joints (N, 2) and what each antenna heard: all the work the controller's
+        output does not change."""
         joints = np.asarray(joints, float)
         if self.pair.coordination == 'territory':
-            return self._keep_to_territory(joints, velocity, heard)
-        velocity = velocity + self._attention(joints, sampling, heard)
-        return self._guard(joints, velocity, heard)
+            self.prepared = self._prepare_territory(joints, heard)
+        else:
+            self.prepared = self._prepare_attention(joints, heard)
+
+    def command(self, velocity: np.ndarray, sampling: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The coupled commands (N, 2) for the controller's ``velocity`` at the prepared step,
+        and which rows the coupling held back or bent."""
+        if self.prepared is None:
+            raise RuntimeError('AntennaCoupling.command before prepare: the step\'s joints are not known')
+        prepared, self.prepared = self.prepared, None
+        if self.pair.coordination == 'territory':
+            return self._keep_to_territory(velocity, prepared)
+        return self._guard(velocity + np.where(sampling[:, None], 0.0, prepared['drift']), prepared)
 
     # -- the two shafts of a row's head, its own and its partner's --------------------------------
-    def _head_rows(self, own: np.ndarray, partner: np.ndarray) -> np.ndarray:
-        """(2N, 2) joints in head row order (left, right) for each row and its partner."""
-        left = self.sides[:, None] == 0
-        both = np.empty((2 * self.n, 2))
+    def _head_rows(self, own: np.ndarray, partner: np.ndarray, rows=None) -> np.ndarray:
+        """(2M, 2) joints in head row order (left, right) for each row and its partner: own and
+        partner (M, 2) for ``rows`` (a mask or indices), or for every row repeated M / N times."""
+        sides = self.sides if rows is None else self.sides[rows]
+        left = np.tile(sides, len(own) // max(1, len(sides)))[:, None] == 0
+        both = np.empty((2 * len(own), 2))
         both[0::2] = np.where(left, own, partner)
         both[1::2] = np.where(left, partner, own)
         return both
 
-    def _distance(self, own: np.ndarray, partner: np.ndarray) -> np.ndarray:
-        return shaft_distance(self._head_rows(own, partner), self.mounts, self.length)
+    def _distance(self, own: np.ndarray, partner: np.ndarray, rows=None) -> np.ndarray:
+        return shaft_distance(self._head_rows(own, partner, rows), self.mounts, self.length)
 
-    # -- the modes ------------------------------------------------------------------------------
-    def _attention(self, joints: np.ndarray, sampling: np.ndarray, heard: PartnerStates) -> np.ndarray:
-        """Drift velocities (N, 2) of the searching antennae towards their partners' latest touch."""
-        drift = np.zeros((self.n, 2))
-        for side in (0, 1):
-            rows = np.flatnonzero((self.sides == side) & ~sampling & np.isfinite(heard.touch).all(axis=1))
+    # -- attention and the guard ------------------------------------------------------------------
+    def _prepare_attention(self, joints: np.ndarray, heard: PartnerStates) -> dict:
+        """Each row's drift towards its partner's latest touch (applied only while it searches),
+        and the shaft distance to where the partner goes now, with its gradient."""
+        dt, n, h = self.dt, self.n, 1e-6
+        drift = np.zeros((n, 2))
+        heard_touch = np.isfinite(heard.touch).all(axis=1)
+        for side, rows in enumerate(self.side_rows):
+            rows = rows[heard_touch[rows]]
             if not len(rows):
                 continue
             target = heard.touch[rows]
             if self.pair.coordination == 'attention_beside':     # beside it: moved by the bases' offset
                 target = target + np.subtract(self.mounts[side].base, self.mounts[1 - side].base)
             model = self.models[side]
-            wanted = model.clamp(model.pointing_at(target - np.asarray(self.mounts[side].base)))
-            gap = wanted - joints[rows]
-            norm = np.linalg.norm(gap, axis=1)
-            speed = np.minimum(self.pair.attention_speed, norm / self.dt)   # stop at the target
-            with np.errstate(invalid='ignore', divide='ignore'):
-                drift[rows] = np.where(norm[:, None] > 0, gap / norm[:, None] * speed[:, None], 0.0)
-        return drift
-
-    def _guard(self, joints: np.ndarray, velocity: np.ndarray, heard: PartnerStates):
-        dt, guard = self.dt, self.pair.shaft_guard
+            gap = model.clamp(model.pointing_at(target - np.asarray(self.mounts[side].base))) - joints[rows]
+            norm = np.sqrt(np.einsum('ij,ij->i', gap, gap))
+            speed = np.minimum(self.pair.attention_speed, norm / dt)   # stop at the target
+            moving = norm > 0
+            drift[rows[moving]] = gap[moving] / norm[moving, None] * speed[moving, None]
         partner_now = heard.joints + dt * heard.velocity       # NaN (no guard) until the partner is heard
-        now = self._distance(joints, partner_now)
+        # the distance now and its two finite differences in one call
+        distances = self._distance(np.concatenate([joints, joints + [h, 0.0], joints + [0.0, h]]),
+                                   np.concatenate([partner_now, partner_now, partner_now]))
+        now = distances[:n]
+        gradient = np.stack([distances[n:2 * n] - now, distances[2 * n:] - now], axis=1) / h
+        return {'joints': joints, 'drift': drift, 'now': now, 'gradient': gradient,
+                'partner_next': partner_now + dt * heard.velocity}
+
+    def _guard(self, velocity: np.ndarray, prepared: dict):
+        dt, guard = self.dt, self.pair.shaft_guard
+        now, gradient = prepared['now'], prepared['gradient']
         close = now < guard
-        velocity = velocity.copy()
         if close.any():
-            gradient = np.zeros((self.n, 2))
-            h = 1e-6
-            for joint in (0, 1):
-                moved = joints.copy()
-                moved[:, joint] += h
-                gradient[:, joint] = (self._distance(moved, partner_now) - now) / h
             approach = np.einsum('ij,ij->i', gradient, velocity)
             norm2 = np.einsum('ij,ij->i', gradient, gradient)
             slide = close & (approach < 0) & (norm2 > 0)
-            velocity[slide] -= (approach[slide] / norm2[slide])[:, None] * gradient[slide]
-        floor = 0.5 * (guard + SHAFT_CLEARANCE)
-        after = self._distance(joints + dt * velocity, partner_now + dt * heard.velocity)
-        hold = (after < floor) & (after < now)
-        velocity[hold] = 0.0
+            if slide.any():
+                velocity = velocity.copy()
+                velocity[slide] -= (approach[slide] / norm2[slide])[:, None] * gradient[slide]
+        after = self._distance(prepared['joints'] + dt * velocity, prepared['partner_next'])
+        hold = (after < 0.5 * (guard + SHAFT_CLEARANCE)) & (after < now)
+        if hold.any():
+            velocity = velocity.copy()
+            velocity[hold] = 0.0
         return velocity, hold
 
-    def _keep_to_territory(self, joints: np.ndarray, velocity: np.ndarray, heard: PartnerStates):
-        """Each antenna's command kept to its side of its head's dividing plane: a step that would
-        bring its tip within TERRITORY_MARGIN of the plane loses the part that does (it slides
-        along the plane); one still short of it is held. An antenna that started inside the
-        margin may not go deeper. Both bases are more than the margin from any such plane and a
-        shaft is straight, so every point of each shaft keeps to its side: the shafts stay
-        SHAFT_CLEARANCE apart."""
+    # -- territory --------------------------------------------------------------------------------
+    def _prepare_territory(self, joints: np.ndarray, heard: PartnerStates) -> dict:
+        """The dividing plane (set once the partner's first pose is heard), each tip's room to it
+        now and the room's gradient in the joints."""
         first = np.isnan(self.first_joints).any(axis=1)
         self.first_joints[first] = joints[first]
         unset = np.isnan(self.walls).any(axis=1) & np.isfinite(heard.joints).all(axis=1)
         if unset.any():        # the partner's first pose is the first it said (both rows get one plane)
             walls, _room = territory_walls(self._head_rows(self.first_joints, heard.joints), self.mounts, self.length)
             self.walls[unset] = walls[unset]
-        dt = self.dt
+        now = np.full(self.n, np.nan)
+        gradient = np.zeros((self.n, 2))
+        for side, sign in ((0, 1.0), (1, -1.0)):
+            rows = self.side_rows[side]
+            rows = rows[np.isfinite(self.walls[rows]).all(axis=1)]
+            if not len(rows):
+                continue
+            inward = sign * self.walls[rows]
+            now[rows] = self._room(side, inward, joints[rows])
+            gradient[rows] = np.einsum('ij,ijk->ik', inward, self.models[side].tip_jacobian(joints[rows]))
+        return {'joints': joints, 'now': now, 'gradient': gradient}
+
+    def _room(self, side: int, inward: np.ndarray, joints: np.ndarray) -> np.ndarray:
+        """How far each tip at ``joints`` keeps inside its side, past TERRITORY_MARGIN."""
+        base = np.asarray(self.mounts[side].base)
+        return np.einsum('ij,ij->i', inward, base + self.models[side].tip(np.zeros(3), joints)) - TERRITORY_MARGIN
+
+    def _keep_to_territory(self, velocity: np.ndarray, prepared: dict):
+        """Each antenna's command kept to its side of its head's dividing plane: a step that would
+        bring its tip within TERRITORY_MARGIN of the plane loses the part that does (it slides
+        along the plane); one still short of it is held. An antenna that started inside the
+        margin may not go deeper. Both bases are more than the margin from any such plane and a
+        shaft is straight, so every point of each shaft keeps to its side: the shafts stay
+        SHAFT_CLEARANCE apart."""
+        dt, joints, now, gradient = self.dt, prepared['joints'], prepared['now'], prepared['gradient']
         velocity = velocity.copy()
         guarded = np.zeros(self.n, dtype=bool)
         for side, sign in ((0, 1.0), (1, -1.0)):
-            rows = np.flatnonzero((self.sides == side) & np.isfinite(self.walls).all(axis=1))
+            rows = self.side_rows[side]
+            rows = rows[np.isfinite(now[rows])]
             if not len(rows):
                 continue
-            model, base, inward = self.models[side], np.asarray(self.mounts[side].base), sign * self.walls[rows]
-
-            def room(j):
-                return np.einsum('ij,ij->i', inward, base + model.tip(np.zeros(3), j)) - TERRITORY_MARGIN
-
-            own, v = joints[rows], velocity[rows]
-            now = room(own)
-            floor = np.minimum(now, 0.0)
-            short = room(model.clamp(own + dt * v)) < floor
+            model, inward = self.models[side], sign * self.walls[rows]
+            own, v, room_now = joints[rows], velocity[rows], now[rows]
+            floor = np.minimum(room_now, 0.0)
+            short = self._room(side, inward, model.clamp(own + dt * v)) < floor
             if not short.any():
                 continue
-            gradient = np.einsum('ij,ijk->ik', inward[short], model.tip_jacobian(own[short]))
-            gain = dt * np.einsum('ij,ij->i', gradient, v[short])
-            need = floor[short] - now[short] + 1e-6 - gain
-            v[short] += (need / (dt * np.einsum('ij,ij->i', gradient, gradient)))[:, None] * gradient
-            still = room(model.clamp(own + dt * v)) < floor
+            g = gradient[rows][short]
+            gain = dt * np.einsum('ij,ij->i', g, v[short])
+            need = floor[short] - room_now[short] + 1e-6 - gain
+            v[short] += (need / (dt * np.einsum('ij,ij->i', g, g)))[:, None] * g
+            still = self._room(side, inward, model.clamp(own + dt * v)) < floor
             v[still] = 0.0
             velocity[rows] = v
             guarded[rows] = short
@@ -443,7 +482,8 @@ class PairCoordinator:
         if self.needs_pose:
             if joints is None:
                 raise ValueError('coupled modes need each antenna\'s joints (and contact points)')
-            out.velocity, guarded = self.coupling.command(out.velocity, out.sampling, joints, self.said.swapped())
+            self.coupling.prepare(joints, self.said.swapped())
+            out.velocity, guarded = self.coupling.command(out.velocity, out.sampling)
             self.guarded_steps += guarded[0::2] | guarded[1::2]
             self.said = said_of_itself(joints, out.velocity, out.event, points, self.said.touch)
         self.controller.advance()

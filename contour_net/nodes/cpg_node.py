@@ -142,6 +142,7 @@ class CpgNode(Node):
         self.partner_held = None         # a contact held until the partner's state of the frame before is in
         self.partner_timer = None
         self.previous_ns = None          # the frame answered before the one under way
+        self.prepared_ns = None          # the frame the coupling has prepared (AntennaCoupling.prepare)
         self.touch = np.full(3, np.nan)  # this antenna's latest touch (head frame)
         self.points = {}                 # frame stamp -> this antenna's contact point of that frame
         self.saying = None               # (stamp, joints, velocity) of an event frame waiting for its point
@@ -192,6 +193,7 @@ class CpgNode(Node):
                 self.frame_joints = np.full(2, np.nan)
                 self.get_logger().warning(f'a joint state without positions of {self.settings["joint_names"]}: '
                                           'this frame is stepped uncoupled', throttle_duration_sec=WARN_EVERY_S)
+            self._prepare_if_heard()
         if self.unstamped_contact is not None:     # the contact that came first (a new subscription)
             msg, self.unstamped_contact = self.unstamped_contact, None
             self._on_contact(msg)
@@ -242,7 +244,7 @@ class CpgNode(Node):
                 self.previous_ns = self.answered_ns
             self.answered_ns = self.frame_ns
         self.step_ns = self.frame_ns
-        if self.coupled and not self._partner_in():
+        if self.coupled and not self._partner_in(self.step_ns, self.previous_ns):
             self.partner_held = contact      # stepped by _on_partner, or uncoupled at partner_timeout
             self.partner_waits += 1
             self.partner_timer = self.create_timer(self.settings['partner_timeout'], self._partner_missing,
@@ -287,10 +289,10 @@ class CpgNode(Node):
         self.normal = None               # a normal serves one step; the next edge needs its own
         stamp = ns_to_stamp(self.step_ns) if self.step_ns is not None else self.get_clock().now().to_msg()
         if self.coupled:
-            heard = self._heard()
-            if not np.isfinite(heard.joints).all():
-                self.uncoupled_steps += 1
-            velocity, _held = self.coupling.command(out.velocity, out.sampling, self.frame_joints[None], heard)
+            if self.prepared_ns != self.step_ns or self.step_ns is None:
+                self._prepare(self.step_ns)
+            self.prepared_ns = None
+            velocity, _held = self.coupling.command(out.velocity, out.sampling)
             sent = self._publish_command(velocity[0], stamp)
             self._say(stamp, sent, bool(out.event[0]))
         else:
@@ -320,16 +322,31 @@ class CpgNode(Node):
         return clamped
 
     # -- the partner (coupled modes) ---------------------------------------------------------
-    def _partner_in(self) -> bool:
-        """Whether the partner's state of the frame before this one is in (or no wait is due)."""
-        if self.previous_ns is None or self.partner_silent or self.step_ns is None:
+    def _partner_in(self, frame_ns, previous_ns) -> bool:
+        """Whether the partner's state of the frame before ``frame_ns`` (``previous_ns``) is in, or no wait is due."""
+        if previous_ns is None or self.partner_silent or frame_ns is None:
             return True
-        return any(stamp >= self.previous_ns for stamp in self.partner_said)
+        return any(stamp >= previous_ns for stamp in self.partner_said)
 
-    def _heard(self) -> PartnerStates:
-        """The partner's latest state said for a frame before this one (one row; NaN: none)."""
-        before = [stamp for stamp in self.partner_said if self.step_ns is None or stamp < self.step_ns]
+    def _heard(self, frame_ns) -> PartnerStates:
+        """The partner's latest state said for a frame before ``frame_ns`` (one row; NaN: none)."""
+        before = [stamp for stamp in self.partner_said if frame_ns is None or stamp < frame_ns]
         return self.partner_said[max(before)] if before else PartnerStates.unheard(1)
+
+    def _prepare(self, frame_ns) -> None:
+        heard = self._heard(frame_ns)
+        if not np.isfinite(heard.joints).all():
+            self.uncoupled_steps += 1
+        self.coupling.prepare(self.frame_joints[None], heard)
+        self.prepared_ns = frame_ns
+
+    def _prepare_if_heard(self) -> None:
+        """The coupling's work for the newest frame ahead of its contact, once what the partner said
+        of the frame before is in (in the lock-step it is: the contact finds it done)."""
+        frame = self.frame_ns
+        if (self.settings['step_mode'] == 'contact' and frame is not None and frame != self.answered_ns
+                and self.prepared_ns != frame and self._partner_in(frame, self.answered_ns)):
+            self._prepare(frame)
 
     def _on_partner(self, msg: JointState) -> None:
         tag = msg.header.frame_id
@@ -353,8 +370,10 @@ class CpgNode(Node):
         if self.partner_silent:
             self.partner_silent = False
             self.get_logger().info(f'{self.partner_topic} heard again: coupled once more')
-        if self.partner_held is not None and self._partner_in():
+        if self.partner_held is not None and self._partner_in(self.step_ns, self.previous_ns):
             self._resume_held()
+        elif self.partner_held is None:
+            self._prepare_if_heard()
 
     def _partner_missing(self) -> None:
         if self.partner_held is None:

@@ -1,0 +1,146 @@
+"""Contact-to-command latency of a coupled cpg_node (a head's left antenna, coordination over
+antenna/coordination) against an independent one, one run, interleaved.
+
+Both are processes of their own, fed alike as sim_node feeds them: each frame a JointState with
+the antenna's joints, then the contact, and the command timed back. The coupled one also hears its
+partner (this process, as /right/cpg_node) say its state of the frame before, as in the lock-step,
+with both shafts within ``shaft_guard`` of each other, so every step takes the guard's longest path
+(the shaft distance and its gradient). The ratio coupled/independent is what coupling costs on the
+contact-to-command path (issue 25: it must stay within the single node's).
+
+    .venv/bin/python bench/bench_coupled_latency.py [--rate 50] [--samples 1000]
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, ROOT)
+
+import rclpy  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import Bool  # noqa: E402
+
+from contour_net.nodes.node_shell import CONTROL_QOS, ns_to_stamp  # noqa: E402
+
+DT_NS = 20_000_000
+# Both antennae turned inward, their shafts about 1.1 apart: inside the guard (2.0), clear of a crossing.
+INWARD = -0.28
+
+
+def cpg(namespace: str, env: dict, *params: str) -> subprocess.Popen:
+    args = [sys.executable, '-m', 'contour_net.nodes.cpg_node', '--ros-args', '-r', f'__ns:={namespace}',
+            '-p', 'contact_timeout:=30.0', '-p', f'joint_names:=[{namespace[1:]}_alpha, {namespace[1:]}_beta]']
+    for p in params:
+        args += ['-p', p]
+    return subprocess.Popen(args, env=env, stderr=subprocess.DEVNULL)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--rate', type=float, default=50.0)
+    parser.add_argument('--samples', type=int, default=1000, help='per node')
+    args = parser.parse_args()
+    domain = str(150 + os.getpid() % 80)
+    env = {**os.environ, 'ROS_DOMAIN_ID': domain, 'PYTHONPATH': ROOT}
+    os.environ['ROS_DOMAIN_ID'] = domain
+    procs = [cpg('/single', env),
+             cpg('/left', env, 'head_side:=left', 'coordination:=attention_beside')]
+    rclpy.init()
+    probe = Node('latency_probe')
+    partner = Node('cpg_node', namespace='/right')      # the coupled node waits for its partner to listen
+    partner.create_subscription(JointState, '/left/antenna/coordination', lambda _m: None, CONTROL_QOS)
+    partner_pub = partner.create_publisher(JointState, '/right/antenna/coordination', CONTROL_QOS)
+    names = {'independent': 'single', 'coupled': 'left'}
+    sent, latency, contact_pubs, joint_pubs = {}, {name: [] for name in names}, {}, {}
+
+    def receiver(name):
+        def on_command(_msg):
+            t = time.perf_counter()
+            if name in sent:
+                latency[name].append(t - sent.pop(name))
+        return on_command
+
+    for name, ns in names.items():
+        contact_pubs[name] = probe.create_publisher(Bool, f'/{ns}/antenna/contact', CONTROL_QOS)
+        joint_pubs[name] = probe.create_publisher(JointState, f'/{ns}/antenna/joint_states', CONTROL_QOS)
+        probe.create_subscription(JointState, f'/{ns}/antenna/joint_commands', receiver(name), CONTROL_QOS)
+
+    def spin(timeout):
+        rclpy.spin_once(probe, timeout_sec=timeout)
+        rclpy.spin_once(partner, timeout_sec=0.0)
+
+    frames = {name: 0 for name in names}
+
+    def frame(name, contact):
+        """One frame to ``name`` as the lock-step sends it; the partner's state of the frame before first."""
+        k = frames[name]
+        frames[name] += 1
+        sweep = 0.02 * np.sin(0.05 * k)
+        if name == 'coupled' and k:
+            said = JointState(name=['right_alpha', 'right_beta', 'touch_x', 'touch_y', 'touch_z'],
+                              position=[INWARD, 0.0, 30.0, 0.0, 0.0], velocity=[0.0, 0.05, 0.0, 0.0, 0.0])
+            said.header.stamp, said.header.frame_id = ns_to_stamp((k - 1) * DT_NS), '/right/cpg_node#bench'
+            partner_pub.publish(said)
+        state = JointState(name=[f'{names[name]}_alpha', f'{names[name]}_beta'], position=[INWARD + sweep, 0.0],
+                           velocity=[0.0, 0.0])
+        state.header.stamp = ns_to_stamp(k * DT_NS)
+        joint_pubs[name].publish(state)
+        sent[name] = time.perf_counter()
+        contact_pubs[name].publish(Bool(data=contact))
+
+    try:
+        deadline = time.monotonic() + 30
+        while any(p.get_subscription_count() == 0 for p in (*contact_pubs.values(), *joint_pubs.values(), partner_pub)) \
+                or any(probe.count_publishers(f'/{ns}/antenna/joint_commands') == 0 for ns in names.values()):
+            spin(0.1)
+            if time.monotonic() > deadline:
+                raise SystemExit('nodes did not come up within 30 s')
+        period = 1.0 / args.rate
+        order = list(names)
+        for warm in (True, False):            # a warm-up first: discovery of the return paths
+            latency = {name: [] for name in names}
+            count = 40 if warm else 2 * args.samples
+            next_t = time.perf_counter()
+            for i in range(count):
+                name = order[i % 2]
+                next_t += period / 2          # each node gets --rate frames per second
+                while time.perf_counter() < next_t:
+                    spin(max(0.0, next_t - time.perf_counter()))
+                frame(name, (i // 2) % 50 == 0)           # a contact event now and then
+                t_end = time.perf_counter() + period / 2
+                while name in sent and time.perf_counter() < t_end:
+                    spin(0.002)
+                sent.pop(name, None)
+    finally:
+        for proc in procs:
+            proc.send_signal(signal.SIGINT)
+        for proc in procs:
+            proc.wait(timeout=10)
+        probe.destroy_node()
+        partner.destroy_node()
+        rclpy.try_shutdown()
+    print(f'# {time.strftime("%Y-%m-%d")} {platform.node()} {platform.processor() or platform.machine()}, '
+          f'{os.cpu_count()} cores, Python {platform.python_version()}; rate {args.rate:g} Hz, '
+          f'{args.samples} samples per node')
+    stats = {}
+    for name, values in latency.items():
+        ms = np.array(values) * 1e3
+        stats[name] = (np.percentile(ms, 50), np.percentile(ms, 99), np.mean(ms))
+        print(f'{name:11s} contact to command: n={len(ms)}  p50 {stats[name][0]:.3f} ms  p99 {stats[name][1]:.3f} ms  '
+              f'mean {stats[name][2]:.3f} ms  lost {args.samples - len(ms)}')
+    c, i = stats['coupled'], stats['independent']
+    print(f'ratio coupled/independent: p50 {c[0] / i[0]:.2f}  p99 {c[1] / i[1]:.2f}  mean {c[2] / i[2]:.2f}')
+
+
+if __name__ == '__main__':
+    main()
