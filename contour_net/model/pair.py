@@ -11,7 +11,10 @@ says how the mounts were chosen.
 ``PairCoordinator`` runs one controller row per antenna (row 2h is head h's left antenna, 2h + 1
 its right) and couples them, after ``respond`` and before ``advance``, only through the
 velocity commands: a contact event forwards the phase of its own antenna once, as for a single
-antenna, whatever the coordination. The modes (``COORDINATION_MODES``):
+antenna, whatever the coordination. An antenna knows of its partner only what the partner said
+of itself at the step before (``PartnerStates``: joints, command, latest touch), so the same
+``AntennaCoupling`` couples two cpg_nodes over a topic as it couples the rows here. The modes
+(``COORDINATION_MODES``):
 
 - ``independent``: two Contour-Net CPGs, each on its own contact (the baseline; nothing stops
   the shafts from meeting);
@@ -25,10 +28,10 @@ antenna, whatever the coordination. The modes (``COORDINATION_MODES``):
   centre, set between the two shafts at the start (``territory_walls``): no guard on the other
   shaft is needed, for two half-spaces TERRITORY_MARGIN deep cannot hold shafts that meet.
 
-The attention modes also keep the shafts apart: within ``shaft_guard`` of the other shaft an
-antenna's command loses the part that would bring them closer (it slides along the other one),
-and a move that would still end half-way to ``SHAFT_CLEARANCE`` is held back for the period, so
-no head's shafts come within the clearance.
+The attention modes also keep the shafts apart: within ``shaft_guard`` of the other shaft (where
+the partner's last command takes it) an antenna's command loses the part that would bring them
+closer (it slides along the other one), and a move that would still end half-way to
+``SHAFT_CLEARANCE`` is held back for the period, so no head's shafts come within the clearance.
 """
 from __future__ import annotations
 
