@@ -8,7 +8,12 @@ with both shafts within ``shaft_guard`` of each other, so every step takes the g
 (the shaft distance and its gradient). The ratio coupled/independent is what coupling costs on the
 contact-to-command path (issue 25: it must stay within the single node's).
 
-    .venv/bin/python bench/bench_coupled_latency.py [--rate 50] [--samples 1000]
+With ``--gap-ms G`` the contact comes G ms after the joint state, as on the servos, where
+contact_node senses the contact from that joint state's currents: the coupling's ``prepare`` is
+then done before the contact, and only its ``command`` is on the path. Without it they come back
+to back, as sim_node sends them, and both are.
+
+    .venv/bin/python bench/bench_coupled_latency.py [--rate 50] [--samples 1000] [--gap-ms 0]
 """
 from __future__ import annotations
 
@@ -49,6 +54,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--rate', type=float, default=50.0)
     parser.add_argument('--samples', type=int, default=1000, help='per node')
+    parser.add_argument('--gap-ms', type=float, default=0.0,
+                        help='the contact this long after the joint state (0: back to back, as sim_node)')
     args = parser.parse_args()
     domain = str(150 + os.getpid() % 80)
     env = {**os.environ, 'ROS_DOMAIN_ID': domain, 'PYTHONPATH': ROOT}
@@ -95,6 +102,10 @@ def main() -> None:
                            velocity=[0.0, 0.0])
         state.header.stamp = ns_to_stamp(k * DT_NS)
         joint_pubs[name].publish(state)
+        if args.gap_ms:
+            until = time.perf_counter() + args.gap_ms * 1e-3
+            while time.perf_counter() < until:
+                spin(max(0.0, until - time.perf_counter()))
         sent[name] = time.perf_counter()
         contact_pubs[name].publish(Bool(data=contact))
 
@@ -131,7 +142,7 @@ def main() -> None:
         rclpy.try_shutdown()
     print(f'# {time.strftime("%Y-%m-%d")} {platform.node()} {platform.processor() or platform.machine()}, '
           f'{os.cpu_count()} cores, Python {platform.python_version()}; rate {args.rate:g} Hz, '
-          f'{args.samples} samples per node')
+          f'{args.samples} samples per node, contact {args.gap_ms:g} ms after the joint state')
     stats = {}
     for name, values in latency.items():
         ms = np.array(values) * 1e3
