@@ -164,7 +164,7 @@ def test_a_coupled_pair_over_dds_coordinates_as_the_offline_pair_each_cpg_hearin
     assert distances.min() >= SHAFT_CLEARANCE
 
 
-def test_a_coupled_cpg_node_needs_its_side_and_refuses_a_malformed_partner_state(ros):
+def test_a_coupled_cpg_node_needs_its_side_and_takes_only_its_partners_well_formed_state(ros):
     with pytest.raises(ParameterError, match='set head_side'):
         ros.add(CpgNode, {'coordination': 'attention'})
     cpg = ros.add(CpgNode, {'coordination': 'attention', 'head_side': 'left', 'joint_names': ['left_a', 'left_b']},
@@ -179,8 +179,11 @@ def test_a_coupled_cpg_node_needs_its_side_and_refuses_a_malformed_partner_state
     short = JointState(name=['right_a'], position=[0.1], velocity=[0.0])
     short.header.frame_id = '/right/cpg_node#stand-in'
     pub.publish(short)
-    assert ros.spin_until(lambda: cpg.dropped_partner == 2, timeout=30)
-    assert not cpg.partner_said                             # neither reached the coupling
+    stray = JointState(name=bad.name, position=[0.1, 0.0, 1.0, 2.0, 3.0], velocity=[0.0] * 5)
+    stray.header.frame_id = '/stray_cpg_node#1234'                     # well formed, but not the partner
+    pub.publish(stray)
+    assert ros.spin_until(lambda: cpg.dropped_partner == 2 and cpg.refused_partner == 1, timeout=30)
+    assert not cpg.partner_said                             # none reached the coupling
 
 
 def check_markers(array, probe, points):

@@ -134,10 +134,9 @@ class CpgNode(Node):
         outputs['antenna/coordination'] = self.coordination_pub
         partner_ns = f'/{SIDES[1 - side]}'
         self.partner_topic = f'{partner_ns}/antenna/coordination'
-        waits.append((f'antenna/coordination@{partner_ns}/{self.get_name()}', 'antenna/coordination',
-                      f'{partner_ns}/{self.get_name()}'))
+        self.partner_node = f'{partner_ns}/{self.get_name()}'      # this node's name in the other side's namespace
+        waits.append((f'antenna/coordination@{self.partner_node}', 'antenna/coordination', self.partner_node))
         self.partner_said = {}           # frame stamp -> PartnerStates (one row) the partner said for it
-        self.partner_tag = None          # the partner instance heard (a respawned one of its name takes over)
         self.partner_silent = False      # it let a step wait partner_timeout: steps go on uncoupled till it speaks
         self.partner_held = None         # a contact held until the partner's state of the frame before is in
         self.partner_timer = None
@@ -350,10 +349,10 @@ class CpgNode(Node):
 
     def _on_partner(self, msg: JointState) -> None:
         tag = msg.header.frame_id
-        if self.partner_tag is not None and tag_node(tag) != tag_node(self.partner_tag):
+        if tag_node(tag) != self.partner_node:          # any instance of it: a respawned one takes over
             self.refused_partner += 1
-            self.get_logger().warning(f'refused a coordination message from {tag} (the partner is '
-                                      f'{tag_node(self.partner_tag)})', throttle_duration_sec=WARN_EVERY_S)
+            self.get_logger().warning(f'refused a coordination message from {tag or "an untagged source"} (the '
+                                      f'partner is {self.partner_node})', throttle_duration_sec=WARN_EVERY_S)
             return
         values = np.array(msg.position, float), np.array(msg.velocity, float)
         if any(len(v) != 5 for v in values) or not (np.isfinite(values[0][:2]).all() and np.isfinite(values[1][:2]).all()):
@@ -362,7 +361,6 @@ class CpgNode(Node):
                                       f'positions and velocities and a touch point ({len(msg.position)} positions, '
                                       f'{len(msg.velocity)} velocities)', throttle_duration_sec=WARN_EVERY_S)
             return
-        self.partner_tag = tag
         stamp = stamp_to_ns(msg.header.stamp)
         self.partner_said[stamp] = PartnerStates(values[0][None, :2], values[1][None, :2], values[0][None, 2:])
         for old in sorted(self.partner_said)[:-PARTNER_FRAMES_KEPT]:
@@ -405,6 +403,8 @@ class CpgNode(Node):
     def _say(self, stamp, velocity: list, event: bool) -> None:
         """This antenna's state of the frame, for its partner: at an event once its point is in."""
         ns = stamp_to_ns(stamp)
+        if self.saying is not None:      # an earlier event's point never came: that state goes as it is
+            self._send_saying()
         self.saying = (ns, self.frame_joints.copy(), list(velocity))
         if not event:
             self._send_saying()
