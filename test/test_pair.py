@@ -5,8 +5,8 @@ import pytest
 from scipy.optimize import minimize
 
 from contour_net.experiments.tracing import count_rising_edges, run_closed_loop, start_controller
-from contour_net.model.pair import (COORDINATION_MODES, HEAD_PAIR, SHAFT_CLEARANCE, PairCoordinator, PairParams,
-                                    segment_distance, shaft_distance)
+from contour_net.model.pair import (COORDINATION_MODES, HEAD_PAIR, SHAFT_CLEARANCE, AntennaCoupling, PairCoordinator,
+                                    PairParams, PartnerStates, said_of_itself, segment_distance, shaft_distance)
 from contour_net.model.params import default_params
 from sim_bridge.pair_world import PairWorld, random_pair_scene, replace_joints, single_scene
 from sim_bridge.world3d import AntennaWorld
@@ -135,6 +135,41 @@ def test_one_forward_per_contact_event_per_antenna_in_every_mode(mode):
     if mode != 'independent':
         assert crossings.sum() == 0 and clearance.min() >= SHAFT_CLEARANCE
         assert np.all(shaft_distance(world.state()) >= SHAFT_CLEARANCE)
+
+
+@pytest.mark.parametrize('mode', ['attention', 'territory'])
+def test_two_antennae_that_only_hear_what_the_other_said_the_step_before_move_as_the_pair_coordinator(mode):
+    """Two one-row controllers and couplings, as two cpg_nodes: each is told only the other's
+    said state of the step before (no shared array), and the head moves exactly as the
+    PairCoordinator's two rows move it; a coupling asked for a command before it is prepared
+    refuses, saying why."""
+    scene = random_pair_scene('cube', np.random.default_rng([5, 1]))
+    starts = [scene.seen_by(side) for side in (0, 1)]
+    pair = PairParams(coordination=mode)
+    with PairWorld([scene], P3.dt) as world:
+        together = run_closed_loop(PairCoordinator(pair, start_controller(P3, starts)), world, 700)
+    with PairWorld([scene], P3.dt) as world:
+        controllers = [start_controller(P3, [start]) for start in starts]
+        couplings = [AntennaCoupling(pair, [side], P3.dt) for side in (0, 1)]
+        said = [PartnerStates.unheard(1), PartnerStates.unheard(1)]
+        joints, contact, points = world.state(), np.zeros(2, bool), np.full((2, 3), np.nan)
+        path = [joints.copy()]
+        for _ in range(700):
+            velocity, heard_now = np.zeros((2, 2)), list(said)
+            for side in (0, 1):
+                out = controllers[side].respond(contact[side:side + 1], None)
+                couplings[side].prepare(joints[side:side + 1], heard_now[1 - side])
+                velocity[side], _ = couplings[side].command(out.velocity, out.sampling)
+                said[side] = said_of_itself(joints[side:side + 1], velocity[side:side + 1], out.event,
+                                            points[side:side + 1], said[side].touch)
+                controllers[side].advance()
+            result = world.step(velocity)
+            joints, contact, points = result.joints.copy(), result.contact, result.point
+            path.append(joints.copy())
+    np.testing.assert_array_equal(np.array(path), together.path)
+    assert together.contact.any(axis=0).all()                    # both antennae touched the object
+    with pytest.raises(RuntimeError, match='before prepare'):
+        couplings[0].command(np.zeros((1, 2)), np.zeros(1, bool))
 
 
 def test_the_pair_params_file_holds_the_declared_defaults_and_bad_values_are_refused(tmp_path):
