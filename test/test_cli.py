@@ -124,17 +124,6 @@ def test_trace_3d_refuses_a_2d_shape():
     assert proc.returncode == 2 and 'soccer_ball' in proc.stderr
 
 
-def test_evaluate_quick_prints_the_three_algorithms(tmp_path):
-    result = last_json(run_cli('evaluate', '--dims', '3', '--quick', '--json', '--no-progress',
-                               '--out-dir', str(tmp_path)))
-    for name in ('noprop', 'svm', 'mlp'):
-        r = result[name]
-        assert 0.0 <= r['accuracy_min'] <= r['accuracy_mean'] <= r['accuracy_max'] <= 1.0
-        assert r['train_s'] > 0
-    assert result['svm']['accuracy_mean'] > 0.4        # above chance (1/3) even on 150 per shape
-    assert (tmp_path / 'fig11_algorithms.png').is_file()
-
-
 def test_dataset_train_and_score_a_model_on_unseen_data(tmp_path):
     train, test, model = tmp_path / 'train.npz', tmp_path / 'test.npz', tmp_path / 'model.npz'
     made = last_json(run_cli('dataset', '--dims', '3', '--per-shape', '10', '--seed', '1', '-o', str(train),

@@ -137,7 +137,7 @@ def test_one_forward_per_contact_event_per_antenna_in_every_mode(mode):
         assert np.all(shaft_distance(world.state()) >= SHAFT_CLEARANCE)
 
 
-@pytest.mark.parametrize('mode', ['attention', 'territory'])
+@pytest.mark.parametrize('mode', [m for m in COORDINATION_MODES if m != 'independent'])
 def test_two_antennae_that_only_hear_what_the_other_said_the_step_before_move_as_the_pair_coordinator(mode):
     """Two one-row controllers and couplings, as two cpg_nodes: each is told only the other's
     said state of the step before (no shared array), and the head moves exactly as the

@@ -129,12 +129,12 @@ def test_the_pair_over_dds_equals_the_offline_pair_and_marker_node_draws_it(ros)
     check_markers(arrays[-1], probe, points)
 
 
-@pytest.mark.parametrize('coordination', ['attention_beside', 'territory'])
-def test_a_coupled_pair_over_dds_coordinates_as_the_offline_pair_each_cpg_hearing_only_its_partner(ros, coordination):
+def test_a_coupled_pair_over_dds_coordinates_as_the_offline_pair_each_cpg_hearing_only_its_partner(ros):
     """Two cpg_nodes coupled over antenna/coordination (each hears only what the other said of
     itself, one frame late) move the head as the offline PairCoordinator does, to 1e-9, with
-    no crossing; each says one state per frame, and a touch once it has touched."""
-    params, seed, steps = default_params(3), 5, 900
+    no crossing; each says one state per frame, and a touch once it has touched. (One mode over
+    DDS: test_pair.py runs every coupled mode as two antennae that hear each other so.)"""
+    params, seed, steps, coordination = default_params(3), 5, 900, 'attention_beside'
     sim, cpgs, _, probe = head_system(ros, seed, steps, coordination=coordination)
     said = {side: [] for side in SIDES}
     for side in SIDES:

@@ -80,7 +80,8 @@ def _evaluate(tmp_path, *place):
 def test_evaluate_quick_on_a_dask_cluster_gives_the_local_accuracies(tmp_path):
     """A scheduler and two workers, each its own process as `dask scheduler` / `dask worker` start
     them; `contour-net evaluate --quick` sends its dataset chunks and its fits there and must get
-    the accuracies of the run on local processes, to the last digit."""
+    the accuracies of the run on local processes, to the last digit (and the local run reports
+    the three algorithms of figure 11 and draws it)."""
     from distributed import Client
     address_file = tmp_path / 'scheduler.json'
     log = open(tmp_path / 'dask.log', 'w')
@@ -109,7 +110,12 @@ def test_evaluate_quick_on_a_dask_cluster_gives_the_local_accuracies(tmp_path):
     for name in ('noprop', 'svm', 'mlp'):
         for key in ('accuracy_mean', 'accuracy_min', 'accuracy_max', 'accuracy_median'):
             assert on_cluster[name][key] == here[name][key], (name, key)
-    assert np.isfinite(here['svm']['accuracy_mean']) and here['svm']['accuracy_mean'] > 0.4
+    # and what `contour-net evaluate --quick` reports is sound: the three algorithms, the figure
+    for name in ('noprop', 'svm', 'mlp'):
+        r = here[name]
+        assert 0.0 <= r['accuracy_min'] <= r['accuracy_mean'] <= r['accuracy_max'] <= 1.0 and r['train_s'] > 0
+    assert np.isfinite(here['svm']['accuracy_mean']) and here['svm']['accuracy_mean'] > 0.4   # above chance (1/3)
+    assert (tmp_path / 'local' / 'fig11_algorithms.png').is_file()
 
 
 def test_the_engine_runs_where_the_enclosing_compute_on_says_unless_told_otherwise():
