@@ -42,6 +42,23 @@ DT_NS = 20_000_000
 INWARD = -0.28
 
 
+# The partner's listening half, a process of its own named as the partner (the coupled node waits for
+# its partner to subscribe): the probe's own executor then handles only what it times.
+LISTENER = """
+import rclpy
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from contour_net.nodes.node_shell import CONTROL_QOS
+rclpy.init()
+node = Node('cpg_node', namespace='/right')
+node.create_subscription(JointState, '/left/antenna/coordination', lambda _m: None, CONTROL_QOS)
+try:
+    rclpy.spin(node)
+except KeyboardInterrupt:
+    pass
+"""
+
+
 def cpg(namespace: str, env: dict, *params: str) -> subprocess.Popen:
     args = [sys.executable, '-m', 'contour_net.nodes.cpg_node', '--ros-args', '-r', f'__ns:={namespace}',
             '-p', 'contact_timeout:=30.0', '-p', f'joint_names:=[{namespace[1:]}_alpha, {namespace[1:]}_beta]']
@@ -61,12 +78,11 @@ def main() -> None:
     env = {**os.environ, 'ROS_DOMAIN_ID': domain, 'PYTHONPATH': ROOT}
     os.environ['ROS_DOMAIN_ID'] = domain
     procs = [cpg('/single', env),
-             cpg('/left', env, 'head_side:=left', 'coordination:=attention_beside')]
+             cpg('/left', env, 'head_side:=left', 'coordination:=attention_beside'),
+             subprocess.Popen([sys.executable, '-c', LISTENER], env=env, stderr=subprocess.DEVNULL)]
     rclpy.init()
     probe = Node('latency_probe')
-    partner = Node('cpg_node', namespace='/right')      # the coupled node waits for its partner to listen
-    partner.create_subscription(JointState, '/left/antenna/coordination', lambda _m: None, CONTROL_QOS)
-    partner_pub = partner.create_publisher(JointState, '/right/antenna/coordination', CONTROL_QOS)
+    partner_pub = probe.create_publisher(JointState, '/right/antenna/coordination', CONTROL_QOS)
     names = {'independent': 'single', 'coupled': 'left'}
     sent, latency, contact_pubs, joint_pubs = {}, {name: [] for name in names}, {}, {}
 
@@ -84,7 +100,6 @@ def main() -> None:
 
     def spin(timeout):
         rclpy.spin_once(probe, timeout_sec=timeout)
-        rclpy.spin_once(partner, timeout_sec=0.0)
 
     frames = {name: 0 for name in names}
 
@@ -138,7 +153,6 @@ def main() -> None:
         for proc in procs:
             proc.wait(timeout=10)
         probe.destroy_node()
-        partner.destroy_node()
         rclpy.try_shutdown()
     print(f'# {time.strftime("%Y-%m-%d")} {platform.node()} {platform.processor() or platform.machine()}, '
           f'{os.cpu_count()} cores, Python {platform.python_version()}; rate {args.rate:g} Hz, '

@@ -30,7 +30,11 @@ def antenna_direction(alpha, beta) -> np.ndarray:
     alpha = np.asarray(alpha, float)
     beta = np.asarray(beta, float)
     cb = np.cos(beta)
-    return np.stack([cb * np.cos(alpha), cb * np.sin(alpha), np.sin(beta)], axis=-1)
+    out = np.empty(alpha.shape + (3,))        # filled in place: np.stack costs more than the sums on few rows
+    np.multiply(cb, np.cos(alpha), out=out[..., 0])
+    np.multiply(cb, np.sin(alpha), out=out[..., 1])
+    np.sin(beta, out=out[..., 2])
+    return out
 
 
 def direction_jacobian(alpha, beta) -> np.ndarray:

@@ -308,6 +308,7 @@ class AntennaCoupling:
         self.first_joints = np.full((self.n, 2), np.nan)    # territory: each antenna's first pose
         self.walls = np.full((self.n, 3), np.nan)           # territory: each row's dividing plane, once set
         self.prepared = None                                # this step's part of the work done ahead
+        self._left = None                                   # _left_rows, for the last row count asked
 
     def prepare(self, joints: np.ndarray, heard: PartnerStates) -> None:
         """This step's joints (N, 2) and what each antenna heard: all the work the controller's
@@ -329,18 +330,28 @@ class AntennaCoupling:
         return self._guard(velocity + np.where(sampling[:, None], 0.0, prepared['drift']), prepared)
 
     # -- the two shafts of a row's head, its own and its partner's --------------------------------
-    def _head_rows(self, own: np.ndarray, partner: np.ndarray, rows=None) -> np.ndarray:
+    def _head_rows(self, own: np.ndarray, partner: np.ndarray) -> np.ndarray:
         """(2M, 2) joints in head row order (left, right) for each row and its partner: own and
-        partner (M, 2) for ``rows`` (a mask or indices), or for every row repeated M / N times."""
-        sides = self.sides if rows is None else self.sides[rows]
-        left = np.tile(sides, len(own) // max(1, len(sides)))[:, None] == 0
+        partner (M, 2) for every row repeated M / N times."""
+        left = self._left_rows(len(own))
         both = np.empty((2 * len(own), 2))
         both[0::2] = np.where(left, own, partner)
         both[1::2] = np.where(left, partner, own)
         return both
 
-    def _distance(self, own: np.ndarray, partner: np.ndarray, rows=None) -> np.ndarray:
-        return shaft_distance(self._head_rows(own, partner, rows), self.mounts, self.length)
+    def _left_rows(self, m: int) -> np.ndarray:
+        """(M, 1) whether each of M rows (the N rows repeated) is a left antenna's."""
+        if self._left is None or len(self._left) != m:
+            self._left = np.tile(self.sides, m // max(1, self.n))[:, None] == 0
+        return self._left
+
+    def _distance(self, own: np.ndarray, partner: np.ndarray) -> np.ndarray:
+        """Each row's shaft distance to its partner's: ``shaft_distance`` with both antennae's
+        kinematics at hand (a cpg_node asks this on its contact-to-command path)."""
+        left = self._left_rows(len(own))
+        u = self.models[0].direction(np.where(left, own, partner))
+        v = self.models[1].direction(np.where(left, partner, own))
+        return shaft_distance_along(u, v, self.mounts, self.length)
 
     # -- attention and the guard ------------------------------------------------------------------
     def _prepare_attention(self, joints: np.ndarray, heard: PartnerStates) -> dict:

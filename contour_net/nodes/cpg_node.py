@@ -81,24 +81,23 @@ class CpgNode(Node):
             self.command_pub = self.create_publisher(JointState, 'antenna/joint_commands', CONTROL_QOS)
         self.event_pub = self.create_publisher(JointState, 'antenna/oscillator_event', CONTROL_QOS)
         self.tag = instance_tag(self)
-        # The joint state and normal subscriptions come first: when several are ready, the executor
-        # takes them first, so a contact finds its frame's stamp and normal already in. Raw: only
-        # the stamp is read.
-        self.joint_sub = self.create_subscription(JointState, 'antenna/joint_states', self._on_joint_state,
-                                                  CONTROL_QOS, raw=True)
-        self.create_subscription(Vector3Stamped, 'antenna/contact_normal', self._on_normal, CONTROL_QOS)
-        self.create_subscription(Bool, 'antenna/contact', self._on_contact, CONTROL_QOS)
-
         # 'antenna/joint_commands' names the commands whichever the interface (the default waits for it)
         outputs = {'antenna/joint_commands': self.command_pub, self.settings['command_topic']: self.command_pub,
                    'antenna/oscillator_event': self.event_pub}
         waits = [(entry, *split_wait_entry(entry)) for entry in self.settings['wait_for_subscribers']]
+        if self.coupled:                 # its partner's state is subscribed first: taken before a contact
+            self._set_up_coupling(outputs, waits)
         unknown = [topic for _, topic, _ in waits if topic not in outputs]
         if unknown:
             raise ParameterError('wait_for_subscribers', f'{unknown} are not topics cpg_node publishes; '
                                  f'known: {", ".join(outputs)}')
-        if self.coupled:
-            self._set_up_coupling(outputs, waits)
+        # The joint state and normal subscriptions come (after the partner's) before the contact's: when
+        # several are ready, the executor takes them first, so a contact finds its frame's stamp, normal
+        # and partner state already in. Raw: only the stamp is read (and, coupled, the joints).
+        self.joint_sub = self.create_subscription(JointState, 'antenna/joint_states', self._on_joint_state,
+                                                  CONTROL_QOS, raw=True)
+        self.create_subscription(Vector3Stamped, 'antenna/contact_normal', self._on_normal, CONTROL_QOS)
+        self.create_subscription(Bool, 'antenna/contact', self._on_contact, CONTROL_QOS)
         self.waited_for = [(entry, outputs[topic], node) for entry, topic, node in waits]
         self.frame_ns = None             # stamp of the latest joint state: the frame a contact belongs to
         self.answered_ns = None          # the frame the last step answered
