@@ -2,10 +2,14 @@
 antenna/coordination) against an independent one, one run, interleaved.
 
 Both are processes of their own, fed alike as sim_node feeds them: each frame a JointState with
-the antenna's joints, then the contact, and the command timed back. The coupled one also hears its
-partner (this process, as /right/cpg_node) say its state of the frame before, as in the lock-step,
+the antenna's joints (where its last command took it, as a lock-step simulator moves it), then
+the contact, and the command timed back. The coupled one also hears its
+partner (this process, as /right/cpg_node) say its state of each frame as soon as the frame's
+command is in, as the partner does in the lock-step (the simulator steps meanwhile),
 with both shafts within ``shaft_guard`` of each other, so every step takes the guard's longest path
-(the shaft distance and its gradient). The ratio coupled/independent is what coupling costs on the
+(the shaft distance and its gradient, and the distance after the move); ``--apart`` turns both
+outward instead (the shafts 4 units apart, as while each traces its own side), where the
+distance after the move is not needed. The ratio coupled/independent is what coupling costs on the
 contact-to-command path (issue 25: it must stay within the single node's).
 
 With ``--gap-ms G`` the contact comes G ms after the joint state, as on the servos, where
@@ -13,7 +17,7 @@ contact_node senses the contact from that joint state's currents: the coupling's
 then done before the contact, and only its ``command`` is on the path. Without it they come back
 to back, as sim_node sends them, and both are.
 
-    .venv/bin/python bench/bench_coupled_latency.py [--rate 50] [--samples 1000] [--gap-ms 0]
+    .venv/bin/python bench/bench_coupled_latency.py [--rate 50] [--samples 1000] [--gap-ms 0] [--apart]
 """
 from __future__ import annotations
 
@@ -35,11 +39,14 @@ from rclpy.node import Node  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Bool  # noqa: E402
 
+from contour_net.model.antenna import DEFAULT_JOINT_LIMIT  # noqa: E402
 from contour_net.nodes.node_shell import CONTROL_QOS, ns_to_stamp  # noqa: E402
 
 DT_NS = 20_000_000
 # Both antennae turned inward, their shafts about 1.1 apart: inside the guard (2.0), clear of a crossing.
 INWARD = -0.28
+OUTWARD = 0.1
+LIMIT = DEFAULT_JOINT_LIMIT
 
 
 # The partner's listening half, a process of its own named as the partner (the coupled node waits for
@@ -71,6 +78,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--rate', type=float, default=50.0)
     parser.add_argument('--samples', type=int, default=1000, help='per node')
+    parser.add_argument('--apart', action='store_true', help='both antennae turned outward, their shafts apart')
     parser.add_argument('--gap-ms', type=float, default=0.0,
                         help='the contact this long after the joint state (0: back to back, as sim_node)')
     args = parser.parse_args()
@@ -86,11 +94,20 @@ def main() -> None:
     names = {'independent': 'single', 'coupled': 'left'}
     sent, latency, contact_pubs, joint_pubs = {}, {name: [] for name in names}, {}, {}
 
+    start = OUTWARD if args.apart else INWARD
+    joints = {name: np.array([start, 0.0]) for name in names}      # each antenna's pose, moved by its commands
+
     def receiver(name):
-        def on_command(_msg):
+        def on_command(msg):
             t = time.perf_counter()
             if name in sent:
                 latency[name].append(t - sent.pop(name))
+            joints[name] = np.clip(joints[name] + DT_NS * 1e-9 * np.asarray(msg.velocity), -LIMIT, LIMIT)
+            if name == 'coupled':           # the partner has stepped this frame too, and says so
+                said = JointState(name=['right_alpha', 'right_beta', 'touch_x', 'touch_y', 'touch_z'],
+                                  position=[start, 0.0, 30.0, 0.0, 0.0], velocity=[0.0, 0.05, 0.0, 0.0, 0.0])
+                said.header.stamp, said.header.frame_id = msg.header.stamp, '/right/cpg_node#bench'
+                partner_pub.publish(said)
         return on_command
 
     for name, ns in names.items():
@@ -104,16 +121,10 @@ def main() -> None:
     frames = {name: 0 for name in names}
 
     def frame(name, contact):
-        """One frame to ``name`` as the lock-step sends it; the partner's state of the frame before first."""
+        """One frame to ``name`` as the lock-step sends it."""
         k = frames[name]
         frames[name] += 1
-        sweep = 0.02 * np.sin(0.05 * k)
-        if name == 'coupled' and k:
-            said = JointState(name=['right_alpha', 'right_beta', 'touch_x', 'touch_y', 'touch_z'],
-                              position=[INWARD, 0.0, 30.0, 0.0, 0.0], velocity=[0.0, 0.05, 0.0, 0.0, 0.0])
-            said.header.stamp, said.header.frame_id = ns_to_stamp((k - 1) * DT_NS), '/right/cpg_node#bench'
-            partner_pub.publish(said)
-        state = JointState(name=[f'{names[name]}_alpha', f'{names[name]}_beta'], position=[INWARD + sweep, 0.0],
+        state = JointState(name=[f'{names[name]}_alpha', f'{names[name]}_beta'], position=joints[name].tolist(),
                            velocity=[0.0, 0.0])
         state.header.stamp = ns_to_stamp(k * DT_NS)
         joint_pubs[name].publish(state)
@@ -156,7 +167,8 @@ def main() -> None:
         rclpy.try_shutdown()
     print(f'# {time.strftime("%Y-%m-%d")} {platform.node()} {platform.processor() or platform.machine()}, '
           f'{os.cpu_count()} cores, Python {platform.python_version()}; rate {args.rate:g} Hz, '
-          f'{args.samples} samples per node, contact {args.gap_ms:g} ms after the joint state')
+          f'{args.samples} samples per node, contact {args.gap_ms:g} ms after the joint state, shafts '
+          f'{"apart" if args.apart else "within the guard"}')
     stats = {}
     for name, values in latency.items():
         ms = np.array(values) * 1e3

@@ -345,10 +345,10 @@ class AntennaCoupling:
             self._left = np.tile(self.sides, m // max(1, self.n))[:, None] == 0
         return self._left
 
-    def _distance(self, own: np.ndarray, partner: np.ndarray) -> np.ndarray:
-        """Each row's shaft distance to its partner's: ``shaft_distance`` with both antennae's
-        kinematics at hand (a cpg_node asks this on its contact-to-command path)."""
-        left = self._left_rows(len(own))
+    def _distance(self, own: np.ndarray, partner: np.ndarray, rows=None) -> np.ndarray:
+        """Each row's shaft distance to its partner's (those of ``rows`` where given):
+        ``shaft_distance`` with both antennae's kinematics at hand."""
+        left = self._left_rows(len(own)) if rows is None else self._left_rows(self.n)[rows]
         u = self.models[0].direction(np.where(left, own, partner))
         v = self.models[1].direction(np.where(left, partner, own))
         return shaft_distance_along(u, v, self.mounts, self.length)
@@ -380,7 +380,8 @@ class AntennaCoupling:
         now = distances[:n]
         gradient = np.stack([distances[n:2 * n] - now, distances[2 * n:] - now], axis=1) / h
         return {'joints': joints, 'drift': drift, 'now': now, 'gradient': gradient,
-                'partner_next': partner_now + dt * heard.velocity}
+                'partner_next': partner_now + dt * heard.velocity,
+                'partner_reach': self.length * dt * np.abs(heard.velocity).sum(axis=1)}
 
     def _guard(self, velocity: np.ndarray, prepared: dict):
         dt, guard = self.dt, self.pair.shaft_guard
@@ -393,8 +394,18 @@ class AntennaCoupling:
             if slide.any():
                 velocity = velocity.copy()
                 velocity[slide] -= (approach[slide] / norm2[slide])[:, None] * gradient[slide]
-        after = self._distance(prepared['joints'] + dt * velocity, prepared['partner_next'])
-        hold = (after < 0.5 * (guard + SHAFT_CLEARANCE)) & (after < now)
+        # The move is held if it would end within the floor. No point of a shaft moves further than
+        # length * (|d alpha| + |d beta|) in a step (|du| <= |d alpha| cos beta + |d beta|), so a head
+        # whose shafts are that much beyond the floor cannot reach it, and the distance after the move
+        # is worked out only for the others (most steps, none: the contact path is spared the call).
+        floor = 0.5 * (guard + SHAFT_CLEARANCE)
+        reach = self.length * dt * np.abs(velocity).sum(axis=1) + prepared['partner_reach']
+        near = now - reach < floor + 1e-9
+        hold = np.zeros(self.n, dtype=bool)
+        if near.any():
+            rows = np.flatnonzero(near)
+            after = self._distance(prepared['joints'][rows] + dt * velocity[rows], prepared['partner_next'][rows], rows)
+            hold[rows] = (after < floor) & (after < now[rows])
         if hold.any():
             velocity = velocity.copy()
             velocity[hold] = 0.0

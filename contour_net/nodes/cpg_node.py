@@ -141,6 +141,9 @@ class CpgNode(Node):
         self.partner_timer = None
         self.previous_ns = None          # the frame answered before the one under way
         self.prepared_ns = None          # the frame the coupling has prepared (AntennaCoupling.prepare)
+        self.prepared_heard = False      # ... with a state of the partner's
+        self.ahead = None                # the next frame's work done ahead: joints expected, partner stamp used
+        self.ahead_taken = 0
         self.touch = np.full(3, np.nan)  # this antenna's latest touch (head frame)
         self.points = {}                 # frame stamp -> this antenna's contact point of that frame
         self.saying = None               # (stamp, joints, velocity) of an event frame waiting for its point
@@ -290,9 +293,9 @@ class CpgNode(Node):
             if self.prepared_ns != self.step_ns or self.step_ns is None:
                 self._prepare(self.step_ns)
             self.prepared_ns = None
+            self.uncoupled_steps += not self.prepared_heard
             velocity, _held = self.coupling.command(out.velocity, out.sampling)
             sent = self._publish_command(velocity[0], stamp)
-            self._say(stamp, sent, bool(out.event[0]))
         else:
             self._publish_command(out.velocity[0], stamp)
         if out.event[0]:
@@ -300,6 +303,13 @@ class CpgNode(Node):
             event.header.stamp, event.header.frame_id = stamp, self.tag
             self.event_pub.publish(event)
         self.controller.advance()        # off the contact-to-command path
+        if self.coupled:
+            self._say(stamp, sent, bool(out.event[0]))
+            # where the command takes the antenna if nothing blocks it (the simulator's step, to the bit)
+            self.ahead = {'after': self.step_ns, 'partner': None,
+                          'joints': self.coupling.models[self.coupling.sides[0]].clamp(
+                              self.frame_joints + self.params.dt * np.asarray(sent))}
+            self._prepare_ahead()
 
     def _publish_command(self, velocity: np.ndarray, stamp=None) -> None:
         limit = self.settings['max_joint_velocity']
@@ -333,18 +343,39 @@ class CpgNode(Node):
 
     def _prepare(self, frame_ns) -> None:
         heard = self._heard(frame_ns)
-        if not np.isfinite(heard.joints).all():
-            self.uncoupled_steps += 1
+        self.prepared_heard = bool(np.isfinite(heard.joints).all())
         self.coupling.prepare(self.frame_joints[None], heard)
         self.prepared_ns = frame_ns
 
     def _prepare_if_heard(self) -> None:
         """The coupling's work for the newest frame ahead of its contact, once what the partner said
-        of the frame before is in (in the lock-step it is: the contact finds it done)."""
+        of the frame before is in: the work done ahead (``_prepare_ahead``) where the frame's joints
+        are the ones it expected and the partner has said nothing since, else now."""
         frame = self.frame_ns
-        if (self.settings['step_mode'] == 'contact' and frame is not None and frame != self.answered_ns
+        if not (self.settings['step_mode'] == 'contact' and frame is not None and frame != self.answered_ns
                 and self.prepared_ns != frame and self._partner_in(frame, self.answered_ns)):
+            return
+        ahead, before = self.ahead, [stamp for stamp in self.partner_said if stamp < frame]
+        if (ahead is not None and ahead['partner'] is not None and ahead['after'] == self.answered_ns
+                and before and max(before) == ahead['partner'] and np.array_equal(ahead['joints'], self.frame_joints)):
+            self.prepared_ns, self.prepared_heard = frame, True       # done ahead, on the very same inputs
+            self.ahead_taken += 1
+        else:
             self._prepare(frame)
+
+    def _prepare_ahead(self) -> None:
+        """Once this antenna has stepped a frame and its partner has said its state of it, the
+        coupling's work for the next frame at the joints the command takes it to, off the
+        contact-to-command path: in the lock-step, where nothing blocks the move, the next frame
+        brings exactly those joints and the contact finds the work done."""
+        ahead = self.ahead
+        if ahead is None or ahead['partner'] is not None or ahead['after'] is None:
+            return
+        said = [stamp for stamp in self.partner_said if stamp >= ahead['after']]
+        if not said:
+            return
+        ahead['partner'] = max(self.partner_said)
+        self.coupling.prepare(ahead['joints'][None], self.partner_said[ahead['partner']])
 
     def _on_partner(self, msg: JointState) -> None:
         tag = msg.header.frame_id
@@ -370,6 +401,7 @@ class CpgNode(Node):
         if self.partner_held is not None and self._partner_in(self.step_ns, self.previous_ns):
             self._resume_held()
         elif self.partner_held is None:
+            self._prepare_ahead()
             self._prepare_if_heard()
 
     def _partner_missing(self) -> None:
@@ -449,7 +481,7 @@ class CpgNode(Node):
         repeated = f', {self.repeated_frames} repeated frames not stepped again' if self.repeated_frames else ''
         if self.coupled:
             repeated += (f'; {self.pair.coordination} with {self.partner_topic}: waited for it {self.partner_waits} '
-                         f'times, {self.uncoupled_steps} steps without its state'
+                         f'times, {self.uncoupled_steps} steps without its state, {self.ahead_taken} prepared ahead'
                          + (f', refused {self.refused_partner} messages from others' if self.refused_partner else '')
                          + (f', dropped {self.dropped_partner} malformed' if self.dropped_partner else ''))
         late = flush_publishers(self)
