@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import signal
 import subprocess
 import sys
@@ -41,6 +40,7 @@ from std_msgs.msg import Bool  # noqa: E402
 
 from contour_net.model.antenna import DEFAULT_JOINT_LIMIT  # noqa: E402
 from contour_net.nodes.node_shell import CONTROL_QOS, ns_to_stamp  # noqa: E402
+from latency_report import print_latencies  # noqa: E402
 
 DT_NS = 20_000_000
 # Both antennae turned inward, their shafts about 1.1 apart: inside the guard (2.0), clear of a crossing.
@@ -165,19 +165,9 @@ def main() -> None:
             proc.wait(timeout=10)
         probe.destroy_node()
         rclpy.try_shutdown()
-    print(f'# {time.strftime("%Y-%m-%d")} {platform.node()} {platform.processor() or platform.machine()}, '
-          f'{os.cpu_count()} cores, Python {platform.python_version()}; rate {args.rate:g} Hz, '
-          f'{args.samples} samples per node, contact {args.gap_ms:g} ms after the joint state, shafts '
-          f'{"apart" if args.apart else "within the guard"}')
-    stats = {}
-    for name, values in latency.items():
-        ms = np.array(values) * 1e3
-        stats[name] = (np.percentile(ms, 50), np.percentile(ms, 99), np.mean(ms))
-        print(f'{name:11s} contact to command: n={len(ms)}  p50 {stats[name][0]:.3f} ms  p99 {stats[name][1]:.3f} ms  '
-              f'mean {stats[name][2]:.3f} ms  lost {args.samples - len(ms)}')
-    c, i = stats['coupled'], stats['independent']
-    print(f'ratio coupled/independent: p50 {c[0] / i[0]:.2f}  p99 {c[1] / i[1]:.2f}  mean {c[2] / i[2]:.2f}')
-
+    print_latencies(latency, args.samples, f'rate {args.rate:g} Hz, {args.samples} samples per node, contact '
+                    f'{args.gap_ms:g} ms after the joint state, shafts {"apart" if args.apart else "within the guard"}',
+                    ' contact to command', ('coupled', 'independent'))
 
 if __name__ == '__main__':
     main()

@@ -12,13 +12,11 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import signal
 import subprocess
 import sys
 import time
 
-import numpy as np
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
@@ -29,6 +27,7 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Bool  # noqa: E402
 
 from contour_net.nodes.node_shell import CONTROL_QOS  # noqa: E402
+from latency_report import print_latencies  # noqa: E402
 
 
 def main() -> None:
@@ -99,18 +98,8 @@ def main() -> None:
             proc.wait(timeout=10)
         node.destroy_node()
         rclpy.try_shutdown()
-    print(f'# {time.strftime("%Y-%m-%d")} {platform.node()} {platform.processor() or platform.machine()}, '
-          f'{os.cpu_count()} cores, Python {platform.python_version()}; rate {args.rate:g} Hz, '
-          f'{args.samples} samples per node')
-    stats = {}
-    for name, values in latency.items():
-        ms = np.array(values) * 1e3
-        stats[name] = (np.percentile(ms, 50), np.percentile(ms, 99), np.mean(ms))
-        print(f'{name:5s} round trip: n={len(ms)}  p50 {stats[name][0]:.3f} ms  p99 {stats[name][1]:.3f} ms  '
-              f'mean {stats[name][2]:.3f} ms  lost {args.samples - len(ms)}')
-    print(f'ratio cpg/echo: p50 {stats["cpg"][0] / stats["echo"][0]:.2f}  p99 {stats["cpg"][1] / stats["echo"][1]:.2f}  '
-          f'mean {stats["cpg"][2] / stats["echo"][2]:.2f}')
-
+    print_latencies(latency, args.samples, f'rate {args.rate:g} Hz, {args.samples} samples per node', ' round trip',
+                    ('cpg', 'echo'))
 
 if __name__ == '__main__':
     main()
