@@ -38,7 +38,7 @@ from rclpy.node import Node  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Bool  # noqa: E402
 
-from contour_net.model.antenna import DEFAULT_JOINT_LIMIT  # noqa: E402
+from contour_net.model.pair import HEAD_PAIR  # noqa: E402
 from contour_net.nodes.node_shell import CONTROL_QOS, ns_to_stamp  # noqa: E402
 from latency_report import print_latencies  # noqa: E402
 
@@ -46,7 +46,7 @@ DT_NS = 20_000_000
 # Both antennae turned inward, their shafts about 1.1 apart: inside the guard (2.0), clear of a crossing.
 INWARD = -0.28
 OUTWARD = 0.1
-LIMIT = DEFAULT_JOINT_LIMIT
+ANTENNA = HEAD_PAIR[0].antenna()
 
 
 # The partner's listening half, a process of its own named as the partner (the coupled node waits for
@@ -102,7 +102,7 @@ def main() -> None:
             t = time.perf_counter()
             if name in sent:
                 latency[name].append(t - sent.pop(name))
-            joints[name] = np.clip(joints[name] + DT_NS * 1e-9 * np.asarray(msg.velocity), -LIMIT, LIMIT)
+            joints[name] = ANTENNA.moved(joints[name], np.asarray(msg.velocity), DT_NS * 1e-9)   # as the world steps it
             if name == 'coupled':           # the partner has stepped this frame too, and says so
                 said = JointState(name=['right_alpha', 'right_beta', 'touch_x', 'touch_y', 'touch_z'],
                                   position=[start, 0.0, 30.0, 0.0, 0.0], velocity=[0.0, 0.05, 0.0, 0.0, 0.0])

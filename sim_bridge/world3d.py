@@ -297,7 +297,7 @@ class AntennaWorld(OwnsScenes):
     def step(self, joint_velocity) -> AntennaStep:
         """Move every antenna by dt * joint velocity unless its shaft would enter its object."""
         velocity = checked_velocity(joint_velocity, self.n, 'joint velocity')
-        target = self.antenna.clamp(self.joints + self.dt * velocity)
+        target = self.antenna.moved(self.joints, velocity, self.dt)
         moving = np.flatnonzero(np.any(target != self.joints, axis=1))
         contact = np.zeros(self.n, dtype=bool)
         distance = np.full(self.n, np.nan)

@@ -108,3 +108,8 @@ class AntennaModel:
 
     def clamp(self, joints: np.ndarray) -> np.ndarray:
         return np.clip(joints, -self.joint_limit, self.joint_limit)
+
+    def moved(self, joints: np.ndarray, velocity: np.ndarray, dt: float) -> np.ndarray:
+        """Where ``velocity`` takes the antenna in one period of ``dt`` if nothing blocks it: the
+        simulated world's step (sim_bridge.world3d), and what a coupled cpg_node expects of it."""
+        return self.clamp(joints + dt * velocity)

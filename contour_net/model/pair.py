@@ -310,6 +310,13 @@ class AntennaCoupling:
         self.prepared = None                                # this step's part of the work done ahead
         self._left = None                                   # _left_rows, for the last row count asked
 
+    def expected_joints(self, joints: np.ndarray, velocity: np.ndarray) -> np.ndarray:
+        """(N, 2) where each row's ``velocity`` takes it from ``joints`` if nothing blocks it."""
+        expected = np.empty((self.n, 2))
+        for side, rows in enumerate(self.side_rows):
+            expected[rows] = self.models[side].moved(joints[rows], velocity[rows], self.dt)
+        return expected
+
     def prepare(self, joints: np.ndarray, heard: PartnerStates) -> None:
         """This step's joints (N, 2) and what each antenna heard: all the work the controller's
         output does not change."""
@@ -456,14 +463,14 @@ class AntennaCoupling:
             model, inward = self.models[side], sign * self.walls[rows]
             own, v, room_now = joints[rows], velocity[rows], now[rows]
             floor = np.minimum(room_now, 0.0)
-            short = self._room(side, inward, model.clamp(own + dt * v)) < floor
+            short = self._room(side, inward, model.moved(own, v, dt)) < floor
             if not short.any():
                 continue
             g = gradient[rows][short]
             gain = dt * np.einsum('ij,ij->i', g, v[short])
             need = floor[short] - room_now[short] + 1e-6 - gain
             v[short] += (need / (dt * np.einsum('ij,ij->i', g, g)))[:, None] * g
-            still = self._room(side, inward, model.clamp(own + dt * v)) < floor
+            still = self._room(side, inward, model.moved(own, v, dt)) < floor
             v[still] = 0.0
             velocity[rows] = v
             guarded[rows] = short

@@ -307,8 +307,7 @@ class CpgNode(Node):
             self._say(stamp, sent, bool(out.event[0]))
             # where the command takes the antenna if nothing blocks it (the simulator's step, to the bit)
             self.ahead = {'after': self.step_ns, 'partner': None,
-                          'joints': self.coupling.models[self.coupling.sides[0]].clamp(
-                              self.frame_joints + self.params.dt * np.asarray(sent))}
+                          'joints': self.coupling.expected_joints(self.frame_joints[None], np.array([sent]))[0]}
             self._prepare_ahead()
 
     def _publish_command(self, velocity: np.ndarray, stamp=None) -> None:
