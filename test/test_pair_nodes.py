@@ -159,6 +159,9 @@ def test_a_coupled_pair_over_dds_coordinates_as_the_offline_pair_each_cpg_hearin
         touched = [m for m in states if np.isfinite(m.position[2:]).all()]
         assert touched and np.isnan(states[0].position[2:]).all()
         assert cpg.uncoupled_steps == 1                     # frame 0 only: nothing heard before it
+        # the coupling's work was done ahead, off the contact path: the simulator brought the joints
+        # each command led to (all but blocked steps; a partner heard late is worked out on time)
+        assert cpg.ahead_taken > steps // 2, cpg.ahead_taken
     distances = shaft_distance(np.stack([[m.position for m in probe.joint_states[side]] for side in SIDES],
                                         axis=1).reshape(-1, 2))
     assert distances.min() >= SHAFT_CLEARANCE

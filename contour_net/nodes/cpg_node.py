@@ -335,10 +335,14 @@ class CpgNode(Node):
             return True
         return any(stamp >= previous_ns for stamp in self.partner_said)
 
+    def _latest_said_before(self, frame_ns):
+        """The stamp of the partner's latest state said for a frame before ``frame_ns`` (None: none)."""
+        return max((stamp for stamp in self.partner_said if frame_ns is None or stamp < frame_ns), default=None)
+
     def _heard(self, frame_ns) -> PartnerStates:
         """The partner's latest state said for a frame before ``frame_ns`` (one row; NaN: none)."""
-        before = [stamp for stamp in self.partner_said if frame_ns is None or stamp < frame_ns]
-        return self.partner_said[max(before)] if before else PartnerStates.unheard(1)
+        stamp = self._latest_said_before(frame_ns)
+        return self.partner_said[stamp] if stamp is not None else PartnerStates.unheard(1)
 
     def _prepare(self, frame_ns) -> None:
         heard = self._heard(frame_ns)
@@ -354,9 +358,10 @@ class CpgNode(Node):
         if not (self.settings['step_mode'] == 'contact' and frame is not None and frame != self.answered_ns
                 and self.prepared_ns != frame and self._partner_in(frame, self.answered_ns)):
             return
-        ahead, before = self.ahead, [stamp for stamp in self.partner_said if stamp < frame]
+        ahead = self.ahead
         if (ahead is not None and ahead['partner'] is not None and ahead['after'] == self.answered_ns
-                and before and max(before) == ahead['partner'] and np.array_equal(ahead['joints'], self.frame_joints)):
+                and self._latest_said_before(frame) == ahead['partner']
+                and np.array_equal(ahead['joints'], self.frame_joints)):
             self.prepared_ns, self.prepared_heard = frame, True       # done ahead, on the very same inputs
             self.ahead_taken += 1
         else:
