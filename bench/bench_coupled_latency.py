@@ -40,7 +40,7 @@ from std_msgs.msg import Bool  # noqa: E402
 
 from contour_net.model.pair import HEAD_PAIR  # noqa: E402
 from contour_net.nodes.node_shell import CONTROL_QOS, ns_to_stamp  # noqa: E402
-from latency_report import print_latencies  # noqa: E402
+from latency_report import print_latencies, time_interleaved  # noqa: E402
 
 DT_NS = 20_000_000
 # Both antennae turned inward, their shafts about 1.1 apart: inside the guard (2.0), clear of a crossing.
@@ -142,22 +142,11 @@ def main() -> None:
             spin(0.1)
             if time.monotonic() > deadline:
                 raise SystemExit('nodes did not come up within 30 s')
-        period = 1.0 / args.rate
-        order = list(names)
         for warm in (True, False):            # a warm-up first: discovery of the return paths
-            latency = {name: [] for name in names}
-            count = 40 if warm else 2 * args.samples
-            next_t = time.perf_counter()
-            for i in range(count):
-                name = order[i % 2]
-                next_t += period / 2          # each node gets --rate frames per second
-                while time.perf_counter() < next_t:
-                    spin(max(0.0, next_t - time.perf_counter()))
-                frame(name, (i // 2) % 50 == 0)           # a contact event now and then
-                t_end = time.perf_counter() + period / 2
-                while name in sent and time.perf_counter() < t_end:
-                    spin(0.002)
-                sent.pop(name, None)
+            for values in latency.values():
+                values.clear()
+            time_interleaved(list(names), 40 if warm else 2 * args.samples, args.rate,
+                             lambda name, i: frame(name, (i // 2) % 50 == 0), spin, sent)   # a contact event now and then
     finally:
         for proc in procs:
             proc.send_signal(signal.SIGINT)

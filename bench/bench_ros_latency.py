@@ -27,7 +27,7 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Bool  # noqa: E402
 
 from contour_net.nodes.node_shell import CONTROL_QOS  # noqa: E402
-from latency_report import print_latencies  # noqa: E402
+from latency_report import print_latencies, time_interleaved  # noqa: E402
 
 
 def main() -> None:
@@ -76,21 +76,14 @@ def main() -> None:
                 while name in sent and time.monotonic() < t_end:
                     rclpy.spin_once(node, timeout_sec=0.01)
                 sent.pop(name, None)
-        latency = {'cpg': [], 'echo': []}
-        period = 1.0 / args.rate
-        names = ['cpg', 'echo']
-        next_t = time.perf_counter()
-        for i in range(2 * args.samples):
-            name = names[i % 2]
-            next_t += period / 2               # each node gets --rate contacts per second
-            while time.perf_counter() < next_t:
-                rclpy.spin_once(node, timeout_sec=max(0.0, next_t - time.perf_counter()))
+        for values in latency.values():
+            values.clear()
+
+        def send(name, i):
             sent[name] = time.perf_counter()
             pubs[name].publish(Bool(data=(i // 2) % 50 == 0))   # a contact event now and then
-            t_end = time.perf_counter() + period / 2
-            while name in sent and time.perf_counter() < t_end:
-                rclpy.spin_once(node, timeout_sec=0.002)
-            sent.pop(name, None)
+        time_interleaved(['cpg', 'echo'], 2 * args.samples, args.rate, send,
+                         lambda timeout: rclpy.spin_once(node, timeout_sec=timeout), sent)
     finally:
         for proc in procs:
             proc.send_signal(signal.SIGINT)

@@ -1,5 +1,6 @@
-"""What the latency benches print (bench_ros_latency.py, bench_coupled_latency.py): the machine
-and setting, each node's percentiles over the samples it answered, and the ratio of two nodes."""
+"""How the latency benches (bench_ros_latency.py, bench_coupled_latency.py) time their nodes and
+what they print: sends paced and interleaved, so the machine's noise falls on every node alike;
+the machine and setting, each node's percentiles over the samples it answered, the ratio of two."""
 from __future__ import annotations
 
 import os
@@ -7,6 +8,25 @@ import platform
 import time
 
 import numpy as np
+
+
+def time_interleaved(order, count: int, rate: float, send, spin, sent: dict) -> None:
+    """``count`` sends, taking turns over the names in ``order``, each name ``rate`` times a second:
+    ``send(name, i)`` sends one (and puts its time in ``sent[name]``), then ``spin(timeout)``
+    spins until its answer's receiver has taken ``name`` out of ``sent``, or half a period has
+    gone (an answer that late is not timed)."""
+    period = 1.0 / rate
+    next_t = time.perf_counter()
+    for i in range(count):
+        name = order[i % len(order)]
+        next_t += period / len(order)
+        while time.perf_counter() < next_t:
+            spin(max(0.0, next_t - time.perf_counter()))
+        send(name, i)
+        t_end = time.perf_counter() + period / len(order)
+        while name in sent and time.perf_counter() < t_end:
+            spin(0.002)
+        sent.pop(name, None)
 
 
 def print_latencies(latency: dict, samples: int, setting: str, what: str, ratio: tuple) -> None:
