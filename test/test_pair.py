@@ -172,6 +172,38 @@ def test_two_antennae_that_only_hear_what_the_other_said_the_step_before_move_as
         couplings[0].command(np.zeros((1, 2)), np.zeros(1, bool))
 
 
+def test_the_guard_reports_every_command_it_bends_or_holds_and_only_those():
+    """Two shafts turned inward towards each other until they are between the floor and the guard:
+    a command that closes in loses its approach (checked against the distance computed another way,
+    segment to segment) and is reported; one that moves apart is sent as it is and is not."""
+    pair = PairParams(coordination='attention', shaft_guard=2.0)
+    for inward in np.linspace(0.0, 0.5, 501):
+        joints = np.array([[-inward, 0.05], [-inward, -0.05]])       # each turned towards the other
+        if shaft_distance(joints)[0] < 1.8:
+            break
+    assert 1.5 < shaft_distance(joints)[0] < 2.0
+    for velocity, bent in ((np.array([[-0.2, 0.0], [0.0, 0.0]]), True),       # left turns further in
+                           (np.array([[0.2, 0.0], [0.0, 0.0]]), False)):      # left turns away
+        coupling = AntennaCoupling(pair, [0, 1], P3.dt)
+        said = PartnerStates(joints.copy(), np.zeros((2, 2)), np.full((2, 3), np.nan))
+        coupling.prepare(joints, said.swapped())
+        sent, guarded = coupling.command(velocity, np.ones(2, bool))        # sampling: no attention drift
+        assert guarded.tolist() == [bent, False]
+        moved = joints + P3.dt * sent
+        base, tip = [], []
+        for side in (0, 1):
+            b, t = HEAD_PAIR[side].shaft(moved[side:side + 1])
+            base.append(b)
+            tip.append(t)
+        after = brute_segment_distance(base[0][0], tip[0][0], base[1][0], tip[1][0])
+        if bent:
+            assert not np.array_equal(sent, velocity)
+            assert after == pytest.approx(shaft_distance(joints)[0], abs=2e-4)   # slid along, not closer
+        else:
+            np.testing.assert_array_equal(sent, velocity)
+            assert after > shaft_distance(joints)[0]
+
+
 def test_the_pair_params_file_holds_the_declared_defaults_and_bad_values_are_refused(tmp_path):
     import os
     from contour_net.model.pair import PAIR_PARAMS

@@ -394,6 +394,7 @@ class AntennaCoupling:
         dt, guard = self.dt, self.pair.shaft_guard
         now, gradient = prepared['now'], prepared['gradient']
         close = now < guard
+        slide = np.zeros(self.n, dtype=bool)
         if close.any():
             approach = np.einsum('ij,ij->i', gradient, velocity)
             norm2 = np.einsum('ij,ij->i', gradient, gradient)
@@ -416,7 +417,7 @@ class AntennaCoupling:
         if hold.any():
             velocity = velocity.copy()
             velocity[hold] = 0.0
-        return velocity, hold
+        return velocity, slide | hold
 
     # -- territory --------------------------------------------------------------------------------
     def _prepare_territory(self, joints: np.ndarray, heard: PartnerStates) -> dict:
