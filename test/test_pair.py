@@ -181,7 +181,8 @@ def test_the_guard_reports_every_command_it_bends_or_holds_and_only_those():
         joints = np.array([[-inward, 0.05], [-inward, -0.05]])       # each turned towards the other
         if shaft_distance(joints)[0] < 1.8:
             break
-    assert 1.5 < shaft_distance(joints)[0] < 2.0
+    before = shaft_distance(joints)[0]
+    assert 1.5 < before < 2.0
     for velocity, bent in ((np.array([[-0.2, 0.0], [0.0, 0.0]]), True),       # left turns further in
                            (np.array([[0.2, 0.0], [0.0, 0.0]]), False)):      # left turns away
         coupling = AntennaCoupling(pair, [0, 1], P3.dt)
@@ -190,18 +191,15 @@ def test_the_guard_reports_every_command_it_bends_or_holds_and_only_those():
         sent, guarded = coupling.command(velocity, np.ones(2, bool))        # sampling: no attention drift
         assert guarded.tolist() == [bent, False]
         moved = joints + P3.dt * sent
-        base, tip = [], []
-        for side in (0, 1):
-            b, t = HEAD_PAIR[side].shaft(moved[side:side + 1])
-            base.append(b)
-            tip.append(t)
-        after = brute_segment_distance(base[0][0], tip[0][0], base[1][0], tip[1][0])
+        (left_base, left_tip), (right_base, right_tip) = (HEAD_PAIR[side].shaft(moved[side:side + 1])
+                                                          for side in (0, 1))
+        after = brute_segment_distance(left_base[0], left_tip[0], right_base[0], right_tip[0])
         if bent:
             assert not np.array_equal(sent, velocity)
-            assert after == pytest.approx(shaft_distance(joints)[0], abs=2e-4)   # slid along, not closer
+            assert after == pytest.approx(before, abs=2e-4)                   # slid along, not closer
         else:
             np.testing.assert_array_equal(sent, velocity)
-            assert after > shaft_distance(joints)[0]
+            assert after > before
 
 
 def test_the_pair_params_file_holds_the_declared_defaults_and_bad_values_are_refused(tmp_path):
