@@ -9,6 +9,7 @@ import re
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import numpy as np
@@ -165,6 +166,40 @@ def test_an_unknown_executor_is_refused_at_start():
     assert "CONTOUR_NET_EXECUTOR must be events or single_threaded, got 'multi'" in proc.stderr
 
 
+class OutputLines:
+    """A process's merged output read line by line as it comes (a thread), so a test can wait
+    for a line the process says and still get all of it at the end."""
+
+    def __init__(self, proc):
+        self.proc, self.lines = proc, []
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self):
+        for line in self.proc.stdout:
+            self.lines.append(line)
+
+    def said(self, text: str) -> bool:
+        return any(text in line for line in list(self.lines))
+
+    def rest(self, timeout: float) -> str:
+        """Everything the process said, once it has exited (killed after ``timeout`` s)."""
+        try:
+            self.proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+        self._reader.join(timeout=10)
+        return ''.join(self.lines)
+
+
+# When each stop of the test below comes: a fixed time after the start (it falls in the imports
+# or the construction, whatever the load), the node's third contact message (the first is its
+# starting frame, so it has stepped; a long run, so that it still steps when the signal lands),
+# or its line that max_steps is reached.
+STOP_MOMENTS = (('after', 0.0), ('after', 0.2), ('after', 1.0), ('stepping', None), ('max_steps', None))
+
+
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
 def test_a_node_process_stopped_at_any_moment_of_its_life_exits_0_without_a_traceback(sig):
     """sim_node in real time at 500 Hz (the main thread is in a timer callback most of the time)
@@ -173,33 +208,42 @@ def test_a_node_process_stopped_at_any_moment_of_its_life_exits_0_without_a_trac
     until the node's handler is in place (contour_net.stop_signals)."""
     from contour_net.stop_signals import held_stop_signals
     from std_msgs.msg import Bool
-    env = {**os.environ, 'ROS_DOMAIN_ID': str(unique_domain_id()), 'PYTHONUNBUFFERED': '1'}
+    env = {**os.environ, 'ROS_DOMAIN_ID': str(unique_domain_id()), 'PYTHONUNBUFFERED': '1',
+           'RCUTILS_LOGGING_BUFFERED_STREAM': '0'}
     harness = RosHarness()                   # a contact subscriber, so the sim starts stepping
     probe = harness.add_node(Node('contact_probe', context=harness.context))
-    probe.create_subscription(Bool, 'antenna/contact', lambda _m: None, CONTROL_QOS)
+    contacts = []
+    probe.create_subscription(Bool, 'antenna/contact', contacts.append, CONTROL_QOS)
     phases = set()
-    for delay in (0.0, 0.2, 1.0, 2.0, 4.5):    # imports, construction, stepping, after the last step
+    for moment, delay in STOP_MOMENTS:
+        contacts.clear()
+        max_steps = 20000 if moment == 'stepping' else 400
         with held_stop_signals():
-            proc = start('sim_bridge.sim_node', '-p', 'mode:=realtime', '-p', 'dt:=0.002', '-p', 'max_steps:=400',
-                         '-p', 'seed:=3', env=env)
-        harness.spin_until(lambda: proc.poll() is not None, timeout=delay)   # the moment is the stimulus
+            proc = start('sim_bridge.sim_node', '-p', 'mode:=realtime', '-p', 'dt:=0.002',
+                         '-p', f'max_steps:={max_steps}', '-p', 'seed:=3', env=env)
+        output = OutputLines(proc)
+        if moment == 'after':
+            harness.spin_until(lambda: proc.poll() is not None, timeout=delay)    # the moment is the stimulus
+        else:
+            wanted = (lambda: len(contacts) >= 3) if moment == 'stepping' else \
+                (lambda: output.said(f'max_steps {max_steps} reached'))
+            reached = harness.spin_until(lambda: wanted() or proc.poll() is not None, timeout=120)
+            if not (reached and proc.poll() is None):
+                proc.kill()
+                harness.close()
+                pytest.fail(f'sim_node never reached "{moment}":\n{output.rest(10)}')
         proc.send_signal(sig)
-        try:
-            out, _ = proc.communicate(timeout=30)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            out, _ = proc.communicate()
+        out = output.rest(timeout=30)
         if proc.returncode != 0 or 'Traceback' in out:
             harness.close()
-        assert proc.returncode == 0 and 'Traceback' not in out, f'{sig.name} after {delay} s:\n{out}'
+        assert proc.returncode == 0 and 'Traceback' not in out, f'{sig.name} at {moment} {delay}:\n{out}'
         steps = [int(s) for s in re.findall(r'stopped after (\d+) steps', out)]
         phases.add('before the node was built' if 'scene:' not in out else
-                   'after the last step' if 'max_steps 400 reached' in out else
+                   'after the last step' if f'max_steps {max_steps} reached' in out else
                    'stepping' if steps and steps[0] > 0 else 'built, not stepping yet')
     harness.close()
     print(f'{sig.name}: phases hit {sorted(phases)}')
-    assert {'before the node was built', 'stepping'} <= phases or {'before the node was built',
-                                                                     'after the last step'} <= phases, phases
+    assert {'before the node was built', 'stepping', 'after the last step'} <= phases, phases
 
 
 HUNG_TEARDOWN = '''
