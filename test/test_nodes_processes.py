@@ -9,7 +9,6 @@ import re
 import signal
 import subprocess
 import sys
-import threading
 import time
 
 import numpy as np
@@ -25,6 +24,7 @@ from contour_net.nodes.node_shell import CONTROL_QOS, LATCHED_QOS  # noqa: E402
 
 from contour_net.nodes.testing import RosHarness, unique_domain_id  # noqa: E402
 from test_nodes import search_turns  # noqa: E402
+from test_supervisor import OutputLines  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CONFIG = os.path.join(ROOT, 'config')
@@ -166,33 +166,6 @@ def test_an_unknown_executor_is_refused_at_start():
     assert "CONTOUR_NET_EXECUTOR must be events or single_threaded, got 'multi'" in proc.stderr
 
 
-class OutputLines:
-    """A process's merged output read line by line as it comes (a thread), so a test can wait
-    for a line the process says and still get all of it at the end."""
-
-    def __init__(self, proc):
-        self.proc, self.lines = proc, []
-        self._reader = threading.Thread(target=self._read, daemon=True)
-        self._reader.start()
-
-    def _read(self):
-        for line in self.proc.stdout:
-            self.lines.append(line)
-
-    def said(self, text: str) -> bool:
-        return any(text in line for line in list(self.lines))
-
-    def rest(self, timeout: float) -> str:
-        """Everything the process said, once it has exited (killed after ``timeout`` s)."""
-        try:
-            self.proc.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.wait()
-        self._reader.join(timeout=10)
-        return ''.join(self.lines)
-
-
 # When each stop of the test below comes: a fixed time after the start (it falls in the imports
 # or the construction, whatever the load), the node's third contact message (the first is its
 # starting frame, so it has stepped; a long run, so that it still steps when the signal lands),
@@ -224,16 +197,20 @@ def test_a_node_process_stopped_at_any_moment_of_its_life_exits_0_without_a_trac
         output = OutputLines(proc)
         if moment == 'after':
             harness.spin_until(lambda: proc.poll() is not None, timeout=delay)    # the moment is the stimulus
+        elif moment == 'stepping':
+            if not harness.spin_until(lambda: len(contacts) >= 3 or proc.poll() is not None, timeout=120) \
+                    or proc.poll() is not None:
+                harness.close()
+                pytest.fail(f'sim_node did not step:\n{output.text(timeout=10)}')
         else:
-            wanted = (lambda: len(contacts) >= 3) if moment == 'stepping' else \
-                (lambda: output.said(f'max_steps {max_steps} reached'))
-            reached = harness.spin_until(lambda: wanted() or proc.poll() is not None, timeout=120)
-            if not (reached and proc.poll() is None):
+            try:
+                output.wait_for(re.escape(f'max_steps {max_steps} reached'), timeout=120)
+            except AssertionError:
                 proc.kill()
                 harness.close()
-                pytest.fail(f'sim_node never reached "{moment}":\n{output.rest(10)}')
+                raise
         proc.send_signal(sig)
-        out = output.rest(timeout=30)
+        out = output.text(timeout=30)
         if proc.returncode != 0 or 'Traceback' in out:
             harness.close()
         assert proc.returncode == 0 and 'Traceback' not in out, f'{sig.name} at {moment} {delay}:\n{out}'

@@ -69,14 +69,12 @@ def line_of(text: str, needle: str) -> int:
     return next(i for i, line in enumerate(text.splitlines(), 1) if needle in line)
 
 
-class Running:
-    """`python -m contour_net.system.supervisor FILE` with its output collected line by line."""
+class OutputLines:
+    """A child process's merged output, read line by line as it comes (a thread of its own), so a
+    test can wait for a line the process says and still have all of it at the end."""
 
-    def __init__(self, system_file, env):
-        self.proc = subprocess.Popen([sys.executable, '-m', 'contour_net.system.supervisor', str(system_file)],
-                                     cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                     text=True)
-        self.lines = []
+    def __init__(self, proc):
+        self.proc, self.lines = proc, []
         self.reader = threading.Thread(target=self._read, daemon=True)
         self.reader.start()
 
@@ -93,6 +91,25 @@ class Running:
                     return match, i
             time.sleep(0.02)
         raise AssertionError(f'no line matching {pattern!r} within {timeout} s:\n' + '\n'.join(self.lines[-40:]))
+
+    def text(self, timeout: float) -> str:
+        """All the process said, once it has exited (killed after ``timeout`` s)."""
+        try:
+            self.proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+        self.reader.join(timeout=10)
+        return '\n'.join(self.lines)
+
+
+class Running(OutputLines):
+    """`python -m contour_net.system.supervisor FILE` with its output collected line by line."""
+
+    def __init__(self, system_file, env):
+        super().__init__(subprocess.Popen([sys.executable, '-m', 'contour_net.system.supervisor', str(system_file)],
+                                          cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                          text=True))
 
     def pids(self):
         return [int(m) for line in self.lines for m in re.findall(r'started \S+ \(pid (\d+)\)', line)]
