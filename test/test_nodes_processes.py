@@ -187,38 +187,33 @@ def test_a_node_process_stopped_at_any_moment_of_its_life_exits_0_without_a_trac
     probe = harness.add_node(Node('contact_probe', context=harness.context))
     contacts = []
     probe.create_subscription(Bool, 'antenna/contact', contacts.append, CONTROL_QOS)
-    phases = set()
-    for moment, delay in STOP_MOMENTS:
-        contacts.clear()
-        max_steps = 20000 if moment == 'stepping' else 400
-        with held_stop_signals():
-            proc = start('sim_bridge.sim_node', '-p', 'mode:=realtime', '-p', 'dt:=0.002',
-                         '-p', f'max_steps:={max_steps}', '-p', 'seed:=3', env=env)
-        output = OutputLines(proc)
-        if moment == 'after':
-            harness.spin_until(lambda: proc.poll() is not None, timeout=delay)    # the moment is the stimulus
-        elif moment == 'stepping':
-            if not harness.spin_until(lambda: len(contacts) >= 3 or proc.poll() is not None, timeout=120) \
-                    or proc.poll() is not None:
-                harness.close()
-                pytest.fail(f'sim_node did not step:\n{output.text(timeout=10)}')
-        else:
-            try:
+    phases, proc = set(), None
+    try:
+        for moment, delay in STOP_MOMENTS:
+            contacts.clear()
+            max_steps = 20000 if moment == 'stepping' else 400
+            with held_stop_signals():
+                proc = start('sim_bridge.sim_node', '-p', 'mode:=realtime', '-p', 'dt:=0.002',
+                             '-p', f'max_steps:={max_steps}', '-p', 'seed:=3', env=env)
+            output = OutputLines(proc)
+            if moment == 'after':
+                harness.spin_until(lambda: proc.poll() is not None, timeout=delay)    # the moment is the stimulus
+            elif moment == 'stepping':
+                stepped = harness.spin_until(lambda: len(contacts) >= 3 or proc.poll() is not None, timeout=120)
+                assert stepped and proc.poll() is None, f'sim_node did not step:\n{output.text(timeout=10)}'
+            else:
                 output.wait_for(re.escape(f'max_steps {max_steps} reached'), timeout=120)
-            except AssertionError:
-                proc.kill()
-                harness.close()
-                raise
-        proc.send_signal(sig)
-        out = output.text(timeout=30)
-        if proc.returncode != 0 or 'Traceback' in out:
-            harness.close()
-        assert proc.returncode == 0 and 'Traceback' not in out, f'{sig.name} at {moment} {delay}:\n{out}'
-        steps = [int(s) for s in re.findall(r'stopped after (\d+) steps', out)]
-        phases.add('before the node was built' if 'scene:' not in out else
-                   'after the last step' if f'max_steps {max_steps} reached' in out else
-                   'stepping' if steps and steps[0] > 0 else 'built, not stepping yet')
-    harness.close()
+            proc.send_signal(sig)
+            out = output.text(timeout=30)
+            assert proc.returncode == 0 and 'Traceback' not in out, f'{sig.name} at {moment} {delay}:\n{out}'
+            steps = [int(s) for s in re.findall(r'stopped after (\d+) steps', out)]
+            phases.add('before the node was built' if 'scene:' not in out else
+                       'after the last step' if f'max_steps {max_steps} reached' in out else
+                       'stepping' if steps and steps[0] > 0 else 'built, not stepping yet')
+    finally:                                 # whatever failed: no node left running, the harness shut
+        if proc is not None and proc.poll() is None:
+            proc.kill()
+        harness.close()
     print(f'{sig.name}: phases hit {sorted(phases)}')
     assert {'before the node was built', 'stepping', 'after the last step'} <= phases, phases
 
