@@ -1,4 +1,7 @@
 """No-Prop-fast and the shape model: the estimator, its least-squares solution, model files."""
+import inspect
+import unittest
+
 import numpy as np
 import pytest
 from sklearn.utils.estimator_checks import check_estimator
@@ -8,13 +11,31 @@ from contour_net.recognition.features import InvariantFeatures, PaperFeatures
 from contour_net.recognition.npzio import NpzFileError, save_npz
 
 
+def estimator_check_results(estimator) -> list:
+    """check_estimator's results, a dict per check. scikit-learn before 1.6 (Ubuntu 24.04's
+    python3-sklearn for ROS Jazzy is 1.4) has no ``on_fail``: its checks are run one by one."""
+    if 'on_fail' in inspect.signature(check_estimator).parameters:
+        return check_estimator(estimator, on_fail=None)
+    results = []
+    for each, check in check_estimator(estimator, generate_only=True):
+        name = getattr(check, 'func', check).__name__
+        try:
+            check(each)
+            results.append({'check_name': name, 'status': 'passed', 'exception': None})
+        except unittest.SkipTest as skipped:
+            results.append({'check_name': name, 'status': 'skipped', 'exception': skipped})
+        except Exception as error:      # noqa: BLE001 (a failed check, reported below)
+            results.append({'check_name': name, 'status': 'failed', 'exception': error})
+    return results
+
+
 def test_no_prop_fast_passes_scikit_learns_estimator_checks():
     """All checks of check_estimator; only those sklearn itself skips (array API without
     SCIPY_ARRAY_API, pandas not installed) do not run."""
-    results = check_estimator(NoPropFast(n_hidden=40, random_state=0), on_fail=None)
+    results = estimator_check_results(NoPropFast(n_hidden=40, random_state=0))
     failed = [(r['check_name'], str(r['exception'])[:200]) for r in results if r['status'] == 'failed']
     assert not failed
-    assert sum(r['status'] == 'passed' for r in results) >= 50
+    assert sum(r['status'] == 'passed' for r in results) >= 45      # 49 with scikit-learn 1.4
 
 
 def test_no_prop_fast_solves_the_regularised_least_squares_problem():
