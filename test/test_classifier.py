@@ -11,10 +11,15 @@ from contour_net.recognition.features import InvariantFeatures, PaperFeatures
 from contour_net.recognition.npzio import NpzFileError, save_npz
 
 
+# scikit-learn before 1.6 (Ubuntu 24.04's python3-sklearn for ROS Jazzy is 1.4) has no
+# ``on_fail`` to report each check, and fewer checks: 49 pass there, 59 with the pinned version.
+CHECKS_REPORTED = 'on_fail' in inspect.signature(check_estimator).parameters
+CHECKS_PASSED_AT_LEAST = 50 if CHECKS_REPORTED else 45
+
+
 def estimator_check_results(estimator) -> list:
-    """check_estimator's results, a dict per check. scikit-learn before 1.6 (Ubuntu 24.04's
-    python3-sklearn for ROS Jazzy is 1.4) has no ``on_fail``: its checks are run one by one."""
-    if 'on_fail' in inspect.signature(check_estimator).parameters:
+    """check_estimator's results, a dict per check; run one by one where it cannot report them."""
+    if CHECKS_REPORTED:
         return check_estimator(estimator, on_fail=None)
     results = []
     for each, check in check_estimator(estimator, generate_only=True):
@@ -35,7 +40,7 @@ def test_no_prop_fast_passes_scikit_learns_estimator_checks():
     results = estimator_check_results(NoPropFast(n_hidden=40, random_state=0))
     failed = [(r['check_name'], str(r['exception'])[:200]) for r in results if r['status'] == 'failed']
     assert not failed
-    assert sum(r['status'] == 'passed' for r in results) >= 45      # 49 with scikit-learn 1.4
+    assert sum(r['status'] == 'passed' for r in results) >= CHECKS_PASSED_AT_LEAST
 
 
 def test_no_prop_fast_solves_the_regularised_least_squares_problem():
