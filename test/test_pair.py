@@ -311,10 +311,32 @@ def test_the_pair_study_compares_one_antenna_with_the_pair_on_the_same_scenes():
         assert 0 <= row['median_decision_s'] <= row['p90_decision_s'] <= 900 * P3.dt
     single, independent = result['modes']['single'], result['modes']['independent']
     assert single['median_vs_single'] == 1.0 and single['crossings'] == 0
+    for name, row in result['modes'].items():
+        assert row['median_earliest_s'] <= row['median_decision_s'], name
+    # the pair counts the first antenna's contacts and the other's: it may decide no later than one antenna
+    assert independent['median_earliest_s'] <= single['median_earliest_s']
     # the antenna that touches first runs alike alone and in an independent pair: the pair's contacts add to it
     assert independent['contacts_per_antenna'][0] == single['contacts_per_antenna'][0]
     assert result['modes']['attention']['crossings'] == 0
     assert len(result['curves']['time_s']) == len(result['curves']['single'])
+
+
+def test_no_head_is_decided_before_its_count_reaches_the_rules_minimum():
+    from contour_net.experiments.pair import _decide_along
+    from contour_net.recognition.live import Recognizer
+    rule = Recognizer(_ByScan(lambda n: 0.5), contacts=6, confidence_threshold=0.9, min_contacts=3)
+    # three heads, events at steps 10, 20, 30, ... (-1: none); head 0 is sure from its first event,
+    # head 1 only at its 5th, head 2 never and has 2 events only
+    steps = np.array([[10, 20, 30, 40, 50], [5, 15, 25, 35, 45], [7, 9, -1, -1, -1]])
+    totals = np.tile(np.arange(1, 6), (3, 1))
+    sure = np.array([1.0, 0.0])
+    unsure = np.array([0.6, 0.4])
+    posteriors = np.stack([np.stack([sure] * 5), np.stack([unsure] * 4 + [sure]), np.stack([unsure] * 5)])
+    out = _decide_along(steps, posteriors, totals, rule, np.zeros(3, dtype=np.int64), steps=100, dt=0.1)
+    # allowed at the 3rd event (count 3): steps 30, 25 and never (the budget, 100)
+    assert out['median_earliest_s'] == pytest.approx(3.0)
+    np.testing.assert_allclose(out['decision_s'], [3.0, 4.5, 10.0])
+    assert out['decided_share'] == pytest.approx(2 / 3)
 
 
 class _ByScan:

@@ -114,21 +114,28 @@ def _decide_along(event_steps, posteriors, totals, recognizer: Recognizer, label
     """Where ``recognizer`` decides each head along its events: (H, E) step of each event (-1:
     none), the posterior after it (H, E, C), and the contacts counted by then (H, E)."""
     heads, events = event_steps.shape
-    decided_at = np.full(heads, steps)
+    decided_at, allowed_at = np.full(heads, steps), np.full(heads, steps)
     guess = np.zeros(heads, dtype=np.int64)
-    decided = np.zeros(heads, dtype=bool)
+    decided, allowed = np.zeros(heads, dtype=bool), np.zeros(heads, dtype=bool)
     for e in range(events):
         real = event_steps[:, e] >= 0
+        counted = np.minimum(totals[:, e], recognizer.contacts)
         confidence = posteriors[:, e].max(axis=1)
-        now = real & ~decided & recognizer.decides(np.minimum(totals[:, e], recognizer.contacts), confidence)
+        now = real & ~decided & recognizer.decides(counted, confidence)
         decided_at[now] = event_steps[now, e]
         guess[now] = posteriors[now, e].argmax(axis=1)
         decided |= now
         last = real & ~decided
         guess[last] = posteriors[last, e].argmax(axis=1)        # undecided: the last guess, at the budget's end
+        first_allowed = real & ~allowed & recognizer.decides(counted, np.ones(heads))
+        allowed_at[first_allowed] = event_steps[first_allowed, e]
+        allowed |= first_allowed
     times = decided_at * dt
+    # the earliest the rule lets a head decide: the event that brings its count to min_contacts,
+    # however sure the model is. No mode can decide before it, so it bounds what coordination buys.
     return {'accuracy': float(np.mean(guess == labels)), 'median_decision_s': float(np.median(times)),
             'p90_decision_s': float(np.quantile(times, 0.9)), 'decided_share': float(decided.mean()),
+            'median_earliest_s': float(np.median(allowed_at * dt)),
             'decision_s': times, 'correct': guess == labels}
 
 

@@ -337,10 +337,11 @@ def pair(run: Protocol) -> Report:
         weights[mode] = fusion_weight(*held, late.get(mode, shipped), rule)
     scenes, labels = pair_scenes(sizes['test'], TEST_SEED)
     result = pair_study(scenes, labels, params, rule, late, early, progress=run.progress, fusion_weights=weights)
-    lines = ['mode                            accuracy   median / p90 decision   x single   crossings   fusion weight']
+    lines = ['mode                            accuracy   median / p90 decision   earliest   x single   crossings'
+             '   fusion weight']
     lines += [f'{name:30s}  {100 * row["accuracy"]:6.1f} %   {row["median_decision_s"]:6.1f} / '
-              f'{row["p90_decision_s"]:5.1f} s        {row["median_vs_single"]:.2f}      {row.get("crossings", 0):9d}'
-              f'   {row["fusion_weight"] if "fusion_weight" in row else "":>13}'
+              f'{row["p90_decision_s"]:5.1f} s    {row["median_earliest_s"]:6.1f} s        {row["median_vs_single"]:.2f}'
+              f'      {row.get("crossings", 0):9d}   {row["fusion_weight"] if "fusion_weight" in row else "":>13}'
               for name, row in result['modes'].items()]
     return Report(result, f'a pair of feelers: {len(labels)} unseen scenes, calibrated decisions at '
                           f'{recognizer_text(result)}', lines,
