@@ -325,8 +325,8 @@ def test_no_head_is_decided_before_its_count_reaches_the_rules_minimum():
     from contour_net.experiments.pair import _decide_along
     from contour_net.recognition.live import Recognizer
     rule = Recognizer(_ByScan(lambda n: 0.5), contacts=6, confidence_threshold=0.9, min_contacts=3)
-    # three heads, events at steps 10, 20, 30, ... (-1: none); head 0 is sure from its first event,
-    # head 1 only at its 5th, head 2 never and has 2 events only
+    # three heads' event steps (-1: none): head 0 is sure from its first event, head 1 only at its
+    # 5th, head 2 never and has 2 events only
     steps = np.array([[10, 20, 30, 40, 50], [5, 15, 25, 35, 45], [7, 9, -1, -1, -1]])
     totals = np.tile(np.arange(1, 6), (3, 1))
     sure = np.array([1.0, 0.0])
