@@ -31,7 +31,7 @@ from visualization_msgs.msg import Marker
 
 from contour_net.nodes.settings import EMULATOR_NODE_SETTINGS, defaults
 from contour_net.nodes.markers import mesh_marker
-from contour_net.nodes.node_shell import CONTROL_QOS, LATCHED_QOS, declare, run, say_on_exit
+from contour_net.nodes.node_shell import CONTROL_QOS, LATCHED_QOS, declare, run, say_on_exit, component_of
 from contour_net.model.params import ParameterError
 
 from sim_bridge.dynamixel_emulator import TICK_S, EmulatedAntennaBus, EmulatedServo, Faults, WriteLog
@@ -100,6 +100,10 @@ class EmulatorNode(Node):
         say_on_exit(self, f'bus closed after {self.bus.ticks} ticks, {writes} writes, '
                           f'{self.bus.contact_ticks} contact ticks')
         return super().destroy_node()
+
+
+# composed with other nodes in one process (contour_net.system.container)
+COMPONENT = component_of(EmulatorNode)
 
 
 def main(args=None) -> int:

@@ -50,7 +50,7 @@ from contour_net.nodes.settings import SIM_NODE_SETTINGS, defaults
 from contour_net.nodes.markers import mesh_marker, outline_marker
 from contour_net.nodes.node_shell import (CLOCK_QOS, CONTROL_QOS, FLUSH_S, LATCHED_QOS, OneSource, declare,
                                           flush_publishers, refuse_or_accept, run, say_on_exit, split_wait_entry,
-                                          stamp_to_ns, waiting_for)
+                                          stamp_to_ns, waiting_for, component_of)
 from contour_net.model.pair import side_joint_names, side_node, topic_prefix
 from contour_net.model.params import ParameterError
 
@@ -329,6 +329,10 @@ class SimNode(Node):
         say_on_exit(self, f'stopped after {self.antenna.step_count} steps; {"; ".join(counts)}')
         self.antenna.close()
         return super().destroy_node()
+
+
+# composed with other nodes in one process (contour_net.system.container)
+COMPONENT = component_of(SimNode)
 
 
 def main(args=None) -> int:

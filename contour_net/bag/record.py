@@ -99,21 +99,26 @@ class TopicFilter:
         return self.all or bool(self.regex and self.regex.search(name))
 
 
-def make_recorder_node(context, writer: BagWriter, select: TopicFilter, discovery_period: float = 0.1):
+def make_recorder_node(context, writer: BagWriter, select: TopicFilter, discovery_period: float = 0.1,
+                       **node_options):
     from rclpy.event_handler import SubscriptionEventCallbacks
     from rclpy.node import Node
+
+    from contour_net.nodes.node_shell import say_on_exit
 
     class Recorder(Node):
         """Subscribes every selected topic as it appears and writes what arrives."""
 
         def __init__(self):
-            super().__init__('contour_net_recorder', context=context, start_parameter_services=False)
+            super().__init__('contour_net_recorder', context=context, start_parameter_services=False,
+                             **node_options)
             self.writer = writer
             self.subscriptions_by_topic = {}
             self.counts = {}                  # topic -> TopicCounts
             self.skipped = set()
             self.received = 0
             self.lock = threading.Lock()
+            self.finish_on_destroy = False       # recorder_component: the bag is finished with the node
             self.writer.recording_counts = self.count_table
             self.create_timer(discovery_period, self.discover)
             self.create_timer(max(0.01, writer.flush_interval / 4), self.flush)
@@ -185,7 +190,57 @@ def make_recorder_node(context, writer: BagWriter, select: TopicFilter, discover
             with self.lock:
                 self.writer.maybe_flush()
 
+        def destroy_node(self):
+            """Composed (``finish_on_destroy``), the node owns the bag: what arrived is written and the
+            file finished here, after the nodes built after it (destroyed first) sent their last."""
+            if not self.finish_on_destroy:
+                return super().destroy_node()
+            self.drain()
+            name = self.get_name()
+            super().destroy_node()
+            with self.lock:
+                path = self.writer.close()
+            lost = sum(c['lost'] for c in self.count_table().values())
+            say_on_exit(self, name=name, text=f'recorded {self.received} messages on {len(self.writer.topics)} topics into {path}'
+                        f'{f"; {lost} lost (contour-net bag info)" if lost else "; none known lost"}')
+
+        def drain(self, within_s: float = DRAIN_S) -> None:
+            """Write what has already arrived and waits in the subscriptions' caches (a recorder
+            behind on a loaded machine can have thousands), taken straight from them, within_s at most."""
+            deadline = time.monotonic() + within_s
+            for name, subscription in list(self.subscriptions_by_topic.items()):
+                while time.monotonic() < deadline:
+                    taken = subscription.handle.take_message(subscription.msg_type, True)
+                    if taken is None:
+                        break
+                    self._write(name, self.counts[name], *taken)
+
     return Recorder()
+
+
+def recorder_component(arguments, context=None, **node_options):
+    """``contour-net bag record ARGS`` as a node of a composed process: the bag is finished (what
+    arrived drained, the file closed, metadata.yaml written) when the node is destroyed."""
+    import argparse
+
+    from contour_net.bag.cli import add_bag_verbs
+    parser = argparse.ArgumentParser(prog='contour-net bag', exit_on_error=False)
+    add_bag_verbs(parser)
+    try:
+        args = parser.parse_args(list(arguments))
+    except (argparse.ArgumentError, SystemExit) as exc:
+        raise ValueError(f'recorder arguments {list(arguments)}: {exc}') from None
+    if args.bag_func != 'record':
+        raise ValueError(f'only "record" runs composed, got {args.bag_func!r}')
+    select = TopicFilter(args.topics or (), args.all, args.regex, args.exclude_regex,
+                         include_hidden=args.include_hidden_topics)
+    output = args.output or time.strftime('rosbag2_%Y_%m_%d-%H_%M_%S')
+    writer = BagWriter(output, compression=args.compression, max_bag_size=args.max_bag_size,
+                       max_bag_duration=args.max_bag_duration, flush_interval=args.flush_interval,
+                       definitions=message_definition)
+    node = make_recorder_node(context, writer, select, **node_options)
+    node.finish_on_destroy = True
+    return node
 
 
 def record(output, select: TopicFilter, compression='zstd', max_bag_size=0, max_bag_duration=0.0,

@@ -22,7 +22,7 @@ def cmd_up(args) -> int:
     except ValueError as exc:
         print(f'contour-net up: {exc}', file=sys.stderr)
         return 2
-    return run_system(args.system, overrides)
+    return run_system(args.system, overrides, compose=args.compose)
 
 
 def add_verbs(verbs) -> None:
@@ -44,4 +44,7 @@ def add_verbs(verbs) -> None:
     p.add_argument('system', help='system file, e.g. config/system_3d.yaml')
     p.add_argument('-p', '--param', action='append', metavar='NODE.NAME:=VALUE',
                    help='set a node\'s parameter after its files, e.g. -p dynamixel_emulator.seed:=3 (repeatable)')
+    p.add_argument('--compose', action='store_true',
+                   help='every node that can be composed in one process, on one executor (docs/SUPERVISOR.md, '
+                        '"Composition"), whatever the file\'s process keys say')
     p.set_defaults(func=cmd_up, stops_quietly=True)

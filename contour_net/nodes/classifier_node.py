@@ -48,7 +48,7 @@ from contour_net.model.pair import HEAD_PAIR, SIDES, side_node, topic_prefix
 from contour_net.recognition.fusion import PairRecognizer
 from contour_net.recognition.live import UNKNOWN, ContactScan, Recognizer
 from contour_net.nodes.node_shell import (CONTROL_QOS, LATCHED_QOS, OneSource, declare, refuse_or_accept, run,
-                                          say_on_exit, stamp_to_ns)
+                                          say_on_exit, stamp_to_ns, component_of)
 
 WARN_EVERY_S = 2.0
 
@@ -307,6 +307,10 @@ class ClassifierNode(Node):
         paired = ', '.join(f'{side} {len(scan)}' for side, scan in zip(SIDES, self.scans)) if self.pair else len(self.scan)
         say_on_exit(self, f'stopped with {paired} contacts paired{lost}{refused}')
         return super().destroy_node()
+
+
+# composed with other nodes in one process (contour_net.system.container)
+COMPONENT = component_of(ClassifierNode)
 
 
 def main(args=None) -> int:

@@ -34,7 +34,7 @@ from contour_net.model.surface_normal import ContactNormalEstimator
 from contour_net.model.params import ParameterError
 from contour_net.hardware.dynamixel import models_reporting_current
 from contour_net.nodes.node_shell import (CONTROL_QOS, IMU_QOS, LATCHED_QOS, declare, joint_values, run, say_on_exit,
-                                          stamp_to_ns)
+                                          stamp_to_ns, component_of)
 
 WARN_EVERY_S = 2.0
 
@@ -159,6 +159,10 @@ class ContactNode(Node):
     def destroy_node(self):
         say_on_exit(self, f'stopped after {self.periods} periods, {self.contact_periods} in contact')
         return super().destroy_node()
+
+
+# composed with other nodes in one process (contour_net.system.container)
+COMPONENT = component_of(ContactNode)
 
 
 def main(args=None) -> int:

@@ -47,7 +47,7 @@ from contour_net.nodes.settings import CPG_NODE_SETTINGS, defaults
 from contour_net.model.params import CONTOUR_NET_PARAMS, ContourNetParams, ParameterError, default_params
 from contour_net.nodes.node_shell import (CONTROL_QOS, FLUSH_S, cdr_stamp_ns, declare, flush_publishers, instance_tag,
                                           ns_to_stamp, refuse_or_accept, run, say_on_exit, split_wait_entry,
-                                          stamp_to_ns, tag_node, waiting_for)
+                                          stamp_to_ns, tag_node, waiting_for, component_of)
 
 OSCILLATOR_NAMES = ['hopf_x', 'hopf_y']
 # antenna/coordination: the antenna's two joints, then its latest touch (head frame) as three named values
@@ -492,6 +492,10 @@ class CpgNode(Node):
         repeated += f'; not every reader had {", ".join(late)} within {FLUSH_S:g} s' if late else ''
         say_on_exit(self, f'stopped after {self.controller.steps} steps, {self.commands_sent} commands{repeated}')
         return super().destroy_node()
+
+
+# composed with other nodes in one process (contour_net.system.container)
+COMPONENT = component_of(CpgNode)
 
 
 def main(args=None) -> int:

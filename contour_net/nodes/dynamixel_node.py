@@ -48,7 +48,7 @@ from std_msgs.msg import Float64MultiArray
 
 from contour_net.model.actuation import named_velocities
 from contour_net.nodes.settings import DYNAMIXEL_NODE_SETTINGS, defaults
-from contour_net.nodes.node_shell import CONTROL_QOS, LATCHED_QOS, declare, run, say_on_exit, stamp_to_ns
+from contour_net.nodes.node_shell import CONTROL_QOS, LATCHED_QOS, declare, run, say_on_exit, stamp_to_ns, component_of
 from contour_net.model.params import ParameterError
 from contour_net.hardware.dynamixel import (SERVO_COUNTS, DynamixelAntenna, DynamixelError, JointGuard, MountError,
                                             RebootBudget, ServoHardwareError, ServoMount, ServoSilent,
@@ -294,6 +294,10 @@ class DynamixelNode(Node):
                           f'{self.dropped} dropped, {self.missed_reads} reads missed, '
                           f'{self.bus.lost_statuses} statuses lost and asked again{rebooted}{timing}')
         return super().destroy_node()
+
+
+# composed with other nodes in one process (contour_net.system.container)
+COMPONENT = component_of(DynamixelNode)
 
 
 def main(args=None) -> int:

@@ -28,7 +28,7 @@ from contour_net.model.antenna import AntennaModel
 from contour_net.model.pair import HEAD_PAIR, SIDES, side_joint_names, topic_prefix
 from contour_net.nodes.settings import MARKER_NODE_SETTINGS, defaults
 from contour_net.nodes.markers import antenna_marker, contacts_marker
-from contour_net.nodes.node_shell import CONTROL_QOS, LATCHED_QOS, OBSERVER_QOS, declare, joint_values, run
+from contour_net.nodes.node_shell import CONTROL_QOS, LATCHED_QOS, OBSERVER_QOS, declare, joint_values, run, component_of
 
 
 class MarkerNode(Node):
@@ -80,6 +80,10 @@ class MarkerNode(Node):
         if self.object is not None:
             markers.append(self.object)
         self.markers_pub.publish(MarkerArray(markers=markers))
+
+
+# composed with other nodes in one process (contour_net.system.container)
+COMPONENT = component_of(MarkerNode)
 
 
 def main(args=None) -> int:

@@ -109,12 +109,12 @@ def refuse_or_accept(specs_by_name: dict, check_all=None):
     return callback
 
 
-def say_on_exit(node, text: str) -> None:
+def say_on_exit(node, text: str, name: str | None = None) -> None:
     """A last line on stderr, shaped like a log line, written straight to the stream: the node may
     be stopping because its supervisor died, and then nobody reads the pipe (the node must still
     be destroyed, so a write error is ignored)."""
     try:
-        print(f'[INFO] [{node.get_name()}]: {text}', file=sys.stderr, flush=True)
+        print(f'[INFO] [{name or node.get_name()}]: {text}', file=sys.stderr, flush=True)
     except OSError:
         pass     # nobody reads the pipe (a supervisor killed): the node must still be destroyed
     node._said_goodbye_at = time.monotonic()       # its own cleanup is done: run() may bound rclpy's
@@ -357,66 +357,193 @@ def run(node_class, args=None, executor_class=None) -> int:
     A node ends itself by setting ``exit_code`` (a driver that lost its hardware: 1); a node
     class lists the errors that mean "cannot start here" in ``START_REFUSALS`` (exit 2 too).
     """
+    return run_nodes([NodeBuilder(node_class.NODE_NAME, node_class, getattr(node_class, 'START_REFUSALS', ()))],
+                     args, executor_class)
+
+
+class NodeBuilder:
+    """How to build one node of a process: ``name`` (for messages), ``build()`` -> Node, the errors
+    that mean "cannot start here" (besides bad parameters and unusable files), and whether it needs
+    an executor of its own (``own_executor``: the recorder, whose callbacks want the message info
+    and take waiting messages themselves, which the EventsExecutor does not allow)."""
+
+    def __init__(self, name: str, build, refusals=(), own_executor: bool = False):
+        self.name, self.build, self.refusals = name, build, tuple(refusals)
+        self.own_executor = own_executor
+
+
+class NodeFault(RuntimeError):
+    """A callback of one of a process's nodes raised: ``node`` names it (composition: the
+    supervisor says which node of a group took the group down)."""
+
+    def __init__(self, node: str, error: BaseException):
+        super().__init__(f'{node} raised {type(error).__name__}: {error}')
+        self.node, self.error = node, error
+
+
+def faulting_node(error: BaseException, nodes) -> str | None:
+    """The name of the node whose method (or closure in one) raised ``error``: the deepest frame
+    of its traceback whose ``self`` is one of ``nodes``."""
+    import traceback
+    found = None
+    for frame, _ in traceback.walk_tb(error.__traceback__):
+        owner = frame.f_locals.get('self')
+        if any(owner is node for node in nodes):
+            found = owner.get_fully_qualified_name()
+    return found
+
+
+def run_nodes(builders, args=None, executor_class=None, on_fault=None) -> int:
+    """Build the nodes in order and spin them on one executor (``run``'s rules, for one node or
+    a composed group): a refusal of any exits 2 naming it, a node that sets ``exit_code`` ends
+    the process with it, and a callback that raises is reported with its node's name
+    (``on_fault(name, error)``, then raised again as ``NodeFault``); the nodes are destroyed in
+    the reverse order of their building, so the first built (a recorder) hears the others' last
+    messages."""
+    nodes = []
     with StopSignals() as stop:
         if stop.requested:                  # held during start-up and imports: never started
             return 0
         rclpy.init(args=args, signal_handler_options=rclpy.SignalHandlerOptions.NO)
         try:
+            executor_class = executor_class or node_executor_class()
+            for builder in builders:
+                try:
+                    nodes.append(builder.build())
+                except (ParameterError, ParamsFileError, ValueError, OSError, *builder.refusals) as exc:
+                    print(f'[{builder.name}] refused to start: {exc}', file=sys.stderr, flush=True)
+                    _tear_down(nodes[::-1], [])
+                    return 2
+                if stop.requested:
+                    break
+            timings = ([CallbackTimes(node, os.environ[CALLBACK_TIMES_ENV]) for node in nodes]
+                       if os.environ.get(CALLBACK_TIMES_ENV) else [])
+            executor = executor_class(context=nodes[0].context)
+            apart = [node for node, builder in zip(nodes, builders) if builder.own_executor]
+            for node in nodes:
+                if node not in apart:
+                    executor.add_node(node)
+            faults = []
+
+            def caught(exc) -> bool:
+                name = faulting_node(exc, nodes)
+                if name is None:
+                    return False
+                faults.append(NodeFault(name, exc))
+                if on_fault is not None:
+                    on_fault(name, exc)
+                return True
+
+            side = _SideExecutors(apart, nodes[0].context, stop, caught)
             try:
-                executor_class = executor_class or node_executor_class()
-                node = node_class()
-            except (ParameterError, ParamsFileError, ValueError, OSError,
-                    *getattr(node_class, 'START_REFUSALS', ())) as exc:
-                print(f'[{node_class.NODE_NAME}] refused to start: {exc}', file=sys.stderr, flush=True)
-                return 2
-            timing = CallbackTimes(node, os.environ[CALLBACK_TIMES_ENV]) if os.environ.get(CALLBACK_TIMES_ENV) else None
-            executor = executor_class(context=node.context)
-            executor.add_node(node)
-            try:
-                while not stop.requested and node.context.ok() and getattr(node, 'exit_code', None) is None:
+                while not stop.requested and not faults and nodes[0].context.ok() and _exit_code(nodes) is None:
                     executor.spin_once(timeout_sec=STOP_POLL_S)
             except ExternalShutdownException:
                 pass                        # the context was shut down from inside (a node's own stop)
+            except Exception as exc:
+                if not caught(exc):
+                    raise
             finally:
                 faulthandler.dump_traceback_later(STOP_DEADLINE_S, exit=True)   # C-level: fires in a hung teardown
+                side.stop()
                 executor.shutdown()
-                _tear_down(node, timing)
+                _tear_down(nodes[::-1], timings)
+            if faults:
+                raise faults[0] from faults[0].error
         finally:
             rclpy.try_shutdown()
             faulthandler.cancel_dump_traceback_later()     # cleaned up: a caller in-process goes on
-    return getattr(node, 'exit_code', None) or 0
+    return _exit_code(nodes) or 0
 
 
-def _tear_down(node, timing) -> None:
-    """``destroy_node`` (the node's own cleanup, then rclpy's) and rclpy's shutdown, in a thread
-    this one waits on. Once the node has said its last line, rclpy's part gets RCLPY_TEARDOWN_S;
-    past that the process exits with the node's code and says so, for everything the node owns
-    is finished (a DDS teardown that never returns is no reason to be killed). A node without a
-    cleanup of its own has nothing to finish. Before its last line nothing is cut short: a hang
-    there is STOP_DEADLINE_S's."""
+class _SideExecutors:
+    """A SingleThreadedExecutor in a thread of its own for each node that needs one (NodeBuilder's
+    ``own_executor``), spun until the process stops; a callback that raises there is ``caught``."""
+
+    def __init__(self, nodes, context, stop, caught):
+        from rclpy.executors import SingleThreadedExecutor
+        self._done = threading.Event()
+        self._threads = []
+        for node in nodes:
+            executor = SingleThreadedExecutor(context=context)
+            executor.add_node(node)
+            thread = threading.Thread(target=self._spin, args=(executor, stop, caught),
+                                      name=f'executor {node.get_name()}', daemon=True)
+            thread.start()
+            self._threads.append((thread, executor))
+
+    def _spin(self, executor, stop, caught) -> None:
+        try:
+            while not self._done.is_set() and not stop.requested and executor.context.ok():
+                executor.spin_once(timeout_sec=STOP_POLL_S)
+        except ExternalShutdownException:
+            pass
+        except Exception as exc:
+            if not caught(exc):
+                raise
+
+    def stop(self) -> None:
+        self._done.set()
+        for thread, executor in self._threads:
+            thread.join(timeout=2 * STOP_POLL_S + 1.0)
+            executor.shutdown()
+
+
+def _exit_code(nodes):
+    """The first exit code a node set for itself, or None."""
+    return next((node.exit_code for node in nodes if getattr(node, 'exit_code', None) is not None), None)
+
+
+def _tear_down(nodes, timings) -> None:
+    """``destroy_node`` of each node in order (its own cleanup, then rclpy's) and rclpy's shutdown,
+    in a thread this one waits on. Once every node with a cleanup of its own has said its last line,
+    rclpy's part gets RCLPY_TEARDOWN_S; past that the process exits with the nodes' code and says
+    so, for everything they own is finished (a DDS teardown that never returns is no reason to be
+    killed). Before the last line nothing is cut short: a hang there is STOP_DEADLINE_S's."""
     failed = []
 
     def tear_down():
         try:
-            node.destroy_node()
-            if timing is not None:
+            for node in nodes:
+                node.destroy_node()
+            for timing in timings:
                 timing.write()
             rclpy.try_shutdown()
         except BaseException as exc:           # raised again in the main thread, as it was raised there
             failed.append(exc)
 
-    name = node.get_name()
+    if not nodes:
+        return
+    names = ', '.join(node.get_name() for node in nodes)
     worker = threading.Thread(target=tear_down, name='teardown', daemon=True)
     worker.start()
-    own_cleanup = type(node).destroy_node is not Node.destroy_node
+    own_cleanup = [node for node in nodes if type(node).destroy_node is not Node.destroy_node]
     started = time.monotonic()
     while worker.is_alive():
         worker.join(STOP_POLL_S)
-        said = getattr(node, '_said_goodbye_at', None if own_cleanup else started)
-        if worker.is_alive() and said is not None and time.monotonic() - said > RCLPY_TEARDOWN_S:
-            print(f'[WARN] [{name}]: rclpy\'s teardown has not returned {RCLPY_TEARDOWN_S:g} s after the '
-                  f'node\'s own cleanup; exiting without it', file=sys.stderr, flush=True)
+        said = [getattr(node, '_said_goodbye_at', None) for node in own_cleanup]
+        last = started if not said else (None if None in said else max(said))
+        if worker.is_alive() and last is not None and time.monotonic() - last > RCLPY_TEARDOWN_S:
+            print(f'[WARN] [{names}]: rclpy\'s teardown has not returned {RCLPY_TEARDOWN_S:g} s after the '
+                  f'nodes\' own cleanup; exiting without it', file=sys.stderr, flush=True)
             sys.stdout.flush()
-            os._exit(getattr(node, 'exit_code', None) or 0)
+            os._exit(_exit_code(nodes) or 0)
     if failed:
         raise failed[0]
+
+
+# -- composition -----------------------------------------------------------------------------------
+# A module that can run in a composed process (docs/SUPERVISOR.md, "Composition") names its node
+# in ``COMPONENT``: a callable ``(arguments, **node_options) -> Node``, where ``arguments`` are the
+# program's own command-line arguments and ``node_options`` what rclpy's Node takes (the context,
+# the node's own ``--ros-args`` as ``cli_args``). contour_net.system.container builds them.
+
+def component_of(node_class):
+    """A node class as a component: it takes no program arguments, only its node options."""
+    def build(arguments, **node_options):
+        if arguments:
+            raise ValueError(f'{node_class.NODE_NAME} takes no arguments before --ros-args, got {arguments}')
+        return node_class(**node_options)
+    build.node_class = node_class
+    build.refusals = tuple(getattr(node_class, 'START_REFUSALS', ()))
+    return build

@@ -24,7 +24,9 @@ from __future__ import annotations
 
 import enum
 import faulthandler
+import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -137,10 +139,13 @@ class ChildState(enum.Enum):
 
 
 class Child:
-    """One node's process across its respawns."""
+    """One supervised process across its respawns: a node of its own, or a composed group of nodes
+    (``process:``, contour_net.system.container) that starts, stops and respawns as one."""
 
-    def __init__(self, spec: NodeSpec):
-        self.spec = spec
+    def __init__(self, name: str, specs: list):
+        self.name = name
+        self.specs = specs                 # in the order the process builds them
+        self.composed = len(specs) > 1 or bool(specs[0].process)
         self.proc = None
         self.state = ChildState.WAITING
         self.started_at = None
@@ -148,7 +153,19 @@ class Child:
         self.respawn_at = None
         self.pids = []                # every pid it ever had, for the tests' process-table check
         self.exit_codes = []
-        self.stale = set()            # instances (GIDs) of this name already in the graph at spawn
+        self.up = set()               # keys of its nodes in the ROS graph since the last spawn
+        self.stale = {}               # key -> instances (GIDs) of that name already in the graph at spawn
+        self.fault = None             # a composed group: 'node: error' of the node that took it down
+        # a group follows its most demanding node: required if any is; else respawns as the first that does
+        self.required = any(spec.required for spec in specs)
+        self.policy = next((spec for spec in specs if spec.respawn), specs[0])
+
+    @property
+    def keys(self) -> list:
+        return [spec.key for spec in self.specs]
+
+    def describe(self) -> str:
+        return f'process {self.name} ({", ".join(self.keys)})' if self.composed else self.name
 
 
 class Supervisor:
@@ -160,7 +177,8 @@ class Supervisor:
         self.system = system
         self.domain_id = domain_id
         self.out = out or sys.stdout
-        self.children = {spec.key: Child(spec) for spec in system.nodes}
+        self.children = {name: Child(name, specs) for name, specs in system.processes()}
+        self._child_of = {key: child for child in self.children.values() for key in child.keys}
         self.graph = graph
         self.failed = False
         self.stopping = False
@@ -184,16 +202,43 @@ class Supervisor:
             log.write(f'{time.time():.6f} {line}\n')
 
     def _pump(self, child: Child, proc) -> None:
-        with open(self.log_dir / f'{child.spec.key.replace("/", ".")}.log', 'a', buffering=1) as log:
+        """Each line of the child's output, under its node's name: a composed group's lines go to
+        the node whose logger wrote them (``[INFO] [stamp] [left.cpg_node]: ...``), the rest to
+        the group's own."""
+        from contour_net.system.container import FAULT_MARK
+        speakers = _speakers(child) if child.composed else {}
+        logs = {}
+        try:
             for raw in proc.stdout:
-                self._emit(child.spec.key, raw.rstrip('\n'), log)
+                line = raw.rstrip('\n')
+                if line.startswith(FAULT_MARK):
+                    child.fault = line[len(FAULT_MARK):].strip()
+                match = _LOGGER.match(line)
+                key = speakers.get(match.group(1), child.name) if match else child.name
+                if key not in logs:
+                    logs[key] = open(self.log_dir / f'{key.replace("/", ".")}.log', 'a', buffering=1)
+                self._emit(key, line, logs[key])
+        finally:
+            for log in logs.values():
+                log.close()
 
     # -- starting -------------------------------------------------------------------------------
+    def _command(self, child: Child) -> list:
+        """The child's program: its node's command, or the container with its group's file."""
+        if not child.composed:
+            spec = child.specs[0]
+            return [*spec.command, *spec.arguments, '--ros-args', *spec.ros_args]
+        group = self.log_dir / f'{child.name}.process.json'
+        group.write_text(json.dumps({'group': child.name, 'nodes': [
+            {'key': spec.key, 'module': spec.module, 'arguments': spec.arguments, 'ros_args': spec.ros_args}
+            for spec in child.specs]}, indent=1))
+        return [sys.executable, '-m', 'contour_net.system.container', str(group)]
+
     def _spawn(self, child: Child) -> None:
-        spec = child.spec
-        hold = ['--keep-signals-held'] if spec.enters_stop_signals else []
+        spec = child.specs[0]
+        hold = ['--keep-signals-held'] if all(s.enters_stop_signals for s in child.specs) else []
         command = [sys.executable, '-m', 'contour_net.system.supervised_child', str(os.getpid()), *hold, '--',
-                   *spec.command, *spec.arguments, '--ros-args', *spec.ros_args]
+                   *self._command(child)]
         env = {**os.environ, **CHILD_ENVIRONMENT, **spec.environment}
         if self.domain_id is not None:
             env[DOMAIN_VARIABLE] = str(self.domain_id)
@@ -204,21 +249,28 @@ class Supervisor:
         child.pids.append(proc.pid)
         child.state = ChildState.STARTING
         child.started_at = time.monotonic()
-        child.stale = self.graph.instances(child.spec.fqn) if self.graph is not None else set()
-        thread = threading.Thread(target=self._pump, args=(child, proc), daemon=True)
+        child.up, child.fault = set(), None
+        child.stale = {s.key: self.graph.instances(s.fqn) if self.graph is not None else set() for s in child.specs}
+        thread = threading.Thread(target=self._pump, args=(child, proc), name=f'pump {child.name}', daemon=True)
         thread.start()
         self._threads.append(thread)
         again = f' (respawn {child.respawns})' if child.respawns else ''
-        self.say(f'started {spec.key} (pid {proc.pid}){again}')
+        self.say(f'started {child.describe()} (pid {proc.pid}){again}')
 
-    def _came_up(self, child: Child, present: set) -> bool:
+    def _came_up(self, child: Child, spec: NodeSpec, present: set) -> bool:
         """In the graph, and (after a SIGKILL its old instance may linger) as a new instance."""
-        if child.spec.fqn not in present:
+        if spec.fqn not in present:
             return False
-        return not child.stale or bool(self.graph.instances(child.spec.fqn) - child.stale)
+        stale = child.stale.get(spec.key)
+        return not stale or bool(self.graph.instances(spec.fqn) - stale)
+
+    def is_up(self, key: str) -> bool:
+        """Whether the node ``key`` is in the ROS graph (its process may still be building others)."""
+        child = self._child_of[key]
+        return child.state in (ChildState.STARTING, ChildState.UP) and key in child.up
 
     def _ready_to_start(self, child: Child) -> bool:
-        return all(self.children[name].state is ChildState.UP for name in child.spec.after)
+        return all(self.is_up(name) for spec in child.specs for name in spec.after if name not in child.keys)
 
     # -- the loop -------------------------------------------------------------------------------
     def poll(self) -> None:
@@ -237,15 +289,20 @@ class Supervisor:
             if child.state is ChildState.STARTING:
                 if present is None:
                     present = self.graph.present() if self.graph is not None else set()
-                if self.graph is None or self._came_up(child, present):
+                for spec in child.specs:
+                    if spec.key in child.up:
+                        continue
+                    if self.graph is None or self._came_up(child, spec, present):
+                        child.up.add(spec.key)
+                        self.say(f'{spec.key} is up ({now - child.started_at:.1f} s)')
+                    elif now - child.started_at > spec.ready_timeout:
+                        self.say(f'ERROR: {spec.key} did not appear in the ROS graph within '
+                                 f'{spec.ready_timeout:g} s; shutting down')
+                        self.failed = True
+                        self.shutdown()
+                        return
+                if len(child.up) == len(child.specs):
                     child.state = ChildState.UP
-                    self.say(f'{child.spec.key} is up ({now - child.started_at:.1f} s)')
-                elif now - child.started_at > child.spec.ready_timeout:
-                    self.say(f'ERROR: {child.spec.key} did not appear in the ROS graph within '
-                             f'{child.spec.ready_timeout:g} s; shutting down')
-                    self.failed = True
-                    self.shutdown()
-                    return
             if child.proc is not None and child.state in (ChildState.STARTING, ChildState.UP):
                 code = child.proc.poll()
                 if code is not None:
@@ -253,12 +310,18 @@ class Supervisor:
 
     def _exited(self, child: Child, code: int) -> None:
         child.exit_codes.append(code)
-        spec = child.spec
+        spec = child.policy
+        name = child.describe()
         was_starting = child.state is ChildState.STARTING
-        self.say(f'{spec.key} (pid {child.proc.pid}) exited with {_describe(code)}')
+        child.proc.wait()
+        for thread in self._threads:          # its last lines (a fault names its node) are read
+            if thread.name == f'pump {child.name}':
+                thread.join(timeout=2.0)
+        fault = f': {child.fault}' if child.fault else ''
+        self.say(f'{name} (pid {child.proc.pid}) exited with {_describe(code)}{fault}')
         child.proc = None
-        if spec.required:
-            self.say(f'{spec.key} is required: shutting the system down')
+        if child.required:
+            self.say(f'{name} is required: shutting the system down')
             self.failed = True
             child.state = ChildState.FAILED
             self.shutdown()
@@ -267,10 +330,10 @@ class Supervisor:
             child.respawns += 1
             child.respawn_at = time.monotonic() + delay
             child.state = ChildState.RESPAWN_PENDING
-            self.say(f'respawning {spec.key} in {delay:g} s ({child.respawns} of '
+            self.say(f'respawning {name} in {delay:g} s ({child.respawns} of '
                      f'{"unlimited" if spec.max_respawns < 0 else spec.max_respawns})')
         elif spec.respawn:
-            self.say(f'ERROR: {spec.key} exited {child.respawns + 1} times; giving up '
+            self.say(f'ERROR: {name} exited {child.respawns + 1} times; giving up '
                      f'(max_respawns {spec.max_respawns})')
             self.failed = True
             child.state = ChildState.FAILED
@@ -278,9 +341,10 @@ class Supervisor:
             child.state = ChildState.STOPPED
             if code != 0:
                 self.failed = True
-        waiting = [c.spec.key for c in self.children.values() if c.state is ChildState.WAITING and spec.key in c.spec.after]
+        waiting = [c.name for c in self.children.values() if c.state is ChildState.WAITING
+                   and any(key in s.after for s in c.specs for key in child.keys)]
         if was_starting and child.state in (ChildState.STOPPED, ChildState.FAILED) and waiting and not self.stopping:
-            self.say(f'ERROR: {spec.key} exited before it came up; {", ".join(waiting)} cannot start: shutting down')
+            self.say(f'ERROR: {name} exited before it came up; {", ".join(waiting)} cannot start: shutting down')
             self.failed = True
             self.shutdown()
 
@@ -299,7 +363,7 @@ class Supervisor:
                 break
             if sig != signal.SIGINT:
                 self.failed = True
-                self.say(f'{", ".join(c.spec.key for c in alive)} still running: sending {sig.name}')
+                self.say(f'{", ".join(c.describe() for c in alive)} still running: sending {sig.name}')
             for child in alive:
                 _signal_group(child.proc, sig)
             deadline = time.monotonic() + timeout
@@ -312,12 +376,12 @@ class Supervisor:
                 if child.state is ChildState.STARTING and code != 0:
                     # SIGINT can land in Python's start-up, before the node has a handler: a
                     # traceback and exit 1 then mean "stopped before it came up", not a fault
-                    self.say(f'{child.spec.key} (pid {child.proc.pid}) stopped before it came up: '
+                    self.say(f'{child.describe()} (pid {child.proc.pid}) stopped before it came up: '
                              f'{_describe(code)}')
                 else:
                     if code not in (0, -signal.SIGINT):
                         self.failed = True
-                    self.say(f'{child.spec.key} (pid {child.proc.pid}) stopped: {_describe(code)}')
+                    self.say(f'{child.describe()} (pid {child.proc.pid}) stopped: {_describe(code)}')
                 child.proc = None
                 child.state = ChildState.STOPPED
         for thread in self._threads:
@@ -332,6 +396,23 @@ class Supervisor:
         return 1 if self.failed else 0
 
 
+# an rcl log line, ``[INFO] [1797323237.05] [left.cpg_node]: ...``, or a node's last one, ``[INFO] [cpg_node]: ...``
+_LOGGER = re.compile(r'^\[[A-Z]+\] (?:\[[0-9.]+\] )?\[([^\]]+)\]')
+
+
+def _speakers(child: Child) -> dict:
+    """The names a composed group's nodes write their lines under (logger ``ns.name``, the node's
+    key, its plain name where no other node of the group has it), each to that node's key."""
+    plain = [spec.name for spec in child.specs]
+    speakers = {}
+    for spec in child.specs:
+        speakers[spec.fqn.lstrip('/').replace('/', '.')] = spec.key
+        speakers[spec.key] = spec.key
+        if plain.count(spec.name) == 1:
+            speakers[spec.name] = spec.key
+    return speakers
+
+
 def _signal_group(proc, sig) -> None:
     try:
         os.killpg(proc.pid, sig)          # the child leads its own group (start_new_session)
@@ -343,10 +424,10 @@ def _describe(code: int) -> str:
     return f'signal {signal.Signals(-code).name}' if code < 0 else f'code {code}'
 
 
-def run_system(path, overrides=None, out=None) -> int:
+def run_system(path, overrides=None, out=None, compose: bool = False) -> int:
     """``contour-net up``: run until SIGINT/SIGTERM or until the system fails."""
     try:
-        system = load_system(path, overrides)
+        system = load_system(path, overrides, compose=compose)
     except SystemFileError as exc:
         print(f'[supervisor] refused: {exc}', file=sys.stderr)
         return 2
@@ -382,7 +463,7 @@ def _supervise(system: SystemSpec, domain: SystemDomain, stop: StopSignals, out)
         return 2
     supervisor = Supervisor(system, out=out, graph=graph, domain_id=domain.domain_id)
     supervisor.say(f'system {system.name} from {system.path} on {domain.describe()}: '
-                   f'{", ".join(n.key for n in system.nodes)}')
+                   f'{", ".join(c.describe() for c in supervisor.children.values())}')
     try:
         while not supervisor.finished:
             if stop.requested:

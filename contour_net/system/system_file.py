@@ -7,6 +7,7 @@ with ``FILE:LINE: reason``. The keys are listed in docs/SUPERVISOR.md.
 """
 from __future__ import annotations
 
+import ast
 import importlib.util
 import os
 import shutil
@@ -22,7 +23,8 @@ SYSTEM_KEYS = {'name', 'log_dir', 'ready_timeout', 'sigint_timeout', 'sigterm_ti
 # domain_id: a ROS domain id, or OWN_DOMAIN for one no other system on this machine holds (ros_domain.py)
 OWN_DOMAIN = 'own'
 NODE_KEYS = {'name', 'executable', 'module', 'arguments', 'namespace', 'params_files', 'parameters', 'remappings',
-             'environment', 'respawn', 'respawn_delay', 'max_respawns', 'required', 'after', 'ready_timeout'}
+             'environment', 'respawn', 'respawn_delay', 'max_respawns', 'required', 'after', 'ready_timeout',
+             'process'}
 # Top-level packages whose programs enter stop_signals.StopSignals (so may start with signals held).
 OWN_PACKAGES = ('contour_net', 'sim_bridge')
 # Worlds that place their object on the CPG's first searching circle (sim_bridge.simulated_antenna),
@@ -90,6 +92,8 @@ class NodeSpec:
     line: int = 0
     enters_stop_signals: bool = False   # one of this package's programs: start it with stop signals held
     program: str = ''                   # the module, or the executable's file name
+    module: str = ''                    # the module it runs (python -m), '' for an executable
+    process: str = ''                   # the composed process it runs in ('': a process of its own)
 
     @property
     def fqn(self) -> str:
@@ -113,6 +117,11 @@ class NodeSpec:
         for source, target in self.remappings.items():
             args += ['-r', f'{source}:={target}']
         return args
+
+    @property
+    def unit(self) -> str:
+        """The supervised process it runs in: its ``process`` group, else its own (its key)."""
+        return self.process or self.key
 
     def parameter(self, name: str, default=None):
         """The value the node gets for ``name``: its -p override, else the last params file that
@@ -138,11 +147,55 @@ class SystemSpec:
     sigterm_timeout: float = 5.0
     domain_id: int | str | None = None      # None: ROS_DOMAIN_ID or the ROS default; OWN_DOMAIN: a lease
 
+    def processes(self) -> list:
+        """The supervised processes: (name, its nodes in the order to build them), in the order of
+        their first node in the file; a node of no ``process`` group is a process of its own."""
+        units = {}
+        for node in self.nodes:
+            units.setdefault(node.unit, []).append(node)
+        return [(name, _build_order(nodes)) for name, nodes in units.items()]
+
     def node(self, name: str) -> NodeSpec | None:
         """The node whose key (``ns/name``, or its name in the root namespace) is ``name``, else the
         first called ``name``, or None."""
         return next((node for node in self.nodes if node.key == name), None) or \
             next((node for node in self.nodes if node.name == name), None)
+
+
+def _build_order(nodes: list) -> list:
+    """The nodes of one process, each after the nodes of the same process it starts ``after``
+    (file order otherwise); the file is acyclic, checked before."""
+    keys = {node.key for node in nodes}
+    done, order = set(), []
+    while len(order) < len(nodes):
+        for node in nodes:
+            if node.key not in done and all(a in done or a not in keys for a in node.after):
+                done.add(node.key)
+                order.append(node)
+                break
+    return order
+
+
+def composable(module: str) -> bool:
+    """Whether a module names a ``COMPONENT`` at its top level (node_shell.component_of), read from
+    its source without importing it (a node's imports are heavy: pybullet, scikit-learn)."""
+    try:
+        found = importlib.util.find_spec(module)
+    except (ImportError, ValueError):
+        return False
+    if found is None or not found.origin or not found.origin.endswith('.py'):
+        return False
+    try:
+        tree = ast.parse(Path(found.origin).read_text())
+    except (OSError, SyntaxError):
+        return False
+    for statement in tree.body:
+        if isinstance(statement, (ast.FunctionDef, ast.ClassDef)) and statement.name == 'COMPONENT':
+            return True
+        if isinstance(statement, ast.Assign) and any(isinstance(t, ast.Name) and t.id == 'COMPONENT'
+                                                     for t in statement.targets):
+            return True
+    return False
 
 
 def _fail(path, line, message):
@@ -213,11 +266,12 @@ def parameter_overrides(settings) -> dict:
     return overrides
 
 
-def load_system(path, overrides: dict | None = None) -> SystemSpec:
+def load_system(path, overrides: dict | None = None, compose: bool = False) -> SystemSpec:
     """Parse and check a system file completely; nothing is started.
 
     overrides: {node name: {parameter: value}} added after the file's own (the demo picks the
-    object this way).
+    object this way). compose: every node that can be composed runs in one process named after
+    the system, whatever its ``process`` (``up --compose``); the others stay processes of their own.
     """
     path = Path(path)
     try:
@@ -265,8 +319,51 @@ def load_system(path, overrides: dict | None = None) -> SystemSpec:
             if name not in seen:
                 _fail(path, node.line, f'node {node.name!r}: after names unknown node {name!r}')
     _check_acyclic(spec, path)
+    if compose:
+        for node in spec.nodes:
+            node.process = spec.name if node.module and composable(node.module) else ''
+    _check_processes(spec, path)
     _check_placement(spec, path)
     return spec
+
+
+def _check_processes(spec: SystemSpec, path) -> None:
+    """A ``process`` group holds composable modules of one environment, is named unlike any node
+    outside it, and its ``after`` with the rest of the system has no cycle."""
+    keys = {node.key for node in spec.nodes}
+    for name, nodes in spec.processes():
+        if len(nodes) == 1 and not nodes[0].process:
+            continue
+        if name in keys and any(node.key == name and node.process != name for node in spec.nodes):
+            _fail(path, nodes[0].line, f'process {name!r} has the name of a node outside it: name it otherwise')
+        for node in nodes:
+            if not node.module or not composable(node.module):
+                _fail(path, node.line, f'node {node.name!r}: process {name!r} needs a module that names a COMPONENT '
+                      f'(contour_net.nodes.node_shell.component_of); {node.program!r} runs only as a process of '
+                      'its own: leave out its process key')
+            if node.environment != nodes[0].environment:
+                _fail(path, node.line, f'node {node.name!r}: its environment differs from {nodes[0].name!r}\'s, but '
+                      f'process {name!r} has one environment: give them the same or other processes')
+    unit_of = {node.key: node.unit for node in spec.nodes}
+    needs = {}
+    for node in spec.nodes:
+        needs.setdefault(node.unit, set()).update(unit_of[a] for a in node.after if unit_of[a] != node.unit)
+    state = {}
+
+    def visit(unit, chain):
+        if state.get(unit) == 'done':
+            return
+        if state.get(unit) == 'visiting':
+            _fail(path, next(n.line for n in spec.nodes if n.unit == unit),
+                  f'after between processes forms a cycle: {" -> ".join(chain + [unit])} (a process starts once '
+                  'everything its nodes start after is up)')
+        state[unit] = 'visiting'
+        for other in sorted(needs.get(unit, ())):
+            visit(other, chain + [unit])
+        state[unit] = 'done'
+
+    for unit in needs:
+        visit(unit, [])
 
 
 def _check_placement(spec: SystemSpec, path) -> None:
@@ -322,6 +419,7 @@ def _node_spec(entry, path, system, base_env, seen, overrides) -> NodeSpec:
         ours = module.split('.')[0] in OWN_PACKAGES
         program = module
     else:
+        module = ''
         executable = _get(entry, 'executable', str, None, path, what)
         found = _find_executable(executable)
         if found is None:
@@ -365,7 +463,8 @@ def _node_spec(entry, path, system, base_env, seen, overrides) -> NodeSpec:
         required=_get(entry, 'required', bool, False, path, what),
         after=list(_get(entry, 'after', list, [], path, what)),
         ready_timeout=_get(entry, 'ready_timeout', float, system.ready_timeout, path, what),
-        namespace=namespace, line=line, enters_stop_signals=ours, program=program)
+        namespace=namespace, line=line, enters_stop_signals=ours, program=program, module=module,
+        process=_get(entry, 'process', str, '', path, what))
 
 
 def _check_acyclic(spec: SystemSpec, path) -> None:
