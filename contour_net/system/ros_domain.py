@@ -49,6 +49,9 @@ class DomainLease:
             except OSError:
                 handle.close()
                 continue
+            if system_on(candidate) is not None:       # a system runs there on a domain it chose
+                handle.close()
+                continue
             handle.seek(0)
             handle.truncate()
             handle.write(f'{os.getpid()}\n')
@@ -81,3 +84,59 @@ def user_domain() -> int | None:
     if not text.isdigit() or not 0 <= int(text) <= 232:
         raise ValueError(f'{VARIABLE}={text!r} is not a ROS domain id (0-232)')
     return int(text)
+
+
+class DomainTaken(RuntimeError):
+    """Another system of this machine runs on the domain; the message names it."""
+
+
+def _system_lock(domain_id: int) -> Path:
+    return lock_dir() / f'{domain_id}.system.lock'
+
+
+def system_on(domain_id: int) -> str | None:
+    """Who holds the system claim on a domain of this machine ('pid system'), or None."""
+    try:
+        handle = open(_system_lock(domain_id), 'a+')
+    except OSError:
+        return None
+    with handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            handle.seek(0)
+            return handle.read().strip() or 'a process'
+        fcntl.flock(handle, fcntl.LOCK_UN)
+        return None
+
+
+class SystemClaim:
+    """One supervised system a domain, on this machine: an exclusive ``flock`` on
+    ``<id>.system.lock`` beside the leases' locks, taken before any node starts and held while the
+    system runs, so of two systems started together on one domain the second is refused at once,
+    naming the first (``DomainTaken``). The kernel drops it however the process ends.
+
+    A file of its own, not the lease's: a test (or a user) that leased a domain for the systems it
+    starts must not be refused by its own lease; a lease skips a domain with a claim on it."""
+
+    def __init__(self, domain_id: int, owner: str):
+        self.domain_id = domain_id
+        handle = open(_system_lock(domain_id), 'a+')
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            handle.seek(0)
+            holder = handle.read().strip() or 'a process'
+            handle.close()
+            raise DomainTaken(f'ROS domain {domain_id} already runs a system of this machine (supervisor pid '
+                              f'{holder}); its nodes and these would hear each other') from None
+        handle.seek(0)
+        handle.truncate()
+        handle.write(f'{os.getpid()} {owner}\n')
+        handle.flush()
+        self._handle = handle
+
+    def close(self) -> None:
+        if self._handle is not None:
+            self._handle.close()
+            self._handle = None

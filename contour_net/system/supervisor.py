@@ -35,7 +35,7 @@ import time
 from pathlib import Path
 
 from contour_net.system.ros_domain import VARIABLE as DOMAIN_VARIABLE
-from contour_net.system.ros_domain import DomainLease, user_domain
+from contour_net.system.ros_domain import DomainLease, DomainTaken, SystemClaim, user_domain
 from contour_net.stop_signals import StopSignals, held_stop_signals
 from contour_net.system.system_file import OWN_DOMAIN, NodeSpec, SystemFileError, SystemSpec, load_system, node_fqn
 
@@ -51,7 +51,7 @@ class SystemDomain:
     as long as the system runs (ros_domain.DomainLease); else the ROS default."""
 
     def __init__(self, system: SystemSpec, own_by_default: bool = False):
-        self.lease = None
+        self.lease = self.claim = None
         chosen = user_domain()
         if chosen is not None:
             self.domain_id, self.why = chosen, f'from {DOMAIN_VARIABLE}'
@@ -62,6 +62,11 @@ class SystemDomain:
             self.domain_id, self.why = self.lease.domain_id, 'a domain of its own'
         else:
             self.domain_id, self.why = None, 'the ROS default'
+        try:                 # atomic on this machine: of two systems started together, the second is refused
+            self.claim = SystemClaim(self.domain_id or 0, system.name)
+        except DomainTaken:
+            self.close()
+            raise
 
     @property
     def shared(self) -> bool:
@@ -73,9 +78,18 @@ class SystemDomain:
             return f'ROS domain 0 ({self.why}; set {DOMAIN_VARIABLE} or domain_id to run apart)'
         return f'ROS domain {self.domain_id} ({self.why}; join with {DOMAIN_VARIABLE}={self.domain_id})'
 
+    @property
+    def looks_elsewhere(self) -> bool:
+        """Whether to look for another system's nodes before starting: on a shared domain whose
+        discovery reaches other machines (the claim covers this one; ROS_AUTOMATIC_DISCOVERY_RANGE
+        LOCALHOST or OFF keeps discovery on it)."""
+        return self.shared and os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE', '').upper() not in ('LOCALHOST', 'OFF')
+
     def close(self) -> None:
-        if self.lease is not None:
-            self.lease.close()
+        for held in (self.claim, self.lease):
+            if held is not None:
+                held.close()
+        self.claim = self.lease = None
 
 
 # How long a supervisor on a shared domain looks for another system's nodes before it starts its own:
@@ -448,7 +462,7 @@ def run_system(path, overrides=None, out=None, compose: bool = False) -> int:
 def refuse_if_taken(graph, system: SystemSpec, domain: SystemDomain, out) -> bool:
     """On a shared domain, whether another system already runs nodes of this one's names (said to
     ``out``): its nodes and ours would hear each other's topics."""
-    taken = nodes_already_running(graph, system) if domain.shared else []
+    taken = nodes_already_running(graph, system) if domain.looks_elsewhere else []
     if taken:
         print(f'[supervisor] refused: {domain.describe()} already runs {", ".join(taken)}, nodes of another '
               f'system; its nodes and these would hear each other. Unset {DOMAIN_VARIABLE} (a domain of its '
