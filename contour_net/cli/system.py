@@ -10,7 +10,7 @@ def cmd_demo(args) -> int:
     """The whole simulated system under the supervisor on a random object (``make demo``)."""
     from contour_net.system.demo import run_demo
     return run_demo(seed=args.seed, out_dir=args.out_dir, timeout=args.timeout, recover=args.recover,
-                    pair=args.pair, coordination=args.coordination)
+                    pair=args.pair, coordination=args.coordination, compose=not args.processes)
 
 
 def cmd_up(args) -> int:
@@ -38,6 +38,9 @@ def add_verbs(verbs) -> None:
     p.add_argument('--coordination', choices=COORDINATION_MODES, default='independent',
                    help='with --pair: how its two cpg_nodes are coupled (docs/MODEL.md, "A pair of feelers"; '
                         'default independent, the fastest to a right decision)')
+    p.add_argument('--processes', action='store_true',
+                   help='every node a process of its own (default: the system composed in one process, which gives '
+                        'the same run and is faster; docs/SUPERVISOR.md, "Composition")')
     p.set_defaults(func=cmd_demo)
 
     p = verbs.add_parser('up', help='run a system of nodes under the supervisor (config/system_*.yaml)')

@@ -114,7 +114,8 @@ def say_on_exit(node, text: str, name: str | None = None) -> None:
     be stopping because its supervisor died, and then nobody reads the pipe (the node must still
     be destroyed, so a write error is ignored)."""
     try:
-        print(f'[INFO] [{name or node.get_name()}]: {text}', file=sys.stderr, flush=True)
+        name = name or node.get_fully_qualified_name().lstrip('/')     # left/cpg_node: which of a head's
+        print(f'[INFO] [{name}]: {text}', file=sys.stderr, flush=True)
     except OSError:
         pass     # nobody reads the pipe (a supervisor killed): the node must still be destroyed
     node._said_goodbye_at = time.monotonic()       # its own cleanup is done: run() may bound rclpy's
@@ -406,7 +407,11 @@ def run_nodes(builders, args=None, executor_class=None, on_fault=None) -> int:
             return 0
         rclpy.init(args=args, signal_handler_options=rclpy.SignalHandlerOptions.NO)
         try:
-            executor_class = executor_class or node_executor_class()
+            try:
+                executor_class = executor_class or node_executor_class()
+            except ValueError as exc:
+                print(f'[{builders[0].name}] refused to start: {exc}', file=sys.stderr, flush=True)
+                return 2
             for builder in builders:
                 try:
                     nodes.append(builder.build())

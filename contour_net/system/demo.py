@@ -130,7 +130,10 @@ def coordination_overrides(coordination: str) -> dict:
     return {f'{side}/cpg_node': {'coordination': coordination} for side in SIDES}
 
 
-def run_demo(seed=None, out_dir='out', timeout=120.0, recover=False, pair=False, coordination='independent') -> int:
+def run_demo(seed=None, out_dir='out', timeout=120.0, recover=False, pair=False, coordination='independent',
+             compose=True) -> int:
+    """compose: the system's nodes in one process (the default: the same bags frame by frame as
+    processes, test/test_composition.py, and faster, docs/BENCHMARKS.md); False: a process each."""
 
     rng = np.random.default_rng(seed)
     shape = str(rng.choice(RECOGNITION_SHAPES[3]))
@@ -141,7 +144,8 @@ def run_demo(seed=None, out_dir='out', timeout=120.0, recover=False, pair=False,
             if not pair:
                 raise SystemFileError(f'--coordination {coordination} couples the two antennae of a head: add --pair')
             overrides.update(coordination_overrides(coordination))
-        system = load_system(config_dir() / ('system_pair_3d.yaml' if pair else 'system_3d.yaml'), overrides=overrides)
+        system = load_system(config_dir() / ('system_pair_3d.yaml' if pair else 'system_3d.yaml'), overrides=overrides,
+                             compose=compose)
     except SystemFileError as exc:
         print(f'demo: {exc}', file=sys.stderr)
         return 2
@@ -179,6 +183,10 @@ def _run(system, domain, shape, scene_seed, bag, recorder, stop, out_dir, timeou
         model = system.node('classifier_node').parameter('model', 'default')
         recovering = f', cpg_node with search_recovery, classifier model {model}'
     supervisor.say(f'demo on {domain.describe()}')
+    groups = [child for child in supervisor.children.values() if child.composed]
+    supervisor.say('demo: ' + ('; '.join(f'composed: {child.describe()}, one executor' for child in groups)
+                               if groups else 'every node a process of its own') +
+                   (' (--processes: a process each)' if groups else ' (--processes)'))
     who = 'a head of two antennae' if pair else 'the antenna'
     if pair:
         mode = system.node('left/cpg_node').parameter('coordination', 'independent')

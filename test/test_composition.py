@@ -1,0 +1,90 @@
+"""Composition gives the same run: the demo's system composed in one process (the demo's default)
+and as a process a node (``--processes``) records, for one seed, bags equal frame by frame up to
+the decision (joint states, contact flags, contact points and distances), and the classifier says
+the same label, confidence and contact; for one antenna and for a head of two.
+
+The bags are read with the mcap library's own reader, not contour_net.bag; a frame is keyed by
+its header stamp (a frame sim_node sent again is the same frame), and a contact flag, which has
+no stamp, by the joint state sent just before it by the same publisher (and by its value: within
+one process its CDR lacks the wire's trailing padding).
+"""
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip('rclpy')
+from mcap.reader import make_reader  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+SEED = 11
+STAMPED = ('joint_states', 'contact_point', 'contact_distance')
+
+
+def demo(out: Path, *flags) -> dict:
+    proc = subprocess.run([sys.executable, '-m', 'contour_net', 'demo', '--seed', str(SEED), '--out-dir', str(out),
+                           *flags], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    return {'stdout': proc.stdout, 'bag': Path(re.search(r'^bag:\s+(\S+)', proc.stdout, re.M).group(1))}
+
+
+def stamp_of(data: bytes) -> int:
+    """The header stamp of a CDR message that starts with a std_msgs/Header (little endian)."""
+    return int.from_bytes(data[4:8], 'little', signed=True) * 1_000_000_000 + int.from_bytes(data[8:12], 'little')
+
+
+def frames(bag: Path, prefix: str) -> dict:
+    """topic name -> {stamp: CDR bytes}, and 'contact' -> {stamp: the flag's CDR bytes}."""
+    seq = {}
+    for file in sorted(bag.glob('*.mcap')):
+        with open(file, 'rb') as handle:
+            for _, channel, message in make_reader(handle).iter_messages(log_time_order=False):
+                seq.setdefault(channel.topic, []).append(bytes(message.data))
+    out = {name: {} for name in (*STAMPED, 'contact')}
+    for name in STAMPED:
+        for data in seq.get(f'/{prefix}antenna/{name}', []):
+            out[name].setdefault(stamp_of(data), data)
+    states = seq.get(f'/{prefix}antenna/joint_states', [])
+    flags = seq.get(f'/{prefix}antenna/contact', [])
+    assert len(states) == len(flags), (prefix, len(states), len(flags))    # one of each per frame sent
+    for state, flag in zip(states, flags):
+        # the flag's byte after the encapsulation header: a serialisation within one process ends
+        # without the padding DDS adds on the wire, so the messages' lengths differ, not their values
+        out['contact'].setdefault(stamp_of(state), flag[4])
+    return out
+
+
+def decision(stdout: str) -> tuple:
+    said = re.search(r'\[classifier_node\].*recognised (\w+) \(confidence ([\d.]+); (?:early, )?at contact (\d+)'
+                     r'(?: \([^)]*\))?\)', stdout)
+    until = re.search(r'decided at contact \d+ \((?:early, )?of \d+, ([\d.]+) s of sim time\)', stdout)
+    assert said and until, stdout[-2000:]
+    return said.groups(), float(until.group(1))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('head', [False, True], ids=['one antenna', 'a head'])
+def test_composed_and_processes_record_the_same_run(tmp_path, head):
+    flags = ['--pair'] if head else []
+    composed = demo(tmp_path / 'composed', *flags)
+    apart = demo(tmp_path / 'processes', *flags, '--processes')
+    assert 'demo: composed: process contour_net' in composed['stdout'], composed['stdout'][:1500]
+    assert 'every node a process of its own' in apart['stdout'], apart['stdout'][:1500]
+    said, until_s = decision(composed['stdout'])
+    assert decision(apart['stdout']) == (said, until_s)
+    until_ns = int(round(until_s * 1e9)) + 10_000_000          # the printed time is rounded to 0.1 s
+    seen = 0
+    for prefix in (('left/', 'right/') if head else ('',)):
+        a, b = frames(composed['bag'], prefix), frames(apart['bag'], prefix)
+        for name in (*STAMPED, 'contact'):
+            upto_a = {k: v for k, v in a[name].items() if k <= until_ns}
+            upto_b = {k: v for k, v in b[name].items() if k <= until_ns}
+            assert upto_a == upto_b, f'{prefix}{name}: {len(upto_a)} / {len(upto_b)} frames, or one differs'
+            if name in ('joint_states', 'contact'):
+                assert len(upto_a) >= until_s / 0.02 - 10, (prefix, name, len(upto_a))   # every frame is there
+        seen += len([k for k in a['contact_point'] if k <= until_ns])
+    assert seen >= int(said[2])          # the readings of every contact in the decision (a head: of both)
