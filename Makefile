@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.contour_net-installed
 COLCON := .venv-colcon
 COLCON_STAMP := $(COLCON)/.installed
 
-.PHONY: demo test test-stress bench clean venv
+.PHONY: demo test test-quick test-stress bench clean venv
 
 venv: $(STAMP)
 
@@ -33,6 +33,11 @@ $(COLCON_STAMP): requirements-colcon.txt
 
 test: $(STAMP) $(COLCON_STAMP)
 	$(PY) -m pytest -q
+
+# The inner loop: the core, recognition and one in-process node test, under a minute (the tests
+# marked slow, in test/conftest.py's SLOW_MODULES, are left out; `make test` runs everything).
+test-quick: $(STAMP)
+	$(PY) -m pytest -q -m 'not slow' -p no:cacheprovider
 
 # The suite as CI's loaded machine runs it: two CPU-hogging processes beside it, RUNS times in a
 # row (default 1), stopping at the first failure. `make test-stress RUNS=5` is issue 11's check.

@@ -173,6 +173,7 @@ class SimNode(Node):
         if not self.started and commander and not waiting_for(self, self.waited_for):
             self.started = True
             self.start_timer.cancel()
+            self.get_logger().info(f'every listener is in: stepping from frame 0 ({self.settings["mode"]})')
             self._publish_frame()
             if self.settings['mode'] == 'realtime':
                 self.create_timer(self.settings['dt'], self._on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))

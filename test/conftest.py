@@ -8,6 +8,23 @@ if ROOT not in sys.path:
 import pytest  # noqa: E402
 
 
+# -- the quick part of the suite (make test-quick) -------------------------------------------------
+# Modules whose tests run whole systems, processes, hardware emulation or experiments: slow, so
+# `make test-quick` (-m "not slow") leaves them out; `make test` runs everything. One in-process
+# node test stays in the quick part (QUICK_ANYWAY).
+SLOW_MODULES = ('test_bag_live', 'test_bag_storage', 'test_cli', 'test_colcon_build', 'test_composition',
+                'test_dataset', 'test_determinism', 'test_dynamixel', 'test_dynamixel_pair', 'test_isolation',
+                'test_nodes', 'test_nodes_processes', 'test_pair', 'test_pair_nodes', 'test_parallel', 'test_soak',
+                'test_supervisor', 'test_world3d')
+QUICK_ANYWAY = ('test_lockstep_ros_run_equals_offline_core_run[3-3-False-False]',)
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if item.module.__name__.rpartition('.')[2] in SLOW_MODULES and item.name not in QUICK_ANYWAY:
+            item.add_marker(pytest.mark.slow)
+
+
 @pytest.fixture(scope='session')
 def small_3d():
     """24 traced 3D scans (8 per class), shared by the classifier, dataset and evaluation tests."""

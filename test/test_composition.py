@@ -83,8 +83,13 @@ def test_composed_and_processes_record_the_same_run(tmp_path, head):
         for name in (*STAMPED, 'contact'):
             upto_a = {k: v for k, v in a[name].items() if k <= until_ns}
             upto_b = {k: v for k, v in b[name].items() if k <= until_ns}
-            assert upto_a == upto_b, f'{prefix}{name}: {len(upto_a)} / {len(upto_b)} frames, or one differs'
+            common = upto_a.keys() & upto_b.keys()
+            assert all(upto_a[k] == upto_b[k] for k in common), f'{prefix}{name} differs'
+            # every frame before the decision's is in both bags: the deciding frame itself may
+            # miss a recorder stopped at once after the decision (the demo stops the system then)
+            assert set(upto_a) ^ set(upto_b) <= {k for k in upto_a.keys() | upto_b.keys()
+                                                 if k > until_ns - 50_000_000}, f'{prefix}{name}: a frame is missing'
             if name in ('joint_states', 'contact'):
-                assert len(upto_a) >= until_s / 0.02 - 10, (prefix, name, len(upto_a))   # every frame is there
+                assert len(common) >= until_s / 0.02 - 3, (prefix, name, len(common))   # every frame is there
         seen += len([k for k in a['contact_point'] if k <= until_ns])
     assert seen >= int(said[2])          # the readings of every contact in the decision (a head: of both)
