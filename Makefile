@@ -31,8 +31,9 @@ $(COLCON_STAMP): requirements-colcon.txt
 		|| { cat $(COLCON)/install.log; exit 1; }
 	touch $(COLCON_STAMP)
 
+# two workers (pytest-xdist): the suite mostly waits, so both cores halve its time
 test: $(STAMP) $(COLCON_STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n 2 --durations=15
 
 # The inner loop: the core, recognition and one in-process node test, under a minute (the tests
 # marked slow, in test/conftest.py's SLOW_MODULES, are left out; `make test` runs everything).
@@ -47,7 +48,7 @@ test-stress: $(STAMP) $(COLCON_STAMP)
 	trap 'kill $$a $$b 2>/dev/null' EXIT INT TERM; \
 	for run in $$(seq 1 $(RUNS)); do \
 		echo "test-stress: run $$run of $(RUNS), two busy loops beside it"; \
-		$(PY) -m pytest -q -p no:cacheprovider || exit 1; \
+		$(PY) -m pytest -q -n 2 --durations=15 -p no:cacheprovider || exit 1; \
 	done
 
 bench: $(STAMP)

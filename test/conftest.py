@@ -102,6 +102,9 @@ def ros_domain(request, monkeypatch):
     with DomainLease() as lease:
         mark = f'{os.getpid()}-{lease.domain_id}-{time.monotonic_ns()}'
         monkeypatch.setenv('ROS_DOMAIN_ID', str(lease.domain_id))
+        # discovery on this machine only, where the domain claim keeps two systems apart: a supervisor
+        # then needs no 3.5 s look for another machine's nodes (docs/SUPERVISOR.md)
+        monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
         monkeypatch.setenv(TEST_MARK, mark)
         yield lease.domain_id
         deadline = time.monotonic() + LEFTOVER_WAIT_S

@@ -4,10 +4,12 @@ that a test leaves no process running."""
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
 import textwrap
+import time
 
 import pytest
 
@@ -75,7 +77,10 @@ def test_a_bad_domain_is_refused_with_file_and_line(tmp_path, value):
 
 
 def test_the_supervisor_will_not_start_nodes_another_system_runs_on_a_shared_domain(tmp_path, ros_domain):
-    env = {**os.environ, 'PYTHONUNBUFFERED': '1'}
+    # a node no supervisor started holds no claim: only the look finds it, on a domain whose
+    # discovery reaches beyond this machine (the suite keeps it on the machine: test/conftest.py)
+    env = {k: v for k, v in os.environ.items() if k != 'ROS_AUTOMATIC_DISCOVERY_RANGE'}
+    env['PYTHONUNBUFFERED'] = '1'
     other = subprocess.Popen([sys.executable, '-m', 'contour_net.nodes.cpg_node'], env=env,
                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
@@ -112,3 +117,37 @@ def test_one_source_binds_the_first_refuses_the_rest_and_lets_only_a_respawn_tak
     assert taken and 'now from /cpg_node#3.dd (/cpg_node#1.bb silent for more than 2 s' in line
     assert source.accepts('/cpg_node#1.bb', now_s=6.2)[0] is False               # the old one is out now
     assert source.take_over('/cpg_node#5.ff', now_s=6.3) is None and source.refused_count == 8
+
+
+def test_of_two_systems_started_together_on_one_domain_the_second_is_refused_at_once_naming_the_first(tmp_path):
+    """Both start at the same moment on one domain (the claim on it is atomic): the second exits 2
+    before it starts a node, naming the first's supervisor, and the first runs on and stops cleanly."""
+    system = tmp_path / 'system.yaml'
+    system.write_text('system:\n  name: first_or_second\n  log_dir: logs\nnodes:\n'
+                      '  - name: cpg_node\n    module: contour_net.nodes.cpg_node\n')
+    env = {**os.environ, 'PYTHONUNBUFFERED': '1'}
+    procs = [subprocess.Popen([sys.executable, '-m', 'contour_net', 'up', str(system)], cwd=tmp_path, env=env,
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True) for _ in range(2)]
+    try:
+        deadline = time.monotonic() + 60
+        while all(proc.poll() is None for proc in procs) and time.monotonic() < deadline:
+            time.sleep(0.05)                             # the refused one ends by itself
+        refused = next(proc for proc in procs if proc.poll() is not None)
+        first = procs[1 - procs.index(refused)]
+        said = refused.stdout.read()
+        assert refused.returncode == 2, said
+        assert re.search(rf'refused: ROS domain {os.environ["ROS_DOMAIN_ID"]} already runs a system of this machine '
+                         rf'\(supervisor pid {first.pid} first_or_second\)', said), said
+        assert 'started' not in said                     # not a node of its own started
+        for line in first.stdout:
+            if 'cpg_node is up' in line:
+                break
+        assert first.poll() is None
+        first.send_signal(signal.SIGINT)
+        rest = first.communicate(timeout=60)[0]
+        assert first.returncode == 0 and 'stopped cleanly' in rest, rest
+    finally:
+        for proc in procs:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
