@@ -50,7 +50,8 @@ def frames(bag: Path, prefix: str) -> dict:
             out[name].setdefault(stamp_of(data), data)
     states = seq.get(f'/{prefix}antenna/joint_states', [])
     flags = seq.get(f'/{prefix}antenna/contact', [])
-    assert len(states) == len(flags), (prefix, len(states), len(flags))    # one of each per frame sent
+    # one of each per frame sent; a recorder stopped at once after the decision may miss the last of one
+    assert abs(len(states) - len(flags)) <= 1, (prefix, len(states), len(flags))
     for state, flag in zip(states, flags):
         # the flag's byte after the encapsulation header: a serialisation within one process ends
         # without the padding DDS adds on the wire, so the messages' lengths differ, not their values

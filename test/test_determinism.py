@@ -1,6 +1,6 @@
 """One answer per seed: the demo's whole system (supervisor, recorder, classifier, CPG and
-simulator as processes) run twice for one seed beside two busy loops, once on a domain of its own
-and once on a domain shared with a stray cpg_node answering every frame it hears, gives the same
+simulator) run twice for one seed beside two busy loops, once composed on a domain of its own
+and once as processes on a domain shared with a stray cpg_node answering every frame it hears, gives the same
 trace frame by frame, the same decision at the same contact, the same label and confidence.
 
 The bags are read back with the mcap library's own reader (not contour_net.bag), and compared
@@ -42,8 +42,9 @@ def busy_cores():
         loop.wait()
 
 
-def run_demo(out: Path, env: dict) -> dict:
-    proc = subprocess.run([sys.executable, '-m', 'contour_net', 'demo', '--seed', str(SEED), '--out-dir', str(out)],
+def run_demo(out: Path, env: dict, *flags) -> dict:
+    proc = subprocess.run([sys.executable, '-m', 'contour_net', 'demo', '--seed', str(SEED), '--out-dir', str(out),
+                           *flags],
                           cwd=out.parent, env=env, capture_output=True, text=True, timeout=240)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     bag = Path(re.search(r'^bag:\s+(\S+)', proc.stdout, re.M).group(1))
@@ -149,7 +150,9 @@ def test_one_seed_gives_one_answer_every_run_and_beside_a_stray_cpg_node(tmp_pat
         for line in stray.stdout:
             if 'Contour-Net CPG' in line:
                 break
-        beside = run_demo(tmp_path / 'beside_a_stray', shared)
+        # as processes: composed, the run may be over before the stray has matched it under load (and
+        # the answer must equal the composed run alone's, test_composition's claim once more)
+        beside = run_demo(tmp_path / 'beside_a_stray', shared, '--processes')
     finally:
         stray.send_signal(signal.SIGINT)
         rest = stray.communicate(timeout=30)[0]

@@ -12,6 +12,5 @@ def COMPONENT(arguments, **node_options):
     return recorder_component(arguments, **node_options)
 
 
-# its callbacks want the message info (sequence numbers: what was lost) and take waiting messages
-# themselves, which the EventsExecutor does not allow: it spins on an executor of its own
-COMPONENT.own_executor = True
+# not on the process's executor: it takes what arrived in batches, in a thread of its own (Recorder.run_beside)
+COMPONENT.runs_beside = True

@@ -35,6 +35,7 @@ from contour_net.bag.writer import BagWriter
 ALWAYS_EXCLUDED = ('/rosout', '/parameter_events')
 DRAIN_S = 3.0       # at most this long to write what had arrived (a supervisor waits 5 s, then SIGTERM)
 BATCH = 1000        # at most this many messages taken in one callback, so timers and other topics get turns
+BESIDE_PERIOD_S = 0.02   # composed (Recorder.run_beside): how often it takes what has arrived
 WARN_EVERY_S = 2.0
 
 
@@ -203,6 +204,20 @@ def make_recorder_node(context, writer: BagWriter, select: TopicFilter, discover
             lost = sum(c['lost'] for c in self.count_table().values())
             say_on_exit(self, name=name, text=f'recorded {self.received} messages on {len(self.writer.topics)} topics into {path}'
                         f'{f"; {lost} lost (contour-net bag info)" if lost else "; none known lost"}')
+
+        def run_beside(self, done: threading.Event, period_s: float = BESIDE_PERIOD_S) -> None:
+            """Composed beside other nodes (contour_net.system.container runs it in a thread of its own,
+            the node on no executor): every ``period_s`` take all that waits in every subscription, so
+            the recorder wakes 50 times a second, not once a message (an executor's wake-up costs
+            ~150 µs, more than the lock-step's frame); topics are discovered every discovery period.
+            What rmw reports lost needs an executor and is not counted here; the sequence gaps are."""
+            next_discovery = 0.0
+            while not done.wait(period_s):
+                if time.monotonic() >= next_discovery:
+                    self.discover()
+                    next_discovery = time.monotonic() + discovery_period
+                self.drain()
+                self.flush()
 
         def drain(self, within_s: float = DRAIN_S) -> None:
             """Write what has already arrived and waits in the subscriptions' caches (a recorder

@@ -364,13 +364,13 @@ def run(node_class, args=None, executor_class=None) -> int:
 
 class NodeBuilder:
     """How to build one node of a process: ``name`` (for messages), ``build()`` -> Node, the errors
-    that mean "cannot start here" (besides bad parameters and unusable files), and whether it needs
-    an executor of its own (``own_executor``: the recorder, whose callbacks want the message info
-    and take waiting messages themselves, which the EventsExecutor does not allow)."""
+    that mean "cannot start here" (besides bad parameters and unusable files), and whether it runs
+    beside the executor (``runs_beside``: the node's ``run_beside(done)`` in a thread of its own, as
+    the recorder takes what arrived in batches rather than a callback a message)."""
 
-    def __init__(self, name: str, build, refusals=(), own_executor: bool = False):
+    def __init__(self, name: str, build, refusals=(), runs_beside: bool = False):
         self.name, self.build, self.refusals = name, build, tuple(refusals)
-        self.own_executor = own_executor
+        self.runs_beside = runs_beside
 
 
 class NodeFault(RuntimeError):
@@ -424,7 +424,7 @@ def run_nodes(builders, args=None, executor_class=None, on_fault=None) -> int:
             timings = ([CallbackTimes(node, os.environ[CALLBACK_TIMES_ENV]) for node in nodes]
                        if os.environ.get(CALLBACK_TIMES_ENV) else [])
             executor = executor_class(context=nodes[0].context)
-            apart = [node for node, builder in zip(nodes, builders) if builder.own_executor]
+            apart = [node for node, builder in zip(nodes, builders) if builder.runs_beside]
             for node in nodes:
                 if node not in apart:
                     executor.add_node(node)
@@ -439,7 +439,7 @@ def run_nodes(builders, args=None, executor_class=None, on_fault=None) -> int:
                     on_fault(name, exc)
                 return True
 
-            side = _SideExecutors(apart, nodes[0].context, stop, caught)
+            side = _Beside(apart, stop, caught)
             try:
                 while not stop.requested and not faults and nodes[0].context.ok() and _exit_code(nodes) is None:
                     executor.spin_once(timeout_sec=STOP_POLL_S)
@@ -461,37 +461,30 @@ def run_nodes(builders, args=None, executor_class=None, on_fault=None) -> int:
     return _exit_code(nodes) or 0
 
 
-class _SideExecutors:
-    """A SingleThreadedExecutor in a thread of its own for each node that needs one (NodeBuilder's
-    ``own_executor``), spun until the process stops; a callback that raises there is ``caught``."""
+class _Beside:
+    """The nodes that run beside the executor (NodeBuilder's ``runs_beside``), each its
+    ``run_beside(done)`` in a thread of its own until the process stops; what raises there is ``caught``."""
 
-    def __init__(self, nodes, context, stop, caught):
-        from rclpy.executors import SingleThreadedExecutor
+    def __init__(self, nodes, stop, caught):
         self._done = threading.Event()
         self._threads = []
         for node in nodes:
-            executor = SingleThreadedExecutor(context=context)
-            executor.add_node(node)
-            thread = threading.Thread(target=self._spin, args=(executor, stop, caught),
-                                      name=f'executor {node.get_name()}', daemon=True)
+            thread = threading.Thread(target=self._run, args=(node, caught), name=f'beside {node.get_name()}',
+                                      daemon=True)
             thread.start()
-            self._threads.append((thread, executor))
+            self._threads.append(thread)
 
-    def _spin(self, executor, stop, caught) -> None:
+    def _run(self, node, caught) -> None:
         try:
-            while not self._done.is_set() and not stop.requested and executor.context.ok():
-                executor.spin_once(timeout_sec=STOP_POLL_S)
-        except ExternalShutdownException:
-            pass
+            node.run_beside(self._done)
         except Exception as exc:
             if not caught(exc):
                 raise
 
     def stop(self) -> None:
         self._done.set()
-        for thread, executor in self._threads:
-            thread.join(timeout=2 * STOP_POLL_S + 1.0)
-            executor.shutdown()
+        for thread in self._threads:
+            thread.join(timeout=5.0)
 
 
 def _exit_code(nodes):

@@ -47,7 +47,7 @@ def builders(group: dict) -> list:
         def make(build=build, arguments=entry['arguments'], cli_args=cli_args):
             return build(arguments, cli_args=cli_args, use_global_arguments=False)
         made.append(NodeBuilder(entry['key'], make, getattr(build, 'refusals', ()),
-                                getattr(build, 'own_executor', False)))
+                                getattr(build, 'runs_beside', False)))
     return made
 
 
