@@ -1,7 +1,9 @@
 """Composition gives the same run: the demo's system composed in one process (the demo's default)
 and as a process a node (``--processes``) records, for one seed, bags equal frame by frame up to
 the decision (joint states, contact flags, contact points and distances), and the classifier says
-the same label, confidence and contact; for one antenna and for a head of two.
+the same label, confidence and contact. Here for a head of two; for one antenna test_determinism
+compares its composed run alone with its run as processes beside a stray CPG, with the same rules
+(the one-antenna case was a parameter here; merged there, it saves a pair of demo runs).
 
 The bags are read with the mcap library's own reader, not contour_net.bag; a frame is keyed by
 its header stamp (a frame sim_node sent again is the same frame), and a contact flag, which has
@@ -67,10 +69,9 @@ def decision(stdout: str) -> tuple:
     return said.groups(), float(until.group(1))
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize('head', [False, True], ids=['one antenna', 'a head'])
-def test_composed_and_processes_record_the_same_run(tmp_path, head):
-    flags = ['--pair'] if head else []
+def test_composed_and_processes_record_the_same_run_for_a_head(tmp_path):
+    head = True
+    flags = ['--pair']
     composed = demo(tmp_path / 'composed', *flags)
     apart = demo(tmp_path / 'processes', *flags, '--processes')
     assert 'demo: composed: process contour_net' in composed['stdout'], composed['stdout'][:1500]

@@ -127,6 +127,7 @@ def test_one_seed_gives_one_answer_every_run_and_beside_a_stray_cpg_node(tmp_pat
     runs = [run_demo(tmp_path / f'run{i}', own_domains) for i in range(RUNS)]
     for i, run in enumerate(runs):
         assert 'a domain of its own' in run['stdout'].splitlines()[0], run['stdout'][:500]
+        assert 'demo: composed: process contour_net_3d' in run['stdout'], run['stdout'][:1000]
         assert 'refused' not in run['stdout']
     for i, run in enumerate(runs[1:], 1):
         assert_same_run(runs[0], run, f'run {i}')
@@ -157,6 +158,7 @@ def test_one_seed_gives_one_answer_every_run_and_beside_a_stray_cpg_node(tmp_pat
         stray.send_signal(signal.SIGINT)
         rest = stray.communicate(timeout=30)[0]
     assert f'ROS domain {ros_domain} (from ROS_DOMAIN_ID' in beside['stdout'].splitlines()[0]
+    assert 'every node a process of its own' in beside['stdout']       # composed alone == processes beside
     answered = int(re.search(r'stopped after \d+ steps, (\d+) commands', rest).group(1))
     assert answered > 100, rest[-3000:]                        # it heard our frames and answered them
     assert_same_run(runs[0], beside, 'beside a stray cpg_node')

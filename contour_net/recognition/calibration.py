@@ -9,7 +9,6 @@ argmax, so accuracy is untouched.
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import minimize_scalar
 
 TEMPERATURE_BOUNDS = (1e-3, 10.0)
 # Calibration, and its check, see each held-out scan after every contact from this one on:
@@ -40,6 +39,7 @@ def fit_temperature(scores: np.ndarray, labels: np.ndarray) -> float:
     if scores.ndim != 2 or len(scores) != len(labels) or len(scores) == 0:
         raise ValueError(f'need (N, classes) scores for N labels, got {scores.shape} for {labels.shape}')
     # the likelihood is smooth and unimodal in log T; search there
+    from scipy.optimize import minimize_scalar     # here: the nodes' settings read this module's constants
     best = minimize_scalar(lambda log_t: negative_log_likelihood(scores, labels, np.exp(log_t)),
                            bounds=np.log(TEMPERATURE_BOUNDS), method='bounded', options={'xatol': 1e-6})
     return float(np.exp(best.x))

@@ -16,8 +16,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from typing import TYPE_CHECKING
+
 from contour_net.recognition.calibration import CALIBRATION_FIRST_CONTACT
-from contour_net.recognition.live import Recognition, Recognizer
+
+if TYPE_CHECKING:      # imported where used: the weight below is read by the nodes' settings, which
+    from contour_net.recognition.live import Recognition, Recognizer   # the supervisor loads without sklearn
 
 
 # Fusion weights tried by ``fit_fusion_weight``: from a product barely stronger than one
@@ -87,5 +91,6 @@ class PairRecognizer:
         contacts = min(total, self.recognizer.contacts)
         if not self.recognizer.decides(contacts, fused[best]):
             return None
+        from contour_net.recognition.live import Recognition
         return Recognition(names[best], float(fused[best]), {n: float(p) for n, p in zip(names, fused)}, contacts,
                            total < self.recognizer.contacts)
