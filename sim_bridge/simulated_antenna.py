@@ -20,24 +20,17 @@ import numpy as np
 
 from contour_net.model.actuation import checked_velocity
 from contour_net.model.antenna import AntennaModel
-from contour_net.model.controller import FREE_MOTION_PARAMS, ContourNetController
+from contour_net.model.controller import ContourNetController
 from contour_net.model.params import default_params
 from contour_net.model.resources import ClosesOnExit
 from contour_net.model.shapes import RECOGNITION_SHAPES, WORLD_SHAPES, check_dims
 
+from sim_bridge.placement import PLACED_FOR_PHASE
 from sim_bridge.planar_world import random_planar_start
 from sim_bridge.world3d import random_scene
 
 UNAIMED_BEARING_3D = np.pi     # start beside the aimed point, opposite the phase-0 heading (+alpha)
 UNAIMED_HEADING_2D = 0.0       # the phase-0 heading in the plane (+x)
-PLACED_FOR_PHASE = 0.0         # the CPG's initial phase the scenes are placed for
-
-
-def placed_for(dims: int) -> dict:
-    """The CPG values the scenes of ``dims`` are placed for: its initial phase and the parameters
-    its free motion depends on, Table 1's (a CPG with others misses or hits early)."""
-    params = default_params(dims)
-    return {'initial_phase': PLACED_FOR_PHASE, **{name: getattr(params, name) for name in FREE_MOTION_PARAMS}}
 
 
 @dataclass

@@ -21,20 +21,10 @@ from contour_net.model.params import default_params
 from contour_net.model.resources import ClosesOnExit
 
 from sim_bridge.pair_world import PairScene, PairWorld, random_pair_scene
-from sim_bridge.simulated_antenna import SensorFrame, free_path, pick_shape, placed_for, reaches_in
+from sim_bridge.placement import HEAD_FREE_START_PHASE
+from sim_bridge.simulated_antenna import SensorFrame, free_path, pick_shape, reaches_in
 
 HEAD_START_BEARING = 0.0          # each start on the +alpha (outward) side of its aimed point
-HEAD_PLACED_FOR_PHASE = -np.pi    # the cpg_nodes' initial phase the head's scenes are placed for: along -alpha
-# With a free start (the emulated servos) the CPGs start at phase 0 instead: a circle begun along +alpha
-# has come back past its start 4 s later, so each start lies outward of (and below) its aimed point
-# and the two start on their own sides; from phase -pi both would start inward, their shafts crossed.
-HEAD_FREE_START_PHASE = 0.0
-
-
-def head_placed_for(free_start: bool = False) -> dict:
-    """The CPG values the head's scenes are placed for: ``placed_for``'s, at HEAD_PLACED_FOR_PHASE,
-    or with a free start at HEAD_FREE_START_PHASE."""
-    return {**placed_for(3), 'initial_phase': HEAD_FREE_START_PHASE if free_start else HEAD_PLACED_FOR_PHASE}
 
 
 def head_scene_for(shape: str, seed: int, free_start_s: float = 0.0):

@@ -29,7 +29,8 @@ from contour_net.nodes.classifier_node import ClassifierNode  # noqa: E402
 from contour_net.nodes.node_shell import CONTROL_QOS, LATCHED_QOS, stamp_to_ns  # noqa: E402
 from contour_net.nodes.testing import RosHarness  # noqa: E402
 from sim_bridge.sim_node import SimNode  # noqa: E402
-from sim_bridge.simulated_head import HEAD_PLACED_FOR_PHASE, SimulatedHead  # noqa: E402
+from sim_bridge.placement import HEAD_PLACED_FOR_PHASE  # noqa: E402
+from sim_bridge.simulated_head import SimulatedHead  # noqa: E402
 
 
 class HeadProbe(Node):

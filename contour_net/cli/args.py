@@ -105,3 +105,31 @@ def emit(args, summary: dict, lines) -> None:
         print(line)
     if args.json:
         print(json.dumps(summary, sort_keys=True))
+
+
+class NamesFrom:
+    """A list of names (argparse ``choices``, with a ``metavar``: argparse would read the list to
+    check it) read from a module only when it is looked at: a choice given or the help printed. The recognition modules load scikit-learn, which would
+    otherwise cost every command (``up``, ``demo``) a second before it starts."""
+
+    def __init__(self, module: str, name: str):
+        self.module, self.name = module, name
+
+    def _names(self) -> tuple:
+        import importlib
+        return tuple(getattr(importlib.import_module(self.module), self.name))
+
+    def __contains__(self, value) -> bool:
+        return value in self._names()
+
+    def __iter__(self):
+        return iter(self._names())
+
+    def __len__(self) -> int:
+        return len(self._names())
+
+    def __getitem__(self, index):
+        return self._names()[index]
+
+    def __str__(self) -> str:            # argparse's %(choices)s in a help text
+        return ', '.join(self._names())

@@ -5,8 +5,8 @@ from __future__ import annotations
 import sys
 import time
 
-from contour_net.cli.args import (add_json_option, add_place_options, components, contact_counts, emit, place,
-                                  positive_int, scale)
+from contour_net.cli.args import (NamesFrom, add_json_option, add_place_options, components, contact_counts, emit,
+                                  place, positive_int, scale)
 
 
 def cmd_train(args) -> int:
@@ -156,8 +156,8 @@ def cmd_evaluate(args) -> int:
 
 
 def add_verbs(verbs) -> None:
-    from contour_net.recognition.clustering import CLUSTER_METHODS
-    from contour_net.recognition.features import FEATURE_KINDS
+    CLUSTER_METHODS = NamesFrom('contour_net.recognition.clustering', 'CLUSTER_METHODS')
+    FEATURE_KINDS = NamesFrom('contour_net.recognition.features', 'FEATURE_KINDS')
     p = verbs.add_parser('train', help='train the No-Prop-fast shape model on a dataset')
     p.add_argument('--data', required=True, metavar='FILE.npz')
     p.add_argument('--tip-distance', type=scale, default=None, metavar='LENGTH',
@@ -169,8 +169,9 @@ def add_verbs(verbs) -> None:
     p.add_argument('--ridge', type=scale, default=1e-3, help='ridge term (default 1e-3)')
     p.add_argument('--components', type=components, default=(0, 1, 2),
                    help='contact components used, of 0 (xdot), 1 (ydot), 2 (size or distance)')
-    p.add_argument('--features', choices=FEATURE_KINDS, default='paper',
-                   help="the paper's 105 raw inputs, or position/size/rotation-invariant descriptors")
+    p.add_argument('--features', choices=FEATURE_KINDS, default='paper', metavar='KIND',
+                   help="the paper's 105 raw inputs, or position/size/rotation-invariant descriptors "
+                        "(one of: %(choices)s)")
     p.add_argument('--prefixes', type=contact_counts, metavar='K,...',
                    help='beyond the paper: learn every scan also as it stood after its first K contacts, for early '
                         'decisions (e.g. 5:35:5)')
@@ -218,7 +219,7 @@ def add_verbs(verbs) -> None:
                    'used only to score the clusters and to name each from one of its scans')
     p.add_argument('--clusters', type=positive_int, metavar='K',
                    help='clusters to find (default: 10 per object of the file: one object traces several outlines)')
-    p.add_argument('--method', choices=CLUSTER_METHODS, default='kmeans',
+    p.add_argument('--method', choices=CLUSTER_METHODS, default='kmeans', metavar='METHOD',
                    help='kmeans (default, the best measured), gmm (a Gaussian mixture), rbm (a Bernoulli restricted '
                         'Boltzmann machine, then k-means)')
     p.add_argument('--seed', type=int, default=0, help='for the clustering and the scan that names each cluster')

@@ -20,13 +20,9 @@ an object's scans fall into several tight groups (docs/REPRODUCTION.md measures 
 from __future__ import annotations
 
 import numpy as np
-from sklearn.cluster import KMeans
-from sklearn.metrics import adjusted_rand_score
-from sklearn.mixture import GaussianMixture
-from sklearn.neural_network import BernoulliRBM
-from sklearn.preprocessing import MinMaxScaler, StandardScaler
 
-from contour_net.recognition.features import silhouette_harmonics
+# scikit-learn (and the features, built on it) are imported where used: the command line reads
+# CLUSTER_METHODS for its help on every command, and loading them takes a second
 
 CLUSTER_METHODS = ('kmeans', 'gmm', 'rbm')
 CLUSTERS_PER_OBJECT = 10        # measured: 10 per object keeps each cluster ~99 % one object
@@ -49,9 +45,14 @@ class ScanClusters:
 
     def fit(self, dataset) -> 'ScanClusters':
         """Group ``dataset``'s scans (their labels are not looked at)."""
+        from contour_net.recognition.features import silhouette_harmonics
         raw = silhouette_harmonics(dataset)
         if len(raw) < self.clusters:
             raise ValueError(f'{len(raw)} scans cannot make {self.clusters} clusters')
+        from sklearn.cluster import KMeans
+        from sklearn.mixture import GaussianMixture
+        from sklearn.neural_network import BernoulliRBM
+        from sklearn.preprocessing import MinMaxScaler, StandardScaler
         self.scaler_ = StandardScaler().fit(raw)
         values = self.scaler_.transform(raw)
         if self.method == 'kmeans':
@@ -70,6 +71,7 @@ class ScanClusters:
 
     def predict(self, dataset) -> np.ndarray:
         """The cluster of each scan."""
+        from contour_net.recognition.features import silhouette_harmonics
         return self.model_.predict(self._embed(self.scaler_.transform(silhouette_harmonics(dataset))))
 
     def name_from(self, cluster_of_scan: np.ndarray, names) -> list:
@@ -95,6 +97,7 @@ def clustering_scores(dataset, clusters: int, method: str, random_state: int = 0
     """Cluster ``dataset`` without its labels; against its labels: the adjusted Rand index of the
     clusters as found and after naming each from one of its scans (drawn with ``random_state``),
     and the share of scans whose cluster's name is their object."""
+    from sklearn.metrics import adjusted_rand_score
     truth = np.asarray(dataset.class_names)[dataset.labels]
     grouping = ScanClusters(clusters, method, random_state).fit(dataset)
     labelled = one_scan_per_cluster(grouping.labels_, np.random.default_rng(random_state))

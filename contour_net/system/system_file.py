@@ -375,8 +375,7 @@ def _check_placement(spec: SystemSpec, path) -> None:
     from contour_net.model.params import default_params
     from contour_net.nodes.settings import CPG_NODE_SETTINGS, EMULATOR_NODE_SETTINGS, SIM_NODE_SETTINGS, defaults
 
-    from sim_bridge.simulated_antenna import placed_for
-    from sim_bridge.simulated_head import head_placed_for
+    from sim_bridge.placement import head_placed_for, placed_for
     cpg_defaults = {**default_params(3).as_dict(), **defaults(CPG_NODE_SETTINGS)}   # as cpg_node declares them
     for world in worlds:
         emulator = PLACING_WORLDS[world.program] is not None
