@@ -1,11 +1,13 @@
 """The supervisor with real processes: respawn, required nodes, signals, no orphans, refusals."""
 from __future__ import annotations
 
+import json
 import os
 import re
 import signal
 import subprocess
 import sys
+import textwrap
 import threading
 import time
 
@@ -465,3 +467,107 @@ def test_respawn_backs_off_and_gives_up_after_max_respawns(tmp_path, env):
         assert not still_alive_after(run.pids(), 10)
     finally:
         run.close()
+
+
+# -- composition -------------------------------------------------------------------------------------
+
+def composed_system(tmp_path, extra_node: str):
+    """cpg_node and another node in one process (``process: group``), the test folder importable."""
+    path = tmp_path / 'composed.yaml'
+    path.write_text(textwrap.dedent(f"""\
+        system:
+          name: composed_test
+          log_dir: {tmp_path}/logs
+          environment: {{PYTHONPATH: {os.path.join(ROOT, 'test')}}}
+        nodes:
+          - name: cpg_node
+            module: contour_net.nodes.cpg_node
+            params_files: [{CONFIG}/contour_net_3d.yaml, {CONFIG}/cpg_node.yaml]
+            parameters: {{contact_timeout: 30.0}}
+            remappings: {{antenna/joint_commands: /elsewhere/joint_commands}}
+            process: group
+        """) + textwrap.indent(textwrap.dedent(extra_node), '  '))
+    return path
+
+
+def test_a_composed_node_that_raises_takes_its_process_down_and_is_named(tmp_path, env):
+    """Both nodes of the group report up on their own, log under their own names, keep their own
+    parameters and remappings; then one's callback raises: the process exits 1 and the
+    supervisor says which node it was."""
+    system = composed_system(tmp_path, """\
+        - name: raises_in_a_callback
+          module: raises_in_a_callback
+          parameters: {after_s: 2.0}
+          after: [cpg_node]
+          process: group
+        """)
+    run = Running(system, {**env, 'PYTHONPATH': os.path.join(ROOT, 'test')})
+    try:
+        run.wait_for(r'started process group \(cpg_node, raises_in_a_callback\) \(pid \d+\)')
+        run.wait_for(r'^\[supervisor\] cpg_node is up')
+        run.wait_for(r'^\[supervisor\] raises_in_a_callback is up')
+        run.wait_for(r'^\[cpg_node\] .*Contour-Net CPG')                  # its own line, under its own name
+        match, _ = run.wait_for(r'process group \(cpg_node, raises_in_a_callback\) \(pid \d+\) exited with code 1: '
+                                r'raises_in_a_callback: ZeroDivisionError: division by zero')
+        assert run.proc.wait(timeout=30) == 1
+        out = run.text(timeout=10)
+        assert re.search(r'^\[raises_in_a_callback\] .*about to divide by zero', out, re.M), out
+        assert 'every node has exited' in out
+        logs = next((tmp_path / 'logs').iterdir())
+        assert 'Contour-Net CPG' in (logs / 'cpg_node.log').read_text()
+        assert 'about to divide by zero' in (logs / 'raises_in_a_callback.log').read_text()
+        assert 'Traceback' in (logs / 'group.log').read_text()              # what no node claims: the group's
+        group = json.loads((logs / 'group.process.json').read_text())
+        cpg = next(n for n in group['nodes'] if n['key'] == 'cpg_node')
+        assert 'antenna/joint_commands:=/elsewhere/joint_commands' in cpg['ros_args']
+        assert not any(alive(pid) for pid in run.pids())
+    finally:
+        run.close()
+
+
+def test_a_composed_system_stops_cleanly_on_sigint(tmp_path, env):
+    system = composed_system(tmp_path, """\
+        - name: sim_node
+          module: sim_bridge.sim_node
+          params_files: [{config}/sim_node_3d.yaml]
+          parameters: {{seed: 3, wait_for_subscribers: [antenna/contact@cpg_node]}}
+          remappings: {{antenna/joint_commands: /elsewhere/joint_commands}}
+          after: [cpg_node]
+          process: group
+        """.format(config=CONFIG))
+    run = Running(system, env)
+    try:
+        run.wait_for(r'^\[sim_node\] .*stepping from frame 0')
+        run.wait_for(r'^\[cpg_node\] .*Contour-Net CPG')
+        run.proc.send_signal(signal.SIGINT)
+        assert run.proc.wait(timeout=30) == 0
+        out = run.text(timeout=10)
+        assert re.search(r'^\[sim_node\] .*stopped after \d+ steps', out, re.M), out
+        assert re.search(r'process group \(cpg_node, sim_node\) \(pid \d+\) stopped: code 0', out), out
+        assert 'stopped cleanly' in out
+    finally:
+        run.close()
+
+
+@pytest.mark.parametrize('extra, message', [
+    ('- name: odd\n  executable: {root}/test/never_joins_the_graph.py\n  process: group\n',
+     "node 'odd': process 'group' needs a module that names a COMPONENT"),
+    ('- name: other\n  module: contour_net.nodes.marker_node\n  environment: {{X: \'1\'}}\n  process: group\n',
+     "node 'other': its environment differs from 'cpg_node'"),
+    ('- name: group\n  module: contour_net.nodes.marker_node\n',
+     "process 'group' has the name of a node outside it"),
+    ('- name: watcher\n  module: contour_net.nodes.marker_node\n  after: [cpg_node]\n'
+     '- name: late\n  module: contour_net.nodes.marker_node\n  after: [watcher]\n  process: group\n',
+     'after between processes forms a cycle'),
+])
+def test_a_process_group_that_cannot_run_as_one_is_refused_with_the_reason(tmp_path, extra, message):
+    with pytest.raises(SystemFileError, match=message):
+        load_system(composed_system(tmp_path, extra.format(root=ROOT)))
+
+
+def test_up_compose_puts_every_composable_node_in_one_process_and_leaves_the_rest():
+    system = load_system(os.path.join(CONFIG, 'system_3d.yaml'), compose=True)
+    assert [(name, [n.key for n in nodes]) for name, nodes in system.processes()] == \
+        [('contour_net_3d', ['recorder', 'classifier_node', 'cpg_node', 'sim_node'])]
+    assert [name for name, _ in load_system(os.path.join(CONFIG, 'system_3d.yaml')).processes()] == \
+        ['recorder', 'classifier_node', 'cpg_node', 'sim_node']

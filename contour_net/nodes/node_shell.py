@@ -542,6 +542,5 @@ def component_of(node_class):
         if arguments:
             raise ValueError(f'{node_class.NODE_NAME} takes no arguments before --ros-args, got {arguments}')
         return node_class(**node_options)
-    build.node_class = node_class
     build.refusals = tuple(getattr(node_class, 'START_REFUSALS', ()))
     return build
