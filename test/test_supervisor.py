@@ -571,3 +571,31 @@ def test_up_compose_puts_every_composable_node_in_one_process_and_leaves_the_res
         [('contour_net_3d', ['recorder', 'classifier_node', 'cpg_node', 'sim_node'])]
     assert [name for name, _ in load_system(os.path.join(CONFIG, 'system_3d.yaml')).processes()] == \
         ['recorder', 'classifier_node', 'cpg_node', 'sim_node']
+
+
+def test_a_killed_composed_process_is_respawned_and_its_nodes_come_up_again(tmp_path, env):
+    """The group respawns as the first of its nodes that respawns says; each node is up again only
+    as a new instance (the killed one lingers in the graph under its name)."""
+    system = composed_system(tmp_path, """\
+        - name: marker_node
+          module: contour_net.nodes.marker_node
+          process: group
+        """)
+    system.write_text(system.read_text().replace('    process: group\n', '    process: group\n    respawn: true\n'
+                                                 '    respawn_delay: 0.5\n', 1))
+    run = Running(system, env)
+    try:
+        match, _ = run.wait_for(r'started process group \(cpg_node, marker_node\) \(pid (\d+)\)$')
+        run.wait_for(r'^\[supervisor\] marker_node is up')
+        run.wait_for(r'^\[supervisor\] cpg_node is up')
+        os.kill(int(match.group(1)), signal.SIGKILL)
+        run.wait_for(r'respawning process group \(cpg_node, marker_node\) in 0\.5 s \(1 of 3\)')
+        _, again = run.wait_for(r'started process group \(cpg_node, marker_node\) \(pid \d+\) \(respawn 1\)')
+        run.wait_for(r'^\[supervisor\] cpg_node is up', start=again)
+        run.wait_for(r'^\[supervisor\] marker_node is up', start=again)
+        run.proc.send_signal(signal.SIGINT)
+        assert run.proc.wait(timeout=30) == 0
+        assert 'stopped cleanly' in run.text(timeout=10)
+        assert not any(alive(pid) for pid in run.pids())
+    finally:
+        run.close()
