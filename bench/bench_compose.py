@@ -8,11 +8,12 @@ supervisor's log of the run (each line with the wall time the supervisor read it
   lock-step  --steps steps from that line to "max_steps ... reached", as steps per second and as
              a multiple of real time (dt 0.02 s: 50 steps/s).
 
-The system runs on a domain leased for it (so no other system hears it) with discovery kept on
-this machine (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST: the supervisor's look for another
-system's nodes elsewhere is not needed then); --look runs it as on a LAN instead, with that 3.5 s look.
+The command as a user runs it: the system file's ``domain_id: own`` leases a domain of its own
+(no look for another system's nodes). --shared runs it on a domain given by ROS_DOMAIN_ID whose
+discovery reaches the LAN, as a user who set that variable does: the supervisor then looks for
+another system's nodes for 3.5 s before it starts any.
 
-    .venv/bin/python bench/bench_compose.py [--rounds 3] [--steps 3000] [--look]
+    .venv/bin/python bench/bench_compose.py [--rounds 3] [--steps 3000] [--shared]
 """
 from __future__ import annotations
 
@@ -34,12 +35,12 @@ sys.path.insert(0, str(ROOT))
 from contour_net.system.ros_domain import DomainLease  # noqa: E402
 
 
-def run_once(compose: bool, steps: int, seed: int, look: bool, workdir: Path) -> dict:
-    env = {**os.environ, 'PYTHONUNBUFFERED': '1'}
-    if not look:
-        env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+def run_once(compose: bool, steps: int, seed: int, shared: bool, workdir: Path) -> dict:
+    env = {k: v for k, v in os.environ.items() if k not in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')}
+    env['PYTHONUNBUFFERED'] = '1'
     with DomainLease() as lease:
-        env['ROS_DOMAIN_ID'] = str(lease.domain_id)
+        if shared:
+            env['ROS_DOMAIN_ID'] = str(lease.domain_id)      # kept apart from other runs all the same
         command = [sys.executable, '-m', 'contour_net', 'up', str(ROOT / 'config/system_3d.yaml'),
                    '-p', f'sim_node.max_steps:={steps}', '-p', f'sim_node.seed:={seed}', '-p', 'sim_node.shape:=cube',
                    *(['--compose'] if compose else [])]
@@ -73,15 +74,15 @@ def main() -> int:
     parser.add_argument('--rounds', type=int, default=3)
     parser.add_argument('--steps', type=int, default=3000)
     parser.add_argument('--seed', type=int, default=3)
-    parser.add_argument('--look', action='store_true', help='discovery beyond this machine: the 3.5 s look')
+    parser.add_argument('--shared', action='store_true', help='on ROS_DOMAIN_ID, discovery on the LAN: the 3.5 s look')
     args = parser.parse_args()
     print(f'{platform.node()}: {os.cpu_count()} cores, {platform.python_version()}; {args.rounds} rounds of '
-          f'{args.steps} steps, seed {args.seed}{", with the look" if args.look else ""}', flush=True)
+          f'{args.steps} steps, seed {args.seed}{", shared domain (the look)" if args.shared else ", a domain of its own"}', flush=True)
     results = {False: [], True: []}
     with tempfile.TemporaryDirectory() as tmp:
         for k in range(args.rounds):
             for compose in ((False, True) if k % 2 == 0 else (True, False)):
-                r = run_once(compose, args.steps, args.seed, args.look, Path(tmp))
+                r = run_once(compose, args.steps, args.seed, args.shared, Path(tmp))
                 results[compose].append(r)
                 print(f'  round {k + 1} {"composed " if compose else "processes"}: start-up {r["startup_s"]:.2f} s, '
                       f'{r["steps_per_s"]:.0f} steps/s ({r["steps_per_s"] / 50:.1f}x real time)', flush=True)

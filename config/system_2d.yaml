@@ -5,6 +5,9 @@
 system:
   name: contour_net_2d
   log_dir: out/logs
+  # a simulated system needs no one else's domain: a domain of its own unless ROS_DOMAIN_ID is set
+  # (its first line says which, to join it), so it starts at once, with no look for another system
+  domain_id: own
 nodes:
   - name: cpg_node
     module: contour_net.nodes.cpg_node

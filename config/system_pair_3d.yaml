@@ -8,6 +8,9 @@
 system:
   name: contour_net_pair_3d
   log_dir: out/logs
+  # a simulated system needs no one else's domain: a domain of its own unless ROS_DOMAIN_ID is set
+  # (its first line says which, to join it), so it starts at once, with no look for another system
+  domain_id: own
   ready_timeout: 30.0
   sigint_timeout: 5.0
   sigterm_timeout: 5.0
