@@ -494,10 +494,11 @@ def test_a_composed_node_that_raises_takes_its_process_down_and_is_named(tmp_pat
     """Both nodes of the group report up on their own, log under their own names, keep their own
     parameters and remappings; then one's callback raises: the process exits 1 and the
     supervisor says which node it was."""
-    system = composed_system(tmp_path, """\
+    trigger = tmp_path / 'raise_now'
+    system = composed_system(tmp_path, f"""\
         - name: raises_in_a_callback
           module: raises_in_a_callback
-          parameters: {after_s: 2.0}
+          parameters: {{trigger: {trigger}}}
           after: [cpg_node]
           process: group
         """)
@@ -507,6 +508,7 @@ def test_a_composed_node_that_raises_takes_its_process_down_and_is_named(tmp_pat
         run.wait_for(r'^\[supervisor\] cpg_node is up')
         run.wait_for(r'^\[supervisor\] raises_in_a_callback is up')
         run.wait_for(r'^\[cpg_node\] .*Contour-Net CPG')                  # its own line, under its own name
+        trigger.touch()                                                     # now its timer raises
         match, _ = run.wait_for(r'process group \(cpg_node, raises_in_a_callback\) \(pid \d+\) exited with code 1: '
                                 r'raises_in_a_callback: ZeroDivisionError: division by zero')
         assert run.proc.wait(timeout=30) == 1

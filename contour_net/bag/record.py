@@ -233,6 +233,22 @@ def make_recorder_node(context, writer: BagWriter, select: TopicFilter, discover
     return Recorder()
 
 
+def selected_topics(args) -> TopicFilter:
+    """The topics ``record``'s arguments select (ValueError or re.error for a bad selection)."""
+    return TopicFilter(args.topics or (), args.all, args.regex, args.exclude_regex,
+                       include_hidden=args.include_hidden_topics)
+
+
+def output_folder(args) -> str:
+    """The bag folder ``record``'s arguments name, or rosbag2's default name."""
+    return args.output or time.strftime('rosbag2_%Y_%m_%d-%H_%M_%S')
+
+
+def new_writer(output, compression='zstd', max_bag_size=0, max_bag_duration=0.0, flush_interval=1.0) -> BagWriter:
+    return BagWriter(output, compression=compression, max_bag_size=max_bag_size, max_bag_duration=max_bag_duration,
+                     flush_interval=flush_interval, definitions=message_definition)
+
+
 def recorder_component(arguments, context=None, **node_options):
     """``contour-net bag record ARGS`` as a node of a composed process: the bag is finished (what
     arrived drained, the file closed, metadata.yaml written) when the node is destroyed."""
@@ -247,13 +263,9 @@ def recorder_component(arguments, context=None, **node_options):
         raise ValueError(f'recorder arguments {list(arguments)}: {exc}') from None
     if args.bag_func != 'record':
         raise ValueError(f'only "record" runs composed, got {args.bag_func!r}')
-    select = TopicFilter(args.topics or (), args.all, args.regex, args.exclude_regex,
-                         include_hidden=args.include_hidden_topics)
-    output = args.output or time.strftime('rosbag2_%Y_%m_%d-%H_%M_%S')
-    writer = BagWriter(output, compression=args.compression, max_bag_size=args.max_bag_size,
-                       max_bag_duration=args.max_bag_duration, flush_interval=args.flush_interval,
-                       definitions=message_definition)
-    node = make_recorder_node(context, writer, select, **node_options)
+    writer = new_writer(output_folder(args), args.compression, args.max_bag_size, args.max_bag_duration,
+                        args.flush_interval)
+    node = make_recorder_node(context, writer, selected_topics(args), **node_options)
     node.finish_on_destroy = True
     return node
 
@@ -266,9 +278,7 @@ def record(output, select: TopicFilter, compression='zstd', max_bag_size=0, max_
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
 
-    writer = BagWriter(output, compression=compression, max_bag_size=max_bag_size,
-                       max_bag_duration=max_bag_duration, flush_interval=flush_interval,
-                       definitions=message_definition)
+    writer = new_writer(output, compression, max_bag_size, max_bag_duration, flush_interval)
     stop = stop or threading.Event()
     with signals_set(stop):
         context = Context()
@@ -305,12 +315,11 @@ def record(output, select: TopicFilter, compression='zstd', max_bag_size=0, max_
 
 def main_record(args) -> int:
     try:
-        select = TopicFilter(args.topics or (), args.all, args.regex, args.exclude_regex,
-                             include_hidden=args.include_hidden_topics)
+        select = selected_topics(args)
     except (ValueError, re.error) as exc:
         print(f'contour-net bag record: {exc}', file=sys.stderr)
         return 2
-    output = args.output or time.strftime('rosbag2_%Y_%m_%d-%H_%M_%S')
+    output = output_folder(args)
     try:
         summary = record(output, select, args.compression, args.max_bag_size, args.max_bag_duration,
                          args.flush_interval, ros_args=getattr(args, 'ros_args', ()))

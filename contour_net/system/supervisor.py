@@ -250,7 +250,8 @@ class Supervisor:
 
     def _spawn(self, child: Child) -> None:
         spec = child.specs[0]
-        hold = ['--keep-signals-held'] if all(s.enters_stop_signals for s in child.specs) else []
+        # the container is this package's program (it enters StopSignals), whatever modules it composes
+        hold = ['--keep-signals-held'] if child.composed or spec.enters_stop_signals else []
         command = [sys.executable, '-m', 'contour_net.system.supervised_child', str(os.getpid()), *hold, '--',
                    *self._command(child)]
         env = {**os.environ, **CHILD_ENVIRONMENT, **spec.environment}
