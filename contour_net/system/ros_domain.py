@@ -17,6 +17,7 @@ from __future__ import annotations
 import fcntl
 import os
 import tempfile
+import time
 from pathlib import Path
 
 DOMAIN_IDS = range(1, 102)
@@ -104,10 +105,31 @@ def system_on(domain_id: int) -> str | None:
         try:
             fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
-            handle.seek(0)
-            return handle.read().strip() or 'a process'
+            return _holder(handle)
         fcntl.flock(handle, fcntl.LOCK_UN)
         return None
+
+
+def _holder(handle, within_s: float = 2.0) -> str:
+    """What the holder of a claim wrote in its file ('pid system'). It writes just after it took the
+    lock, so a claim refused at that moment waits for the line (within_s at most)."""
+    deadline = time.monotonic() + within_s
+    while True:
+        handle.seek(0)
+        text = handle.read().strip()
+        if (text and _alive(text.split()[0])) or time.monotonic() >= deadline:
+            return text or 'a process'
+        time.sleep(0.01)               # not written yet, or a killed holder's line not yet replaced
+
+
+def _alive(pid: str) -> bool:
+    try:
+        os.kill(int(pid), 0)
+    except (ValueError, ProcessLookupError):
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 class SystemClaim:
@@ -125,8 +147,7 @@ class SystemClaim:
         try:
             fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
-            handle.seek(0)
-            holder = handle.read().strip() or 'a process'
+            holder = _holder(handle)
             handle.close()
             raise DomainTaken(f'ROS domain {domain_id} already runs a system of this machine (supervisor pid '
                               f'{holder}); its nodes and these would hear each other') from None
@@ -138,5 +159,6 @@ class SystemClaim:
 
     def close(self) -> None:
         if self._handle is not None:
-            self._handle.close()
+            self._handle.truncate(0)       # no holder named any more (a killed one's line is read as stale)
+            self._handle.close()           # closing the file releases the lock
             self._handle = None
