@@ -60,13 +60,17 @@ nodes:
     params_files: [sim_node_3d.yaml]
     parameters:
       head: pair                    # both antennae in one scene, one lock-step over both
-      # step 0 once both CPGs, the classifier and the recorder listen on both antennae's topics
+      # step 0 once both CPGs, the classifier and the recorder listen on both antennae's topics (the
+      # recorder on every one, so the bag holds the run from step 0, as config/system_3d.yaml's)
       wait_for_subscribers: [left/antenna/contact@cpg_node, left/antenna/joint_states@cpg_node,
                              right/antenna/contact@cpg_node, right/antenna/joint_states@cpg_node,
                              left/antenna/contact_point@classifier_node, left/antenna/contact_distance@classifier_node,
                              right/antenna/contact_point@classifier_node, right/antenna/contact_distance@classifier_node,
                              left/antenna/contact@recorder, right/antenna/contact@recorder,
-                             left/antenna/contact_point@recorder, right/antenna/contact_point@recorder]
+                             left/antenna/contact_point@recorder, right/antenna/contact_point@recorder,
+                             left/antenna/joint_states@recorder, right/antenna/joint_states@recorder,
+                             left/antenna/contact_distance@recorder, right/antenna/contact_distance@recorder,
+                             left/antenna/contact_normal@recorder, right/antenna/contact_normal@recorder]
       commander: cpg_node           # each antenna's commands from the cpg_node in its namespace only
     after: [left/cpg_node, right/cpg_node]
     required: true

@@ -77,7 +77,8 @@ SIM_NODE_SETTINGS: tuple[ParamSpec, ...] = (
     ParamSpec('joint_names', list, 2, 2, default=['alpha', 'beta'], description='the two joints'),
     ParamSpec('command_timeout', float, 0.0, 60.0, unit='s', runtime=True, default=0.5,
               description='realtime: a command older than this is replaced by zero velocity'),
-    ParamSpec('wait_for_subscribers', list, 1, 16, default=['antenna/contact'],
+    # up to 32: a head's ten topics (five an antenna), each for its CPG, the classifier and the recorder
+    ParamSpec('wait_for_subscribers', list, 1, 32, default=['antenna/contact'],
               description='topics that must have a subscriber before step 0 is published'),
     ParamSpec('max_steps', int, 0, 1e12, low_inclusive=True, runtime=True, default=0,
               description='stop stepping after this many steps; 0: no limit'),

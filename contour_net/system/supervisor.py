@@ -411,8 +411,9 @@ class Supervisor:
         return 1 if self.failed else 0
 
 
-# an rcl log line, ``[INFO] [1797323237.05] [left.cpg_node]: ...``, or a node's last one, ``[INFO] [cpg_node]: ...``
-_LOGGER = re.compile(r'^\[[A-Z]+\] (?:\[[0-9.]+\] )?\[([^\]]+)\]')
+# an rcl log line, ``[INFO] [1797323237.05] [left.cpg_node]: ...``, a node's last one, ``[INFO] [cpg_node]: ...``,
+# or a node's refusal to start, ``[sim_node] refused to start: ...``
+_LOGGER = re.compile(r'^(?:\[[A-Z]+\] )?(?:\[[0-9.]+\] )?\[([^\]]+)\]')
 
 
 def _speakers(child: Child) -> dict:
