@@ -193,12 +193,14 @@ def _run(system, domain, shape, scene_seed, bag, recorder, stop, out_dir, timeou
         who += f' ({mode})'
     supervisor.say(f'demo: a {shape} (seed {scene_seed}) for {who} to find; system {system.path}{recovering}')
     t0 = time.monotonic()
+    ended_by_itself = False
     try:
         while not supervisor.finished and not stop.requested and time.monotonic() - t0 < timeout:
             supervisor.poll()
             if observer.decided:
                 break       # the classifier's log line comes too: it stops between callbacks
             stop.wait(Supervisor.POLL_S)
+        ended_by_itself = supervisor.finished and not observer.decided
     finally:
         supervisor.shutdown()
         executor.shutdown()
@@ -208,7 +210,9 @@ def _run(system, domain, shape, scene_seed, bag, recorder, stop, out_dir, timeou
         graph.close()
     wall = time.monotonic() - t0
     if not observer.decided:
-        reason = 'interrupted' if stop.requested else f'no label within {timeout:g} s'
+        reason = ('interrupted' if stop.requested else
+                  'the system stopped before it named the object (the supervisor\'s lines above say why)'
+                  if ended_by_itself else f'no label within {timeout:g} s')
         print(f'demo: {reason}; logs in {supervisor.log_dir}', file=sys.stderr)
         return 1
     dt = float(system.node('sim_node').parameter('dt', defaults(SIM_NODE_SETTINGS)['dt']))   # the control period
