@@ -102,12 +102,24 @@ def system_on(domain_id: int) -> str | None:
     except OSError:
         return None
     with handle:
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
+        if not _locked(handle):
             return _holder(handle)
         fcntl.flock(handle, fcntl.LOCK_UN)
         return None
+
+
+def _locked(handle, within_s: float = 0.0) -> bool:
+    """Take the exclusive lock on ``handle``'s file, trying for ``within_s``: a lease that looks
+    whether a domain is claimed (system_on) holds the lock for a moment, which must not refuse a claim."""
+    deadline = time.monotonic() + within_s
+    while True:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return True
+        except OSError:
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(0.01)
 
 
 def _holder(handle, within_s: float = 2.0) -> str:
@@ -127,8 +139,8 @@ def _alive(pid: str) -> bool:
         os.kill(int(pid), 0)
     except (ValueError, ProcessLookupError):
         return False
-    except PermissionError:
-        return True
+    except PermissionError:        # alive, another user's
+        pass
     return True
 
 
@@ -144,9 +156,7 @@ class SystemClaim:
     def __init__(self, domain_id: int, owner: str):
         self.domain_id = domain_id
         handle = open(_system_lock(domain_id), 'a+')
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
+        if not _locked(handle, within_s=0.2):
             holder = _holder(handle)
             handle.close()
             raise DomainTaken(f'ROS domain {domain_id} already runs a system of this machine (supervisor pid '
