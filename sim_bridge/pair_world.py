@@ -125,7 +125,7 @@ class PairWorld:
     """H heads of two antennae, each head against its own object, stepped together."""
 
     def __init__(self, scenes, dt: float, mounts=HEAD_PAIR, length: float = DEFAULT_LENGTH,
-                 clearance: float = SHAFT_CLEARANCE):
+                 clearance: float = SHAFT_CLEARANCE, rod=None):
         self.scenes_spec = list(scenes)
         self.heads = len(self.scenes_spec)
         self.n = 2 * self.heads
@@ -136,7 +136,7 @@ class PairWorld:
         try:
             for side in (0, 1):
                 self.sides.append(AntennaWorld([s.seen_by(side, self.mounts) for s in self.scenes_spec], dt,
-                                               self.mounts[side].antenna(self.length)))
+                                               self.mounts[side].antenna(self.length), rod=rod))
         except BaseException:
             self.close()
             raise
@@ -157,13 +157,16 @@ class PairWorld:
         results = [world.step(velocity[side::2]) for side, world in enumerate(self.sides)]
         self._last = results
         out = PairStep(contact=np.empty(self.n, bool), distance=np.empty(self.n), point=np.empty((self.n, 3)),
-                       normal=np.empty((self.n, 3)), joints=np.empty((self.n, 2)))
+                       normal=np.empty((self.n, 3)), joints=np.empty((self.n, 2)),
+                       torque=None if results[0].torque is None else np.empty((self.n, 2)))
         for side, result in enumerate(results):
             out.contact[side::2] = result.contact
             out.distance[side::2] = result.distance
             out.point[side::2] = result.point + self.bases[side]        # head frame (NaN stays NaN)
             out.normal[side::2] = result.normal
             out.joints[side::2] = result.joints
+            if out.torque is not None:
+                out.torque[side::2] = result.torque
         self.distance = shaft_distance_along(self.sides[0].directions, self.sides[1].directions, self.mounts,
                                              self.length)
         touching = self.distance < self.clearance

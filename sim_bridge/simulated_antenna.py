@@ -44,6 +44,8 @@ class SensorFrame:
     distance: float             # contact distance along the antenna from its base; NaN without contact or in 2D
     point: np.ndarray           # (3,) contact point in the antenna base frame; NaN without contact
     normal: np.ndarray          # (2,) surface normal in joint-velocity space; NaN without contact
+    # (2,) the joints' torque bending a flexible shaft [N m] (sim_bridge.bending_rod); zero for a rigid one
+    torque: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(2))
 
 
 def pick_shape(dims: int, shape: str, rng: np.random.Generator) -> str:
@@ -123,10 +125,14 @@ def reaches_in(scene, antenna: AntennaModel, path: np.ndarray, free_start_s: flo
 class SimulatedAntenna(ClosesOnExit):
     """One antenna against one object, stepped by joint velocity commands."""
 
-    def __init__(self, dims: int, shape: str, seed: int, dt: float, free_start_s: float = 0.0):
+    def __init__(self, dims: int, shape: str, seed: int, dt: float, free_start_s: float = 0.0, rod=None):
+        """``rod``: a flexible shaft's ``RodStiffness`` (3D only); None: a rigid one."""
         if not (np.isfinite(dt) and dt > 0):
             raise ValueError(f'dt must be > 0, got {dt!r}')
+        if rod is not None and dims != 3:
+            raise ValueError('a flexible shaft is a 3D antenna\'s: the 2D probe has none')
         self.dims = dims
+        self.flexible = rod is not None         # shafts that bend where they touch
         self.shape, self.scene = scene_for(dims, shape, seed, free_start_s)
         self.dt = float(dt)
         self.step_count = 0
@@ -135,7 +141,7 @@ class SimulatedAntenna(ClosesOnExit):
             self.world = PlanarWorld([[self.scene.contour]], [self.scene.probe], dt=self.dt)
         else:
             from sim_bridge.world3d import AntennaWorld
-            self.world = AntennaWorld([self.scene], dt=self.dt)
+            self.world = AntennaWorld([self.scene], dt=self.dt, rod=rod)
         self._frame = SensorFrame(0, False, self.world.state()[0], np.zeros(2), np.nan,
                                   np.full(3, np.nan), np.full(2, np.nan))
 
@@ -172,8 +178,9 @@ class SimulatedAntenna(ClosesOnExit):
                 point[2] = 0.0
         distance = float(result.distance[0]) if self.dims == 3 else np.nan
         normal = self.world.control_normals(result)[0] if contact else np.full(2, np.nan)
+        torque = np.zeros(2) if getattr(result, 'torque', None) is None else result.torque[0].copy()
         self._frame = SensorFrame(self.step_count, contact, self.world.state()[0], velocity.copy(),
-                                  distance, point, np.asarray(normal, float).copy())
+                                  distance, point, np.asarray(normal, float).copy(), torque)
         return self._frame
 
     def close(self) -> None:

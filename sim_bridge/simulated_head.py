@@ -62,14 +62,16 @@ class SimulatedHead(ClosesOnExit):
     dims = 3
     sides = SIDES
 
-    def __init__(self, shape: str, seed: int, dt: float, free_start_s: float = 0.0):
+    def __init__(self, shape: str, seed: int, dt: float, free_start_s: float = 0.0, rod=None):
+        """``rod``: flexible shafts' ``RodStiffness`` (sim_bridge.bending_rod); None: rigid ones."""
         if not (np.isfinite(dt) and dt > 0):
             raise ValueError(f'dt must be > 0, got {dt!r}')
         self.shape, self.scene = head_scene_for(shape, seed, free_start_s)
         self.dt = float(dt)
+        self.flexible = rod is not None         # shafts that bend where they touch
         self.step_count = 0
         self.mounts = HEAD_PAIR
-        self.world = PairWorld([self.scene], dt=self.dt, mounts=self.mounts)
+        self.world = PairWorld([self.scene], dt=self.dt, mounts=self.mounts, rod=rod)
         joints = self.world.state()
         self._frames = [SensorFrame(0, False, joints[side], np.zeros(2), np.nan, np.full(3, np.nan),
                                     np.full(2, np.nan)) for side in range(len(self.sides))]
@@ -94,7 +96,8 @@ class SimulatedHead(ClosesOnExit):
         joints = self.world.state()
         self._frames = [SensorFrame(self.step_count, bool(result.contact[side]), joints[side], velocities[side].copy(),
                                     float(result.distance[side]), result.point[side].copy(),
-                                    np.asarray(normals[side], float).copy())
+                                    np.asarray(normals[side], float).copy(),
+                                    np.zeros(2) if result.torque is None else result.torque[side].copy())
                         for side in range(len(self.sides))]
         return self.frames
 

@@ -28,6 +28,7 @@ import numpy as np
 from contour_net.model.actuation import checked_velocity
 from contour_net.model.antenna import AntennaModel
 
+from sim_bridge.bending_rod import HeldRods, RodStiffness
 from sim_bridge.pybullet_scene import OwnsScenes, PlacedCopies, RayHits
 from sim_bridge.shapes3d import base_mesh, place_mesh, random_rotation
 
@@ -237,6 +238,7 @@ class AntennaStep:
     point: np.ndarray          # (N, 3) contact point (scene frame), NaN if none
     normal: np.ndarray         # (N, 3) unit surface normal facing the head, NaN if none
     joints: np.ndarray         # (N, 2) joint angles after the step
+    torque: np.ndarray = None  # (N, 2) the joints' torque bending a flexible shaft [N m]; None: rigid
 
 
 class AntennaWorld(OwnsScenes):
@@ -246,7 +248,10 @@ class AntennaWorld(OwnsScenes):
     PER_ANTENNA_LISTS = ('scenes_spec',)
     PER_ANTENNA_PARTS = ('cull',)
 
-    def __init__(self, scenes: Sequence[Scene3D], dt: float, antenna: AntennaModel = None):
+    def __init__(self, scenes: Sequence[Scene3D], dt: float, antenna: AntennaModel = None,
+                 rod: RodStiffness | None = None):
+        """``rod``: shafts that bend where they touch (sim_bridge.bending_rod), the motors turning
+        on; None: rigid shafts, a move into the object is not taken."""
         if not (np.isfinite(dt) and dt > 0):
             raise ValueError(f'dt must be > 0, got {dt!r}')
         self.scenes_spec = list(scenes)
@@ -259,6 +264,9 @@ class AntennaWorld(OwnsScenes):
         self.scenes = placed_objects(self.scenes_spec)
         self.scene_ids = np.arange(self.n)        # antenna row -> its scene (rows go as antennas finish)
         self.directions = self.antenna.direction(self.joints)    # (N, 3) each shaft's unit vector, kept current
+        self.rods = None if rod is None else HeldRods(self.n, rod, self.antenna.length)
+        if self.rods is not None:
+            self.PER_ANTENNA_PARTS = (*type(self).PER_ANTENNA_PARTS, 'rods')
         blocked = self.shaft_hits(np.arange(self.n), self.joints, self.directions).hit
         if blocked.any():
             raise ValueError(f'antenna starts inside or through an object in scene(s) '
@@ -295,14 +303,24 @@ class AntennaWorld(OwnsScenes):
         return self.antenna.tip(self.head, self.joints)
 
     def step(self, joint_velocity) -> AntennaStep:
-        """Move every antenna by dt * joint velocity unless its shaft would enter its object."""
+        """Move every antenna by dt * joint velocity unless its shaft would enter its object (a
+        flexible shaft is held where it touched instead, and bends as the motors turn on)."""
         velocity = checked_velocity(joint_velocity, self.n, 'joint velocity')
         target = self.antenna.moved(self.joints, velocity, self.dt)
-        moving = np.flatnonzero(np.any(target != self.joints, axis=1))
         contact = np.zeros(self.n, dtype=bool)
         distance = np.full(self.n, np.nan)
         point = np.full((self.n, 3), np.nan)
         normal = np.full((self.n, 3), np.nan)
+        torque = None
+        held = None
+        if self.rods is not None:
+            torque = np.zeros((self.n, 2))
+            held = np.flatnonzero(self.rods.held)
+            if len(held):
+                self._step_held(held, target[held], contact, distance, point, normal, torque)
+        moving = np.flatnonzero(np.any(target != self.joints, axis=1))
+        if held is not None and len(held):
+            moving = moving[~np.isin(moving, held)]
         if len(moving):
             direction = self.antenna.direction(target[moving])
             hits = self.shaft_hits(moving, target[moving], direction)
@@ -315,5 +333,24 @@ class AntennaWorld(OwnsScenes):
                 distance[idx] = hits.fraction[hits.hit] * self.antenna.length
                 point[idx] = hits.point[hits.hit]
                 normal[idx] = hits.normal[hits.hit]
+                if self.rods is not None:        # held from where the step began; the motors turn on
+                    self.rods.hold(idx, self.joints[idx], self.directions[idx], distance[idx], point[idx], normal[idx])
+                    self.joints[idx] = target[idx]
+                    self.directions[idx] = direction[hits.hit]
+                    torque[idx] = self.rods.torque(idx, self.joints[idx])
         return AntennaStep(contact=contact, distance=distance, point=point, normal=normal,
-                           joints=self.joints.copy())
+                           joints=self.joints.copy(), torque=torque)
+
+    def _step_held(self, held, target, contact, distance, point, normal, torque) -> None:
+        """Turn held shafts' motors on to ``target``: still held (the touch and its torque), or let go."""
+        direction = self.antenna.direction(target)
+        self.joints[held] = target
+        self.directions[held] = direction
+        gone = self.rods.let_go(held, direction)
+        self.rods.release(held[gone])
+        still = held[~gone]
+        contact[still] = True
+        distance[still] = self.rods.distance[still]
+        point[still] = self.rods.point[still]
+        normal[still] = self.rods.normal[still]
+        torque[still] = self.rods.torque(still, self.joints[still])

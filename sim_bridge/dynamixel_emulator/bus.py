@@ -36,6 +36,7 @@ class EmulatedAntennaBus:
         if antenna.dt != TICK_S:
             raise ValueError(f'the antenna world must step at the physics tick {TICK_S} s, not {antenna.dt}')
         self.antenna = antenna
+        self.flexible = antenna.flexible              # its shafts bend where they touch (sim_bridge.bending_rod)
         self.servos = {servo.id: servo for servo in servos}
         self.order = [servo.id for servo in servos]          # joint order: alpha, beta (of each antenna)
         self.physics = physics or ServoPhysics()
@@ -226,11 +227,15 @@ class EmulatedAntennaBus:
             moved = (self.joints() - before) / TICK_S                 # clamped at the world's joint limits too
             acceleration = (moved - self.velocity) / TICK_S
             self.velocity = moved
-            # an antenna's two motors push against what stops it: its object, or a joint limit
-            stopped = contact | (np.abs(moved - wanted) > 1e-9).reshape(-1, 2).any(axis=1)
+            # an antenna's two motors push against what stops them: a joint limit, or a rigid shaft's
+            # object (a flexible shaft bends on: the motors turn, feeling the rod's torque)
+            stopped = (np.abs(moved - wanted) > 1e-9).reshape(-1, 2).any(axis=1)
+            if not self.flexible:
+                stopped |= contact
             blocked = np.repeat(stopped, 2)
+            load = np.concatenate([frame.torque for frame in frames])
             torque = np.array([self.servos[i].torque_on for i in self.order])
-            self.current = self.physics.current(goal, moved, acceleration, blocked, torque, self.rng)
+            self.current = self.physics.current(goal, moved, acceleration, blocked, torque, self.rng, load)
             self.ticks += 1
             self._sync_present()
 

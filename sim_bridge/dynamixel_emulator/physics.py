@@ -1,5 +1,5 @@
 """The emulated motors: a velocity loop with a first-order lag and the motor current it draws,
-free and against the object."""
+free, bending a flexible shaft, and against what stops it."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -10,7 +10,9 @@ import numpy as np
 @dataclass
 class ServoPhysics:
     """The motor's velocity loop and current, in joint units: a first-order velocity lag and
-    i = kv v + kc sign(v) + ka a in free motion; blocked, the loop pushes kc + k_stall * (command)."""
+    i = kv v + kc sign(v) + ka a in free motion, plus tau / torque_constant for the torque of a
+    flexible shaft held where it touched (the loop keeps the speed while it bends the rod);
+    blocked (a rigid shaft at its object, or a joint limit), the loop pushes kc + k_stall * (command)."""
 
     lag_s: float = 0.02
     kv: float = 0.15           # A per rad/s
@@ -19,16 +21,20 @@ class ServoPhysics:
     k_stall: float = 1.5       # A per rad/s of blocked command
     noise: float = 0.004       # A, standard deviation of the current reading
     limit: float = 3.2         # A, the current limit (1193 units)
+    # N m per A at the output shaft: an XM430-W350's stall torque over its stall current (4.1 N m / 2.3 A at 12 V)
+    torque_constant: float = 1.78
 
     def lagged(self, velocity: np.ndarray, goal: np.ndarray, dt: float) -> np.ndarray:
         """The joint velocities the velocity loop reaches from ``velocity`` towards ``goal`` in ``dt``."""
         return velocity + (goal - velocity) * min(1.0, dt / self.lag_s)
 
-    def current(self, goal, moved, acceleration, blocked, torque, rng) -> np.ndarray:
-        """Each motor's current [A] for one step: free motion, or pushing against what blocks it
+    def current(self, goal, moved, acceleration, blocked, torque, rng, load=0.0) -> np.ndarray:
+        """Each motor's current [A] for one step: free motion plus the current for ``load`` (the
+        torque bending a held flexible shaft [N m], per motor), or pushing against what blocks it
         (``blocked``: for all, or per motor); zero without torque; then the reading's noise and the
         current limit."""
-        free = self.kv * moved + self.kc * np.sign(moved) + self.ka * np.clip(acceleration, -5, 5)
+        free = (self.kv * moved + self.kc * np.sign(moved) + self.ka * np.clip(acceleration, -5, 5)
+                + np.asarray(load, float) / self.torque_constant)
         push = self.kc * np.sign(goal) + self.k_stall * (goal - moved)
         current = np.where(blocked & (np.abs(goal) > 0), push, free)
         current = np.where(torque, current, 0.0) + rng.normal(0.0, self.noise, len(current))
