@@ -8,18 +8,21 @@ servo's current carries, so it is how a robot senses *where* along the shaft it 
 
 The model, for a world's shafts (``sim_bridge.world3d.AntennaWorld`` with a ``RodStiffness``):
 
-- at a touch the rod **sticks where it touched**: the contact point P, its distance d along the
-  shaft and the surface normal n are held while the motors turn on (no slip along the surface);
+- at a touch the rod is **held where it touched**: the contact point P, its distance d along the
+  shaft and the surface normal n are kept while the motors turn on;
 - the rod is a **small-deflection cantilever** of bending stiffness EI clamped at the base and
-  pinned at d: turned by theta past the touch (joint angles q = q0 + theta), the undeformed rod's
-  point at d is displaced by J theta (J = d du/dq, orthogonal columns of lengths d cos(beta) and
-  d), the pin pushes back with F = 3 EI J theta / d^3 and the joints feel the torque
-  tau = J^T F = (3 EI / d) diag(cos^2 beta0, 1) theta, in N m with d in metres;
+  held at d. Turned by theta past the touch (joint angles q = q0 + theta), the undeformed rod's
+  point at d would move by J theta (J = d du/dq) into the object; the surface, smooth, pushes it
+  back only across the rod, along n's part perpendicular to it (unit n_perp): the rod bends by
+  n_perp . J theta there, pushing back with 3 EI / d^3 times that (along its length the rod is
+  rigid: that part of the force passes through the base and turns no joint). The joints feel
+  tau = (3 EI / d) p (p . theta) with p = (du/dq)^T n_perp, in N m with d in metres; motion along
+  the surface bends nothing (the rod slides; P is kept, the slide being small);
 - the touch **ends** when the undeformed rod at the motors' angles is back on or outside the
   surface at P: n . (u(q) - u(q0)) >= 0 (n faces the head).
 
-The rod is rigid along its axis, massless (no vibration), and the rest of it is not checked
-against the object while it is held: small deflections, a few milliradians past the touch.
+The rod is massless (no vibration), and the rest of it is not checked against the object while
+it is held: small deflections, a few milliradians past the touch.
 """
 from __future__ import annotations
 
@@ -47,30 +50,30 @@ class RodStiffness:
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f'{name} must be > 0, got {value!r}')
 
-    def joint_stiffness(self, distance_frac, beta0) -> np.ndarray:
-        """(N, 2) torque per radian past the touch [N m/rad] of each joint, for touches at
-        ``distance_frac`` of the shaft (N,) with the shaft's elevation ``beta0`` (N,) at the touch."""
-        distance_m = np.asarray(distance_frac, float) * self.length_m
-        scale = 3.0 * self.bending_stiffness / distance_m
-        return np.stack([scale * np.cos(beta0) ** 2, scale], axis=-1)
+    def torque_per_radian(self, distance_frac) -> np.ndarray:
+        """(N,) 3 EI / d [N m/rad] for touches at ``distance_frac`` of the shaft (N,)."""
+        return 3.0 * self.bending_stiffness / (np.asarray(distance_frac, float) * self.length_m)
 
 
 class HeldRods:
     """Which of N shafts are held where they touched, and where: a part of a world's state (kept
     with its rows when the batched engine drops finished antennas)."""
 
-    def __init__(self, n: int, stiffness: RodStiffness, length: float):
+    FIELDS = ('held', 'joints0', 'direction0', 'distance', 'point', 'normal', 'across')
+
+    def __init__(self, n: int, stiffness: RodStiffness, antenna):
         self.stiffness = stiffness
-        self.length = float(length)                 # the shaft's length in model units
+        self.antenna = antenna                      # the shafts' AntennaModel (length, mounting)
         self.held = np.zeros(n, dtype=bool)
         self.joints0 = np.full((n, 2), np.nan)      # joint angles at the touch
         self.direction0 = np.full((n, 3), np.nan)   # the shaft's unit vector at the touch
         self.distance = np.full(n, np.nan)          # model units along the shaft
         self.point = np.full((n, 3), np.nan)
         self.normal = np.full((n, 3), np.nan)
+        self.across = np.full((n, 2), np.nan)       # p = (du/dq)^T n_perp at the touch
 
     def keep(self, rows) -> None:
-        for name in ('held', 'joints0', 'direction0', 'distance', 'point', 'normal'):
+        for name in self.FIELDS:
             setattr(self, name, getattr(self, name)[rows])
 
     def hold(self, rows, joints0, direction0, distance, point, normal) -> None:
@@ -78,6 +81,11 @@ class HeldRods:
         self.held[rows] = True
         self.joints0[rows], self.direction0[rows] = joints0, direction0
         self.distance[rows], self.point[rows], self.normal[rows] = distance, point, normal
+        perp = normal - np.einsum('ij,ij->i', normal, direction0)[:, None] * direction0
+        size = np.linalg.norm(perp, axis=1, keepdims=True)
+        perp = np.divide(perp, size, out=np.zeros_like(perp), where=size > 1e-9)   # head-on: bends nothing
+        du_dq = self.antenna.tip_jacobian(joints0) / self.antenna.length
+        self.across[rows] = np.einsum('nik,ni->nk', du_dq, perp)
 
     def release(self, rows) -> None:
         self.held[rows] = False
@@ -90,4 +98,6 @@ class HeldRods:
     def torque(self, rows, joints) -> np.ndarray:
         """(len(rows), 2) the joints' torque [N m] bending held rows to ``joints``."""
         theta = joints - self.joints0[rows]
-        return self.stiffness.joint_stiffness(self.distance[rows] / self.length, self.joints0[rows, 1]) * theta
+        across = self.across[rows]
+        scale = self.stiffness.torque_per_radian(self.distance[rows] / self.antenna.length)
+        return (scale * np.einsum('nk,nk->n', across, theta))[:, None] * across

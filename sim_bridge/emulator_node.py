@@ -34,7 +34,8 @@ from contour_net.nodes.markers import mesh_marker
 from contour_net.nodes.node_shell import CONTROL_QOS, LATCHED_QOS, declare, run, say_on_exit, component_of
 from contour_net.model.params import ParameterError
 
-from sim_bridge.dynamixel_emulator import TICK_S, EmulatedAntennaBus, EmulatedServo, Faults, WriteLog
+from sim_bridge.bending_rod import RodStiffness
+from sim_bridge.dynamixel_emulator import TICK_S, EmulatedAntennaBus, EmulatedServo, Faults, ServoPhysics, WriteLog
 from sim_bridge.simulated_antenna import SimulatedAntenna
 from sim_bridge.simulated_head import SimulatedHead
 
@@ -60,17 +61,18 @@ class EmulatorNode(Node):
             raise ParameterError('directions', f'need {n} different ids and directions of +-1, got ids {s["ids"]}, '
                                  f'directions {s["directions"]}')
         seed = s['seed'] if s['seed'] >= 0 else int.from_bytes(os.urandom(4), 'little') >> 1
+        rod = RodStiffness(s['bending_stiffness'], s['shaft_length_m']) if s['shaft'] == 'flexible' else None
         try:
-            self.antenna = (SimulatedHead(s['shape'], seed, TICK_S, free_start_s=s['free_start']) if pair else
-                            SimulatedAntenna(3, s['shape'], seed, TICK_S, free_start_s=s['free_start']))
+            self.antenna = (SimulatedHead(s['shape'], seed, TICK_S, free_start_s=s['free_start'], rod=rod) if pair else
+                            SimulatedAntenna(3, s['shape'], seed, TICK_S, free_start_s=s['free_start'], rod=rod))
         except (ValueError, RuntimeError) as exc:
             raise ParameterError('shape', str(exc)) from None
         faults = Faults(silent_after={s['silent_servo']: s['silent_after']} if s['silent_servo'] else {},
                         silent_for={s['silent_servo']: s['silent_for']} if s['silent_servo'] and s['silent_for'] else {},
                         overload_after={s['overload_servo']: s['overload_after']} if s['overload_servo'] else {})
         servos = [EmulatedServo(i, z, d, s['model']) for i, z, d in zip(s['ids'], s['zero_offsets'], s['directions'])]
-        self.bus = EmulatedAntennaBus(self.antenna, servos, faults=faults, log=WriteLog(s['write_log'] or None),
-                                      seed=seed)
+        self.bus = EmulatedAntennaBus(self.antenna, servos, ServoPhysics(torque_constant=s['torque_constant']),
+                                      faults=faults, log=WriteLog(s['write_log'] or None), seed=seed)
         link = s['link']
         if os.path.dirname(link):
             os.makedirs(os.path.dirname(link), exist_ok=True)
@@ -86,7 +88,9 @@ class EmulatorNode(Node):
         scene = self.antenna.scene
         self.get_logger().info(f'emulated {s["model"]} servos {s["ids"]} on {port} ({self.bus.slave_path}); '
                                f'scene: {self.antenna.shape}, scale {scene.scale:.3f}, position '
-                               f'{np.round(scene.position, 2).tolist()}, seed {seed}')
+                               f'{np.round(scene.position, 2).tolist()}, seed {seed}; '
+                               + (f'a flexible shaft, EI {rod.bending_stiffness:g} N m^2 over {rod.length_m:g} m'
+                                  if rod else 'a rigid shaft'))
 
     def _publish_true_contact(self) -> None:
         ticks = self.bus.contact_ticks

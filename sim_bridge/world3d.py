@@ -264,7 +264,7 @@ class AntennaWorld(OwnsScenes):
         self.scenes = placed_objects(self.scenes_spec)
         self.scene_ids = np.arange(self.n)        # antenna row -> its scene (rows go as antennas finish)
         self.directions = self.antenna.direction(self.joints)    # (N, 3) each shaft's unit vector, kept current
-        self.rods = None if rod is None else HeldRods(self.n, rod, self.antenna.length)
+        self.rods = None if rod is None else HeldRods(self.n, rod, self.antenna)
         if self.rods is not None:
             self.PER_ANTENNA_PARTS = (*type(self).PER_ANTENNA_PARTS, 'rods')
         blocked = self.shaft_hits(np.arange(self.n), self.joints, self.directions).hit

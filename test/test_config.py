@@ -92,3 +92,14 @@ def test_the_readmes_servos_are_the_drivers_table():
     load = {m.name.split('-')[0].lstrip('2') for m in SERVO_MODELS.values() if not m.reports_current}
     sentence = text[offered.end():offered.end() + 300]
     assert all(family in sentence for family in load), (load, sentence)
+
+
+def test_the_emulators_rod_and_motor_defaults_are_the_physics_own():
+    from contour_net.nodes.settings import EMULATOR_NODE_SETTINGS, defaults
+    from sim_bridge.bending_rod import RodStiffness
+    from sim_bridge.dynamixel_emulator import ServoPhysics
+
+    emulator = defaults(EMULATOR_NODE_SETTINGS)
+    assert emulator['bending_stiffness'] == RodStiffness().bending_stiffness
+    assert emulator['shaft_length_m'] == RodStiffness().length_m
+    assert emulator['torque_constant'] == ServoPhysics().torque_constant

@@ -14,8 +14,7 @@ import math
 import numpy as np
 import pytest
 
-from contour_net.hardware.contact_distance import (CalibrationError, ShaftCalibration, TouchDistance, calibrate,
-                                                   joint_weights)
+from contour_net.hardware.contact_distance import CalibrationError, ShaftCalibration, TouchDistance, calibrate
 
 LENGTH_UNITS = 38.0          # the model's shaft
 LENGTH_M = 0.38
@@ -58,98 +57,98 @@ def test_the_numerical_beam_is_not_the_closed_form_by_construction_but_agrees_wi
         assert moment == pytest.approx(3 * EI * 0.004 / d, rel=2e-3)
 
 
-def touch(d_units: float, beta: float, theta_path: np.ndarray, ei=EI, kt=(KT, KT), noise=0.0, rng=None):
-    """A touch's loaded samples: joint angles along ``theta_path`` (T, 2) past the touch at
-    (0.1, beta), and each joint's current from the numerical beam (alpha bends it by cos beta)."""
+DT = 0.02
+
+
+def touch(d_units: float, beta: float, across, velocity, periods: int = 3, kt=KT, ei=EI, offset=0.3,
+          noise=0.0, rng=None):
+    """A touch's loaded samples (times, velocity, residual, beta): the motors turning at
+    ``velocity`` (2,) past a touch at distance ``d_units``, the surface pushing back across the
+    shaft along ``across`` (an angle in the plane across the shaft: 0 is along alpha's motion), the
+    first sample ``offset`` periods after the touch; currents from the numerical beam turned by the
+    motion across the shaft, w . D theta."""
     d_m = d_units * LENGTH_M / LENGTH_UNITS
-    q0 = np.array([0.1, beta])
-    angles = q0 + theta_path
-    residual = np.empty_like(theta_path)
-    for k, theta in enumerate(theta_path):
-        # the alpha turn moves the held point by d cos(beta) theta: a beam turned cos(beta) theta,
-        # whose moment acts on the alpha axis through cos(beta) again
-        residual[k, 0] = math.cos(beta) * beam_moment_per_radian(d_m, ei) * math.cos(beta) * theta[0] / kt[0]
-        residual[k, 1] = beam_moment_per_radian(d_m, ei) * theta[1] / kt[1]
+    w = np.array([math.cos(across), math.sin(across)])
+    scale = np.array([math.cos(beta), 1.0])
+    times = (offset + np.arange(periods)) * DT
+    theta = np.outer(times, velocity)
+    bend = (theta * scale) @ w                               # the rod's turn across itself [rad]
+    moment = np.array([beam_moment_per_radian(d_m, ei) * b for b in bend])
+    residual = np.outer(moment, scale * w) / kt
     if noise:
-        residual += rng.normal(0, noise, residual.shape)
-    return angles, residual
+        residual = residual + rng.normal(0, noise, residual.shape)
+    return times + 7.0, np.tile(velocity, (periods, 1)), residual, beta
 
 
 def closed_form_calibration(ei=EI, kt=KT) -> ShaftCalibration:
-    k = 3 * ei / kt * LENGTH_UNITS / LENGTH_M
-    return ShaftCalibration((k, k), LENGTH_UNITS)
-
-
-PUSH = np.outer(np.linspace(0.0, 0.006, 7), [1.0, 0.6])          # 6 mrad past the touch, both joints
+    return ShaftCalibration(3 * ei / kt * LENGTH_UNITS / LENGTH_M, LENGTH_UNITS)
 
 
 @pytest.mark.parametrize('d', [6.0, 15.0, 25.0, 37.0])
-def test_the_estimate_is_the_numerical_beams_distance(d):
-    angles, residual = touch(d, 0.2, PUSH)
-    estimate = TouchDistance(closed_form_calibration()).estimate(angles, residual)
+@pytest.mark.parametrize('across,beta', [(0.0, 0.0), (1.2, 0.4), (2.5, -0.3)])
+def test_the_estimate_is_the_numerical_beams_distance(d, across, beta):
+    times, velocity, residual, beta = touch(d, beta, across, np.array([0.05, -0.06]))
+    estimate = TouchDistance(closed_form_calibration()).estimate(times, velocity, residual, beta)
     assert estimate.distance == pytest.approx(d, rel=5e-3)
-    assert estimate.samples == len(PUSH)
+    assert estimate.samples == 3
 
 
-def test_the_angle_at_the_touch_need_not_be_known_and_noise_widens_the_stated_error():
+def test_two_samples_carry_a_distance_and_the_stated_error_is_the_spread_under_noise():
     rng = np.random.default_rng(4)
-    offset = PUSH + 0.0023                                     # sampled from an unknown angle past the touch
     calibration = closed_form_calibration()
+    noise = np.array([0.004, 0.004])
     errors, sigmas = [], []
-    for _ in range(200):
-        angles, residual = touch(20.0, 0.1, offset, noise=0.004, rng=rng)
-        estimate = TouchDistance(calibration).estimate(angles, residual)
+    for _ in range(300):
+        offset = rng.uniform(0, 1)                            # the touch lies anywhere between two samples
+        pushed = math.atan2(0.1, 0.2 * math.cos(0.1)) + rng.uniform(-0.8, 0.8)     # into the surface
+        sample = touch(20.0, 0.1, pushed, np.array([0.2, 0.1]), periods=2, offset=offset,
+                       noise=0.004, rng=rng)
+        estimate = TouchDistance(calibration).estimate(*sample, noise=noise)
         errors.append(estimate.distance - 20.0)
         sigmas.append(estimate.sigma)
     errors = np.array(errors)
-    assert abs(np.median(errors)) < 0.5                         # unbiased to 1.3 % of the shaft
-    # the stated standard error is the spread's own size (within 40 %)
-    assert 0.6 < np.median(sigmas) / np.std(errors) < 1.4
+    assert abs(np.median(errors)) < 0.6                       # unbiased to 1.5 % of the shaft
+    assert 0.5 < np.median(sigmas) / (1.4826 * np.median(np.abs(errors))) < 1.5
 
 
-def test_too_few_or_unloaded_samples_carry_no_distance():
+def test_too_few_samples_or_a_slide_along_the_surface_carry_no_distance():
     estimator = TouchDistance(closed_form_calibration())
-    angles, residual = touch(20.0, 0.0, PUSH[:2])
-    assert math.isnan(estimator.estimate(angles, residual).distance)
-    assert math.isnan(estimator.estimate(np.zeros((5, 2)), np.zeros((5, 2))).distance)
-    flat = estimator.estimate(np.outer(np.arange(5), [1e-3, 0]), np.zeros((5, 2)))
-    assert math.isnan(flat.distance) and flat.sigma == math.inf
+    times, velocity, residual, beta = touch(20.0, 0.0, 0.0, np.array([0.05, 0.0]), periods=1)
+    assert math.isnan(estimator.estimate(times, velocity, residual, beta).distance)
+    # moving along the surface (beta's motion, the surface pushing across alpha's): nothing bends
+    times, velocity, residual, beta = touch(20.0, 0.0, 0.0, np.array([0.0, 0.05]))
+    slid = estimator.estimate(times, velocity, residual, beta)
+    assert math.isnan(slid.distance) and slid.sigma == math.inf
 
 
-def test_calibration_recovers_a_stiffness_and_torque_constants_it_was_not_told():
+def test_calibration_recovers_a_stiffness_and_torque_constant_it_was_not_told():
     rng = np.random.default_rng(7)
-    ei, kt = 1.2 * EI, (0.8 * KT, 0.9 * KT)                     # a stiffer rod, two different servos
+    ei, kt = 1.2 * EI, 0.8 * KT                                # a stiffer rod, a weaker motor
     post = 25.0
-    touches = [touch(post, 0.05, PUSH * rng.uniform(0.6, 1.4), ei=ei, kt=kt, noise=0.002, rng=rng) for _ in range(12)]
+    touches = [touch(post, 0.05, rng.uniform(0, 2 * np.pi), rng.uniform(0.03, 0.2, 2), periods=4, ei=ei, kt=kt,
+                     noise=0.002, rng=rng) for _ in range(12)]
     calibration = calibrate(touches, post, LENGTH_UNITS, source='test')
-    truth = [3 * ei / k * LENGTH_UNITS / LENGTH_M for k in kt]
-    assert calibration.current_per_radian == pytest.approx(truth, rel=0.02)
-    # and then it places touches elsewhere on that rod
-    for d in (8.0, 30.0):
-        angles, residual = touch(d, 0.3, PUSH, ei=ei, kt=kt)
-        assert TouchDistance(calibration).estimate(angles, residual).distance == pytest.approx(d, rel=0.03)
+    assert calibration.current_per_radian == pytest.approx(3 * ei / kt * LENGTH_UNITS / LENGTH_M, rel=0.02)
+    for d in (8.0, 30.0):                                      # and then it places touches elsewhere on that rod
+        sample = touch(d, 0.3, 0.7, np.array([0.1, 0.1]), ei=ei, kt=kt)
+        assert TouchDistance(calibration).estimate(*sample).distance == pytest.approx(d, rel=0.03)
 
 
-def test_calibration_refuses_a_post_off_the_shaft_and_a_joint_that_never_bent_it():
-    angles, residual = touch(20.0, 0.0, np.outer(np.linspace(0, 0.006, 6), [1.0, 0.0]))
-    with pytest.raises(ValueError, match='joint 1 did not bend the rod'):
-        calibrate([(angles, residual)], 20.0, LENGTH_UNITS)
+def test_calibration_refuses_a_post_off_the_shaft_and_touches_that_never_bent_the_rod():
+    slid = touch(20.0, 0.0, 0.0, np.array([0.0, 0.05]))
+    with pytest.raises(ValueError, match='0 of 3 touches bent the rod'):
+        calibrate([slid] * 3, 20.0, LENGTH_UNITS)
     with pytest.raises(ValueError, match='on the shaft'):
-        calibrate([(angles, residual)], 40.0, LENGTH_UNITS)
-
-
-def test_joint_weights_follow_the_elevation():
-    assert joint_weights(0.0).tolist() == [1.0, 1.0]
-    assert joint_weights(np.pi / 3) == pytest.approx([0.25, 1.0])
+        calibrate([slid], 40.0, LENGTH_UNITS)
 
 
 def test_a_calibration_file_round_trips_and_a_bad_one_is_refused_with_its_name(tmp_path):
     path = tmp_path / 'contact_calibration.yaml'
-    written = ShaftCalibration((101.5, 99.0), LENGTH_UNITS, 'post at 25')
+    written = ShaftCalibration(101.5, LENGTH_UNITS, 'post at 25')
     written.write(str(path))
     assert ShaftCalibration.read(str(path)) == written
-    for text, why in (('format: 1\ncurrent_per_radian: [1.0]\nantenna_length: 38\n', 'two finite values'),
-                      ('format: 1\ncurrent_per_radian: [1, -2]\nantenna_length: 38\n', 'two finite values'),
+    for text, why in (('format: 1\ncurrent_per_radian: [1.0]\nantenna_length: 38\n', 'must be a number'),
+                      ('format: 1\ncurrent_per_radian: -2\nantenna_length: 38\n', 'finite number > 0'),
                       ('format: 1\nantenna_length: 38\n', 'current_per_radian'),
                       ('{{{', 'not YAML'),
                       ('- just a list\n', 'not a calibration'),
@@ -190,6 +189,10 @@ def test_the_emulated_rod_is_held_where_it_touched_and_bends_as_the_numerical_be
             assert s.torque[0, 1] == pytest.approx(beam, rel=5e-3)
             assert s.torque[0, 0] == 0.0                            # alpha did not turn
         assert held[-1].joints[0, 1] - beta0 == pytest.approx(40 * 0.05 * 0.005, rel=1e-9)
+        pressed = held[-1].torque[0].copy()
+        aside = [world.step(np.array([[0.05, 0.0]])) for _ in range(10)]    # along the surface: it slides
+        assert all(s.contact[0] for s in aside)
+        assert aside[-1].torque[0] == pytest.approx(pressed, rel=1e-3, abs=1e-12)
         back = [world.step(-up) for _ in range(60)]                 # back down: let go where it was touched
         released = next(k for k, s in enumerate(back) if not s.contact[0])
         assert 39 <= released <= 41

@@ -1,25 +1,33 @@
 """Where along a flexible shaft it touched, from the servos' own signals (issue 41).
 
-A real feeler is a flexible rod. Held at distance d from the base and turned theta past the
-touch, a small-deflection cantilever pushes back on joint j with a torque (3 EI / d) w_j theta_j,
-where w = (cos^2 beta, 1) (the alpha axis is vertical, so it bends the rod through cos beta as
-much). The servo carries that torque in its current, over its free-motion current:
+A real feeler is a flexible rod. Held at distance d from the base by a smooth surface and turned
+theta past the touch, a small-deflection cantilever pushes back across itself with 3 EI / d^3
+times its bending there, so the joints feel
 
-    r_j = k_j w_j theta_j / d          (r: current beyond the free-motion model, A)
+    tau = (3 EI / d) p (p . theta),    p = (du/dq)^T n_perp
 
-with one constant per joint, k_j = 3 EI / Kt_j (A times length per radian), the rod's stiffness
-over the servo's torque constant. So the slope of the current against the motor's angle during
-a touch says where the rod is held: steep near the base, shallow near the tip. Both are on the
-Dynamixel bus (present current, present position).
+where u is the shaft's direction and n_perp the unit part of the surface normal across the
+shaft (sim_bridge.bending_rod is the emulator's rod; this module never reads it). p is unknown
+on the robot, but its size is: du/dq has orthogonal columns of lengths cos(beta) and 1, so
+p = D w with D = diag(cos beta, 1) and w a unit vector. The servo carries tau in its current, on
+top of the free-motion current:
 
-- ``ShaftCalibration``: the constants k_j, measured on the antenna itself (``calibrate``: touches
-  of a post at a known distance), written to and read from a YAML file the system file names.
-- ``TouchDistance``: one touch's samples (joint angles and residual currents while the rod is
-  loaded) in, its distance and its standard error out: the pooled least-squares slope of current
-  against angle, each joint with its own intercept (the angle at the touch is not known: it lies
-  between two samples and before the detector noticed).
+    r = (k / d) D w (w . D theta)     (r: current beyond the free-motion model, A)
 
-Nothing here knows the rod or the servo it runs on: only the calibration does.
+with k = 3 EI / Kt, the rod's stiffness over the servos' torque constant (both joints' servos of
+one model). So x = D^-1 r moves along one direction w as the rod bends, by k / d times the
+motion z = D theta along it: the slope says where the rod is held, steep near the base, shallow
+near the tip.
+
+The bus resolves the angle coarsely (4096 ticks a turn: 1.5 mrad, about one sampling period's
+motion), so theta is the motor's velocity integrated over the samples' times: a servo's Present
+Velocity is its velocity loop's, exact in steady state (the goal is itself in the servo's units).
+
+- ``ShaftCalibration``: k, measured on the antenna itself (``calibrate``: touches of a post at a
+  known distance), written to and read from a YAML file the system file names.
+- ``TouchDistance``: one touch's loaded samples (times, velocities, residual currents, while the
+  motor still turns the way it touched) in; the distance and its standard error out. Each joint
+  has its own intercept: the angle at the touch is not known (it lies between two samples).
 """
 from __future__ import annotations
 
@@ -32,43 +40,43 @@ import numpy as np
 import yaml
 
 CALIBRATION_FORMAT = 1
-# A touch needs this many loaded samples to carry a distance (two per joint intercept and the slope).
-MIN_LOADED_SAMPLES = 3
+# A touch needs this many loaded samples to carry a distance: their difference is the slope (each
+# joint has its own intercept); its scatter is known from the free-motion noise, or from a third sample.
+MIN_LOADED_SAMPLES = 2
 
 
 class CalibrationError(ValueError):
     """A calibration file that cannot be used, naming it and why."""
 
 
-def joint_weights(beta) -> np.ndarray:
-    """(..., 2) how much each joint bends the rod per radian: (cos^2 beta, 1)."""
-    beta = np.asarray(beta, float)
-    return np.stack([np.cos(beta) ** 2, np.ones_like(beta)], axis=-1)
+def elevation_scale(beta) -> np.ndarray:
+    """(2,) D's diagonal, (cos beta, 1): how far each joint moves the shaft across itself per radian."""
+    return np.array([math.cos(float(beta)), 1.0])
 
 
 @dataclass(frozen=True)
 class ShaftCalibration:
-    """k_j = 3 EI / Kt_j per joint [A length/rad], in the length units of ``antenna_length``."""
+    """k = 3 EI / Kt [A length/rad], in the length units of ``antenna_length``: the current per
+    radian past a touch at unit distance."""
 
-    current_per_radian: tuple          # (k_alpha, k_beta)
+    current_per_radian: float
     antenna_length: float
     source: str = ''                   # how it was measured (the routine, the post's distance, the touches)
 
     def __post_init__(self):
-        k = tuple(float(x) for x in self.current_per_radian)
-        if len(k) != 2 or not all(math.isfinite(x) and x > 0 for x in k):
-            raise ValueError(f'current_per_radian needs two finite values > 0, got {list(self.current_per_radian)}')
+        try:
+            k = float(self.current_per_radian)
+        except (TypeError, ValueError):
+            raise ValueError(f'current_per_radian must be a number, got {self.current_per_radian!r}') from None
+        if not (math.isfinite(k) and k > 0):
+            raise ValueError(f'current_per_radian must be a finite number > 0, got {self.current_per_radian!r}')
         if not (math.isfinite(self.antenna_length) and self.antenna_length > 0):
             raise ValueError(f'antenna_length must be > 0, got {self.antenna_length!r}')
         object.__setattr__(self, 'current_per_radian', k)
 
-    @property
-    def k(self) -> np.ndarray:
-        return np.asarray(self.current_per_radian)
-
     def write(self, path: str) -> None:
         """Write the calibration as YAML, atomically (a stop mid-write leaves the old file or none)."""
-        text = yaml.safe_dump({'format': CALIBRATION_FORMAT, 'current_per_radian': list(self.current_per_radian),
+        text = yaml.safe_dump({'format': CALIBRATION_FORMAT, 'current_per_radian': self.current_per_radian,
                                'antenna_length': float(self.antenna_length), 'source': self.source},
                               sort_keys=False)
         folder = os.path.dirname(os.path.abspath(path))
@@ -76,7 +84,7 @@ class ShaftCalibration:
         fd, tmp = tempfile.mkstemp(dir=folder, prefix='.calibration-', suffix='.yaml')
         try:
             with os.fdopen(fd, 'w') as f:
-                f.write('# contour-net calibrate-contact: the flexible shaft\'s current per radian past a touch, per joint\n')
+                f.write('# contour-net calibrate-contact: the flexible shaft\'s current per radian past a touch at unit distance\n')
                 f.write(text)
             os.replace(tmp, path)
         except BaseException:
@@ -98,7 +106,7 @@ class ShaftCalibration:
             raise CalibrationError(f'contact calibration {path}: not a calibration of format {CALIBRATION_FORMAT} '
                                    f'(write one with `contour-net calibrate-contact`)')
         try:
-            return cls(tuple(data['current_per_radian']), float(data['antenna_length']), str(data.get('source', '')))
+            return cls(data['current_per_radian'], float(data['antenna_length']), str(data.get('source', '')))
         except (KeyError, TypeError, ValueError) as exc:
             raise CalibrationError(f'contact calibration {path}: {exc}') from None
 
@@ -110,60 +118,69 @@ class DistanceEstimate:
     samples: int             # loaded samples used
 
 
-def _slope(angles, residual, weights_k):
-    """(s, standard error of s, samples): pooled slope of residual against a_j * angle, each joint
-    with its own intercept, where a_j = k_j w_j (so s = 1 / d)."""
-    x = weights_k * angles                       # (T, 2)
-    x = x - x.mean(axis=0)
-    y = residual - residual.mean(axis=0)
-    sxx = float(np.sum(x * x))
-    if sxx <= 0:
+def touch_slope(times, velocity, residual, beta, noise=None):
+    """(slope, its standard error): the k / d of one touch in current per radian (k = 1), from its
+    loaded samples: ``times`` (T,) [s], ``velocity`` (T, 2) [rad/s], ``residual`` (T, 2) [A], the
+    shaft's elevation ``beta`` at the touch, ``noise`` (2,) the residual's standard deviation per
+    joint (None: from the fit's own scatter, which needs T >= 3). (nan, inf) when the samples do
+    not bend the rod."""
+    times = np.asarray(times, float)
+    velocity, residual = np.asarray(velocity, float).reshape(-1, 2), np.asarray(residual, float).reshape(-1, 2)
+    if len(times) < MIN_LOADED_SAMPLES or len(velocity) != len(times) or len(residual) != len(times):
         return math.nan, math.inf
-    s = float(np.sum(x * y)) / sxx
-    dof = x.size - 3
-    spread = float(np.sum((y - s * x) ** 2)) / dof if dof > 0 else math.inf
-    return s, math.sqrt(spread / sxx)
+    steps = np.diff(times)[:, None] * (velocity[1:] + velocity[:-1]) / 2          # trapezoids
+    theta = np.vstack([np.zeros((1, 2)), np.cumsum(steps, axis=0)])
+    scale = elevation_scale(beta)
+    z = theta * scale
+    x = residual / scale
+    z, x = z - z.mean(axis=0), x - x.mean(axis=0)
+    spread = x.T @ x
+    _, vectors = np.linalg.eigh(spread)
+    w = vectors[:, -1]                                   # the direction the rod is loaded along
+    zw, xw = z @ w, x @ w
+    szz = float(zw @ zw)
+    if szz <= 0:
+        return math.nan, math.inf
+    slope = float(zw @ xw) / szz
+    if noise is not None:
+        var = float(np.sum((w / scale) ** 2 * np.asarray(noise, float) ** 2))
+    elif len(times) > 2:
+        var = float(np.sum((xw - slope * zw) ** 2)) / (len(times) - 2)
+    else:
+        var = math.inf
+    return slope, math.sqrt(var / szz)
 
 
 class TouchDistance:
-    """One touch's distance from the samples taken while the rod is loaded."""
+    """One touch's distance from its loaded samples (``touch_slope``) and the calibration."""
 
     def __init__(self, calibration: ShaftCalibration):
         self.calibration = calibration
 
-    def estimate(self, angles, residual) -> DistanceEstimate:
-        """``angles`` (T, 2) joint angles [rad] and ``residual`` (T, 2) currents beyond the
-        free-motion model [A] of a touch's loaded samples."""
-        angles, residual = np.asarray(angles, float).reshape(-1, 2), np.asarray(residual, float).reshape(-1, 2)
+    def estimate(self, times, velocity, residual, beta, noise=None) -> DistanceEstimate:
+        slope, slope_sigma = touch_slope(times, velocity, residual, beta, noise)
         length = self.calibration.antenna_length
-        if len(angles) < MIN_LOADED_SAMPLES:
-            return DistanceEstimate(math.nan, math.inf, len(angles))
-        a = self.calibration.k * joint_weights(angles[0, 1])
-        s, s_sigma = _slope(angles, residual, a)
-        if not (math.isfinite(s) and s > 0):
-            return DistanceEstimate(math.nan, math.inf, len(angles))
-        distance = min(1.0 / s, length)
-        return DistanceEstimate(distance, min(s_sigma / s ** 2, length), len(angles))
+        if not (math.isfinite(slope) and slope > 0):
+            return DistanceEstimate(math.nan, math.inf, len(np.atleast_1d(times)))
+        distance = self.calibration.current_per_radian / slope
+        sigma = distance * slope_sigma / slope
+        return DistanceEstimate(min(distance, length), min(sigma, length), len(times))
 
 
 def calibrate(touches, post_distance: float, antenna_length: float, source: str = '') -> ShaftCalibration:
-    """The constants k_j from touches of a post at a known ``post_distance`` along the shaft:
-    each touch's (angles (T, 2), residual (T, 2)) loaded samples. Per joint, the pooled slope of
-    residual against w_j * angle (each touch with its own intercept) is k_j / d."""
+    """k from touches of a post at a known ``post_distance`` along the shaft: each touch's
+    (times, velocity, residual, beta) loaded samples, as ``TouchDistance`` takes them. k is the
+    post's distance times the touches' slope, weighted by how far each bent the rod."""
     if not (math.isfinite(post_distance) and 0 < post_distance <= antenna_length):
         raise ValueError(f'the post must be on the shaft: 0 < distance <= {antenna_length}, got {post_distance!r}')
-    k = []
-    for j in range(2):
-        sxy = sxx = 0.0
-        for angles, residual in touches:
-            angles, residual = np.asarray(angles, float).reshape(-1, 2), np.asarray(residual, float).reshape(-1, 2)
-            if len(angles) < MIN_LOADED_SAMPLES:
-                continue
-            x = joint_weights(angles[0, 1])[j] * angles[:, j]
-            x, y = x - x.mean(), residual[:, j] - residual[:, j].mean()
-            sxy += float(np.sum(x * y))
-            sxx += float(np.sum(x * x))
-        if sxx <= 0 or sxy <= 0:
-            raise ValueError(f'joint {j} did not bend the rod in any touch: push the post with both joints')
-        k.append(post_distance * sxy / sxx)
-    return ShaftCalibration(tuple(k), float(antenna_length), source)
+    slopes, weights = [], []
+    for times, velocity, residual, beta in touches:
+        slope, sigma = touch_slope(times, velocity, residual, beta)
+        if math.isfinite(slope) and slope > 0 and math.isfinite(sigma) and sigma > 0:
+            slopes.append(slope)
+            weights.append(1.0 / sigma ** 2)
+    if len(slopes) < 3:
+        raise ValueError(f'{len(slopes)} of {len(touches)} touches bent the rod measurably: need 3 or more '
+                         f'(push the post further, or more often)')
+    slope = float(np.average(slopes, weights=weights))
+    return ShaftCalibration(post_distance * slope, float(antenna_length), source)

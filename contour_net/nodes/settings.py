@@ -252,6 +252,17 @@ EMULATOR_NODE_SETTINGS: tuple[ParamSpec, ...] = (
     ParamSpec('overload_after', float, 0.0, 3600.0, low_inclusive=True, unit='s', default=0.0,
               description='when overload_servo fails'),
     ParamSpec('frame_id', str, default='antenna_base', description='frame of the object marker'),
+    # the rod's and the motor's defaults are sim_bridge.bending_rod's and ServoPhysics' (test_config checks)
+    ParamSpec('shaft', str, default='flexible', choices=('flexible', 'rigid'),
+              description='flexible: a rod held where it touches bends as the motors turn on, the current carrying '
+                          'its torque (sim_bridge.bending_rod); rigid: a move into the object is not taken, the '
+                          'motors stall'),
+    ParamSpec('bending_stiffness', float, 0.0, 1.0e4, unit='N m^2', default=2.5,
+              description='flexible: the rod\'s EI (a 4 mm spring-steel rod: 2.5)'),
+    ParamSpec('shaft_length_m', float, 0.0, 100.0, unit='m', default=0.38,
+              description='flexible: the rod\'s length, the model\'s 38 units'),
+    ParamSpec('torque_constant', float, 0.0, 100.0, unit='N m/A', default=1.78,
+              description='the motors\' torque per ampere at the output (XM430-W350: 4.1 N m / 2.3 A)'),
 )
 
 MARKER_NODE_SETTINGS: tuple[ParamSpec, ...] = (
