@@ -253,10 +253,11 @@ EMULATOR_NODE_SETTINGS: tuple[ParamSpec, ...] = (
               description='when overload_servo fails'),
     ParamSpec('frame_id', str, default='antenna_base', description='frame of the object marker'),
     # the rod's and the motor's defaults are sim_bridge.bending_rod's and ServoPhysics' (test_config checks)
-    ParamSpec('shaft', str, default='flexible', choices=('flexible', 'rigid'),
-              description='flexible: a rod held where it touches bends as the motors turn on, the current carrying '
-                          'its torque (sim_bridge.bending_rod); rigid: a move into the object is not taken, the '
-                          'motors stall'),
+    ParamSpec('shaft', str, default='rigid', choices=('rigid', 'flexible'),
+              description='rigid: a move into the object is not taken, the motors stall; flexible: a rod held where '
+                          'it touches bends as the motors turn on, the current carrying its torque '
+                          '(sim_bridge.bending_rod; not yet the default: contact_node does not estimate its distance '
+                          'yet, docs/MODEL.md)'),
     ParamSpec('bending_stiffness', float, 0.0, 1.0e4, unit='N m^2', default=2.5,
               description='flexible: the rod\'s EI (a 4 mm spring-steel rod: 2.5)'),
     ParamSpec('shaft_length_m', float, 0.0, 100.0, unit='m', default=0.38,
