@@ -17,7 +17,8 @@ contact_node:
     min_on: 2                                   # periods in a row above on_sigma to enter contact
     min_off: 3                                  # periods in a row below off_sigma to leave contact
     velocity_deadband: 0.03                     # at or below this joint speed the friction's sign is unknown (Dynamixel X: 0.024 rad/s steps) [rad/s]
-    antenna_length: 38.0                        # base to tip, in the model's length units (the simulator's: 38); reported as the contact distance
+    antenna_length: 38.0                        # base to tip, in the model's length units (the simulator's: 38); the tip's distance without contact_calibration
+    contact_calibration: ''                     # a flexible shaft's calibration file (contour-net calibrate-contact): each touch's distance from current against angle; empty: the tip
     publish_normal: true                        # antenna/contact_normal from the contact history, for the surface-normal phase
     frame_id: antenna_base                      # frame of the contact point
     head_side: none                             # none: the point in the antenna's own frame; left, right: a head's antenna, the head frame

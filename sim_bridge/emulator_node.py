@@ -36,7 +36,7 @@ from contour_net.model.params import ParameterError
 
 from sim_bridge.bending_rod import RodStiffness
 from sim_bridge.dynamixel_emulator import TICK_S, EmulatedAntennaBus, EmulatedServo, Faults, ServoPhysics, WriteLog
-from sim_bridge.simulated_antenna import SimulatedAntenna
+from sim_bridge.simulated_antenna import SimulatedAntenna, post_scene
 from sim_bridge.simulated_head import SimulatedHead
 
 TRUE_CONTACT_PERIOD_S = 0.02
@@ -63,8 +63,12 @@ class EmulatorNode(Node):
         seed = s['seed'] if s['seed'] >= 0 else int.from_bytes(os.urandom(4), 'little') >> 1
         rod = RodStiffness(s['bending_stiffness'], s['shaft_length_m']) if s['shaft'] == 'flexible' else None
         try:
+            if s['calibration_post'] and pair:
+                raise ValueError('a calibration post stands beside one antenna: head single')
+            post = post_scene(s['calibration_post']) if s['calibration_post'] else None
             self.antenna = (SimulatedHead(s['shape'], seed, TICK_S, free_start_s=s['free_start'], rod=rod) if pair else
-                            SimulatedAntenna(3, s['shape'], seed, TICK_S, free_start_s=s['free_start'], rod=rod))
+                            SimulatedAntenna(3, s['shape'], seed, TICK_S, free_start_s=s['free_start'], rod=rod,
+                                             scene=post))
         except (ValueError, RuntimeError) as exc:
             raise ParameterError('shape', str(exc)) from None
         faults = Faults(silent_after={s['silent_servo']: s['silent_after']} if s['silent_servo'] else {},

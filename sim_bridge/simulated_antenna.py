@@ -48,6 +48,26 @@ class SensorFrame:
     torque: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(2))
 
 
+# A calibration post: a small cube (half-size POST_HALF_SIZE) on the +alpha side of the start, its
+# corner nearest the sweeping shaft at the distance asked for (within 0.1 units).
+POST_HALF_SIZE = 0.3
+POST_BEARING = 0.08           # rad of alpha from the start to the post's centre
+
+
+def post_scene(distance: float, joints=(0.0, 0.0)):
+    """A 3D scene with a calibration post: a shaft at ``joints`` turning alpha up touches its
+    vertical edge at ``distance`` along the shaft (contour-net calibrate-contact)."""
+    from sim_bridge.world3d import OBJECT_SIZE, Scene3D
+    if not (np.isfinite(distance) and 2 * POST_HALF_SIZE < distance):
+        raise ValueError(f'a post needs a distance beyond {2 * POST_HALF_SIZE} units, got {distance!r}')
+    centre = distance - POST_HALF_SIZE
+    alpha, beta = float(joints[0]) + POST_BEARING, float(joints[1])
+    position = centre * np.array([np.cos(beta) * np.cos(alpha), np.cos(beta) * np.sin(alpha), np.sin(beta)])
+    identity = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+    return Scene3D('cube', POST_HALF_SIZE * np.sqrt(3) / OBJECT_SIZE, identity, tuple(position),
+                   tuple(map(float, joints)), tuple(map(float, joints)))
+
+
 def pick_shape(dims: int, shape: str, rng: np.random.Generator) -> str:
     """``shape`` itself, or for 'random' one of the recognition shapes of that dimension."""
     check_dims(dims)
@@ -125,15 +145,17 @@ def reaches_in(scene, antenna: AntennaModel, path: np.ndarray, free_start_s: flo
 class SimulatedAntenna(ClosesOnExit):
     """One antenna against one object, stepped by joint velocity commands."""
 
-    def __init__(self, dims: int, shape: str, seed: int, dt: float, free_start_s: float = 0.0, rod=None):
-        """``rod``: a flexible shaft's ``RodStiffness`` (3D only); None: a rigid one."""
+    def __init__(self, dims: int, shape: str, seed: int, dt: float, free_start_s: float = 0.0, rod=None,
+                 scene=None):
+        """``rod``: a flexible shaft's ``RodStiffness`` (3D only); None: a rigid one. ``scene``: this
+        3D scene (``post_scene``, say) instead of one drawn for shape and seed."""
         if not (np.isfinite(dt) and dt > 0):
             raise ValueError(f'dt must be > 0, got {dt!r}')
         if rod is not None and dims != 3:
             raise ValueError('a flexible shaft is a 3D antenna\'s: the 2D probe has none')
         self.dims = dims
         self.flexible = rod is not None         # shafts that bend where they touch
-        self.shape, self.scene = scene_for(dims, shape, seed, free_start_s)
+        self.shape, self.scene = (scene.shape, scene) if scene is not None else scene_for(dims, shape, seed, free_start_s)
         self.dt = float(dt)
         self.step_count = 0
         if dims == 2:

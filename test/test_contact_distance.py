@@ -197,3 +197,19 @@ def test_the_emulated_rod_is_held_where_it_touched_and_bends_as_the_numerical_be
         released = next(k for k, s in enumerate(back) if not s.contact[0])
         assert 39 <= released <= 41
         assert not any(s.contact[0] for s in back[released:])
+
+
+@pytest.mark.parametrize('text', [None, 'format: 1\ncurrent_per_radian: nan\nantenna_length: 38\n'])
+def test_contact_node_refuses_a_missing_or_bad_calibration_file_naming_it(tmp_path, text):
+    import os
+    import subprocess
+    import sys
+
+    path = tmp_path / 'contact_calibration.yaml'
+    if text is not None:
+        path.write_text(text)
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    done = subprocess.run([sys.executable, '-m', 'contour_net.nodes.contact_node', '--ros-args', '-p',
+                           f'contact_calibration:={path}'], cwd=root, capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2, done.stdout + done.stderr
+    assert str(path) in done.stdout + done.stderr

@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from contour_net.cli import learn, simulate, system
+from contour_net.cli import hardware, learn, simulate, system
 from contour_net.model.params import ParameterError, ParamsFileError
 from contour_net.recognition.npzio import NpzFileError
 
@@ -20,6 +20,7 @@ def build_parser() -> argparse.ArgumentParser:
     simulate.add_verbs(verbs)
     learn.add_verbs(verbs)
     system.add_verbs(verbs)
+    hardware.add_verbs(verbs)
     p = verbs.add_parser('bag', help='record, play, inspect and recover MCAP bags (rosbag2 layout)')
     from contour_net.bag.cli import add_bag_verbs, run as run_bag
     add_bag_verbs(p)

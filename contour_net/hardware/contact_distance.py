@@ -184,3 +184,90 @@ def calibrate(touches, post_distance: float, antenna_length: float, source: str 
                          f'(push the post further, or more often)')
     slope = float(np.average(slopes, weights=weights))
     return ShaftCalibration(post_distance * slope, float(antenna_length), source)
+
+
+@dataclass(frozen=True)
+class SensedTouch:
+    """A touch's distance, once its loaded samples are in: stamped at the period the detector
+    first reported it (the stamp of the CPG's event for it)."""
+
+    onset_ns: int               # the stamp of that period [ns]
+    joints: np.ndarray          # (2,) the joint angles at that period
+    estimate: DistanceEstimate
+    loaded: tuple = ()          # its loaded samples, as ``calibrate`` takes them: (times, velocity, residual, beta)
+
+
+# The motor still turns the way it touched while each joint's velocity stays within this of its
+# velocity before the touch [rad/s]: a Dynamixel X reports velocity in 0.024 rad/s steps.
+SAME_MOTION = 0.03
+# Periods before the detector's onset that may hold the touch's first loaded samples (it needs
+# min_on periods over its threshold to report one).
+LOOK_BACK = 3
+
+
+class TouchSampler:
+    """The loaded samples of each touch, period by period, and its distance once they are in.
+
+    ``update`` takes one period: its stamp [ns], joint angles, velocities [rad/s], the residual current
+    beyond the free-motion model [A] and the detector's contact decision. A touch's samples are
+    the periods from the first loaded one (some joint's residual at ``loaded`` times its noise or
+    more, up to LOOK_BACK periods before the reported onset) while the motors still turn the
+    way they turned before it (the CPG's answer to the touch, and its inertia current, end them).
+    The distance is estimated at the first period past them and returned (a ``SensedTouch``);
+    None otherwise."""
+
+    def __init__(self, distance: TouchDistance, noise, loaded: float = 2.5):
+        self.distance = distance
+        self.noise = np.asarray(noise, float)
+        self.loaded = float(loaded)
+        self.recent = []                 # the last LOOK_BACK + 1 periods: (stamp ns, q, v, r, level)
+        self.samples = None              # the open touch's loaded samples
+        self.onset = None                # (stamp ns, joints) where the detector reported it
+        self.before = None               # the velocity before the touch
+        self.was_contact = False
+
+    def update(self, stamp_ns: int, joints, velocity, residual, contact: bool):
+        residual = np.asarray(residual, float)
+        level = float(np.max(np.abs(residual) / np.maximum(self.noise, 1e-12)))
+        period = (int(stamp_ns), np.asarray(joints, float), np.asarray(velocity, float), residual, level)
+        done = None
+        if contact and not self.was_contact:
+            done = self._close()
+            self._open(period)
+        elif self.samples is not None:
+            if self._same_motion(period[2]) and period[4] >= self.loaded:
+                self.samples.append(period)
+            elif self._same_motion(period[2]):
+                pass                                        # between loaded samples: wait for the next
+            else:
+                done = self._close()
+        self.was_contact = contact
+        self.recent = (self.recent + [period])[-(LOOK_BACK + 1):]
+        return done
+
+    def _open(self, period) -> None:
+        history = self.recent
+        self.before = history[0][2] if history else period[2]
+        self.samples = [p for p in history if p[4] >= self.loaded and self._same_motion(p[2])]
+        if period[4] >= self.loaded and self._same_motion(period[2]):
+            self.samples.append(period)
+        self.onset = (period[0], period[1])
+
+    def _same_motion(self, velocity) -> bool:
+        return bool(np.all(np.abs(velocity - self.before) <= SAME_MOTION))
+
+    def _close(self):
+        if self.samples is None:
+            return None
+        samples, (onset_ns, joints) = self.samples, self.onset
+        self.samples = self.onset = None
+        if not samples:
+            return SensedTouch(onset_ns, joints, DistanceEstimate(math.nan, math.inf, 0))
+        stamps, _, v, r, _ = (np.array(x) for x in zip(*samples))
+        times = (stamps - stamps[0]) * 1e-9
+        return SensedTouch(onset_ns, joints, self.distance.estimate(times, v, r, joints[1], self.noise),
+                           (times, v, r, float(joints[1])))
+
+    def flush(self):
+        """The open touch's distance, when the signals stop (None if none is open)."""
+        return self._close()

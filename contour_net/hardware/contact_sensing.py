@@ -303,6 +303,7 @@ class CurrentContactSensor:
         self.calibration_problem = None        # why the fit is still waiting, if it had enough periods
         self._samples = []
         self._last = None                  # (time s, velocity) of the previous period
+        self.residual = None               # the latest period's current beyond the free-motion model [A]
 
     @property
     def calibrated(self) -> bool:
@@ -316,6 +317,7 @@ class CurrentContactSensor:
             acceleration = (velocity - self._last[1]) / (time_s - self._last[0])
         self._last = (time_s, velocity)
         if self.detector is not None:
+            self.residual = self.detector.model.residual(velocity, acceleration, current)
             return self.detector.update(velocity, acceleration, current)
         if np.any(np.abs(velocity) > self.deadband):       # standing still teaches nothing about friction
             self._samples.append((velocity, acceleration, current))

@@ -3,8 +3,9 @@
 Subscribes ``antenna/joint_states`` (sensor_msgs/JointState from the servo driver: position
 [rad], velocity [rad/s], effort = motor current [A], one message per control period) and, for
 each, publishes what sim_node publishes for the CPG and the classifier: on contact periods
-``antenna/contact_point`` and ``antenna/contact_distance`` (the tip's: current cannot tell where
-along the antenna the contact is) and ``antenna/contact_normal`` (estimated from the contact
+``antenna/contact_point`` and ``antenna/contact_distance`` (the tip's, each contact period; with
+``contact_calibration``, a flexible shaft's, once per touch: contour_net.hardware.contact_distance)
+and ``antenna/contact_normal`` (estimated from the contact
 history, contour_net.model.surface_normal, once two contacts are known), then ``antenna/contact``
 (std_msgs/Bool) every period,
 stamped with the joint state's time. The first ``calibration_periods`` periods fit the
@@ -28,13 +29,14 @@ from std_msgs.msg import Bool
 
 from contour_net.model.antenna import AntennaModel
 from contour_net.model.pair import HEAD_PAIR, SIDES
+from contour_net.hardware.contact_distance import CalibrationError, ShaftCalibration, TouchDistance, TouchSampler
 from contour_net.hardware.contact_sensing import AccelerometerContactSensor, CurrentContactSensor, Hysteresis
 from contour_net.nodes.settings import CONTACT_NODE_SETTINGS, defaults
 from contour_net.model.surface_normal import ContactNormalEstimator
 from contour_net.model.params import ParameterError
 from contour_net.hardware.dynamixel import models_reporting_current
-from contour_net.nodes.node_shell import (CONTROL_QOS, IMU_QOS, LATCHED_QOS, declare, joint_values, run, say_on_exit,
-                                          stamp_to_ns, component_of)
+from contour_net.nodes.node_shell import (CONTROL_QOS, IMU_QOS, LATCHED_QOS, declare, joint_values, ns_to_stamp, run,
+                                          say_on_exit, stamp_to_ns, component_of)
 
 WARN_EVERY_S = 2.0
 
@@ -55,6 +57,17 @@ class ContactNode(Node):
         except ValueError as exc:
             raise ParameterError('on_sigma', str(exc)) from None
         self.sensor = CurrentContactSensor(s['calibration_periods'], rule, s['velocity_deadband'])
+        self.distance = None                  # a flexible shaft's calibrated estimator, or the tip
+        if s['contact_calibration']:
+            if s['signal'] != 'current':
+                raise ParameterError('contact_calibration', 'a contact distance is estimated from motor current: '
+                                     'signal must be current')
+            try:
+                self.distance = TouchDistance(ShaftCalibration.read(s['contact_calibration']))
+            except CalibrationError as exc:
+                raise ParameterError('contact_calibration', str(exc)) from None
+        self.sampler = None                   # made once the free-motion noise is known
+        self.touches = self.touches_placed = 0
         self.vibration = None
         if s['signal'] == 'accelerometer':
             try:
@@ -130,22 +143,38 @@ class ContactNode(Node):
         if self.sensor.calibrated and not was_calibrated:
             noise = ', '.join(f'{n:.3g}' for n in self.sensor.detector.model.noise)
             self.get_logger().info(f'free-motion current model fitted; noise {noise} A')
+            if self.distance is not None:
+                self.sampler = TouchSampler(self.distance, self.sensor.detector.model.noise)
+        if self.sampler is not None and self.sensor.residual is not None:
+            touch = self.sampler.update(stamp_to_ns(msg.header.stamp), position, velocity, self.sensor.residual,
+                                        contact)
+            if touch is not None:
+                self._publish_touch(touch)
         self._publish_period(msg, position, velocity, contact)
+
+    def _publish_touch(self, touch) -> None:
+        """A touch's point and distance along the shaft, stamped at the period it was reported;
+        a touch whose samples cannot carry a distance goes at the tip, over the whole shaft."""
+        length = float(self.antenna.length)
+        estimate = touch.estimate
+        self.touches += 1
+        if np.isfinite(estimate.distance):
+            self.touches_placed += 1
+            distance = float(estimate.distance)
+            low, high = max(0.0, distance - 2 * estimate.sigma), min(length, distance + 2 * estimate.sigma)
+        else:
+            distance, low, high = length, 0.0, length
+        stamp = ns_to_stamp(touch.onset_ns)
+        self._publish_reading(stamp, touch.joints, distance, low, high)
 
     def _publish_period(self, msg: JointState, position, velocity, contact: bool) -> None:
         """The period's contact point, distance and normal (on contact), then its contact flag."""
         self.periods += 1
         if contact:
             self.contact_periods += 1
-            tip = self.antenna.tip(self.base, position)
-            point = PointStamped()
-            point.header.stamp, point.header.frame_id = msg.header.stamp, self.settings['frame_id']
-            point.point.x, point.point.y, point.point.z = (float(c) for c in tip)
-            distance = Range(radiation_type=Range.INFRARED, field_of_view=0.0, min_range=0.0,
-                             max_range=float(self.antenna.length), range=float(self.antenna.length))
-            distance.header = point.header
-            self.point_pub.publish(point)
-            self.distance_pub.publish(distance)
+            if self.distance is None:                 # every contact period at the tip
+                length = float(self.antenna.length)
+                self._publish_reading(msg.header.stamp, position, length, 0.0, length)
         self.normals.observe(position, contact, velocity)
         if contact and self.settings['publish_normal']:
             normal = self.normals.normals()[0]
@@ -156,8 +185,27 @@ class ContactNode(Node):
                 self.normal_pub.publish(msg_normal)
         self.contact_pub.publish(Bool(data=contact))        # last: the period's other messages are out
 
+    def _publish_reading(self, stamp, joints, distance: float, low: float, high: float) -> None:
+        """The contact point at ``distance`` along the shaft at ``joints``, and the distance as a
+        Range whose min_range/max_range bound it (msg_docs/README.md)."""
+        place = self.base + distance * self.antenna.direction(np.asarray(joints, float)[None])[0]
+        point = PointStamped()
+        point.header.stamp, point.header.frame_id = stamp, self.settings['frame_id']
+        point.point.x, point.point.y, point.point.z = (float(c) for c in place)
+        reading = Range(radiation_type=Range.INFRARED, field_of_view=0.0, min_range=float(low),
+                        max_range=float(high), range=float(distance))
+        reading.header = point.header
+        self.point_pub.publish(point)
+        self.distance_pub.publish(reading)
+
     def destroy_node(self):
-        say_on_exit(self, f'stopped after {self.periods} periods, {self.contact_periods} in contact')
+        if self.sampler is not None:
+            touch = self.sampler.flush()
+            if touch is not None:
+                self._publish_touch(touch)
+        placed = (f'; {self.touches_placed} of {self.touches} touches placed along the shaft'
+                  if self.distance is not None else '')
+        say_on_exit(self, f'stopped after {self.periods} periods, {self.contact_periods} in contact{placed}')
         return super().destroy_node()
 
 

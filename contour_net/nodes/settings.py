@@ -166,8 +166,12 @@ CONTACT_NODE_SETTINGS: tuple[ParamSpec, ...] = (
                           'unknown (a Dynamixel X reports velocity in 0.024 rad/s steps)'),
     ParamSpec('antenna_length', float, 0.0, 1.0e6, default=38.0,
               description='from the base to the tip, in the length units the classifier\'s model was trained '
-                          'in (the simulator\'s antenna: 38); motor current cannot tell where along the antenna '
-                          'the contact is, so the contact point and distance reported are the tip\'s'),
+                          'in (the simulator\'s antenna: 38); without contact_calibration the contact point and '
+                          'distance reported are the tip\'s'),
+    ParamSpec('contact_calibration', str, default='',
+              description='a flexible shaft\'s calibration (contour-net calibrate-contact writes it): each touch\'s '
+                          'distance along the shaft from current against angle, published once its loaded samples '
+                          'are in, stamped at the touch; empty: every contact at the tip, each period'),
     ParamSpec('publish_normal', bool, default=True,
               description='publish antenna/contact_normal estimated from the contact history (the chord from the '
                           'previous contact), for cpg_node\'s surface-normal phase'),
@@ -262,6 +266,9 @@ EMULATOR_NODE_SETTINGS: tuple[ParamSpec, ...] = (
               description='flexible: the rod\'s EI (a 4 mm spring-steel rod: 2.5)'),
     ParamSpec('shaft_length_m', float, 0.0, 100.0, unit='m', default=0.38,
               description='flexible: the rod\'s length, the model\'s 38 units'),
+    ParamSpec('calibration_post', float, 0.0, 1.0e6, low_inclusive=True, default=0.0,
+              description='a calibration post instead of an object: a shaft turning alpha up from the start touches '
+                          'it this far along (contour-net calibrate-contact --distance); 0: the object of shape and seed'),
     ParamSpec('torque_constant', float, 0.0, 100.0, unit='N m/A', default=1.78,
               description='the motors\' torque per ampere at the output (XM430-W350: 4.1 N m / 2.3 A)'),
 )

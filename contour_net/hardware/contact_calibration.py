@@ -1,0 +1,122 @@
+"""Calibrating a flexible shaft on the antenna itself: touches of a post at a known distance
+(``contour-net calibrate-contact``; issue 41).
+
+The estimator (contour_net.hardware.contact_distance) needs one constant, k = 3 EI / Kt: the
+rod's stiffness over the servos' torque constant. Neither is on a data sheet to the precision
+needed (a rod's EI varies with its diameter to the fourth power; a servo's torque constant with
+its winding and temperature), so it is measured where it is used:
+
+1. the user stands a thin post beside the antenna, on its +alpha side, so that turning alpha up
+   from the start pose the shaft meets it ``distance`` from its base;
+2. ``free_motion``: the joints swing away from the post and back, and the free-motion current
+   model is fitted (as contact_node does at start);
+3. ``touches``: alpha turns up at a sampling touch's speed until the current says contact, pushes
+   on a few periods, and turns back; each touch's loaded samples give a slope k / distance;
+4. k is written to a YAML file (ShaftCalibration.write) that contact_node's ``contact_calibration``
+   names.
+
+The routine drives anything with ``read()`` (a JointReading) and ``write_velocity(v)``: the
+Dynamixel driver on a real bus or on the emulated one. It paces itself at ``period_s`` of wall
+time, as the driver node does.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from contour_net.hardware.contact_distance import ShaftCalibration, TouchDistance, TouchSampler, calibrate
+from contour_net.hardware.contact_sensing import CurrentContactSensor, Hysteresis
+
+
+@dataclass(frozen=True)
+class PostRoutine:
+    """How the routine moves: its speeds [rad/s] and durations [periods]."""
+
+    period_s: float = 0.02
+    free_periods: int = 200          # swinging in the air, away from the post (fits the free-motion current)
+    swing_speed: float = 0.12        # the free swing's peak joint speed
+    touches: int = 8
+    touch_speed: float = 0.07        # alpha's speed into the post: a sampling touch's (Table 1: 0.07 rad/s)
+    push_periods: int = 3            # on past the detected touch
+    back_periods: int = 10           # back further than it came, so the rod is free again
+    max_search_periods: int = 500    # turning up this long without touching: no post there
+
+    def __post_init__(self):
+        if not (self.period_s > 0 and self.swing_speed > 0 and self.touch_speed > 0):
+            raise ValueError('period_s and the speeds must be > 0')
+        if min(self.free_periods, self.touches, self.push_periods, self.back_periods, self.max_search_periods) < 1:
+            raise ValueError('every count of periods and touches must be >= 1')
+
+
+class NoPost(RuntimeError):
+    """The shaft turned up for max_search_periods without touching anything."""
+
+
+def calibrate_on_post(servos, distance: float, antenna_length: float, routine: PostRoutine = PostRoutine(),
+                      progress=None) -> ShaftCalibration:
+    """Run the routine on ``servos`` (two joints) and return the calibration. ``progress(text)``
+    is told each step. The caller turns torque on before and off after, whatever happens."""
+    say = progress or (lambda text: None)
+    clock = _Pace(routine.period_s)
+    sensor = CurrentContactSensor(routine.free_periods // 2, Hysteresis(on=5.0, off=2.5, min_on=2, min_off=3),
+                                  deadband=0.03)
+    say(f'swinging away from the post for {routine.free_periods * routine.period_s:.1f} s (free-motion current)')
+    for k in range(routine.free_periods):
+        phase = 2 * math.pi * k / routine.free_periods
+        # alpha away from the post and back (never past the start), beta up and down around it
+        _step(servos, sensor, clock, [-routine.swing_speed * math.sin(phase), routine.swing_speed * math.sin(2 * phase)])
+    if not sensor.calibrated:
+        raise RuntimeError(f'the free-motion current could not be fitted: {sensor.calibration_problem}')
+    sampler = TouchSampler(TouchDistance(ShaftCalibration(1.0, antenna_length)), sensor.detector.model.noise)
+    loaded = []
+    for touch in range(routine.touches):
+        reached = None
+        for k in range(routine.max_search_periods):
+            reading, contact = _step(servos, sensor, clock, [routine.touch_speed, 0.0], sampler)
+            if contact:
+                reached = k
+                break
+        if reached is None:
+            raise NoPost(f'alpha turned up {routine.max_search_periods * routine.period_s * routine.touch_speed:.2f} '
+                         f'rad without touching: is the post on the +alpha side, within reach?')
+        for _ in range(routine.push_periods):
+            _step(servos, sensor, clock, [routine.touch_speed, 0.0], sampler)
+        for _ in range(reached + routine.push_periods + routine.back_periods):
+            done = _step(servos, sensor, clock, [-routine.touch_speed, 0.0], sampler, want_touch=True)
+            if done is not None and done.loaded:
+                loaded.append(done.loaded)
+        say(f'touch {touch + 1} of {routine.touches}: {len(loaded)} with loaded samples')
+    servos.write_velocity(np.zeros(2))
+    return calibrate(loaded, distance, antenna_length,
+                     source=f'calibrate-contact: {len(loaded)} touches of a post at {distance:g} along the shaft')
+
+
+def _step(servos, sensor, clock, velocity, sampler=None, want_touch=False):
+    """One period: command, wait for the period's end, read, decide; (reading, contact), or with
+    ``want_touch`` the touch the sampler closed this period (None if none)."""
+    servos.write_velocity(np.asarray(velocity, float))
+    clock.wait()
+    reading = servos.read()
+    stamp_ns = time.monotonic_ns()
+    contact = sensor.update(stamp_ns * 1e-9, reading.velocity, reading.current)
+    touch = None
+    if sampler is not None and sensor.residual is not None:
+        touch = sampler.update(stamp_ns, reading.position, reading.velocity, sensor.residual, contact)
+    return touch if want_touch else (reading, contact)
+
+
+class _Pace:
+    """Waits for the end of each period of wall time (catching up, not bunching, when late)."""
+
+    def __init__(self, period_s: float):
+        self.period_s = period_s
+        self.next = time.monotonic() + period_s
+
+    def wait(self) -> None:
+        delay = self.next - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+        self.next = max(self.next + self.period_s, time.monotonic())
