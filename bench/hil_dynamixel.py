@@ -8,6 +8,7 @@ torque-off, the contact periods sensed from current against the emulator's true 
 ticks, and every exit code. Objects alternate soccer ball / cube / tetrahedron.
 
     .venv/bin/python bench/hil_dynamixel.py [--runs 10] [--seed 100] [--timeout 240] [--busy N] [--json] [--pair]
+                                            [-p NODE.NAME:=VALUE ...]
 
 ``--pair``: config/system_pair_dynamixel_emulated.yaml, a head of two antennae on four servos
 (a contact_node and a cpg_node per antenna, one classifier fusing both).
@@ -40,12 +41,14 @@ TRUE_CONTACTS = re.compile(r'\[dynamixel_emulator\]: bus closed after (\d+) tick
 SENSED = re.compile(r'\[contact_node\]: stopped after (\d+) periods, (\d+) in contact')
 
 
-def one_run(index: int, shape: str, seed: int, timeout: float, workdir: Path, pair: bool = False) -> dict:
+def one_run(index: int, shape: str, seed: int, timeout: float, workdir: Path, pair: bool = False,
+            params=()) -> dict:
     env = {**os.environ, 'ROS_DOMAIN_ID': str(100 + (os.getpid() + index) % 100), 'PYTHONUNBUFFERED': '1'}
     link = workdir / f'bus{index}'
     command = [sys.executable, '-m', 'contour_net', 'up', str(SYSTEMS[pair]),
                '-p', f'dynamixel_emulator.seed:={seed}', '-p', f'dynamixel_emulator.shape:={shape}',
-               '-p', f'dynamixel_emulator.link:={link}', '-p', f'dynamixel_node.port:={link}']
+               '-p', f'dynamixel_emulator.link:={link}', '-p', f'dynamixel_node.port:={link}',
+               *(arg for param in params for arg in ('-p', param))]
     start = time.monotonic()
     proc = subprocess.Popen(command, cwd=workdir, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     lines, found = [], threading.Event()
@@ -102,6 +105,8 @@ def main() -> int:
     parser.add_argument('--busy', type=int, default=0, help='CPU-hogging processes beside the runs')
     parser.add_argument('--json', action='store_true', help='print the results as one JSON object last')
     parser.add_argument('--pair', action='store_true', help='a head of two antennae on four servos')
+    parser.add_argument('-p', '--param', action='append', metavar='NODE.NAME:=VALUE',
+                        help='a parameter for the system, as contour-net up takes it (repeatable)')
     args = parser.parse_args()
     workdir = ROOT / 'out' / 'hil'
     workdir.mkdir(parents=True, exist_ok=True)
@@ -112,7 +117,7 @@ def main() -> int:
     try:
         for i in range(args.runs):
             shape = SHAPES[i % len(SHAPES)]
-            r = one_run(i, shape, args.seed + i, args.timeout, workdir, args.pair)
+            r = one_run(i, shape, args.seed + i, args.timeout, workdir, args.pair, args.param or ())
             results.append(r)
             print(f'run {i + 1:2d}/{args.runs}: {shape:12s} seed {r["seed"]}: recognised {r.get("label", "-"):12s} '
                   f'({r.get("confidence", 0):.3f}) after {r.get("decided_s", float("nan")):5.1f} s; '

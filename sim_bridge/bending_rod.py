@@ -19,7 +19,8 @@ The model, for a world's shafts (``sim_bridge.world3d.AntennaWorld`` with a ``Ro
   tau = (3 EI / d) p (p . theta) with p = (du/dq)^T n_perp, in N m with d in metres; motion along
   the surface bends nothing (the rod slides; P is kept, the slide being small);
 - the touch **ends** when the undeformed rod at the motors' angles is back on or outside the
-  surface at P: n . (u(q) - u(q0)) >= 0 (n faces the head).
+  surface at P, n . (u(q) - u(q0)) >= 0 (n faces the head), or meets the object no more (it slid
+  off the face: the world casts the undeformed shaft).
 
 The rod is massless (no vibration), and the rest of it is not checked against the object while
 it is held: small deflections, a few milliradians past the touch.

@@ -346,7 +346,8 @@ class AntennaWorld(OwnsScenes):
         direction = self.antenna.direction(target)
         self.joints[held] = target
         self.directions[held] = direction
-        gone = self.rods.let_go(held, direction)
+        # back out of the surface, or slid off it: the undeformed shaft meets the object no more
+        gone = self.rods.let_go(held, direction) | ~self.shaft_hits(held, target, direction).hit
         self.rods.release(held[gone])
         still = held[~gone]
         contact[still] = True

@@ -59,6 +59,6 @@ def add_verbs(verbs) -> None:
                    help='Present Position at joint angle 0, per servo')
     p.add_argument('--directions', type=int, nargs=2, default=[1, -1], help='+1 or -1 per servo')
     p.add_argument('--antenna-length', type=float, default=38.0, help='base to tip, in the model\'s units')
-    p.add_argument('--touches', type=int, default=8)
+    p.add_argument('--touches', type=int, default=10)
     p.add_argument('--output', default='contact_calibration.yaml', help='the calibration file to write')
     p.set_defaults(func=cmd_calibrate_contact)

@@ -125,6 +125,22 @@ def _signed(value: int, bits: int) -> int:
     return value - (1 << bits) if value >= 1 << (bits - 1) else value
 
 
+def decode_present(raw: bytes, mount: ServoMount, current_unit: float | None) -> tuple:
+    """(current [A] or NaN for a load servo, velocity [rad/s], position [rad]) of one servo's
+    Present Current, Velocity and Position (the 10 bytes at address 126), in joint terms."""
+    current = mount.direction * _signed(int.from_bytes(raw[0:2], 'little'), 16) * current_unit if current_unit \
+        else np.nan
+    velocity = mount.direction * _signed(int.from_bytes(raw[2:6], 'little'), 32) * VELOCITY_UNIT
+    ticks = _signed(int.from_bytes(raw[6:10], 'little'), 32)
+    return current, velocity, mount.direction * (ticks - mount.zero) * POSITION_UNIT
+
+
+def goal_units(mounts, limits, velocity) -> list:
+    """Joint velocities [rad/s] as each servo's Goal Velocity units, within its Velocity Limit."""
+    return [int(np.clip(round(mount.direction * float(v) / VELOCITY_UNIT), -limit, limit))
+            for mount, limit, v in zip(mounts, limits, velocity)]
+
+
 class DynamixelAntenna:
     """The joint servos on one port (two: an antenna; four: a head of two). Every failure raises
     DynamixelError naming the servo.
@@ -227,23 +243,15 @@ class DynamixelAntenna:
             data, result, error = self.packets.readRx(self.port, mount.servo_id, PRESENT_LENGTH)
             if result != self.sdk.COMM_SUCCESS:
                 raise ServoSilent(mount.servo_id, self.packets.getTxRxResult(result))
-            raw = bytes(data)
-            unit = self.models[mount.servo_id].current_unit
-            current[j] = mount.direction * _signed(int.from_bytes(raw[0:2], 'little'), 16) * unit if unit else np.nan
-            velocity[j] = mount.direction * _signed(int.from_bytes(raw[2:6], 'little'), 32) * VELOCITY_UNIT
-            ticks = _signed(int.from_bytes(raw[6:10], 'little'), 32)
-            position[j] = mount.direction * (ticks - mount.zero) * POSITION_UNIT
+            current[j], velocity[j], position[j] = decode_present(bytes(data), mount,
+                                                                 self.models[mount.servo_id].current_unit)
             if error & ALERT_BIT:
                 alerts.append(mount.servo_id)
         return JointReading(position, velocity, current, alerts)
 
     def goal_units(self, velocity) -> list:
         """Joint velocities [rad/s] as Goal Velocity units, each within its servo's Velocity Limit."""
-        units = []
-        for mount, v in zip(self.mounts, velocity):
-            limit = self.velocity_limit.get(mount.servo_id, 0)
-            units.append(int(np.clip(round(mount.direction * float(v) / VELOCITY_UNIT), -limit, limit)))
-        return units
+        return goal_units(self.mounts, [self.velocity_limit.get(m.servo_id, 0) for m in self.mounts], velocity)
 
     def write_velocity(self, velocity) -> None:
         """One SYNC_WRITE of Goal Velocity (no answer comes: a sync write has no status)."""

@@ -1,0 +1,258 @@
+"""Scans as the robot senses them, without ROS: the emulated servos on a flexible shaft, read
+and commanded as the driver does, contact and distance from the currents as contact_node does,
+and the CPG (issue 41, item 3).
+
+One period of ``SensedChain.step`` is what the hardware-in-the-loop system does in one driver
+period, with the same code on both sides of the bus:
+
+- the emulator: ``EmulatedAntennaBus.tick`` four times (200 Hz physics: the velocity loop's lag,
+  the rod's bending torque in the current, its noise) on ``SimulatedAntenna(rod=...)``;
+- the driver's decoding of Present Current, Velocity and Position from the servos' tables
+  (``decode_present``) and its Goal Velocity units (``goal_units``);
+- contact_node's ``CurrentContactSensor`` and ``TouchSampler`` with a ``ShaftCalibration``;
+- cpg_node's ``ContourNetController`` answering each period's contact.
+
+What the world knew is kept beside it, per period (the rod's contact and distance), so events and
+distances can be scored against the truth (``sensing_figures``).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from contour_net.hardware.contact_distance import ShaftCalibration, TouchDistance, TouchSampler
+from contour_net.hardware.contact_sensing import CurrentContactSensor, Hysteresis
+from contour_net.hardware.dynamixel import ServoMount, decode_present, goal_units
+from contour_net.model.controller import ContourNetController
+from contour_net.model.params import default_params
+
+from sim_bridge.bending_rod import RodStiffness
+from sim_bridge.dynamixel_emulator import TICK_S, EmulatedAntennaBus, EmulatedServo, ServoPhysics
+from sim_bridge.simulated_antenna import SimulatedAntenna
+
+MOUNTS = (ServoMount(1, 2048, 1), ServoMount(2, 1024, -1))    # as the emulated system mounts its servos
+CURRENT_UNIT = 2.69e-3                                          # an XM430's Present Current unit [A]
+VELOCITY_LIMIT = 200                                            # the emulated servos' Velocity Limit [units]
+
+
+@dataclass
+class SensedRun:
+    """One scene's run: per period the world's contact and distance and the sensed contact; per
+    sensed touch its onset period, estimate and the world's distance there."""
+
+    shape: str
+    true_contact: list = field(default_factory=list)
+    true_distance: list = field(default_factory=list)
+    sensed_contact: list = field(default_factory=list)
+    touches: list = field(default_factory=list)      # (period, estimated distance, sigma, samples, joints)
+    events: list = field(default_factory=list)       # (period, the oscillator's (x', y') then): the CPG's events
+
+
+class SensedChain:
+    """The emulated servos under one antenna, the driver's units, contact_node's sensing and a CPG."""
+
+    def __init__(self, shape: str, seed: int, calibration: ShaftCalibration, rod: RodStiffness = RodStiffness(),
+                 physics: ServoPhysics = ServoPhysics(), free_start_s: float = 4.0, calibration_periods: int = 150,
+                 rule: Hysteresis = Hysteresis(on=5.0, off=2.5, min_on=2, min_off=3)):
+        self.params = default_params(3)
+        self.antenna = SimulatedAntenna(3, shape, seed, TICK_S, free_start_s=free_start_s, rod=rod)
+        self.servos = [EmulatedServo(m.servo_id, m.zero, m.direction) for m in MOUNTS]
+        self.bus = EmulatedAntennaBus(self.antenna, self.servos, physics, seed=seed)
+        for servo in self.servos:
+            servo.set('operating_mode', 1)
+            servo.set('torque_enable', 1)
+        self.ticks = int(round(self.params.dt / TICK_S))
+        self.sensor = CurrentContactSensor(calibration_periods, rule, deadband=0.03)
+        self.distance = TouchDistance(calibration)
+        self.sampler = None
+        self.controller = ContourNetController(self.params, 1)
+        self.period = 0
+        self.run = SensedRun(self.antenna.shape)
+
+    def read(self):
+        """(position, velocity, current) as the driver decodes them from the servos' tables."""
+        values = [decode_present(bytes(servo.table[126:136]), mount, CURRENT_UNIT)
+                  for servo, mount in zip(self.servos, MOUNTS)]
+        current, velocity, position = (np.array(x) for x in zip(*values))
+        return position, velocity, current
+
+    def step(self) -> None:
+        position, velocity, current = self.read()
+        stamp_ns = self.period * int(round(self.params.dt * 1e9))
+        contact = self.sensor.update(stamp_ns * 1e-9, velocity, current)
+        if self.sensor.calibrated and self.sampler is None:
+            self.sampler = TouchSampler(self.distance, self.sensor.detector.model.noise)
+        if self.sampler is not None and self.sensor.residual is not None:
+            touch = self.sampler.update(stamp_ns, position, velocity, self.sensor.residual, contact)
+            if touch is not None:
+                self._record(touch)
+        self.run.sensed_contact.append(contact)
+        answer = self.controller.respond(np.array([contact]))
+        self.controller.advance()
+        command = answer.velocity[0]
+        if answer.event[0]:
+            self.run.events.append((self.period, answer.state_derivative[0].copy()))
+        for servo, units in zip(self.servos, goal_units(MOUNTS, (VELOCITY_LIMIT,) * 2, command)):
+            servo.set('goal_velocity', units)
+        touched, distance = False, math.nan
+        for _ in range(self.ticks):
+            self.bus.tick()
+            frame = self.antenna.frame
+            if frame.contact and not touched:
+                touched, distance = True, frame.distance
+        self.run.true_contact.append(touched)
+        self.run.true_distance.append(distance)
+        self.period += 1
+
+    def _record(self, touch) -> None:
+        period = touch.onset_ns // int(round(self.params.dt * 1e9))
+        estimate = touch.estimate
+        self.run.touches.append((int(period), estimate.distance, estimate.sigma, estimate.samples,
+                                 np.asarray(touch.joints, float).copy()))
+
+    def close(self) -> None:
+        self.antenna.close()
+
+
+def sensed_run(shape: str, seed: int, periods: int, calibration: ShaftCalibration, **chain) -> SensedRun:
+    """One scene's run of ``periods`` driver periods through the sensed chain."""
+    sensed = SensedChain(shape, seed, calibration, **chain)
+    try:
+        for _ in range(periods):
+            sensed.step()
+        if sensed.sampler is not None:
+            touch = sensed.sampler.flush()
+            if touch is not None:
+                sensed._record(touch)
+        return sensed.run
+    finally:
+        sensed.close()
+
+
+def _edges(flags) -> tuple:
+    flags = np.asarray(flags, bool)
+    onsets = np.flatnonzero(flags & ~np.r_[False, flags[:-1]])
+    releases = np.flatnonzero(~flags & np.r_[False, flags[:-1]])
+    return onsets, releases
+
+
+# A sensed onset this many periods after a true one (or at it) is that touch's.
+MATCH_PERIODS = 3
+
+
+def score_run(run: SensedRun) -> dict:
+    """Events and distances of one run against the world's truth (periods after calibration only:
+    the sensor reports nothing while it fits the free-motion current)."""
+    true_on, true_off = _edges(run.true_contact)
+    sensed_on, sensed_off = _edges(run.sensed_contact)
+    start = int(np.argmax(np.asarray(run.sensed_contact))) if any(run.sensed_contact) else len(run.sensed_contact)
+    start = min(start, int(true_on[true_on >= 0][0]) if len(true_on) else start)
+    matched, onset_latency, release_latency = set(), [], []
+    for k in sensed_on:
+        candidates = [t for t in true_on if t <= k <= t + MATCH_PERIODS and t not in matched]
+        if candidates:
+            t = candidates[0]
+            matched.add(t)
+            onset_latency.append(int(k - t))
+            true_end = next((r for r in true_off if r > t), None)
+            sensed_end = next((r for r in sensed_off if r > k), None)
+            if true_end is not None and sensed_end is not None:
+                release_latency.append(int(sensed_end - true_end))
+    distances = []
+    for period, estimate, sigma, samples, _ in run.touches:
+        truth = [t for t in true_on if t <= period <= t + MATCH_PERIODS]
+        if truth:
+            distances.append((run.true_distance[truth[-1]], estimate, sigma))
+    considered = [t for t in true_on if t >= start]
+    return {'true': len(considered), 'missed': len([t for t in considered if t not in matched]),
+            'false': int(len(sensed_on) - len(onset_latency)), 'onset_latency': onset_latency,
+            'release_latency': release_latency, 'distances': distances}
+
+
+def sensing_figures(scores: list, antenna_length: float) -> dict:
+    """The sensing experiment's figures over many runs' ``score_run`` results."""
+    onset = [x for s in scores for x in s['onset_latency']]
+    release = [x for s in scores for x in s['release_latency']]
+    pairs = np.array([d for s in scores for d in s['distances']], float).reshape(-1, 3)
+    placed = pairs[np.isfinite(pairs[:, 1])]
+    error = np.abs(placed[:, 1] - placed[:, 0]) / antenna_length
+    return {
+        'distance': {'touches': int(len(pairs)), 'placed': int(len(placed)),
+                     'median_error_frac': float(np.median(error)) if len(error) else math.nan,
+                     'p90_error_frac': float(np.percentile(error, 90)) if len(error) else math.nan},
+        'events': {'true': int(sum(s['true'] for s in scores)), 'missed': int(sum(s['missed'] for s in scores)),
+                   'false': int(sum(s['false'] for s in scores)),
+                   'onset_latency_periods_median': float(np.median(onset)) if onset else math.nan,
+                   'release_latency_periods_median': float(np.median(release)) if release else math.nan},
+    }
+
+
+def scan_contacts(run: SensedRun, antenna_length: float) -> tuple:
+    """(derivatives (k, 2), distances (k,), event periods (k,), points (k, 3)) of a run's contacts
+    as classifier_node pairs them: each CPG event with the touch reported at its period, placed at
+    its estimated distance (the tip when the touch carried none, as contact_node publishes it)."""
+    from contour_net.model.antenna import AntennaModel
+    touches = {period: (distance, joints) for period, distance, _, _, joints in run.touches}
+    rows = [(period, derivative, *touches[period]) for period, derivative in run.events if period in touches]
+    if not rows:
+        return np.zeros((0, 2)), np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros((0, 3))
+    periods, derivatives, distances, joints = zip(*rows)
+    distances = np.array([d if np.isfinite(d) else antenna_length for d in distances])
+    points = distances[:, None] * AntennaModel(length=antenna_length).direction(np.array(joints))
+    return np.array(derivatives), distances, np.array(periods, dtype=np.int64), points
+
+
+def sensed_scan(shape: str, seed: int, calibration: ShaftCalibration, contacts: int, max_periods: int = 20000,
+                **chain) -> tuple:
+    """A scan of ``contacts`` sensed contacts (fewer if the run ends first): ``scan_contacts``."""
+    sensed = SensedChain(shape, seed, calibration, **chain)
+    try:
+        while sensed.period < max_periods:
+            sensed.step()
+            if len(sensed.run.events) > contacts and len(sensed.run.touches) >= contacts:
+                break
+        if sensed.sampler is not None:
+            touch = sensed.sampler.flush()
+            if touch is not None:
+                sensed._record(touch)
+        found = scan_contacts(sensed.run, calibration.antenna_length)
+        return tuple(x[:contacts] for x in found)
+    finally:
+        sensed.close()
+
+
+def _sensed_row(job):
+    shape, seed, calibration, contacts = job
+    return sensed_scan(shape, seed, calibration, contacts)
+
+
+def sensed_dataset(per_shape: int, seed: int, calibration: ShaftCalibration, contacts: int = 35, workers: int = 2,
+                   progress=None):
+    """A Dataset of sensed scans: ``per_shape`` scenes of each recognition shape (scene seeds from
+    ``seed`` on, as the emulator draws them), traced through the sensed chain in ``workers`` processes."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    from contour_net.model.shapes import RECOGNITION_SHAPES
+    from contour_net.recognition.scans import COMPONENT_NAMES, Dataset
+    shapes = RECOGNITION_SHAPES[3]
+    jobs = [(shape, seed + k * len(shapes) + label, calibration, contacts)
+            for k in range(per_shape) for label, shape in enumerate(shapes)]
+    n = len(jobs)
+    samples, steps = np.zeros((n, contacts, 3)), np.full((n, contacts), -1, dtype=np.int64)
+    points, found = np.zeros((n, contacts, 3)), np.zeros(n, dtype=np.int64)
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        for i, (derivatives, distances, periods, where) in enumerate(pool.map(_sensed_row, jobs)):
+            k = len(distances)
+            samples[i, :k, :2], samples[i, :k, 2] = derivatives, distances
+            steps[i, :k], points[i, :k], found[i] = periods, where, k
+            if progress:
+                progress(1)
+    labels = np.array([shapes.index(job[0]) for job in jobs], dtype=np.int64)
+    return Dataset(samples=samples, n_contacts=found, labels=labels, class_names=tuple(shapes),
+                   components=COMPONENT_NAMES[3], encircled=np.zeros(n, dtype=bool), scale=np.zeros(n),
+                   meta={'dims': 3, 'contacts': contacts, 'per_shape': per_shape, 'seed': seed, 'sensed': True,
+                         'calibration': calibration.current_per_radian},
+                   event_steps=steps, points=points)
+
