@@ -15,7 +15,7 @@ import pytest  # noqa: E402
 SLOW_MODULES = ('test_bag_live', 'test_bag_storage', 'test_cli', 'test_colcon_build', 'test_composition',
                 'test_dataset', 'test_determinism', 'test_dynamixel', 'test_dynamixel_pair', 'test_isolation',
                 'test_nodes', 'test_nodes_processes', 'test_pair', 'test_pair_nodes', 'test_parallel', 'test_soak',
-                'test_supervisor', 'test_world3d')
+                'test_sensing', 'test_supervisor', 'test_world3d')
 QUICK_ANYWAY = ('test_lockstep_ros_run_equals_offline_core_run[3-3-False-False]',)
 
 

@@ -84,6 +84,31 @@ def cmd_robustness(args) -> int:
     return 0
 
 
+def cmd_sensed_dataset(args) -> int:
+    """``dataset --sensed``: scans through the sensed chain (the emulated servos and contact_node's sensing)."""
+    from tqdm import tqdm
+
+    from contour_net.experiments.sensing import sensed_dataset
+    from contour_net.hardware.contact_distance import CalibrationError, ShaftCalibration
+    if args.dims != 3 or args.shapes:
+        print('contour-net dataset: --sensed scans the 3D recognition objects', file=sys.stderr)
+        return 2
+    try:
+        calibration = ShaftCalibration.read(args.sensed)
+    except CalibrationError as exc:
+        print(f'contour-net dataset: {exc}', file=sys.stderr)
+        return 2
+    t0 = time.perf_counter()
+    with tqdm(total=3 * args.per_shape, desc='sensing 3D scans', unit='scan', file=sys.stderr,
+              disable=args.no_progress) as bar:
+        dataset = sensed_dataset(args.per_shape, args.seed, calibration, contacts=args.contacts, progress=bar.update)
+    path = dataset.save(args.output)
+    short = int((dataset.n_contacts < args.contacts).sum())
+    print(f'wrote {path}: {len(dataset.labels)} sensed scans of up to {args.contacts} contacts '
+          f'({time.perf_counter() - t0:.1f} s; {short} ended short of {args.contacts})')
+    return 0
+
+
 def cmd_dataset(args) -> int:
     from tqdm import tqdm
 
@@ -91,6 +116,8 @@ def cmd_dataset(args) -> int:
     params = model_params(args)
     if args.pair:
         return cmd_pair_dataset(args, params)
+    if args.sensed:
+        return cmd_sensed_dataset(args)
     try:
         if args.normal_from_contacts and not params.normal_phase:
             raise ValueError('--normal-from-contacts needs --normal-phase')
@@ -189,5 +216,9 @@ def add_verbs(verbs) -> None:
     p.add_argument('--pair', action='store_true', help='3D, beyond the paper: pair scans of a head with two antennae')
     p.add_argument('--coordination', choices=COORDINATION_MODES, default='attention_beside',
                    help='--pair: how the two are coupled (default attention_beside)')
+    p.add_argument('--sensed', metavar='CALIBRATION.yaml',
+                   help='3D: scans as the robot senses them, through the emulated servos on a flexible shaft and '
+                        'contact_node\'s sensing with this calibration (contour_net.experiments.sensing; Table 1 '
+                        'only, the emulator\'s scenes)')
     add_model_options(p)
     p.set_defaults(func=cmd_dataset)

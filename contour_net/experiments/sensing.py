@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from contour_net.hardware.contact_distance import ShaftCalibration, TouchDistance, TouchSampler
+from contour_net.hardware.contact_distance import FlexibleShaftSensing, ShaftCalibration
 from contour_net.hardware.contact_sensing import CurrentContactSensor, Hysteresis
 from contour_net.hardware.dynamixel import ServoMount, decode_present, goal_units
 from contour_net.model.controller import ContourNetController
@@ -64,9 +64,7 @@ class SensedChain:
             servo.set('operating_mode', 1)
             servo.set('torque_enable', 1)
         self.ticks = int(round(self.params.dt / TICK_S))
-        self.sensor = CurrentContactSensor(calibration_periods, rule, deadband=0.03)
-        self.distance = TouchDistance(calibration)
-        self.sampler = None
+        self.sensing = FlexibleShaftSensing(CurrentContactSensor(calibration_periods, rule, deadband=0.03), calibration)
         self.controller = ContourNetController(self.params, 1)
         self.period = 0
         self.run = SensedRun(self.antenna.shape)
@@ -81,13 +79,9 @@ class SensedChain:
     def step(self) -> None:
         position, velocity, current = self.read()
         stamp_ns = self.period * int(round(self.params.dt * 1e9))
-        contact = self.sensor.update(stamp_ns * 1e-9, velocity, current)
-        if self.sensor.calibrated and self.sampler is None:
-            self.sampler = TouchSampler(self.distance, self.sensor.detector.model.noise)
-        if self.sampler is not None and self.sensor.residual is not None:
-            touch = self.sampler.update(stamp_ns, position, velocity, self.sensor.residual, contact)
-            if touch is not None:
-                self._record(touch)
+        contact, touch = self.sensing.update(stamp_ns, position, velocity, current)
+        if touch is not None:
+            self._record(touch)
         self.run.sensed_contact.append(contact)
         answer = self.controller.respond(np.array([contact]))
         self.controller.advance()
@@ -122,10 +116,9 @@ def sensed_run(shape: str, seed: int, periods: int, calibration: ShaftCalibratio
     try:
         for _ in range(periods):
             sensed.step()
-        if sensed.sampler is not None:
-            touch = sensed.sampler.flush()
-            if touch is not None:
-                sensed._record(touch)
+        touch = sensed.sensing.flush()
+        if touch is not None:
+            sensed._record(touch)
         return sensed.run
     finally:
         sensed.close()
@@ -144,9 +137,11 @@ MATCH_PERIODS = 3
 
 def score_run(run: SensedRun) -> dict:
     """Events and distances of one run against the world's truth (periods after calibration only:
-    the sensor reports nothing while it fits the free-motion current)."""
+    the sensor reports nothing while it fits the free-motion current). Period k's reading is taken
+    at the end of period k - 1 (the world's ticks then), so sensed flags are moved back by one: a
+    touch reported at the first reading after the period it began in is on time (latency 0)."""
     true_on, true_off = _edges(run.true_contact)
-    sensed_on, sensed_off = _edges(run.sensed_contact)
+    sensed_on, sensed_off = _edges(run.sensed_contact[1:] + [False])
     start = int(np.argmax(np.asarray(run.sensed_contact))) if any(run.sensed_contact) else len(run.sensed_contact)
     start = min(start, int(true_on[true_on >= 0][0]) if len(true_on) else start)
     matched, onset_latency, release_latency = set(), [], []
@@ -162,7 +157,7 @@ def score_run(run: SensedRun) -> dict:
                 release_latency.append(int(sensed_end - true_end))
     distances = []
     for period, estimate, sigma, samples, _ in run.touches:
-        truth = [t for t in true_on if t <= period <= t + MATCH_PERIODS]
+        truth = [t for t in true_on if t <= period - 1 <= t + MATCH_PERIODS]
         if truth:
             distances.append((run.true_distance[truth[-1]], estimate, sigma))
     considered = [t for t in true_on if t >= start]
@@ -204,7 +199,7 @@ def scan_contacts(run: SensedRun, antenna_length: float) -> tuple:
     return np.array(derivatives), distances, np.array(periods, dtype=np.int64), points
 
 
-def sensed_scan(shape: str, seed: int, calibration: ShaftCalibration, contacts: int, max_periods: int = 20000,
+def sensed_scan(shape: str, seed: int, calibration: ShaftCalibration, contacts: int, max_periods: int = 12000,
                 **chain) -> tuple:
     """A scan of ``contacts`` sensed contacts (fewer if the run ends first): ``scan_contacts``."""
     sensed = SensedChain(shape, seed, calibration, **chain)
@@ -213,10 +208,9 @@ def sensed_scan(shape: str, seed: int, calibration: ShaftCalibration, contacts: 
             sensed.step()
             if len(sensed.run.events) > contacts and len(sensed.run.touches) >= contacts:
                 break
-        if sensed.sampler is not None:
-            touch = sensed.sampler.flush()
-            if touch is not None:
-                sensed._record(touch)
+        touch = sensed.sensing.flush()
+        if touch is not None:
+            sensed._record(touch)
         found = scan_contacts(sensed.run, calibration.antenna_length)
         return tuple(x[:contacts] for x in found)
     finally:

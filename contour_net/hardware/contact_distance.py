@@ -271,3 +271,31 @@ class TouchSampler:
     def flush(self):
         """The open touch's distance, when the signals stop (None if none is open)."""
         return self._close()
+
+
+class FlexibleShaftSensing:
+    """contact_node's sensing of a flexible shaft, one period at a time, for the node and the offline
+    chain alike: the motor-current contact sensor, a push reported as a new touch (PushedAgain),
+    and each touch placed along the shaft (TouchSampler) once the free-motion current is known."""
+
+    def __init__(self, sensor, calibration: ShaftCalibration, pushed=None):
+        from contour_net.hardware.contact_sensing import PushedAgain
+        self.sensor = sensor                      # a CurrentContactSensor
+        self.distance = TouchDistance(calibration)
+        self.pushed = pushed or PushedAgain()
+        self.sampler = None
+
+    def update(self, stamp_ns: int, position, velocity, current) -> tuple:
+        """(contact to report, a SensedTouch closed this period or None)."""
+        contact = self.sensor.update(stamp_ns * 1e-9, velocity, current)
+        if self.sensor.residual is None:           # still fitting the free-motion current
+            return contact, None
+        if self.sampler is None:
+            self.sampler = TouchSampler(self.distance, self.sensor.detector.model.noise)
+        contact = self.pushed.update(contact, self.sensor.level)
+        return contact, self.sampler.update(stamp_ns, position, velocity, self.sensor.residual, contact)
+
+    def flush(self):
+        """The open touch, when the signals stop (None if none)."""
+        return self.sampler.flush() if self.sampler is not None else None
+

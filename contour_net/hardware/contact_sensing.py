@@ -138,10 +138,17 @@ class CurrentResidualDetector:
 
     def level(self, velocity, acceleration, current) -> np.ndarray:
         """The decision variable: max over joints of |residual| / noise."""
-        return np.max(np.abs(self.model.residual(velocity, acceleration, current)) / self._noise, axis=-1)
+        return self.level_of(self.model.residual(velocity, acceleration, current))
+
+    def level_of(self, residual) -> np.ndarray:
+        return np.max(np.abs(residual) / self._noise, axis=-1)
 
     def update(self, velocity, acceleration, current) -> bool:
-        return self._decider.update(float(self.level(velocity, acceleration, current)))
+        return self.decide(float(self.level(velocity, acceleration, current)))
+
+    def decide(self, level: float) -> bool:
+        """The contact after one period at ``level``."""
+        return self._decider.update(level)
 
     def run(self, velocity, acceleration, current) -> np.ndarray:
         """Contact flags for whole recorded (T, joints) signals, from a fresh state."""
@@ -304,6 +311,7 @@ class CurrentContactSensor:
         self._samples = []
         self._last = None                  # (time s, velocity) of the previous period
         self.residual = None               # the latest period's current beyond the free-motion model [A]
+        self.level = None                  # its largest joint's, in noise standard deviations
 
     @property
     def calibrated(self) -> bool:
@@ -318,7 +326,8 @@ class CurrentContactSensor:
         self._last = (time_s, velocity)
         if self.detector is not None:
             self.residual = self.detector.model.residual(velocity, acceleration, current)
-            return self.detector.update(velocity, acceleration, current)
+            self.level = float(self.detector.level_of(self.residual))
+            return self.detector.decide(self.level)
         if np.any(np.abs(velocity) > self.deadband):       # standing still teaches nothing about friction
             self._samples.append((velocity, acceleration, current))
         if len(self._samples) >= self.calibration_periods:
@@ -331,3 +340,45 @@ class CurrentContactSensor:
             self.detector = CurrentResidualDetector(model, self.rule)
             self._samples = []
         return False
+
+
+class PushedAgain:
+    """A flexible shaft's contact as the CPG must hear it: a touch the motors press on into is a new
+    touch.
+
+    The paper's CPG answers a contact *event* (a rising edge) with a 180 degree forward and then
+    follows its circle while the contact lasts. A rigid shaft stops at the surface, so a touch ends
+    as soon as the circle leaves it. A flexible one bends: after a grazing touch the circle can carry
+    the motors on into the object for a whole turn, the rod ever more bent (amperes of current) and
+    the CPG told nothing. So while the sensor says contact, a load that has grown for ``rising``
+    periods in a row, each by more than ``step`` (in noise standard deviations), ``settle`` periods
+    or more after the last event (the CPG's answer takes that long to turn the motors), is reported
+    as one period without contact: the next period is a new event, and the CPG turns away from the
+    push as it did from the touch."""
+
+    def __init__(self, rising: int = 2, step: float = 1.0, settle: int = 3):
+        if rising < 1 or settle < 1 or not step > 0:
+            raise ValueError(f'need rising >= 1, settle >= 1 and step > 0, got {rising}, {settle}, {step}')
+        self.rising, self.step, self.settle = int(rising), float(step), int(settle)
+        self.reported = False
+        self.since_event = 0
+        self.grown = 0
+        self.last_level = None
+        self.pushes = 0                  # how often a push was reported as a new touch
+
+    def update(self, contact: bool, level: float) -> bool:
+        """The contact to report this period, from the sensor's decision and its level."""
+        if not contact:
+            self.reported, self.grown, self.last_level = False, 0, None
+            return False
+        if not self.reported:                          # a touch: the CPG's event
+            self.reported, self.since_event, self.grown, self.last_level = True, 0, 0, level
+            return True
+        self.since_event += 1
+        self.grown = self.grown + 1 if self.last_level is not None and level > self.last_level + self.step else 0
+        self.last_level = level
+        if self.since_event >= self.settle and self.grown >= self.rising:
+            self.reported, self.pushes = False, self.pushes + 1      # one period apart, then a new event
+            return False
+        return True
+

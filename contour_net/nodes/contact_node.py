@@ -29,7 +29,7 @@ from std_msgs.msg import Bool
 
 from contour_net.model.antenna import AntennaModel
 from contour_net.model.pair import HEAD_PAIR, SIDES
-from contour_net.hardware.contact_distance import CalibrationError, ShaftCalibration, TouchDistance, TouchSampler
+from contour_net.hardware.contact_distance import CalibrationError, FlexibleShaftSensing, ShaftCalibration
 from contour_net.hardware.contact_sensing import AccelerometerContactSensor, CurrentContactSensor, Hysteresis
 from contour_net.nodes.settings import CONTACT_NODE_SETTINGS, defaults
 from contour_net.model.surface_normal import ContactNormalEstimator
@@ -57,16 +57,15 @@ class ContactNode(Node):
         except ValueError as exc:
             raise ParameterError('on_sigma', str(exc)) from None
         self.sensor = CurrentContactSensor(s['calibration_periods'], rule, s['velocity_deadband'])
-        self.distance = None                  # a flexible shaft's calibrated estimator, or the tip
+        self.flexible = None                  # a flexible shaft's sensing: touches placed along it, or the tip
         if s['contact_calibration']:
             if s['signal'] != 'current':
                 raise ParameterError('contact_calibration', 'a contact distance is estimated from motor current: '
                                      'signal must be current')
             try:
-                self.distance = TouchDistance(ShaftCalibration.read(s['contact_calibration']))
+                self.flexible = FlexibleShaftSensing(self.sensor, ShaftCalibration.read(s['contact_calibration']))
             except CalibrationError as exc:
                 raise ParameterError('contact_calibration', str(exc)) from None
-        self.sampler = None                   # made once the free-motion noise is known
         self.touches = self.touches_placed = 0
         self.vibration = None
         if s['signal'] == 'accelerometer':
@@ -136,20 +135,20 @@ class ContactNode(Node):
             return
         position, velocity, current = values
         was_calibrated = self.sensor.calibrated
-        contact = self.sensor.update(stamp_to_ns(msg.header.stamp) * 1e-9, velocity, current)
+        stamp_ns = stamp_to_ns(msg.header.stamp)
+        touch = None
+        if self.flexible is not None:
+            contact, touch = self.flexible.update(stamp_ns, position, velocity, current)
+        else:
+            contact = self.sensor.update(stamp_ns * 1e-9, velocity, current)
         if self.sensor.calibration_problem and not self.sensor.calibrated:
             self.get_logger().warning(f'still calibrating: {self.sensor.calibration_problem}',
                                       throttle_duration_sec=WARN_EVERY_S)
         if self.sensor.calibrated and not was_calibrated:
             noise = ', '.join(f'{n:.3g}' for n in self.sensor.detector.model.noise)
             self.get_logger().info(f'free-motion current model fitted; noise {noise} A')
-            if self.distance is not None:
-                self.sampler = TouchSampler(self.distance, self.sensor.detector.model.noise)
-        if self.sampler is not None and self.sensor.residual is not None:
-            touch = self.sampler.update(stamp_to_ns(msg.header.stamp), position, velocity, self.sensor.residual,
-                                        contact)
-            if touch is not None:
-                self._publish_touch(touch)
+        if touch is not None:
+            self._publish_touch(touch)
         self._publish_period(msg, position, velocity, contact)
 
     def _publish_touch(self, touch) -> None:
@@ -172,7 +171,7 @@ class ContactNode(Node):
         self.periods += 1
         if contact:
             self.contact_periods += 1
-            if self.distance is None:                 # every contact period at the tip
+            if self.flexible is None:                 # every contact period at the tip
                 length = float(self.antenna.length)
                 self._publish_reading(msg.header.stamp, position, length, 0.0, length)
         self.normals.observe(position, contact, velocity)
@@ -199,12 +198,13 @@ class ContactNode(Node):
         self.distance_pub.publish(reading)
 
     def destroy_node(self):
-        if self.sampler is not None:
-            touch = self.sampler.flush()
+        placed = ''
+        if self.flexible is not None:
+            touch = self.flexible.flush()
             if touch is not None:
                 self._publish_touch(touch)
-        placed = (f'; {self.touches_placed} of {self.touches} touches placed along the shaft'
-                  if self.distance is not None else '')
+            placed = (f'; {self.touches_placed} of {self.touches} touches placed along the shaft, '
+                      f'{self.flexible.pushed.pushes} pushes reported as new touches')
         say_on_exit(self, f'stopped after {self.periods} periods, {self.contact_periods} in contact{placed}')
         return super().destroy_node()
 

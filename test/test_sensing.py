@@ -1,0 +1,55 @@
+"""The sensed chain offline (contour_net.experiments.sensing) and a flexible shaft's contact as the
+CPG hears it (PushedAgain): scored against the world's own contacts and distances."""
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+import pytest
+
+from contour_net.hardware.contact_distance import ShaftCalibration
+from contour_net.hardware.contact_sensing import PushedAgain
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+CALIBRATION = os.path.join(ROOT, 'config', 'contact_calibration_emulated.yaml')
+
+
+def test_a_push_into_a_held_touch_is_a_new_touch_and_an_easing_one_is_not():
+    pushed = PushedAgain(rising=2, step=1.0, settle=3)
+    assert pushed.update(False, 0.0) is False
+    levels = [6.0, 9.0, 7.0, 5.0, 4.0, 3.0]              # the CPG turned away: the load eases
+    assert [pushed.update(True, x) for x in levels] == [True] * 6
+    pushed = PushedAgain(rising=2, step=1.0, settle=3)
+    levels = [6.0, 7.0, 8.5, 10.0, 12.0, 14.0, 16.0]     # the motors press on
+    reported = [pushed.update(True, x) for x in levels]
+    assert reported == [True, True, True, False, True, True, True]     # one period apart, then a new event
+    assert pushed.pushes == 1
+    assert pushed.update(False, 0.0) is False and pushed.update(True, 6.0) is True
+
+
+def test_the_sensed_chain_places_touches_where_the_world_touched_and_runs_the_same_twice():
+    from contour_net.experiments.sensing import score_run, sensed_run
+    calibration = ShaftCalibration.read(CALIBRATION)
+    runs = [sensed_run('cube', 1003, 1200, calibration) for _ in range(2)]
+    assert runs[0].touches and [t[:4] for t in runs[0].touches] == [t[:4] for t in runs[1].touches]
+    assert runs[0].sensed_contact == runs[1].sensed_contact
+    score = score_run(runs[0])
+    assert score['true'] >= 5 and score['missed'] <= score['true'] // 2
+    truth, estimate, sigma = np.array(score['distances']).T
+    placed = np.isfinite(estimate)
+    assert placed.mean() >= 0.8
+    error = np.abs(estimate[placed] - truth[placed]) / 38.0
+    assert np.median(error) < 0.2                          # a fifth of the shaft; the tip would be 0.3 off
+    assert np.median(np.abs(truth - 38.0)) / 38.0 > 0.2    # the tip is not where this object is touched
+
+
+def test_sensed_scans_pair_each_event_with_its_touch():
+    from contour_net.experiments.sensing import scan_contacts, sensed_run
+    calibration = ShaftCalibration.read(CALIBRATION)
+    run = sensed_run('soccer_ball', 1000, 1200, calibration)
+    derivatives, distances, periods, points = scan_contacts(run, 38.0)
+    assert len(periods) == len([e for e in run.events if e[0] in {t[0] for t in run.touches}]) >= 5
+    assert np.all(distances <= 38.0) and np.all(distances > 0)
+    np.testing.assert_allclose(np.linalg.norm(points, axis=1), distances, rtol=1e-9)   # along the shaft
+    assert derivatives.shape == (len(periods), 2) and np.all(np.isfinite(derivatives))
