@@ -339,3 +339,30 @@ def plot_cluster_study(path, result, title: str):
     fig.subplots_adjust(bottom=0.17)
     fig.suptitle(title, fontsize=9)
     return _save(fig, path)
+
+
+def plot_distance_errors(path, pairs, antenna_length: float, title: str):
+    """Each sensed touch's distance error against where the world says it touched (``pairs``: rows
+    of (true distance, estimate, sigma)), with the median error per tenth of the shaft."""
+    pairs = np.asarray(pairs, float).reshape(-1, 3)
+    pairs = pairs[np.isfinite(pairs[:, 1])]
+    fig, ax = plt.subplots(figsize=(6, 3.8))
+    truth = pairs[:, 0] / antenna_length
+    error = (pairs[:, 1] - pairs[:, 0]) / antenna_length
+    ax.scatter(truth, 100 * error, s=6, alpha=0.5, label='a touch')
+    edges = np.linspace(0, 1, 11)
+    centres, medians = [], []
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        inside = (truth >= lo) & (truth < hi)
+        if inside.sum() >= 3:
+            centres.append((lo + hi) / 2)
+            medians.append(100 * np.median(np.abs(error[inside])))
+    ax.plot(centres, medians, 'k-o', ms=3, label='median |error| per tenth')
+    ax.axhline(0, color='grey', lw=0.5)
+    ax.set_xlabel('where it touched, along the shaft (fraction of its length)')
+    ax.set_ylabel('estimate - truth [% of the shaft]')
+    ax.set_xlim(0, 1)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    ax.set_title(title, fontsize=9)
+    return _save(fig, path)

@@ -352,6 +352,43 @@ def recognizer_text(result) -> str:
     return f'{result["threshold"]:g} from {result["min_contacts"]} contacts'
 
 
+# Scenes per object and driver periods per scene of the sensing experiment (quick, full).
+SENSING_SCENES = {'quick': (3, 1500), 'paper': (300, 1500)}
+SENSING_SEED = 50_000          # scene seeds apart from every other experiment's and the emulator's
+
+
+def sensing(run: Protocol) -> Report:
+    """A flexible shaft sensed as the robot senses it (issue 41): distances and contact events
+    through the sensed chain against the world's, over unseen scenes of each object."""
+    import os
+    from concurrent.futures import ProcessPoolExecutor
+
+    from contour_net.experiments.plotting import plot_distance_errors
+    from contour_net.experiments.sensing import EMULATED_CALIBRATION, score_scene, sensing_figures
+    from contour_net.hardware.contact_distance import ShaftCalibration
+    from contour_net.model.shapes import RECOGNITION_SHAPES
+    per, periods = SENSING_SCENES['quick' if run.quick else 'paper']
+    calibration = ShaftCalibration.read(EMULATED_CALIBRATION)
+    jobs = [(shape, SENSING_SEED + run.seed + 10 * k + i, periods, calibration)
+            for k in range(per) for i, shape in enumerate(RECOGNITION_SHAPES[3])]
+    scores = []
+    with ProcessPoolExecutor(max_workers=min(2, os.cpu_count() or 1)) as pool:
+        for score in pool.map(score_scene, jobs):
+            scores.append(score)
+            if run.progress:
+                run.progress(1)
+    result = sensing_figures(scores, calibration.antenna_length)
+    result['scenes'] = {'per_object': per, 'periods': periods, 'seed': SENSING_SEED + run.seed}
+    d, e = result['distance'], result['events']
+    lines = [f'distance: {d["placed"]} of {d["touches"]} touches placed; error median {100 * d["median_error_frac"]:.1f} %, '
+             f'p90 {100 * d["p90_error_frac"]:.1f} % of the shaft',
+             f'events: {e["true"]} true, {e["missed"]} missed, {e["false"]} sensed onsets matching none; onset latency '
+             f'median {e["onset_latency_periods_median"]:g} periods, release {e["release_latency_periods_median"]:g}']
+    pairs = [p for s in scores for p in s['distances']]
+    return Report(result, f'sensed distances: {per} scenes per object, {periods} periods each', lines,
+                  lambda path, title: plot_distance_errors(path, pairs, calibration.antenna_length, title))
+
+
 @dataclass(frozen=True)
 class Experiment:
     """A row of the table `contour-net evaluate --experiment NAME` runs: the experiment's function,
@@ -375,6 +412,7 @@ EXPERIMENTS = {e.name: e for e in (
     Experiment('pair', 'beyond_pair.png', pair, counts='heads traced'),
     Experiment('learn', 'beyond_learn.png', learn, counts='models taught'),
     Experiment('cluster', 'beyond_cluster.png', cluster, counts='clusterings'),
+    Experiment('sensing', 'beyond_sensing.png', sensing, counts='scenes sensed'),
 )}
 
 

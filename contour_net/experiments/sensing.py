@@ -18,6 +18,7 @@ distances can be scored against the truth (``sensing_figures``).
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -33,6 +34,9 @@ from sim_bridge.dynamixel_emulator import TICK_S, EmulatedAntennaBus, EmulatedSe
 from sim_bridge.simulated_antenna import SimulatedAntenna
 
 MOUNTS = (ServoMount(1, 2048, 1), ServoMount(2, 1024, -1))    # as the emulated system mounts its servos
+# The emulator's default rod, as calibrate-contact measured it on the emulated bus.
+EMULATED_CALIBRATION = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))),
+                                    'config', 'contact_calibration_emulated.yaml')
 CURRENT_UNIT = 2.69e-3                                          # an XM430's Present Current unit [A]
 VELOCITY_LIMIT = 200                                            # the emulated servos' Velocity Limit [units]
 
@@ -164,6 +168,12 @@ def score_run(run: SensedRun) -> dict:
     return {'true': len(considered), 'missed': len([t for t in considered if t not in matched]),
             'false': int(len(sensed_on) - len(onset_latency)), 'onset_latency': onset_latency,
             'release_latency': release_latency, 'distances': distances}
+
+
+def score_scene(job) -> dict:
+    """``score_run`` of one (shape, seed, periods, calibration) scene: a process pool's unit."""
+    shape, seed, periods, calibration = job
+    return score_run(sensed_run(shape, seed, periods, calibration))
 
 
 def sensing_figures(scores: list, antenna_length: float) -> dict:
