@@ -31,8 +31,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-# A 4 mm spring-steel rod (E = 200 GPa, I = pi D^4 / 64 = 1.26e-11 m^4): EI = 2.5 N m^2.
-DEFAULT_BENDING_STIFFNESS = 2.5
+# A carbon-fibre tube of 8 mm outside and 6 mm inside (E = 120 GPa, I = pi (D^4 - d^4) / 64 =
+# 1.37e-10 m^4): EI = 16.5 N m^2. Stiff enough that one sampling touch (1.4 mrad a period) moves the
+# current by several noise deviations (docs/MODEL.md: a 4 mm steel rod, EI 2.5, placed touches to
+# 11 % of the shaft, this one to 3 %).
+DEFAULT_BENDING_STIFFNESS = 16.5
 # The shaft's 38 model units, as a rod of 38 cm.
 DEFAULT_LENGTH_M = 0.38
 

@@ -382,7 +382,8 @@ def sensing(run: Protocol) -> Report:
     d, e = result['distance'], result['events']
     lines = [f'distance: {d["placed"]} of {d["touches"]} touches placed; error median {100 * d["median_error_frac"]:.1f} %, '
              f'p90 {100 * d["p90_error_frac"]:.1f} % of the shaft',
-             f'events: {e["true"]} true, {e["missed"]} missed, {e["false"]} sensed onsets matching none; onset latency '
+             f'events: {e["true"]} true, {e["missed"]} missed, {e["false"]} false, {e["pushes"]} pushes reported as new '
+             f'touches; onset latency '
              f'median {e["onset_latency_periods_median"]:g} periods, release {e["release_latency_periods_median"]:g}']
     pairs = [p for s in scores for p in s['distances']]
     return Report(result, f'sensed distances: {per} scenes per object, {periods} periods each', lines,

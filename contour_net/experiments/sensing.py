@@ -148,12 +148,13 @@ def score_run(run: SensedRun) -> dict:
     sensed_on, sensed_off = _edges(run.sensed_contact[1:] + [False])
     start = int(np.argmax(np.asarray(run.sensed_contact))) if any(run.sensed_contact) else len(run.sensed_contact)
     start = min(start, int(true_on[true_on >= 0][0]) if len(true_on) else start)
-    matched, onset_latency, release_latency = set(), [], []
+    matched, onset_latency, release_latency, sensed_matched = set(), [], [], set()
     for k in sensed_on:
         candidates = [t for t in true_on if t <= k <= t + MATCH_PERIODS and t not in matched]
         if candidates:
             t = candidates[0]
             matched.add(t)
+            sensed_matched.add(k)
             onset_latency.append(int(k - t))
             true_end = next((r for r in true_off if r > t), None)
             sensed_end = next((r for r in sensed_off if r > k), None)
@@ -161,12 +162,16 @@ def score_run(run: SensedRun) -> dict:
                 release_latency.append(int(sensed_end - true_end))
     distances = []
     for period, estimate, sigma, samples, _ in run.touches:
-        truth = [t for t in true_on if t <= period - 1 <= t + MATCH_PERIODS]
-        if truth:
-            distances.append((run.true_distance[truth[-1]], estimate, sigma))
+        onsets = [t for t in true_on if t <= period - 1 <= t + MATCH_PERIODS]
+        if onsets:
+            distances.append((run.true_distance[onsets[-1]], estimate, sigma))
     considered = [t for t in true_on if t >= start]
+    truth = np.asarray(run.true_contact, bool)
+    unmatched = [k for k in sensed_on if k not in sensed_matched]
+    # a push reported as a new touch comes within a touch the world never let go of
+    pushes = sum(1 for k in unmatched if k >= 1 and truth[k - 1] and truth[k])
     return {'true': len(considered), 'missed': len([t for t in considered if t not in matched]),
-            'false': int(len(sensed_on) - len(onset_latency)), 'onset_latency': onset_latency,
+            'false': int(len(unmatched) - pushes), 'pushes': int(pushes), 'onset_latency': onset_latency,
             'release_latency': release_latency, 'distances': distances}
 
 
@@ -188,7 +193,7 @@ def sensing_figures(scores: list, antenna_length: float) -> dict:
                      'median_error_frac': float(np.median(error)) if len(error) else math.nan,
                      'p90_error_frac': float(np.percentile(error, 90)) if len(error) else math.nan},
         'events': {'true': int(sum(s['true'] for s in scores)), 'missed': int(sum(s['missed'] for s in scores)),
-                   'false': int(sum(s['false'] for s in scores)),
+                   'false': int(sum(s['false'] for s in scores)), 'pushes': int(sum(s['pushes'] for s in scores)),
                    'onset_latency_periods_median': float(np.median(onset)) if onset else math.nan,
                    'release_latency_periods_median': float(np.median(release)) if release else math.nan},
     }

@@ -39,8 +39,8 @@ class PostRoutine:
     free_periods: int = 200          # swinging in the air, away from the post (fits the free-motion current)
     swing_speed: float = 0.12        # the free swing's peak joint speed
     touches: int = 10
-    touch_speed: float = 0.15        # alpha's speed into the post (a faster push loads the rod more per period)
-    push_periods: int = 6            # on past the detected touch
+    touch_speed: float = 0.1         # alpha's speed into the post: a touch of the searching circle's speed
+    push_periods: int = 3            # on past the detected touch
     back_periods: int = 10           # back further than it came, so the rod is free again
     max_search_periods: int = 500    # turning up this long without touching: no post there
 

@@ -226,9 +226,12 @@ class TouchSampler:
         self.before = None               # the velocity before the touch
         self.was_contact = False
 
-    def update(self, stamp_ns: int, joints, velocity, residual, contact: bool):
+    def update(self, stamp_ns: int, joints, velocity, residual, contact: bool, level: float | None = None):
+        """``level``: how loaded the period is, in noise standard deviations (the detector's; None:
+        the residual's own)."""
         residual = np.asarray(residual, float)
-        level = float(np.max(np.abs(residual) / np.maximum(self.noise, 1e-12)))
+        if level is None:
+            level = float(np.max(np.abs(residual) / np.maximum(self.noise, 1e-12)))
         period = (int(stamp_ns), np.asarray(joints, float), np.asarray(velocity, float), residual, level)
         done = None
         if contact and not self.was_contact:
@@ -293,7 +296,8 @@ class FlexibleShaftSensing:
         if self.sampler is None:
             self.sampler = TouchSampler(self.distance, self.sensor.detector.model.noise)
         contact = self.pushed.update(contact, self.sensor.level)
-        return contact, self.sampler.update(stamp_ns, position, velocity, self.sensor.residual, contact)
+        return contact, self.sampler.update(stamp_ns, position, velocity, self.sensor.plain_residual, contact,
+                                            self.sensor.level)
 
     def flush(self):
         """The open touch, when the signals stop (None if none)."""

@@ -110,12 +110,15 @@ class FreeMotionModel:
             noise.append(float(np.std(current[moving, j] - design @ solution)))
         return cls(np.array(coefficients), np.array(noise), deadband)
 
-    def residual(self, velocity, acceleration, current) -> np.ndarray:
-        """Measured minus modelled current, per joint (any leading shape)."""
+    def residual(self, velocity, acceleration, current, band: bool = True) -> np.ndarray:
+        """Measured minus modelled current, per joint (any leading shape). ``band`` False: a joint
+        within the deadband keeps its plain residual (no friction, sign(0) = 0) instead of the
+        distance from the friction band; what the friction then adds is a constant while the joint
+        sticks, which a fit with an intercept per joint takes out."""
         velocity, acceleration = np.asarray(velocity, float), np.asarray(acceleration, float)
         design = self._design(velocity, acceleration)
         residual = np.asarray(current, float) - np.einsum('...jk,jk->...j', design, self.coefficients)
-        if self.deadband > 0:
+        if self.deadband > 0 and band:
             unknown = np.abs(velocity) <= self.deadband
             friction = np.abs(self.coefficients[:, 1])
             without = residual + np.sign(velocity) * self.coefficients[:, 1]      # the friction term taken out
@@ -312,6 +315,7 @@ class CurrentContactSensor:
         self._last = None                  # (time s, velocity) of the previous period
         self.residual = None               # the latest period's current beyond the free-motion model [A]
         self.level = None                  # its largest joint's, in noise standard deviations
+        self.plain_residual = None         # the residual without the friction band at rest (for slopes)
 
     @property
     def calibrated(self) -> bool:
@@ -326,6 +330,7 @@ class CurrentContactSensor:
         self._last = (time_s, velocity)
         if self.detector is not None:
             self.residual = self.detector.model.residual(velocity, acceleration, current)
+            self.plain_residual = self.detector.model.residual(velocity, acceleration, current, band=False)
             self.level = float(self.detector.level_of(self.residual))
             return self.detector.decide(self.level)
         if np.any(np.abs(velocity) > self.deadband):       # standing still teaches nothing about friction
