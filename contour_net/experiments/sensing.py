@@ -18,7 +18,6 @@ distances can be scored against the truth (``sensing_figures``).
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -34,9 +33,8 @@ from sim_bridge.dynamixel_emulator import TICK_S, EmulatedAntennaBus, EmulatedSe
 from sim_bridge.simulated_antenna import SimulatedAntenna
 
 MOUNTS = (ServoMount(1, 2048, 1), ServoMount(2, 1024, -1))    # as the emulated system mounts its servos
-# The emulator's default rod, as calibrate-contact measured it on the emulated bus.
-EMULATED_CALIBRATION = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))),
-                                    'config', 'contact_calibration_emulated.yaml')
+# The emulator's default rod, as calibrate-contact measured it on the emulated bus (config/).
+EMULATED_CALIBRATION = 'contact_calibration_emulated.yaml'
 CURRENT_UNIT = 2.69e-3                                          # an XM430's Present Current unit [A]
 VELOCITY_LIMIT = 200                                            # the emulated servos' Velocity Limit [units]
 

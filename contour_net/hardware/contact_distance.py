@@ -94,7 +94,10 @@ class ShaftCalibration:
 
     @classmethod
     def read(cls, path: str) -> 'ShaftCalibration':
-        """The calibration in ``path``; CalibrationError naming the file for one missing or unusable."""
+        """The calibration in ``path`` (a relative one not found here: in the package's config/, as
+        config/contact_calibration_emulated.yaml is named); CalibrationError naming the file for one
+        missing or unusable."""
+        path = calibration_path(path)
         try:
             with open(path) as f:
                 data = yaml.safe_load(f)
@@ -109,6 +112,18 @@ class ShaftCalibration:
             return cls(data['current_per_radian'], float(data['antenna_length']), str(data.get('source', '')))
         except (KeyError, TypeError, ValueError) as exc:
             raise CalibrationError(f'contact calibration {path}: {exc}') from None
+
+
+def calibration_path(path: str) -> str:
+    """``path``, or for a relative one that is not here, the package's config/ file of that name."""
+    if os.path.isabs(path) or os.path.exists(path):
+        return path
+    from contour_net.model.params import config_dir
+    try:
+        packaged = config_dir() / path
+    except FileNotFoundError:
+        return path
+    return str(packaged) if packaged.is_file() else path
 
 
 @dataclass(frozen=True)
