@@ -27,9 +27,9 @@ def scores_by_count(model, dataset, counts) -> np.ndarray:
     return np.stack([model.scores(dataset.first_contacts(k)) for k in counts], axis=1)
 
 
-def early_decisions(probabilities: np.ndarray, labels, recognizer: Recognizer) -> dict:
-    """Where ``recognizer`` decides each scan, given (N, contacts, classes) probabilities after
-    1..contacts contacts: accuracy of the decisions and the mean contact they came at."""
+def decision_points(probabilities: np.ndarray, recognizer: Recognizer) -> tuple:
+    """(contact each scan is decided at, its guess) for (N, contacts, classes) probabilities after
+    1..contacts contacts: where ``recognizer`` first decides, else after the last."""
     n, counts, _ = probabilities.shape
     confidence = probabilities.max(axis=2)
     decided = np.zeros(n, dtype=bool)
@@ -38,7 +38,13 @@ def early_decisions(probabilities: np.ndarray, labels, recognizer: Recognizer) -
         now = ~decided & recognizer.decides(k, confidence[:, k - 1])
         at[now] = k
         decided |= now
-    guess = probabilities[np.arange(n), at - 1].argmax(axis=1)
+    return at, probabilities[np.arange(n), at - 1].argmax(axis=1)
+
+
+def early_decisions(probabilities: np.ndarray, labels, recognizer: Recognizer) -> dict:
+    """Where ``recognizer`` decides each scan, given (N, contacts, classes) probabilities after
+    1..contacts contacts: accuracy of the decisions and the mean contact they came at."""
+    at, guess = decision_points(probabilities, recognizer)
     return {'threshold': recognizer.confidence_threshold, 'min_contacts': recognizer.min_contacts,
             'accuracy': float(np.mean(guess == labels)), 'mean_contacts': float(at.mean()),
             'early_share': float(np.mean(at < recognizer.contacts))}

@@ -352,24 +352,32 @@ def recognizer_text(result) -> str:
     return f'{result["threshold"]:g} from {result["min_contacts"]} contacts'
 
 
-# Scenes per object and driver periods per scene of the sensing experiment (quick, full).
-SENSING_SCENES = {'quick': (3, 1500), 'paper': (300, 1500)}
+# Scenes per object of the sensing experiment (quick, full), each run until 35 contacts.
+SENSING_SCENES = {'quick': 3, 'paper': 300}
 SENSING_SEED = 50_000          # scene seeds apart from every other experiment's and the emulator's
+SENSING_RULE = (0.99, 10)      # early decisions: the simulated system's threshold, from the 10th contact
 
 
 def sensing(run: Protocol) -> Report:
-    """A flexible shaft sensed as the robot senses it (issue 41): distances and contact events
-    through the sensed chain against the world's, over unseen scenes of each object."""
+    """A flexible shaft sensed as the robot senses it (issue 41): distances, contact events and
+    recognition through the sensed chain, against the world's, over unseen scenes of each object;
+    recognition by the packaged ``sensed`` model (when there is one) and by ``tip_distance`` on the
+    same scans with every contact at the tip, as the robot reports them without a calibration."""
     import os
     from concurrent.futures import ProcessPoolExecutor
 
+    from contour_net.experiments.decision_study import decision_points, scores_by_count
     from contour_net.experiments.plotting import plot_distance_errors
-    from contour_net.experiments.sensing import EMULATED_CALIBRATION, score_scene, sensing_figures
+    from contour_net.experiments.sensing import EMULATED_CALIBRATION, scans_dataset, score_scene, sensing_figures
     from contour_net.hardware.contact_distance import ShaftCalibration
+    from contour_net.model.params import default_params
     from contour_net.model.shapes import RECOGNITION_SHAPES
-    per, periods = SENSING_SCENES['quick' if run.quick else 'paper']
+    from contour_net.recognition.classifier import ShapeModel
+    from contour_net.recognition.live import Recognizer
+    from contour_net.recognition.models import PACKAGED_MODELS, model_path
+    per = SENSING_SCENES['quick' if run.quick else 'paper']
     calibration = ShaftCalibration.read(EMULATED_CALIBRATION)
-    jobs = [(shape, SENSING_SEED + run.seed + 10 * k + i, periods, calibration)
+    jobs = [(shape, SENSING_SEED + run.seed + 10 * k + i, 35, calibration)
             for k in range(per) for i, shape in enumerate(RECOGNITION_SHAPES[3])]
     scores = []
     with ProcessPoolExecutor(max_workers=min(2, os.cpu_count() or 1)) as pool:
@@ -378,15 +386,33 @@ def sensing(run: Protocol) -> Report:
             if run.progress:
                 run.progress(1)
     result = sensing_figures(scores, calibration.antenna_length)
-    result['scenes'] = {'per_object': per, 'periods': periods, 'seed': SENSING_SEED + run.seed}
+    result['scenes'] = {'per_object': per, 'seed': SENSING_SEED + run.seed}
+    scans = scans_dataset([[np.asarray(x) for x in s['scan']] for s in scores], [s['shape'] for s in scores], 35, {})
+    dt = default_params(3).dt
+    for name, data in (('sensed', scans), ('tip_distance', scans.with_tip_distance(calibration.antenna_length))):
+        if name not in PACKAGED_MODELS:
+            continue
+        model = ShapeModel.load(model_path(name))
+        probabilities = scores_by_count(model, data, range(1, 36))
+        at, guess = decision_points(probabilities, Recognizer(model, 35, *SENSING_RULE))
+        when = [data.event_steps[i, k - 1] * dt for i, k in enumerate(at)]
+        result[name if name != 'sensed' else 'recognition'] = {
+            'accuracy': float(np.mean(guess == data.labels_in(model.class_names))),
+            'median_contacts': float(np.median(at)), 'median_decision_s': float(np.median(when))}
     d, e = result['distance'], result['events']
     lines = [f'distance: {d["placed"]} of {d["touches"]} touches placed; error median {100 * d["median_error_frac"]:.1f} %, '
              f'p90 {100 * d["p90_error_frac"]:.1f} % of the shaft',
              f'events: {e["true"]} true, {e["missed"]} missed, {e["false"]} false, {e["pushes"]} pushes reported as new '
-             f'touches; onset latency '
-             f'median {e["onset_latency_periods_median"]:g} periods, release {e["release_latency_periods_median"]:g}']
+             f'touches; onset latency median {e["onset_latency_periods_median"]:g} periods, release '
+             f'{e["release_latency_periods_median"]:g}']
+    for name in ('recognition', 'tip_distance'):
+        if name in result:
+            r = result[name]
+            lines.append(f'{name:12s}: {100 * r["accuracy"]:.1f} % at a median of {r["median_contacts"]:g} contacts, '
+                         f'{r["median_decision_s"]:.1f} s of sim time (threshold {SENSING_RULE[0]} from contact '
+                         f'{SENSING_RULE[1]})')
     pairs = [p for s in scores for p in s['distances']]
-    return Report(result, f'sensed distances: {per} scenes per object, {periods} periods each', lines,
+    return Report(result, f'sensed distances: {per} scenes per object, to 35 contacts', lines,
                   lambda path, title: plot_distance_errors(path, pairs, calibration.antenna_length, title))
 
 

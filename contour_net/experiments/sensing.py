@@ -174,9 +174,14 @@ def score_run(run: SensedRun) -> dict:
 
 
 def score_scene(job) -> dict:
-    """``score_run`` of one (shape, seed, periods, calibration) scene: a process pool's unit."""
-    shape, seed, periods, calibration = job
-    return score_run(sensed_run(shape, seed, periods, calibration))
+    """``score_run`` of one (shape, seed, contacts, calibration) scene run until ``contacts`` events
+    have their touch, with its scan (``scan_contacts``, as lists): a process pool's unit."""
+    shape, seed, contacts, calibration = job
+    run = sensed_scan_run(shape, seed, calibration, contacts)
+    score = score_run(run)
+    score['scan'] = [x[:contacts].tolist() for x in scan_contacts(run, calibration.antenna_length)]
+    score['shape'], score['periods'] = shape, len(run.true_contact)
+    return score
 
 
 def sensing_figures(scores: list, antenna_length: float) -> dict:
@@ -215,6 +220,13 @@ def scan_contacts(run: SensedRun, antenna_length: float) -> tuple:
 def sensed_scan(shape: str, seed: int, calibration: ShaftCalibration, contacts: int, max_periods: int = 12000,
                 **chain) -> tuple:
     """A scan of ``contacts`` sensed contacts (fewer if the run ends first): ``scan_contacts``."""
+    return tuple(x[:contacts] for x in scan_contacts(sensed_scan_run(shape, seed, calibration, contacts, max_periods,
+                                                                     **chain), calibration.antenna_length))
+
+
+def sensed_scan_run(shape: str, seed: int, calibration: ShaftCalibration, contacts: int, max_periods: int = 12000,
+                    **chain) -> SensedRun:
+    """The run of one scene through the sensed chain until ``contacts`` events have their touch."""
     sensed = SensedChain(shape, seed, calibration, **chain)
     try:
         while sensed.period < max_periods:
@@ -224,8 +236,7 @@ def sensed_scan(shape: str, seed: int, calibration: ShaftCalibration, contacts: 
         touch = sensed.sensing.flush()
         if touch is not None:
             sensed._record(touch)
-        found = scan_contacts(sensed.run, calibration.antenna_length)
-        return tuple(x[:contacts] for x in found)
+        return sensed.run
     finally:
         sensed.close()
 
@@ -242,24 +253,34 @@ def sensed_dataset(per_shape: int, seed: int, calibration: ShaftCalibration, con
     from concurrent.futures import ProcessPoolExecutor
 
     from contour_net.model.shapes import RECOGNITION_SHAPES
-    from contour_net.recognition.scans import COMPONENT_NAMES, Dataset
     shapes = RECOGNITION_SHAPES[3]
     jobs = [(shape, seed + k * len(shapes) + label, calibration, contacts)
             for k in range(per_shape) for label, shape in enumerate(shapes)]
-    n = len(jobs)
-    samples, steps = np.zeros((n, contacts, 3)), np.full((n, contacts), -1, dtype=np.int64)
-    points, found = np.zeros((n, contacts, 3)), np.zeros(n, dtype=np.int64)
+    rows = []
     with ProcessPoolExecutor(max_workers=workers) as pool:
-        for i, (derivatives, distances, periods, where) in enumerate(pool.map(_sensed_row, jobs)):
-            k = len(distances)
-            samples[i, :k, :2], samples[i, :k, 2] = derivatives, distances
-            steps[i, :k], points[i, :k], found[i] = periods, where, k
+        for row in pool.map(_sensed_row, jobs):
+            rows.append(row)
             if progress:
                 progress(1)
-    labels = np.array([shapes.index(job[0]) for job in jobs], dtype=np.int64)
-    return Dataset(samples=samples, n_contacts=found, labels=labels, class_names=tuple(shapes),
-                   components=COMPONENT_NAMES[3], encircled=np.zeros(n, dtype=bool), scale=np.zeros(n),
-                   meta={'dims': 3, 'contacts': contacts, 'per_shape': per_shape, 'seed': seed, 'sensed': True,
-                         'calibration': calibration.current_per_radian},
-                   event_steps=steps, points=points)
+    return scans_dataset(rows, [job[0] for job in jobs], contacts,
+                         {'per_shape': per_shape, 'seed': seed, 'calibration': calibration.current_per_radian})
 
+
+def scans_dataset(rows, shapes, contacts: int, meta: dict):
+    """Sensed scans (``scan_contacts`` rows) of objects ``shapes`` as a Dataset of the recognition
+    classes, laid out as the simulator's datasets."""
+    from contour_net.model.shapes import RECOGNITION_SHAPES
+    from contour_net.recognition.scans import COMPONENT_NAMES, Dataset
+    classes = RECOGNITION_SHAPES[3]
+    n = len(rows)
+    samples, steps = np.zeros((n, contacts, 3)), np.full((n, contacts), -1, dtype=np.int64)
+    points, found = np.zeros((n, contacts, 3)), np.zeros(n, dtype=np.int64)
+    for i, (derivatives, distances, periods, where) in enumerate(rows):
+        k = len(distances)
+        if k:
+            samples[i, :k, :2], samples[i, :k, 2] = derivatives, distances
+            steps[i, :k], points[i, :k], found[i] = periods, where, k
+    labels = np.array([classes.index(shape) for shape in shapes], dtype=np.int64)
+    return Dataset(samples=samples, n_contacts=found, labels=labels, class_names=tuple(classes),
+                   components=COMPONENT_NAMES[3], encircled=np.zeros(n, dtype=bool), scale=np.zeros(n),
+                   meta={'dims': 3, 'contacts': contacts, 'sensed': True, **meta}, event_steps=steps, points=points)
