@@ -213,3 +213,25 @@ def test_contact_node_refuses_a_missing_or_bad_calibration_file_naming_it(tmp_pa
                            f'contact_calibration:={path}'], cwd=root, capture_output=True, text=True, timeout=60)
     assert done.returncode == 2, done.stdout + done.stderr
     assert str(path) in done.stdout + done.stderr
+
+
+def test_the_sampler_takes_a_touchs_loaded_periods_until_the_motors_turn_back_and_stamps_it_at_the_onset():
+    from contour_net.hardware.contact_distance import TouchSampler
+    calibration = closed_form_calibration()
+    noise = np.array([0.004, 0.004])
+    sampler = TouchSampler(TouchDistance(calibration), noise)
+    velocity = np.array([0.08, 0.03])
+    times, _, residual, beta = touch(20.0, 0.2, 0.9, velocity, periods=3, offset=1.0)
+    period_ns = 20_000_000
+    angles = np.array([0.1, beta])
+    closed = []
+    for k in range(4):                                  # free motion before the touch
+        closed.append(sampler.update(k * period_ns, angles, velocity, np.zeros(2), False))
+    loaded = [(4, residual[0], False), (5, residual[1], True), (6, residual[2], True)]   # reported at period 5
+    for k, r, contact in loaded:
+        closed.append(sampler.update(k * period_ns, angles, velocity, r, contact))
+    assert all(c is None for c in closed)
+    done = sampler.update(7 * period_ns, angles, -velocity, residual[2] / 2, True)         # the CPG turned it back
+    assert done is not None and done.onset_ns == 5 * period_ns
+    assert done.estimate.samples == 3 and done.estimate.distance == pytest.approx(20.0, rel=5e-3)
+    assert done.loaded[3] == pytest.approx(beta)
