@@ -5,12 +5,16 @@ distance along the antenna. ``tip_distance``: the same on contacts whose distanc
 antenna's tip, as contact_node reports on an antenna that senses contact by motor current or
 a tip accelerometer (it cannot tell where along the rod it was touched). ``search_recovery``:
 like ``default``, on the scans of the controller with search_recovery on, whose strides make
-other contacts than the paper's 180 degree forward.
+other contacts than the paper's 180 degree forward. ``sensed`` (issue 41, a first one): 900 scans
+through the sensed chain (contour_net.experiments.sensing: the emulated servos on the default
+flexible shaft, contact_node's sensing with the emulator's calibration), 400 hidden units; 89 % on
+120 unseen sensed scans of 35 contacts, where ``tip_distance`` reaches 69 % and ``default`` 32 %
+(docs/MODEL.md, "A flexible shaft").
 """
 from pathlib import Path
 
 PACKAGED_MODELS = {'default': 'default_3d.npz', 'tip_distance': 'tip_distance_3d.npz',
-                   'search_recovery': 'search_recovery_3d.npz'}
+                   'search_recovery': 'search_recovery_3d.npz', 'sensed': 'sensed_3d.npz'}
 
 
 def packaged_model_path(name: str) -> Path:
