@@ -10,12 +10,14 @@ its winding and temperature), so it is measured where it is used:
    from the start pose the shaft meets it ``distance`` from its base;
 2. ``free_motion``: the joints swing away from the post and back, and the free-motion current
    model is fitted (as contact_node does at start);
-3. ``touches``: alpha turns up at a sampling touch's speed until the current says contact, pushes
-   on a few periods, and turns back; each touch's loaded samples give a slope k / distance;
+3. ``touches``: alpha turns up until the current says contact, pushes on a few periods, and turns
+   back, until that many touches have loaded samples (three times as many pushes at most); each
+   gives a slope k / distance;
 4. k is written to a YAML file (ShaftCalibration.write) that contact_node's ``contact_calibration``
    names.
 
-The routine drives anything with ``read()`` (a JointReading) and ``write_velocity(v)``: the
+The routine drives anything with ``read(patient=True)`` (a JointReading; a lost status asked again
+within the driver's patience) and ``write_velocity(v)``: the
 Dynamixel driver on a real bus or on the emulated one. It paces itself at ``period_s`` of wall
 time, as the driver node does.
 """
@@ -72,7 +74,9 @@ def calibrate_on_post(servos, distance: float, antenna_length: float, routine: P
         raise RuntimeError(f'the free-motion current could not be fitted: {sensor.calibration_problem}')
     sampler = TouchSampler(TouchDistance(ShaftCalibration(1.0, antenna_length)), sensor.detector.model.noise)
     loaded = []
-    for touch in range(routine.touches):
+    for touch in range(3 * routine.touches):        # until that many touches loaded the rod measurably
+        if len(loaded) >= routine.touches:
+            break
         reached = None
         for k in range(routine.max_search_periods):
             reading, contact = _step(servos, sensor, clock, [routine.touch_speed, 0.0], sampler)
@@ -88,7 +92,7 @@ def calibrate_on_post(servos, distance: float, antenna_length: float, routine: P
             done = _step(servos, sensor, clock, [-routine.touch_speed, 0.0], sampler, want_touch=True)
             if done is not None and done.loaded:
                 loaded.append(done.loaded)
-        say(f'touch {touch + 1} of {routine.touches}: {len(loaded)} with loaded samples')
+        say(f'push {touch + 1}: {len(loaded)} of {routine.touches} touches with loaded samples')
     servos.write_velocity(np.zeros(2))
     return calibrate(loaded, distance, antenna_length,
                      source=f'calibrate-contact: {len(loaded)} touches of a post at {distance:g} along the shaft')
@@ -99,7 +103,7 @@ def _step(servos, sensor, clock, velocity, sampler=None, want_touch=False):
     ``want_touch`` the touch the sampler closed this period (None if none)."""
     servos.write_velocity(np.asarray(velocity, float))
     clock.wait()
-    reading = servos.read()
+    reading = servos.read(patient=True)        # a status lost on a noisy bus is asked again, as the driver node does
     stamp_ns = time.monotonic_ns()
     contact = sensor.update(stamp_ns * 1e-9, reading.velocity, reading.current)
     touch = None
