@@ -42,13 +42,14 @@ class PostRoutine:
     swing_speed: float = 0.12        # the free swing's peak joint speed
     touches: int = 10
     touch_speed: float = 0.1         # alpha's speed into the post: a touch of the searching circle's speed
-    push_periods: int = 3            # on past the detected touch
+    push_periods: int = 3            # on past the detected touch, at most
+    max_push_current: float = 1.0    # A: and no further than this (well under an X-series' current limit)
     back_periods: int = 10           # back further than it came, so the rod is free again
     max_search_periods: int = 500    # turning up this long without touching: no post there
 
     def __post_init__(self):
-        if not (self.period_s > 0 and self.swing_speed > 0 and self.touch_speed > 0):
-            raise ValueError('period_s and the speeds must be > 0')
+        if not (self.period_s > 0 and self.swing_speed > 0 and self.touch_speed > 0 and self.max_push_current > 0):
+            raise ValueError('period_s, the speeds and max_push_current must be > 0')
         if min(self.free_periods, self.touches, self.push_periods, self.back_periods, self.max_search_periods) < 1:
             raise ValueError('every count of periods and touches must be >= 1')
 
@@ -86,8 +87,10 @@ def calibrate_on_post(servos, distance: float, antenna_length: float, routine: P
         if reached is None:
             raise NoPost(f'alpha turned up {routine.max_search_periods * routine.period_s * routine.touch_speed:.2f} '
                          f'rad without touching: is the post on the +alpha side, within reach?')
-        for _ in range(routine.push_periods):
-            _step(servos, sensor, clock, [routine.touch_speed, 0.0], sampler)
+        for _ in range(routine.push_periods):      # a late period pushes further: stop short of the limit
+            reading, _ = _step(servos, sensor, clock, [routine.touch_speed, 0.0], sampler)
+            if np.nanmax(np.abs(reading.current)) >= routine.max_push_current:
+                break
         for _ in range(reached + routine.push_periods + routine.back_periods):
             done = _step(servos, sensor, clock, [-routine.touch_speed, 0.0], sampler, want_touch=True)
             if done is not None and done.loaded:
