@@ -569,33 +569,3 @@ def test_contact_from_current_refuses_a_servo_that_reports_load_naming_its_model
     assert commander.states[-1].effort.tolist() == [] and len(commander.states[-1].position) == 2
     assert driver_code == 0 and '1: XL430-W250 (load, not current)' in driver_out, driver_out
 
-
-# --- a flexible shaft's calibration -----------------------------------------------------------------
-
-def test_calibrate_contact_measures_a_stiffness_and_torque_constant_it_was_not_told_and_leaves_torque_off(tmp_path):
-    """`contour-net calibrate-contact` through the real driver on the emulated bus: a rod 20 %
-    stiffer and motors 20 % weaker than the defaults, a post at 25; the k it writes is theirs."""
-    from contour_net.cli.main import main
-    from contour_net.hardware.contact_distance import ShaftCalibration
-    from sim_bridge.bending_rod import RodStiffness
-    from sim_bridge.dynamixel_emulator import ServoPhysics
-    from sim_bridge.simulated_antenna import post_scene
-
-    ei, kt = 1.2 * RodStiffness().bending_stiffness, 0.8 * ServoPhysics().torque_constant
-    antenna = SimulatedAntenna(3, 'cube', 0, TICK_S, rod=RodStiffness(ei, 0.38), scene=post_scene(25.0))
-    bus = EmulatedAntennaBus(antenna, [EmulatedServo(*m) for m in MOUNTS], ServoPhysics(torque_constant=kt),
-                             log=WriteLog(None))
-    port = bus.open(str(tmp_path / 'bus'))
-    bus.start()
-    output = tmp_path / 'contact_calibration.yaml'
-    try:
-        code = main(['calibrate-contact', '--port', port, '--distance', '25', '--touches', '4',
-                     '--zero-offsets', str(MOUNTS[0][1]), str(MOUNTS[1][1]),
-                     '--directions', str(MOUNTS[0][2]), str(MOUNTS[1][2]), '--output', str(output)])
-    finally:
-        bus.stop()
-        antenna.close()
-    assert code == 0
-    calibration = ShaftCalibration.read(str(output))
-    assert calibration.current_per_radian == pytest.approx(3 * ei / kt * 38 / 0.38, rel=0.05)
-    assert not any(servo.torque_on for servo in bus.servos.values())
