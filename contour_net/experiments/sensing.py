@@ -112,12 +112,16 @@ class SensedChain:
         self.antenna.close()
 
 
-def sensed_run(shape: str, seed: int, periods: int, calibration: ShaftCalibration, **chain) -> SensedRun:
-    """One scene's run of ``periods`` driver periods through the sensed chain."""
+def sensed_run(shape: str, seed: int, periods: int, calibration: ShaftCalibration, contacts: int | None = None,
+               **chain) -> SensedRun:
+    """One scene's run of ``periods`` driver periods through the sensed chain (ended sooner once
+    ``contacts`` events have their touch, when given)."""
     sensed = SensedChain(shape, seed, calibration, **chain)
     try:
-        for _ in range(periods):
+        while sensed.period < periods:
             sensed.step()
+            if contacts is not None and len(sensed.run.events) > contacts and len(sensed.run.touches) >= contacts:
+                break
         touch = sensed.sensing.flush()
         if touch is not None:
             sensed._record(touch)
@@ -227,18 +231,7 @@ def sensed_scan(shape: str, seed: int, calibration: ShaftCalibration, contacts: 
 def sensed_scan_run(shape: str, seed: int, calibration: ShaftCalibration, contacts: int, max_periods: int = 12000,
                     **chain) -> SensedRun:
     """The run of one scene through the sensed chain until ``contacts`` events have their touch."""
-    sensed = SensedChain(shape, seed, calibration, **chain)
-    try:
-        while sensed.period < max_periods:
-            sensed.step()
-            if len(sensed.run.events) > contacts and len(sensed.run.touches) >= contacts:
-                break
-        touch = sensed.sensing.flush()
-        if touch is not None:
-            sensed._record(touch)
-        return sensed.run
-    finally:
-        sensed.close()
+    return sensed_run(shape, seed, max_periods, calibration, contacts, **chain)
 
 
 def _sensed_row(job):
