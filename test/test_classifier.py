@@ -161,3 +161,51 @@ def test_recognition_parts_follow_scikit_learns_conventions(small_3d):
         assert 'temperature' not in data.files and int(data['format_version']) == 1      # the old layout
     assert not shipped.learnable
     assert shipped.temperature == shipped.meta['calibration']['temperature']
+
+
+
+def _scan_through(angles, distances, steps):
+    """A one-scan 3D Dataset whose contacts point along (azimuth, elevation) ``angles`` at
+    ``distances`` along the antenna, at control steps ``steps`` (the oscillator's phase then)."""
+    from contour_net.recognition.scans import COMPONENT_NAMES, Dataset
+    az, el = np.asarray(angles, float).T
+    d, steps = np.asarray(distances, float), np.asarray(steps)
+    points = np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], axis=-1) * d[:, None]
+    k = len(d)
+    samples, padded, event_steps = np.zeros((1, 35, 3)), np.zeros((1, 35, 3)), np.full((1, 35), -1)
+    samples[0, :k] = np.stack([np.cos(0.1 * steps), np.sin(0.1 * steps), d], axis=-1)
+    padded[0, :k], event_steps[0, :k] = points, steps
+    return Dataset(samples=samples, n_contacts=np.array([k]), labels=np.array([0]), class_names=('a', 'b'),
+                   components=COMPONENT_NAMES[3], encircled=np.zeros(1, bool), scale=np.zeros(1), meta={'dims': 3},
+                   event_steps=event_steps, points=padded)
+
+
+def test_contacts_repeating_a_pose_are_merged_as_if_never_reported():
+    """A square traced in pose space, each corner and edge middle touched and then pushed again a
+    milliradian away: merged at 0.2 of the pose radius, the descriptors are those of the scan that
+    touched each place once, built on its own; at 0 nothing is merged."""
+    from contour_net.recognition.features import contact_descriptors, merge_repeated
+    square = [(0.1 * x, 0.1 * y) for x, y in ((1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1))]
+    distances = 30.0 + np.arange(8)
+    pushed = [a for x, y in square for a in ((x, y), (x + 0.001, y - 0.001))]
+    steps = 7 * np.arange(16) + np.arange(16) ** 2 % 5
+    twice = _scan_through(pushed, np.repeat(distances, 2), steps)
+    once = _scan_through(square, distances, steps[::2])
+    merged = merge_repeated(twice, 0.2)
+    assert merged.n_contacts[0] == 8 and merge_repeated(twice, 0.0) is twice
+    np.testing.assert_array_equal(merged.event_steps[0, :8], steps[::2])
+    assert np.all(merged.event_steps[0, 8:] == -1) and np.all(merged.points[0, 8:] == 0)
+    np.testing.assert_allclose(contact_descriptors(twice, merge=0.2), contact_descriptors(once))
+    assert not np.allclose(contact_descriptors(twice), contact_descriptors(once))     # the pushes do change them
+
+
+def test_invariant_features_keep_their_merge_and_refuse_a_bad_one(small_3d):
+    features = InvariantFeatures(merge=0.2).fit(small_3d)
+    saved = features.to_dict()
+    again = InvariantFeatures.from_dict(saved)
+    assert again.merge == 0.2
+    np.testing.assert_array_equal(again.transform(small_3d), features.transform(small_3d))
+    older = {k: v for k, v in saved.items() if k != 'merge'}          # a model saved before merging existed
+    assert InvariantFeatures.from_dict(older).merge == 0.0
+    with pytest.raises(ValueError, match='merge must be in'):
+        InvariantFeatures.from_dict({**saved, 'merge': 1.5})

@@ -24,7 +24,7 @@ def cmd_train(args) -> int:
     t0 = time.perf_counter()
     try:
         model = fit_shape_model(dataset, heldout, novelty=args.novelty, features=args.features,
-                                components=args.components, prefixes=args.prefixes,
+                                components=args.components, prefixes=args.prefixes, merge=args.merge,
                                 n_hidden=args.hidden, weight_range=args.weight_range, ridge=args.ridge,
                                 random_state=args.seed)
     except ValueError as exc:
@@ -172,6 +172,9 @@ def add_verbs(verbs) -> None:
     p.add_argument('--features', choices=FEATURE_KINDS, default='paper', metavar='KIND',
                    help="the paper's 105 raw inputs, or position/size/rotation-invariant descriptors "
                         "(one of: %(choices)s)")
+    p.add_argument('--merge', type=float, default=0.0, metavar='FRACTION',
+                   help='invariant features: drop each contact within FRACTION of the scan\'s RMS pose radius of the '
+                        'last one kept (a flexible shaft reports one place more than once; the sensed model: 0.2)')
     p.add_argument('--prefixes', type=contact_counts, metavar='K,...',
                    help='beyond the paper: learn every scan also as it stood after its first K contacts, for early '
                         'decisions (e.g. 5:35:5)')

@@ -12,6 +12,8 @@ scaling and class names, and saves to / loads from npz without pickle.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.linalg import cho_factor, cho_solve
 from sklearn.base import BaseEstimator, ClassifierMixin
@@ -366,11 +368,12 @@ class ShapeModel:
 
 
 def fit_shape_model(dataset, heldout=None, novelty: bool = False, features: str = 'paper', components=(0, 1, 2),
-                    prefixes=None, **network_params) -> ShapeModel:
+                    prefixes=None, merge: float = 0.0, **network_params) -> ShapeModel:
     """What `contour-net train` does, callable from Python: a ShapeModel trained on ``dataset``;
     with ``heldout`` (scans of a seed never used for training) its temperature calibrated on
     them from contact CALIBRATION_FIRST_CONTACT on, and with ``novelty`` the unknown-object
-    detector's threshold set on them. ValueError names what does not fit."""
+    detector's threshold set on them. ``merge``: the invariant descriptors' merging of contacts
+    that repeat a pose (``merge_repeated``). ValueError names what does not fit."""
     if features not in FEATURE_KINDS:
         raise ValueError(f'features are one of {", ".join(FEATURE_KINDS)}, got {features!r}')
     if novelty and heldout is None:
@@ -378,7 +381,11 @@ def fit_shape_model(dataset, heldout=None, novelty: bool = False, features: str 
     if heldout is not None and tuple(heldout.class_names) != tuple(dataset.class_names):
         raise ValueError(f'the held-out scans have classes {list(heldout.class_names)}, the training scans '
                          f'{list(dataset.class_names)}')
-    chosen = PaperFeatures(components) if features == 'paper' else FEATURES[features]()
+    if not (math.isfinite(merge) and 0 <= merge < 1):
+        raise ValueError(f'merge is a fraction of the scan\'s pose radius in [0, 1), got {merge!r}')
+    if merge and features == 'paper':
+        raise ValueError('merging repeated contacts is a feature of the invariant descriptors, not the paper\'s inputs')
+    chosen = PaperFeatures(components) if features == 'paper' else FEATURES[features](merge=merge)
     model = ShapeModel.train(dataset, features=chosen, prefixes=prefixes, **network_params)
     if heldout is not None:
         contacts = dataset.samples.shape[1]

@@ -99,7 +99,47 @@ def _sorted_padded(values: np.ndarray, count: np.ndarray, width: int) -> np.ndar
     return out
 
 
-def contact_descriptors(dataset, quantiles: int = 9) -> np.ndarray:
+def contact_poses(dataset) -> np.ndarray:
+    """(N, contacts, 2) each contact's pose: in 3D the azimuth and elevation of its point seen
+    from the antenna's base (its joint angles), in 2D its point."""
+    if dataset.dims == 3:
+        pts = dataset.points
+        return np.stack([np.arctan2(pts[..., 1], pts[..., 0]),
+                         np.arctan2(pts[..., 2], np.hypot(pts[..., 0], pts[..., 1]))], axis=-1)
+    return dataset.points[..., :2]
+
+
+def merge_repeated(dataset, fraction: float) -> Dataset:
+    """The scans with each contact dropped whose pose is within ``fraction`` of the scan's RMS pose
+    radius of the last contact kept before it.
+
+    A flexible shaft held at one place reports it more than once (a push reported as a new touch,
+    docs/MODEL.md): such contacts add nothing to the outline, and the heading of the tiny step
+    between them is noise, which the turning angles between successive steps take in."""
+    if not fraction > 0:
+        return dataset
+    poses, n = contact_poses(dataset), np.minimum(dataset.n_contacts, dataset.samples.shape[1])
+    order = np.tile(np.arange(dataset.samples.shape[1]), (len(n), 1))
+    count = np.array(n, dtype=np.int64)
+    for i, k in enumerate(n):
+        if k < 2:
+            continue
+        rel = poses[i, :k] - poses[i, :k].mean(axis=0)
+        reach = fraction * np.sqrt((rel ** 2).sum(axis=1).mean())
+        kept = [0]
+        for j in range(1, k):
+            if np.linalg.norm(poses[i, j] - poses[i, kept[-1]]) > reach:
+                kept.append(j)
+        order[i, :len(kept)] = kept
+        count[i] = len(kept)
+    real = np.arange(order.shape[1])[None, :] < count[:, None]
+    take = lambda a: np.take_along_axis(a, order[..., None] if a.ndim == 3 else order, axis=1)  # noqa: E731
+    return Dataset(take(dataset.samples) * real[..., None], count, dataset.labels, dataset.class_names,
+                   dataset.components, dataset.encircled, dataset.scale, dict(dataset.meta),
+                   np.where(real, take(dataset.event_steps), -1), take(dataset.points) * real[..., None])
+
+
+def contact_descriptors(dataset, quantiles: int = 9, merge: float = 0.0) -> np.ndarray:
     """Descriptors of a scan invariant to the object's position, size and rotation.
 
     From the paper's conclusion (phase differences between successive contacts, distances
@@ -110,17 +150,15 @@ def contact_descriptors(dataset, quantiles: int = 9) -> np.ndarray:
         angle between successive pose-to-pose steps (sharp corners turn much);
       - steps between successive contacts, relative to their median, as quantiles;
       - contact distance relative to its median, as quantiles (3D; size in 2D is kept as is).
+
+    ``merge``: contacts repeating the last one's pose first merged (``merge_repeated``).
     """
+    dataset = merge_repeated(dataset, merge)
     samples, n = dataset.samples, np.minimum(dataset.n_contacts, dataset.samples.shape[1])
     phase = np.arctan2(samples[:, :, 1], samples[:, :, 0])
     dphase = np.angle(np.exp(1j * np.diff(phase, axis=1)))
     k1 = np.maximum(n - 1, 0)
-    if dataset.dims == 3:
-        pts = dataset.points
-        poses = np.stack([np.arctan2(pts[..., 1], pts[..., 0]),
-                          np.arctan2(pts[..., 2], np.hypot(pts[..., 0], pts[..., 1]))], axis=-1)
-    else:
-        poses = dataset.points[..., :2]
+    poses = contact_poses(dataset)
     mask = np.arange(samples.shape[1])[None, :] < n[:, None]
     count = np.maximum(n, 1)[:, None]
     centre = (poses * mask[..., None]).sum(axis=1) / count
@@ -200,11 +238,12 @@ class InvariantFeatures(TransformerMixin, BaseEstimator):
 
     kind = 'invariant'
 
-    def __init__(self, quantiles: int = 9):
+    def __init__(self, quantiles: int = 9, merge: float = 0.0):
         self.quantiles = quantiles
+        self.merge = merge               # contacts repeating a pose merged (merge_repeated); 0: none
 
     def _describe(self, dataset) -> np.ndarray:
-        return contact_descriptors(dataset, self.quantiles)
+        return contact_descriptors(dataset, self.quantiles, self.merge)
 
     def fit(self, dataset, y=None) -> 'InvariantFeatures':
         values = self._describe(dataset)
@@ -223,11 +262,15 @@ class InvariantFeatures(TransformerMixin, BaseEstimator):
 
     def to_dict(self) -> dict:
         check_is_fitted(self, 'low_')
-        return {'kind': self.kind, 'quantiles': self.quantiles, 'low': self.low_.tolist(), 'high': self.high_.tolist()}
+        return {'kind': self.kind, 'quantiles': self.quantiles, 'merge': float(self.merge),
+                'low': self.low_.tolist(), 'high': self.high_.tolist()}
 
     @classmethod
     def from_dict(cls, data: dict) -> 'InvariantFeatures':
-        features = cls(int(data['quantiles']))
+        merge = float(data.get('merge', 0.0))               # models saved before merging had none
+        if not (np.isfinite(merge) and 0 <= merge < 1):
+            raise ValueError(f'{cls.kind} features: merge must be in [0, 1), got {merge!r}')
+        features = cls(int(data['quantiles']), merge)
         features.low_, features.high_ = np.array(data['low']), np.array(data['high'])
         if features.low_.shape != features.high_.shape:
             raise ValueError(f'{cls.kind} feature ranges differ in length')
@@ -241,7 +284,7 @@ class PairFeatures(InvariantFeatures):
     kind = 'pair'
 
     def _describe(self, dataset) -> np.ndarray:
-        return np.hstack([contact_descriptors(part, self.quantiles) for part in split_pair_scans(dataset)])
+        return np.hstack([contact_descriptors(part, self.quantiles, self.merge) for part in split_pair_scans(dataset)])
 
 
 def split_pair_scans(dataset: Dataset):
