@@ -25,6 +25,10 @@ nodes:
   - name: cpg_node
     module: contour_net.nodes.cpg_node
     params_files: [contour_net_3d.yaml, real_antenna.yaml]
+    parameters:
+      # the driver itself, not any subscriber: a recorder matched first let the CPG step for a second
+      # before the motors heard it, and the trace began elsewhere
+      wait_for_subscribers: [antenna/joint_commands@dynamixel_node, antenna/oscillator_event@classifier_node]
     after: [classifier_node, contact_node]
     required: true
   - name: dynamixel_node

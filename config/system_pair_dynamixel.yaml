@@ -46,6 +46,8 @@ nodes:
     module: contour_net.nodes.cpg_node
     params_files: [contour_net_3d.yaml, real_antenna.yaml]
     parameters:
+      # the driver itself, not any subscriber (a recorder): the CPG steps once the motors hear it
+      wait_for_subscribers: [antenna/joint_commands@dynamixel_node, antenna/oscillator_event@classifier_node]
       joint_names: [left_alpha, left_beta]
       head_side: left                  # which antenna of the head (coordination: independent; a coupled mode needs it)
     remappings: {antenna/joint_commands: /antenna/joint_commands, antenna/joint_states: /antenna/joint_states}
@@ -56,6 +58,8 @@ nodes:
     module: contour_net.nodes.cpg_node
     params_files: [contour_net_3d.yaml, real_antenna.yaml]
     parameters:
+      # the driver itself, not any subscriber (a recorder): the CPG steps once the motors hear it
+      wait_for_subscribers: [antenna/joint_commands@dynamixel_node, antenna/oscillator_event@classifier_node]
       joint_names: [right_alpha, right_beta]
       head_side: right                 # which antenna of the head (coordination: independent; a coupled mode needs it)
     remappings: {antenna/joint_commands: /antenna/joint_commands, antenna/joint_states: /antenna/joint_states}
