@@ -23,12 +23,12 @@ cpg_node:
     partner_timeout: 1.0                        # coupled: a step waits this long at most for the partner's state [s]
 classifier_node:
   ros__parameters:
-    model: default
+    model: sensed                   # scans as the servos sense them: a flexible shaft, distances from current (docs/MODEL.md)
     dims: 3
     dt: 0.02                        # the driver's control period [s]
     contacts: 35
-    confidence_threshold: 1.0
-    min_contacts: 10
+    confidence_threshold: 0.95      # decide early once the calibrated confidence is 0.95 (sensed: fitted on held-out sensed scans)
+    min_contacts: 5                 # from the 5th contact on (the rule right most often at a median of <= 12 contacts)
     reject_unknown: false           # true: `unknown` for objects unlike the trained ones (whole scans only)
     object_size: 0.0
     event_source: cpg_node          # oscillator events from this node only

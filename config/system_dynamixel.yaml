@@ -15,11 +15,13 @@ nodes:
     module: contour_net.nodes.classifier_node
     params_files: [real_antenna.yaml]
     parameters:
-      model: tip_distance                       # contact_node reports the tip as the contact distance
+      model: sensed                             # trained on scans as the servos sense them (flexible shaft, distances from current)
     required: true
   - name: contact_node
     module: contour_net.nodes.contact_node
     params_files: [contact_node.yaml]
+    parameters:
+      contact_calibration: contact_calibration.yaml   # what `contour-net calibrate-contact` wrote for this antenna
     after: [classifier_node]
     required: true
   - name: cpg_node

@@ -13,18 +13,21 @@ nodes:
   - name: dynamixel_emulator
     module: sim_bridge.emulator_node
     params_files: [dynamixel_emulator.yaml]
+    parameters:
+      shaft: flexible                           # a rod that bends where it is held, as a real feeler (rigid: the motors stall)
     required: true
   - name: classifier_node
     module: contour_net.nodes.classifier_node
     params_files: [real_antenna.yaml]
     parameters:
-      model: tip_distance                       # contact_node reports the tip as the contact distance
+      model: sensed                             # trained on scans as the servos sense them (flexible shaft, distances from current)
     required: true
   - name: contact_node
     module: contour_net.nodes.contact_node
     params_files: [contact_node.yaml]
     parameters:
       calibration_periods: 150                  # 3 s of the ~4 s of free motion the emulator starts with
+      contact_calibration: contact_calibration_emulated.yaml   # calibrate-contact on the emulated rod (bench/calibrate_emulated.py)
     after: [classifier_node]
     required: true
   - name: cpg_node

@@ -17,9 +17,8 @@ nodes:
     module: contour_net.nodes.classifier_node
     params_files: [real_antenna.yaml]
     parameters:
-      model: tip_distance                       # contact_node reports the tip as the contact distance
+      model: sensed                             # trained on scans as the servos sense them (flexible shaft, distances from current)
       head: pair
-      confidence_threshold: 1.0                 # the whole scan (35 contacts of both), as the one antenna on servos
     required: true
   - name: contact_node
     namespace: /left
@@ -27,7 +26,8 @@ nodes:
     params_files: [contact_node.yaml]
     parameters:
       joint_names: [left_alpha, left_beta]
-      head_side: left                          # the tip in the head frame
+      head_side: left                          # the contact point in the head frame
+      contact_calibration: contact_calibration_left.yaml   # calibrate-contact on this antenna (--ids of its servos)
     remappings: {antenna/joint_states: /antenna/joint_states, diagnostics: /diagnostics}
     after: [classifier_node]
     required: true
@@ -37,7 +37,8 @@ nodes:
     params_files: [contact_node.yaml]
     parameters:
       joint_names: [right_alpha, right_beta]
-      head_side: right                          # the tip in the head frame
+      head_side: right                          # the contact point in the head frame
+      contact_calibration: contact_calibration_right.yaml   # calibrate-contact on this antenna (--ids of its servos)
     remappings: {antenna/joint_states: /antenna/joint_states, diagnostics: /diagnostics}
     after: [classifier_node]
     required: true

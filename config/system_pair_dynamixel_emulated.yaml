@@ -19,6 +19,7 @@ nodes:
     params_files: [dynamixel_emulator.yaml]
     parameters:
       head: pair                                # four servos moving a head of two antennae
+      shaft: flexible                           # rods that bend where they are held, as real feelers
       ids: [1, 2, 3, 4]
       zero_offsets: [2048, 1024, 2048, 1024]
       directions: [1, -1, 1, -1]
@@ -27,9 +28,8 @@ nodes:
     module: contour_net.nodes.classifier_node
     params_files: [real_antenna.yaml]
     parameters:
-      model: tip_distance                       # contact_node reports the tip as the contact distance
+      model: sensed                             # trained on scans as the servos sense them (flexible shaft, distances from current)
       head: pair
-      confidence_threshold: 1.0                 # the whole scan (35 contacts of both), as the one antenna on servos
     required: true
   - name: contact_node
     namespace: /left
@@ -37,8 +37,10 @@ nodes:
     params_files: [contact_node.yaml]
     parameters:
       joint_names: [left_alpha, left_beta]
-      head_side: left                          # the tip in the head frame
+      head_side: left                          # the contact point in the head frame
       calibration_periods: 150                  # 3 s of the ~4 s of free motion the emulator starts with
+      contact_calibration: contact_calibration_emulated.yaml   # calibrate-contact on the emulated rod (bench/calibrate_emulated.py)
+      contact_calibration: contact_calibration_emulated.yaml   # calibrate-contact on the emulated rod (bench/calibrate_emulated.py)
     remappings: {antenna/joint_states: /antenna/joint_states, diagnostics: /diagnostics}
     after: [classifier_node]
     required: true
@@ -48,8 +50,10 @@ nodes:
     params_files: [contact_node.yaml]
     parameters:
       joint_names: [right_alpha, right_beta]
-      head_side: right                          # the tip in the head frame
+      head_side: right                          # the contact point in the head frame
       calibration_periods: 150                  # 3 s of the ~4 s of free motion the emulator starts with
+      contact_calibration: contact_calibration_emulated.yaml   # calibrate-contact on the emulated rod (bench/calibrate_emulated.py)
+      contact_calibration: contact_calibration_emulated.yaml   # calibrate-contact on the emulated rod (bench/calibrate_emulated.py)
     remappings: {antenna/joint_states: /antenna/joint_states, diagnostics: /diagnostics}
     after: [classifier_node]
     required: true

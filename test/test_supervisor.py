@@ -303,6 +303,14 @@ def test_the_shipped_system_files_load():
     assert driver.parameter('port') == emulated.node('dynamixel_emulator').parameter('link')   # the driver finds the bus
     for name in ('zero_offsets', 'directions', 'ids'):                                       # and mounts it as it is
         assert driver.parameter(name) == emulated.node('dynamixel_emulator').parameter(name), name
+    # on servos a touch is placed along a flexible shaft from the currents, and the model is the one
+    # trained on scans sensed that way: the emulated rod's calibration is shipped, a robot's is measured
+    from contour_net.hardware.contact_distance import ShaftCalibration
+    assert emulated.node('dynamixel_emulator').parameter('shaft') == 'flexible'
+    assert ShaftCalibration.read(emulated.node('contact_node').parameter('contact_calibration')).current_per_radian > 0
+    assert robot.node('contact_node').parameter('contact_calibration') == 'contact_calibration.yaml'
+    for system in (robot, emulated):
+        assert system.node('classifier_node').parameter('model') == 'sensed'
 
 
 def test_the_pair_systems_name_each_cpg_nodes_side_and_the_demo_couples_both_or_refuses_saying_why(tmp_path):
