@@ -19,6 +19,8 @@ nodes:
     parameters:
       model: sensed                             # trained on scans as the servos sense them (flexible shaft, distances from current)
       head: pair
+      confidence_threshold: 1.0                 # the whole scan (35 contacts of both): a head's fused early decisions on
+                                                # sensed scans were wrong at 0.95 (5 of 8, bench/hil_dynamixel.py --pair)
     required: true
   - name: contact_node
     namespace: /left
