@@ -47,6 +47,19 @@ def test_the_free_motion_model_recovers_the_friction_and_inertia_terms():
     np.testing.assert_allclose(model.noise, NOISE, rtol=0.15)
 
 
+def test_a_touch_during_the_free_motion_is_left_out_of_its_fit():
+    """The antenna started against something: a fifth of the fitting stretch loaded by a bent rod
+    (an ampere, as a flexible shaft held for seconds draws). The fit is the one of the free samples
+    alone, not a noise of amperes that would hide every later touch."""
+    velocity, acceleration, current, _ = antenna_signals(seed=1)
+    free = slice(0, int(10 * RATE))
+    loaded = current[free].copy()
+    loaded[100:200, 0] += np.linspace(0.2, 1.2, 100)
+    model = FreeMotionModel.fit(velocity[free], acceleration[free], loaded)
+    np.testing.assert_allclose(model.coefficients[:, [0, 1, 3]], TRUE[:, [0, 1, 3]], atol=0.01)
+    np.testing.assert_allclose(model.noise, NOISE, rtol=0.15)
+
+
 @pytest.mark.parametrize('seed', [1, 2, 3])
 def test_the_current_residual_finds_every_contact_within_two_periods_and_no_false_ones(seed):
     velocity, acceleration, current, truth = antenna_signals(seed)

@@ -62,6 +62,40 @@ class _Decider:
 
 
 MIN_EACH_WAY = 10      # samples moving each way a joint needs before its current offset is fitted
+MIN_FIT_SAMPLES = 10   # samples of free motion a joint's fit needs
+# A free-motion sample is loaded, and left out of the fit, beyond this many robust standard
+# deviations (1.4826 median absolute deviations) of the first fit's residual: Gaussian noise
+# loses 1 sample in 1.7 million at 5.
+OUTLIER_SPREADS = 5.0
+MAX_REFITS = 20        # concentration steps at most
+TRIMMED_FRACTION = 0.6  # the share of samples the trimmed fit keeps: a touch may load the rest
+
+
+def _robust_fit(design: np.ndarray, observed: np.ndarray) -> tuple:
+    """(solution, residual, kept) of ``design @ x = observed`` without the samples a touch loaded.
+
+    A touch during the free motion (a flexible shaft held for seconds draws amperes) is not
+    friction, and least squares would fold it into the coefficients and the noise. So: the fit of
+    the TRIMMED_FRACTION of samples it explains best, refitted on them until they stay the same
+    (least trimmed squares' concentration steps), then of every sample within OUTLIER_SPREADS
+    robust standard deviations of that fit. On clean free motion that is least squares on all."""
+    kept = np.ones(len(observed), dtype=bool)
+    size = max(MIN_FIT_SAMPLES, int(np.ceil(TRIMMED_FRACTION * len(observed))))
+    for _ in range(MAX_REFITS):
+        solution, *_ = np.linalg.lstsq(design[kept], observed[kept], rcond=None)
+        residual = observed - design @ solution
+        best = np.zeros(len(observed), dtype=bool)
+        best[np.argsort(np.abs(residual))[:size]] = True
+        if np.array_equal(best, kept):
+            break
+        kept = best
+    spread = OUTLIER_SPREADS * 1.4826 * float(np.median(np.abs(residual[kept] - np.median(residual[kept]))))
+    within = np.abs(residual) <= spread
+    if spread > 0 and within.sum() >= MIN_FIT_SAMPLES:
+        kept = within
+        solution, *_ = np.linalg.lstsq(design[kept], observed[kept], rcond=None)
+        residual = observed - design @ solution
+    return solution, residual, kept
 
 
 class FreeMotionModel:
@@ -98,16 +132,17 @@ class FreeMotionModel:
         coefficients, noise = [], []
         for j in range(velocity.shape[1]):
             moving = np.abs(velocity[:, j]) > deadband
-            if moving.sum() < 10:
-                raise ValueError(f'need at least 10 samples of free motion with |velocity| > {deadband:g} for '
+            if moving.sum() < MIN_FIT_SAMPLES:
+                raise ValueError(f'need at least {MIN_FIT_SAMPLES} samples of free motion with |velocity| > {deadband:g} for '
                                  f'joint {j}, got {int(moving.sum())}')
             design = cls._design(velocity[moving, j], acceleration[moving, j])
             both_ways = min((velocity[moving, j] > 0).sum(), (velocity[moving, j] < 0).sum()) >= MIN_EACH_WAY
             if not both_ways:          # friction and offset cannot be told apart: take the offset as 0
                 design[:, 3] = 0.0
-            solution, *_ = np.linalg.lstsq(design, current[moving, j], rcond=None)
+            observed = current[moving, j]
+            solution, residual, kept = _robust_fit(design, observed)
             coefficients.append(solution)
-            noise.append(float(np.std(current[moving, j] - design @ solution)))
+            noise.append(float(np.std(residual[kept])))
         return cls(np.array(coefficients), np.array(noise), deadband)
 
     def residual(self, velocity, acceleration, current, band: bool = True) -> np.ndarray:
