@@ -64,7 +64,7 @@ class _Decider:
 MIN_EACH_WAY = 10      # samples moving each way a joint needs before its current offset is fitted
 MIN_FIT_SAMPLES = 10   # samples of free motion a joint's fit needs
 # A free-motion sample is loaded, and left out of the fit, beyond this many robust standard
-# deviations (1.4826 median absolute deviations) of the first fit's residual: Gaussian noise
+# deviations (1.4826 median absolute deviations) of the trimmed fit's residual: Gaussian noise
 # loses 1 sample in 1.7 million at 5.
 OUTLIER_SPREADS = 5.0
 MAX_REFITS = 20        # concentration steps at most

@@ -12,8 +12,6 @@ scaling and class names, and saves to / loads from npz without pickle.
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from scipy.linalg import cho_factor, cho_solve
 from sklearn.base import BaseEstimator, ClassifierMixin
@@ -28,7 +26,7 @@ except ImportError:     # scikit-learn < 1.6, as Ubuntu 24.04's python3-sklearn 
 
 from contour_net.recognition.calibration import (CALIBRATION_FIRST_CONTACT, expected_calibration_error, fit_temperature,
                                                  softmax)
-from contour_net.recognition.features import FEATURE_KINDS, FEATURES, PaperFeatures, features_from_dict
+from contour_net.recognition.features import FEATURE_KINDS, FEATURES, PaperFeatures, check_merge, features_from_dict
 from contour_net.recognition.novelty import KNOWN_QUANTILE, SilhouetteClasses, SilhouetteNovelty
 from contour_net.recognition.npzio import NpzFileError, from_json_array, json_array, load_npz, save_npz
 from contour_net.recognition.scans import concatenate
@@ -381,8 +379,7 @@ def fit_shape_model(dataset, heldout=None, novelty: bool = False, features: str 
     if heldout is not None and tuple(heldout.class_names) != tuple(dataset.class_names):
         raise ValueError(f'the held-out scans have classes {list(heldout.class_names)}, the training scans '
                          f'{list(dataset.class_names)}')
-    if not (math.isfinite(merge) and 0 <= merge < 1):
-        raise ValueError(f'merge is a fraction of the scan\'s pose radius in [0, 1), got {merge!r}')
+    merge = check_merge(merge)
     if merge and features == 'paper':
         raise ValueError('merging repeated contacts is a feature of the invariant descriptors, not the paper\'s inputs')
     chosen = PaperFeatures(components) if features == 'paper' else FEATURES[features](merge=merge)

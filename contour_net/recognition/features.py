@@ -132,11 +132,25 @@ def merge_repeated(dataset, fraction: float) -> Dataset:
                 kept.append(j)
         order[i, :len(kept)] = kept
         count[i] = len(kept)
+    return _contacts_taken(dataset, order, count)
+
+
+def _contacts_taken(dataset, order: np.ndarray, count: np.ndarray) -> Dataset:
+    """The scans with, in place k of scan i, its contact ``order[i, k]`` for the first ``count[i]``
+    places (the rest padding: zeros, event steps -1)."""
     real = np.arange(order.shape[1])[None, :] < count[:, None]
     take = lambda a: np.take_along_axis(a, order[..., None] if a.ndim == 3 else order, axis=1)  # noqa: E731
     return Dataset(take(dataset.samples) * real[..., None], count, dataset.labels, dataset.class_names,
                    dataset.components, dataset.encircled, dataset.scale, dict(dataset.meta),
                    np.where(real, take(dataset.event_steps), -1), take(dataset.points) * real[..., None])
+
+
+def check_merge(merge: float) -> float:
+    """``merge`` as a fraction of a scan's pose radius, or ValueError: in [0, 1)."""
+    merge = float(merge)
+    if not (np.isfinite(merge) and 0 <= merge < 1):
+        raise ValueError(f'merge must be in [0, 1) of the scan\'s pose radius, got {merge!r}')
+    return merge
 
 
 def contact_descriptors(dataset, quantiles: int = 9, merge: float = 0.0) -> np.ndarray:
@@ -267,9 +281,10 @@ class InvariantFeatures(TransformerMixin, BaseEstimator):
 
     @classmethod
     def from_dict(cls, data: dict) -> 'InvariantFeatures':
-        merge = float(data.get('merge', 0.0))               # models saved before merging had none
-        if not (np.isfinite(merge) and 0 <= merge < 1):
-            raise ValueError(f'{cls.kind} features: merge must be in [0, 1), got {merge!r}')
+        try:
+            merge = check_merge(data.get('merge', 0.0))     # models saved before merging had none
+        except ValueError as exc:
+            raise ValueError(f'{cls.kind} features: {exc}') from None
         features = cls(int(data['quantiles']), merge)
         features.low_, features.high_ = np.array(data['low']), np.array(data['high'])
         if features.low_.shape != features.high_.shape:
@@ -299,12 +314,7 @@ def split_pair_scans(dataset: Dataset):
     for mine in (dataset.antenna == first[:, None], dataset.antenna == 1 - first[:, None]):
         mine &= real
         order = np.argsort(~mine, axis=1, kind='stable')                   # its contacts first, in order
-        count = mine.sum(axis=1)
-        kept = np.arange(width)[None, :] < count[:, None]
-        take = lambda a: np.take_along_axis(a, order[..., None] if a.ndim == 3 else order, axis=1)  # noqa: E731
-        parts.append(Dataset(take(dataset.samples) * kept[..., None], count, dataset.labels, dataset.class_names,
-                             dataset.components, dataset.encircled, dataset.scale, dict(dataset.meta),
-                             np.where(kept, take(dataset.event_steps), -1), take(dataset.points) * kept[..., None]))
+        parts.append(_contacts_taken(dataset, order, mine.sum(axis=1)))
     return parts
 
 
