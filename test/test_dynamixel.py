@@ -568,3 +568,48 @@ def test_contact_from_current_refuses_a_servo_that_reports_load_naming_its_model
     assert 'servo 1 (alpha) is an XL430-W250, which reports load, not motor current' in out, out
     assert commander.states[-1].effort.tolist() == [] and len(commander.states[-1].position) == 2
     assert driver_code == 0 and '1: XL430-W250 (load, not current)' in driver_out, driver_out
+
+
+# --- a flexible shaft's calibration -----------------------------------------------------------------
+
+def test_calibrate_contact_measures_a_stiffness_and_torque_constant_it_was_not_told_and_leaves_torque_off(tmp_path):
+    """`contour-net calibrate-contact` through the real driver, the emulator in a process of its
+    own at real time: a rod 20 % stiffer and motors 20 % weaker than the defaults, a post at 25;
+    the k it writes is theirs, and the last torque write on the bus to each servo, in the
+    emulator's log, is off. The routine times its readings by the servos' Realtime Tick, so an
+    emulator that falls behind real time under load (which once made k 16 % low) changes the
+    stamps as it changes the motion."""
+    import json
+
+    from contour_net.hardware.contact_distance import ShaftCalibration
+    from sim_bridge.bending_rod import RodStiffness
+    from sim_bridge.dynamixel_emulator import ServoPhysics
+
+    ei, kt = 1.2 * RodStiffness().bending_stiffness, 0.8 * ServoPhysics().torque_constant
+    link, writes, output = tmp_path / 'bus', tmp_path / 'writes.jsonl', tmp_path / 'contact_calibration.yaml'
+    env = {**os.environ, 'ROS_DOMAIN_ID': str(unique_domain_id()), 'PYTHONUNBUFFERED': '1'}
+    emulator = subprocess.Popen([sys.executable, '-m', 'sim_bridge.emulator_node', '--ros-args',
+                                 '-p', 'shaft:=flexible', '-p', 'calibration_post:=25.0',
+                                 '-p', f'bending_stiffness:={ei}', '-p', f'torque_constant:={kt}',
+                                 '-p', f'link:={link}', '-p', f'write_log:={writes}'],
+                                cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while not link.exists():
+            assert emulator.poll() is None and time.monotonic() < deadline, 'the emulator opened no bus'
+            time.sleep(0.05)
+        done = subprocess.run([sys.executable, '-m', 'contour_net', 'calibrate-contact', '--port', str(link),
+                               '--distance', '25', '--touches', '6', '--output', str(output)],
+                              cwd=ROOT, env=env, capture_output=True, text=True, timeout=240)
+    finally:
+        emulator.send_signal(signal.SIGINT)
+        emulator.communicate(timeout=30)
+    assert done.returncode == 0, done.stdout + done.stderr
+    calibration = ShaftCalibration.read(str(output))
+    assert calibration.current_per_radian == pytest.approx(3 * ei / kt * 38 / 0.38, rel=0.05)
+    torque = {}
+    for line in writes.read_text().splitlines():
+        entry = json.loads(line)
+        if 'torque_enable' in entry['values'] and not entry['error']:
+            torque[entry['id']] = entry['values']['torque_enable']
+    assert torque == {1: 0, 2: 0}

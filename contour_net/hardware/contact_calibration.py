@@ -19,7 +19,8 @@ its winding and temperature), so it is measured where it is used:
 The routine drives anything with ``read(patient=True)`` (a JointReading; a lost status asked again
 within the driver's patience) and ``write_velocity(v)``: the
 Dynamixel driver on a real bus or on the emulated one. It paces itself at ``period_s`` of wall
-time, as the driver node does.
+time, as the driver node does, and times each reading by the servo's own clock (its Realtime
+Tick, where the reading has one): a late period then integrates what the servo really did in it.
 """
 from __future__ import annotations
 
@@ -31,6 +32,7 @@ import numpy as np
 
 from contour_net.hardware.contact_distance import ShaftCalibration, TouchDistance, TouchSampler, calibrate
 from contour_net.hardware.contact_sensing import CurrentContactSensor, Hysteresis
+from contour_net.hardware.dynamixel import ServoClock
 
 
 @dataclass(frozen=True)
@@ -107,7 +109,7 @@ def _step(servos, sensor, clock, velocity, sampler=None, want_touch=False):
     servos.write_velocity(np.asarray(velocity, float))
     clock.wait()
     reading = servos.read(patient=True)        # a status lost on a noisy bus is asked again, as the driver node does
-    stamp_ns = time.monotonic_ns()
+    stamp_ns = clock.stamp_ns(reading)
     contact = sensor.update(stamp_ns * 1e-9, reading.velocity, reading.current)
     touch = None
     if sampler is not None and sensor.residual is not None:
@@ -116,11 +118,17 @@ def _step(servos, sensor, clock, velocity, sampler=None, want_touch=False):
 
 
 class _Pace:
-    """Waits for the end of each period of wall time (catching up, not bunching, when late)."""
+    """Waits for the end of each period of wall time (catching up, not bunching, when late), and
+    says when a reading was sampled: by the servo's Realtime Tick where it has one, else now."""
 
     def __init__(self, period_s: float):
         self.period_s = period_s
         self.next = time.monotonic() + period_s
+        self.servo_clock = ServoClock()
+
+    def stamp_ns(self, reading) -> int:
+        servo_ms = getattr(reading, 'servo_ms', None)
+        return time.monotonic_ns() if servo_ms is None else self.servo_clock.stamp_ns(servo_ms)
 
     def wait(self) -> None:
         delay = self.next - time.monotonic()

@@ -3,8 +3,9 @@
 The ROS-free core of dynamixel_node: joint angles, velocities and currents in SI units out,
 joint velocities in, and the safety rules that keep the servos from hurting the antenna
 (``JointGuard``). One antenna has two servos, a head of two antennae four, all on one bus. Per
-control period the driver sends one SYNC_READ (Present Current, Velocity and Position of every
-servo: 10 bytes each from address 126) and one SYNC_WRITE (Goal Velocity of every servo).
+control period the driver sends one SYNC_READ (Realtime Tick, Present Current, Velocity and
+Position of every servo: 16 bytes each from address 120) and one SYNC_WRITE (Goal Velocity of
+every servo).
 
 Mounting: joint angle = direction * (Present Position - zero) * 2 pi / 4096, so the servo's
 horn may sit at any tick for the antenna's straight-ahead pose and turn either way.
@@ -27,6 +28,11 @@ ADDR_TORQUE_ENABLE, ADDR_HARDWARE_ERROR = 64, 70
 ADDR_GOAL_VELOCITY = 104
 ADDR_PRESENT = 126                      # Present Current (2), Present Velocity (4), Present Position (4)
 PRESENT_LENGTH = 10
+# The period's read: from Realtime Tick (120, 2 bytes: the servo's own clock, ms mod 32768) past
+# Moving, Moving Status and Present PWM to the end of Present Position.
+ADDR_REALTIME_TICK = 120
+READ_LENGTH = ADDR_PRESENT + PRESENT_LENGTH - ADDR_REALTIME_TICK
+TICK_WRAP = 32768                       # Realtime Tick counts ms modulo this
 VELOCITY_MODE = 1
 VELOCITY_UNIT = 0.229 * 2 * math.pi / 60    # rad/s per velocity unit (0.229 rev/min)
 POSITION_UNIT = 2 * math.pi / 4096          # rad per position unit
@@ -119,6 +125,24 @@ class JointReading:
     velocity: np.ndarray     # rad/s
     current: np.ndarray      # A; NaN for a servo that reports load, not current
     alerts: list             # ids whose status had the hardware-error alert bit
+    servo_ms: int | None = None   # the first servo's Realtime Tick: when it sampled, by its own clock [ms mod TICK_WRAP]
+
+
+class ServoClock:
+    """The first servo's Realtime Tick, unwrapped: when each reading was sampled, in ns of the
+    servo's own clock. Timing by the servo, a late host or an emulator behind real time changes
+    the stamps as it changes what the servo did between them (calibrate-contact integrates the
+    velocity over them)."""
+
+    def __init__(self):
+        self._last = None
+        self._base_ms = 0
+
+    def stamp_ns(self, servo_ms: int) -> int:
+        if self._last is not None and servo_ms < self._last:
+            self._base_ms += TICK_WRAP
+        self._last = int(servo_ms)
+        return (self._base_ms + int(servo_ms)) * 1_000_000
 
 
 def _signed(value: int, bits: int) -> int:
@@ -161,7 +185,7 @@ class DynamixelAntenna:
         self.port_name, self.baud_rate = port, int(baud_rate)
         self.port = sdk.PortHandler(port)
         self.packets = sdk.PacketHandler(2.0)
-        self.reader = sdk.GroupSyncRead(self.port, self.packets, ADDR_PRESENT, PRESENT_LENGTH)
+        self.reader = sdk.GroupSyncRead(self.port, self.packets, ADDR_REALTIME_TICK, READ_LENGTH)
         self.writer = sdk.GroupSyncWrite(self.port, self.packets, ADDR_GOAL_VELOCITY, 4)
         for servo_id in self.ids:
             self.reader.addParam(servo_id)
@@ -238,16 +262,19 @@ class DynamixelAntenna:
         if result != self.sdk.COMM_SUCCESS:
             raise DynamixelError(f'sync read not sent on {self.port_name}: {self.packets.getTxRxResult(result)}')
         n = len(self.mounts)
-        position, velocity, current, alerts = np.zeros(n), np.zeros(n), np.zeros(n), []
+        position, velocity, current, alerts, servo_ms = np.zeros(n), np.zeros(n), np.zeros(n), [], None
         for j, mount in enumerate(self.mounts):
-            data, result, error = self.packets.readRx(self.port, mount.servo_id, PRESENT_LENGTH)
+            data, result, error = self.packets.readRx(self.port, mount.servo_id, READ_LENGTH)
             if result != self.sdk.COMM_SUCCESS:
                 raise ServoSilent(mount.servo_id, self.packets.getTxRxResult(result))
-            current[j], velocity[j], position[j] = decode_present(bytes(data), mount,
+            data = bytes(data)
+            current[j], velocity[j], position[j] = decode_present(data[ADDR_PRESENT - ADDR_REALTIME_TICK:], mount,
                                                                  self.models[mount.servo_id].current_unit)
+            if j == 0:
+                servo_ms = int.from_bytes(data[:2], 'little')
             if error & ALERT_BIT:
                 alerts.append(mount.servo_id)
-        return JointReading(position, velocity, current, alerts)
+        return JointReading(position, velocity, current, alerts, servo_ms)
 
     def goal_units(self, velocity) -> list:
         """Joint velocities [rad/s] as Goal Velocity units, each within its servo's Velocity Limit."""
