@@ -613,3 +613,11 @@ def test_calibrate_contact_measures_a_stiffness_and_torque_constant_it_was_not_t
         if 'torque_enable' in entry['values'] and not entry['error']:
             torque[entry['id']] = entry['values']['torque_enable']
     assert torque == {1: 0, 2: 0}
+
+
+def test_the_servo_clock_counts_on_through_the_realtime_ticks_wrap():
+    """Realtime Tick counts ms modulo 32768: 32760, 32767, then 4, 20 are 7, 12 and 28 ms on."""
+    from contour_net.hardware.dynamixel import ServoClock
+    clock = ServoClock()
+    stamps = [clock.stamp_ns(ms) for ms in (32760, 32767, 4, 20)]
+    assert [b - a for a, b in zip(stamps, stamps[1:])] == [7_000_000, 5_000_000, 16_000_000]
