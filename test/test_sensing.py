@@ -93,3 +93,21 @@ def test_the_batched_chain_runs_each_scene_as_the_chain_of_one_does():
         assert run.sensed_contact == alone.sensed_contact and run.true_contact == alone.true_contact
         assert [t[:4] for t in run.touches] == [t[:4] for t in alone.touches]
         assert [p for p, _ in run.events] == [p for p, _ in alone.events]
+
+
+def test_the_packaged_sensed_model_names_sensed_scans_it_never_saw_better_than_the_tip_model():
+    """Twenty-four scenes (seed 61000 on, no model saw them) traced through the batched sensed
+    chain on the emulator's default rod, whole scans: the shipped `sensed` model, merging repeated
+    contacts as it was trained to, names nearly all, more than `tip_distance` (the servos' model
+    before, every touch at the tip; 71.6 % against 95.6 % on 450 such scans, docs/MODEL.md)."""
+    from contour_net.experiments.sensing import sensed_dataset
+    from contour_net.recognition.classifier import ShapeModel
+    from contour_net.recognition.models import model_path
+    scans = sensed_dataset(8, 61000, ShaftCalibration.read(CALIBRATION), workers=2)
+    assert ShapeModel.load(model_path('sensed')).features.merge == pytest.approx(0.2)
+    right = {}
+    for name, data in (('sensed', scans), ('tip_distance', scans.with_tip_distance(38.0))):
+        model = ShapeModel.load(model_path(name))
+        right[name] = int((model.predict_index(data) == data.labels_in(model.class_names)).sum())
+    print(right)
+    assert right['sensed'] >= 21 and right['sensed'] > right['tip_distance'], right
