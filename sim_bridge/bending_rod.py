@@ -18,9 +18,13 @@ The model, for a world's shafts (``sim_bridge.world3d.AntennaWorld`` with a ``Ro
   rigid: that part of the force passes through the base and turns no joint). The joints feel
   tau = (3 EI / d) p (p . theta) with p = (du/dq)^T n_perp, in N m with d in metres; motion along
   the surface bends nothing (the rod slides; P is kept, the slide being small);
-- the touch **ends** when the undeformed rod at the motors' angles is back on or outside the
-  surface at P, n . (u(q) - u(q0)) >= 0 (n faces the head), or meets the object no more (it slid
-  off the face: the world casts the undeformed shaft).
+- the touch **ends** when the undeformed rod at the motors' angles meets the object no more (it
+  slid off the face or came back out: the world casts the undeformed shaft). When it is back on
+  or outside the surface at P, n . (u(q) - u(q0)) >= 0 (n faces the head), while the undeformed
+  rod is still in the object further on, the rod has slid along a surface that curves or turns
+  away from P's: it is held anew where the undeformed rod enters the object, bent as deep as it
+  is in it (``AntennaWorld`` finds the angle at which it would just touch), so a sliding touch
+  stays one loaded touch instead of a new, unloaded one every physics step.
 
 The rod is massless (no vibration), and the rest of it is not checked against the object while
 it is held: small deflections, a few milliradians past the touch.
@@ -86,11 +90,16 @@ class HeldRods:
         self.held[rows] = True
         self.joints0[rows], self.direction0[rows] = joints0, direction0
         self.distance[rows], self.point[rows], self.normal[rows] = distance, point, normal
-        perp = normal - np.einsum('ij,ij->i', normal, direction0)[:, None] * direction0
+        self.across[rows] = self.across_of(joints0, direction0, normal)
+
+    def across_of(self, joints, direction, normal) -> np.ndarray:
+        """(N, 2) p = (du/dq)^T n_perp: how the joints move the shaft across itself along the
+        surface normal (zero for a head-on touch, which bends nothing)."""
+        perp = normal - np.einsum('ij,ij->i', normal, direction)[:, None] * direction
         size = np.linalg.norm(perp, axis=1, keepdims=True)
-        perp = np.divide(perp, size, out=np.zeros_like(perp), where=size > 1e-9)   # head-on: bends nothing
-        du_dq = self.antenna.tip_jacobian(joints0) / self.antenna.length
-        self.across[rows] = np.einsum('nik,ni->nk', du_dq, perp)
+        perp = np.divide(perp, size, out=np.zeros_like(perp), where=size > 1e-9)
+        du_dq = self.antenna.tip_jacobian(joints) / self.antenna.length
+        return np.einsum('nik,ni->nk', du_dq, perp)
 
     def release(self, rows) -> None:
         self.held[rows] = False

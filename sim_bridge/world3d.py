@@ -241,6 +241,22 @@ class AntennaStep:
     torque: np.ndarray = None  # (N, 2) the joints' torque bending a flexible shaft [N m]; None: rigid
 
 
+# Finding how deep a sliding flexible shaft is in its object (``AntennaWorld._hold_where_slid``):
+# the first step back along the normal [rad of the shaft's direction], doublings of it at most,
+# then bisections (a few milliradians to within a few microradians: well under a step's motion).
+SLIDE_DEPTH_START = 1e-3
+SLIDE_DOUBLINGS = 8
+SLIDE_BISECTIONS = 5
+
+
+def _where_hit(probe: RayHits, before: RayHits) -> RayHits:
+    """``probe``'s hits where it hit, ``before``'s elsewhere."""
+    keep = probe.hit
+    pick = lambda new, old: np.where(keep.reshape((-1,) + (1,) * (new.ndim - 1)), new, old)   # noqa: E731
+    return RayHits(hit=keep | before.hit, fraction=pick(probe.fraction, before.fraction), point=pick(probe.point, before.point),
+                   normal=pick(probe.normal, before.normal), body=pick(probe.body, before.body))
+
+
 class AntennaWorld(OwnsScenes):
     """N antenna-object pairs stepped together with batched ray casts."""
 
@@ -341,15 +357,45 @@ class AntennaWorld(OwnsScenes):
         return AntennaStep(contact=contact, distance=distance, point=point, normal=normal,
                            joints=self.joints.copy(), torque=torque)
 
+    def _hold_where_slid(self, rows, joints, direction, hits: RayHits) -> None:
+        """Hold ``rows``, whose undeformed shafts at ``joints`` enter their objects at ``hits``,
+        bent as deep as they are in: back out along the surface normal (joint step p / |p|^2
+        moves the shaft's normal part by one) to the angle where the shaft just meets the object,
+        by doubling then bisection; the touch is where it meets it there."""
+        way = self.rods.across_of(joints, direction, hits.normal)
+        size = np.einsum('ij,ij->i', way, way)
+        way = np.divide(way, size[:, None], out=np.zeros_like(way), where=size[:, None] > 1e-12)
+        inside, outside = np.zeros(len(rows)), np.full(len(rows), SLIDE_DEPTH_START)
+        touch = hits
+        for _ in range(SLIDE_DOUBLINGS):
+            probe = self.shaft_hits(rows, joints + outside[:, None] * way)
+            if not probe.hit.any():
+                break
+            inside = np.where(probe.hit, outside, inside)
+            touch = _where_hit(probe, touch)
+            outside = np.where(probe.hit, 2 * outside, outside)
+        for _ in range(SLIDE_BISECTIONS):
+            middle = 0.5 * (inside + outside)
+            probe = self.shaft_hits(rows, joints + middle[:, None] * way)
+            inside, outside = np.where(probe.hit, middle, inside), np.where(probe.hit, outside, middle)
+            touch = _where_hit(probe, touch)
+        joints0 = joints + outside[:, None] * way
+        self.rods.hold(rows, joints0, self.antenna.direction(joints0), touch.fraction * self.antenna.length,
+                       touch.point, touch.normal)
+
     def _step_held(self, held, target, contact, distance, point, normal, torque) -> None:
         """Turn held shafts' motors on to ``target``: still held (the touch and its torque), or let go."""
         direction = self.antenna.direction(target)
         self.joints[held] = target
         self.directions[held] = direction
-        # back out of the surface, or slid off it: the undeformed shaft meets the object no more
-        gone = self.rods.let_go(held, direction) | ~self.shaft_hits(held, target, direction).hit
-        self.rods.release(held[gone])
-        still = held[~gone]
+        hits = self.shaft_hits(held, target, direction)
+        # slid off the face or back out: the undeformed shaft meets the object no more
+        self.rods.release(held[~hits.hit])
+        # back out at the hold but still in the object further on: slid along it, held anew there
+        slid = self.rods.let_go(held, direction) & hits.hit
+        if slid.any():
+            self._hold_where_slid(held[slid], target[slid], direction[slid], hits.take(np.flatnonzero(slid)))
+        still = held[hits.hit]
         contact[still] = True
         distance[still] = self.rods.distance[still]
         point[still] = self.rods.point[still]

@@ -199,6 +199,63 @@ def test_the_emulated_rod_is_held_where_it_touched_and_bends_as_the_numerical_be
         assert not any(s.contact[0] for s in back[released:])
 
 
+def segment_meets_mesh(mesh, start, end) -> bool:
+    """Whether the segment start-end crosses a triangle of ``mesh`` (vertices, triangles):
+    Moeller-Trumbore in numpy, no PyBullet."""
+    vertices, triangles = mesh
+    a, b, c = (vertices[triangles[:, i]] for i in range(3))
+    d = end - start
+    e1, e2 = b - a, c - a
+    p = np.cross(d, e2)
+    det = np.einsum('ij,ij->i', e1, p)
+    ok = np.abs(det) > 1e-12
+    inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+    s = start - a
+    u = np.einsum('ij,ij->i', s, p) * inv
+    q = np.cross(s, e1)
+    v = (q @ d) * inv
+    t = np.einsum('ij,ij->i', e2, q) * inv
+    return bool((ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t >= 0) & (t <= 1)).any())
+
+
+@pytest.mark.parametrize('shape,seed', [('cube', 2), ('tetrahedron', 2)])
+def test_a_sliding_rod_stays_one_loaded_touch_while_its_undeformed_shaft_is_in_the_object(shape, seed):
+    """The rod slides along faces that turn away from where it was held: it is one touch as long
+    as the undeformed shaft is in the object (checked by a ray-triangle test of our own, not
+    PyBullet's), each new hold bent as deep as the shaft is in (clear of the object just beyond
+    the angle it is held from). Before, each such step let go and touched anew, unloaded: 290
+    touches where the cube had 9."""
+    from contour_net.experiments.sensing import EMULATED_CALIBRATION, SensedChain
+
+    chain = SensedChain(shape, seed, ShaftCalibration.read(EMULATED_CALIBRATION))
+    world = chain.antenna.world
+    steps, world_step = [], world.step
+
+    def step(velocity):
+        held, joints0 = bool(world.rods.held[0]), world.rods.joints0[0].copy()
+        result = world_step(velocity)
+        steps.append((result.joints[0].copy(), bool(result.contact[0]), held and not np.array_equal(
+            joints0, world.rods.joints0[0]), world.rods.joints0[0].copy(), float(np.abs(result.torque[0]).max())))
+        return result
+
+    world.step = step
+    for _ in range(1000):
+        chain.step()
+    mesh, head, length = chain.antenna.scene.mesh(), world.head, world.antenna.length
+    shaft_in = lambda joints: segment_meets_mesh(mesh, head, head + length * world.antenna.direction(joints[None])[0])  # noqa: E731
+    inside = np.array([shaft_in(joints) for joints, *_ in steps])
+    contact = np.array([c for _, c, *_ in steps])
+    onsets = lambda flags: int(np.sum(flags & ~np.r_[False, flags[:-1]]))                  # noqa: E731
+    assert onsets(inside) >= 3 and contact.sum() > 50
+    assert onsets(contact) == onsets(inside)
+    assert np.sum(contact != inside) <= 0.05 * contact.sum()      # grazing steps, where the two tests differ (before: 80 %)
+    anchored = [(joints, joints0, torque) for joints, c, anew, joints0, torque in steps if c and anew]
+    assert len(anchored) >= 3
+    for joints, joints0, torque in anchored:
+        assert shaft_in(joints) and not shaft_in(joints0 + 0.1 * (joints0 - joints))
+        assert torque > 0.0
+
+
 @pytest.mark.parametrize('text', [None, 'format: 1\ncurrent_per_radian: nan\nantenna_length: 38\n'])
 def test_contact_node_refuses_a_missing_or_bad_calibration_file_naming_it(tmp_path, text):
     import os
