@@ -357,7 +357,7 @@ SENSING_SCENES = {'quick': 3, 'paper': 300}
 SENSING_SEED = 50_000          # scene seeds apart from every other experiment's and the emulator's
 # Early decisions: the packaged sensed model's rule, chosen on its 450 calibration scans (seed 20000)
 # as the one right most often at a median of at most 12 contacts (docs/MODEL.md).
-SENSING_RULE = (0.95, 5)
+SENSING_RULE = (0.9, 10)
 
 
 def sensing(run: Protocol) -> Report:
