@@ -27,8 +27,8 @@ classifier_node:
     dims: 3
     dt: 0.02                        # the driver's control period [s]
     contacts: 35
-    confidence_threshold: 0.9       # decide early once the calibrated confidence is 0.9 (sensed: fitted on held-out sensed scans)
-    min_contacts: 10                # from the 10th contact on (the rule right most often at a median of <= 12 contacts)
+    confidence_threshold: 0.98      # decide early once the calibrated confidence is 0.98 (sensed: fitted on held-out sensed scans)
+    min_contacts: 8                 # from the 8th contact on (the rule right most often at a median of <= 12 contacts)
     reject_unknown: false           # true: `unknown` for objects unlike the trained ones (whole scans only)
     object_size: 0.0
     event_source: cpg_node          # oscillator events from this node only

@@ -209,3 +209,46 @@ def test_invariant_features_keep_their_merge_and_refuse_a_bad_one(small_3d):
     assert InvariantFeatures.from_dict(older).merge == 0.0
     with pytest.raises(ValueError, match='merge must be in'):
         InvariantFeatures.from_dict({**saved, 'merge': 1.5})
+
+
+@pytest.mark.parametrize('classes', [2, 3])
+def test_boosted_trees_kept_as_arrays_give_scikit_learns_own_probabilities(classes):
+    """The trees walked by our code against scikit-learn's predictor grown alike (the same
+    data, settings and seed): the same probabilities, NaN inputs included (sent where training
+    sent the most rows)."""
+    from sklearn.ensemble import HistGradientBoostingClassifier
+    from contour_net.recognition.trees import BoostedTrees
+    rng = np.random.default_rng(classes)
+    x = rng.normal(size=(600, 6))
+    y = np.digitize(x[:, 0] + 0.5 * x[:, 1] * x[:, 2], [-0.4, 0.4][:classes - 1])
+    ours = BoostedTrees(max_iter=40, random_state=0).fit(x, y)
+    theirs = HistGradientBoostingClassifier(max_iter=40, early_stopping=False, random_state=0).fit(x, y)
+    probe = rng.normal(size=(300, 6))
+    probe[::7, 1] = np.nan
+    np.testing.assert_allclose(ours.predict_proba(probe), theirs.predict_proba(probe), rtol=1e-9, atol=1e-12)
+    assert np.array_equal(ours.predict(probe), theirs.predict(probe))
+    assert not ours.keeps_statistics
+    with pytest.raises(ValueError, match='cannot learn on the robot'):
+        ours.learn(x, y)
+
+
+def test_a_model_of_boosted_trees_round_trips_refuses_to_learn_and_a_broken_one_is_refused_by_name(small_3d, tmp_path):
+    from contour_net.recognition.classifier import fit_shape_model
+    model = fit_shape_model(small_3d, small_3d, features='invariant', network='trees', prefixes=[5, 35], max_iter=20,
+                            random_state=0)
+    loaded = ShapeModel.load(model.save(tmp_path / 'trees.npz'))
+    assert np.array_equal(loaded.probabilities(small_3d), model.probabilities(small_3d))
+    assert loaded.temperature == model.temperature != 1.0                     # calibrated on the held-out scans
+    assert not loaded.learnable and 'cannot learn on the robot' in loaded.why_not_learnable
+    with pytest.raises(ValueError, match='cannot learn on the robot'):
+        loaded.learn(small_3d)
+    with pytest.raises(ValueError, match='invariant descriptors'):
+        fit_shape_model(small_3d, network='trees')
+    with np.load(tmp_path / 'trees.npz') as data:
+        arrays = {k: data[k] for k in data.files}
+    broken = dict(arrays, tree_left=arrays['tree_left'] + 10 ** 6)
+    with pytest.raises(NpzFileError, match='broken.npz: the trees do not fit together'):
+        ShapeModel.load(save_npz(tmp_path / 'broken.npz', broken))
+    short = {k: v for k, v in arrays.items() if k != 'tree_value'}
+    with pytest.raises(NpzFileError, match='short.npz: a model of boosted trees without tree_value'):
+        ShapeModel.load(save_npz(tmp_path / 'short.npz', short))

@@ -23,10 +23,11 @@ def cmd_train(args) -> int:
         heldout = heldout.with_tip_distance(args.tip_distance) if heldout is not None else None
     t0 = time.perf_counter()
     try:
+        network_params = ({'max_iter': args.rounds} if args.network == 'trees' else
+                          {'n_hidden': args.hidden, 'weight_range': args.weight_range, 'ridge': args.ridge})
         model = fit_shape_model(dataset, heldout, novelty=args.novelty, features=args.features,
                                 components=args.components, prefixes=args.prefixes, merge=args.merge,
-                                n_hidden=args.hidden, weight_range=args.weight_range, ridge=args.ridge,
-                                random_state=args.seed)
+                                network=args.network, random_state=args.seed, **network_params)
     except ValueError as exc:
         print(f'contour-net train: {exc} (--data {args.data}, --calibrate {args.calibrate})', file=sys.stderr)
         return 2
@@ -40,7 +41,10 @@ def cmd_train(args) -> int:
                'classes': list(dataset.class_names), 'prefixes': model.meta.get('prefixes'),
                'calibration': calibration,
                'novelty_threshold': model.novelty.threshold_ if model.novelty is not None else None}
-    lines = [f'trained No-Prop-fast ({args.hidden} hidden, ±{args.weight_range:g}) on {len(dataset.labels)} scans '
+    summary['network'] = args.network
+    network = (f'boosted trees ({args.rounds} rounds)' if args.network == 'trees' else
+               f'No-Prop-fast ({args.hidden} hidden, ±{args.weight_range:g})')
+    lines = [f'trained {network} on {len(dataset.labels)} scans '
              f'in {train_s:.2f} s; training accuracy {100 * train_accuracy:.1f} %; wrote {path}']
     if calibration:
         lines.append(f'calibrated on {calibration["scans"]} held-out scans ({args.calibrate}): temperature '
@@ -158,12 +162,18 @@ def cmd_evaluate(args) -> int:
 def add_verbs(verbs) -> None:
     CLUSTER_METHODS = NamesFrom('contour_net.recognition.clustering', 'CLUSTER_METHODS')
     FEATURE_KINDS = NamesFrom('contour_net.recognition.features', 'FEATURE_KINDS')
-    p = verbs.add_parser('train', help='train the No-Prop-fast shape model on a dataset')
+    NETWORK_KINDS = NamesFrom('contour_net.recognition.classifier', 'NETWORK_KINDS')
+    p = verbs.add_parser('train', help='train a shape model (the paper\'s No-Prop-fast, or boosted trees) on a dataset')
     p.add_argument('--data', required=True, metavar='FILE.npz')
     p.add_argument('--tip-distance', type=scale, default=None, metavar='LENGTH',
                    help='train on every contact distance replaced by LENGTH (the antenna tip: 38), as contact_node '
                         'reports it for contact sensed by current or accelerometer')
     p.add_argument('-o', '--output', required=True, metavar='MODEL.npz')
+    p.add_argument('--network', choices=NETWORK_KINDS, default='noprop', metavar='KIND',
+                   help='noprop: the paper\'s No-Prop-fast (default); trees: gradient-boosted trees on the invariant '
+                        'descriptors, beyond the paper (the sensed model: better on scans as the servos sense them, '
+                        'cannot learn on the robot)')
+    p.add_argument('--rounds', type=positive_int, default=300, help='--network trees: boosting rounds (default 300)')
     p.add_argument('--hidden', type=positive_int, default=3000, help='hidden units (default 3000)')
     p.add_argument('--weight-range', type=scale, default=0.5, help='hidden weights ~ U(-w, w) (default 0.5)')
     p.add_argument('--ridge', type=scale, default=1e-3, help='ridge term (default 1e-3)')

@@ -27,6 +27,12 @@ def scores_by_count(model, dataset, counts) -> np.ndarray:
     return np.stack([model.scores(dataset.first_contacts(k)) for k in counts], axis=1)
 
 
+def probabilities_by_count(model, dataset, counts) -> np.ndarray:
+    """(N, len(counts), classes): the model's probabilities (what classifier_node's confidence is)
+    on every scan after each count of contacts: what an early decision's rule is asked with."""
+    return np.stack([model.probabilities(dataset.first_contacts(k)) for k in counts], axis=1)
+
+
 def decision_points(probabilities: np.ndarray, recognizer: Recognizer) -> tuple:
     """(contact each scan is decided at, its guess) for (N, contacts, classes) probabilities after
     1..contacts contacts: where ``recognizer`` first decides, else after the last."""

@@ -357,7 +357,7 @@ SENSING_SCENES = {'quick': 3, 'paper': 300}
 SENSING_SEED = 50_000          # scene seeds apart from every other experiment's and the emulator's
 # Early decisions: the packaged sensed model's rule, chosen on its 450 calibration scans (seed 20000)
 # as the one right most often at a median of at most 12 contacts (docs/MODEL.md).
-SENSING_RULE = (0.9, 10)
+SENSING_RULE = (0.98, 8)
 
 
 def sensing(run: Protocol) -> Report:
@@ -369,7 +369,7 @@ def sensing(run: Protocol) -> Report:
     them without a calibration."""
     import os
 
-    from contour_net.experiments.decision_study import decision_points, scores_by_count
+    from contour_net.experiments.decision_study import decision_points, probabilities_by_count
     from contour_net.experiments.plotting import plot_distance_errors
     from contour_net.experiments.sensing import (OFF_CALIBRATION, OFF_DEFAULTS, batches, off_default_chain,
                                                  scans_dataset, sensed_scenes, sensing_figures)
@@ -397,7 +397,7 @@ def sensing(run: Protocol) -> Report:
         if name not in PACKAGED_MODELS:
             continue
         model = ShapeModel.load(model_path(name))
-        probabilities = scores_by_count(model, data, range(1, 36))
+        probabilities = probabilities_by_count(model, data, range(1, 36))
         at, guess = decision_points(probabilities, Recognizer(model, 35, *SENSING_RULE))
         when = [data.event_steps[i, k - 1] * dt for i, k in enumerate(at)]
         result[name if name != 'sensed' else 'recognition'] = {

@@ -225,8 +225,7 @@ class ClassifierNode(Node):
         if self.pair:
             return 'a head\'s two antennae are not taught (one antenna\'s scans are)'
         if not self.model.learnable:
-            return (f'{self.model_path} keeps no training statistics (a model file before format 2): it cannot '
-                    'learn; train it again with contour-net train')
+            return f'{self.model_path}: {self.model.why_not_learnable}'
         if name == UNKNOWN:
             return f'"{UNKNOWN}" is what an object unlike all known ones is called, not a name to teach'
         return ''

@@ -35,6 +35,22 @@ from contour_net.recognition.scans import concatenate
 # model can learn more (ShapeModel.learn); format 1 files still load, and cannot learn.
 MODEL_FORMAT = 2
 READABLE_FORMATS = (1, 2)
+NOPROP_KIND = 'contour_net.NoPropFast'
+TREES_KIND = 'contour_net.BoostedTrees'
+# The networks a ShapeModel can be trained with (contour-net train --network).
+NETWORK_KINDS = ('noprop', 'trees')
+
+
+def network_class(name: str):
+    """The estimator class of a NETWORK_KINDS name."""
+    if name == 'noprop':
+        return NoPropFast
+    if name == 'trees':
+        from contour_net.recognition.trees import BoostedTrees
+        return BoostedTrees
+    raise ValueError(f'network is one of {", ".join(NETWORK_KINDS)}, got {name!r}')
+
+
 # Each row of a learnt scan counts this many times in the network's least squares: a new object's
 # few scans against the thousands of each trained one (from 100 scans of a torus, weight 30 lets
 # the network name 95 % of unseen tori, weight 3 83 %; docs/MODEL.md, "Learning on the robot").
@@ -184,21 +200,33 @@ class ShapeModel:
         self.temperature = float(network.temperature if temperature is None else temperature)
 
     @classmethod
-    def train(cls, dataset, features=None, prefixes=None, **network_params) -> 'ShapeModel':
+    def train(cls, dataset, features=None, prefixes=None, network: str = 'noprop', **network_params) -> 'ShapeModel':
         """prefixes: contact counts k; each scan is then also learnt as it stood after its first
-        k contacts, so that the model is good on the partial scans of an early decision."""
+        k contacts, so that the model is good on the partial scans of an early decision.
+        network: one of NETWORK_KINDS (``noprop``, the paper's; ``trees``, boosted trees)."""
         meta = {'dims': dataset.dims, 'components': list(dataset.components), 'trained_on': dict(dataset.meta)}
         if prefixes:
             meta['prefixes'] = sorted({int(k) for k in prefixes})
             dataset = concatenate([dataset.first_contacts(k) for k in meta['prefixes']])
         features = (features or PaperFeatures()).fit(dataset)
-        network = NoPropFast(**network_params).fit(features.transform(dataset), dataset.labels)
-        return cls(network, features, dataset.class_names, meta)
+        fitted = network_class(network)(**network_params).fit(features.transform(dataset), dataset.labels)
+        return cls(fitted, features, dataset.class_names, meta)
 
     @property
     def learnable(self) -> bool:
         """Whether the model keeps what learning more needs (its network's H'H and H'T)."""
         return self.network.keeps_statistics
+
+    @property
+    def why_not_learnable(self) -> str:
+        """Why ``learn`` is refused ('' when it is not)."""
+        if self.learnable:
+            return ''
+        if not isinstance(self.network, NoPropFast):
+            from contour_net.recognition.trees import CANNOT_LEARN
+            return CANNOT_LEARN
+        return ('this model keeps no training statistics (model files before format 2 do not): it cannot learn more; '
+                'train it again with contour-net train')
 
     def learn(self, dataset, label: str | None = None, scan_weight: float = None) -> dict:
         """Learn ``dataset``'s scans as well, exactly as if the model had been trained on them
@@ -210,8 +238,7 @@ class ShapeModel:
         softmax temperature stays as calibrated (``calibrate`` refits it on held-out scans).
         Returns what was learnt, as kept in ``meta['learned']``."""
         if not self.learnable:
-            raise ValueError('this model keeps no training statistics (model files before format 2 do not): '
-                             'it cannot learn more; train it again with contour-net train')
+            raise ValueError(self.why_not_learnable)
         if self.silhouettes is None and self.novelty is not None:
             raise ValueError('this model has an unknown-object detector but no silhouette classes to learn '
                              'a new object from a few scans: train it again with --novelty')
@@ -297,19 +324,18 @@ class ShapeModel:
 
     def save(self, path) -> str:
         net = self.network
+        if not isinstance(net, NoPropFast):
+            arrays = {'format_version': np.array(MODEL_FORMAT), 'kind': np.array(TREES_KIND), 'classes': net.classes_,
+                      'baseline': net.baseline_, 'network_params': json_array(net.get_params()),
+                      **{f'tree_{name}': value for name, value in net.tree_arrays().items()}}
+            return save_npz(path, {**arrays, **self._description_arrays()})
         arrays = {
             'format_version': np.array(MODEL_FORMAT),
-            'kind': np.array('contour_net.NoPropFast'),
+            'kind': np.array(NOPROP_KIND),
             'hidden_weights': net.hidden_weights_, 'hidden_bias': net.hidden_bias_,
             'output_weights': net.output_weights_, 'classes': net.classes_,
-            'network_params': json_array(net.get_params()), 'temperature': np.array(self.temperature),
-            'features': json_array(self.features.to_dict()),
-            'class_names': np.array(self.class_names), 'meta': json_array(self.meta),
+            'network_params': json_array(net.get_params()), **self._description_arrays(),
         }
-        if self.novelty is not None:
-            arrays['novelty'] = json_array(self.novelty.to_dict())
-        if self.silhouettes is not None:
-            arrays['silhouettes'] = json_array(self.silhouettes.to_dict())
         if self.learnable:      # H'H is symmetric: its upper triangle, row by row
             arrays['gram_upper'] = net.packed_gram()
             arrays['cross'], arrays['class_weight'] = net.cross_, net.class_weight_
@@ -317,28 +343,36 @@ class ShapeModel:
             arrays['format_version'] = np.array(1)
         return save_npz(path, arrays, stored=('gram_upper',))
 
+    def _description_arrays(self) -> dict:
+        """What every model file keeps beside its network: features, classes, temperature, meta,
+        and the unknown-object detector and few-shot classes when there are."""
+        arrays = {'temperature': np.array(self.temperature), 'features': json_array(self.features.to_dict()),
+                  'class_names': np.array(self.class_names), 'meta': json_array(self.meta)}
+        if self.novelty is not None:
+            arrays['novelty'] = json_array(self.novelty.to_dict())
+        if self.silhouettes is not None:
+            arrays['silhouettes'] = json_array(self.silhouettes.to_dict())
+        return arrays
+
     @classmethod
     def load(cls, path) -> 'ShapeModel':
-        required = ('format_version', 'kind', 'hidden_weights', 'hidden_bias', 'output_weights',
-                    'classes', 'network_params', 'features', 'class_names', 'meta')
-        data = load_npz(path, required=required, kind='contour_net model')
+        data = load_npz(path, required=('format_version', 'kind', 'classes', 'network_params', 'features',
+                                        'class_names', 'meta'), kind='contour_net model')
         version = int(data['format_version'])
         if version not in READABLE_FORMATS:
             raise NpzFileError(f'{path}: model format {version}, this version reads '
                                f'{", ".join(map(str, READABLE_FORMATS))}')
+        if str(data['kind']) == TREES_KIND:
+            return cls._load_trees(path, data)
+        missing = [name for name in ('hidden_weights', 'hidden_bias', 'output_weights') if name not in data]
+        if missing:
+            raise NpzFileError(f'{path}: a contour_net model without {", ".join(missing)}')
         if version >= 2 and not {'gram_upper', 'cross', 'class_weight'} <= set(data):
             raise NpzFileError(f'{path}: a format {version} model without its training statistics '
                                f'(gram_upper, cross, class_weight)')
-        if str(data['kind']) != 'contour_net.NoPropFast':
-            raise NpzFileError(f'{path}: model kind {str(data["kind"])!r}, expected contour_net.NoPropFast')
-        try:
-            features = features_from_dict(from_json_array(data['features']))
-            params = from_json_array(data['network_params'])
-            novelty = SilhouetteNovelty.from_dict(from_json_array(data['novelty'])) if 'novelty' in data else None
-            silhouettes = (SilhouetteClasses.from_dict(from_json_array(data['silhouettes']))
-                           if 'silhouettes' in data else None)
-        except (ValueError, KeyError, TypeError) as exc:
-            raise NpzFileError(f'{path}: unreadable feature, network or novelty description: {exc}') from None
+        if str(data['kind']) != NOPROP_KIND:
+            raise NpzFileError(f'{path}: model kind {str(data["kind"])!r}, expected {NOPROP_KIND} or {TREES_KIND}')
+        features, params, novelty, silhouettes = cls._read_descriptions(path, data)
         weights, bias, output = data['hidden_weights'], data['hidden_bias'], data['output_weights']
         if (weights.ndim != 2 or weights.shape[0] != features.n_inputs or bias.shape != (weights.shape[1],)
                 or output.shape != (weights.shape[1], len(data['classes']))):
@@ -363,10 +397,39 @@ class ShapeModel:
         return cls(network, features, [str(c) for c in data['class_names']], from_json_array(data['meta']), novelty,
                    temperature, silhouettes)
 
+    @staticmethod
+    def _read_descriptions(path, data) -> tuple:
+        """(features, network parameters, novelty, silhouettes) of a model file; NpzFileError naming it."""
+        try:
+            features = features_from_dict(from_json_array(data['features']))
+            params = from_json_array(data['network_params'])
+            novelty = SilhouetteNovelty.from_dict(from_json_array(data['novelty'])) if 'novelty' in data else None
+            silhouettes = (SilhouetteClasses.from_dict(from_json_array(data['silhouettes']))
+                           if 'silhouettes' in data else None)
+        except (ValueError, KeyError, TypeError) as exc:
+            raise NpzFileError(f'{path}: unreadable feature, network or novelty description: {exc}') from None
+        return features, params, novelty, silhouettes
+
+    @classmethod
+    def _load_trees(cls, path, data) -> 'ShapeModel':
+        from contour_net.recognition.trees import TREE_ARRAYS, BoostedTrees
+        missing = [name for name in ('baseline', 'temperature', *(f'tree_{n}' for n in TREE_ARRAYS)) if name not in data]
+        if missing:
+            raise NpzFileError(f'{path}: a model of boosted trees without {", ".join(missing)}')
+        features, params, novelty, silhouettes = cls._read_descriptions(path, data)
+        try:
+            network = BoostedTrees(**params).set_trees(
+                data['classes'], data['baseline'], {name: data[f'tree_{name}'] for name in TREE_ARRAYS},
+                features.n_inputs)
+        except (ValueError, TypeError) as exc:
+            raise NpzFileError(f'{path}: the trees do not fit together: {exc}') from None
+        return cls(network, features, [str(c) for c in data['class_names']], from_json_array(data['meta']), novelty,
+                   float(data['temperature']), silhouettes)
+
 
 
 def fit_shape_model(dataset, heldout=None, novelty: bool = False, features: str = 'paper', components=(0, 1, 2),
-                    prefixes=None, merge: float = 0.0, **network_params) -> ShapeModel:
+                    prefixes=None, merge: float = 0.0, network: str = 'noprop', **network_params) -> ShapeModel:
     """What `contour-net train` does, callable from Python: a ShapeModel trained on ``dataset``;
     with ``heldout`` (scans of a seed never used for training) its temperature calibrated on
     them from contact CALIBRATION_FIRST_CONTACT on, and with ``novelty`` the unknown-object
@@ -383,7 +446,9 @@ def fit_shape_model(dataset, heldout=None, novelty: bool = False, features: str 
     if merge and features == 'paper':
         raise ValueError('merging repeated contacts is a feature of the invariant descriptors, not the paper\'s inputs')
     chosen = PaperFeatures(components) if features == 'paper' else FEATURES[features](merge=merge)
-    model = ShapeModel.train(dataset, features=chosen, prefixes=prefixes, **network_params)
+    if network == 'trees' and features == 'paper':
+        raise ValueError('boosted trees take the invariant descriptors (--features invariant), not the paper\'s inputs')
+    model = ShapeModel.train(dataset, features=chosen, prefixes=prefixes, network=network, **network_params)
     if heldout is not None:
         contacts = dataset.samples.shape[1]
         model.calibrate(heldout, range(min(CALIBRATION_FIRST_CONTACT, contacts), contacts + 1))
