@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import platform
 import re
@@ -135,10 +136,13 @@ def main() -> int:
     p99 = [r['period_p99_ms'] for r in results if 'period_p99_ms' in r]
     summary = {'runs': len(results), 'correct': correct, 'clean': sum(r['clean'] for r in results),
                'worst_period_p99_ms': max(p99) if p99 else None,
-               'mean_decided_s': round(sum(r.get('decided_s', 0) for r in results) / max(1, len(results)), 1)}
+               # over the runs that decided (a run that timed out has no time to count as 0)
+               'decided': sum(1 for r in results if math.isfinite(r.get('decided_s', math.nan)))}
+    times = [r['decided_s'] for r in results if math.isfinite(r.get('decided_s', math.nan))]
+    summary['mean_decided_s'] = round(sum(times) / len(times), 1) if times else None
     print(f'recognised {correct}/{len(results)} correctly; clean exits {summary["clean"]}/{len(results)}; '
           f'worst driver period p99 {summary["worst_period_p99_ms"]} ms; mean time to decide '
-          f'{summary["mean_decided_s"]} s (start-up included)')
+          f'{summary["mean_decided_s"]} s over the {summary["decided"]} runs that decided (start-up included)')
     if args.json:
         print(json.dumps({'summary': summary, 'runs': results}))
     return 0 if correct >= 0.9 * len(results) else 1
