@@ -15,6 +15,7 @@ from sklearn.utils.multiclass import check_classification_targets
 from sklearn.utils.validation import check_is_fitted
 from threadpoolctl import threadpool_limits
 
+from contour_net.recognition.calibration import softmax
 from contour_net.recognition.classifier import validate_data
 
 # The arrays a fitted BoostedTrees is, in a model file (``tree_`` + name), all nodes of all trees
@@ -24,11 +25,6 @@ CANNOT_LEARN = ('a model of boosted trees keeps no training sums to add scans to
                 'train it again with the new scans (contour-net train), or use a No-Prop-fast model')
 # Rows evaluated at once (rows x trees node indices in memory).
 ROWS_PER_PASS = 2048
-
-
-def softmax_columns(raw: np.ndarray) -> np.ndarray:
-    shifted = np.exp(raw - raw.max(axis=1, keepdims=True))
-    return shifted / shifted.sum(axis=1, keepdims=True)
 
 
 class BoostedTrees(ClassifierMixin, BaseEstimator):
@@ -156,4 +152,4 @@ class BoostedTrees(ClassifierMixin, BaseEstimator):
         return self.classes_[np.argmax(self.outputs(X), axis=1)]
 
     def predict_proba(self, X):
-        return softmax_columns(self.outputs(X) / self.temperature)
+        return softmax(self.outputs(X), self.temperature)
