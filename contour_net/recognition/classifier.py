@@ -105,8 +105,7 @@ class NoPropFast(ClassifierMixin, BaseEstimator):
         layer stays as drawn; X must have the fitted number of inputs."""
         check_is_fitted(self)
         if not self.keeps_statistics:
-            raise ValueError('this network keeps no training statistics (H\'H, H\'T), so it cannot learn more: '
-                             'train it again')
+            raise ValueError(self.cannot_learn)
         if getattr(self, 'gram_', None) is None:        # loaded packed (ShapeModel.load): unpack once, to learn
             n = len(self.cross_)
             gram = np.zeros((n, n))
@@ -124,6 +123,14 @@ class NoPropFast(ClassifierMixin, BaseEstimator):
     def keeps_statistics(self) -> bool:
         """Whether H'H and H'T are kept (fitted here, or loaded from a format 2 file), so ``learn`` works."""
         return getattr(self, 'gram_', None) is not None or getattr(self, 'gram_upper_', None) is not None
+
+    @property
+    def cannot_learn(self) -> str:
+        """Why ``learn`` is refused ('' when it is not)."""
+        if self.keeps_statistics:
+            return ''
+        return ('this model keeps no training statistics H\'H, H\'T (model files before format 2 do not): it cannot '
+                'learn more; train it again with contour-net train')
 
     def packed_gram(self) -> np.ndarray:
         """H'H's upper triangle, row by row (H'H is symmetric): what a model file keeps."""
@@ -177,7 +184,8 @@ class NoPropFast(ClassifierMixin, BaseEstimator):
 
 
 class ShapeModel:
-    """A fitted NoPropFast with its input features (and their training ranges) and class names.
+    """A fitted network (NoPropFast, or BoostedTrees beyond the paper: contour_net.recognition.trees)
+    with its input features (and their training ranges) and class names.
 
     features: ``PaperFeatures`` (the paper's 105 inputs) or ``InvariantFeatures`` (beyond
     the paper, docs/REPRODUCTION.md); either is fitted on the training data only.
@@ -219,14 +227,8 @@ class ShapeModel:
 
     @property
     def why_not_learnable(self) -> str:
-        """Why ``learn`` is refused ('' when it is not)."""
-        if self.learnable:
-            return ''
-        if not isinstance(self.network, NoPropFast):
-            from contour_net.recognition.trees import CANNOT_LEARN
-            return CANNOT_LEARN
-        return ('this model keeps no training statistics (model files before format 2 do not): it cannot learn more; '
-                'train it again with contour-net train')
+        """Why ``learn`` is refused ('' when it is not): the network says."""
+        return self.network.cannot_learn
 
     def learn(self, dataset, label: str | None = None, scan_weight: float = None) -> dict:
         """Learn ``dataset``'s scans as well, exactly as if the model had been trained on them
@@ -364,14 +366,14 @@ class ShapeModel:
                                f'{", ".join(map(str, READABLE_FORMATS))}')
         if str(data['kind']) == TREES_KIND:
             return cls._load_trees(path, data)
+        if str(data['kind']) != NOPROP_KIND:
+            raise NpzFileError(f'{path}: model kind {str(data["kind"])!r}, expected {NOPROP_KIND} or {TREES_KIND}')
         missing = [name for name in ('hidden_weights', 'hidden_bias', 'output_weights') if name not in data]
         if missing:
             raise NpzFileError(f'{path}: a contour_net model without {", ".join(missing)}')
         if version >= 2 and not {'gram_upper', 'cross', 'class_weight'} <= set(data):
             raise NpzFileError(f'{path}: a format {version} model without its training statistics '
                                f'(gram_upper, cross, class_weight)')
-        if str(data['kind']) != NOPROP_KIND:
-            raise NpzFileError(f'{path}: model kind {str(data["kind"])!r}, expected {NOPROP_KIND} or {TREES_KIND}')
         features, params, novelty, silhouettes = cls._read_descriptions(path, data)
         weights, bias, output = data['hidden_weights'], data['hidden_bias'], data['output_weights']
         if (weights.ndim != 2 or weights.shape[0] != features.n_inputs or bias.shape != (weights.shape[1],)

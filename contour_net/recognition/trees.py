@@ -43,6 +43,7 @@ class BoostedTrees(ClassifierMixin, BaseEstimator):
         self.random_state = random_state
 
     keeps_statistics = False
+    cannot_learn = CANNOT_LEARN
 
     def fit(self, X, y, sample_weight=None):
         from sklearn.ensemble import HistGradientBoostingClassifier
