@@ -36,5 +36,7 @@ nodes:
   - name: dynamixel_node
     module: contour_net.nodes.dynamixel_node
     params_files: [dynamixel_node.yaml]
+    environment:                                # Fast DDS's shared-memory transport froze this process for ~330 ms
+      FASTDDS_BUILTIN_TRANSPORTS: UDPv4         # in 5 of 6 start-ups (motors ran on, torque went off): UDP on loopback
     after: [cpg_node]
     required: true

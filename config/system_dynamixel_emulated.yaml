@@ -46,5 +46,7 @@ nodes:
       port: out/dynamixel_bus                   # the emulator's link (relative to where contour-net up runs)
       zero_offsets: [2048, 1024]                # as the emulator mounts its servos
       directions: [1, -1]
+    environment:                                # Fast DDS's shared-memory transport froze this process for ~330 ms
+      FASTDDS_BUILTIN_TRANSPORTS: UDPv4         # in 5 of 6 start-ups (motors ran on, torque went off): UDP on loopback
     after: [dynamixel_emulator, cpg_node]
     required: true

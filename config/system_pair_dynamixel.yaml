@@ -78,5 +78,7 @@ nodes:
       joint_upper: [1.0, 1.0, 1.0, 1.0]
       zero_offsets: [2048, 2048, 2048, 2048]    # each horn's tick at the straight-ahead pose (README: calibrate)
       directions: [1, 1, 1, 1]
+    environment:                                # Fast DDS's shared-memory transport froze this process for ~330 ms
+      FASTDDS_BUILTIN_TRANSPORTS: UDPv4         # in 5 of 6 start-ups (motors ran on, torque went off): UDP on loopback
     after: [left/cpg_node, right/cpg_node]
     required: true
