@@ -28,6 +28,32 @@ def test_a_push_into_a_held_touch_is_a_new_touch_and_an_easing_one_is_not():
     assert pushed.update(False, 0.0) is False and pushed.update(True, 6.0) is True
 
 
+def test_a_touch_let_go_of_and_touched_again_is_a_new_touch_though_the_detector_stayed_in_contact():
+    # levels as the offline chain logged them where the world let go for 2-3 periods (seed 70000 on)
+    released_and_back = [700.0, 711.0, 1.2, 4.1, 2.8, 728.0, 726.0, 726.0]
+    pushed = PushedAgain(dip=2.5, again=5.0, again_periods=2)
+    reported = [pushed.update(True, x) for x in released_and_back]
+    assert reported == [True, True, True, True, True, True, False, True]   # back for 2 periods: apart, then new
+    assert pushed.pushes == 1
+    # a small touch: the load fell under the off threshold, and is back over the on one
+    pushed = PushedAgain(dip=2.5, again=5.0, again_periods=2)
+    assert [pushed.update(True, x) for x in [40.0, 145.0, 2.2, 12.0, 11.5, 9.0]] == [True] * 4 + [False, True]
+    no_dip = PushedAgain()                               # the push rule alone: no rise, no new touch
+    assert all(no_dip.update(True, x) for x in [40.0, 145.0, 2.2, 12.0, 11.5, 9.0])
+    # a held touch whose load wanders but never falls away is one touch; nor does the rod's ringing
+    # after a release, far under the load it had
+    for levels in ([300.0, 250.0, 200.0, 260.0, 240.0, 255.0], [900.0, 2.8, 9.6, 3.1, 4.0, 3.0]):
+        pushed = PushedAgain(dip=2.5, again=5.0, again_periods=2)
+        assert all(pushed.update(True, x) for x in levels) and pushed.pushes == 0
+    # the peak carries over a push: a release just after one is still seen
+    pushed = PushedAgain(rising=2, step=1.0, settle=3, dip=2.5, again=5.0, again_periods=2)
+    levels = [1000.0, 1004.0, 1020.0, 1022.0, 2.8, 9.6, 3.1, 1057.0, 1053.0, 1053.0]
+    reported = [pushed.update(True, x) for x in levels]
+    assert reported == [True, True, True, False, True, True, True, True, False, True] and pushed.pushes == 2
+    with pytest.raises(ValueError):
+        PushedAgain(dip=5.0, again=2.5)
+
+
 def test_the_sensed_chain_places_touches_where_the_world_touched_and_runs_the_same_twice():
     from contour_net.experiments.sensing import score_run, sensed_run
     calibration = ShaftCalibration.read(CALIBRATION)

@@ -347,7 +347,8 @@ class FlexibleShaftSensing:
         from contour_net.hardware.contact_sensing import PushedAgain
         self.sensor = sensor                      # a CurrentContactSensor
         self.distance = TouchDistance(calibration)
-        self.pushed = pushed or PushedAgain()
+        rule = sensor.rule                        # a touch let go of and touched again: the detector's thresholds
+        self.pushed = pushed or PushedAgain(dip=rule.off, again=rule.on, again_periods=rule.min_on)
         self.sampler = None
 
     def update(self, stamp_ns: int, position, velocity, current) -> tuple:

@@ -398,31 +398,64 @@ class PushedAgain:
     periods in a row, each by more than ``step`` (in noise standard deviations), ``settle`` periods
     or more after the last event (the CPG's answer takes that long to turn the motors), is reported
     as one period without contact: the next period is a new event, and the CPG turns away from the
-    push as it did from the touch."""
+    push as it did from the touch.
 
-    def __init__(self, rising: int = 2, step: float = 1.0, settle: int = 3):
-        if rising < 1 or settle < 1 or not step > 0:
-            raise ValueError(f'need rising >= 1, settle >= 1 and step > 0, got {rising}, {settle}, {step}')
+    A touch let go of for a few periods and touched again is one sensed contact to the detector
+    (it leaves contact only after min_off quiet periods), though the world touched twice. With
+    ``dip`` and ``again`` (the detector's off and on thresholds), a load that fell below ``dip``
+    (or below ``DIP_FRACTION`` of its peak since the event: a rod let go of after a hard push
+    rings on above the off threshold) and has been back at ``again`` or more for
+    ``again_periods`` periods in a row is a new touch, reported the same way. On 60 scenes this
+    was 17 of the 36 touches the sensing missed (docs/MODEL.md)."""
+
+    DIP_FRACTION = 0.05
+
+    def __init__(self, rising: int = 2, step: float = 1.0, settle: int = 3, dip: float | None = None,
+                 again: float | None = None, again_periods: int = 2):
+        if rising < 1 or settle < 1 or not step > 0 or again_periods < 1:
+            raise ValueError(f'need rising >= 1, settle >= 1, step > 0 and again_periods >= 1, got {rising}, '
+                             f'{settle}, {step}, {again_periods}')
+        if (dip is None) != (again is None) or (dip is not None and not 0 < dip < again):
+            raise ValueError(f'need 0 < dip < again (or neither), got {dip}, {again}')
         self.rising, self.step, self.settle = int(rising), float(step), int(settle)
+        self.dip, self.again, self.again_periods = dip, again, int(again_periods)
+        self.peak = 0.0                  # the largest load since the last event
+        self.back = 0                    # periods in a row at ``again`` or more since a dip
         self.reported = False
         self.since_event = 0
         self.grown = 0
         self.last_level = None
+        self.dipped = False              # the load fell below ``dip`` since the last event
         self.pushes = 0                  # how often a push was reported as a new touch
 
     def update(self, contact: bool, level: float) -> bool:
         """The contact to report this period, from the sensor's decision and its level."""
         if not contact:
             self.reported, self.grown, self.last_level = False, 0, None
+            self.dipped, self.back, self.peak = False, 0, 0.0
             return False
         if not self.reported:                          # a touch: the CPG's event
             self.reported, self.since_event, self.grown, self.last_level = True, 0, 0, level
+            self.dipped, self.back = False, 0
+            self._follow_load(level)                   # after a push: the touch's peak carries on
             return True
         self.since_event += 1
         self.grown = self.grown + 1 if self.last_level is not None and level > self.last_level + self.step else 0
         self.last_level = level
-        if self.since_event >= self.settle and self.grown >= self.rising:
+        self._follow_load(level)
+        touched_again = self.dipped and self.back >= self.again_periods
+        if touched_again or (self.since_event >= self.settle and self.grown >= self.rising):
             self.reported, self.pushes = False, self.pushes + 1      # one period apart, then a new event
             return False
         return True
+
+    def _follow_load(self, level: float) -> None:
+        """The dip and the load's return after it (``dip`` set)."""
+        if self.dip is None:
+            return
+        if level < max(self.dip, self.DIP_FRACTION * self.peak):
+            self.dipped, self.back = True, 0
+        elif self.dipped:
+            self.back = self.back + 1 if level >= self.again else 0
+        self.peak = max(self.peak, level)
 
