@@ -42,7 +42,6 @@ nodes:
       head_side: left                          # the contact point in the head frame
       calibration_periods: 150                  # 3 s of the ~4 s of free motion the emulator starts with
       contact_calibration: contact_calibration_emulated.yaml   # calibrate-contact on the emulated rod (bench/calibrate_emulated.py)
-      contact_calibration: contact_calibration_emulated.yaml   # calibrate-contact on the emulated rod (bench/calibrate_emulated.py)
     remappings: {antenna/joint_states: /antenna/joint_states, diagnostics: /diagnostics}
     after: [classifier_node]
     required: true
@@ -54,7 +53,6 @@ nodes:
       joint_names: [right_alpha, right_beta]
       head_side: right                          # the contact point in the head frame
       calibration_periods: 150                  # 3 s of the ~4 s of free motion the emulator starts with
-      contact_calibration: contact_calibration_emulated.yaml   # calibrate-contact on the emulated rod (bench/calibrate_emulated.py)
       contact_calibration: contact_calibration_emulated.yaml   # calibrate-contact on the emulated rod (bench/calibrate_emulated.py)
     remappings: {antenna/joint_states: /antenna/joint_states, diagnostics: /diagnostics}
     after: [classifier_node]

@@ -252,6 +252,8 @@ def test_sigkill_to_the_supervisor_leaves_no_child_behind(tmp_path, env):
     ('      contact_timeout: 30.0', '      contact_timeout: 30.0\n    after: [sim_node]', '- name: cpg_node',
      'after forms a cycle'),
     ('nodes:', 'nodes:\n  - [not, a, mapping', '[not, a', 'not valid YAML'),
+    ('    after: [cpg_node]', '    after: [cpg_node]\n    after: []', 'after: []',
+     r"not valid YAML: duplicate key 'after' \(first at line \d+\)"),
 ])
 def test_bad_system_files_are_refused_with_file_and_line(tmp_path, old, new, needle, message):
     path = write_system(tmp_path)

@@ -65,6 +65,9 @@ def _construct_line_mapping(loader, node):
     mapping.line = node.start_mark.line + 1
     for key_node, value_node in node.value:
         key = loader.construct_object(key_node, deep=True)
+        if key in mapping:                  # YAML would keep the last silently: one of them is a mistake
+            raise yaml.constructor.ConstructorError(
+                None, None, f'duplicate key {key!r} (first at line {mapping.lines[key]})', key_node.start_mark)
         mapping[key] = loader.construct_object(value_node, deep=True)
         mapping.lines[key] = key_node.start_mark.line + 1
     return mapping
