@@ -30,8 +30,9 @@ nodes:
     parameters:
       model: sensed                             # trained on scans as the servos sense them (flexible shaft, distances from current)
       head: pair
-      confidence_threshold: 1.0                 # the whole scan (35 contacts of both): a head's fused early decisions on
-                                                # sensed scans were wrong at 0.95 (5 of 8, bench/hil_dynamixel.py --pair)
+      confidence_threshold: 0.99                # as one antenna's, on the fused posterior (fusion_weight 0.75)
+      min_contacts: 12                          # of both: two unrelated sensed scans of one object fused, 0.99 from the
+                                                # 12th made 99.6 % at a median of 14 (docs/MODEL.md); else 70 of both
     required: true
   - name: contact_node
     namespace: /left

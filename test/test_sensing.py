@@ -125,7 +125,7 @@ def test_the_packaged_sensed_model_names_sensed_scans_it_never_saw_better_than_t
     """Twenty-four scenes (seed 61000 on, no model saw them) traced through the batched sensed
     chain on the emulator's default rod, whole scans: the shipped `sensed` model, merging repeated
     contacts as it was trained to, names nearly all, more than `tip_distance` (the servos' model
-    before, every touch at the tip; 48.4 % against 96.4 % on the 450 such scans of seed 60000, docs/MODEL.md)."""
+    before, every touch at the tip; 68.2 % against 97.3 % on the 450 such scans of seed 60000, docs/MODEL.md)."""
     from contour_net.experiments.sensing import sensed_dataset
     from contour_net.recognition.classifier import ShapeModel
     from contour_net.recognition.models import model_path

@@ -352,12 +352,19 @@ def recognizer_text(result) -> str:
     return f'{result["threshold"]:g} from {result["min_contacts"]} contacts'
 
 
-# Scenes per object of the sensing experiment (quick, full), each run until 35 contacts.
+# Scenes per object of the sensing experiment (quick, full), each run until the robot's decision rule ends it.
 SENSING_SCENES = {'quick': 3, 'paper': 300}
 SENSING_SEED = 50_000          # scene seeds apart from every other experiment's and the emulator's
-# Early decisions: the packaged sensed model's rule, chosen on its 450 calibration scans (seed 20000)
-# as the one right most often at a median of at most 12 contacts (docs/MODEL.md).
-SENSING_RULE = (0.98, 8)
+ROBOT_CONFIG = 'real_antenna.yaml'
+
+
+def robot_rule() -> tuple:
+    """(contacts, confidence_threshold, min_contacts): when the robot's classifier decides, as
+    config/real_antenna.yaml sets it for the Dynamixel systems (the packaged sensed model's rule,
+    chosen on its calibration scans; docs/MODEL.md): what the sensing experiment measures."""
+    from contour_net.model.params import config_dir, read_params_file
+    classifier = read_params_file(config_dir() / ROBOT_CONFIG)['classifier_node']
+    return int(classifier['contacts']), float(classifier['confidence_threshold']), int(classifier['min_contacts'])
 
 
 def sensing(run: Protocol) -> Report:
@@ -380,25 +387,26 @@ def sensing(run: Protocol) -> Report:
     from contour_net.recognition.live import Recognizer
     from contour_net.recognition.models import PACKAGED_MODELS, model_path
     per = SENSING_SCENES['quick' if run.quick else 'paper']
+    contacts, threshold, min_contacts = robot_rule()
     calibration, chain = ShaftCalibration.read(OFF_CALIBRATION), off_default_chain()
     scenes = [(shape, SENSING_SEED + run.seed + 10 * k + i) for k in range(per)
               for i, shape in enumerate(RECOGNITION_SHAPES[3])]
     workers = min(2, os.cpu_count() or 1)
-    scores = sensed_scenes([(batch, 35, calibration, chain) for batch in batches(scenes, workers)], workers,
+    scores = sensed_scenes([(batch, contacts, calibration, chain) for batch in batches(scenes, workers)], workers,
                            run.progress)
     result = sensing_figures(scores, calibration.antenna_length)
     result['scenes'] = {'per_object': per, 'seed': SENSING_SEED + run.seed}
     result['emulator'] = {'bending_stiffness': chain['rod'].bending_stiffness,
                           'torque_constant': chain['physics'].torque_constant, 'off_defaults': dict(OFF_DEFAULTS),
                           'calibration': OFF_CALIBRATION, 'current_per_radian': calibration.current_per_radian}
-    scans = scans_dataset([[np.asarray(x) for x in s['scan']] for s in scores], [s['shape'] for s in scores], 35, {})
+    scans = scans_dataset([[np.asarray(x) for x in s['scan']] for s in scores], [s['shape'] for s in scores], contacts, {})
     dt = default_params(3).dt
     for name, data in (('sensed', scans), ('tip_distance', scans.with_tip_distance(calibration.antenna_length))):
         if name not in PACKAGED_MODELS:
             continue
         model = ShapeModel.load(model_path(name))
-        probabilities = probabilities_by_count(model, data, range(1, 36))
-        at, guess = decision_points(probabilities, Recognizer(model, 35, *SENSING_RULE))
+        probabilities = probabilities_by_count(model, data, range(1, contacts + 1))
+        at, guess = decision_points(probabilities, Recognizer(model, contacts, threshold, min_contacts))
         when = [data.event_steps[i, k - 1] * dt for i, k in enumerate(at)]
         result[name if name != 'sensed' else 'recognition'] = {
             'accuracy': float(np.mean(guess == data.labels_in(model.class_names))),
@@ -414,10 +422,11 @@ def sensing(run: Protocol) -> Report:
         if name in result:
             r = result[name]
             lines.append(f'{name:12s}: {100 * r["accuracy"]:.1f} % at a median of {r["median_contacts"]:g} contacts, '
-                         f'{r["median_decision_s"]:.1f} s of sim time (threshold {SENSING_RULE[0]} from contact '
-                         f'{SENSING_RULE[1]})')
+                         f'{r["median_decision_s"]:.1f} s of sim time (threshold {threshold:g} from contact '
+                         f'{min_contacts}, at most {contacts})')
     pairs = [p for s in scores for p in s['distances']]
-    return Report(result, f'sensed distances: {per} scenes per object, to 35 contacts', lines,
+    result['rule'] = {'contacts': contacts, 'confidence_threshold': threshold, 'min_contacts': min_contacts}
+    return Report(result, f'sensed distances: {per} scenes per object, to {contacts} contacts', lines,
                   lambda path, title: plot_distance_errors(path, pairs, calibration.antenna_length, title))
 
 

@@ -5,12 +5,14 @@ distance along the antenna. ``tip_distance``: the same on contacts whose distanc
 antenna's tip, as contact_node reports on an antenna that senses contact by motor current or
 a tip accelerometer (it cannot tell where along the rod it was touched). ``search_recovery``:
 like ``default``, on the scans of the controller with search_recovery on, whose strides make
-other contacts than the paper's 180 degree forward. ``sensed`` (issue 41): 4500 scans through the sensed chain
-(contour_net.experiments.sensing: the emulated servos on the default flexible shaft, a carbon
-tube of EI 34.8, contact_node's sensing with config/contact_calibration_emulated.yaml; seeds 10000
-and 30000 on), 2000 hidden units, calibrated on 450 other sensed scans (seed 20000): 92.4 % of
-those whole, 91.6 % deciding at a median of 11 contacts (0.99 from the 5th), where
-``tip_distance`` and ``default`` fall to 57 % and 39 % on 150 of them (docs/MODEL.md, "A flexible shaft").
+other contacts than the paper's 180 degree forward. ``sensed`` (issue 41): boosted trees (300 rounds, contour_net.recognition.trees)
+on the invariant descriptors, repeated contacts merged (0.2), of 4500 scans through the sensed
+chain (contour_net.experiments.sensing: the emulated servos on the default flexible shaft, a carbon
+tube of EI 34.8, contact_node's sensing with config/contact_calibration_emulated.yaml; seed 10000
+on), learnt also after their first 5, 10, ..., 35 contacts, calibrated on 450 other sensed scans
+(seed 20000): 97.3 % of those whole; on 450 unseen ones (seed 60000) 97.3 % after 35 contacts and
+98.4 % deciding at 0.99 from the 6th, tracing on to 70 when unsure, at a median of 11 contacts
+(config/real_antenna.yaml; docs/MODEL.md, "A flexible shaft").
 """
 from pathlib import Path
 
