@@ -28,7 +28,7 @@ classifier_node:
     dt: 0.02                        # the driver's control period [s]
     contacts: 70                    # unsure after the paper's 35: trace on, to 70 at most (sensed scans: 97.3 % whole at 35, 98.4 % at 70)
     confidence_threshold: 0.99      # decide early once the calibrated confidence is 0.99 (sensed: fitted on held-out sensed scans)
-    min_contacts: 6                 # from the 6th contact on (the rule right most often at a median of <= 12 contacts; docs/MODEL.md)
+    min_contacts: 8                 # from the 8th contact on (on the 450 calibration scans traced to 70, the rule right most often at a median of <= 12 contacts; docs/MODEL.md)
     reject_unknown: false           # true: `unknown` for objects unlike the trained ones (whole scans only)
     object_size: 0.0
     event_source: cpg_node          # oscillator events from this node only

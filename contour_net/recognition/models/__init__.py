@@ -11,7 +11,7 @@ chain (contour_net.experiments.sensing: the emulated servos on the default flexi
 tube of EI 34.8, contact_node's sensing with config/contact_calibration_emulated.yaml; seed 10000
 on), learnt also after their first 5, 10, ..., 35 contacts, calibrated on 450 other sensed scans
 (seed 20000): 97.3 % of those whole; on 450 unseen ones (seed 60000) 97.3 % after 35 contacts and
-98.4 % deciding at 0.99 from the 6th, tracing on to 70 when unsure, at a median of 11 contacts
+98.4 % deciding at 0.99 from the 8th, tracing on to 70 when unsure, at a median of 12 contacts
 (config/real_antenna.yaml; docs/MODEL.md, "A flexible shaft").
 """
 from pathlib import Path
