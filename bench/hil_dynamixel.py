@@ -39,7 +39,7 @@ PERIOD = re.compile(r'\[dynamixel_node\]: torque off on servos \[([\d, ]*)\].*pe
                     r'p99 ([\d.]+) ms, max ([\d.]+) ms')
 STOPPED = re.compile(r'^\[supervisor\] ([\w/]+) \(pid \d+\) stopped: code (-?\d+)')
 TRUE_CONTACTS = re.compile(r'\[dynamixel_emulator\]: bus closed after (\d+) ticks, (\d+) writes, (\d+) contact ticks')
-SENSED = re.compile(r'\[contact_node\]: stopped after (\d+) periods, (\d+) in contact')
+SENSED = re.compile(r'\[(?:[\w/]+/)?contact_node\]: stopped after (\d+) periods, (\d+) in contact')   # a head's: left/contact_node
 
 
 def one_run(index: int, shape: str, seed: int, timeout: float, workdir: Path, pair: bool = False,
