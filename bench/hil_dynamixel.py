@@ -135,10 +135,10 @@ def main() -> int:
     correct = sum(r['correct'] for r in results)
     p99 = [r['period_p99_ms'] for r in results if 'period_p99_ms' in r]
     summary = {'runs': len(results), 'correct': correct, 'clean': sum(r['clean'] for r in results),
-               'worst_period_p99_ms': max(p99) if p99 else None,
-               # over the runs that decided (a run that timed out has no time to count as 0)
-               'decided': sum(1 for r in results if math.isfinite(r.get('decided_s', math.nan)))}
+               'worst_period_p99_ms': max(p99) if p99 else None}
+    # over the runs that decided (a run that timed out has no time to count as 0)
     times = [r['decided_s'] for r in results if math.isfinite(r.get('decided_s', math.nan))]
+    summary['decided'] = len(times)
     summary['mean_decided_s'] = round(sum(times) / len(times), 1) if times else None
     print(f'recognised {correct}/{len(results)} correctly; clean exits {summary["clean"]}/{len(results)}; '
           f'worst driver period p99 {summary["worst_period_p99_ms"]} ms; mean time to decide '

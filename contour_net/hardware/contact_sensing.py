@@ -425,7 +425,7 @@ class PushedAgain:
         self.since_event = 0
         self.grown = 0
         self.last_level = None
-        self.dipped = False              # the load fell below ``dip`` since the last event
+        self.dipped = False              # the load fell below ``dip`` (or DIP_FRACTION of its peak) since the last event
         self.pushes = 0                  # how often a push was reported as a new touch
 
     def update(self, contact: bool, level: float) -> bool:
