@@ -19,8 +19,8 @@ from contextlib import contextmanager
 import numpy as np
 import pytest
 
-from sim_bridge.dynamixel_emulator import (ACCESS_ERROR, ALERT, CRC_ERROR, DATA_LIMIT_ERROR, PING, READ, STATUS, WRITE,
-                                           TICK_S, VELOCITY_UNIT, EmulatedAntennaBus, EmulatedServo, Faults,
+from sim_bridge.dynamixel_emulator import (ACCESS_ERROR, ALERT, CRC_ERROR, DATA_LIMIT_ERROR, DATA_RANGE_ERROR, PING, READ,
+                                           STATUS, TICK_S, VELOCITY_UNIT, WRITE, EmulatedAntennaBus, EmulatedServo, Faults,
                                            PacketReader, WriteLog, crc16, packet, status_packet, stuff, unstuff)
 from sim_bridge.simulated_antenna import SimulatedAntenna
 
@@ -81,6 +81,44 @@ def test_emulated_servo_answers_as_an_x_series_does():
         servo = bus.servos[1]
         servo.set('hardware_error_status', 0x20)
         assert ask(1, PING)[0].params[0] == ALERT                                       # the alert bit on every status
+
+
+def test_emulated_bus_watchdog_stops_a_servo_left_unheard_as_the_manual_describes():
+    # ROBOTIS e-Manual, Bus Watchdog (98): velocity mode, torque on, a goal; armed, then silence
+    # longer than the setting stops the servo, latches -1 and makes goals read-only until 0.
+    with SimulatedAntenna(3, 'cube', 1, TICK_S) as antenna:
+        bus = EmulatedAntennaBus(antenna, [EmulatedServo(*m) for m in MOUNTS])
+
+        def ask(instruction, params=b''):
+            [received] = PacketReader().feed(packet(1, instruction, params))
+            replies = bus.handle(received)
+            return PacketReader().feed(replies[0])[0].params if replies else None
+
+        servo = bus.servos[1]
+        ask(WRITE, bytes([11, 0, 1]))                                        # velocity mode
+        ask(WRITE, bytes([64, 0, 1]))                                        # torque on
+        assert ask(WRITE, bytes([104, 0]) + (50).to_bytes(4, 'little')) == bytes([0])
+        assert ask(WRITE, bytes([98, 0, 0xFF])) == bytes([DATA_LIMIT_ERROR])   # -1 is the servo's to set
+        assert ask(WRITE, bytes([98, 0, 5])) == bytes([0])                   # 5 x 20 ms
+        heard = servo.heard_s
+        assert servo.get('goal_velocity') == 50 and servo.get('bus_watchdog') == 5
+        assert not servo.watch(heard + 0.099) and servo.get('goal_velocity') == 50
+        assert servo.watch(heard + 0.101)                                     # the servo's own timer
+        assert servo.get('goal_velocity') == 0 and servo.get('bus_watchdog') == -1
+        assert bus.goal_velocity()[0] == 0.0
+        assert ask(WRITE, bytes([104, 0]) + (150).to_bytes(4, 'little')) == bytes([DATA_RANGE_ERROR])
+        assert ask(READ, bytes([98, 0, 1, 0])) == bytes([0, 0xFF])            # read back: -1
+        assert ask(WRITE, bytes([98, 0, 0])) == bytes([0])                   # cleared
+        assert ask(WRITE, bytes([104, 0]) + (150).to_bytes(4, 'little')) == bytes([0])
+        assert servo.get('goal_velocity') == 150
+        assert not servo.watch(servo.heard_s + 10.0)                          # 0: disarmed
+        ask(WRITE, bytes([98, 0, 5]))
+        ask(WRITE, bytes([64, 0, 0]))                                        # torque off: not watched
+        assert not servo.watch(servo.heard_s + 10.0) and servo.get('bus_watchdog') == 5
+        # a packet after a long silence finds the watchdog fired before it: its goal is refused
+        ask(WRITE, bytes([64, 0, 1]))
+        servo.heard_s -= 0.2
+        assert ask(WRITE, bytes([104, 0]) + (20).to_bytes(4, 'little')) == bytes([DATA_RANGE_ERROR])
 
 
 # --- the driver on the emulated bus -------------------------------------------------------------
@@ -200,6 +238,69 @@ def test_sigint_turns_torque_off_on_both_servos_within_100_ms(tmp_path, ros):
         assert off[0]['t'] - sent <= 0.100, f'servo {servo_id} torque off {off[0]["t"] - sent:.3f} s after SIGINT'
         assert not bus.servos[servo_id].torque_on
     assert 'torque off on servos [1, 2]' in out
+
+
+def watchdog_stops(bus, servo_id):
+    return [e for e in bus.log.entries if e['id'] == servo_id and e['via'] == 'bus_watchdog'
+            and e['values'].get('goal_velocity') == 0]
+
+
+def test_a_killed_driver_leaves_servos_that_stop_by_their_own_watchdog_and_the_next_driver_clears_it(tmp_path, ros):
+    # SIGKILL: no handler runs, nothing turns torque off. The servos' own Bus Watchdog (0.1 s)
+    # stops them; the next driver must clear its latched -1, or every goal it sends is refused.
+    harness, commander = ros
+    with emulated_bus(tmp_path) as (bus, port):
+        proc = start_driver(port, '-p', 'bus_watchdog:=0.1', domain=harness.context.get_domain_id())
+        commander.velocity = [0.2, 0.1]
+        assert harness.spin_until(lambda: abs(bus.velocity).min() > 0.05, timeout=60), finish(proc)[1]
+        assert all(bus.servos[i].get('bus_watchdog') == 5 for i in (1, 2))
+        proc.kill()
+        proc.wait(timeout=10)
+        last = {i: bus.servos[i].heard_s for i in (1, 2)}       # nothing speaks after the kill
+        assert harness.spin_until(lambda: all(watchdog_stops(bus, i) for i in (1, 2)), timeout=10)
+        for servo_id in (1, 2):
+            stopped = watchdog_stops(bus, servo_id)[0]['t'] - last[servo_id]
+            assert 0.1 <= stopped <= 0.6, f'servo {servo_id} stopped {stopped:.3f} s after the last packet'
+            assert bus.servos[servo_id].get('bus_watchdog') == -1
+        assert harness.spin_until(lambda: abs(bus.velocity).max() < 1e-3, timeout=10), bus.velocity
+        commander.velocity = None
+        proc = start_driver(port, '-p', 'bus_watchdog:=0.1', domain=harness.context.get_domain_id())
+        try:
+            commander.velocity = [-0.2, 0.0]
+            assert harness.spin_until(lambda: bus.velocity[0] < -0.05, timeout=60), finish(proc)[1]
+            assert all(bus.servos[i].get('bus_watchdog') == 5 for i in (1, 2))
+        finally:
+            commander.velocity = None
+            proc.send_signal(signal.SIGINT)
+            code, out = finish(proc)
+    assert code == 0, out
+    assert all(bus.servos[i].get('bus_watchdog') == 0 and not bus.servos[i].torque_on for i in (1, 2)), out
+
+
+def test_a_stalled_driver_finds_the_servos_its_silence_stopped_and_re_arms_them(tmp_path, ros):
+    harness, commander = ros
+    with emulated_bus(tmp_path) as (bus, port):
+        proc = start_driver(port, '-p', 'bus_watchdog:=0.1', domain=harness.context.get_domain_id())
+        try:
+            commander.velocity = [0.2, 0.0]
+            assert harness.spin_until(lambda: bus.velocity[0] > 0.05, timeout=60), finish(proc)[1]
+            proc.send_signal(signal.SIGSTOP)                    # the driver stalls (swapped out, a GC ...)
+            stalled = time.monotonic()
+            assert harness.spin_until(lambda: watchdog_stops(bus, 1), timeout=10)
+            harness.spin_for(0.2)
+            proc.send_signal(signal.SIGCONT)
+            assert harness.spin_until(
+                lambda: any(e['error'] == 0 and e['values']['goal_velocity'] > 0 for e in goal_writes(bus, 1, stalled)),
+                timeout=30), 'no goal taken after the stall'
+            assert harness.spin_until(lambda: bus.velocity[0] > 0.05, timeout=30)
+            assert bus.servos[1].get('bus_watchdog') == 5
+        finally:
+            commander.velocity = None
+            proc.send_signal(signal.SIGCONT)
+            proc.send_signal(signal.SIGINT)
+            code, out = finish(proc)
+    assert code == 0, out
+    assert re.search(r'servos \[1, 2\] had stopped by their bus watchdog \(0.1 s\)', out), out
 
 
 def test_the_command_watchdog_turns_torque_off_and_the_next_command_turns_it_on(tmp_path, ros):
@@ -466,11 +567,23 @@ def test_the_emulated_system_file_senses_contacts_through_the_real_driver_and_st
 
 @pytest.mark.parametrize('setting, value, reason', [('directions', '[1, 2]', 'direction must be 1 or -1, got 2'),
                                                     ('ids', '[1, 300]', 'servo id must be 0-252, got 300'),
-                                                    ('joint_lower', '[1.5, -1.0]', 'lower < upper')])
+                                                    ('joint_lower', '[1.5, -1.0]', 'lower < upper'),
+                                                    ('bus_watchdog', '3.0', 'out of range Min: 0.0, Max: 2.54')])
 def test_a_mount_or_limit_that_cannot_be_is_refused_naming_its_setting(setting, value, reason):
     proc = start_driver('/nonexistent/ttyUSB9', '-p', f'{setting}:={value}', domain=unique_domain_id())
     code, out = finish(proc, timeout=60)
     assert code == 2 and f"parameter '{setting}'" in out and reason in out, out
+
+
+def test_the_watchdog_setting_and_the_driver_agree_on_its_range():
+    from contour_net.hardware.dynamixel import WATCHDOG_MAX_S, DynamixelAntenna, ServoMount
+    from contour_net.nodes.settings import DYNAMIXEL_NODE_SETTINGS
+    [spec] = [p for p in DYNAMIXEL_NODE_SETTINGS if p.name == 'bus_watchdog']
+    assert spec.high == pytest.approx(WATCHDOG_MAX_S) == 127 * 0.020
+    with pytest.raises(ValueError, match='bus watchdog is 0'):
+        DynamixelAntenna('/nonexistent', 1000000, [ServoMount(1, 2048, 1), ServoMount(2, 2048, 1)], watchdog_s=2.6)
+    bus = DynamixelAntenna('/nonexistent', 1000000, [ServoMount(1, 2048, 1), ServoMount(2, 2048, 1)], watchdog_s=0.05)
+    assert bus.watchdog_units == 3                       # rounded up: never shorter than asked
 
 
 BROKEN_DRIVER = r'''

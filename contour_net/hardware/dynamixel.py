@@ -25,6 +25,10 @@ import numpy as np
 # X-series control table (protocol 2.0; XM430/XL430/XH430 share these addresses)
 ADDR_MODEL_NUMBER, ADDR_OPERATING_MODE, ADDR_VELOCITY_LIMIT = 0, 11, 44
 ADDR_TORQUE_ENABLE, ADDR_HARDWARE_ERROR = 64, 70
+ADDR_BUS_WATCHDOG = 98                  # 0 off (and clears a trip), 1..127 armed in WATCHDOG_UNIT_S, -1 tripped
+WATCHDOG_UNIT_S = 0.020
+WATCHDOG_MAX_S = 127 * WATCHDOG_UNIT_S
+WATCHDOG_TRIPPED = -1
 ADDR_GOAL_VELOCITY = 104
 ADDR_PRESENT = 126                      # Present Current (2), Present Velocity (4), Present Position (4)
 PRESENT_LENGTH = 10
@@ -174,8 +178,10 @@ class DynamixelAntenna:
     error_timeout) before the servo counts as silent. Each instruction asked again is one that
     is safe to repeat: a register read, a register write of the same value, a ping."""
 
-    def __init__(self, port: str, baud_rate: int, mounts: list, patience_s: float = 0.0):
+    def __init__(self, port: str, baud_rate: int, mounts: list, patience_s: float = 0.0, watchdog_s: float = 0.0):
         import dynamixel_sdk as sdk      # the vendor's SDK (pyserial underneath)
+        if not (math.isfinite(watchdog_s) and 0.0 <= watchdog_s <= WATCHDOG_MAX_S):
+            raise ValueError(f'the bus watchdog is 0 (off) to {WATCHDOG_MAX_S:g} s, got {watchdog_s!r}')
         self.sdk = sdk
         if len(mounts) not in SERVO_COUNTS or len({m.servo_id for m in mounts}) != len(mounts):
             raise ValueError(f'an antenna needs two servos and a head of two four, each with its own id; got ids '
@@ -197,6 +203,11 @@ class DynamixelAntenna:
         self.patience_s = float(patience_s)
         self.lost_statuses = 0              # statuses that did not come (or came corrupt) and were asked again
         self._lost = (sdk.COMM_RX_TIMEOUT, sdk.COMM_RX_CORRUPT)
+        # Bus Watchdog: each servo stops by itself after this long without a packet (a driver
+        # killed, hung or stalled); the units it is armed with, 0 for off
+        self.watchdog_units = math.ceil(round(watchdog_s / WATCHDOG_UNIT_S, 6))
+        self.watchdog_trips = []            # ids of servos whose watchdog stopped them, found and re-armed
+        self._spoke_s = time.monotonic()    # the last packet this driver sent
 
     # --- start ---------------------------------------------------------------------------------
     def open(self) -> None:
@@ -227,12 +238,38 @@ class DynamixelAntenna:
         return all(model.reports_current for model in self.models.values())
 
     def configure(self) -> None:
-        """Torque off, velocity operating mode, and the servos' own velocity limits read back."""
+        """Every servo set up for the driver (``_set_up``)."""
         for servo_id in self.ids:
-            self._write(servo_id, ADDR_TORQUE_ENABLE, 1, 0)
-            self.torque[servo_id] = False
-            self._write(servo_id, ADDR_OPERATING_MODE, 1, VELOCITY_MODE)
-            self.velocity_limit[servo_id] = self._read(servo_id, ADDR_VELOCITY_LIMIT, 4)
+            self._set_up(servo_id)
+
+    def _set_up(self, servo_id: int) -> None:
+        """Torque off, velocity operating mode, the servo's own velocity limit read back, and its
+        Bus Watchdog cleared (a driver that died before left it tripped, goals refused) and armed."""
+        self._write(servo_id, ADDR_TORQUE_ENABLE, 1, 0)
+        self.torque[servo_id] = False
+        self._write(servo_id, ADDR_OPERATING_MODE, 1, VELOCITY_MODE)
+        self.velocity_limit[servo_id] = self._read(servo_id, ADDR_VELOCITY_LIMIT, 4)
+        self._write(servo_id, ADDR_BUS_WATCHDOG, 1, 0)
+        if self.watchdog_units:
+            self._write(servo_id, ADDR_BUS_WATCHDOG, 1, self.watchdog_units)
+
+    @property
+    def watchdog_s(self) -> float:
+        return self.watchdog_units * WATCHDOG_UNIT_S
+
+    def _after_silence(self) -> None:
+        """Before a packet: if this driver was silent for half the watchdog or more (a stall), a
+        servo may have stopped itself and refuse goals, which a sync write would never hear: each
+        is asked, and one that tripped is cleared and armed again (its id in watchdog_trips)."""
+        silent = time.monotonic() - self._spoke_s
+        self._spoke_s = time.monotonic()
+        if not self.watchdog_units or silent < 0.5 * self.watchdog_s:
+            return
+        for servo_id in self.ids:
+            if self._read(servo_id, ADDR_BUS_WATCHDOG, 1) == WATCHDOG_TRIPPED:
+                self._write(servo_id, ADDR_BUS_WATCHDOG, 1, 0)
+                self._write(servo_id, ADDR_BUS_WATCHDOG, 1, self.watchdog_units)
+                self.watchdog_trips.append(servo_id)
 
     # --- each period ---------------------------------------------------------------------------
     @contextmanager
@@ -258,6 +295,7 @@ class DynamixelAntenna:
                 self.lost_statuses += 1
 
     def _read_present(self) -> JointReading:
+        self._after_silence()
         result = self.reader.txPacket()
         if result != self.sdk.COMM_SUCCESS:
             raise DynamixelError(f'sync read not sent on {self.port_name}: {self.packets.getTxRxResult(result)}')
@@ -288,6 +326,7 @@ class DynamixelAntenna:
         for servo_id, units in zip(self.ids, self.goal_units(velocity)):
             self.writer.changeParam(servo_id, (units % (1 << 32)).to_bytes(4, 'little'))
         with self._port():
+            self._after_silence()
             result = self.writer.txPacket()
         if result != self.sdk.COMM_SUCCESS:
             raise DynamixelError(f'sync write not sent on {self.port_name}: {self.packets.getTxRxResult(result)}')
@@ -301,7 +340,7 @@ class DynamixelAntenna:
 
     def reboot(self, servo_id: int, timeout_s: float = REBOOT_TIMEOUT_S) -> None:
         """REBOOT one servo (it clears a latched hardware error), wait until it answers a ping
-        again, and set it up as ``configure`` does: velocity mode, torque off. DynamixelError
+        again, and set it up as ``configure`` does (``_set_up``: a reboot clears its RAM). DynamixelError
         if it does not come back within ``timeout_s`` or still reports the error."""
         with self._port():
             result, error = self.packets.reboot(self.port, servo_id)
@@ -318,7 +357,7 @@ class DynamixelAntenna:
                 raise ServoSilent(servo_id, f'not back {timeout_s:g} s after a reboot')
         if error & ALERT_BIT:
             raise self.hardware_error(servo_id)
-        self._write(servo_id, ADDR_OPERATING_MODE, 1, VELOCITY_MODE)
+        self._set_up(servo_id)
 
     # --- stop ----------------------------------------------------------------------------------
     def torque_off_all(self, skip=(), attempts: int = TORQUE_OFF_ATTEMPTS) -> list:
@@ -340,6 +379,19 @@ class DynamixelAntenna:
                 break
         return done
 
+    def disarm_watchdog(self) -> None:
+        """Best effort, after torque off: the Bus Watchdog back to off, so another tool that turns
+        torque on later does not find the servo stopping by itself."""
+        for servo_id in self.ids:
+            if not (self.is_open and self.watchdog_units):
+                return
+            try:
+                self._write(servo_id, ADDR_BUS_WATCHDOG, 1, 0, patient=False)
+            except PortLost:
+                return
+            except DynamixelError:
+                continue
+
     def close(self) -> None:
         if self.is_open:
             self.is_open = False
@@ -354,6 +406,7 @@ class DynamixelAntenna:
         to patience_s; the last answer, lost or not, when that runs out."""
         deadline = time.monotonic() + (self.patience_s if patient else 0.0)
         while True:
+            self._spoke_s = time.monotonic()
             with self._port():
                 answer = transaction()
             if answer[-2] not in self._lost or time.monotonic() >= deadline:

@@ -27,6 +27,9 @@ logs an error naming the servo (and the error bits) and exits 1. With
 ``reboot_on_hardware_error`` a servo that latched one is rebooted instead (at most
 ``max_reboots`` in ``reboot_window``), every torque off, and torque comes back only with a fresh
 command: one stamped after the reboot (a CPG stamps its answer with the joint state it answers).
+A driver that cannot turn torque off (killed, hung, a stall) is covered by each servo's own Bus
+Watchdog (``bus_watchdog``): a servo that hears no packet that long stops by itself; after a stall
+the driver finds the stopped ones, clears and re-arms them and says so.
 A missing port or servo is refused at start (exit 2); a USB serial adapter whose latency_timer is
 above 1 ms gets a warning with the fix. contour_net.hardware.dynamixel has the bus;
 msg_docs/README.md the topics.
@@ -87,7 +90,8 @@ class DynamixelNode(Node):
         latency = latency_timer_warning(s['port'])
         if latency:
             self.get_logger().warning(latency)
-        self.bus = DynamixelAntenna(s['port'], s['baud_rate'], mounts, patience_s=s['error_timeout'])
+        self.bus = DynamixelAntenna(s['port'], s['baud_rate'], mounts, patience_s=s['error_timeout'],
+                                     watchdog_s=s['bus_watchdog'])
         try:
             self.bus.open()
             self.bus.configure()
@@ -109,7 +113,7 @@ class DynamixelNode(Node):
         self.reboots = RebootBudget(s['max_reboots'], s['reboot_window'])
         self.rebooted = 0
         self.stale_before_ns = None             # after a reboot: commands stamped before this are stale
-        self.periods, self.commands, self.dropped = 0, 0, 0
+        self.periods, self.commands, self.dropped, self.watchdog_trips = 0, 0, 0, 0
         self.tick_times = []
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.timer = self.create_timer(1.0 / s['rate'], self._on_period, clock=steady)
@@ -118,7 +122,8 @@ class DynamixelNode(Node):
         models = ', '.join(f'{i}: {m.name} ({f"current in {1000 * m.current_unit:g} mA units" if m.reports_current else "load, not current"})'
                            for i, m in self.bus.models.items())
         self.get_logger().info(f'servos {models} on {s["port"]} at {s["baud_rate"]} baud, velocity mode, '
-                               f'{s["rate"]:g} Hz; torque off until the first command')
+                               f'{s["rate"]:g} Hz; torque off until the first command; '
+                               + (f'bus watchdog {self.bus.watchdog_s:g} s' if self.bus.watchdog_units else 'bus watchdog off'))
         if not self.bus.reports_current:
             self.get_logger().warning('joint states carry no effort: a servo reports load, not motor current, so '
                                       'contact_node cannot sense contact from current (signal: accelerometer can)')
@@ -185,6 +190,16 @@ class DynamixelNode(Node):
                                                   'commanded back', throttle_duration_sec=WARN_EVERY_S)
         except DynamixelError as exc:
             self._fail(exc)
+        self._say_watchdog_trips()
+
+    def _say_watchdog_trips(self) -> None:
+        """Servos the bus found stopped by their own watchdog after this driver stalled (re-armed)."""
+        if self.bus.watchdog_trips:
+            self.watchdog_trips += len(self.bus.watchdog_trips)
+            self.get_logger().warning(f'servos {self.bus.watchdog_trips} had stopped by their bus watchdog '
+                                      f'({self.bus.watchdog_s:g} s): this driver was silent that long; '
+                                      f're-armed, {self.watchdog_trips} so far')
+            self.bus.watchdog_trips.clear()
 
     # -- the period -----------------------------------------------------------------------------
     def _on_period(self) -> None:
@@ -204,6 +219,7 @@ class DynamixelNode(Node):
             self._fail(exc)
             return
         self.heard_s = dict.fromkeys(self.heard_s, time.monotonic())
+        self._say_watchdog_trips()
         if reading.alerts:
             try:
                 error = self.bus.hardware_error(reading.alerts[0])
@@ -281,6 +297,7 @@ class DynamixelNode(Node):
         off = []
         if self.bus.is_open:
             off = self.bus.torque_off_all()
+            self.bus.disarm_watchdog()
             self.bus.close()
         return off
 
@@ -290,6 +307,7 @@ class DynamixelNode(Node):
         timing = (f'; period p50 {stats["p50"] * 1e3:.1f} ms, p99 {stats["p99"] * 1e3:.1f} ms, '
                   f'max {stats["max"] * 1e3:.1f} ms at {stats["max_at"]:.1f} s') if stats else ''
         rebooted = f', {self.rebooted} reboots' if self.rebooted else ''
+        rebooted += f', {self.watchdog_trips} bus watchdog stops' if self.watchdog_trips else ''
         say_on_exit(self, f'torque off on servos {off}; {self.periods} periods, {self.commands} commands, '
                           f'{self.dropped} dropped, {self.missed_reads} reads missed, '
                           f'{self.bus.lost_statuses} statuses lost and asked again{rebooted}{timing}')

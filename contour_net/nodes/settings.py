@@ -209,6 +209,12 @@ DYNAMIXEL_NODE_SETTINGS: tuple[ParamSpec, ...] = (
                           'Float64MultiArray on command_topic, in joint_names order'),
     ParamSpec('command_topic', str, default='velocity_controller/commands',
               description='ros2_control only: the velocity command topic'),
+    # 127 units of 20 ms at most (contour_net.hardware.dynamixel.WATCHDOG_MAX_S: the emulator
+    # node reads these settings and must not load the driver's code)
+    ParamSpec('bus_watchdog', float, 0.0, 2.54, low_inclusive=True, unit='s', default=0.1,
+              description='each servo\'s own Bus Watchdog (address 98, rounded up to 20 ms): a servo that hears '
+                          'nothing from the driver this long stops by itself (a driver killed, hung or stalled); '
+                          'after a stall the driver clears and re-arms it and says so; 0: off'),
     ParamSpec('error_timeout', float, 0.0, 60.0, unit='s', default=0.5,
               description='a servo may go unheard this long (missed sync reads on a noisy bus) before it counts as '
                           'lost: torque off, exit 1 naming it (ROBOTIS\'s ros2_control driver: 500 ms)'),

@@ -16,6 +16,9 @@ What it emulates, per servo (X-series control table, velocity operating mode):
   pass a first-order lag and step the 3D antenna world (``SimulatedAntenna``); a step into the
   object is not taken, the joints stay and the current rises with the blocked command (a
   velocity loop pushing a stalled motor), as it does on hardware;
+- the Bus Watchdog (98, firmware 38 on): armed with 1..127 (20 ms units), a servo whose torque is
+  on and that has had no instruction packet for that long stops (Goal Velocity 0), latches -1 and
+  refuses goal writes (data range error) until 0 is written, as the e-Manual describes;
 - faults on demand: a servo that stops answering after some seconds, one that loses every k-th
   status from power-on (start-up included), or one that latches a
   hardware error (then it turns its own torque off, as an X-series does on overload).

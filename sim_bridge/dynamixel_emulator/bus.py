@@ -140,7 +140,31 @@ class EmulatedAntennaBus:
         servo = self.servos.get(servo_id)
         return servo if servo is not None and not servo.silent else None
 
+    def _addressed(self, r: Received) -> list:
+        """The servos an intact instruction packet reaches: its id's, or a broadcast's (a sync
+        read's or write's listed ids, every servo for any other)."""
+        if r.servo_id != BROADCAST_ID:
+            return [self.servos[r.servo_id]] if r.servo_id in self.servos else []
+        if r.instruction == SYNC_WRITE and len(r.params) >= 4:
+            chunk = 1 + int.from_bytes(r.params[2:4], 'little')
+            ids = r.params[4::chunk]
+        elif r.instruction == SYNC_READ:
+            ids = r.params[4:]
+        else:
+            ids = list(self.servos)
+        return [self.servos[i] for i in ids if i in self.servos]
+
+    def _watchdogs(self, servos, now_s: float, heard: bool) -> None:
+        """Each servo's Bus Watchdog at ``now_s`` (``heard``: a packet reached it); a stop is logged
+        as the servo's own write of Goal Velocity 0 and Bus Watchdog -1."""
+        for servo in servos:
+            if servo.hear(now_s) if heard else servo.watch(now_s):
+                self.log.add(servo.id, FIELDS['goal_velocity'][0], bytes(4), 0, 'bus_watchdog')
+                self.log.add(servo.id, FIELDS['bus_watchdog'][0], bytes([0xFF]), 0, 'bus_watchdog')
+
     def _handle(self, r: Received) -> list:
+        if r.crc_ok:
+            self._watchdogs(self._addressed(r), time.monotonic(), heard=True)
         if r.servo_id == BROADCAST_ID:
             if not r.crc_ok:
                 return []
@@ -174,9 +198,10 @@ class EmulatedAntennaBus:
             self.log.add(servo.id, address, data, error, 'write')
             self._on_write(servo)
             return [status_packet(servo.id, error | servo.alert())]
-        if r.instruction == REBOOT:
+        if r.instruction == REBOOT:                    # RAM back to its power-on values
             servo.set('hardware_error_status', 0)
             servo.set('torque_enable', 0)
+            servo.set('bus_watchdog', 0)
             return [status_packet(servo.id, 0)]
         return [status_packet(servo.id, INSTRUCTION_ERROR | servo.alert())]
 
@@ -227,6 +252,7 @@ class EmulatedAntennaBus:
         """One physics step (the lock held)."""
         if self.first_torque_on is not None:
             self.faults.apply(self.servos, time.monotonic() - self.first_torque_on)
+        self._watchdogs(self.servos.values(), time.monotonic(), heard=False)
         goal = self.goal_velocity()
         wanted = self.physics.lagged(self.velocity, goal, TICK_S)
         before = self.joints()

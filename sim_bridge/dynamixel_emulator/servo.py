@@ -26,7 +26,7 @@ FIELDS = {
     'velocity_limit': (44, 4, True, True), 'max_position_limit': (48, 4, True, True),
     'min_position_limit': (52, 4, True, True), 'torque_enable': (64, 1, True, False), 'led': (65, 1, True, False),
     'status_return_level': (68, 1, True, False), 'hardware_error_status': (70, 1, False, False),
-    'goal_current': (102, 2, True, False), 'goal_velocity': (104, 4, True, False),
+    'bus_watchdog': (98, 1, True, False), 'goal_current': (102, 2, True, False), 'goal_velocity': (104, 4, True, False),
     'profile_acceleration': (108, 4, True, False), 'profile_velocity': (112, 4, True, False),
     'goal_position': (116, 4, True, False), 'realtime_tick': (120, 2, False, False), 'moving': (122, 1, False, False),
     'present_current': (126, 2, False, False), 'present_velocity': (128, 4, False, False),
@@ -34,6 +34,11 @@ FIELDS = {
     'present_temperature': (146, 1, False, False),
 }
 TABLE_SIZE = 147
+# Bus Watchdog (98): 1..127 arm it in units of this [s]; the servo then stops when no instruction
+# packet has come for that long with torque on, sets -1 and refuses goal writes until 0 is written.
+WATCHDOG_UNIT_S = 0.020
+WATCHDOG_TRIPPED = -1
+GOAL_FIELDS = ('goal_current', 'goal_velocity', 'goal_position')
 
 
 
@@ -61,6 +66,24 @@ class EmulatedServo:
                             ('present_temperature', 32)):
             self.set(name, value)
         self.silent = False                         # stopped answering (a fault on demand)
+        self.heard_s = time.monotonic()             # the last instruction packet this servo received
+
+    def hear(self, now_s: float) -> bool:
+        """An instruction packet reached this servo at ``now_s``: its watchdog fires first if the
+        silence before it was too long (as a servo's own timer would have); True if it fired."""
+        fired = self.watch(now_s)
+        self.heard_s = now_s
+        return fired
+
+    def watch(self, now_s: float) -> bool:
+        """The Bus Watchdog's check: with torque on and 1..127 set, a silence longer than that stops
+        the servo (Goal Velocity 0) and latches -1. True if it fired now."""
+        setting = self.get('bus_watchdog')
+        if not (self.torque_on and 0 < setting and now_s - self.heard_s > setting * WATCHDOG_UNIT_S):
+            return False
+        self.set('goal_velocity', 0)
+        self.set('bus_watchdog', WATCHDOG_TRIPPED)
+        return True
 
     def present_126(self, current: float) -> int:
         """Address 126 for this motor current [A]: Present Current in the model's unit, or its Present Load."""
@@ -100,6 +123,12 @@ class EmulatedServo:
                 return ACCESS_ERROR
         if self.get('hardware_error_status') and any(name == 'torque_enable' and data[0] for name, _ in touched):
             return RESULT_FAIL                      # torque stays off until a reboot clears the error
+        if self.get('bus_watchdog') == WATCHDOG_TRIPPED and any(name in GOAL_FIELDS for name, _ in touched):
+            return DATA_RANGE_ERROR                 # goals are read-only until the watchdog is cleared (0)
+        if any(name == 'bus_watchdog' for name, _ in touched):
+            value = _signed(data[FIELDS['bus_watchdog'][0] - address], 1)
+            if not 0 <= value <= 127:
+                return DATA_LIMIT_ERROR             # 0 clears and disarms, 1..127 arm; -1 is the servo's to set
         if any(name == 'goal_velocity' for name, _ in touched):
             start = FIELDS['goal_velocity'][0] - address
             goal = _signed(int.from_bytes(data[start:start + 4], 'little'), 4)
