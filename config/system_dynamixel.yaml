@@ -22,7 +22,6 @@ nodes:
     params_files: [contact_node.yaml]
     parameters:
       contact_calibration: contact_calibration.yaml   # what `contour-net calibrate-contact` wrote for this antenna
-    after: [classifier_node]
     required: true
   - name: cpg_node
     module: contour_net.nodes.cpg_node
@@ -31,12 +30,11 @@ nodes:
       # the driver itself, not any subscriber: a recorder matched first let the CPG step for a second
       # before the motors heard it, and the trace began elsewhere
       wait_for_subscribers: [antenna/joint_commands@dynamixel_node, antenna/oscillator_event@classifier_node]
-    after: [classifier_node, contact_node]
+    after: [contact_node]                       # it calibrates on the first periods of motion: up before the CPG moves
     required: true
   - name: dynamixel_node
     module: contour_net.nodes.dynamixel_node
     params_files: [dynamixel_node.yaml]
     environment:                                # Fast DDS's shared-memory transport froze this process for ~330 ms
       FASTDDS_BUILTIN_TRANSPORTS: UDPv4         # in 5 of 6 start-ups (motors ran on, torque went off): UDP on loopback
-    after: [cpg_node]
-    required: true
+    required: true                              # torque stays off until the CPG's first command

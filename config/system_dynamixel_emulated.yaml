@@ -28,7 +28,6 @@ nodes:
     parameters:
       calibration_periods: 150                  # 3 s of the ~4 s of free motion the emulator starts with
       contact_calibration: contact_calibration_emulated.yaml   # calibrate-contact on the emulated rod (bench/calibrate_emulated.py)
-    after: [classifier_node]
     required: true
   - name: cpg_node
     module: contour_net.nodes.cpg_node
@@ -37,7 +36,7 @@ nodes:
       # the driver itself, not any subscriber: a recorder matched first let the CPG step for a second
       # before the motors heard it, and the trace began elsewhere
       wait_for_subscribers: [antenna/joint_commands@dynamixel_node, antenna/oscillator_event@classifier_node]
-    after: [classifier_node, contact_node]
+    after: [contact_node]                       # it calibrates on the first periods of motion: up before the CPG moves
     required: true
   - name: dynamixel_node
     module: contour_net.nodes.dynamixel_node
@@ -48,5 +47,5 @@ nodes:
       directions: [1, -1]
     environment:                                # Fast DDS's shared-memory transport froze this process for ~330 ms
       FASTDDS_BUILTIN_TRANSPORTS: UDPv4         # in 5 of 6 start-ups (motors ran on, torque went off): UDP on loopback
-    after: [dynamixel_emulator, cpg_node]
+    after: [dynamixel_emulator]                 # its port; torque stays off until the CPG's first command
     required: true

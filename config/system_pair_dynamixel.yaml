@@ -32,7 +32,6 @@ nodes:
       head_side: left                          # the contact point in the head frame
       contact_calibration: contact_calibration_left.yaml   # calibrate-contact on this antenna (--ids of its servos)
     remappings: {antenna/joint_states: /antenna/joint_states, diagnostics: /diagnostics}
-    after: [classifier_node]
     required: true
   - name: contact_node
     namespace: /right
@@ -43,7 +42,6 @@ nodes:
       head_side: right                          # the contact point in the head frame
       contact_calibration: contact_calibration_right.yaml   # calibrate-contact on this antenna (--ids of its servos)
     remappings: {antenna/joint_states: /antenna/joint_states, diagnostics: /diagnostics}
-    after: [classifier_node]
     required: true
   - name: cpg_node
     namespace: /left
@@ -55,7 +53,7 @@ nodes:
       joint_names: [left_alpha, left_beta]
       head_side: left                  # which antenna of the head (coordination: independent; a coupled mode needs it)
     remappings: {antenna/joint_commands: /antenna/joint_commands, antenna/joint_states: /antenna/joint_states}
-    after: [classifier_node, left/contact_node, right/contact_node]
+    after: [left/contact_node, right/contact_node]   # they calibrate on the first periods of motion
     required: true
   - name: cpg_node
     namespace: /right
@@ -67,7 +65,7 @@ nodes:
       joint_names: [right_alpha, right_beta]
       head_side: right                 # which antenna of the head (coordination: independent; a coupled mode needs it)
     remappings: {antenna/joint_commands: /antenna/joint_commands, antenna/joint_states: /antenna/joint_states}
-    after: [classifier_node, left/contact_node, right/contact_node]
+    after: [left/contact_node, right/contact_node]   # they calibrate on the first periods of motion
     required: true
   - name: dynamixel_node
     module: contour_net.nodes.dynamixel_node
@@ -81,5 +79,4 @@ nodes:
       directions: [1, 1, 1, 1]
     environment:                                # Fast DDS's shared-memory transport froze this process for ~330 ms
       FASTDDS_BUILTIN_TRANSPORTS: UDPv4         # in 5 of 6 start-ups (motors ran on, torque went off): UDP on loopback
-    after: [left/cpg_node, right/cpg_node]
-    required: true
+    required: true                              # torque stays off until the CPGs' first command

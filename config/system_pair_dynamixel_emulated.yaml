@@ -44,7 +44,6 @@ nodes:
       calibration_periods: 150                  # 3 s of the ~4 s of free motion the emulator starts with
       contact_calibration: contact_calibration_emulated.yaml   # calibrate-contact on the emulated rod (bench/calibrate_emulated.py)
     remappings: {antenna/joint_states: /antenna/joint_states, diagnostics: /diagnostics}
-    after: [classifier_node]
     required: true
   - name: contact_node
     namespace: /right
@@ -56,7 +55,6 @@ nodes:
       calibration_periods: 150                  # 3 s of the ~4 s of free motion the emulator starts with
       contact_calibration: contact_calibration_emulated.yaml   # calibrate-contact on the emulated rod (bench/calibrate_emulated.py)
     remappings: {antenna/joint_states: /antenna/joint_states, diagnostics: /diagnostics}
-    after: [classifier_node]
     required: true
   - name: cpg_node
     namespace: /left
@@ -69,7 +67,7 @@ nodes:
       head_side: left                  # which antenna of the head (coordination: independent; a coupled mode needs it)
       initial_phase: 0.0                        # the emulated head is placed for phase 0 with its free start
     remappings: {antenna/joint_commands: /antenna/joint_commands, antenna/joint_states: /antenna/joint_states}
-    after: [classifier_node, left/contact_node, right/contact_node]
+    after: [left/contact_node, right/contact_node]   # they calibrate on the first periods of motion
     required: true
   - name: cpg_node
     namespace: /right
@@ -82,7 +80,7 @@ nodes:
       head_side: right                 # which antenna of the head (coordination: independent; a coupled mode needs it)
       initial_phase: 0.0                        # the emulated head is placed for phase 0 with its free start
     remappings: {antenna/joint_commands: /antenna/joint_commands, antenna/joint_states: /antenna/joint_states}
-    after: [classifier_node, left/contact_node, right/contact_node]
+    after: [left/contact_node, right/contact_node]   # they calibrate on the first periods of motion
     required: true
   - name: dynamixel_node
     module: contour_net.nodes.dynamixel_node
@@ -97,5 +95,5 @@ nodes:
       directions: [1, -1, 1, -1]
     environment:                                # Fast DDS's shared-memory transport froze this process for ~330 ms
       FASTDDS_BUILTIN_TRANSPORTS: UDPv4         # in 5 of 6 start-ups (motors ran on, torque went off): UDP on loopback
-    after: [dynamixel_emulator, left/cpg_node, right/cpg_node]
+    after: [dynamixel_emulator]                 # its port; torque stays off until the CPGs' first command
     required: true
