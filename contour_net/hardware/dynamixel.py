@@ -208,6 +208,7 @@ class DynamixelAntenna:
         self.watchdog_units = math.ceil(round(watchdog_s / WATCHDOG_UNIT_S, 6))
         self.watchdog_trips = []            # ids of servos whose watchdog stopped them, found and re-armed
         self._spoke_s = time.monotonic()    # the last packet this driver sent
+        self._watchdog_unchecked = False    # silent long enough that a servo may have stopped itself
 
     # --- start ---------------------------------------------------------------------------------
     def open(self) -> None:
@@ -260,16 +261,20 @@ class DynamixelAntenna:
     def _after_silence(self) -> None:
         """Before a packet: if this driver was silent for half the watchdog or more (a stall), a
         servo may have stopped itself and refuse goals, which a sync write would never hear: each
-        is asked, and one that tripped is cleared and armed again (its id in watchdog_trips)."""
-        silent = time.monotonic() - self._spoke_s
-        self._spoke_s = time.monotonic()
-        if not self.watchdog_units or silent < 0.5 * self.watchdog_s:
+        is asked, and one that tripped is cleared and armed again (its id in watchdog_trips). A
+        check cut short by a lost status is made again before the next packet."""
+        now = time.monotonic()
+        if self.watchdog_units and now - self._spoke_s >= 0.5 * self.watchdog_s:
+            self._watchdog_unchecked = True
+        self._spoke_s = now
+        if not self._watchdog_unchecked:
             return
         for servo_id in self.ids:
             if self._read(servo_id, ADDR_BUS_WATCHDOG, 1) == WATCHDOG_TRIPPED:
                 self._write(servo_id, ADDR_BUS_WATCHDOG, 1, 0)
                 self._write(servo_id, ADDR_BUS_WATCHDOG, 1, self.watchdog_units)
                 self.watchdog_trips.append(servo_id)
+        self._watchdog_unchecked = False
 
     # --- each period ---------------------------------------------------------------------------
     @contextmanager
