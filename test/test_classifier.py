@@ -252,3 +252,20 @@ def test_a_model_of_boosted_trees_round_trips_refuses_to_learn_and_a_broken_one_
     short = {k: v for k, v in arrays.items() if k != 'tree_value'}
     with pytest.raises(NpzFileError, match='short.npz: a model of boosted trees without tree_value'):
         ShapeModel.load(save_npz(tmp_path / 'short.npz', short))
+
+
+def test_scans_of_two_lengths_are_each_learnt_at_the_prefixes_up_to_their_own_and_whole_once(small_3d):
+    from contour_net.recognition.scans import Dataset, concatenate
+    short = Dataset(small_3d.samples[:, :20], np.minimum(small_3d.n_contacts, 20), small_3d.labels,
+                    small_3d.class_names, small_3d.components, small_3d.encircled, small_3d.scale,
+                    {**small_3d.meta, 'contacts': 20}, small_3d.event_steps[:, :20], small_3d.points[:, :20])
+    joined = ShapeModel.train([small_3d, short], InvariantFeatures(), prefixes=[5, 10, 35], network='trees',
+                              max_iter=10, random_state=0)
+    # the same rows by hand: the 35-contact scans at 5, 10 and 35; the 20-contact ones at 5, 10 and
+    # whole (20), not again at 35, which they never reached
+    rows = concatenate([small_3d.first_contacts(5), small_3d.first_contacts(10), small_3d.first_contacts(35),
+                        short.first_contacts(5), short.first_contacts(10), short])
+    by_hand = ShapeModel.train(rows, InvariantFeatures(), network='trees', max_iter=10, random_state=0)
+    assert rows.samples.shape[1] == 35 and np.all(rows.samples[-len(short.labels):, 20:] == 0)
+    assert np.array_equal(joined.probabilities(small_3d), by_hand.probabilities(small_3d))
+    assert joined.meta['prefixes'] == [5, 10, 35] and joined.meta['also_trained_on'][0]['contacts'] == 20

@@ -11,28 +11,29 @@ from contour_net.cli.args import (NamesFrom, add_json_option, add_place_options,
 
 def cmd_train(args) -> int:
     from contour_net.recognition.classifier import fit_shape_model
-    from contour_net.recognition.scans import Dataset
+    from contour_net.recognition.scans import Dataset, concatenate
     if args.novelty and not args.calibrate:
         print('contour-net train: --novelty sets its threshold on held-out scans: give --calibrate HELDOUT.npz',
               file=sys.stderr)
         return 2
-    dataset = Dataset.load(args.data)
+    parts = [Dataset.load(path) for path in args.data]
     heldout = Dataset.load(args.calibrate) if args.calibrate else None
     if args.tip_distance:               # as contact_node reports a contact: at the tip
-        dataset = dataset.with_tip_distance(args.tip_distance)
+        parts = [part.with_tip_distance(args.tip_distance) for part in parts]
         heldout = heldout.with_tip_distance(args.tip_distance) if heldout is not None else None
     t0 = time.perf_counter()
     try:
         network_params = ({'max_iter': args.rounds} if args.network == 'trees' else
                           {'n_hidden': args.hidden, 'weight_range': args.weight_range, 'ridge': args.ridge})
-        model = fit_shape_model(dataset, heldout, novelty=args.novelty, features=args.features,
+        model = fit_shape_model(parts, heldout, novelty=args.novelty, features=args.features,
                                 components=args.components, prefixes=args.prefixes, merge=args.merge,
                                 network=args.network, random_state=args.seed, **network_params)
     except ValueError as exc:
-        print(f'contour-net train: {exc} (--data {args.data}, --calibrate {args.calibrate})', file=sys.stderr)
+        print(f'contour-net train: {exc} (--data {" ".join(args.data)}, --calibrate {args.calibrate})', file=sys.stderr)
         return 2
     train_s = time.perf_counter() - t0
-    model.meta['trained_from'] = str(args.data)
+    model.meta['trained_from'] = ' '.join(args.data)
+    dataset = concatenate(parts)
     path = model.save(args.output)
     train_accuracy = float((model.predict_index(dataset) == dataset.labels).mean())
     calibration = model.meta.get('calibration')
@@ -164,7 +165,9 @@ def add_verbs(verbs) -> None:
     FEATURE_KINDS = NamesFrom('contour_net.recognition.features', 'FEATURE_KINDS')
     NETWORK_KINDS = NamesFrom('contour_net.recognition.classifier', 'NETWORK_KINDS')
     p = verbs.add_parser('train', help='train a shape model (the paper\'s No-Prop-fast, or boosted trees) on a dataset')
-    p.add_argument('--data', required=True, metavar='FILE.npz')
+    p.add_argument('--data', required=True, nargs='+', metavar='FILE.npz',
+                   help='the training scans; several files are joined, each learnt at the --prefixes up to its '
+                        'own length (scans of 35 contacts beside scans traced on to 70)')
     p.add_argument('--tip-distance', type=scale, default=None, metavar='LENGTH',
                    help='train on every contact distance replaced by LENGTH (the antenna tip: 38), as contact_node '
                         'reports it for contact sensed by current or accelerometer')

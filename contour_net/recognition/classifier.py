@@ -211,11 +211,21 @@ class ShapeModel:
     def train(cls, dataset, features=None, prefixes=None, network: str = 'noprop', **network_params) -> 'ShapeModel':
         """prefixes: contact counts k; each scan is then also learnt as it stood after its first
         k contacts, so that the model is good on the partial scans of an early decision.
+        dataset: a Dataset, or several (scans traced to different lengths, such as the paper's 35
+        and a robot's 70 that traces on when unsure): each learnt at the prefixes up to its own
+        length, and whole, so that no scan is learnt again and again at prefixes it never reached.
         network: one of NETWORK_KINDS (``noprop``, the paper's; ``trees``, boosted trees)."""
-        meta = {'dims': dataset.dims, 'components': list(dataset.components), 'trained_on': dict(dataset.meta)}
+        parts = list(dataset) if isinstance(dataset, (list, tuple)) else [dataset]
+        first = parts[0]
+        meta = {'dims': first.dims, 'components': list(first.components), 'trained_on': dict(first.meta)}
+        if len(parts) > 1:
+            meta['also_trained_on'] = [dict(part.meta) for part in parts[1:]]
         if prefixes:
             meta['prefixes'] = sorted({int(k) for k in prefixes})
-            dataset = concatenate([dataset.first_contacts(k) for k in meta['prefixes']])
+            dataset = concatenate([part.first_contacts(k) for part in parts
+                                   for k in _prefixes_within(meta['prefixes'], part.samples.shape[1])])
+        else:
+            dataset = concatenate(parts)
         features = (features or PaperFeatures()).fit(dataset)
         fitted = network_class(network)(**network_params).fit(features.transform(dataset), dataset.labels)
         return cls(fitted, features, dataset.class_names, meta)
@@ -430,31 +440,45 @@ class ShapeModel:
 
 
 
+def _prefixes_within(prefixes, width: int) -> list:
+    """The prefixes of scans ``width`` contacts wide: those up to it, and the whole scans once
+    where some prefix is longer (a 35-contact scan among 70-contact ones)."""
+    inside = [k for k in prefixes if k <= width]
+    if len(inside) < len(prefixes) and width not in inside:
+        inside.append(width)
+    return inside
+
+
 def fit_shape_model(dataset, heldout=None, novelty: bool = False, features: str = 'paper', components=(0, 1, 2),
                     prefixes=None, merge: float = 0.0, network: str = 'noprop', **network_params) -> ShapeModel:
     """What `contour-net train` does, callable from Python: a ShapeModel trained on ``dataset``;
     with ``heldout`` (scans of a seed never used for training) its temperature calibrated on
     them from contact CALIBRATION_FIRST_CONTACT on, and with ``novelty`` the unknown-object
     detector's threshold set on them. ``merge``: the invariant descriptors' merging of contacts
-    that repeat a pose (``merge_repeated``). ValueError names what does not fit."""
+    that repeat a pose (``merge_repeated``). ``dataset`` may be several (``ShapeModel.train``).
+    ValueError names what does not fit."""
+    parts = list(dataset) if isinstance(dataset, (list, tuple)) else [dataset]
+    if any(tuple(part.class_names) != tuple(parts[0].class_names) for part in parts):
+        raise ValueError('the training files have different classes: '
+                         + ' / '.join(str(list(part.class_names)) for part in parts))
     if features not in FEATURE_KINDS:
         raise ValueError(f'features are one of {", ".join(FEATURE_KINDS)}, got {features!r}')
     if novelty and heldout is None:
         raise ValueError('the unknown-object detector sets its threshold on held-out scans: give them')
-    if heldout is not None and tuple(heldout.class_names) != tuple(dataset.class_names):
+    if heldout is not None and tuple(heldout.class_names) != tuple(parts[0].class_names):
         raise ValueError(f'the held-out scans have classes {list(heldout.class_names)}, the training scans '
-                         f'{list(dataset.class_names)}')
+                         f'{list(parts[0].class_names)}')
     merge = check_merge(merge)
     if merge and features == 'paper':
         raise ValueError('merging repeated contacts is a feature of the invariant descriptors, not the paper\'s inputs')
     chosen = PaperFeatures(components) if features == 'paper' else FEATURES[features](merge=merge)
     if network == 'trees' and features == 'paper':
         raise ValueError('boosted trees take the invariant descriptors (--features invariant), not the paper\'s inputs')
-    model = ShapeModel.train(dataset, features=chosen, prefixes=prefixes, network=network, **network_params)
-    if heldout is not None:
-        contacts = dataset.samples.shape[1]
+    model = ShapeModel.train(parts, features=chosen, prefixes=prefixes, network=network, **network_params)
+    if heldout is not None:        # after each contact the held-out scans have, up to the longest training's
+        contacts = min(max(part.samples.shape[1] for part in parts), heldout.samples.shape[1])
         model.calibrate(heldout, range(min(CALIBRATION_FIRST_CONTACT, contacts), contacts + 1))
     if novelty:
-        model.fit_novelty(dataset, heldout)
-        model.fit_silhouettes(dataset)
+        model.fit_novelty(concatenate(parts), heldout)
+        model.fit_silhouettes(concatenate(parts))
     return model

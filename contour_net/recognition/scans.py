@@ -124,9 +124,28 @@ def join_objects(datasets) -> Dataset:
     return concatenate([d.with_labels(d.labels_in(names), names) for d in datasets])
 
 
+def widened(dataset: Dataset, width: int) -> Dataset:
+    """The scans laid out ``width`` contacts wide (padding added: zeros, event steps -1), so scans
+    traced to different lengths can be joined."""
+    extra = width - dataset.samples.shape[1]
+    if extra < 0:
+        raise ValueError(f'cannot lay {dataset.samples.shape[1]}-contact scans out {width} wide')
+    if extra == 0:
+        return dataset
+
+    def pad(a, fill):
+        return None if a is None else np.concatenate([a, np.full((len(a), extra) + a.shape[2:], fill, a.dtype)], axis=1)
+    return Dataset(pad(dataset.samples, 0), dataset.n_contacts, dataset.labels, dataset.class_names,
+                   dataset.components, dataset.encircled, dataset.scale, dict(dataset.meta),
+                   pad(dataset.event_steps, -1), pad(dataset.points, 0), pad(dataset.antenna, -1))
+
+
 def concatenate(datasets) -> Dataset:
-    """The scans of several Datasets of the same classes and components as one (meta of the first)."""
+    """The scans of several Datasets of the same classes and components as one (meta of the first),
+    laid out as wide as the widest (``widened``)."""
     datasets = list(datasets)
+    width = max(d.samples.shape[1] for d in datasets)
+    datasets = [widened(d, width) for d in datasets]
     first = datasets[0]
     for other in datasets[1:]:
         if (other.class_names, other.components) != (first.class_names, first.components):
