@@ -19,9 +19,9 @@ nodes:
     parameters:
       model: sensed                             # trained on scans as the servos sense them (flexible shaft, distances from current)
       head: pair
-      confidence_threshold: 0.99                # as one antenna's, on the fused posterior (fusion_weight 0.75)
-      min_contacts: 12                          # of both: two unrelated sensed scans of one object fused, 0.99 from the
-                                                # 12th made 99.6 % at a median of 14 (docs/MODEL.md); else 70 of both
+      confidence_threshold: 0.98                # on the fused posterior (fusion_weight 0.75), from the 10th contact of
+      min_contacts: 10                          # both: two unrelated sensed scans of one object fused made 99.8 % at a
+                                                # median of 10 (0.99 from the 12th: 99.6 % at 14; docs/MODEL.md); else 70 of both
     required: true
   - name: contact_node
     namespace: /left
