@@ -209,6 +209,7 @@ class DynamixelAntenna:
         self.watchdog_trips = []            # ids of servos whose watchdog stopped them, found and re-armed
         self._spoke_s = time.monotonic()    # the last packet this driver sent
         self._watchdog_unchecked = False    # silent long enough that a servo may have stopped itself
+        self._checking_watchdog = False
 
     # --- start ---------------------------------------------------------------------------------
     def open(self) -> None:
@@ -267,14 +268,18 @@ class DynamixelAntenna:
         if self.watchdog_units and now - self._spoke_s >= 0.5 * self.watchdog_s:
             self._watchdog_unchecked = True
         self._spoke_s = now
-        if not self._watchdog_unchecked:
+        if not self._watchdog_unchecked or self._checking_watchdog:
             return
-        for servo_id in self.ids:
-            if self._read(servo_id, ADDR_BUS_WATCHDOG, 1) == WATCHDOG_TRIPPED:
-                self._write(servo_id, ADDR_BUS_WATCHDOG, 1, 0)
-                self._write(servo_id, ADDR_BUS_WATCHDOG, 1, self.watchdog_units)
-                self.watchdog_trips.append(servo_id)
-        self._watchdog_unchecked = False
+        self._checking_watchdog = True          # its own reads and writes come back here
+        try:
+            for servo_id in self.ids:
+                if self._read(servo_id, ADDR_BUS_WATCHDOG, 1) == WATCHDOG_TRIPPED:
+                    self._write(servo_id, ADDR_BUS_WATCHDOG, 1, 0)
+                    self._write(servo_id, ADDR_BUS_WATCHDOG, 1, self.watchdog_units)
+                    self.watchdog_trips.append(servo_id)
+            self._watchdog_unchecked = False
+        finally:
+            self._checking_watchdog = False
 
     # --- each period ---------------------------------------------------------------------------
     @contextmanager
@@ -411,8 +416,11 @@ class DynamixelAntenna:
         to patience_s; the last answer, lost or not, when that runs out."""
         deadline = time.monotonic() + (self.patience_s if patient else 0.0)
         while True:
-            self._spoke_s = time.monotonic()
             with self._port():
+                if patient:
+                    self._after_silence()       # whichever packet comes first after a stall
+                else:
+                    self._spoke_s = time.monotonic()    # a stop does not wait for the check
                 answer = transaction()
             if answer[-2] not in self._lost or time.monotonic() >= deadline:
                 return answer

@@ -479,6 +479,7 @@ def fit_shape_model(dataset, heldout=None, novelty: bool = False, features: str 
         contacts = min(max(part.samples.shape[1] for part in parts), heldout.samples.shape[1])
         model.calibrate(heldout, range(min(CALIBRATION_FIRST_CONTACT, contacts), contacts + 1))
     if novelty:
-        model.fit_novelty(concatenate(parts), heldout)
-        model.fit_silhouettes(concatenate(parts))
+        training = concatenate(parts)
+        model.fit_novelty(training, heldout)
+        model.fit_silhouettes(training)
     return model
