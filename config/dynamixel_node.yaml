@@ -15,7 +15,8 @@ dynamixel_node:
     command_timeout: 0.2                        # no command for this long: zero velocity, torque off until commands resume [s]
     command_interface: joint_state              # joint_state: JointState on antenna/joint_commands; ros2_control: Float64MultiArray on command_topic
     command_topic: velocity_controller/commands # ros2_control only: the velocity command topic
-    bus_watchdog: 0.1                           # each servo stops by itself after this long without a packet (driver killed or stalled); 0: off [s]
+    write_at: on_arrival                        # on_arrival: each command to the bus as it comes; after_read: the newest right after the next read (a goal as old at every read)
+    bus_watchdog: 0.1                           # each servo stops by itself after this long without a packet (driver killed or stalled); 0: off, else >= two periods [s]
     error_timeout: 0.5                          # a servo may go unheard this long before it counts as lost (torque off, exit 1) [s]
     reboot_on_hardware_error: false             # reboot a servo that latched a hardware error instead of stopping
     max_reboots: 3                              # at most this many reboots in reboot_window

@@ -152,12 +152,14 @@ class Commander(Node):
         super().__init__('commander', context=context)
         self.velocity = None
         self.states = []
+        self.sent = 0
         self.pub = self.create_publisher(JointState, 'antenna/joint_commands', CONTROL_QOS)
         self.create_subscription(JointState, 'antenna/joint_states', self.states.append, CONTROL_QOS)
         self.create_timer(0.02, self._send)
 
     def send(self, velocity, names=('alpha', 'beta')):
         self.pub.publish(JointState(name=list(names), velocity=list(velocity)))
+        self.sent += 1
 
     def _send(self):
         if self.velocity is not None:
@@ -326,6 +328,30 @@ def test_the_command_watchdog_turns_torque_off_and_the_next_command_turns_it_on(
             code, out = finish(proc)
     assert code == 0, out
     assert 'no command for' in out and 'commands resumed: torque on' in out
+
+
+def test_with_write_at_after_read_commands_reach_the_bus_once_a_period_right_after_its_read(tmp_path, ros):
+    """write_at: after_read: a driver at 5 Hz under commands at 50 Hz writes the newest once a period,
+    with its read (the joint state it publishes just before), not each as it comes."""
+    harness, commander = ros
+    with emulated_bus(tmp_path) as (bus, port):
+        proc = start_driver(port, '-p', 'rate:=5.0', '-p', 'bus_watchdog:=0.5', '-p', 'write_at:=after_read',
+                            domain=harness.context.get_domain_id())
+        try:
+            commander.velocity = [0.1, 0.05]
+            assert harness.spin_until(lambda: bus.servos[1].torque_on, timeout=60), finish(proc)[1]
+            start, sent, heard = time.monotonic(), commander.sent, len(commander.states)
+            assert harness.spin_until(lambda: len(commander.states) >= heard + 6, timeout=30)
+            periods = len(commander.states) - heard
+            writes = goal_writes(bus, 1, after=start)
+            assert commander.sent - sent >= 4 * periods            # ten commands a period came
+            assert periods - 1 <= len(writes) <= periods + 1, (len(writes), periods)
+            assert writes[-1]['values']['goal_velocity'] == round(0.1 / VELOCITY_UNIT)
+        finally:
+            commander.velocity = None
+            proc.send_signal(signal.SIGINT)
+            code, out = finish(proc)
+    assert code == 0, out
 
 
 def test_nan_wrong_and_excessive_commands_never_reach_the_bus(tmp_path, ros):
@@ -568,7 +594,9 @@ def test_the_emulated_system_file_senses_contacts_through_the_real_driver_and_st
 @pytest.mark.parametrize('setting, value, reason', [('directions', '[1, 2]', 'direction must be 1 or -1, got 2'),
                                                     ('ids', '[1, 300]', 'servo id must be 0-252, got 300'),
                                                     ('joint_lower', '[1.5, -1.0]', 'lower < upper'),
-                                                    ('bus_watchdog', '3.0', 'out of range Min: 0.0, Max: 2.54')])
+                                                    ('bus_watchdog', '3.0', 'out of range Min: 0.0, Max: 2.54'),
+                                                    ('bus_watchdog', '0.03', 'must be 0 (off) or at least two periods, '
+                                                                             '0.04 s at rate 50 Hz')])
 def test_a_mount_or_limit_that_cannot_be_is_refused_naming_its_setting(setting, value, reason):
     proc = start_driver('/nonexistent/ttyUSB9', '-p', f'{setting}:={value}', domain=unique_domain_id())
     code, out = finish(proc, timeout=60)

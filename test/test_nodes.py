@@ -545,6 +545,42 @@ def test_a_contact_that_comes_once_the_outputs_match_supersedes_the_held_one(ros
     assert cpg.commands_sent == 6
 
 
+def test_a_contact_in_before_its_frames_joint_state_is_stepped_when_that_comes_and_a_repeat_is_not(ros):
+    """A driver's joint state and contact_node's contact for it reach the CPG by two paths, and the
+    contact may come first (on the Dynamixel systems 1-7 % of periods, when the CPG stepped them as
+    repeats and skipped them). Such a contact waits for the new frame and is stepped with its stamp;
+    a contact of a frame answered already, with no new frame within half a period, is not."""
+    cpg = ros.add(CpgNode, {'joint_names': ['j1', 'j2'], 'contact_timeout': 30.0})   # no zero command between
+    probe = Probe(ros.context)
+    ros.add_node(probe)
+    joint_pub = probe.create_publisher(JointState, 'antenna/joint_states', CONTROL_QOS)
+    assert ros.spin_until(lambda: cpg.command_pub.get_subscription_count() > 0
+                          and cpg.joint_sub.get_publisher_count() > 0, 10)
+
+    def frame(k):
+        msg = JointState(name=['j1', 'j2'], position=[0.0, 0.0])
+        msg.header.stamp.sec = 100 + k
+        joint_pub.publish(msg)
+        assert ros.spin_until(lambda: cpg.frame_ns == (100 + k) * 10 ** 9, 10)
+
+    frame(0)
+    probe.contact_pub.publish(Bool(data=False))                  # in order: stepped at once
+    assert ros.spin_until(lambda: len(probe.commands) == 1, 10)
+    probe.contact_pub.publish(Bool(data=False))                  # frame 1's contact, before frame 1
+    assert ros.spin_until(lambda: cpg.early_contact is not None, 10)
+    assert len(probe.commands) == 1
+    frame(1)
+    assert ros.spin_until(lambda: len(probe.commands) == 2, 10)
+    assert stamp_to_ns(probe.commands[1].header.stamp) == 101 * 10 ** 9
+    assert cpg.early_contacts == 1 and cpg.repeated_frames == 0
+    probe.contact_pub.publish(Bool(data=False))                  # frame 1 again: no new frame follows
+    assert ros.spin_until(lambda: cpg.repeated_frames == 1, 10)
+    assert cpg.early_contact is None and cpg.early_timer is None and len(probe.commands) == 2
+    frame(2)                                                     # the repeat is not stepped with it
+    ros.spin_for(0.1)
+    assert len(probe.commands) == 2 and cpg.controller.steps == 2
+
+
 def test_commands_are_clamped_to_max_joint_velocity(ros):
     cpg = ros.add(CpgNode, {'max_joint_velocity': 0.05})
     probe = Probe(ros.context)

@@ -121,6 +121,34 @@ def test_the_batched_chain_runs_each_scene_as_the_chain_of_one_does():
         assert [p for p, _ in run.events] == [p for p, _ in alone.events]
 
 
+def test_a_command_delayed_by_a_whole_period_moves_the_joints_a_period_later():
+    """command_delay_ticks: in free motion the CPG's goals do not depend on the motion, so with
+    every goal arriving one period (four ticks) late the joints go through the same positions one
+    period later (standing still the first period), and half a period late they move less in the
+    first period than at once: the goal before (zero) holds for its first two ticks."""
+    from contour_net.experiments.sensing import BatchedSensedChain
+    calibration = ShaftCalibration.read(CALIBRATION)
+    joints = {}
+    for delay in (0, 2, 4):
+        chain = BatchedSensedChain([('cube', 1008)], calibration, contacts=1, command_delay_ticks=delay)
+        try:
+            start = chain.world.joints.reshape(-1).copy()
+            joints[delay] = []
+            for _ in range(40):                      # free start: 4 s before the object is reachable
+                chain.step()
+                joints[delay].append(chain.world.joints.reshape(-1).copy())
+        finally:
+            chain.world.close()
+        joints[delay] = np.array(joints[delay])
+    assert np.abs(joints[0][-1] - start).max() > 0.05       # it moved
+    np.testing.assert_array_equal(joints[4][0], start)
+    np.testing.assert_allclose(joints[4][1:], joints[0][:-1], atol=1e-12)
+    first = [np.abs(joints[d][0] - start).max() for d in (0, 2)]
+    assert 0 < first[1] < first[0]
+    with pytest.raises(ValueError, match='command_delay_ticks'):
+        BatchedSensedChain([('cube', 1008)], calibration, contacts=1, command_delay_ticks=17)
+
+
 def test_the_packaged_sensed_model_names_sensed_scans_it_never_saw_better_than_the_tip_model():
     """Twenty-four scenes (seed 61000 on, no model saw them) traced through the batched sensed
     chain on the emulator's default rod, whole scans: the shipped `sensed` model, merging repeated

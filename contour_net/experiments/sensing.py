@@ -160,15 +160,23 @@ class BatchedSensedChain:
     their control tables (written once a period, as the driver reads them once a period), their
     own noise generator and their own contact_node sensing. A scene's run ends when ``contacts``
     events have their touch (or at ``max_periods``), and its rows leave the batch. Each scene's
-    run is the one SensedChain makes of it, to the period (test_sensing.py)."""
+    run is the one SensedChain makes of it, to the period (test_sensing.py).
+
+    ``command_delay_ticks``: each period's goal reaches the servos that many physics ticks after the
+    read it answers (0: at once, as a driver in the same loop; the ROS path's messages take a few ms,
+    docs/BENCHMARKS.md), the goal before it in force until then."""
 
     def __init__(self, scenes, calibration: ShaftCalibration, contacts: int, max_periods: int = 12000,
                  rod: RodStiffness = RodStiffness(), physics: ServoPhysics = ServoPhysics(), free_start_s: float = 4.0,
-                 calibration_periods: int = 150, rule: Hysteresis = Hysteresis(on=5.0, off=2.5, min_on=2, min_off=3)):
+                 calibration_periods: int = 150, rule: Hysteresis = Hysteresis(on=5.0, off=2.5, min_on=2, min_off=3),
+                 command_delay_ticks: int = 0):
         from sim_bridge.dynamixel_emulator.bus import sync_present
         from sim_bridge.simulated_antenna import scene_for
         from sim_bridge.world3d import AntennaWorld
         self.params = default_params(3)
+        most = 4 * int(round(self.params.dt / TICK_S))
+        if not 0 <= command_delay_ticks <= most:
+            raise ValueError(f'command_delay_ticks must be in [0, {most}] (four periods), got {command_delay_ticks}')
         self.contacts, self.max_periods = int(contacts), int(max_periods)
         placed = [scene_for(3, shape, seed, free_start_s) for shape, seed in scenes]
         self.world = AntennaWorld([scene for _, scene in placed], dt=TICK_S, rod=rod)
@@ -186,6 +194,8 @@ class BatchedSensedChain:
         self.runs = [SensedRun(shape, rule=rule) for shape, _ in placed]
         self.controller = ContourNetController(self.params, self.n)
         self.ticks = int(round(self.params.dt / TICK_S))
+        self.command_delay_ticks = int(command_delay_ticks)
+        self.goals = []                               # the latest periods' goals, newest last (rows as live)
         self.velocity = np.zeros(2 * self.n)
         self.current = np.zeros(2 * self.n)
         self.live = np.arange(self.n)                 # row -> scene
@@ -219,6 +229,7 @@ class BatchedSensedChain:
         self.world.keep(rows)
         self.controller = self.controller.take(rows)
         self.velocity, self.current = self.velocity[joints], self.current[joints]
+        self.goals = [goal[joints] for goal in self.goals]
         self.live = self.live[rows]
 
     def step(self) -> None:
@@ -241,12 +252,14 @@ class BatchedSensedChain:
                 self.runs[i].events.append((self.period, answer.state_derivative[row].copy()))
             for servo, units in zip(self.servos[i], goal_units(MOUNTS, (VELOCITY_LIMIT,) * 2, answer.velocity[row])):
                 servo.set('goal_velocity', units)
-        goal = np.concatenate([goal_velocity(self.servos[i]) for i in self.live])
-        torque_on = np.ones(len(goal), dtype=bool)
+        self.goals = (self.goals + [np.concatenate([goal_velocity(self.servos[i]) for i in self.live])])[-5:]
+        torque_on = np.ones(2 * len(self.live), dtype=bool)
         noise = _RowNoise([self.generators[i] for i in self.live])
         k = len(self.live)
         touched, distance, load = np.zeros(k, dtype=bool), np.full(k, math.nan), np.zeros((k, 2))
-        for _ in range(self.ticks):
+        for tick in range(self.ticks):
+            back = (self.command_delay_ticks - tick + self.ticks - 1) // self.ticks     # periods back in force
+            goal = self.goals[-1 - back] if back < len(self.goals) else np.zeros_like(self.goals[-1])
             wanted = self.physics.lagged(self.velocity, goal, TICK_S)
             before = self.world.joints.reshape(-1).copy()
             result = self.world.step(wanted.reshape(-1, 2))

@@ -103,6 +103,9 @@ class CpgNode(Node):
         self.answered_ns = None          # the frame the last step answered
         self.step_ns = None              # the frame the step under way answers (a pending one's too)
         self.repeated_frames = 0         # contacts of a frame answered already (sent again), not stepped
+        self.early_contact = None        # a contact that came before its frame's joint state, held for it
+        self.early_timer = None
+        self.early_contacts = 0          # how many came so (contact_node's message overtook the driver's)
         self.unstamped_contact = None    # a contact held until the first joint state brings its frame's stamp
         self.held_contact = None         # the first contact message, held until the outputs are matched
         self.hold_timer = None
@@ -198,6 +201,23 @@ class CpgNode(Node):
         if self.unstamped_contact is not None:     # the contact that came first (a new subscription)
             msg, self.unstamped_contact = self.unstamped_contact, None
             self._on_contact(msg)
+        if self.early_contact is not None and self.frame_ns != self.answered_ns:   # its frame is in now
+            msg = self._take_early()
+            self.early_contacts += 1
+            self._on_contact(msg)
+
+    def _take_early(self):
+        msg, self.early_contact = self.early_contact, None
+        if self.early_timer is not None:
+            self.destroy_timer(self.early_timer)
+            self.early_timer = None
+        return msg
+
+    def _early_expired(self) -> None:
+        """No new frame came for the held contact: its frame was answered already."""
+        if self.early_contact is not None:
+            self._take_early()
+            self.repeated_frames += 1
 
     def _outputs_matched(self) -> bool:
         return not waiting_for(self, self.waited_for)
@@ -239,7 +259,15 @@ class CpgNode(Node):
             self._finish_pending()
         if self.frame_ns is not None:
             if self.frame_ns == self.answered_ns:
-                self.repeated_frames += 1    # the same frame again (a simulator re-sending it): answered
+                # Either the frame sent again (a simulator re-sending it: answered already), or this
+                # contact overtook its frame's joint state (two publishers, two paths): wait half a
+                # period for a new frame, then count it repeated.
+                if self.early_contact is not None:
+                    self.repeated_frames += 1
+                    self._take_early()
+                self.early_contact = msg
+                self.early_timer = self.create_timer(self.params.dt / 2, self._early_expired,
+                                                     clock=Clock(clock_type=ClockType.STEADY_TIME))
                 return
             if self.coupled:
                 self.previous_ns = self.answered_ns
@@ -483,6 +511,8 @@ class CpgNode(Node):
 
     def destroy_node(self):
         repeated = f', {self.repeated_frames} repeated frames not stepped again' if self.repeated_frames else ''
+        repeated += (f', {self.early_contacts} contacts in before their frame\'s joint state (stepped when it came)'
+                     if self.early_contacts else '')
         if self.coupled:
             repeated += (f'; {self.pair.coordination} with {self.partner_topic}: waited for it {self.partner_waits} '
                          f'times, {self.uncoupled_steps} steps without its state, {self.ahead_taken} prepared ahead'

@@ -13,7 +13,8 @@ XL430 does). What each servo is goes out once, latched, on ``diagnostics`` (one
 diagnostic_msgs/DiagnosticStatus per servo), so contact sensing can refuse a servo without
 current by its model. Commands (``antenna/joint_commands`` JointState, or with
 ``command_interface: ros2_control`` a Float64MultiArray on ``command_topic``) go to the bus at
-once as one sync write of Goal Velocity, after the checks: NaN/inf, wrong length or wrong
+once as one sync write of Goal Velocity (``write_at: after_read``: right after the next period's
+read instead, so a goal is as old at every read whatever the messages' latency), after the checks: NaN/inf, wrong length or wrong
 joint names are dropped; each velocity is clamped to ``max_joint_velocity``; a joint at its
 limit commanded further out gets zero and its torque off.
 
@@ -77,6 +78,10 @@ class DynamixelNode(Node):
                 raise ParameterError(name, f'one entry per servo of ids ({n}), got {len(s[name])}: {s[name]}')
         if len(set(s['joint_names'])) != n:
             raise ParameterError('joint_names', f'each joint needs its own name, got {s["joint_names"]}')
+        if 0 < s['bus_watchdog'] < 2.0 / s['rate']:     # each period's read is the servos' sign of life
+            raise ParameterError('bus_watchdog', f'{s["bus_watchdog"]:g} s would stop the servos between periods: it '
+                                                 f'must be 0 (off) or at least two periods, {2.0 / s["rate"]:g} s at '
+                                                 f'rate {s["rate"]:g} Hz')
         try:
             mounts = [ServoMount(i, z, d) for i, z, d in zip(s['ids'], s['zero_offsets'], s['directions'])]
         except MountError as exc:
@@ -115,6 +120,9 @@ class DynamixelNode(Node):
         self.stale_before_ns = None             # after a reboot: commands stamped before this are stale
         self.periods, self.commands, self.dropped, self.watchdog_trips = 0, 0, 0, 0
         self.tick_times = []
+        self.command_pending = False            # a command taken since the last write (write_at: after_read)
+        self.read_started = {}                  # joint state stamp [ns] -> monotonic time its read began
+        self.answer_latency = []                # read begun -> its answer written [s], per answered period
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.timer = self.create_timer(1.0 / s['rate'], self._on_period, clock=steady)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, 'diagnostics', LATCHED_QOS)
@@ -151,6 +159,9 @@ class DynamixelNode(Node):
             self.dropped += 1           # answers a joint state from before a reboot: not a fresh command
             return
         self._apply(lambda: named_velocities(msg.name, msg.velocity, self.settings['joint_names']))
+        started = self.read_started.pop(stamp, None)
+        if started is not None:          # the answer to this period's joint state: how long the loop took
+            self.answer_latency.append(time.monotonic() - started)
 
     def _on_array_command(self, msg: Float64MultiArray) -> None:
         self._apply(lambda: named_velocities((), msg.data, self.settings['joint_names']))
@@ -167,17 +178,20 @@ class DynamixelNode(Node):
             return
         self.command[joints], self.last_command_s[joints] = velocity, time.monotonic()
         self.commands += 1
+        self.command_pending = True
         if self.idle[joints].any():
             first = self.commands == 1
             self.idle[joints] = False
             names = '' if len(joints) == len(self.idle) else f' for {[self.settings["joint_names"][j] for j in joints]}'
             self.get_logger().info(f'first command{names}: torque on' if first else f'commands resumed{names}: torque on')
-        self._drive()
+        if self.settings['write_at'] == 'on_arrival':
+            self._drive()
 
     def _drive(self) -> None:
         """Send the command through the guard, then each servo's torque as the guard allows (and
         off for a joint whose commands stopped): a joint that loses torque has its zero velocity
         first."""
+        self.command_pending = False
         try:
             velocity, allowed = self.guard.apply(self.reading.position, self.command)
             allowed &= ~self.idle
@@ -205,7 +219,8 @@ class DynamixelNode(Node):
     def _on_period(self) -> None:
         if self.exit_code is not None:
             return
-        self.tick_times.append(time.monotonic())
+        started = time.monotonic()
+        self.tick_times.append(started)
         try:
             reading = self.bus.read()
         except ServoSilent as exc:
@@ -237,6 +252,7 @@ class DynamixelNode(Node):
                          effort=reading.current.tolist() if self.bus.reports_current else [])
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.header.frame_id = self.settings['frame_id']
+        self.read_started = {stamp_to_ns(msg.header.stamp): started}    # only the newest is answered in time
         self.state_pub.publish(msg)
         silent = time.monotonic() - self.last_command_s
         stopped = ~self.idle & (silent > self.settings['command_timeout'])
@@ -250,6 +266,8 @@ class DynamixelNode(Node):
             names = '' if stopped.all() else f' for {[j for j, out in zip(self.settings["joint_names"], stopped) if out]}'
             self.get_logger().warning(f'no command{names} for {silent[stopped].max():.2f} s (command_timeout '
                                       f'{self.settings["command_timeout"]:g} s): torque off on servos {off}')
+        elif self.command_pending:
+            self._drive()
         elif not self.idle.all():
             _, allowed = self.guard.apply(reading.position, self.command)
             moving = ~self.idle
@@ -306,6 +324,9 @@ class DynamixelNode(Node):
         stats = self.period_stats()
         timing = (f'; period p50 {stats["p50"] * 1e3:.1f} ms, p99 {stats["p99"] * 1e3:.1f} ms, '
                   f'max {stats["max"] * 1e3:.1f} ms at {stats["max_at"]:.1f} s') if stats else ''
+        if self.answer_latency:
+            timing += (f'; answered p50 {np.percentile(self.answer_latency, 50) * 1e3:.1f} ms, '
+                       f'p99 {np.percentile(self.answer_latency, 99) * 1e3:.1f} ms after the read began')
         rebooted = f', {self.rebooted} reboots' if self.rebooted else ''
         rebooted += f', {self.watchdog_trips} bus watchdog stops' if self.watchdog_trips else ''
         say_on_exit(self, f'torque off on servos {off}; {self.periods} periods, {self.commands} commands, '

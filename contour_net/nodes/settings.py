@@ -209,6 +209,11 @@ DYNAMIXEL_NODE_SETTINGS: tuple[ParamSpec, ...] = (
                           'Float64MultiArray on command_topic, in joint_names order'),
     ParamSpec('command_topic', str, default='velocity_controller/commands',
               description='ros2_control only: the velocity command topic'),
+    ParamSpec('write_at', str, default='on_arrival', choices=('on_arrival', 'after_read'),
+              description='on_arrival: each command goes to the bus as it comes; after_read: the newest right after '
+                          'the next period\'s read, a period later, but a goal is then as old at every read whatever '
+                          'the messages\' latency (a speed change shows in a motor\'s current for a few ms; '
+                          'docs/BENCHMARKS.md)'),
     # 127 units of 20 ms at most (contour_net.hardware.dynamixel.WATCHDOG_MAX_S: the emulator
     # node reads these settings and must not load the driver's code)
     ParamSpec('bus_watchdog', float, 0.0, 2.54, low_inclusive=True, unit='s', default=0.1,
