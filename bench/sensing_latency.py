@@ -1,12 +1,14 @@
-"""What a command's latency does to sensing from motor current and to recognition: the batched
-sensed chain with each period's goal reaching the servos ``command_delay_ticks`` physics ticks
-(5 ms each) after the read it answers, side by side with the goal at once (0), on the same
-unseen scenes, the robot's rule (config/real_antenna.yaml) and the packaged ``sensed`` model.
+"""What a command's latency, or PushedAgain's settle, does to sensing from motor current and to
+recognition: the batched sensed chain with each period's goal reaching the servos
+``command_delay_ticks`` physics ticks (5 ms each) after the read it answers, side by side with the
+goal at once (0); or with pushes reported ``settle`` periods after an event at the earliest. The
+same unseen scenes, the robot's rule (config/real_antenna.yaml) and the packaged ``sensed`` model.
 
 On the ROS path the goal comes a few ms after the read (dynamixel_node's exit line: "answered
 p50 ... p99 ... after the read began"). The question is how much of that the chain can bear.
 
     .venv/bin/python bench/sensing_latency.py [--per-object 30] [--delays 0 1 2 3 4 6]
+    .venv/bin/python bench/sensing_latency.py --delays 0 --settle 3 6 10 20 40
 """
 from __future__ import annotations
 
@@ -39,6 +41,8 @@ def main(argv=None) -> int:
     parser.add_argument('--per-object', type=int, default=30)
     parser.add_argument('--seed', type=int, default=9100)
     parser.add_argument('--delays', type=int, nargs='+', default=[0, 1, 2, 3, 4, 6])
+    parser.add_argument('--settle', type=int, nargs='+', default=[None],
+                        help="PushedAgain's settle [periods] (default: its own, as contact_node runs it)")
     parser.add_argument('--workers', type=int, default=min(2, os.cpu_count() or 1))
     args = parser.parse_args(argv)
     calibration = ShaftCalibration.read(EMULATED_CALIBRATION)
@@ -48,10 +52,11 @@ def main(argv=None) -> int:
     print(f'# {datetime.date.today()} {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}; '
           f'{len(scenes)} scenes (seed {args.seed} on), rule {threshold:g} from contact {min_contacts}, at most '
           f'{contacts}; {args.workers} workers')
-    print('delay [ticks, ms]   right     median contacts   traced to 70   false events / true   pushes   at the tip   time')
-    for delay in args.delays:
+    print('settle  delay [ticks, ms]   right   median / mean contacts   traced to 70   false events / true   pushes'
+          '   at the tip   time')
+    for settle, delay in ((s, d) for s in args.settle for d in args.delays):
         t0 = time.perf_counter()
-        chain = {'command_delay_ticks': delay}
+        chain = {'command_delay_ticks': delay, 'push_settle': settle}
         scores = sensed_scenes([(batch, contacts, calibration, chain) for batch in batches(scenes, args.workers)],
                                args.workers)
         figures = sensing_figures(scores, calibration.antenna_length)['events']
@@ -62,9 +67,10 @@ def main(argv=None) -> int:
         right = int((guess == scans.labels_in(model.class_names)).sum())
         distances = np.concatenate([np.asarray(s['scan'][1]) for s in scores])
         tip = float(np.mean(distances >= calibration.antenna_length - 1e-9))
-        print(f'{delay:5d} {5 * delay:4d}          {right:3d}/{len(scans.labels)}   {np.median(at):8.1f}'
-              f'          {int(np.sum(at >= contacts)):6d}         {figures["false"]:6d} / {figures["true"]:<6d}'
-              f'      {figures["pushes"]:5d}    {100 * tip:5.1f} %   {time.perf_counter() - t0:5.0f} s', flush=True)
+        print(f'{settle if settle is not None else "-":>6}  {delay:5d} {5 * delay:4d}        {right:3d}/{len(scans.labels)}'
+              f'   {np.median(at):6.1f} / {np.mean(at):5.1f}        {int(np.sum(at >= contacts)):6d}         '
+              f'{figures["false"]:6d} / {figures["true"]:<6d}      {figures["pushes"]:5d}    {100 * tip:5.1f} %   '
+              f'{time.perf_counter() - t0:5.0f} s', flush=True)
     return 0
 
 

@@ -28,6 +28,25 @@ def test_a_push_into_a_held_touch_is_a_new_touch_and_an_easing_one_is_not():
     assert pushed.update(False, 0.0) is False and pushed.update(True, 6.0) is True
 
 
+def test_by_default_a_push_is_heard_from_the_tenth_period_after_its_event_as_contact_node_hears_it():
+    """settle 10 (0.2 s): a rod held at an edge, pressed on, is not reported pushed again every four
+    periods, each flipping the CPG (settle 3 before; docs/MODEL.md); contact_node's sensing and the
+    offline chain's take the same default, and the chain can set another."""
+    from contour_net.experiments.sensing import BatchedSensedChain
+    from contour_net.hardware.contact_distance import FlexibleShaftSensing
+    from contour_net.hardware.contact_sensing import CurrentContactSensor
+    pushed = PushedAgain()
+    reported = [pushed.update(True, 6.0 + 2.0 * k) for k in range(14)]    # pressed on, the load rising
+    assert reported.index(False) == 10 and all(reported[:10]) and pushed.pushes == 1
+    calibration = ShaftCalibration.read(CALIBRATION)
+    assert FlexibleShaftSensing(CurrentContactSensor(), calibration).pushed.settle == 10
+    chain = BatchedSensedChain([('cube', 1008)], calibration, contacts=1, push_settle=3)
+    try:
+        assert [s.pushed.settle for s in chain.sensing] == [3]
+    finally:
+        chain.world.close()
+
+
 def test_a_touch_let_go_of_and_touched_again_is_a_new_touch_though_the_detector_stayed_in_contact():
     # levels as the offline chain logged them where the world let go for 2-3 periods (seed 70000 on)
     released_and_back = [700.0, 711.0, 1.2, 4.1, 2.8, 728.0, 726.0, 726.0]

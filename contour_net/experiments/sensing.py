@@ -164,12 +164,13 @@ class BatchedSensedChain:
 
     ``command_delay_ticks``: each period's goal reaches the servos that many physics ticks after the
     read it answers (0: at once, as a driver in the same loop; the ROS path's messages take a few ms,
-    docs/BENCHMARKS.md), the goal before it in force until then."""
+    docs/BENCHMARKS.md), the goal before it in force until then. ``push_settle``: PushedAgain's
+    ``settle`` (None: its default, as contact_node runs it)."""
 
     def __init__(self, scenes, calibration: ShaftCalibration, contacts: int, max_periods: int = 12000,
                  rod: RodStiffness = RodStiffness(), physics: ServoPhysics = ServoPhysics(), free_start_s: float = 4.0,
                  calibration_periods: int = 150, rule: Hysteresis = Hysteresis(on=5.0, off=2.5, min_on=2, min_off=3),
-                 command_delay_ticks: int = 0):
+                 command_delay_ticks: int = 0, push_settle: int | None = None):
         from sim_bridge.dynamixel_emulator.bus import sync_present
         from sim_bridge.simulated_antenna import scene_for
         from sim_bridge.world3d import AntennaWorld
@@ -189,8 +190,8 @@ class BatchedSensedChain:
                 servo.set('operating_mode', 1)
                 servo.set('torque_enable', 1)
         self.generators = [np.random.default_rng(seed) for _, seed in scenes]
-        self.sensing = [FlexibleShaftSensing(CurrentContactSensor(calibration_periods, rule, deadband=0.03), calibration)
-                        for _ in range(self.n)]
+        self.sensing = [FlexibleShaftSensing(CurrentContactSensor(calibration_periods, rule, deadband=0.03), calibration,
+                                             push_settle) for _ in range(self.n)]
         self.runs = [SensedRun(shape, rule=rule) for shape, _ in placed]
         self.controller = ContourNetController(self.params, self.n)
         self.ticks = int(round(self.params.dt / TICK_S))

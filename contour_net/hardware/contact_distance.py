@@ -343,12 +343,13 @@ class FlexibleShaftSensing:
     chain alike: the motor-current contact sensor, a push reported as a new touch (PushedAgain),
     and each touch placed along the shaft (TouchSampler) once the free-motion current is known."""
 
-    def __init__(self, sensor, calibration: ShaftCalibration, pushed=None):
+    def __init__(self, sensor, calibration: ShaftCalibration, settle: int | None = None):
         from contour_net.hardware.contact_sensing import PushedAgain
         self.sensor = sensor                      # a CurrentContactSensor
         self.distance = TouchDistance(calibration)
         rule = sensor.rule                        # a touch let go of and touched again: the detector's thresholds
-        self.pushed = pushed or PushedAgain(dip=rule.off, again=rule.on, again_periods=rule.min_on)
+        pushes = {} if settle is None else {'settle': settle}      # None: PushedAgain's own
+        self.pushed = PushedAgain(dip=rule.off, again=rule.on, again_periods=rule.min_on, **pushes)
         self.sampler = None
 
     def update(self, stamp_ns: int, position, velocity, current) -> tuple:

@@ -396,9 +396,12 @@ class PushedAgain:
     the motors on into the object for a whole turn, the rod ever more bent (amperes of current) and
     the CPG told nothing. So while the sensor says contact, a load that has grown for ``rising``
     periods in a row, each by more than ``step`` (in noise standard deviations), ``settle`` periods
-    or more after the last event (the CPG's answer takes that long to turn the motors), is reported
-    as one period without contact: the next period is a new event, and the CPG turns away from the
-    push as it did from the touch.
+    or more after the last event, is reported as one period without contact: the next period is a
+    new event, and the CPG turns away from the push as it did from the touch. ``settle``: 10 periods
+    (0.2 s). At 3 (the CPG's answer takes that long to turn the motors) a rod held at an edge or a
+    corner was reported pushed again every 4 periods, each push flipping the CPG and most of them
+    unplaced: on 90 unseen scenes, 843 pushes, a mean of 20.7 contacts to decide and 7 traced to 70,
+    against 125, 14.8 and 3 at 10 periods (docs/MODEL.md).
 
     A touch let go of for a few periods and touched again is one sensed contact to the detector
     (it leaves contact only after min_off quiet periods), though the world touched twice. With
@@ -410,7 +413,7 @@ class PushedAgain:
 
     DIP_FRACTION = 0.05
 
-    def __init__(self, rising: int = 2, step: float = 1.0, settle: int = 3, dip: float | None = None,
+    def __init__(self, rising: int = 2, step: float = 1.0, settle: int = 10, dip: float | None = None,
                  again: float | None = None, again_periods: int = 2):
         if rising < 1 or settle < 1 or not step > 0 or again_periods < 1:
             raise ValueError(f'need rising >= 1, settle >= 1, step > 0 and again_periods >= 1, got {rising}, '
