@@ -239,7 +239,7 @@ def test_a_sliding_rod_stays_one_loaded_touch_while_its_undeformed_shaft_is_in_t
         return result
 
     world.step = step
-    for _ in range(1000):
+    for _ in range(1500):
         chain.step()
     mesh, head, length = chain.antenna.scene.mesh(), world.head, world.antenna.length
     shaft_in = lambda joints: segment_meets_mesh(mesh, head, head + length * world.antenna.direction(joints[None])[0])  # noqa: E731
