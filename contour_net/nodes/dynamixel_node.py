@@ -14,9 +14,9 @@ diagnostic_msgs/DiagnosticStatus per servo), so contact sensing can refuse a ser
 current by its model. Commands (``antenna/joint_commands`` JointState, or with
 ``command_interface: ros2_control`` a Float64MultiArray on ``command_topic``) go to the bus at
 once as one sync write of Goal Velocity (``write_at: after_read``: right after the next period's
-read instead, so a goal is as old at every read whatever the messages' latency), after the checks: NaN/inf, wrong length or wrong
-joint names are dropped; each velocity is clamped to ``max_joint_velocity``; a joint at its
-limit commanded further out gets zero and its torque off.
+read instead, so a goal is as old at every read whatever the messages' latency), after the
+checks: NaN/inf, wrong length or wrong joint names are dropped; each velocity is clamped to
+``max_joint_velocity``; a joint at its limit commanded further out gets zero and its torque off.
 
 Torque is on only while the node runs and commands come: on with the first command, off on
 SIGINT/SIGTERM and on any exit, off after ``command_timeout`` without a command (on again
@@ -122,7 +122,7 @@ class DynamixelNode(Node):
         self.tick_times = []
         self.command_pending = False            # a command taken since the last write (write_at: after_read)
         self.read_started = {}                  # joint state stamp [ns] -> monotonic time its read began
-        self.answer_latency = []                # read begun -> its answer written [s], per answered period
+        self.answer_latency = []                # read begun -> its answer in [s], per answered period
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.timer = self.create_timer(1.0 / s['rate'], self._on_period, clock=steady)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, 'diagnostics', LATCHED_QOS)
