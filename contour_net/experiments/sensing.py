@@ -253,7 +253,8 @@ class BatchedSensedChain:
                 self.runs[i].events.append((self.period, answer.state_derivative[row].copy()))
             for servo, units in zip(self.servos[i], goal_units(MOUNTS, (VELOCITY_LIMIT,) * 2, answer.velocity[row])):
                 servo.set('goal_velocity', units)
-        self.goals = (self.goals + [np.concatenate([goal_velocity(self.servos[i]) for i in self.live])])[-5:]
+        kept = self.command_delay_ticks // self.ticks + 2      # the goals a tick of this period may still use
+        self.goals = (self.goals + [np.concatenate([goal_velocity(self.servos[i]) for i in self.live])])[-kept:]
         torque_on = np.ones(2 * len(self.live), dtype=bool)
         noise = _RowNoise([self.generators[i] for i in self.live])
         k = len(self.live)
