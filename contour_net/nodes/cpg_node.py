@@ -103,10 +103,11 @@ class CpgNode(Node):
         self.answered_ns = None          # the frame the last step answered
         self.step_ns = None              # the frame the step under way answers (a pending one's too)
         self.repeated_frames = 0         # contacts of a frame answered already (sent again), not stepped
-        self.early_contact = None        # a contact that came before its frame's joint state, held for it
-        self.early_timer = None
-        self.early_contacts = 0          # how many came so (contact_node's message overtook the driver's)
-        self.unstamped_contact = None    # a contact held until the first joint state brings its frame's stamp
+        # a contact that came before its frame's joint state, held for it: the first frame's (a new
+        # subscription) until it comes, a later one's (two paths: a driver's and contact_node's) half a period
+        self.early_contact = None
+        self.early_timer = None          # the later frames' wait
+        self.early_contacts = 0          # later frames' contacts stepped so
         self.held_contact = None         # the first contact message, held until the outputs are matched
         self.hold_timer = None
         self.normal = None               # (2,) latest usable normal of the current contact
@@ -198,13 +199,9 @@ class CpgNode(Node):
                 self.get_logger().warning(f'a joint state without positions of {self.settings["joint_names"]}: '
                                           'this frame is stepped uncoupled', throttle_duration_sec=WARN_EVERY_S)
             self._prepare_if_heard()
-        if self.unstamped_contact is not None:     # the contact that came first (a new subscription)
-            msg, self.unstamped_contact = self.unstamped_contact, None
-            self._on_contact(msg)
         if self.early_contact is not None and self.frame_ns != self.answered_ns:   # its frame is in now
-            msg = self._take_early()
-            self.early_contacts += 1
-            self._on_contact(msg)
+            self.early_contacts += self.early_timer is not None
+            self._on_contact(self._take_early())
 
     def _take_early(self):
         msg, self.early_contact = self.early_contact, None
@@ -253,7 +250,7 @@ class CpgNode(Node):
             self.latest_contact = contact
             return
         if self.frame_ns is None and self.joint_sub.get_publisher_count() > 0:
-            self.unstamped_contact = msg  # joint states are published but the first is not in yet
+            self.early_contact = msg     # joint states are published but the first is not in yet
             return
         if self.pending_event:           # the next step came before the normal: forward 180 degrees
             self._finish_pending()
