@@ -37,7 +37,8 @@ SHAPES = ('soccer_ball', 'cube', 'tetrahedron')
 RECOGNISED = re.compile(r'\[classifier_node\]: recognised (\w+) \(confidence ([\d.]+)[^;]*; (?:early, )?at contact (\d+)')
 PERIOD = re.compile(r'\[dynamixel_node\]: torque off on servos \[([\d, ]*)\].*period p50 ([\d.]+) ms, '
                     r'p99 ([\d.]+) ms, max ([\d.]+) ms')
-STOPPED = re.compile(r'^\[supervisor\] ([\w/]+) \(pid \d+\) stopped: code (-?\d+)')
+# a process of one node, or a composed one: 'process head (classifier_node, left/contact_node, ...)'
+STOPPED = re.compile(r'^\[supervisor\] (?:process \w+ \(([^)]*)\)|([\w/]+)) \(pid \d+\) stopped: code (-?\d+)')
 TRUE_CONTACTS = re.compile(r'\[dynamixel_emulator\]: bus closed after (\d+) ticks, (\d+) writes, (\d+) contact ticks')
 SENSED = re.compile(r'\[(?:[\w/]+/)?contact_node\]: stopped after (\d+) periods, (\d+) in contact')   # a head's: left/contact_node
 
@@ -84,7 +85,8 @@ def one_run(index: int, shape: str, seed: int, timeout: float, workdir: Path, pa
             result.update(torque_off=m.group(1), period_p50_ms=float(m.group(2)), period_p99_ms=float(m.group(3)),
                           period_max_ms=float(m.group(4)))
         if (m := STOPPED.search(line)):
-            codes[m.group(1)] = int(m.group(2))
+            for node in (m.group(1).split(', ') if m.group(1) else [m.group(2)]):
+                codes[node] = int(m.group(3))
         if (m := TRUE_CONTACTS.search(line)):
             result['true_contact_ticks'] = int(m.group(3))
         if (m := SENSED.search(line)):                      # a head: one contact_node per antenna

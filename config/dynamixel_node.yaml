@@ -3,6 +3,7 @@
 dynamixel_node:
   ros__parameters:
     port: /dev/ttyUSB0                          # the serial port of the servo bus (U2D2 or similar)
+    port_wait: 0.0                              # wait up to this long for the port to appear (an adapter being enumerated, an emulator's link); 0: it must be there [s]
     baud_rate: 1000000                          # the servos' Baud Rate setting (1000000: code 3)
     ids: [1, 2]                                 # the servo ids of the two joints, in joint_names order
     joint_names: [alpha, beta]                  # the two joints, Table 1 order

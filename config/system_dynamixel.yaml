@@ -13,24 +13,29 @@ system:
 nodes:
   - name: classifier_node
     module: contour_net.nodes.classifier_node
+    process: antenna                            # with the other nodes of the robot, the driver apart: one start-up, up in
+                                                # about half the time (docs/BENCHMARKS.md, "Hardware in the loop ... one process")
     params_files: [real_antenna.yaml]
     parameters:
       model: sensed                             # trained on scans as the servos sense them (flexible shaft, distances from current)
     required: true
   - name: contact_node
     module: contour_net.nodes.contact_node
+    process: antenna
     params_files: [contact_node.yaml]
     parameters:
       contact_calibration: contact_calibration.yaml   # what `contour-net calibrate-contact` wrote for this antenna
     required: true
   - name: cpg_node
     module: contour_net.nodes.cpg_node
+    process: antenna
     params_files: [contour_net_3d.yaml, real_antenna.yaml]
     parameters:
       # the driver itself, not any subscriber: a recorder matched first let the CPG step for a second
       # before the motors heard it, and the trace began elsewhere
       wait_for_subscribers: [antenna/joint_commands@dynamixel_node, antenna/oscillator_event@classifier_node]
-    after: [contact_node]                       # it calibrates on the first periods of motion: up before the CPG moves
+    # no after: it steps on contact_node's messages, so it cannot move before contact_node hears the
+    # joints (which calibrates on its first periods of motion); started at once, it is up sooner
     required: true
   - name: dynamixel_node
     module: contour_net.nodes.dynamixel_node

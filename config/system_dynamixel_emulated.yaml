@@ -18,12 +18,15 @@ nodes:
     required: true
   - name: classifier_node
     module: contour_net.nodes.classifier_node
+    process: antenna                            # with the other nodes of the robot, the driver apart: one start-up, up in
+                                                # about half the time (docs/BENCHMARKS.md, "Hardware in the loop ... one process")
     params_files: [real_antenna.yaml]
     parameters:
       model: sensed                             # trained on scans as the servos sense them (flexible shaft, distances from current)
     required: true
   - name: contact_node
     module: contour_net.nodes.contact_node
+    process: antenna
     params_files: [contact_node.yaml]
     parameters:
       calibration_periods: 150                  # 3 s of the ~4 s of free motion the emulator starts with
@@ -31,21 +34,23 @@ nodes:
     required: true
   - name: cpg_node
     module: contour_net.nodes.cpg_node
+    process: antenna
     params_files: [contour_net_3d.yaml, real_antenna.yaml]
     parameters:
       # the driver itself, not any subscriber: a recorder matched first let the CPG step for a second
       # before the motors heard it, and the trace began elsewhere
       wait_for_subscribers: [antenna/joint_commands@dynamixel_node, antenna/oscillator_event@classifier_node]
-    after: [contact_node]                       # it calibrates on the first periods of motion: up before the CPG moves
+    # no after: it steps on contact_node's messages, so it cannot move before contact_node hears the
+    # joints (which calibrates on its first periods of motion); started at once, it is up sooner
     required: true
   - name: dynamixel_node
     module: contour_net.nodes.dynamixel_node
     params_files: [dynamixel_node.yaml]
     parameters:
       port: out/dynamixel_bus                   # the emulator's link (relative to where contour-net up runs)
+      port_wait: 20.0                           # started beside the emulator: waits for its link (no after:)
       zero_offsets: [2048, 1024]                # as the emulator mounts its servos
       directions: [1, -1]
     environment:                                # Fast DDS's shared-memory transport froze this process for ~330 ms
       FASTDDS_BUILTIN_TRANSPORTS: UDPv4         # in 5 of 6 start-ups (motors ran on, torque went off): UDP on loopback
-    after: [dynamixel_emulator]                 # its port; torque stays off until the CPG's first command
     required: true

@@ -15,6 +15,8 @@ system:
 nodes:
   - name: classifier_node
     module: contour_net.nodes.classifier_node
+    process: head                               # with the other nodes of the robot, the driver apart: one start-up, up in
+                                                # about half the time (docs/BENCHMARKS.md, "Hardware in the loop ... one process")
     params_files: [real_antenna.yaml]
     parameters:
       model: sensed                             # trained on scans as the servos sense them (flexible shaft, distances from current)
@@ -26,6 +28,7 @@ nodes:
   - name: contact_node
     namespace: /left
     module: contour_net.nodes.contact_node
+    process: head
     params_files: [contact_node.yaml]
     parameters:
       joint_names: [left_alpha, left_beta]
@@ -36,6 +39,7 @@ nodes:
   - name: contact_node
     namespace: /right
     module: contour_net.nodes.contact_node
+    process: head
     params_files: [contact_node.yaml]
     parameters:
       joint_names: [right_alpha, right_beta]
@@ -46,6 +50,7 @@ nodes:
   - name: cpg_node
     namespace: /left
     module: contour_net.nodes.cpg_node
+    process: head
     params_files: [contour_net_3d.yaml, real_antenna.yaml]
     parameters:
       # the driver itself, not any subscriber (a recorder): the CPG steps once the motors hear it
@@ -53,11 +58,13 @@ nodes:
       joint_names: [left_alpha, left_beta]
       head_side: left                  # which antenna of the head (coordination: independent; a coupled mode needs it)
     remappings: {antenna/joint_commands: /antenna/joint_commands, antenna/joint_states: /antenna/joint_states}
-    after: [left/contact_node, right/contact_node]   # they calibrate on the first periods of motion
+    # no after: it steps on its contact_node's messages, so it cannot move before that node hears
+    # the joints (which calibrates on its first periods of motion); started at once, it is up sooner
     required: true
   - name: cpg_node
     namespace: /right
     module: contour_net.nodes.cpg_node
+    process: head
     params_files: [contour_net_3d.yaml, real_antenna.yaml]
     parameters:
       # the driver itself, not any subscriber (a recorder): the CPG steps once the motors hear it
@@ -65,7 +72,8 @@ nodes:
       joint_names: [right_alpha, right_beta]
       head_side: right                 # which antenna of the head (coordination: independent; a coupled mode needs it)
     remappings: {antenna/joint_commands: /antenna/joint_commands, antenna/joint_states: /antenna/joint_states}
-    after: [left/contact_node, right/contact_node]   # they calibrate on the first periods of motion
+    # no after: it steps on its contact_node's messages, so it cannot move before that node hears
+    # the joints (which calibrates on its first periods of motion); started at once, it is up sooner
     required: true
   - name: dynamixel_node
     module: contour_net.nodes.dynamixel_node

@@ -26,6 +26,8 @@ nodes:
     required: true
   - name: classifier_node
     module: contour_net.nodes.classifier_node
+    process: head                               # with the other nodes of the robot, the driver apart: one start-up, up in
+                                                # about half the time (docs/BENCHMARKS.md, "Hardware in the loop ... one process")
     params_files: [real_antenna.yaml]
     parameters:
       model: sensed                             # trained on scans as the servos sense them (flexible shaft, distances from current)
@@ -37,6 +39,7 @@ nodes:
   - name: contact_node
     namespace: /left
     module: contour_net.nodes.contact_node
+    process: head
     params_files: [contact_node.yaml]
     parameters:
       joint_names: [left_alpha, left_beta]
@@ -48,6 +51,7 @@ nodes:
   - name: contact_node
     namespace: /right
     module: contour_net.nodes.contact_node
+    process: head
     params_files: [contact_node.yaml]
     parameters:
       joint_names: [right_alpha, right_beta]
@@ -59,6 +63,7 @@ nodes:
   - name: cpg_node
     namespace: /left
     module: contour_net.nodes.cpg_node
+    process: head
     params_files: [contour_net_3d.yaml, real_antenna.yaml]
     parameters:
       # the driver itself, not any subscriber (a recorder): the CPG steps once the motors hear it
@@ -67,11 +72,13 @@ nodes:
       head_side: left                  # which antenna of the head (coordination: independent; a coupled mode needs it)
       initial_phase: 0.0                        # the emulated head is placed for phase 0 with its free start
     remappings: {antenna/joint_commands: /antenna/joint_commands, antenna/joint_states: /antenna/joint_states}
-    after: [left/contact_node, right/contact_node]   # they calibrate on the first periods of motion
+    # no after: it steps on its contact_node's messages, so it cannot move before that node hears
+    # the joints (which calibrates on its first periods of motion); started at once, it is up sooner
     required: true
   - name: cpg_node
     namespace: /right
     module: contour_net.nodes.cpg_node
+    process: head
     params_files: [contour_net_3d.yaml, real_antenna.yaml]
     parameters:
       # the driver itself, not any subscriber (a recorder): the CPG steps once the motors hear it
@@ -80,7 +87,8 @@ nodes:
       head_side: right                 # which antenna of the head (coordination: independent; a coupled mode needs it)
       initial_phase: 0.0                        # the emulated head is placed for phase 0 with its free start
     remappings: {antenna/joint_commands: /antenna/joint_commands, antenna/joint_states: /antenna/joint_states}
-    after: [left/contact_node, right/contact_node]   # they calibrate on the first periods of motion
+    # no after: it steps on its contact_node's messages, so it cannot move before that node hears
+    # the joints (which calibrates on its first periods of motion); started at once, it is up sooner
     required: true
   - name: dynamixel_node
     module: contour_net.nodes.dynamixel_node
@@ -91,9 +99,9 @@ nodes:
       joint_lower: [-1.0, -1.0, -1.0, -1.0]
       joint_upper: [1.0, 1.0, 1.0, 1.0]
       port: out/dynamixel_bus                   # the emulator's link (relative to where contour-net up runs)
+      port_wait: 20.0                           # started beside the emulator: waits for its link (no after:)
       zero_offsets: [2048, 1024, 2048, 1024]    # as the emulator mounts its servos
       directions: [1, -1, 1, -1]
     environment:                                # Fast DDS's shared-memory transport froze this process for ~330 ms
       FASTDDS_BUILTIN_TRANSPORTS: UDPv4         # in 5 of 6 start-ups (motors ran on, torque went off): UDP on loopback
-    after: [dynamixel_emulator]                 # its port; torque stays off until the CPGs' first command
     required: true

@@ -13,6 +13,7 @@ import re
 import signal
 import subprocess
 import sys
+import threading
 import time
 from contextlib import contextmanager
 
@@ -547,12 +548,15 @@ def test_reboots_are_bounded_in_their_window():
     assert budget.take(299.0) is False and budget.take(300.5) is True    # the first has left the window
 
 
-@pytest.mark.parametrize('case', ['no port', 'no servo'])
+@pytest.mark.parametrize('case', ['no port', 'no port within port_wait', 'no servo'])
 def test_a_missing_port_or_servo_is_refused_at_start(tmp_path, case):
     with emulated_bus(tmp_path) as (bus, port):
         if case == 'no port':
             proc = start_driver(str(tmp_path / 'nothing_here'), domain=unique_domain_id())
             expected = f'cannot open port {tmp_path / "nothing_here"}'
+        elif case == 'no port within port_wait':
+            proc = start_driver(str(tmp_path / 'nothing_here'), '-p', 'port_wait:=0.3', domain=unique_domain_id())
+            expected = f'port {tmp_path / "nothing_here"} did not appear within port_wait 0.3 s'
         else:
             proc = start_driver(port, '-p', 'ids:=[1, 3]', domain=unique_domain_id())
             expected = 'servo 3 does not answer'
@@ -561,6 +565,42 @@ def test_a_missing_port_or_servo_is_refused_at_start(tmp_path, case):
             assert not bus.servos[1].torque_on                 # servo 1 was found, configured, left off
     assert code == 2, out
     assert 'refused to start' in out and expected in out, out
+
+
+def test_with_port_wait_the_driver_opens_a_port_that_appears_after_it_started(tmp_path):
+    """The emulated systems start the emulator and the driver at once: the driver waits for the
+    emulator's link, then finds both servos and runs; Ctrl-C ends it with 0 and torque off."""
+    import queue
+    proc = start_driver(str(tmp_path / 'bus'), '-p', 'port_wait:=30.0', domain=unique_domain_id())
+    lines = queue.Queue()
+    threading.Thread(target=lambda: [lines.put(line) for line in proc.stdout], daemon=True).start()
+
+    def line_with(text, timeout=60.0):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            try:
+                line = lines.get(timeout=0.5)
+            except queue.Empty:
+                if proc.poll() is not None:
+                    return None
+                continue
+            if text in line:
+                return line
+        return None
+
+    try:
+        assert line_with(f'waiting up to 30 s for {tmp_path / "bus"} to appear'), 'the driver did not wait for the port'
+        with emulated_bus(tmp_path) as (bus, port):
+            assert line_with('torque off until the first command') is not None, 'the driver did not open the late port'
+            assert proc.poll() is None
+            proc.send_signal(signal.SIGINT)
+            code = proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert code == 0
+    assert not any(servo.torque_on for servo in bus.servos.values())
 
 
 def test_the_emulated_system_file_senses_contacts_through_the_real_driver_and_stops_clean(tmp_path, ros):

@@ -463,6 +463,17 @@ class RebootBudget:
         return True
 
 
+def wait_for_port(port: str, timeout_s: float, poll_s: float = 0.02) -> bool:
+    """Whether ``port`` exists within ``timeout_s``: a USB adapter still being enumerated, or an
+    emulator's link made by a process started beside the driver. A dangling link counts as absent."""
+    deadline = time.monotonic() + timeout_s
+    while not os.path.exists(port):
+        if time.monotonic() >= deadline:
+            return False
+        time.sleep(poll_s)
+    return True
+
+
 def latency_timer_warning(port: str, sysfs: Path = Path('/sys')) -> str | None:
     """For a USB serial adapter (FTDI, as in the U2D2) whose ``latency_timer`` is above 1 ms, the
     warning and its fix: at the Linux default of 16 ms each status waits up to 16 ms in the

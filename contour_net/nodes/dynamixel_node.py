@@ -31,8 +31,8 @@ command: one stamped after the reboot (a CPG stamps its answer with the joint st
 A driver that cannot turn torque off (killed, hung, a stall) is covered by each servo's own Bus
 Watchdog (``bus_watchdog``): a servo that hears no packet that long stops by itself; after a stall
 the driver finds the stopped ones, clears and re-arms them and says so.
-A missing port or servo is refused at start (exit 2); a USB serial adapter whose latency_timer is
-above 1 ms gets a warning with the fix. contour_net.hardware.dynamixel has the bus;
+A missing port (after ``port_wait``, 0 s by default) or servo is refused at start (exit 2); a USB
+serial adapter whose latency_timer is above 1 ms gets a warning with the fix. contour_net.hardware.dynamixel has the bus;
 msg_docs/README.md the topics.
 """
 from __future__ import annotations
@@ -41,6 +41,7 @@ if __name__ == '__main__':        # run as a program: a stop during the imports 
     from contour_net.stop_signals import leave_quietly_on_stop
     leave_quietly_on_stop()
 
+import os
 import time
 
 import numpy as np
@@ -56,7 +57,7 @@ from contour_net.nodes.node_shell import CONTROL_QOS, LATCHED_QOS, declare, run,
 from contour_net.model.params import ParameterError
 from contour_net.hardware.dynamixel import (SERVO_COUNTS, DynamixelAntenna, DynamixelError, JointGuard, MountError,
                                             RebootBudget, ServoHardwareError, ServoMount, ServoSilent,
-                                            latency_timer_warning)
+                                            latency_timer_warning, wait_for_port)
 
 PER_JOINT_SETTINGS = ('joint_names', 'zero_offsets', 'directions', 'joint_lower', 'joint_upper')
 
@@ -92,6 +93,10 @@ class DynamixelNode(Node):
             raise ParameterError('joint_lower', str(exc)) from None
         # every setting is fixed at start: read_only in its descriptor, so rclpy refuses a change
         self.exit_code = None
+        if s['port_wait'] > 0 and not os.path.exists(s['port']):
+            self.get_logger().info(f'waiting up to {s["port_wait"]:g} s for {s["port"]} to appear')
+            if not wait_for_port(s['port'], s['port_wait']):
+                raise DynamixelError(f'port {s["port"]} did not appear within port_wait {s["port_wait"]:g} s')
         latency = latency_timer_warning(s['port'])
         if latency:
             self.get_logger().warning(latency)

@@ -181,6 +181,9 @@ CONTACT_NODE_SETTINGS: tuple[ParamSpec, ...] = (
 
 DYNAMIXEL_NODE_SETTINGS: tuple[ParamSpec, ...] = (
     ParamSpec('port', str, default='/dev/ttyUSB0', description='the serial port of the servo bus (U2D2 or similar)'),
+    ParamSpec('port_wait', float, 0.0, 60.0, low_inclusive=True, unit='s', default=0.0,
+              description='wait up to this long for the port to appear before refusing it (a USB adapter being '
+                          'enumerated; an emulator started beside the driver); 0: it must be there at start'),
     ParamSpec('baud_rate', int, 9600, 4_500_000, low_inclusive=True, default=1_000_000, unit='baud',
               description='the servos\' Baud Rate setting (1000000: code 3)'),
     ParamSpec('ids', list, 2, 4, element=int, default=[1, 2],
