@@ -3,8 +3,9 @@
 Opens a pseudo-terminal, links it at ``link`` (``out/dynamixel_bus``), and serves protocol 2.0
 for two X-series servos that move the PyBullet 3D antenna in real time
 (sim_bridge.dynamixel_emulator, test equipment that shares no code with the driver). Start
-dynamixel_node on ``port: <link>`` once this node is up (the supervisor's ``after``): the link
-exists before the node joins the ROS graph.
+dynamixel_node on ``port: <link>`` beside it with a ``port_wait`` (the emulated system files), or
+once this node is up (the supervisor's ``after``): the link exists before the node joins the ROS
+graph.
 
 Publishes the object (``antenna/object_marker``, latched, as sim_node does) and, for
 measurements only, ``emulator/true_contact`` (std_msgs/Bool at 50 Hz: did the world report a
@@ -80,8 +81,6 @@ class EmulatorNode(Node):
         link = s['link']
         if os.path.dirname(link):
             os.makedirs(os.path.dirname(link), exist_ok=True)
-        port = self.bus.open(link)
-        self.bus.start()
         self.object_pub = self.create_publisher(Marker, 'antenna/object_marker', LATCHED_QOS)
         vertices, triangles = self.antenna.scene.mesh()
         self.object_pub.publish(mesh_marker(vertices, triangles, s['frame_id'], Time().to_msg()))
@@ -89,6 +88,10 @@ class EmulatorNode(Node):
         self.contact_ticks_seen = 0
         self.create_timer(TRUE_CONTACT_PERIOD_S, self._publish_true_contact,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
+        # the link last: a driver waiting for it (port_wait) finds servos that answer at once, not
+        # a bus whose node still holds the interpreter building its publishers (late statuses)
+        port = self.bus.open(link)
+        self.bus.start()
         scene = self.antenna.scene
         self.get_logger().info(f'emulated {s["model"]} servos {s["ids"]} on {port} ({self.bus.slave_path}); '
                                f'scene: {self.antenna.shape}, scale {scene.scale:.3f}, position '

@@ -524,6 +524,30 @@ def test_an_overload_is_cleared_by_a_reboot_and_torque_waits_for_a_fresh_command
     assert min(e['t'] for e in torque_writes(bus, 1, 1, after=latched)) > off_2
 
 
+def test_a_status_that_comes_late_is_not_taken_for_the_next_answer_to_the_drivers_harm(tmp_path, ros):
+    """Servo 1 sends every third status of its own late, after its retry's: its third (the
+    operating-mode write) comes just before the answer to the velocity-limit read, a status with
+    no parameters where four bytes were asked for, which dynamixel-sdk indexes past its end. The
+    driver takes it for a lost status and asks again: it starts, drives both servos and stops
+    cleanly (before, the start-up died with an IndexError, as one of 20 HIL runs did)."""
+    harness, commander = ros
+    with emulated_bus(tmp_path, faults=Faults(late_every={1: 3})) as (bus, port):
+        proc = start_driver(port, domain=harness.context.get_domain_id())
+        try:
+            assert harness.spin_until(lambda: len(commander.states) >= 1, timeout=60), finish(proc)[1]
+            assert bus.faults.statuses_late[1] >= 1                         # late in the start-up, as arranged
+            commander.velocity = [0.1, 0.1]
+            assert harness.spin_until(lambda: bus.servos[1].torque_on and bus.servos[2].torque_on, timeout=30)
+            assert proc.poll() is None
+        finally:
+            commander.velocity = None
+            proc.send_signal(signal.SIGINT)
+            code, out = finish(proc)
+    assert code == 0 and 'Traceback' not in out, out
+    assert int(re.search(r'(\d+) statuses lost and asked again', out).group(1)) >= 1, out
+    assert not bus.servos[1].torque_on and not bus.servos[2].torque_on
+
+
 def test_latency_timer_above_1_ms_is_warned_with_the_fix(tmp_path):
     from contour_net.hardware.dynamixel import latency_timer_warning
     devices = tmp_path / 'sys' / 'bus' / 'usb-serial' / 'devices' / 'ttyUSB0'

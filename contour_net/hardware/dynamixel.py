@@ -421,7 +421,16 @@ class DynamixelAntenna:
                     self._after_silence()       # whichever packet comes first after a stall
                 else:
                     self._spoke_s = time.monotonic()    # a stop does not wait for the check
-                answer = transaction()
+                try:
+                    answer = transaction()
+                except IndexError:
+                    # dynamixel-sdk indexes a status with fewer parameters than the instruction asks for
+                    # (a late status of an earlier packet, taken for this one's) past its end
+                    if time.monotonic() >= deadline:
+                        raise DynamixelError(f'a servo on {self.port_name} kept answering with a status too short '
+                                             f'for the instruction (late statuses of earlier packets)') from None
+                    self.lost_statuses += 1
+                    continue
             if answer[-2] not in self._lost or time.monotonic() >= deadline:
                 return answer
             self.lost_statuses += 1

@@ -133,8 +133,10 @@ class EmulatedAntennaBus:
     def handle(self, received: Received) -> list:
         """The status packets to send back for one received packet."""
         with self._lock:
-            replies = self._handle(received)
-            return [reply for reply in replies if not self.faults.loses(reply[4])]
+            replies = [reply for reply in self._handle(received) if not self.faults.loses(reply[4])]
+            if received.servo_id == BROADCAST_ID:       # a sync read's: on time
+                return replies
+            return [out for reply in replies for out in self.faults.in_turn(reply)]
 
     def _answering(self, servo_id: int) -> EmulatedServo | None:
         servo = self.servos.get(servo_id)

@@ -11,12 +11,15 @@ class Faults:
     ``silent_for[id]`` seconds (a burst of lost statuses, as on a noisy bus), or for good where
     not given; an overload latches once (a reboot clears it for good). ``lose_every[id] = k``
     loses that servo's every k-th status from power-on, start-up included (noise on the return
-    line: the instruction itself was carried out)."""
+    line: the instruction itself was carried out). ``late_every[id] = k`` sends that servo's every
+k-th status to a packet of its own (ping, read, write) late: after the status of the packet that
+follows (the driver's retry), just before the next one's, as a bus whose servos stalled would."""
 
     silent_after: dict = field(default_factory=dict)
     silent_for: dict = field(default_factory=dict)
     overload_after: dict = field(default_factory=dict)
     lose_every: dict = field(default_factory=dict)
+    late_every: dict = field(default_factory=dict)
 
 
 class FaultInjector:
@@ -26,6 +29,9 @@ class FaultInjector:
         self.faults = faults
         self.overloaded = set()                 # servos whose overload has latched (once each)
         self.statuses_sent, self.statuses_lost = {}, {}     # per servo, where lose_every applies
+        self.own_statuses = {}                  # per servo, where late_every applies
+        self.held = {}                          # servo -> [its late status, statuses still to go before it]
+        self.statuses_late = {}
 
     def loses(self, servo_id: int) -> bool:
         """Whether this status of ``servo_id`` is one ``lose_every`` loses (and count it)."""
@@ -36,6 +42,28 @@ class FaultInjector:
         lost = self.statuses_sent[servo_id] % every == 0
         self.statuses_lost[servo_id] = self.statuses_lost.get(servo_id, 0) + lost
         return lost
+
+    def in_turn(self, reply: bytes) -> list:
+        """What goes on the line for ``reply``, a servo's status to a packet of its own, under
+        late_every: nothing (held), or a held late status first and then it."""
+        servo_id = reply[4]
+        every = self.faults.late_every.get(servo_id)
+        if not every:
+            return [reply]
+        out = []
+        held = self.held.get(servo_id)
+        if held is not None:
+            if held[1] == 0:
+                out.append(held[0])
+                del self.held[servo_id]
+            else:
+                held[1] -= 1
+        self.own_statuses[servo_id] = self.own_statuses.get(servo_id, 0) + 1
+        if self.own_statuses[servo_id] % every == 0 and servo_id not in self.held:
+            self.held[servo_id] = [reply, 1]
+            self.statuses_late[servo_id] = self.statuses_late.get(servo_id, 0) + 1
+            return out
+        return out + [reply]
 
     def apply(self, servos: dict, elapsed: float) -> None:
         """Silence or overload the servos whose time has come, ``elapsed`` s after the first torque on."""
