@@ -13,15 +13,15 @@ system:
 nodes:
   - name: classifier_node
     module: contour_net.nodes.classifier_node
-    process: antenna                            # with the other nodes of the robot, the driver apart: one start-up, up in
-                                                # about half the time (docs/BENCHMARKS.md, "Hardware in the loop ... one process")
     params_files: [real_antenna.yaml]
     parameters:
       model: sensed                             # trained on scans as the servos sense them (flexible shaft, distances from current)
     required: true
   - name: contact_node
     module: contour_net.nodes.contact_node
-    process: antenna
+    process: antenna                            # the control loop (contact_node and cpg_node) in one process: one start-up,
+                                                # the motors move in half the time; the classifier apart, as its updates would
+                                                # hold up the loop's answers (docs/BENCHMARKS.md, "... in one process")
     params_files: [contact_node.yaml]
     parameters:
       contact_calibration: contact_calibration.yaml   # what `contour-net calibrate-contact` wrote for this antenna

@@ -18,15 +18,15 @@ nodes:
     required: true
   - name: classifier_node
     module: contour_net.nodes.classifier_node
-    process: antenna                            # with the other nodes of the robot, the driver apart: one start-up, up in
-                                                # about half the time (docs/BENCHMARKS.md, "Hardware in the loop ... one process")
     params_files: [real_antenna.yaml]
     parameters:
       model: sensed                             # trained on scans as the servos sense them (flexible shaft, distances from current)
     required: true
   - name: contact_node
     module: contour_net.nodes.contact_node
-    process: antenna
+    process: antenna                            # the control loop (contact_node and cpg_node) in one process: one start-up,
+                                                # the motors move in half the time; the classifier apart, as its updates would
+                                                # hold up the loop's answers (docs/BENCHMARKS.md, "... in one process")
     params_files: [contact_node.yaml]
     parameters:
       calibration_periods: 150                  # 3 s of the ~4 s of free motion the emulator starts with

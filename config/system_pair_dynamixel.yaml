@@ -15,8 +15,6 @@ system:
 nodes:
   - name: classifier_node
     module: contour_net.nodes.classifier_node
-    process: head                               # with the other nodes of the robot, the driver apart: one start-up, up in
-                                                # about half the time (docs/BENCHMARKS.md, "Hardware in the loop ... one process")
     params_files: [real_antenna.yaml]
     parameters:
       model: sensed                             # trained on scans as the servos sense them (flexible shaft, distances from current)
@@ -28,7 +26,9 @@ nodes:
   - name: contact_node
     namespace: /left
     module: contour_net.nodes.contact_node
-    process: head
+    process: head                               # the control loop (contact_node and cpg_node) in one process: one start-up,
+                                                # the motors move in half the time; the classifier apart, as its updates would
+                                                # hold up the loop's answers (docs/BENCHMARKS.md, "... in one process")
     params_files: [contact_node.yaml]
     parameters:
       joint_names: [left_alpha, left_beta]
