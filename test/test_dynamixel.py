@@ -257,13 +257,18 @@ def test_a_killed_driver_leaves_servos_that_stop_by_their_own_watchdog_and_the_n
         commander.velocity = [0.2, 0.1]
         assert harness.spin_until(lambda: abs(bus.velocity).min() > 0.05, timeout=60), finish(proc)[1]
         assert all(bus.servos[i].get('bus_watchdog') == 5 for i in (1, 2))
+        starved = bus.starved
         proc.kill()
         proc.wait(timeout=10)
         last = {i: bus.servos[i].heard_s for i in (1, 2)}       # nothing speaks after the kill
         assert harness.spin_until(lambda: all(watchdog_stops(bus, i) for i in (1, 2)), timeout=10)
         for servo_id in (1, 2):
             stopped = watchdog_stops(bus, servo_id)[0]['t'] - last[servo_id]
-            assert 0.1 <= stopped <= 0.6, f'servo {servo_id} stopped {stopped:.3f} s after the last packet'
+            # a servo's own timer: never before its 0.1 s, and soon after, unless the host held the
+            # emulator's thread (the servos' clock) for longer than its physics may fall behind
+            assert stopped >= 0.1, f'servo {servo_id} stopped {stopped:.3f} s after the last packet'
+            assert stopped <= 0.6 or bus.starved > starved, \
+                f'servo {servo_id} stopped {stopped:.3f} s after the last packet, the emulator not held up'
             assert bus.servos[servo_id].get('bus_watchdog') == -1
         assert harness.spin_until(lambda: abs(bus.velocity).max() < 1e-3, timeout=10), bus.velocity
         commander.velocity = None

@@ -54,6 +54,7 @@ class EmulatedAntennaBus:
         self.contact = False                                 # the world's contact at the latest tick (any antenna)
         self.contact_ticks = 0
         self.ticks = 0
+        self.starved = 0                                     # times the host held the serving thread past MAX_BEHIND_S
         self.first_torque_on = None
         self.reader = PacketReader()
         self.master = self.slave = self.slave_path = None
@@ -128,6 +129,7 @@ class EmulatedAntennaBus:
                 next_tick += TICK_S
                 if now - next_tick > MAX_BEHIND_S:
                     next_tick = now + TICK_S                     # starved of CPU: skip ahead, stay real time
+                    self.starved += 1
 
     # --- the protocol --------------------------------------------------------------------------
     def handle(self, received: Received) -> list:
