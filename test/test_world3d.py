@@ -263,8 +263,9 @@ STEP_BUDGET_3D = 6000   # 120 s of model time; docs/MODEL.md
 
 @pytest.mark.parametrize('shape', WORLD_SHAPES[3])
 def test_35_contacts_within_the_budget_in_95_percent_of_100_trials(shape):
+    # an antenna leaves the run at its 35th contact, as a dataset's scan ends (what is asked is 35)
     scenes = [random_scene(shape, np.random.default_rng([2024, t])) for t in range(100)]
-    run, forwards = run_batch(antenna_world_for, scenes, P3, STEP_BUDGET_3D, workers=2)
+    run, forwards = run_batch(antenna_world_for, scenes, P3, STEP_BUDGET_3D, workers=2, enough_events=35)
     contacts = count_rising_edges(run.contact[:-1])
     assert np.array_equal(contacts, forwards)
     assert np.mean(contacts >= 35) >= 0.95, np.sort(contacts)[:10]
