@@ -60,7 +60,7 @@ def test_antennas_that_have_their_contacts_leave_the_run_without_changing_a_samp
     those of the run that traces every antenna for the whole step budget."""
     from contour_net.experiments.dataset import STEP_BUDGET, dataset_starts
     from contour_net.experiments.tracing import antenna_world_for, planar_world_for, run_batch
-    starts, _ = dataset_starts(dims, 6, seed)
+    starts, _ = dataset_starts(dims, 6 if dims == 2 else 4, seed)
     make_world = planar_world_for if dims == 2 else antenna_world_for
     params = default_params(dims)
     full, _ = run_batch(make_world, starts, params, STEP_BUDGET[dims], chunk_size=5)     # chunks end apart

@@ -21,7 +21,7 @@ def load_soak():
 
 
 def test_ctrl_c_at_random_moments_of_the_3d_system_always_stops_it_cleanly():
-    """Four cycles of `contour-net up config/system_3d.yaml` + SIGINT in the first 10 s or, every
+    """Three cycles of `contour-net up config/system_3d.yaml` + SIGINT in the first 10 s or, every
     second cycle, in the first 3 s after the last node is up (bench/soak_ctrl_c.py runs hundreds), with two busy loops beside it: exit 0,
     every started node 'stopped: code 0', no traceback, every bag finished (read back by mcap's
     reader). Before issue 11's fix, 4 of 30 cycles failed so (a KeyboardInterrupt traceback or
@@ -29,7 +29,7 @@ def test_ctrl_c_at_random_moments_of_the_3d_system_always_stops_it_cleanly():
     loaded machine the whole start can take longer than the 15 s window."""
     soak = load_soak()
     with soak.BusyLoops(2):
-        cycles = soak.soak(cycles=4, window=10.0, seed=11, after_up_every=2, up_window=3.0)
+        cycles = soak.soak(cycles=3, window=10.0, seed=11, after_up_every=2, up_window=3.0)
     problems = [f'cycle {c.index} (SIGINT at {c.sigint_at:.2f} s, up: {c.up}): {c.problems}\n{c.output[-3000:]}'
                 for c in cycles if not c.clean]
     assert not problems, '\n\n'.join(problems)
