@@ -476,6 +476,27 @@ def test_a_burst_of_lost_statuses_is_ridden_out_within_error_timeout_and_ends_th
         assert torque_writes(bus, 1, 0, after=bus.first_torque_on + 1.0), 'servo 1 was left with torque on'
 
 
+def drive_both_then_stop(harness, commander, port, in_start_up, bus, states_after_torque=0):
+    """The driver on a faulty bus: started, ``in_start_up()`` true by its first joint state (the
+    fault met as arranged), both joints commanded until both servos have torque and
+    ``states_after_torque`` more joint states came, then SIGINT: (exit code, output)."""
+    proc = start_driver(port, domain=harness.context.get_domain_id())
+    try:
+        assert harness.spin_until(lambda: len(commander.states) >= 1, timeout=60), finish(proc)[1]
+        assert in_start_up()
+        commander.velocity = [0.1, 0.1]
+        assert harness.spin_until(lambda: bus.servos[1].torque_on and bus.servos[2].torque_on, timeout=30)
+        count = len(commander.states)
+        assert harness.spin_until(lambda: len(commander.states) > count + states_after_torque, timeout=30), \
+            'no joint states'
+        assert proc.poll() is None
+    finally:
+        commander.velocity = None
+        proc.send_signal(signal.SIGINT)
+        code, out = finish(proc)
+    return code, out
+
+
 def test_a_bus_that_loses_every_third_status_from_power_on_is_ridden_out_start_up_included(tmp_path, ros):
     """Servo 1 loses every third status from its first ping on: its third (the operating-mode
     write of the start-up) among them. Each lost status of a ping, read or write is asked
@@ -483,19 +504,8 @@ def test_a_bus_that_loses_every_third_status_from_power_on_is_ridden_out_start_u
     starts, drives both servos and stops cleanly (before, one lost start-up status refused it)."""
     harness, commander = ros
     with emulated_bus(tmp_path, faults=Faults(lose_every={1: 3})) as (bus, port):
-        proc = start_driver(port, domain=harness.context.get_domain_id())
-        try:
-            assert harness.spin_until(lambda: len(commander.states) >= 1, timeout=60), finish(proc)[1]
-            assert bus.faults.statuses_lost[1] >= 1                         # lost in the start-up, as arranged
-            commander.velocity = [0.1, 0.1]
-            assert harness.spin_until(lambda: bus.servos[1].torque_on and bus.servos[2].torque_on, timeout=30)
-            count = len(commander.states)
-            assert harness.spin_until(lambda: len(commander.states) > count + 50, timeout=30), 'no joint states'
-            assert proc.poll() is None
-        finally:
-            commander.velocity = None
-            proc.send_signal(signal.SIGINT)
-            code, out = finish(proc)
+        code, out = drive_both_then_stop(harness, commander, port, lambda: bus.faults.statuses_lost[1] >= 1,
+                                         bus, states_after_torque=50)
     assert code == 0 and 'stopped answering' not in out, out
     asked_again = int(re.search(r'(\d+) statuses lost and asked again', out).group(1))
     missed = int(re.search(r'(\d+) reads missed', out).group(1))
@@ -537,17 +547,7 @@ def test_a_status_that_comes_late_is_not_taken_for_the_next_answer_to_the_driver
     cleanly (before, the start-up died with an IndexError, as one of 20 HIL runs did)."""
     harness, commander = ros
     with emulated_bus(tmp_path, faults=Faults(late_every={1: 3})) as (bus, port):
-        proc = start_driver(port, domain=harness.context.get_domain_id())
-        try:
-            assert harness.spin_until(lambda: len(commander.states) >= 1, timeout=60), finish(proc)[1]
-            assert bus.faults.statuses_late[1] >= 1                         # late in the start-up, as arranged
-            commander.velocity = [0.1, 0.1]
-            assert harness.spin_until(lambda: bus.servos[1].torque_on and bus.servos[2].torque_on, timeout=30)
-            assert proc.poll() is None
-        finally:
-            commander.velocity = None
-            proc.send_signal(signal.SIGINT)
-            code, out = finish(proc)
+        code, out = drive_both_then_stop(harness, commander, port, lambda: bus.faults.statuses_late[1] >= 1, bus)
     assert code == 0 and 'Traceback' not in out, out
     assert int(re.search(r'(\d+) statuses lost and asked again', out).group(1)) >= 1, out
     assert not bus.servos[1].torque_on and not bus.servos[2].torque_on
