@@ -32,8 +32,8 @@ A driver that cannot turn torque off (killed, hung, a stall) is covered by each 
 Watchdog (``bus_watchdog``): a servo that hears no packet that long stops by itself; after a stall
 the driver finds the stopped ones, clears and re-arms them and says so.
 A missing port (after ``port_wait``, 0 s by default) or servo is refused at start (exit 2); a USB
-serial adapter whose latency_timer is above 1 ms gets a warning with the fix. contour_net.hardware.dynamixel has the bus;
-msg_docs/README.md the topics.
+serial adapter whose latency_timer is above 1 ms gets a warning with the fix.
+contour_net.hardware.dynamixel has the bus; msg_docs/README.md the topics.
 """
 from __future__ import annotations
 

@@ -12,8 +12,8 @@ class Faults:
     not given; an overload latches once (a reboot clears it for good). ``lose_every[id] = k``
     loses that servo's every k-th status from power-on, start-up included (noise on the return
     line: the instruction itself was carried out). ``late_every[id] = k`` sends that servo's every
-k-th status to a packet of its own (ping, read, write) late: after the status of the packet that
-follows (the driver's retry), just before the next one's, as a bus whose servos stalled would."""
+    k-th status to a packet of its own (ping, read, write) late: after the status of the packet
+    that follows (the driver's retry), just before the next one's, as a stalled bus would."""
 
     silent_after: dict = field(default_factory=dict)
     silent_for: dict = field(default_factory=dict)
