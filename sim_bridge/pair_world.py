@@ -6,10 +6,13 @@ from that antenna's base (moved by ``-base``) and the antenna has its mount's ya
 antenna-step costs what it costs alone. Contact points and normals come back in the head frame.
 Row 2h is head h's left antenna, 2h + 1 its right.
 
-The shafts are not obstacles to each other (a shaft touching the other antenna is no object
-contact); the world measures their closest distance every step (segment to segment) and counts
-a **crossing** each time a head's distance falls below ``clearance``, and keeps each head's
-smallest distance.
+By default (``shafts='pass_through'``, for studies) the shafts are not obstacles to each other (a
+shaft touching the other antenna is no object contact); the world measures their closest distance
+every step (segment to segment) and counts a **crossing** each time a head's distance falls below
+``clearance``, and keeps each head's smallest distance. With ``shafts='obstacles'`` (rigid shafts)
+a step that would bring a head's shafts within ``clearance`` is undone for both antennae, as an
+object stops a shaft, and both feel it: a **partner contact** (``PairStep.partner``, counted per
+head in ``partner_contacts``), never an object contact, so the shafts never cross.
 """
 from __future__ import annotations
 
@@ -32,6 +35,7 @@ SECOND_START_SPREAD = 0.5
 # this far from it (the head faces the object, left antenna left): so far that the shafts start
 # SHAFT_CLEARANCE apart with room to spare, and a territory (contour_net.model.pair) holds from the start.
 START_ROOM = SHAFT_CLEARANCE
+SHAFT_RULES = ('pass_through', 'obstacles')
 
 
 @dataclass(frozen=True)
@@ -119,13 +123,19 @@ class PairStep(AntennaStep):
     """An AntennaStep of 2H antennae (head frame) and each head's shaft distance after the step."""
 
     shaft_distance: np.ndarray = None      # (H,)
+    partner: np.ndarray = None             # (2H,) bool: stopped by the other shaft of its head (shafts='obstacles')
 
 
 class PairWorld:
     """H heads of two antennae, each head against its own object, stepped together."""
 
     def __init__(self, scenes, dt: float, mounts=HEAD_PAIR, length: float = DEFAULT_LENGTH,
-                 clearance: float = SHAFT_CLEARANCE, rod=None):
+                 clearance: float = SHAFT_CLEARANCE, rod=None, shafts: str = 'pass_through'):
+        if shafts not in SHAFT_RULES:
+            raise ValueError(f'shafts must be one of {", ".join(SHAFT_RULES)}, got {shafts!r}')
+        if shafts == 'obstacles' and rod is not None:
+            raise ValueError('shafts: obstacles is for rigid shafts: a flexible shaft stopped by another is not modelled')
+        self.shafts = shafts
         self.scenes_spec = list(scenes)
         self.heads = len(self.scenes_spec)
         self.n = 2 * self.heads
@@ -143,7 +153,9 @@ class PairWorld:
         self.distance = shaft_distance(self.state(), self.mounts, self.length)
         self.min_clearance = self.distance.copy()
         self.crossings = np.zeros(self.heads, dtype=np.int64)
+        self.partner_contacts = np.zeros(self.heads, dtype=np.int64)    # onsets, per head
         self._touching = self.distance < self.clearance
+        self._blocked = np.zeros(self.heads, bool)
         self._last = None
 
     def state(self) -> np.ndarray:
@@ -154,6 +166,7 @@ class PairWorld:
 
     def step(self, joint_velocity) -> PairStep:
         velocity = np.asarray(joint_velocity, float).reshape(self.n, 2)
+        before = [world.state() for world in self.sides] if self.shafts == 'obstacles' else None
         results = [world.step(velocity[side::2]) for side, world in enumerate(self.sides)]
         self._last = results
         out = PairStep(contact=np.empty(self.n, bool), distance=np.empty(self.n), point=np.empty((self.n, 3)),
@@ -167,8 +180,12 @@ class PairWorld:
             out.joints[side::2] = result.joints
             if out.torque is not None:
                 out.torque[side::2] = result.torque
+        previous = self.distance
         self.distance = shaft_distance_along(self.sides[0].directions, self.sides[1].directions, self.mounts,
                                              self.length)
+        out.partner = np.zeros(self.n, bool)
+        if before is not None:
+            self._stop_at_partner(before, previous, out)
         touching = self.distance < self.clearance
         if np.count_nonzero(touching):
             self.crossings += touching & ~self._touching
@@ -177,11 +194,31 @@ class PairWorld:
         out.shaft_distance = self.distance            # a fresh array each step: the step's own
         return out
 
+    def _stop_at_partner(self, before, previous, out: PairStep) -> None:
+        """Heads whose step brought the shafts closer, within the clearance (a step apart is
+        free): both antennae back where the step began, each with a partner contact and no object
+        contact this step."""
+        blocked = (self.distance < self.clearance) & (self.distance < previous)
+        heads = np.flatnonzero(blocked)
+        if len(heads):
+            for side, world in enumerate(self.sides):
+                world.put_back(heads, before[side][heads])
+                rows = 2 * heads + side
+                out.joints[rows] = before[side][heads]
+                out.contact[rows], out.partner[rows] = True, True
+                out.distance[rows], out.point[rows], out.normal[rows] = np.nan, np.nan, np.nan
+            self.distance[heads] = shaft_distance_along(self.sides[0].directions[heads],
+                                                        self.sides[1].directions[heads], self.mounts, self.length)
+        self.partner_contacts += blocked & ~self._blocked
+        self._blocked = blocked
+
     def control_normals(self, result: PairStep) -> np.ndarray:
         """Surface normals in each antenna's own command space (its mount's kinematics)."""
         normals = np.full((self.n, 2), np.nan)
         for side, (world, own) in enumerate(zip(self.sides, self._last)):
             normals[side::2] = world.control_normals(own)
+        if result.partner is not None:
+            normals[result.partner] = np.nan                  # the other shaft is no surface to follow
         return normals
 
     def close(self) -> None:

@@ -305,6 +305,14 @@ class AntennaWorld(OwnsScenes):
         """(N, 2) joint angles."""
         return self.joints.copy()
 
+    def put_back(self, rows, joints) -> None:
+        """Undo ``rows``' last move: rigid shafts back at ``joints``, stopped by something this
+        world does not hold (the other antenna's shaft of a head, sim_bridge.pair_world)."""
+        if self.rods is not None:
+            raise ValueError('a flexible shaft stopped by another shaft is not modelled: rigid shafts only')
+        self.joints[rows] = joints
+        self.directions[rows] = self.antenna.direction(self.joints[rows])
+
     def control_normals(self, result: AntennaStep) -> np.ndarray:
         """Normals in command space for the surface-normal phase: J⁺n, the joint-space direction
         moving the antenna along the face normal (NaN without contact). Computed when asked,

@@ -62,6 +62,14 @@ def test_the_mounts_are_mirror_images_and_the_right_antenna_turns_outward():
     np.testing.assert_allclose(np.linalg.norm(own), np.linalg.norm(point - HEAD_PAIR[1].base), atol=1e-12)
 
 
+def _dense_shaft_distance(joints) -> float:
+    """The closest of points sampled densely along both shafts of a head (joints (2, 2)): not the
+    world's closed form, and never below the true distance."""
+    s = np.linspace(0, 1, 400)[:, None]
+    (lb, lt), (rb, rt) = (HEAD_PAIR[k].shaft(joints[k:k + 1]) for k in (0, 1))
+    return float(np.linalg.norm((lb + s * (lt - lb))[:, None] - (rb + s * (rt - rb))[None], axis=2).min())
+
+
 def test_the_world_counts_crossings_from_shaft_distances_computed_another_way():
     scene = random_pair_scene('cube', np.random.default_rng([5, 1]))
     with PairWorld([scene], P3.dt) as world:
@@ -71,14 +79,48 @@ def test_the_world_counts_crossings_from_shaft_distances_computed_another_way():
             result = world.step(sweep)
             distances.append(result.shaft_distance[0])
             # another way: the closest of points sampled densely along both shafts
-            s = np.linspace(0, 1, 400)[:, None]
-            (lb, lt), (rb, rt) = (HEAD_PAIR[k].shaft(result.joints[k:k + 1]) for k in (0, 1))
-            dense = np.linalg.norm((lb + s * (lt - lb))[:, None] - (rb + s * (rt - rb))[None], axis=2).min()
-            assert abs(dense - result.shaft_distance[0]) < 38 / 400
+            assert abs(_dense_shaft_distance(result.joints) - result.shaft_distance[0]) < 38 / 400
         below = np.array(distances) < SHAFT_CLEARANCE
         entries = int(np.sum(below[1:] & ~below[:-1]) + below[0])
         assert entries >= 1 and world.crossings[0] == entries
         assert world.min_clearance[0] == pytest.approx(min(distances))
+
+
+def test_shafts_that_are_obstacles_stop_each_other_and_both_feel_it_as_a_partner_contact():
+    """shafts='obstacles': the left antenna swung inward across the right stops where its shaft
+    would come within the clearance, as an object stops a shaft, and both antennae report a
+    partner contact, never an object contact (no point, no normal). The shafts, sampled densely,
+    never come closer; swung outward again, the left one moves off freely."""
+    scene = random_pair_scene('cube', np.random.default_rng([5, 1]))
+    inward, outward = np.array([[-1.2, 0.0], [0.0, 0.0]]), np.array([[1.2, 0.0], [0.0, 0.0]])
+    with PairWorld([scene], P3.dt, shafts='obstacles') as world:
+        previous, partner = world.state(), []
+        for velocity in [inward] * 60 + [outward] * 5:
+            result = world.step(velocity)
+            assert _dense_shaft_distance(result.joints) >= SHAFT_CLEARANCE
+            partner.append(bool(result.partner.any()))
+            if result.partner.any():
+                assert result.partner.all() and result.contact.all()       # both feel it
+                assert np.isnan(result.point).all() and np.isnan(result.distance).all()
+                np.testing.assert_array_equal(result.joints, previous)     # the move was undone
+                assert np.isnan(world.control_normals(result)).all()
+            previous = result.joints
+        crossings, onsets = world.crossings[0], world.partner_contacts[0]
+    assert any(partner[:60]) and not any(partner[-4:])                     # blocked inward, free outward
+    assert crossings == 0 and onsets == np.sum(np.diff(np.array([False] + partner, int)) > 0) >= 1
+    with PairWorld([scene], P3.dt) as world:                               # the default lets them pass
+        for _ in range(60):
+            result = world.step(inward)
+        assert world.crossings[0] >= 1 and not result.partner.any()
+
+
+def test_shafts_as_obstacles_are_refused_for_flexible_shafts_and_an_unknown_rule_is_named():
+    from sim_bridge.bending_rod import RodStiffness
+    scene = random_pair_scene('cube', np.random.default_rng([5, 1]))
+    with pytest.raises(ValueError, match='rigid shafts'):
+        PairWorld([scene], P3.dt, rod=RodStiffness(34.8, 0.38), shafts='obstacles')
+    with pytest.raises(ValueError, match="shafts must be one of pass_through, obstacles, got 'solid'"):
+        PairWorld([scene], P3.dt, shafts='solid')
 
 
 def test_independent_first_antenna_equals_a_single_antenna_bit_for_bit():
