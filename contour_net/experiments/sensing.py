@@ -197,6 +197,7 @@ class BatchedSensedChain:
         self.ticks = int(round(self.params.dt / TICK_S))
         self.command_delay_ticks = int(command_delay_ticks)
         self.goals = []                               # the latest periods' goals, newest last (rows as live)
+        self.goals_kept = self.command_delay_ticks // self.ticks + 2   # the goals a tick of a period may still use
         self.velocity = np.zeros(2 * self.n)
         self.current = np.zeros(2 * self.n)
         self.live = np.arange(self.n)                 # row -> scene
@@ -253,8 +254,8 @@ class BatchedSensedChain:
                 self.runs[i].events.append((self.period, answer.state_derivative[row].copy()))
             for servo, units in zip(self.servos[i], goal_units(MOUNTS, (VELOCITY_LIMIT,) * 2, answer.velocity[row])):
                 servo.set('goal_velocity', units)
-        kept = self.command_delay_ticks // self.ticks + 2      # the goals a tick of this period may still use
-        self.goals = (self.goals + [np.concatenate([goal_velocity(self.servos[i]) for i in self.live])])[-kept:]
+        goal = np.concatenate([goal_velocity(self.servos[i]) for i in self.live])
+        self.goals = (self.goals + [goal])[-self.goals_kept:]
         torque_on = np.ones(2 * len(self.live), dtype=bool)
         noise = _RowNoise([self.generators[i] for i in self.live])
         k = len(self.live)
