@@ -35,11 +35,10 @@ sys.path.insert(0, ROOT)
 
 import rclpy  # noqa: E402
 from rclpy.node import Node  # noqa: E402
-from sensor_msgs.msg import JointState  # noqa: E402
-from std_msgs.msg import Bool  # noqa: E402
+from sensor_msgs.msg import JointState, Range  # noqa: E402
 
 from contour_net.model.pair import HEAD_PAIR  # noqa: E402
-from contour_net.nodes.node_shell import CONTROL_QOS, ns_to_stamp  # noqa: E402
+from contour_net.nodes.node_shell import CONTROL_QOS, contact_message, ns_to_stamp  # noqa: E402
 from latency_report import print_latencies, time_interleaved  # noqa: E402
 
 DT_NS = 20_000_000
@@ -111,7 +110,7 @@ def main() -> None:
         return on_command
 
     for name, ns in names.items():
-        contact_pubs[name] = probe.create_publisher(Bool, f'/{ns}/antenna/contact', CONTROL_QOS)
+        contact_pubs[name] = probe.create_publisher(Range, f'/{ns}/antenna/contact', CONTROL_QOS)
         joint_pubs[name] = probe.create_publisher(JointState, f'/{ns}/antenna/joint_states', CONTROL_QOS)
         probe.create_subscription(JointState, f'/{ns}/antenna/joint_commands', receiver(name), CONTROL_QOS)
 
@@ -133,7 +132,7 @@ def main() -> None:
             while time.perf_counter() < until:
                 spin(max(0.0, until - time.perf_counter()))
         sent[name] = time.perf_counter()
-        contact_pubs[name].publish(Bool(data=contact))
+        contact_pubs[name].publish(contact_message(contact))
 
     try:
         deadline = time.monotonic() + 30

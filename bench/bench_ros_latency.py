@@ -1,7 +1,7 @@
 """Contact-to-command latency of cpg_node across processes, against a bare echo node, one run.
 
 Both run as processes of their own (cpg_node in namespace /cpg, the echo node in /echo); this
-process sends a std_msgs/Bool contact to one of them at --rate Hz, alternating, and times
+process sends a contact (sensor_msgs/Range) to one of them at --rate Hz, alternating, and times
 each until its JointState command comes back (a round trip through both processes, the
 same for both). Interleaving puts the machine's noise on both alike; the ratio cpg/echo
 says what the Contour-Net step costs on top of rclpy itself.
@@ -23,10 +23,9 @@ sys.path.insert(0, ROOT)
 
 import rclpy  # noqa: E402
 from rclpy.node import Node  # noqa: E402
-from sensor_msgs.msg import JointState  # noqa: E402
-from std_msgs.msg import Bool  # noqa: E402
+from sensor_msgs.msg import JointState, Range  # noqa: E402
 
-from contour_net.nodes.node_shell import CONTROL_QOS  # noqa: E402
+from contour_net.nodes.node_shell import CONTROL_QOS, contact_message  # noqa: E402
 from latency_report import print_latencies, time_interleaved  # noqa: E402
 
 
@@ -58,7 +57,7 @@ def main() -> None:
         return on_command
 
     for name in latency:
-        pubs[name] = node.create_publisher(Bool, f'/{name}/antenna/contact', CONTROL_QOS)
+        pubs[name] = node.create_publisher(Range, f'/{name}/antenna/contact', CONTROL_QOS)
         node.create_subscription(JointState, f'/{name}/antenna/joint_commands', receiver(name), CONTROL_QOS)
     try:
         deadline = time.monotonic() + 30
@@ -71,7 +70,7 @@ def main() -> None:
         for name in latency:                   # warm-up: discovery of the return path
             for _ in range(20):
                 sent[name] = time.perf_counter()
-                pubs[name].publish(Bool(data=False))
+                pubs[name].publish(contact_message(False))
                 t_end = time.monotonic() + 1.0
                 while name in sent and time.monotonic() < t_end:
                     rclpy.spin_once(node, timeout_sec=0.01)
@@ -81,7 +80,7 @@ def main() -> None:
 
         def send(name, i):
             sent[name] = time.perf_counter()
-            pubs[name].publish(Bool(data=(i // 2) % 50 == 0))   # a contact event now and then
+            pubs[name].publish(contact_message((i // 2) % 50 == 0))   # a contact event now and then
         time_interleaved(['cpg', 'echo'], 2 * args.samples, args.rate, send,
                          lambda timeout: rclpy.spin_once(node, timeout_sec=timeout), sent)
     finally:

@@ -37,9 +37,8 @@ from geometry_msgs.msg import PointStamped  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
-from std_msgs.msg import Bool  # noqa: E402
 
-from contour_net.nodes.node_shell import CONTROL_QOS, node_executor_class, run  # noqa: E402
+from contour_net.nodes.node_shell import CONTROL_QOS, contact_message, node_executor_class, run  # noqa: E402
 from contour_net.nodes.testing import RosHarness  # noqa: E402
 
 sys.path.insert(0, os.path.join(ROOT, 'bench'))
@@ -68,7 +67,7 @@ def serialisation() -> list[tuple[str, float]]:
     frame = JointState(name=['alpha', 'beta'], position=[0.1, 0.2], velocity=[0.3, 0.4], effort=[0.0, 0.0])
     point = PointStamped()
     rows = []
-    for name, msg in (('JointState (2 joints)', frame), ('PointStamped', point), ('Bool', Bool(data=True))):
+    for name, msg in (('JointState (2 joints)', frame), ('PointStamped', point), ('Range (the contact)', contact_message(True))):
         raw = serialize_message(msg)
         rows.append((f'serialize {name}', per_call_us(lambda: serialize_message(msg))))
         rows.append((f'deserialize {name}', per_call_us(lambda: deserialize_message(raw, type(msg)))))

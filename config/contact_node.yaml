@@ -20,5 +20,4 @@ contact_node:
     antenna_length: 38.0                        # base to tip, in the model's length units (the simulator's: 38); the tip's distance without contact_calibration
     contact_calibration: ''                     # a flexible shaft's calibration file (contour-net calibrate-contact): each touch's distance from current against angle; empty: the tip
     publish_normal: true                        # antenna/contact_normal from the contact history, for the surface-normal phase
-    frame_id: antenna_base                      # frame of the contact point
     head_side: none                             # none: the point in the antenna's own frame; left, right: a head's antenna, the head frame

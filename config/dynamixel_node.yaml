@@ -22,4 +22,3 @@ dynamixel_node:
     reboot_on_hardware_error: false             # reboot a servo that latched a hardware error instead of stopping
     max_reboots: 3                              # at most this many reboots in reboot_window
     reboot_window: 300.0                        # [s]
-    frame_id: antenna_base                      # frame of the joint states

@@ -12,5 +12,5 @@ sim_node:
     wait_for_subscribers: [antenna/contact]     # topics that must have a subscriber before step 0 is published
     max_steps: 0                                # stop stepping after this many steps
     lockstep_timeout: 2.0                       # lockstep: warn when no command has come for this long; re-send the frame to a new contact subscriber [s]
-    frame_id: antenna_base                      # frame of joint states and contact data
+    frame_id: antenna_base                      # frame of the object marker
     commander: ''                               # the node whose joint commands are taken; empty: the first that answers

@@ -4,7 +4,8 @@ Subscribes ``antenna/joint_commands`` (sensor_msgs/JointState, velocity), steps 
 ``SimulatedAntenna`` (PyBullet, 2D or 3D scene of the paper) and publishes per step, stamped
 with the sim time k * dt, in this order: ``/clock``, ``antenna/joint_states``, on contact
 steps ``antenna/contact_point``, ``antenna/contact_distance`` (3D) and
-``antenna/contact_normal``, and last ``antenna/contact``.
+``antenna/contact_normal``, and last ``antenna/contact``. Every reading's header.frame_id is this
+node's instance tag, so a node beside a stray publisher on these topics takes only ours.
 
 Both modes publish step 0 once every entry of ``wait_for_subscribers`` is heard (``topic``: any
 subscriber; ``topic@node``: that node, with every subscriber the graph lists matched) and, in
@@ -42,14 +43,13 @@ from rclpy.node import Node
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState, Range
-from std_msgs.msg import Bool
 from visualization_msgs.msg import Marker
 
 from contour_net.model.actuation import command_velocity
 from contour_net.nodes.settings import SIM_NODE_SETTINGS, defaults
 from contour_net.nodes.markers import mesh_marker, outline_marker
-from contour_net.nodes.node_shell import (CLOCK_QOS, CONTROL_QOS, FLUSH_S, LATCHED_QOS, OneSource, declare,
-                                          flush_publishers, refuse_or_accept, run, say_on_exit, split_wait_entry,
+from contour_net.nodes.node_shell import (CLOCK_QOS, CONTROL_QOS, FLUSH_S, LATCHED_QOS, OneSource, contact_message,
+                                          declare, flush_publishers, instance_tag, refuse_or_accept, run, say_on_exit, split_wait_entry,
                                           stamp_to_ns, waiting_for, component_of)
 from contour_net.model.pair import side_joint_names, side_node, topic_prefix
 from contour_net.model.params import ParameterError
@@ -74,7 +74,7 @@ class AntennaPort:
         self.distance_pub = node.create_publisher(Range, prefix + 'antenna/contact_distance', qos)
         self.normal_pub = node.create_publisher(Vector3Stamped, prefix + 'antenna/contact_normal', qos)
         self.contact_pub = node.create_publisher(
-            Bool, prefix + 'antenna/contact', qos,
+            Range, prefix + 'antenna/contact', qos,
             event_callbacks=PublisherEventCallbacks(matched=node._on_contact_matched))
         self.publishers = {prefix + 'antenna/joint_states': self.joint_pub,
                            prefix + 'antenna/contact_point': self.point_pub,
@@ -111,6 +111,7 @@ class SimNode(Node):
         self.seed = seed
 
         self.clock_pub = self.create_publisher(ClockMsg, '/clock', CLOCK_QOS)
+        self.tag = instance_tag(self)
         self.new_listener = False         # a contact subscriber matched since the current frame went out
         self.ports = []
         for side in self.antenna.sides:
@@ -246,30 +247,30 @@ class SimNode(Node):
         it step; the clock and the classifier's readings after, off the lock-step's critical path."""
         frames = self.antenna.frames
         stamp = Time(nanoseconds=self.antenna.stamp_ns(frames[0].step)).to_msg()
-        frame_id = self.settings['frame_id']
+        tag = self.tag                    # every reading says who sent it: msg_docs/README.md, "Who sent it"
         for port, frame in zip(self.ports, frames):
             joints = JointState(name=port.joint_names, position=frame.joints.tolist(),
                                 velocity=frame.velocity.tolist())
-            joints.header.stamp, joints.header.frame_id = stamp, frame_id
+            joints.header.stamp, joints.header.frame_id = stamp, tag
             port.joint_pub.publish(joints)
             if frame.contact and np.all(np.isfinite(frame.normal)):
                 normal = Vector3Stamped()
-                normal.header.stamp, normal.header.frame_id = stamp, 'joint_space'
+                normal.header.stamp, normal.header.frame_id = stamp, tag
                 normal.vector.x, normal.vector.y = float(frame.normal[0]), float(frame.normal[1])
                 port.normal_pub.publish(normal)
-            port.contact_pub.publish(Bool(data=frame.contact))
+            port.contact_pub.publish(contact_message(frame.contact, stamp, tag))
         self.clock_pub.publish(ClockMsg(clock=stamp))
         for port, frame in zip(self.ports, frames):
             if not frame.contact:
                 continue
             point = PointStamped()
-            point.header.stamp, point.header.frame_id = stamp, frame_id
+            point.header.stamp, point.header.frame_id = stamp, tag
             point.point.x, point.point.y, point.point.z = (float(v) for v in frame.point)
             port.point_pub.publish(point)
             if self.antenna.dims == 3:
                 distance = Range(radiation_type=Range.INFRARED, field_of_view=0.0, min_range=0.0,
                                  max_range=float(self._antenna_length), range=frame.distance)
-                distance.header.stamp, distance.header.frame_id = stamp, frame_id
+                distance.header.stamp, distance.header.frame_id = stamp, tag
                 port.distance_pub.publish(distance)
         self.awaiting_command = self.settings['mode'] == 'lockstep'
         self.awaited_ns = self.antenna.stamp_ns(frames[0].step)

@@ -18,8 +18,8 @@ from mcap_ros2.decoder import DecoderFactory  # noqa: E402
 from rclpy.duration import Duration  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.serialization import serialize_message  # noqa: E402
-from sensor_msgs.msg import JointState  # noqa: E402
-from std_msgs.msg import Bool, String  # noqa: E402
+from sensor_msgs.msg import JointState, Range  # noqa: E402
+from std_msgs.msg import String  # noqa: E402
 
 from contour_net.bag.msgdefs import message_definition  # noqa: E402
 from contour_net.bag.play import play  # noqa: E402
@@ -58,7 +58,7 @@ def test_a_live_run_recorded_is_read_back_byte_exact_by_another_reader(tmp_path,
     harness = RosHarness()
     raw = {'/antenna/contact': [], '/antenna/joint_commands': []}
     probe = Node('raw_probe', context=harness.context)
-    for topic, kind in (('/antenna/contact', Bool), ('/antenna/joint_commands', JointState)):
+    for topic, kind in (('/antenna/contact', Range), ('/antenna/joint_commands', JointState)):
         probe.create_subscription(kind, topic, lambda data, info, t=topic: raw[t].append((data, info['source_timestamp'])),
                                   OBSERVER_QOS, raw=True)
     harness.add_node(probe)

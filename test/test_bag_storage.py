@@ -24,6 +24,7 @@ from contour_net.bag.format import BagError, TopicInfo  # noqa: E402
 from contour_net.bag.reader import read_bag  # noqa: E402
 from contour_net.bag.recovery import recover  # noqa: E402
 from contour_net.bag.writer import BagWriter  # noqa: E402
+from contour_net.nodes.node_shell import contact_message  # noqa: E402
 
 QOS = '- history: 1\n  depth: 50\n  reliability: 1\n  durability: 2\n'
 
@@ -300,11 +301,12 @@ def test_the_demo_reads_a_frame_sent_again_once_and_draws_up_to_the_decision(tmp
     touching = {5, 6, 20, 21, 22, 40}
     with BagWriter(tmp_path / 'resent', definitions=message_definition) as writer:
         writer.add_topic(TopicInfo('/antenna/joint_states', 'sensor_msgs/msg/JointState', QOS))
-        writer.add_topic(TopicInfo('/antenna/contact', 'std_msgs/msg/Bool', QOS))
+        writer.add_topic(TopicInfo('/antenna/contact', 'sensor_msgs/msg/Range', QOS))
         for n, i in enumerate(sends):
             t = 1_700_000_000_000_000_000 + n * 1_000_000
-            writer.write('/antenna/joint_states', serialize_message(joint_state(i)), t)
-            writer.write('/antenna/contact', serialize_message(Bool(data=i in touching)), t + 1)
+            state = joint_state(i)
+            writer.write('/antenna/joint_states', serialize_message(state), t)
+            writer.write('/antenna/contact', serialize_message(contact_message(i in touching, state.header.stamp)), t + 1)
     run = read_run(tmp_path / 'resent')
     assert run['stamps'] == [i * 20_000_000 for i in frames] and len(sends) == len(frames) + 2
     assert run['contact'] == [i in touching for i in frames]

@@ -6,9 +6,9 @@ compares its composed run alone with its run as processes beside a stray CPG, wi
 (the one-antenna case was a parameter here; merged there, it saves a pair of demo runs).
 
 The bags are read with the mcap library's own reader, not contour_net.bag; a frame is keyed by
-its header stamp (a frame sim_node sent again is the same frame), and a contact flag, which has
-no stamp, by the joint state sent just before it by the same publisher (and by its value: within
-one process its CDR lacks the wire's trailing padding).
+its header stamp (a frame sim_node sent again is the same frame) and compared by value without its
+sender's tag (the CDR bytes are not comparable: the padding after a string holds whatever was in
+memory, and within one process a message lacks the wire's trailing padding).
 """
 from __future__ import annotations
 
@@ -20,11 +20,15 @@ from pathlib import Path
 import pytest
 
 pytest.importorskip('rclpy')
+from geometry_msgs.msg import PointStamped  # noqa: E402
 from mcap.reader import make_reader  # noqa: E402
+from rclpy.serialization import deserialize_message  # noqa: E402
+from sensor_msgs.msg import JointState, Range  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 SEED = 11
-STAMPED = ('joint_states', 'contact_point', 'contact_distance')
+# every reading is stamped with its frame and tagged with its sender (msg_docs/README.md, "Who sent it")
+STAMPED = {'joint_states': JointState, 'contact': Range, 'contact_point': PointStamped, 'contact_distance': Range}
 
 
 def demo(out: Path, *flags) -> dict:
@@ -34,30 +38,22 @@ def demo(out: Path, *flags) -> dict:
     return {'stdout': proc.stdout, 'bag': Path(re.search(r'^bag:\s+(\S+)', proc.stdout, re.M).group(1))}
 
 
-def stamp_of(data: bytes) -> int:
-    """The header stamp of a CDR message that starts with a std_msgs/Header (little endian)."""
-    return int.from_bytes(data[4:8], 'little', signed=True) * 1_000_000_000 + int.from_bytes(data[8:12], 'little')
-
-
 def frames(bag: Path, prefix: str) -> dict:
-    """topic name -> {stamp: CDR bytes}, and 'contact' -> {stamp: the flag's CDR bytes}."""
-    seq = {}
+    """reading -> {stamp: the message, without its sender's tag} of the system's sim_node (the tag
+    names its process, so it differs between runs; and the CDR's alignment padding is not defined)."""
+    out = {name: {} for name in STAMPED}
+    topics = {f'/{prefix}antenna/{name}': name for name in STAMPED}
     for file in sorted(bag.glob('*.mcap')):
         with open(file, 'rb') as handle:
             for _, channel, message in make_reader(handle).iter_messages(log_time_order=False):
-                seq.setdefault(channel.topic, []).append(bytes(message.data))
-    out = {name: {} for name in (*STAMPED, 'contact')}
-    for name in STAMPED:
-        for data in seq.get(f'/{prefix}antenna/{name}', []):
-            out[name].setdefault(stamp_of(data), data)
-    states = seq.get(f'/{prefix}antenna/joint_states', [])
-    flags = seq.get(f'/{prefix}antenna/contact', [])
-    # one of each per frame sent; a recorder stopped at once after the decision may miss the last of one
-    assert abs(len(states) - len(flags)) <= 1, (prefix, len(states), len(flags))
-    for state, flag in zip(states, flags):
-        # the flag's byte after the encapsulation header: a serialisation within one process ends
-        # without the padding DDS adds on the wire, so the messages' lengths differ, not their values
-        out['contact'].setdefault(stamp_of(state), flag[4])
+                name = topics.get(channel.topic)
+                if name is None:
+                    continue
+                msg = deserialize_message(bytes(message.data), STAMPED[name])
+                if msg.header.frame_id.startswith('/sim_node#'):
+                    stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+                    msg.header.frame_id = ''
+                    out[name].setdefault(stamp, msg)
     return out
 
 
@@ -82,7 +78,7 @@ def test_composed_and_processes_record_the_same_run_for_a_head(tmp_path):
     seen = 0
     for prefix in (('left/', 'right/') if head else ('',)):
         a, b = frames(composed['bag'], prefix), frames(apart['bag'], prefix)
-        for name in (*STAMPED, 'contact'):
+        for name in STAMPED:
             upto_a = {k: v for k, v in a[name].items() if k <= until_ns}
             upto_b = {k: v for k, v in b[name].items() if k <= until_ns}
             common = upto_a.keys() & upto_b.keys()

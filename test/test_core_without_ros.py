@@ -25,8 +25,9 @@ from contour_net.model.params import default_params
 from contour_net.experiments.tracing import trace_planar_shape
 summary, _, _ = trace_planar_shape('circle', default_params(2), seed=1, steps=800)
 assert summary['contacts'] > 3, summary
-for module in list(sys.modules):   # the node shells are the only ROS users; their settings (ParamSpecs) are ROS-free
-    assert module in ('contour_net.nodes', 'contour_net.nodes.settings') or not module.startswith(
+for module in list(sys.modules):   # the node shells are the only ROS users; their settings (ParamSpecs) and
+    # the system token the supervisor hands them (identity) are ROS-free
+    assert module in ('contour_net.nodes', 'contour_net.nodes.settings', 'contour_net.nodes.identity') or not module.startswith(
         ('contour_net.nodes', 'sim_bridge.sim_node')), module
 try:
     import rclpy

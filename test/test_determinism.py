@@ -1,11 +1,13 @@
 """One answer per seed: the demo's whole system (supervisor, recorder, classifier, CPG and
 simulator) run twice for one seed beside two busy loops, once composed on a domain of its own
-and once as processes on a domain shared with a stray cpg_node answering every frame it hears, gives the same
-trace frame by frame, the same decision at the same contact, the same label and confidence.
+and once as processes on a domain shared with another system's stray cpg_node answering every
+frame it hears and stray sensing node publishing touching contacts and their readings on our
+topics at our frames' stamps, gives the same trace frame by frame, the same decision at the same
+contact, the same label and confidence; and each of our nodes counts what it refused of theirs.
 
 The bags are read back with the mcap library's own reader (not contour_net.bag), and compared
-message by message: the simulator's topics byte for byte; commands and events, which carry the
-sending process's tag, by stamp and values.
+message by message: the simulator's readings by value without their sender's tag, commands
+and events by stamp and values (every message carries the sending process's tag).
 """
 from __future__ import annotations
 
@@ -21,14 +23,16 @@ import pytest
 pytest.importorskip('rclpy')
 from mcap.reader import make_reader  # noqa: E402
 from rclpy.serialization import deserialize_message  # noqa: E402
-from sensor_msgs.msg import JointState  # noqa: E402
+from geometry_msgs.msg import PointStamped  # noqa: E402
+from sensor_msgs.msg import JointState, Range  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 SEED = 11
 RUNS = 1              # alone, then once more beside a stray CPG: two runs compared
 # The simulator's stamped topics, frame by frame: a frame sent again (sim_node re-sends one that
 # got no answer, stamp and all) is the same frame, so each stamp is compared once.
-BYTE_EQUAL = ('/antenna/joint_states', '/antenna/contact_point', '/antenna/contact_distance')
+BYTE_EQUAL = {'/antenna/joint_states': JointState, '/antenna/contact': Range, '/antenna/contact_point': PointStamped,
+              '/antenna/contact_distance': Range}
 TAGGED = ('/antenna/joint_commands', '/antenna/oscillator_event')
 
 
@@ -81,10 +85,18 @@ def decision(run: dict, from_bag: bool = True) -> tuple:
     return line.groups() + said.groups()
 
 
-def frames(messages) -> dict:
-    """stamp -> message (a stamped message's CDR starts with its header stamp): a frame sent
-    again is the same frame."""
-    return {bytes(data[4:12]): data for data in messages}
+def from_sim_node(messages, kind) -> dict:
+    """stamp -> message of the system's own sim_node, without its tag (which names the process),
+    compared by value (the CDR's padding after a string is not defined): a frame sent again is the
+    same frame; a stray's readings are left out."""
+    frames = {}
+    for data in messages:
+        msg = deserialize_message(data, kind)
+        if msg.header.frame_id.startswith('/sim_node#'):
+            stamp = (msg.header.stamp.sec, msg.header.stamp.nanosec)
+            msg.header.frame_id = ''
+            frames.setdefault(stamp, msg)
+    return frames
 
 
 def from_cpg_node(entries) -> dict:
@@ -111,18 +123,19 @@ def assert_same_run(first: dict, other: dict, what: str) -> None:
     assert decision(other, len(whole) == 2) == decision(first, len(whole) == 2), what
     steps = int(round(float(decision(whole[0])[3]) / 0.02)) if whole else 0
     contacts = int(decision(first, False)[2])
-    streams = [(t, frames(first['topics'][t]), frames(other['topics'][t])) for t in BYTE_EQUAL]
+    streams = [(t, from_sim_node(first['topics'].get(t, []), kind), from_sim_node(other['topics'].get(t, []), kind))
+               for t, kind in BYTE_EQUAL.items()]
     streams += [(t, from_cpg_node(first['tagged'][t]), from_cpg_node(other['tagged'][t])) for t in TAGGED]
     for topic, a, b in streams:
         common = a.keys() & b.keys()
         assert all(a[k] == b[k] for k in common), f'{what}: {topic} differs'
-        enough = steps if topic in ('/antenna/joint_states', '/antenna/joint_commands') else contacts
+        enough = steps if topic in ('/antenna/joint_states', '/antenna/contact', '/antenna/joint_commands') else contacts
         for run, held in ((first, a), (other, b)):
             assert len(held) >= enough or lost_by_recorder(run) > 0, (what, topic, len(held), enough)
         assert len(common) >= min(enough, len(a), len(b)) // 2, (what, topic, len(common))
 
 
-def test_one_seed_gives_one_answer_every_run_and_beside_a_stray_cpg_node(tmp_path, busy_cores, ros_domain):
+def test_one_seed_gives_one_answer_every_run_and_beside_another_systems_stray_nodes(tmp_path, busy_cores, ros_domain):
     own_domains = {k: v for k, v in os.environ.items() if k != 'ROS_DOMAIN_ID'}     # demo leases its own
     runs = [run_demo(tmp_path / f'run{i}', own_domains) for i in range(RUNS)]
     for i, run in enumerate(runs):
@@ -141,26 +154,33 @@ def test_one_seed_gives_one_answer_every_run_and_beside_a_stray_cpg_node(tmp_pat
     assert (tmp_path / 'run0' / 'demo_trace.png').stat().st_size > 10_000
     assert 'stopped cleanly' in out
 
-    # once more on a domain shared with a stray CPG (another name, so the supervisor lets the
-    # system start beside it), there before the system and answering every frame it hears
+    # once more on a domain shared with another system's strays (other names, so the supervisor lets
+    # the system start beside them), there before the system: a sensing node publishing contacts and
+    # readings on our topics at our stamps, and a CPG answering each of its frames (commands and
+    # oscillator events on our topics; it took the sensing node's readings, there before ours)
     shared = {**os.environ, 'PYTHONUNBUFFERED': '1'}
+    sensor = subprocess.Popen([sys.executable, str(ROOT / 'test' / 'stray_readings.py'), '200'], cwd=ROOT,
+                              env=shared, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     stray = subprocess.Popen([sys.executable, '-m', 'contour_net.nodes.cpg_node', '--ros-args',
                               '-r', '__node:=stray_cpg_node', '-p', 'initial_phase:=1.5', '-p', 'contact_timeout:=30.0'],
                              env=shared, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
-        for line in stray.stdout:
-            if 'Contour-Net CPG' in line:
-                break
+        for proc, says in ((sensor, 'stray readings: publishing'), (stray, 'Contour-Net CPG')):
+            for line in proc.stdout:
+                if says in line:
+                    break
         # as processes: composed, the run may be over before the stray has matched it under load (and
         # the answer must equal the composed run alone's, test_composition's claim once more)
         beside = run_demo(tmp_path / 'beside_a_stray', shared, '--processes')
     finally:
-        stray.send_signal(signal.SIGINT)
+        for proc in (stray, sensor):
+            proc.send_signal(signal.SIGINT)
         rest = stray.communicate(timeout=30)[0]
+        sensed = sensor.communicate(timeout=30)[0]
     assert f'ROS domain {ros_domain} (from ROS_DOMAIN_ID' in beside['stdout'].splitlines()[0]
     assert 'every node a process of its own' in beside['stdout']       # composed alone == processes beside
     answered = int(re.search(r'stopped after \d+ steps, (\d+) commands', rest).group(1))
-    assert answered > 100, rest[-3000:]                        # it heard our frames and answered them
+    assert answered > 100, rest[-3000:]                        # it answered its frames on our topics
     assert_same_run(runs[0], beside, 'beside a stray cpg_node')
     # every stray command was dropped and counted: refused while its frame was awaited, or for
     # another frame once ours had stepped the simulator (which comes first is up to the DDS race)
@@ -179,3 +199,12 @@ def test_one_seed_gives_one_answer_every_run_and_beside_a_stray_cpg_node(tmp_pat
         assert 'refused a message from /stray_cpg_node#' in beside['stdout']
     assert re.search(r'\[classifier_node\].*refused \d+ oscillator events from other sources', beside['stdout'])
     assert any(entry[0].startswith('/stray_cpg_node#') for entry in beside['tagged']['/antenna/joint_commands'])
+    # the stray sensing node's readings reached our nodes, and each refused and counted them, naming it
+    assert re.search(r'stray readings: published \d+ periods as /stray_sensor#', sensed), sensed[-2000:]
+    for node, topics in (('cpg_node', ('antenna/joint_states', 'antenna/contact')),
+                         ('classifier_node', ('antenna/contact_point', 'antenna/contact_distance'))):
+        said = next((line for line in beside['stdout'].splitlines() if f'[{node}]' in line and 'stopped' in line), '')
+        for topic in topics:
+            refused = re.search(rf'refused (\d+) {topic} messages from other sources \(\d+ from /stray_sensor#', said)
+            assert refused and int(refused.group(1)) > 0, (node, topic, said)
+    assert 'not of this system' in beside['stdout']

@@ -637,10 +637,13 @@ def test_the_emulated_system_file_senses_contacts_through_the_real_driver_and_st
     dynamixel_node, contact_node, cpg_node and classifier_node at real time. The antenna
     runs into the object and contact_node reports it from the motor current (the emulator's
     world says the contact was real); Ctrl-C then ends every node with 0 and torque off."""
+    from sensor_msgs.msg import Range
     from std_msgs.msg import Bool
+
+    from contour_net.nodes.node_shell import is_touching
     harness, commander = ros
     sensed, true = [], []
-    commander.create_subscription(Bool, 'antenna/contact', lambda m: sensed.append(m.data), CONTROL_QOS)
+    commander.create_subscription(Range, 'antenna/contact', lambda m: sensed.append(is_touching(m)), CONTROL_QOS)
     commander.create_subscription(Bool, 'emulator/true_contact', lambda m: true.append(m.data), CONTROL_QOS)
     link = tmp_path / 'bus'
     env = {**os.environ, 'ROS_DOMAIN_ID': str(harness.context.get_domain_id()), 'PYTHONUNBUFFERED': '1'}

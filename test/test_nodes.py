@@ -19,7 +19,7 @@ from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.time import Time  # noqa: E402
 from sensor_msgs.msg import JointState, Range  # noqa: E402
-from std_msgs.msg import Bool, Float32, String, UInt32  # noqa: E402
+from std_msgs.msg import Float32, String, UInt32  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
 from contour_net.recognition.classifier import ShapeModel  # noqa: E402
@@ -28,7 +28,7 @@ from contour_net.recognition.scans import single_scan  # noqa: E402
 from contour_net.recognition.models import default_model_path  # noqa: E402
 from contour_net.nodes.classifier_node import ClassifierNode  # noqa: E402
 from contour_net.nodes.cpg_node import CpgNode  # noqa: E402
-from contour_net.nodes.node_shell import CONTROL_QOS, LATCHED_QOS, stamp_to_ns  # noqa: E402
+from contour_net.nodes.node_shell import CONTROL_QOS, LATCHED_QOS, contact_message, is_touching, stamp_to_ns  # noqa: E402
 from contour_net.model.params import ParameterError, default_params  # noqa: E402
 from contour_net.experiments.tracing import run_closed_loop  # noqa: E402
 from sim_bridge.sim_node import SimNode  # noqa: E402
@@ -44,12 +44,12 @@ class Probe(Node):
         super().__init__('probe', context=context)
         self.joint_states, self.contacts, self.commands, self.labels, self.confidences = [], [], [], [], []
         self.create_subscription(JointState, 'antenna/joint_states', self.joint_states.append, CONTROL_QOS)
-        self.create_subscription(Bool, 'antenna/contact', lambda m: self.contacts.append(m.data), CONTROL_QOS)
+        self.create_subscription(Range, 'antenna/contact', lambda m: self.contacts.append(is_touching(m)), CONTROL_QOS)
         self.create_subscription(JointState, 'antenna/joint_commands', self.commands.append, CONTROL_QOS)
         self.create_subscription(String, 'antenna/shape_label', lambda m: self.labels.append(m.data), LATCHED_QOS)
         self.create_subscription(Float32, 'antenna/shape_confidence',
                                  lambda m: self.confidences.append(m.data), LATCHED_QOS)
-        self.contact_pub = self.create_publisher(Bool, 'antenna/contact', CONTROL_QOS)
+        self.contact_pub = self.create_publisher(Range, 'antenna/contact', CONTROL_QOS)
         self.command_pub = self.create_publisher(JointState, 'antenna/joint_commands', CONTROL_QOS)
         self.normal_pub = self.create_publisher(Vector3Stamped, 'antenna/contact_normal', CONTROL_QOS)
 
@@ -494,8 +494,8 @@ def test_bad_normals_are_dropped_and_the_command_stays_finite(ros, capfd):
         normal.vector.x = normal.vector.y = value
         probe.normal_pub.publish(normal)
     assert ros.spin_until(lambda: cpg.dropped_normals == 3, timeout=10)
-    probe.contact_pub.publish(Bool(data=False))
-    probe.contact_pub.publish(Bool(data=True))            # an event with no usable normal
+    probe.contact_pub.publish(contact_message(False))
+    probe.contact_pub.publish(contact_message(True))            # an event with no usable normal
     assert ros.spin_until(lambda: len(probe.commands) == 2, timeout=10)
     v0, v1 = (np.array(c.velocity) for c in probe.commands)
     assert np.all(np.isfinite(v1)) and cpg.controller.phase_forwards[0] == 1
@@ -509,14 +509,14 @@ def test_watchdog_zeroes_the_command_when_contact_messages_stop(ros, capfd):
     ros.add_node(probe)
     assert ros.spin_until(lambda: cpg.command_pub.get_subscription_count() > 0, 10)
     for _ in range(5):
-        probe.contact_pub.publish(Bool(data=False))
+        probe.contact_pub.publish(contact_message(False))
     assert ros.spin_until(lambda: len(probe.commands) == 5, timeout=10)
     assert np.linalg.norm(probe.commands[-1].velocity) > 0.1
     assert ros.spin_until(lambda: len(probe.commands) == 6, timeout=10)   # after contact_timeout 0.2 s
     ros.spin_for(0.5)                                                      # one zero command, not a stream
     assert len(probe.commands) == 6 and probe.commands[-1].velocity.tolist() == [0.0, 0.0]
     assert cpg.stopped and 'zero velocity commanded' in capfd.readouterr().err
-    probe.contact_pub.publish(Bool(data=False))           # messages resume: so does the oscillator
+    probe.contact_pub.publish(contact_message(False))           # messages resume: so does the oscillator
     assert ros.spin_until(lambda: len(probe.commands) == 7, timeout=10)
     assert np.linalg.norm(probe.commands[-1].velocity) > 0.1 and not cpg.stopped
 
@@ -529,18 +529,18 @@ def test_a_contact_that_comes_once_the_outputs_match_supersedes_the_held_one(ros
     probe = Probe(ros.context)                       # subscribes the commands, not the events
     ros.add_node(probe)
     assert ros.spin_until(lambda: cpg.command_pub.get_subscription_count() > 0, 10)
-    probe.contact_pub.publish(Bool(data=False))
+    probe.contact_pub.publish(contact_message(False))
     assert ros.spin_until(lambda: cpg.held_contact is not None, 10)
     events = Node('events', context=ros.context)
     events.create_subscription(JointState, 'antenna/oscillator_event', lambda m: None, CONTROL_QOS)
     deadline = time.monotonic() + 10                 # matched: discovery runs without spinning
     while cpg.event_pub.get_subscription_count() == 0 and time.monotonic() < deadline:
         time.sleep(0.01)
-    cpg._on_contact(Bool(data=False))                # the next period's message, before the timer retries
+    cpg._on_contact(contact_message(False))                # the next period's message, before the timer retries
     assert cpg.held_contact is None and cpg.hold_timer is None and cpg.commands_sent == 1
     ros.add_node(events)
     for i in range(5):                               # and on it goes, one command per contact
-        probe.contact_pub.publish(Bool(data=False))
+        probe.contact_pub.publish(contact_message(False))
         assert ros.spin_until(lambda: len(probe.commands) == i + 2, timeout=10)
     assert cpg.commands_sent == 6
 
@@ -564,16 +564,16 @@ def test_a_contact_in_before_its_frames_joint_state_is_stepped_when_that_comes_a
         assert ros.spin_until(lambda: cpg.frame_ns == (100 + k) * 10 ** 9, 10)
 
     frame(0)
-    probe.contact_pub.publish(Bool(data=False))                  # in order: stepped at once
+    probe.contact_pub.publish(contact_message(False))                  # in order: stepped at once
     assert ros.spin_until(lambda: len(probe.commands) == 1, 10)
-    probe.contact_pub.publish(Bool(data=False))                  # frame 1's contact, before frame 1
+    probe.contact_pub.publish(contact_message(False))                  # frame 1's contact, before frame 1
     assert ros.spin_until(lambda: cpg.early_contact is not None, 10)
     assert len(probe.commands) == 1
     frame(1)
     assert ros.spin_until(lambda: len(probe.commands) == 2, 10)
     assert stamp_to_ns(probe.commands[1].header.stamp) == 101 * 10 ** 9
     assert cpg.early_contacts == 1 and cpg.repeated_frames == 0
-    probe.contact_pub.publish(Bool(data=False))                  # frame 1 again: no new frame follows
+    probe.contact_pub.publish(contact_message(False))                  # frame 1 again: no new frame follows
     assert ros.spin_until(lambda: cpg.repeated_frames == 1, 10)
     assert cpg.early_contact is None and cpg.early_timer is None and len(probe.commands) == 2
     frame(2)                                                     # the repeat is not stepped with it
@@ -587,7 +587,7 @@ def test_commands_are_clamped_to_max_joint_velocity(ros):
     ros.add_node(probe)
     assert ros.spin_until(lambda: cpg.command_pub.get_subscription_count() > 0, 10)
     for i in range(40):
-        probe.contact_pub.publish(Bool(data=False))
+        probe.contact_pub.publish(contact_message(False))
         assert ros.spin_until(lambda: len(probe.commands) == i + 1, timeout=10)
     velocity = np.array([c.velocity for c in probe.commands])
     assert np.abs(velocity).max() == pytest.approx(0.05)   # the unclamped searching command reaches 0.25
@@ -605,13 +605,13 @@ def test_the_ros2_control_interface_commands_the_same_velocities_as_joint_state(
     ros.add_node(probe)
     arrays = []
     probe.create_subscription(Float64MultiArray, '/r2c/velocity_controller/commands', arrays.append, CONTROL_QOS)
-    r2c_contact = probe.create_publisher(Bool, '/r2c/antenna/contact', CONTROL_QOS)
+    r2c_contact = probe.create_publisher(Range, '/r2c/antenna/contact', CONTROL_QOS)
     assert ros.spin_until(lambda: probe.contact_pub.get_subscription_count() and r2c_contact.get_subscription_count()
                           and len(probe.commands) == 0, timeout=10)
     sequence = [False] * 40 + [True] * 3 + [False] * 25 + [True] * 2 + [False] * 30
     for i, contact in enumerate(sequence):
-        probe.contact_pub.publish(Bool(data=contact))
-        r2c_contact.publish(Bool(data=contact))
+        probe.contact_pub.publish(contact_message(contact))
+        r2c_contact.publish(contact_message(contact))
         assert ros.spin_until(lambda: len(probe.commands) == len(arrays) == i + 1, timeout=10)
     joint_state = [list(c.velocity) for c in probe.commands]
     assert [list(a.data) for a in arrays] == joint_state
@@ -620,7 +620,7 @@ def test_the_ros2_control_interface_commands_the_same_velocities_as_joint_state(
 
 
 def test_contact_node_turns_motor_currents_into_the_contacts_the_core_finds_with_the_tip_as_point(ros):
-    """Joint states of a servo driver (synthetic: known contacts load the motors) in; the Bool
+    """Joint states of a servo driver (synthetic: known contacts load the motors) in; the
     contacts out equal contact_sensing's on the same samples, one per message; on contact
     periods the point is the tip, L (cos b cos a, cos b sin a, sin b), and the distance L."""
     from geometry_msgs.msg import PointStamped
@@ -754,7 +754,7 @@ def test_timer_mode_steps_the_oscillator_on_the_node_clock(ros):
     probe = Probe(ros.context)
     ros.add_node(probe)
     assert ros.spin_until(lambda: probe.contact_pub.get_subscription_count() > 0, 10)
-    probe.contact_pub.publish(Bool(data=False))            # one message; the timer keeps stepping
+    probe.contact_pub.publish(contact_message(False))            # one message; the timer keeps stepping
     assert ros.spin_until(lambda: len(probe.commands) >= 12, timeout=20)
     turn, expected = search_turns(np.array([c.velocity for c in probe.commands[:12]]), params)
     np.testing.assert_allclose(turn, expected, rtol=1e-9)

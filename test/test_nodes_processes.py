@@ -100,9 +100,9 @@ def test_cpg_process_in_timer_mode_steps_on_its_clock_and_stops_on_sigterm(clock
     each command is one oscillator step; on sim time it steps only while /clock advances."""
     from builtin_interfaces.msg import Time
     from rosgraph_msgs.msg import Clock
-    from std_msgs.msg import Bool
+    from sensor_msgs.msg import Range
 
-    from contour_net.nodes.node_shell import CLOCK_QOS
+    from contour_net.nodes.node_shell import CLOCK_QOS, contact_message
     from contour_net.model.params import default_params
     params = default_params(3)
     env = {**os.environ, 'ROS_DOMAIN_ID': str(unique_domain_id()), 'PYTHONUNBUFFERED': '1',
@@ -112,7 +112,7 @@ def test_cpg_process_in_timer_mode_steps_on_its_clock_and_stops_on_sigterm(clock
     probe = harness.add_node(Node('timer_probe', context=harness.context))
     probe.create_subscription(JointState, 'antenna/joint_commands', lambda m: commands.append(list(m.velocity)),
                               CONTROL_QOS)
-    contact = probe.create_publisher(Bool, 'antenna/contact', CONTROL_QOS)
+    contact = probe.create_publisher(Range, 'antenna/contact', CONTROL_QOS)
     clock_pub = probe.create_publisher(Clock, '/clock', CLOCK_QOS)
     sim_ns = [1_000_000_000]
 
@@ -130,7 +130,7 @@ def test_cpg_process_in_timer_mode_steps_on_its_clock_and_stops_on_sigterm(clock
         if clock == 'sim':
             tick_clock(4)                                  # the node's clock starts at the first /clock
         harness.spin_for(0.3)
-        contact.publish(Bool(data=False))
+        contact.publish(contact_message(False))
         if clock == 'wall':
             assert harness.spin_until(lambda: len(commands) >= 15, timeout=30)
         else:
@@ -180,13 +180,13 @@ def test_a_node_process_stopped_at_any_moment_of_its_life_exits_0_without_a_trac
     just after its last step. Spawned as the supervisor spawns it, with the stop signals held
     until the node's handler is in place (contour_net.stop_signals)."""
     from contour_net.stop_signals import held_stop_signals
-    from std_msgs.msg import Bool
+    from sensor_msgs.msg import Range
     env = {**os.environ, 'ROS_DOMAIN_ID': str(unique_domain_id()), 'PYTHONUNBUFFERED': '1',
            'RCUTILS_LOGGING_BUFFERED_STREAM': '0'}
     harness = RosHarness()                   # a contact subscriber, so the sim starts stepping
     probe = harness.add_node(Node('contact_probe', context=harness.context))
     contacts = []
-    probe.create_subscription(Bool, 'antenna/contact', contacts.append, CONTROL_QOS)
+    probe.create_subscription(Range, 'antenna/contact', contacts.append, CONTROL_QOS)
     phases, proc = set(), None
     try:
         for moment, delay in STOP_MOMENTS:

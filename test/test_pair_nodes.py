@@ -13,8 +13,8 @@ import pytest
 pytest.importorskip('rclpy')
 
 from rclpy.node import Node  # noqa: E402
-from sensor_msgs.msg import JointState  # noqa: E402
-from std_msgs.msg import Bool, String, UInt32MultiArray  # noqa: E402
+from sensor_msgs.msg import JointState, Range  # noqa: E402
+from std_msgs.msg import String, UInt32MultiArray  # noqa: E402
 
 from contour_net.experiments.tracing import run_closed_loop  # noqa: E402
 from contour_net.model.controller import ContourNetController  # noqa: E402
@@ -26,7 +26,7 @@ from contour_net.recognition.scans import single_scan  # noqa: E402
 from contour_net.model.params import ParameterError, default_params  # noqa: E402
 from contour_net.nodes.cpg_node import CpgNode  # noqa: E402
 from contour_net.nodes.classifier_node import ClassifierNode  # noqa: E402
-from contour_net.nodes.node_shell import CONTROL_QOS, LATCHED_QOS, stamp_to_ns  # noqa: E402
+from contour_net.nodes.node_shell import CONTROL_QOS, LATCHED_QOS, is_touching, stamp_to_ns  # noqa: E402
 from contour_net.nodes.testing import RosHarness  # noqa: E402
 from sim_bridge.sim_node import SimNode  # noqa: E402
 from sim_bridge.placement import HEAD_PLACED_FOR_PHASE  # noqa: E402
@@ -44,8 +44,8 @@ class HeadProbe(Node):
         for side in SIDES:
             self.create_subscription(JointState, f'{side}/antenna/joint_states', self.joint_states[side].append,
                                      CONTROL_QOS)
-            self.create_subscription(Bool, f'{side}/antenna/contact',
-                                     lambda m, side=side: self.contacts[side].append(m.data), CONTROL_QOS)
+            self.create_subscription(Range, f'{side}/antenna/contact',
+                                     lambda m, side=side: self.contacts[side].append(is_touching(m)), CONTROL_QOS)
             self.create_subscription(JointState, f'{side}/antenna/joint_commands', self.commands[side].append,
                                      CONTROL_QOS)
         self.labels, self.antenna_contacts = [], []

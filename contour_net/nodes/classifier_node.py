@@ -17,8 +17,8 @@ so the antenna goes on tracing; ``antenna/teach_status`` (std_msgs/String, latch
 it is, and an empty name stops. ``~/save_model`` (std_srvs/Trigger) writes the model to
 ``save_path``, and ``save_on_exit`` does so when the node stops.
 
-Events are taken from one CPG instance (its tag in frame_id; a stray cpg_node beside it is refused
-and counted) and paired with readings by stamp: a contact whose event or readings were lost is
+Events are taken from one CPG instance and points and distances from one sensing instance (their
+tags in frame_id; a stray publisher beside them is refused and counted), and paired with readings by stamp: a contact whose event or readings were lost is
 left out and said so in a warning, never paired with another contact's half.
 
 ``head: pair`` (beyond the paper) recognises a head's two antennae together: each antenna's topics
@@ -47,8 +47,8 @@ from contour_net.model.params import ParameterError
 from contour_net.model.pair import HEAD_PAIR, SIDES, side_node, topic_prefix
 from contour_net.recognition.fusion import PairRecognizer
 from contour_net.recognition.live import UNKNOWN, ContactScan, Recognizer
-from contour_net.nodes.node_shell import (CONTROL_QOS, LATCHED_QOS, OneSource, declare, refuse_or_accept, run,
-                                          say_on_exit, stamp_to_ns, component_of)
+from contour_net.nodes.node_shell import (CONTROL_QOS, LATCHED_QOS, OneSource, ReadingSources, declare,
+                                          refuse_or_accept, run, say_on_exit, stamp_to_ns, component_of)
 
 WARN_EVERY_S = 2.0
 
@@ -82,6 +82,7 @@ class ClassifierNode(Node):
         self.antenna_contacts_pub = (self.create_publisher(UInt32MultiArray, 'antenna/shape_antenna_contacts',
                                                            LATCHED_QOS) if self.pair else None)
         self.cpgs = []
+        self.readings = ReadingSources(self)      # the points and distances, from one sender a topic
         for row, side in enumerate(self.sides):
             prefix = topic_prefix(side)
             self.create_subscription(JointState, prefix + 'antenna/oscillator_event',
@@ -152,6 +153,8 @@ class ClassifierNode(Node):
             self._maybe_decide()
 
     def _on_point(self, row: int, msg: PointStamped) -> None:
+        if not self.readings.take(f'{topic_prefix(self.sides[row])}antenna/contact_point', msg.header.frame_id):
+            return
         point = np.array([msg.point.x, msg.point.y, msg.point.z])
         if not np.all(np.isfinite(point)):
             return self._drop(f'a contact point that is not finite: {point.tolist()}')
@@ -162,6 +165,8 @@ class ClassifierNode(Node):
             self._maybe_decide()
 
     def _on_distance(self, row: int, msg: Range) -> None:
+        if not self.readings.take(f'{topic_prefix(self.sides[row])}antenna/contact_distance', msg.header.frame_id):
+            return
         if not np.isfinite(msg.range) or msg.range < 0:
             return self._drop(f'a contact distance that is not a finite length: {msg.range}')
         if self.result is None:
@@ -302,7 +307,7 @@ class ClassifierNode(Node):
                 say_on_exit(self, f'could not save the model it learnt: {exc}')
         lost = (f'; {self.unpaired[0]} contacts without their event, {self.unpaired[1]} events without their '
                 'readings' if any(self.unpaired) else '')
-        refused = ''.join(f'; {cpg.summary()}' for cpg in self.cpgs if cpg.refused)
+        refused = ''.join(f'; {cpg.summary()}' for cpg in self.cpgs if cpg.refused) + self.readings.summary()
         paired = ', '.join(f'{side} {len(scan)}' for side, scan in zip(SIDES, self.scans)) if self.pair else len(self.scan)
         say_on_exit(self, f'stopped with {paired} contacts paired{lost}{refused}')
         return super().destroy_node()

@@ -7,8 +7,9 @@ each, publishes what sim_node publishes for the CPG and the classifier: on conta
 ``contact_calibration``, a flexible shaft's, once per touch: contour_net.hardware.contact_distance)
 and ``antenna/contact_normal`` (estimated from the contact
 history, contour_net.model.surface_normal, once two contacts are known), then ``antenna/contact``
-(std_msgs/Bool) every period,
-stamped with the joint state's time. The first ``calibration_periods`` periods fit the
+(sensor_msgs/Range, -inf touching, +inf not) every period,
+stamped with the joint state's time and tagged with this node's instance (joint states are taken
+from one driver instance: msg_docs/README.md, "Who sent it"). The first ``calibration_periods`` periods fit the
 free-motion current model and report no contact. msg_docs/README.md has the contract.
 
 On a head (``head_side`` left or right, the node in that antenna's namespace) it reads its two
@@ -25,7 +26,6 @@ from geometry_msgs.msg import PointStamped, Vector3Stamped
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState, Range
 from diagnostic_msgs.msg import DiagnosticArray
-from std_msgs.msg import Bool
 
 from contour_net.model.antenna import AntennaModel
 from contour_net.model.pair import HEAD_PAIR, SIDES
@@ -35,8 +35,9 @@ from contour_net.nodes.settings import CONTACT_NODE_SETTINGS, defaults
 from contour_net.model.surface_normal import ContactNormalEstimator
 from contour_net.model.params import ParameterError
 from contour_net.hardware.dynamixel import models_reporting_current
-from contour_net.nodes.node_shell import (CONTROL_QOS, IMU_QOS, LATCHED_QOS, declare, joint_values, ns_to_stamp, run,
-                                          say_on_exit, stamp_to_ns, component_of)
+from contour_net.nodes.node_shell import (CONTROL_QOS, IMU_QOS, LATCHED_QOS, ReadingSources, contact_message, declare,
+                                          instance_tag, joint_values, ns_to_stamp, run, say_on_exit, stamp_to_ns,
+                                          component_of)
 
 WARN_EVERY_S = 2.0
 
@@ -81,7 +82,9 @@ class ContactNode(Node):
         self.distance_pub = self.create_publisher(Range, 'antenna/contact_distance', CONTROL_QOS)
         self.normal_pub = self.create_publisher(Vector3Stamped, 'antenna/contact_normal', CONTROL_QOS)
         self.normals = ContactNormalEstimator(1)
-        self.contact_pub = self.create_publisher(Bool, 'antenna/contact', CONTROL_QOS)
+        self.contact_pub = self.create_publisher(Range, 'antenna/contact', CONTROL_QOS)
+        self.tag = instance_tag(self)
+        self.readings = ReadingSources(self)
         self.create_subscription(JointState, 'antenna/joint_states', self._on_joint_states, CONTROL_QOS)
         self.exit_code = None
         if self.vibration is None:      # the driver says which servos report current (dynamixel_node)
@@ -121,6 +124,8 @@ class ContactNode(Node):
             self.get_logger().info(f'quiet vibration level calibrated: {self.vibration.detector.quiet:.3g} (m/s^2)^2')
 
     def _on_joint_states(self, msg: JointState) -> None:
+        if not self.readings.take('antenna/joint_states', msg.header.frame_id):
+            return                                   # another driver's, beside ours
         fields = ('position', 'velocity') if self.vibration is not None else ('position', 'velocity', 'effort')
         values = joint_values(msg, self.settings['joint_names'], *fields)
         if values is None:
@@ -179,17 +184,17 @@ class ContactNode(Node):
             normal = self.normals.normals()[0]
             if np.all(np.isfinite(normal)):               # known from two contacts on: else the CPG forwards 180 deg
                 msg_normal = Vector3Stamped()
-                msg_normal.header.stamp, msg_normal.header.frame_id = msg.header.stamp, 'joint_space'
+                msg_normal.header.stamp, msg_normal.header.frame_id = msg.header.stamp, self.tag
                 msg_normal.vector.x, msg_normal.vector.y = float(normal[0]), float(normal[1])
                 self.normal_pub.publish(msg_normal)
-        self.contact_pub.publish(Bool(data=contact))        # last: the period's other messages are out
+        self.contact_pub.publish(contact_message(contact, msg.header.stamp, self.tag))   # last: the period's others are out
 
     def _publish_reading(self, stamp, joints, distance: float, low: float, high: float) -> None:
         """The contact point at ``distance`` along the shaft at ``joints``, and the distance as a
         Range whose min_range/max_range bound it (msg_docs/README.md)."""
         place = self.base + distance * self.antenna.direction(np.asarray(joints, float)[None])[0]
         point = PointStamped()
-        point.header.stamp, point.header.frame_id = stamp, self.settings['frame_id']
+        point.header.stamp, point.header.frame_id = stamp, self.tag
         point.point.x, point.point.y, point.point.z = (float(c) for c in place)
         reading = Range(radiation_type=Range.INFRARED, field_of_view=0.0, min_range=float(low),
                         max_range=float(high), range=float(distance))
@@ -205,7 +210,8 @@ class ContactNode(Node):
                 self._publish_touch(touch)
             placed = (f'; {self.touches_placed} of {self.touches} touches placed along the shaft, '
                       f'{self.flexible.pushed.pushes} pushes reported as new touches')
-        say_on_exit(self, f'stopped after {self.periods} periods, {self.contact_periods} in contact{placed}')
+        say_on_exit(self, f'stopped after {self.periods} periods, {self.contact_periods} in contact{placed}'
+                          f'{self.readings.summary()}')
         return super().destroy_node()
 
 

@@ -1,6 +1,6 @@
 """cpg_node: the Contour-Net controller (contour_net.model.controller) on ROS topics.
 
-Subscribes ``antenna/contact`` (std_msgs/Bool, one per control step) and, for the
+Subscribes ``antenna/contact`` (sensor_msgs/Range, -inf touching, one per control step) and, for the
 surface-normal variant, ``antenna/contact_normal``; publishes ``antenna/joint_commands``
 (sensor_msgs/JointState, velocity field) and, at each contact event, the oscillator's
 (x', y') on ``antenna/oscillator_event`` for the classifier. msg_docs/README.md has the
@@ -11,7 +11,8 @@ the contact message came with (``antenna/joint_states``, published before it), i
 this node's instance tag, so a lock-step sim_node takes only the command for the step it
 awaits, from this node (msg_docs/README.md, "Lock-step"). A contact whose frame was answered
 already (a frame sent again) is not stepped twice. Without a joint-state publisher (a bare
-contact source) commands carry the node's clock.
+contact source) commands carry the node's clock. Each topic's readings are taken from one sender
+instance (the tag in their frame_id); a stray publisher's beside it are refused and counted.
 
 On a head (``head_side`` left or right, the node in that antenna's namespace) the coupled modes
 of contour_net.model.pair (``coordination``) go over a topic: each step the node says its joints,
@@ -38,15 +39,15 @@ from geometry_msgs.msg import PointStamped, Vector3Stamped
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Bool, Float64MultiArray
+from sensor_msgs.msg import JointState, Range
+from std_msgs.msg import Float64MultiArray
 
 from contour_net.model.controller import ContourNetController
 from contour_net.model.pair import PAIR_PARAMS, SIDES, AntennaCoupling, PairParams, PartnerStates
 from contour_net.nodes.settings import CPG_NODE_SETTINGS, defaults
 from contour_net.model.params import CONTOUR_NET_PARAMS, ContourNetParams, ParameterError, default_params
-from contour_net.nodes.node_shell import (CONTROL_QOS, FLUSH_S, cdr_stamp_ns, declare, flush_publishers, instance_tag,
-                                          ns_to_stamp, refuse_or_accept, run, say_on_exit, split_wait_entry,
+from contour_net.nodes.node_shell import (CONTROL_QOS, FLUSH_S, ReadingSources, cdr_frame_id, cdr_stamp_ns, declare,
+                                          flush_publishers, instance_tag, is_touching, ns_to_stamp, refuse_or_accept, run, say_on_exit, split_wait_entry,
                                           stamp_to_ns, tag_node, waiting_for, component_of)
 
 OSCILLATOR_NAMES = ['hopf_x', 'hopf_y']
@@ -81,6 +82,7 @@ class CpgNode(Node):
             self.command_pub = self.create_publisher(JointState, 'antenna/joint_commands', CONTROL_QOS)
         self.event_pub = self.create_publisher(JointState, 'antenna/oscillator_event', CONTROL_QOS)
         self.tag = instance_tag(self)
+        self.readings = ReadingSources(self)
         # 'antenna/joint_commands' names the commands whichever the interface (the default waits for it)
         outputs = {'antenna/joint_commands': self.command_pub, self.settings['command_topic']: self.command_pub,
                    'antenna/oscillator_event': self.event_pub}
@@ -97,7 +99,7 @@ class CpgNode(Node):
         self.joint_sub = self.create_subscription(JointState, 'antenna/joint_states', self._on_joint_state,
                                                   CONTROL_QOS, raw=True)
         self.create_subscription(Vector3Stamped, 'antenna/contact_normal', self._on_normal, CONTROL_QOS)
-        self.create_subscription(Bool, 'antenna/contact', self._on_contact, CONTROL_QOS)
+        self.create_subscription(Range, 'antenna/contact', self._on_contact_message, CONTROL_QOS)
         self.waited_for = [(entry, outputs[topic], node) for entry, topic, node in waits]
         self.frame_ns = None             # stamp of the latest joint state: the frame a contact belongs to
         self.answered_ns = None          # the frame the last step answered
@@ -177,6 +179,8 @@ class CpgNode(Node):
 
     # -- inputs -----------------------------------------------------------------------------
     def _on_normal(self, msg: Vector3Stamped) -> None:
+        if not self.readings.take('antenna/contact_normal', msg.header.frame_id):
+            return
         normal = np.array([msg.vector.x, msg.vector.y])
         if not np.all(np.isfinite(normal)) or not np.isfinite(msg.vector.z) or not np.any(normal):
             self.dropped_normals += 1
@@ -189,6 +193,8 @@ class CpgNode(Node):
             self._finish_pending()
 
     def _on_joint_state(self, raw: bytes) -> None:
+        if not self.readings.take('antenna/joint_states', cdr_frame_id(raw)):
+            return
         self.frame_ns = cdr_stamp_ns(raw)
         if self.coupled:                 # the coupling works on the joints too: this antenna's, by name
             msg = deserialize_message(raw, JointState)
@@ -231,7 +237,11 @@ class CpgNode(Node):
             self.destroy_timer(self.hold_timer)
             self.hold_timer = None
 
-    def _on_contact(self, msg: Bool) -> None:
+    def _on_contact_message(self, msg: Range) -> None:
+        if self.readings.take('antenna/contact', msg.header.frame_id):
+            self._on_contact(msg)
+
+    def _on_contact(self, msg: Range) -> None:
         if self.waited_for is not None:
             if not self._outputs_matched():
                 self.held_contact = msg     # keep only the newest until someone listens
@@ -245,7 +255,7 @@ class CpgNode(Node):
         if self.stopped:
             self.stopped = False
             self.get_logger().info('contact messages resumed')
-        contact = bool(msg.data)
+        contact = is_touching(msg)
         if self.settings['step_mode'] == 'timer':
             self.latest_contact = contact
             return
@@ -450,6 +460,8 @@ class CpgNode(Node):
 
     def _on_point(self, msg: PointStamped) -> None:
         """This antenna's contact point of a frame: the touch its partner hears of at an event."""
+        if not self.readings.take('antenna/contact_point', msg.header.frame_id):
+            return
         stamp = stamp_to_ns(msg.header.stamp)
         point = np.array([msg.point.x, msg.point.y, msg.point.z])
         if self.saying is not None and self.saying[0] == stamp:
@@ -517,7 +529,8 @@ class CpgNode(Node):
                          + (f', dropped {self.dropped_partner} malformed' if self.dropped_partner else ''))
         late = flush_publishers(self)
         repeated += f'; not every reader had {", ".join(late)} within {FLUSH_S:g} s' if late else ''
-        say_on_exit(self, f'stopped after {self.controller.steps} steps, {self.commands_sent} commands{repeated}')
+        say_on_exit(self, f'stopped after {self.controller.steps} steps, {self.commands_sent} commands{repeated}'
+                          f'{self.readings.summary()}')
         return super().destroy_node()
 
 

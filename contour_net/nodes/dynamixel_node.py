@@ -53,7 +53,8 @@ from std_msgs.msg import Float64MultiArray
 
 from contour_net.model.actuation import named_velocities
 from contour_net.nodes.settings import DYNAMIXEL_NODE_SETTINGS, defaults
-from contour_net.nodes.node_shell import CONTROL_QOS, LATCHED_QOS, declare, run, say_on_exit, stamp_to_ns, component_of
+from contour_net.nodes.node_shell import (CONTROL_QOS, LATCHED_QOS, ReadingSources, declare, instance_tag, run,
+                                          say_on_exit, stamp_to_ns, component_of)
 from contour_net.model.params import ParameterError
 from contour_net.hardware.dynamixel import (SERVO_COUNTS, DynamixelAntenna, DynamixelError, JointGuard, MountError,
                                             RebootBudget, ServoHardwareError, ServoMount, ServoSilent,
@@ -111,6 +112,8 @@ class DynamixelNode(Node):
             self._release_bus()
             raise
         self.state_pub = self.create_publisher(JointState, 'antenna/joint_states', CONTROL_QOS)
+        self.tag = instance_tag(self)
+        self.commanders = ReadingSources(self)
         if s['command_interface'] == 'ros2_control':
             self.create_subscription(Float64MultiArray, s['command_topic'], self._on_array_command, CONTROL_QOS)
         else:
@@ -162,6 +165,9 @@ class DynamixelNode(Node):
         stamp = stamp_to_ns(msg.header.stamp)
         if self.stale_before_ns is not None and 0 < stamp < self.stale_before_ns:
             self.dropped += 1           # answers a joint state from before a reboot: not a fresh command
+            return
+        # one commander per set of joints (a head's two CPGs command two sets), by the tag in frame_id
+        if not self.commanders.take(f'antenna/joint_commands for {sorted(msg.name)}', msg.header.frame_id):
             return
         self._apply(lambda: named_velocities(msg.name, msg.velocity, self.settings['joint_names']))
         started = self.read_started.pop(stamp, None)
@@ -256,7 +262,7 @@ class DynamixelNode(Node):
                          velocity=reading.velocity.tolist(),
                          effort=reading.current.tolist() if self.bus.reports_current else [])
         msg.header.stamp = self.get_clock().now().to_msg()
-        msg.header.frame_id = self.settings['frame_id']
+        msg.header.frame_id = self.tag
         self.read_started = {stamp_to_ns(msg.header.stamp): started}    # only the newest is answered in time
         self.state_pub.publish(msg)
         silent = time.monotonic() - self.last_command_s
@@ -336,7 +342,8 @@ class DynamixelNode(Node):
         rebooted += f', {self.watchdog_trips} bus watchdog stops' if self.watchdog_trips else ''
         say_on_exit(self, f'torque off on servos {off}; {self.periods} periods, {self.commands} commands, '
                           f'{self.dropped} dropped, {self.missed_reads} reads missed, '
-                          f'{self.bus.lost_statuses} statuses lost and asked again{rebooted}{timing}')
+                          f'{self.bus.lost_statuses} statuses lost and asked again{rebooted}{timing}'
+                          f'{self.commanders.summary()}')
         return super().destroy_node()
 
 

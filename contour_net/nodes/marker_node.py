@@ -28,7 +28,8 @@ from contour_net.model.antenna import AntennaModel
 from contour_net.model.pair import HEAD_PAIR, SIDES, side_joint_names, topic_prefix
 from contour_net.nodes.settings import MARKER_NODE_SETTINGS, defaults
 from contour_net.nodes.markers import antenna_marker, contacts_marker
-from contour_net.nodes.node_shell import CONTROL_QOS, LATCHED_QOS, OBSERVER_QOS, declare, joint_values, run, component_of
+from contour_net.nodes.node_shell import (CONTROL_QOS, LATCHED_QOS, OBSERVER_QOS, ReadingSources, declare, joint_values,
+                                          run, component_of)
 
 
 class MarkerNode(Node):
@@ -45,6 +46,7 @@ class MarkerNode(Node):
         self.joints = [None] * len(self.sides)
         self.contacts = [deque(maxlen=s['max_contacts']) for _ in self.sides]
         self.object = None
+        self.readings = ReadingSources(self)      # one sender a topic: a stray's antenna is not drawn
         for row, side in enumerate(self.sides):
             prefix, names = topic_prefix(side), side_joint_names(side, s['joint_names'])
             self.create_subscription(JointState, prefix + 'antenna/joint_states',
@@ -56,11 +58,15 @@ class MarkerNode(Node):
         self.create_timer(1.0 / s['rate'], self._publish)
 
     def _on_joints(self, row: int, names: list, msg: JointState) -> None:
+        if not self.readings.take(f'{topic_prefix(self.sides[row])}antenna/joint_states', msg.header.frame_id):
+            return
         values = joint_values(msg, names, 'position')
         if values is not None:
             self.joints[row] = values[0]
 
     def _on_point(self, row: int, msg: PointStamped) -> None:
+        if not self.readings.take(f'{topic_prefix(self.sides[row])}antenna/contact_point', msg.header.frame_id):
+            return
         self.contacts[row].append((msg.point.x, msg.point.y, msg.point.z))
 
     def _on_object(self, msg: Marker) -> None:

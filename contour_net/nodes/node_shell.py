@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import faulthandler
 import json
+import math
 import os
 import secrets
 import sys
@@ -24,8 +25,10 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Range
 
 from contour_net.model.params import ParameterError, ParamsFileError
+from contour_net.nodes.identity import own_system, tag_system
 from contour_net.stop_signals import StopSignals
 
 # The control loop: every contact and command matters (lock-step counts them), so reliable. The
@@ -171,6 +174,34 @@ def cdr_stamp_ns(raw: bytes) -> int | None:
     return (int.from_bytes(raw[4:8], order, signed=True) * 1_000_000_000 + int.from_bytes(raw[8:12], order))
 
 
+def cdr_frame_id(raw: bytes) -> str:
+    """The header's frame_id of such a message, from its CDR bytes (after the stamp, a uint32
+    length counting the string's closing NUL, then the string): '' where the bytes cannot hold it."""
+    if len(raw) < 16:
+        return ''
+    length = int.from_bytes(raw[12:16], 'little' if raw[1] & 1 else 'big')
+    if length < 1 or 16 + length > len(raw):
+        return ''
+    return raw[16:16 + length - 1].decode('utf-8', 'replace')
+
+
+# -- the contact signal ----------------------------------------------------------------------------
+# antenna/contact is a sensor_msgs/Range read as a fixed-distance ranger, the convention Range.msg
+# gives a binary detector: -inf "detected within the fixed distance" (touching), +inf "nothing
+# detected". Unlike std_msgs/Bool it has a header: the frame's stamp and the sender's instance tag.
+
+def contact_message(touching: bool, stamp: TimeMsg | None = None, tag: str = '') -> Range:
+    msg = Range(radiation_type=Range.INFRARED, field_of_view=0.0, min_range=0.0, max_range=0.0,
+                range=-math.inf if touching else math.inf)
+    msg.header.stamp, msg.header.frame_id = stamp if stamp is not None else TimeMsg(), tag
+    return msg
+
+
+def is_touching(msg: Range) -> bool:
+    """Touching unless the ranger says nothing is detected (+inf); NaN, which says nothing, is not."""
+    return bool(msg.range < math.inf)
+
+
 # -- who a message is from -------------------------------------------------------------------------
 # rclpy hands a subscriber no publisher identity (its message info has none, and the EventsExecutor
 # takes no message info at all), so the nodes whose messages must come from one source put their
@@ -178,8 +209,10 @@ def cdr_stamp_ns(raw: bytes) -> int | None:
 
 def instance_tag(node) -> str:
     """This node instance's tag: its full name, then '#' and what tells this process's instance
-    apart from a respawned or stray one of the same name."""
-    return f'{node.get_fully_qualified_name()}#{os.getpid()}.{secrets.token_hex(2)}'
+    apart from a respawned or stray one of the same name, then '@' and its system's token when a
+    supervisor started it (contour_net.nodes.identity)."""
+    system = own_system()
+    return f'{node.get_fully_qualified_name()}#{os.getpid()}.{secrets.token_hex(2)}' + (f'@{system}' if system else '')
 
 
 def tag_node(tag: str) -> str:
@@ -197,13 +230,15 @@ def is_named(tag: str, name: str) -> bool:
 
 class OneSource:
     """Takes a stream from one publisher instance: the first whose message is taken binds it (only
-    a node called ``name`` may, when one is given); a message from any other is refused and
-    counted. A new instance of the *same node name* (a respawned node) takes over once the bound
-    one has been silent for ``takeover_s`` while it speaks; a stray of the same name beside a
-    live source never does, since the live one speaks."""
+    a node called ``name`` may, when one is given; in a supervised system only a node of that
+    system, whoever was on the topic first); a message from any other is refused and counted. A
+    new instance of the *same node name* (a respawned node) takes over once the bound one has
+    been silent for ``takeover_s`` while it speaks; a stray of the same name beside a live
+    source never does, since the live one speaks."""
 
-    def __init__(self, what: str, name: str = '', takeover_s: float = 2.0):
+    def __init__(self, what: str, name: str = '', takeover_s: float = 2.0, system: str | None = None):
         self.what, self.name, self.takeover_s = what, name, takeover_s
+        self.system = own_system() if system is None else system
         self.bound = None
         self.bound_heard_s = 0.0
         self.refused = {}                  # tag -> messages refused from it
@@ -214,18 +249,22 @@ class OneSource:
         if tag == self.bound:
             self.bound_heard_s = now_s
             return True, None
+        if self.system and tag_system(tag) != self.system:
+            return False, self._refuse(tag, f'not of this system ({self.system})')
         if self.bound is None and is_named(tag, self.name):
             self.bound, self.bound_heard_s = tag, now_s
             return True, None
         line = self.take_over(tag, now_s)
         if line:
             return True, line
+        return False, self._refuse(tag, f'a second source beside {self.bound or "an untagged publisher"}'
+                                   if self.bound is not None else f'not {self.name}')
+
+    def _refuse(self, tag: str, why: str) -> str | None:
+        """Count the refusal; the line to log for a sender's first."""
         first = tag not in self.refused
         self.refused[tag] = self.refused.get(tag, 0) + 1
-        beside = (f'a second source beside {self.bound or "an untagged publisher"}' if self.bound is not None
-                  else f'not {self.name}')
-        return False, (f'{self.what}: refused a message from {tag or "an untagged publisher"}, {beside}'
-                       if first else None)
+        return f'{self.what}: refused a message from {tag or "an untagged publisher"}, {why}' if first else None
 
     def take_over(self, tag: str, now_s: float | None = None) -> str | None:
         """Bind ``tag`` if it is a new instance of the bound node's name and the bound one has been
@@ -246,6 +285,33 @@ class OneSource:
             return ''
         who = ', '.join(f'{n} from {tag or "untagged"}' for tag, n in self.refused.items())
         return f'refused {self.refused_count} {self.what} from other sources ({who})'
+
+
+class ReadingSources:
+    """The readings a node consumes, each topic from one sender instance (a ``OneSource`` a topic,
+    bound by its first message's tag): what keeps a stray publisher of another system, on our
+    topics, out of the control loop and the scan. Refusals are logged once per sender and counted."""
+
+    def __init__(self, node):
+        self.node = node
+        self.sources: dict[str, OneSource] = {}
+
+    def take(self, topic: str, tag: str) -> bool:
+        source = self.sources.get(topic)
+        if source is None:
+            source = self.sources[topic] = OneSource(f'{topic} messages')
+        taken, line = source.accepts(tag)
+        if line:
+            self.node.get_logger().warning(line)
+        return taken
+
+    @property
+    def refused_count(self) -> int:
+        return sum(source.refused_count for source in self.sources.values())
+
+    def summary(self) -> str:
+        """'' when nothing was refused, else '; refused ...' for each topic that refused some."""
+        return ''.join(f'; {source.summary()}' for source in self.sources.values() if source.refused)
 
 
 # -- readiness -------------------------------------------------------------------------------------

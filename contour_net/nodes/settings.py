@@ -85,7 +85,7 @@ SIM_NODE_SETTINGS: tuple[ParamSpec, ...] = (
     ParamSpec('lockstep_timeout', float, 0.0, 3600.0, unit='s', runtime=True, default=2.0,
               description='lockstep: warn when no command has come for this long; re-send the frame if a '
                           'new contact subscriber (a respawned cpg_node) appeared meanwhile'),
-    ParamSpec('frame_id', str, default='antenna_base', description='frame of joint states and contact data'),
+    ParamSpec('frame_id', str, default='antenna_base', description='frame of the object marker'),
     ParamSpec('commander', str, default='',
               description='the node whose joint commands are taken (cpg_node); empty: the first that answers; '
                           'a command from another node, or a second instance beside the one taken, is dropped'),
@@ -175,7 +175,6 @@ CONTACT_NODE_SETTINGS: tuple[ParamSpec, ...] = (
     ParamSpec('publish_normal', bool, default=True,
               description='publish antenna/contact_normal estimated from the contact history (the chord from the '
                           'previous contact), for cpg_node\'s surface-normal phase'),
-    ParamSpec('frame_id', str, default='antenna_base', description='frame of the contact point'),
     HEAD_SIDE,
 )
 
@@ -233,7 +232,6 @@ DYNAMIXEL_NODE_SETTINGS: tuple[ParamSpec, ...] = (
               description='reboot_on_hardware_error: at most this many reboots (all servos) in reboot_window'),
     ParamSpec('reboot_window', float, 1.0, 86400.0, low_inclusive=True, unit='s', default=300.0,
               description='reboot_on_hardware_error: the window max_reboots counts in'),
-    ParamSpec('frame_id', str, default='antenna_base', description='frame of the joint states'),
 )
 
 EMULATOR_NODE_SETTINGS: tuple[ParamSpec, ...] = (

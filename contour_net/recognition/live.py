@@ -1,8 +1,8 @@
 """Recognising a shape from contact samples as they arrive: the ROS-free core of classifier_node.
 
 A sample needs the oscillator's (x', y') at the contact event, which the CPG knows, and the
-contact point and distance, which the antenna senses. They come on different topics, and the
-contact flag (std_msgs/Bool) carries no stamp. The readings are grouped into *contact runs* (a
+contact point and distance, which the antenna senses. They come on different topics, in no order
+against each other. The readings are grouped into *contact runs* (a
 run starts where they are more than 1.5 control periods apart). cpg_node stamps each event with
 the frame it answered, which is the first frame of its run, so ``ContactScan`` pairs an event with
 the run that starts at its stamp: whatever order the topics arrive in, and a lost message leaves

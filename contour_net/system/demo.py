@@ -65,19 +65,20 @@ def _observer(context):
     return DemoObserver()
 
 
-def read_run(bag, prefix: str = '') -> dict:
+def read_run(bag, prefix: str = '', system: str = '') -> dict:
     """The antenna's run from the bag, one entry per frame: joint path, contact flags, contact
     points and distances, each with its frame's stamp [ns]. ``prefix``: a head's antenna
-    ('left/' or 'right/').
+    ('left/' or 'right/'); ``system``: only readings whose sender's tag carries that system token
+    (a stray publisher of another system on the topics is recorded too, and left out here).
 
     A frame sim_node sent again (its lockstep_timeout, under load) is in the bag twice; it is
-    the same frame and counted once. Joint states and contact flags come from one publisher, one
-    of each per send, so the i-th of one topic is the i-th of the other."""
+    the same frame and counted once. A frame's contact flag is the one stamped with it."""
     from rclpy.serialization import deserialize_message
 
     from contour_net.bag.msgdefs import message_class
     from contour_net.bag.reader import read_bag
-    from contour_net.nodes.node_shell import stamp_to_ns
+    from contour_net.nodes.identity import tag_system
+    from contour_net.nodes.node_shell import is_touching, stamp_to_ns
 
     names = ('joint_states', 'contact', 'contact_point', 'contact_distance')
     topic_of = {name: f'/{prefix}antenna/{name}' for name in names}
@@ -86,19 +87,28 @@ def read_run(bag, prefix: str = '') -> dict:
     classes = {}
     for message in read_bag(bag, topics=topics):
         cls = classes.setdefault(message.type, message_class(message.type))
-        sent[message.topic].append(deserialize_message(message.data, cls))
-    stamps = [stamp_to_ns(m.header.stamp) for m in sent[topic_of['joint_states']]]
-    flags = [bool(m.data) for m in sent[topic_of['contact']]]
-    if len(stamps) != len(flags):          # one of each per frame went out: the bag lacks some
-        print(f'demo: {bag} holds {len(stamps)} {topic_of["joint_states"]} but {len(flags)} '
-              f'{topic_of["contact"]} messages: the recorder lost some (contour-net bag info {bag}); the run '
-              f'below is cut to the frames it has both of', file=sys.stderr)
+        msg = deserialize_message(message.data, cls)
+        if not system or tag_system(msg.header.frame_id) == system:
+            sent[message.topic].append(msg)
+    contact_at = {}
+    for m in sent[topic_of['contact']]:
+        contact_at.setdefault(stamp_to_ns(m.header.stamp), is_touching(m))
     run = {'stamps': [], 'joints': [], 'contact': [], 'points': [], 'distances': []}
-    for stamp, state, flag in zip(stamps, sent[topic_of['joint_states']], flags):
-        if not run['stamps'] or stamp > run['stamps'][-1]:          # a frame sent again is skipped
-            run['stamps'].append(stamp)
-            run['joints'].append(list(state.position))
-            run['contact'].append(flag)
+    lacking = 0
+    for state in sent[topic_of['joint_states']]:
+        stamp = stamp_to_ns(state.header.stamp)
+        if run['stamps'] and stamp <= run['stamps'][-1]:            # a frame sent again is skipped
+            continue
+        if stamp not in contact_at:
+            lacking += 1
+            continue
+        run['stamps'].append(stamp)
+        run['joints'].append(list(state.position))
+        run['contact'].append(contact_at[stamp])
+    if lacking:                            # one of each per frame went out: the bag lacks some
+        print(f'demo: {bag} lacks the {topic_of["contact"]} message of {lacking} frames of '
+              f'{topic_of["joint_states"]}: the recorder lost some (contour-net bag info {bag}); the run '
+              f'below leaves those frames out', file=sys.stderr)
     for key, topic, value in (('points', topic_of['contact_point'], lambda m: (m.point.x, m.point.y, m.point.z)),
                               ('distances', topic_of['contact_distance'], lambda m: m.range)):
         seen = {}
@@ -231,7 +241,7 @@ def _contact_events(run: dict) -> np.ndarray:
 
 def _report_single(system, observer, shape, scene_seed, bag, out_dir, dt, wall, supervisor) -> int:
     from sim_bridge.simulated_antenna import scene_for
-    run = read_run(bag)
+    run = read_run(bag, system=supervisor.system_token)
     flags = np.array(run['contact'], dtype=bool)
     edges = _contact_events(run)
     needed = int(system.node('classifier_node').parameter('contacts', defaults(CLASSIFIER_NODE_SETTINGS)['contacts']))
@@ -260,7 +270,7 @@ def _report_pair(system, observer, shape, scene_seed, bag, out_dir, dt, wall, su
     when the later of the two reached the contacts it gave (shape_antenna_contacts)."""
     from contour_net.model.pair import SIDES, topic_prefix
     from sim_bridge.simulated_head import head_scene_for
-    runs = [read_run(bag, topic_prefix(side)) for side in SIDES]
+    runs = [read_run(bag, topic_prefix(side), supervisor.system_token) for side in SIDES]
     edges = [_contact_events(run) for run in runs]
     needed = int(system.node('classifier_node').parameter('contacts', defaults(CLASSIFIER_NODE_SETTINGS)['contacts']))
     given = observer.antenna_contacts or []

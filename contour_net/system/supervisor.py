@@ -36,6 +36,7 @@ from pathlib import Path
 
 from contour_net.system.ros_domain import VARIABLE as DOMAIN_VARIABLE
 from contour_net.system.ros_domain import DomainLease, DomainTaken, SystemClaim, user_domain
+from contour_net.nodes.identity import SYSTEM_VARIABLE, new_system_token
 from contour_net.stop_signals import StopSignals, held_stop_signals
 from contour_net.system.system_file import OWN_DOMAIN, NodeSpec, SystemFileError, SystemSpec, load_system, node_fqn
 
@@ -189,6 +190,7 @@ class Supervisor:
 
     def __init__(self, system: SystemSpec, out=None, graph=None, domain_id: int | None = None):
         self.system = system
+        self.system_token = new_system_token(system.name)     # every node's tag carries it: one system's readings
         self.domain_id = domain_id
         self.out = out or sys.stdout
         self.children = {name: Child(name, specs) for name, specs in system.processes()}
@@ -254,7 +256,7 @@ class Supervisor:
         hold = ['--keep-signals-held'] if child.composed or spec.enters_stop_signals else []
         command = [sys.executable, '-m', 'contour_net.system.supervised_child', str(os.getpid()), *hold, '--',
                    *self._command(child)]
-        env = {**os.environ, **CHILD_ENVIRONMENT, **spec.environment}
+        env = {**os.environ, **CHILD_ENVIRONMENT, **spec.environment, SYSTEM_VARIABLE: self.system_token}
         if self.domain_id is not None:
             env[DOMAIN_VARIABLE] = str(self.domain_id)
         with held_stop_signals():      # a stop while the child starts up waits until it can act on it
