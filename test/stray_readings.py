@@ -4,25 +4,25 @@ touches (3 periods in 10) a normal, a point and a distance, stamped k * dt as a 
 stamps its frames, so its readings fall on our frames' stamps. Its tag has no system token: it is
 not of our system (test_determinism).
 
-    python test/stray_readings.py [RATE_HZ]      # prints 'stray readings: publishing', then counts at exit
+    python test/stray_readings.py [--ros-args -p rate:=200.0]   # 'stray readings: publishing', a count at exit
 """
 import sys
 
-import rclpy
 from geometry_msgs.msg import PointStamped, Vector3Stamped
-from rclpy.executors import ExternalShutdownException
-from rclpy.signals import SignalHandlerOptions
 from rclpy.node import Node
 from sensor_msgs.msg import JointState, Range
 
-from contour_net.nodes.node_shell import CONTROL_QOS, contact_message, instance_tag, ns_to_stamp
+from contour_net.nodes.node_shell import CONTROL_QOS, contact_message, instance_tag, ns_to_stamp, run
 
 DT_NS = 20_000_000
 
 
 class StrayReadings(Node):
-    def __init__(self, rate_hz: float):
-        super().__init__('stray_sensor')
+    NODE_NAME = 'stray_sensor'
+
+    def __init__(self, **node_options):
+        super().__init__(self.NODE_NAME, **node_options)
+        rate_hz = self.declare_parameter('rate', 200.0).value
         self.tag, self.k = instance_tag(self), 0
         self.pubs = {kind: self.create_publisher(msg_type, f'antenna/{kind}', CONTROL_QOS) for kind, msg_type in
                      (('joint_states', JointState), ('contact_normal', Vector3Stamped), ('contact', Range),
@@ -48,19 +48,10 @@ class StrayReadings(Node):
             print('stray readings: publishing', flush=True)
         self.k += 1
 
-
-def main() -> int:
-    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)      # Ctrl-C: KeyboardInterrupt, here
-    node = StrayReadings(float(sys.argv[1]) if len(sys.argv) > 1 else 200.0)
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    print(f'stray readings: published {node.k} periods as {node.tag}', flush=True)
-    node.destroy_node()
-    rclpy.try_shutdown()
-    return 0
+    def destroy_node(self):
+        print(f'stray readings: published {self.k} periods as {self.tag}', flush=True)
+        return super().destroy_node()
 
 
-if __name__ == '__main__':
-    sys.exit(main())
+if __name__ == '__main__':          # stopped as the package's nodes are (node_shell.run: SIGINT or SIGTERM)
+    sys.exit(run(StrayReadings))
