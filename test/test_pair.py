@@ -114,6 +114,53 @@ def test_shafts_that_are_obstacles_stop_each_other_and_both_feel_it_as_a_partner
         assert world.crossings[0] >= 1 and not result.partner.any()
 
 
+def test_independent_pairs_on_shafts_that_block_each_other_give_the_recogniser_only_object_contacts():
+    """Traced on a real head's world (shafts='obstacles'), independent antennae meet: the CPG answers
+    each partner contact as a contact (its event), but no partner touch is a sample. Every sample
+    is a point on the object's surface (its distance to the placed mesh ~0, computed from the scene
+    apart from the world), the scan's count is object contacts only, the shafts never cross, and
+    the partner contacts are counted; on the default world the same scenes cross and count none."""
+    from contour_net.experiments.pair import pair_scenes, trace_pairs
+    scenes, _ = pair_scenes(1, 7)
+    physical = trace_pairs(scenes, P3, PairParams(coordination='independent'), steps=1500, contacts=35,
+                           shafts='obstacles')
+    passing = trace_pairs(scenes, P3, PairParams(coordination='independent'), steps=1500, contacts=35)
+    assert physical['crossings'].sum() == 0 and passing['crossings'].sum() > 0
+    assert physical['partner_contacts'].sum() > 0 and passing['partner_contacts'].sum() == 0
+    assert physical['partner_events'].sum() >= physical['partner_contacts'].sum()     # both antennae feel each
+    for row in range(2 * len(scenes)):
+        k = physical['n_contacts'][row]
+        assert k > 0 and np.isfinite(physical['samples'][row, :k]).all()
+        mount = HEAD_PAIR[row % 2]                     # the points back from the antenna's frame to the head's
+        own = physical['points'][row, :k] * (np.array([1.0, -1.0, 1.0]) if mount.mirror else 1.0)
+        c, s_ = np.cos(mount.yaw), np.sin(mount.yaw)
+        head = own @ np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]]).T + np.asarray(mount.base)
+        vertices, triangles = scenes[row // 2].mesh()
+        gaps = _distance_to_triangles(head, vertices[triangles])
+        assert gaps.max() < 0.05, (row, gaps.max())
+
+
+def _distance_to_triangles(points: np.ndarray, corners: np.ndarray) -> np.ndarray:
+    """Each point's distance to the nearest of the triangles (T, 3, 3): the plane's where its foot is
+    inside a triangle, else the nearest edge's (plain geometry, not the world's ray tests)."""
+    a, b, c = corners[:, 0], corners[:, 1], corners[:, 2]
+    normal = np.cross(b - a, c - a)
+    normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+    best = np.full(len(points), np.inf)
+    for i, p in enumerate(points):
+        height = np.einsum('tj,tj->t', p - a, normal)
+        foot = p - height[:, None] * normal
+        inside = np.ones(len(a), bool)
+        for u, v in ((a, b), (b, c), (c, a)):
+            inside &= np.einsum('tj,tj->t', np.cross(v - u, foot - u), normal) >= -1e-12
+        edges = []
+        for u, v in ((a, b), (b, c), (c, a)):
+            t = np.clip(np.einsum('tj,tj->t', p - u, v - u) / np.einsum('tj,tj->t', v - u, v - u), 0.0, 1.0)
+            edges.append(np.linalg.norm(p - (u + t[:, None] * (v - u)), axis=1))
+        best[i] = np.min(np.where(inside, np.abs(height), np.min(edges, axis=0)))
+    return best
+
+
 def test_shafts_as_obstacles_are_refused_for_flexible_shafts_and_an_unknown_rule_is_named():
     from sim_bridge.bending_rod import RodStiffness
     scene = random_pair_scene('cube', np.random.default_rng([5, 1]))

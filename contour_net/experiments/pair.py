@@ -38,22 +38,32 @@ def pair_scenes(per_shape: int, seed: int, shapes=None, second: str = 'aimed'):
              for label, k in rows], np.array([label for label, _ in rows]))
 
 
-def trace_pair_chunk(scenes, params: ContourNetParams, pair: PairParams, steps: int, contacts: int) -> dict:
+def trace_pair_chunk(scenes, params: ContourNetParams, pair: PairParams, steps: int, contacts: int,
+                     shafts: str = 'pass_through') -> dict:
     """One task: trace ``scenes`` as heads of two antennae; per antenna row (2h + side) its first
-    ``contacts`` contacts (oscillator derivative, distance, step, point in its own frame)."""
+    ``contacts`` contacts on the object (oscillator derivative, distance, step, point in its own
+    frame). ``shafts``: PairWorld's rule; with 'obstacles' a shaft stopped by its partner's is a
+    contact the CPG answers but no sample (no point), counted in ``partner_events`` (per antenna)
+    and ``partner_contacts`` (onsets, per head)."""
     from contour_net.experiments.tracing import run_closed_loop, start_controller
     from sim_bridge.pair_world import PairWorld
     starts = [scene.seen_by(side) for scene in scenes for side in (0, 1)]
     coordinator = PairCoordinator(pair, start_controller(params, starts))
-    with PairWorld(scenes, params.dt) as world:
+    with PairWorld(scenes, params.dt, shafts=shafts) as world:
         run = run_closed_loop(coordinator, world, steps, record_path=False, enough_events=contacts)
         crossings, min_clearance = world.crossings.copy(), world.min_clearance.copy()
+        partner_contacts = world.partner_contacts.copy()
     n = 2 * len(scenes)
     out = {'samples': np.zeros((n, contacts, 3)), 'n_contacts': np.zeros(n, np.int64),
            'event_steps': np.full((n, contacts), -1, np.int64), 'points': np.zeros((n, contacts, 3)),
            'crossings': crossings, 'min_clearance': min_clearance, 'guarded_steps': coordinator.guarded_steps.copy(),
-           'forwards': coordinator.phase_forwards.copy()}
+           'forwards': coordinator.phase_forwards.copy(), 'partner_contacts': partner_contacts,
+           'partner_events': np.zeros(n, np.int64)}
     for row, (event_steps, points, derivative, distance) in enumerate(run.events.per_antenna(n)):
+        on_object = ~np.isnan(points[:, 0]) if len(points) else np.zeros(0, bool)
+        out['partner_events'][row] = int(np.count_nonzero(~on_object))
+        event_steps, points, derivative, distance = (event_steps[on_object], points[on_object],
+                                                     derivative[on_object], distance[on_object])
         k = min(len(event_steps), contacts)
         out['n_contacts'][row] = k
         out['samples'][row, :k, :2] = derivative[:k]
@@ -65,12 +75,12 @@ def trace_pair_chunk(scenes, params: ContourNetParams, pair: PairParams, steps: 
 
 
 def trace_pairs(scenes, params: ContourNetParams, pair: PairParams, steps: int = PAIR_STEP_BUDGET,
-                contacts: int = SCAN_CONTACTS, progress=None) -> dict:
+                contacts: int = SCAN_CONTACTS, progress=None, shafts: str = 'pass_through') -> dict:
     """``trace_pair_chunk`` over all ``scenes`` in tasks, merged (rows stay in scene order)."""
     size = max(1, min(PAIR_CHUNK, -(-len(scenes) // max(1, 2 * capacity()))))
     bounds = list(range(0, len(scenes), size)) + [len(scenes)]
     chunks = [scenes[lo:hi] for lo, hi in zip(bounds[:-1], bounds[1:])]
-    parts = run_tasks(trace_pair_chunk, [(chunk, params, pair, steps, contacts) for chunk in chunks],
+    parts = run_tasks(trace_pair_chunk, [(chunk, params, pair, steps, contacts, shafts) for chunk in chunks],
                       progress=progress, sizes=[len(c) for c in chunks])
     return {key: np.concatenate([part[key] for part in parts]) for key in parts[0]}
 
@@ -205,7 +215,10 @@ def mode_summary(traced, labels, model, recognizer: Recognizer, steps: int, dt: 
                'crossings': int(traced['crossings'].sum()), 'heads_crossed': int((traced['crossings'] > 0).sum()),
                'min_clearance': float(traced['min_clearance'].min()),
                'second_reached': float(np.mean(traced['n_contacts'][other] > 0)),
-               'guarded_share': float(traced['guarded_steps'].sum() / (heads * steps))}
+               'guarded_share': float(traced['guarded_steps'].sum() / (heads * steps)),
+               'partner_contacts': int(traced['partner_contacts'].sum()),
+               'heads_with_partner_contacts': int((traced['partner_contacts'] > 0).sum()),
+               'partner_events_per_antenna': float(traced['partner_events'].mean())}
     return {**{k: v for k, v in decision.items() if k not in ('decision_s', 'correct')}, **row}, decision
 
 
@@ -216,15 +229,17 @@ def accuracy_over_time(decision: dict, grid) -> list:
 
 def pair_study(scenes, labels, params: ContourNetParams, recognizer: Recognizer, late_models: dict,
                early_models: dict | None = None, modes=COORDINATION_MODES, steps: int = PAIR_STEP_BUDGET,
-               progress=None, fusion_weights: dict | None = None) -> dict:
+               progress=None, fusion_weights: dict | None = None, shafts: str = 'pass_through') -> dict:
     """The table of issue 24: one antenna and the pair in each mode over the same scenes.
 
     late_models: {'single' or mode: a single-antenna model}: the one antenna alone is recognised by
     ``late_models['single']`` (the shipped model), each mode's late fusion by its own entry (a model
     trained on the antenna scans of that mode's pairs; the single one where absent). early_models:
     {mode: a model on pair scans (PairFeatures)}, rows ``early_fusion_<mode>``. fusion_weights:
-    {mode: late fusion's weight (``fusion_weight`` on calibration pairs)}; 1 where absent."""
-    result = {'experiment': 'pair', 'heads': len(labels), 'step_budget': steps, 'dt': params.dt,
+    {mode: late fusion's weight (``fusion_weight`` on calibration pairs)}; 1 where absent. shafts:
+    the pair world's rule ('obstacles': shafts that stop each other, a real head's; the one antenna
+    alone is the same either way)."""
+    result = {'experiment': 'pair', 'heads': len(labels), 'step_budget': steps, 'dt': params.dt, 'shafts': shafts,
               'threshold': recognizer.confidence_threshold, 'min_contacts': recognizer.min_contacts, 'modes': {}}
     curves, grid = {}, np.linspace(0.0, steps * params.dt, 121)
     firsts = np.array([scene.first for scene in scenes])
@@ -233,10 +248,16 @@ def pair_study(scenes, labels, params: ContourNetParams, recognizer: Recognizer,
         result['modes'][name], curves[name] = row, accuracy_over_time(decision, grid)
 
     for mode in modes:
-        traced = trace_pairs(scenes, params, PairParams(coordination=mode), steps, recognizer.contacts, progress)
+        traced = trace_pairs(scenes, params, PairParams(coordination=mode), steps, recognizer.contacts, progress,
+                             shafts)
         traced['first'] = firsts
         if mode == 'independent':
-            add('single', *_one_antenna(mode_summary(traced, labels, late_models['single'], Recognizer(
+            # one antenna alone: the first to touch, as it runs in independent mode with no partner's
+            # shaft in its way (the pass-through world's trace; on a physical head it is blocked)
+            alone = traced if shafts == 'pass_through' else {
+                **trace_pairs(scenes, params, PairParams(coordination=mode), steps, recognizer.contacts, progress),
+                'first': firsts}
+            add('single', *_one_antenna(mode_summary(alone, labels, late_models['single'], Recognizer(
                 late_models['single'], recognizer.contacts, recognizer.confidence_threshold, recognizer.min_contacts),
                 steps, params.dt, single=True)))
         model = late_models.get(mode, late_models['single'])
@@ -251,7 +272,8 @@ def pair_study(scenes, labels, params: ContourNetParams, recognizer: Recognizer,
             decision = _decide_along(scans.event_steps, posteriors, totals, _rule(recognizer, fused_model), labels,
                                      steps, params.dt)
             add(f'early_fusion_{mode}', {**{k: v for k, v in decision.items() if k not in ('decision_s', 'correct')},
-                                         'crossings': row['crossings']}, decision)
+                                         'crossings': row['crossings'], 'partner_contacts': row['partner_contacts']},
+                decision)
     single = result['modes']['single']['median_decision_s']
     for row in result['modes'].values():
         row['median_vs_single'] = row['median_decision_s'] / single if single else None
@@ -278,13 +300,13 @@ def pair_antenna_scans(traced: dict, labels) -> 'Dataset':
 
 def trace_training_pairs(per_shape: int, seed: int, params: ContourNetParams, mode: str,
                          contacts: int = SCAN_CONTACTS, steps: int = PAIR_STEP_BUDGET, progress=None,
-                         second: str = 'aimed') -> tuple[dict, np.ndarray]:
+                         second: str = 'aimed', shafts: str = 'pass_through') -> tuple[dict, np.ndarray]:
     """(traced, labels): fresh pair scenes of ``seed`` traced in ``mode`` (training or calibration pairs)."""
     scenes, labels = pair_scenes(per_shape, seed, second=second)
-    traced = trace_pairs(scenes, params, PairParams(coordination=mode), steps, contacts, progress)
+    traced = trace_pairs(scenes, params, PairParams(coordination=mode), steps, contacts, progress, shafts)
     traced['first'] = np.array([scene.first for scene in scenes])
     traced['meta'] = {'per_shape': per_shape, 'seed': seed, 'coordination': mode, 'params': params.as_dict(),
-                      'contacts': contacts, 'step_budget': steps}
+                      'contacts': contacts, 'step_budget': steps, 'shafts': shafts}
     return traced, labels
 
 

@@ -307,6 +307,8 @@ def cluster(run: Protocol) -> Report:
 # pair scans of seeds never used for the shipped model (3 and 8 are its).
 PAIR_SIZES = {'quick': {'test': 10, 'train': 40, 'calibrate': 20}, 'paper': {'test': 100, 'train': 300, 'calibrate': 100}}
 PAIR_TRAIN_SEED, PAIR_CALIBRATION_SEED = 13, 14
+# A real head's shafts stop each other (sim_bridge.pair_world, 'obstacles'): the study's world (issue 42).
+PAIR_SHAFTS = 'obstacles'
 
 
 def pair(run: Protocol) -> Report:
@@ -328,23 +330,26 @@ def pair(run: Protocol) -> Report:
     network = dict(prefixes=tuple(range(5, 36, 5)), n_hidden=BEYOND_HIDDEN, ridge=1e-2, random_state=run.seed)
     for mode in COORDINATION_MODES:
         pairs, antennae = pair_training_scans(*trace_training_pairs(sizes['train'], PAIR_TRAIN_SEED, params, mode,
-                                                                    progress=run.progress))
-        held = trace_training_pairs(sizes['calibrate'], PAIR_CALIBRATION_SEED, params, mode, progress=run.progress)
+                                                                    progress=run.progress, shafts=PAIR_SHAFTS))
+        held = trace_training_pairs(sizes['calibrate'], PAIR_CALIBRATION_SEED, params, mode, progress=run.progress,
+                                    shafts=PAIR_SHAFTS)
         held_pairs, held_antennae = pair_training_scans(*held)
         if mode != 'independent':
             late[mode] = fit_shape_model(antennae, held_antennae, features='invariant', **network)
         early[mode] = fit_shape_model(pairs, held_pairs, features='pair', **network)
         weights[mode] = fusion_weight(*held, late.get(mode, shipped), rule)
     scenes, labels = pair_scenes(sizes['test'], TEST_SEED)
-    result = pair_study(scenes, labels, params, rule, late, early, progress=run.progress, fusion_weights=weights)
+    result = pair_study(scenes, labels, params, rule, late, early, progress=run.progress, fusion_weights=weights,
+                        shafts=PAIR_SHAFTS)
     lines = ['mode                            accuracy   median / p90 decision   earliest   x single   crossings'
-             '   fusion weight']
+             '   partner contacts   fusion weight']
     lines += [f'{name:30s}  {100 * row["accuracy"]:6.1f} %   {row["median_decision_s"]:6.1f} / '
               f'{row["p90_decision_s"]:5.1f} s    {row["median_earliest_s"]:6.1f} s        {row["median_vs_single"]:.2f}'
-              f'      {row.get("crossings", 0):9d}   {row["fusion_weight"] if "fusion_weight" in row else "":>13}'
+              f'      {row.get("crossings", 0):9d}   {row.get("partner_contacts", 0):16d}'
+              f'   {row["fusion_weight"] if "fusion_weight" in row else "":>13}'
               for name, row in result['modes'].items()]
-    return Report(result, f'a pair of feelers: {len(labels)} unseen scenes, calibrated decisions at '
-                          f'{recognizer_text(result)}', lines,
+    return Report(result, f'a pair of feelers: {len(labels)} unseen scenes, shafts {PAIR_SHAFTS}, calibrated '
+                          f'decisions at {recognizer_text(result)}', lines,
                   lambda png, title: plot_pair_study(png, result, title))
 
 

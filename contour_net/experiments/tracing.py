@@ -86,8 +86,8 @@ def run_closed_loop(controller: ContourNetController, world, steps: int, *,
         run (from then on it is held still: no contact, no event, its path constant), and
         the run ends when all are.
     progress: optional callable(n_steps) called after each step (e.g. a tqdm update).
-    enough_events: an antenna with this many contact events is done too (a dataset needs its
-        35 contacts and no more); its events up to then are those of a full-length run.
+    enough_events: an antenna with this many contact events on the object is done too (a dataset
+        needs its 35 contacts and no more); its events up to then are those of a full-length run.
     record_events: False keeps neither the events nor the contact flags (a sweep that only
         asks ``done`` of 2000 probes over 100 000 steps would hold a gigabyte of them).
 
@@ -126,7 +126,9 @@ def run_closed_loop(controller: ContourNetController, world, steps: int, *,
             working.step(contact, normal)
         if (record_events or enough_events is not None) and np.count_nonzero(out.event):
             fresh = out.event & ~held
-            event_count[live] += fresh
+            # a contact without a point (the other shaft of a pair, shafts='obstacles') is an event
+            # of the CPG but no object contact: it does not count towards enough_events
+            event_count[live] += fresh if point is None else fresh & ~np.isnan(point[:, 0])
             for i in np.flatnonzero(fresh) if record_events else ():
                 events.step.append(k)
                 events.antenna.append(int(live[i]))
