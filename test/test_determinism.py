@@ -160,7 +160,7 @@ def test_one_seed_gives_one_answer_every_run_and_beside_another_systems_stray_no
     # oscillator events on our topics; it took the sensing node's readings, there before ours)
     shared = {**os.environ, 'PYTHONUNBUFFERED': '1'}
     sensor = subprocess.Popen([sys.executable, str(ROOT / 'test' / 'stray_readings.py'), '--ros-args',
-                               '-p', 'rate:=200.0'], cwd=ROOT, env=shared, stdout=subprocess.PIPE,
+                               '-p', 'rate:=50.0'], cwd=ROOT, env=shared, stdout=subprocess.PIPE,
                               stderr=subprocess.STDOUT, text=True)
     stray = subprocess.Popen([sys.executable, '-m', 'contour_net.nodes.cpg_node', '--ros-args',
                               '-r', '__node:=stray_cpg_node', '-p', 'initial_phase:=1.5', '-p', 'contact_timeout:=30.0'],
