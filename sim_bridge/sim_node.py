@@ -104,7 +104,7 @@ class SimNode(Node):
         if pair and s['dims'] != 3:
             raise ParameterError('head', f'a head of two antennae is simulated in 3D only, not with dims {s["dims"]}')
         try:
-            self.antenna = SimulatedHead(s['shape'], seed, s['dt']) if pair else \
+            self.antenna = SimulatedHead(s['shape'], seed, s['dt'], shafts=s['shafts']) if pair else \
                 SimulatedAntenna(s['dims'], s['shape'], seed, s['dt'])
         except ValueError as exc:
             raise ParameterError('shape', str(exc)) from None
@@ -261,8 +261,8 @@ class SimNode(Node):
             port.contact_pub.publish(contact_message(frame.contact, stamp, tag))
         self.clock_pub.publish(ClockMsg(clock=stamp))
         for port, frame in zip(self.ports, frames):
-            if not frame.contact:
-                continue
+            if not (frame.contact and np.all(np.isfinite(frame.point))):
+                continue                  # no contact, or the partner's shaft (no point): no reading
             point = PointStamped()
             point.header.stamp, point.header.frame_id = stamp, tag
             point.point.x, point.point.y, point.point.z = (float(v) for v in frame.point)
@@ -325,6 +325,8 @@ class SimNode(Node):
         if self.other_frames:
             counts.append(f'{self.other_frames} for another frame than the awaited one dropped')
         counts += [port.commander.summary() for port in self.ports if port.commander.refused]
+        if self.settings['head'] == 'pair' and self.settings['shafts'] == 'obstacles':
+            counts.append(f'{self.antenna.partner_contacts} partner contacts (the shafts stopped each other)')
         late = flush_publishers(self)
         if late:
             counts.append(f'not every reader had {", ".join(late)} within {FLUSH_S:g} s')

@@ -62,8 +62,10 @@ class SimulatedHead(ClosesOnExit):
     dims = 3
     sides = SIDES
 
-    def __init__(self, shape: str, seed: int, dt: float, free_start_s: float = 0.0, rod=None):
-        """``rod``: flexible shafts' ``RodStiffness`` (sim_bridge.bending_rod); None: rigid ones."""
+    def __init__(self, shape: str, seed: int, dt: float, free_start_s: float = 0.0, rod=None,
+                 shafts: str = 'pass_through'):
+        """``rod``: flexible shafts' ``RodStiffness`` (sim_bridge.bending_rod); None: rigid ones.
+        ``shafts``: PairWorld's rule (obstacles: a partner contact is a contact with no point)."""
         if not (np.isfinite(dt) and dt > 0):
             raise ValueError(f'dt must be > 0, got {dt!r}')
         self.shape, self.scene = head_scene_for(shape, seed, free_start_s)
@@ -71,7 +73,7 @@ class SimulatedHead(ClosesOnExit):
         self.flexible = rod is not None         # shafts that bend where they touch
         self.step_count = 0
         self.mounts = HEAD_PAIR
-        self.world = PairWorld([self.scene], dt=self.dt, mounts=self.mounts, rod=rod)
+        self.world = PairWorld([self.scene], dt=self.dt, mounts=self.mounts, rod=rod, shafts=shafts)
         joints = self.world.state()
         self._frames = [SensorFrame(0, False, joints[side], np.zeros(2), np.nan, np.full(3, np.nan),
                                     np.full(2, np.nan)) for side in range(len(self.sides))]
@@ -100,6 +102,11 @@ class SimulatedHead(ClosesOnExit):
                                     np.zeros(2) if result.torque is None else result.torque[side].copy())
                         for side in range(len(self.sides))]
         return self.frames
+
+    @property
+    def partner_contacts(self) -> int:
+        """How often the shafts have stopped each other (onsets; shafts='obstacles')."""
+        return int(self.world.partner_contacts[0])
 
     @property
     def shaft_distance(self) -> float:

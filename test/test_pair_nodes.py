@@ -61,19 +61,19 @@ def ros():
     harness.close()
 
 
-def offline_pair(seed, steps, params, coordination='independent'):
-    with SimulatedHead('random', seed, params.dt) as head:
+def offline_pair(seed, steps, params, coordination='independent', shafts='pass_through'):
+    with SimulatedHead('random', seed, params.dt, shafts=shafts) as head:
         coordinator = PairCoordinator(PairParams(coordination=coordination),
                                       ContourNetController(params, 2, phase=HEAD_PLACED_FOR_PHASE))
         run = run_closed_loop(coordinator, head.world, steps)
         return head.shape, run, coordinator.phase_forwards.copy(), head.world.crossings[0]
 
 
-def head_system(ros, seed, steps, classifier=False, coordination='independent'):
+def head_system(ros, seed, steps, classifier=False, coordination='independent', shafts='pass_through'):
     readings = [f'{side}/antenna/{topic}@classifier_node' for side in SIDES
                 for topic in ('contact_point', 'contact_distance')] if classifier else []
     sim = ros.add(SimNode, {'head': 'pair', 'dims': 3, 'seed': seed, 'max_steps': steps, 'joint_names': ['j1', 'j2'],
-                            'commander': 'cpg_node',
+                            'commander': 'cpg_node', 'shafts': shafts,
                             'wait_for_subscribers': [f'{side}/antenna/{topic}@cpg_node' for side in SIDES
                                                      for topic in ('contact', 'joint_states')] + readings})
     def coupling(side):
@@ -128,6 +128,53 @@ def test_the_pair_over_dds_equals_the_offline_pair_and_marker_node_draws_it(ros)
     assert np.isclose(distances[-1], sim.antenna.shaft_distance)
     assert sim.antenna.world.crossings[0] == crossings
     check_markers(arrays[-1], probe, points)
+
+
+def test_shafts_that_stop_each_other_over_dds_never_give_a_partner_touch_to_the_recogniser(ros):
+    """sim_node with ``shafts: obstacles``: independent antennae meet, the shafts stop each other
+    (sampled densely along both, from the ROS joint states: never within the clearance), both
+    antennae's contact says touching, and no point is published for it. Every contact point that
+    crosses DDS is finite, one per object contact period of the offline run on the same world,
+    whose joint paths the ROS run equals."""
+    from geometry_msgs.msg import PointStamped
+    from test_pair import _dense_shaft_distance
+    params, seed, steps = default_params(3), 4, 1200
+    sim, cpgs, _, probe = head_system(ros, seed, steps, shafts='obstacles')
+    points = {side: [] for side in SIDES}
+    for side in SIDES:
+        probe.create_subscription(PointStamped, f'{side}/antenna/contact_point', points[side].append, CONTROL_QOS)
+    assert ros.spin_until(lambda: all(len(probe.joint_states[side]) == steps + 1 for side in SIDES), timeout=180)
+    assert ros.spin_until(lambda: all(len(probe.contacts[side]) == steps + 1 for side in SIDES), timeout=10)
+    with SimulatedHead('random', seed, params.dt, shafts='obstacles') as head:     # offline, each step's partner flags
+        world = _PartnerLog(head.world)
+        coordinator = PairCoordinator(PairParams(coordination='independent'),
+                                      ContourNetController(params, 2, phase=HEAD_PLACED_FOR_PHASE))
+        run = run_closed_loop(coordinator, world, steps)
+        shape, crossings, partner = head.shape, head.world.crossings[0], np.array(world.partner)
+    assert sim.antenna.shape == shape and crossings == 0
+    assert sim.antenna.partner_contacts > 0 and partner.any()   # they met, and were stopped
+    joints = np.stack([np.array([m.position for m in probe.joint_states[side]]) for side in SIDES], axis=1)
+    assert min(_dense_shaft_distance(frame) for frame in joints[::5]) >= SHAFT_CLEARANCE
+    for row, side in enumerate(SIDES):
+        assert np.max(np.abs(joints[:, row] - run.path[:, row, :])) <= 1e-9
+        np.testing.assert_array_equal(np.array(probe.contacts[side][1:]), run.contact[:, row])
+        assert all(np.isfinite([p.point.x, p.point.y, p.point.z]).all() for p in points[side])
+        assert len(points[side]) == int(np.sum(run.contact[:, row] & ~partner[:, row]))   # the object's only
+
+
+class _PartnerLog:
+    """A PairWorld that keeps each step's partner flags (what run_closed_loop does not record)."""
+
+    def __init__(self, world):
+        self.world, self.partner = world, []
+
+    def __getattr__(self, name):
+        return getattr(self.world, name)
+
+    def step(self, velocity):
+        result = self.world.step(velocity)
+        self.partner.append(result.partner.copy())
+        return result
 
 
 def test_a_coupled_pair_over_dds_coordinates_as_the_offline_pair_each_cpg_hearing_only_its_partner(ros):

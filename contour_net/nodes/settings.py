@@ -65,6 +65,10 @@ SIM_NODE_SETTINGS: tuple[ParamSpec, ...] = (
               description='single: one antenna on antenna/...; pair (3D): a head of two antennae against one '
                           'object, on left/antenna/... and right/antenna/..., joints named left_<name>, '
                           'right_<name>, one lock-step over both'),
+    ParamSpec('shafts', str, default='pass_through', choices=('pass_through', 'obstacles'),
+              description='head: pair: pass_through, the shafts pass through each other (counted, for studies); '
+                          'obstacles, they stop each other as a real head\'s do, both antennae feel a contact and '
+                          'no reading is published for it'),
     ParamSpec('shape', str, default='random',
               choices=('random', *WORLD_SHAPES[2], *WORLD_SHAPES[3]),
               description='object; random: one of the recognition shapes of dims'),
