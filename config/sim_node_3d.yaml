@@ -3,6 +3,7 @@ sim_node:
   ros__parameters:
     dims: 3                                     # 2: planar probe, 3: antenna
     head: single                                # single: one antenna; pair (3D): a head of two, on left/ and right/
+    shafts: pass_through                        # head pair: pass_through (counted, studies) or obstacles (a real head's)
     shape: random                               # object
     seed: -1                                    # scene randomisation
     dt: 0.02                                    # control period = sim step [s]

@@ -22,7 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from contour_net.model.antenna import DEFAULT_LENGTH
-from contour_net.model.pair import HEAD_PAIR, SHAFT_CLEARANCE, shaft_distance, shaft_distance_along, territory_walls
+from contour_net.model.pair import (HEAD_PAIR, SHAFT_CLEARANCE, SHAFT_RULES, shaft_distance, shaft_distance_along,
+                                    territory_walls)
 
 from sim_bridge.world3d import AntennaStep, AntennaWorld, Scene3D, _shaft_blocked, aimed_start, placed_objects, \
     random_object
@@ -35,7 +36,6 @@ SECOND_START_SPREAD = 0.5
 # this far from it (the head faces the object, left antenna left): so far that the shafts start
 # SHAFT_CLEARANCE apart with room to spare, and a territory (contour_net.model.pair) holds from the start.
 START_ROOM = SHAFT_CLEARANCE
-SHAFT_RULES = ('pass_through', 'obstacles')
 
 
 @dataclass(frozen=True)

@@ -321,12 +321,13 @@ def pair_training_scans(traced: dict, labels):
 
 
 def trace_pair(shape: str, params: ContourNetParams, pair: PairParams, seed: int = 0, steps: int | None = None,
-               png=None) -> dict:
+               png=None, shafts: str = 'pass_through') -> dict:
     """One head of two antennae against one object (`contour-net trace --dims 3 --pair`): its
-    summary (contacts per antenna, crossings, smallest shaft distance) and, with ``png``, its figure."""
+    summary (contacts per antenna on the object, crossings, partner contacts, smallest shaft
+    distance) and, with ``png``, its figure. ``shafts``: PairWorld's rule."""
     import time
 
-    from contour_net.experiments.tracing import TRACE_STEPS, count_rising_edges, run_closed_loop, start_controller
+    from contour_net.experiments.tracing import TRACE_STEPS, run_closed_loop, start_controller
     from contour_net.model.pair import SIDES
     from contour_net.model.shapes import WORLD_SHAPES
     from sim_bridge.pair_world import PairWorld, random_pair_scene
@@ -336,14 +337,18 @@ def trace_pair(shape: str, params: ContourNetParams, pair: PairParams, seed: int
     scene = random_pair_scene(shape, np.random.default_rng(seed))
     t0 = time.perf_counter()
     coordinator = PairCoordinator(pair, start_controller(params, [scene.seen_by(side) for side in (0, 1)]))
-    with PairWorld([scene], params.dt) as world:
+    with PairWorld([scene], params.dt, shafts=shafts) as world:
         run = run_closed_loop(coordinator, world, steps)
         crossings, clearance = int(world.crossings[0]), float(world.min_clearance[0])
+        partner_contacts = int(world.partner_contacts[0])
     events = [run.events.for_antenna(side) for side in (0, 1)]
+    on_object = [~np.isnan(points[:, 0]) for _, points, _, _ in events]       # a partner touch has no point
+    events = [tuple(column[keep] for column in columns) for columns, keep in zip(events, on_object)]
     summary = {'dims': 3, 'pair': True, 'shape': shape, 'seed': seed, 'scale': scene.scale,
                'position': list(scene.position), 'coordination': pair.coordination, 'steps': run.steps,
                'sim_time_s': run.steps * params.dt, 'antennas': list(SIDES),
-               'contacts': [int(c) for c in count_rising_edges(run.contact[:-1])],
+               'contacts': [int(np.count_nonzero(keep)) for keep in on_object], 'shafts': shafts,
+               'partner_contacts': partner_contacts,
                'phase_forwards': [int(f) for f in coordinator.phase_forwards],
                'crossings': crossings, 'min_clearance': clearance, 'wall_s': time.perf_counter() - t0}
     if png:

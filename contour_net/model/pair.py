@@ -73,6 +73,9 @@ MOUNT_OFFSET = 2.0
 MOUNT_YAW = math.radians(15.0)
 # Two shafts whose closest distance is below this touch (each antenna ~0.5 units thick): a crossing.
 SHAFT_CLEARANCE = 1.0
+# What a pair world does with two shafts within the clearance: let them pass through each other
+# (counted: studies) or stop both, as a real head's rods stop each other (sim_bridge.pair_world).
+SHAFT_RULES = ('pass_through', 'obstacles')
 
 
 def _yaw(angle: float) -> np.ndarray:

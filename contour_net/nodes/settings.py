@@ -9,7 +9,7 @@ import math
 
 import dataclasses
 
-from contour_net.model.pair import PAIR_SPECS, SIDES
+from contour_net.model.pair import PAIR_SPECS, SHAFT_RULES, SIDES
 from contour_net.model.params import ParamSpec
 from contour_net.model.shapes import WORLD_SHAPES
 from contour_net.recognition.fusion import PAIR_FUSION_WEIGHT
@@ -65,7 +65,7 @@ SIM_NODE_SETTINGS: tuple[ParamSpec, ...] = (
               description='single: one antenna on antenna/...; pair (3D): a head of two antennae against one '
                           'object, on left/antenna/... and right/antenna/..., joints named left_<name>, '
                           'right_<name>, one lock-step over both'),
-    ParamSpec('shafts', str, default='pass_through', choices=('pass_through', 'obstacles'),
+    ParamSpec('shafts', str, default='pass_through', choices=SHAFT_RULES,
               description='head: pair: pass_through, the shafts pass through each other (counted, for studies); '
                           'obstacles, they stop each other as a real head\'s do, both antennae feel a contact and '
                           'no reading is published for it'),
