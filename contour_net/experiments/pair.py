@@ -59,11 +59,8 @@ def trace_pair_chunk(scenes, params: ContourNetParams, pair: PairParams, steps: 
            'crossings': crossings, 'min_clearance': min_clearance, 'guarded_steps': coordinator.guarded_steps.copy(),
            'forwards': coordinator.phase_forwards.copy(), 'partner_contacts': partner_contacts,
            'partner_events': np.zeros(n, np.int64)}
-    for row, (event_steps, points, derivative, distance) in enumerate(run.events.per_antenna(n)):
-        on_object = ~np.isnan(points[:, 0]) if len(points) else np.zeros(0, bool)
-        out['partner_events'][row] = int(np.count_nonzero(~on_object))
-        event_steps, points, derivative, distance = (event_steps[on_object], points[on_object],
-                                                     derivative[on_object], distance[on_object])
+    for row, columns in enumerate(run.events.per_antenna(n)):
+        (event_steps, points, derivative, distance), out['partner_events'][row] = on_the_object(columns)
         k = min(len(event_steps), contacts)
         out['n_contacts'][row] = k
         out['samples'][row, :k, :2] = derivative[:k]
@@ -72,6 +69,13 @@ def trace_pair_chunk(scenes, params: ContourNetParams, pair: PairParams, steps: 
         if k:
             out['points'][row, :k] = HEAD_PAIR[row % 2].own_frame(points[:k])
     return out
+
+
+def on_the_object(columns) -> tuple:
+    """An antenna's events (steps, points, derivatives, distances) without its partner touches, which
+    have no point (shafts='obstacles'), and how many those were."""
+    on_object = ~np.isnan(columns[1][:, 0])
+    return tuple(column[on_object] for column in columns), int(np.count_nonzero(~on_object))
 
 
 def trace_pairs(scenes, params: ContourNetParams, pair: PairParams, steps: int = PAIR_STEP_BUDGET,
@@ -341,13 +345,11 @@ def trace_pair(shape: str, params: ContourNetParams, pair: PairParams, seed: int
         run = run_closed_loop(coordinator, world, steps)
         crossings, clearance = int(world.crossings[0]), float(world.min_clearance[0])
         partner_contacts = int(world.partner_contacts[0])
-    events = [run.events.for_antenna(side) for side in (0, 1)]
-    on_object = [~np.isnan(points[:, 0]) for _, points, _, _ in events]       # a partner touch has no point
-    events = [tuple(column[keep] for column in columns) for columns, keep in zip(events, on_object)]
+    events = [on_the_object(run.events.for_antenna(side))[0] for side in (0, 1)]
     summary = {'dims': 3, 'pair': True, 'shape': shape, 'seed': seed, 'scale': scene.scale,
                'position': list(scene.position), 'coordination': pair.coordination, 'steps': run.steps,
                'sim_time_s': run.steps * params.dt, 'antennas': list(SIDES),
-               'contacts': [int(np.count_nonzero(keep)) for keep in on_object], 'shafts': shafts,
+               'contacts': [len(columns[0]) for columns in events], 'shafts': shafts,
                'partner_contacts': partner_contacts,
                'phase_forwards': [int(f) for f in coordinator.phase_forwards],
                'crossings': crossings, 'min_clearance': clearance, 'wall_s': time.perf_counter() - t0}

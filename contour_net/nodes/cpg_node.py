@@ -47,8 +47,9 @@ from contour_net.model.pair import PAIR_PARAMS, SIDES, AntennaCoupling, PairPara
 from contour_net.nodes.settings import CPG_NODE_SETTINGS, defaults
 from contour_net.model.params import CONTOUR_NET_PARAMS, ContourNetParams, ParameterError, default_params
 from contour_net.nodes.node_shell import (CONTROL_QOS, FLUSH_S, ReadingSources, cdr_frame_id, cdr_stamp_ns, declare,
-                                          flush_publishers, instance_tag, is_touching, ns_to_stamp, refuse_or_accept, run, say_on_exit, split_wait_entry,
-                                          stamp_to_ns, tag_node, waiting_for, component_of)
+                                          flush_publishers, instance_tag, is_touching, ns_to_stamp, refuse_or_accept,
+                                          run, say_on_exit, split_wait_entry, stamp_to_ns, tag_node, waiting_for,
+                                          component_of)
 
 OSCILLATOR_NAMES = ['hopf_x', 'hopf_y']
 # antenna/coordination: the antenna's two joints, then its latest touch (head frame) as three named values
