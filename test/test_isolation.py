@@ -119,6 +119,24 @@ def test_one_source_binds_the_first_refuses_the_rest_and_lets_only_a_respawn_tak
     assert source.take_over('/cpg_node#5.ff', now_s=6.3) is None and source.refused_count == 8
 
 
+def test_in_a_supervised_system_a_source_binds_only_a_sender_of_that_system_even_one_there_later():
+    """A node that has its system's token refuses a sender without it, or with another system's,
+    even as the first on the topic (where "the first binds" would have taken it); one of its own
+    system binds when it comes, and a respawn of it (same system) takes over as before."""
+    from contour_net.nodes.node_shell import OneSource
+    source = OneSource('antenna/contact messages', system='contour_net_3d.abc123')
+    taken, line = source.accepts('/stray_sensor#7.aa', now_s=0.0)
+    assert not taken and line == ('antenna/contact messages: refused a message from /stray_sensor#7.aa, '
+                                  'not of this system (contour_net_3d.abc123)')
+    assert source.accepts('/sim_node#8.bb@contour_net_3d.def456', now_s=0.1)[0] is False   # another run's
+    assert source.accepts('/sim_node#9.cc@contour_net_3d.abc123', now_s=0.2) == (True, None)
+    assert source.accepts('/stray_sensor#7.aa', now_s=0.3) == (False, None)                # counted, said once
+    assert source.accepts('/sim_node#10.dd@contour_net_3d.abc123', now_s=3.0)[0]           # our respawned sim
+    assert source.refused == {'/stray_sensor#7.aa': 2, '/sim_node#8.bb@contour_net_3d.def456': 1}
+    unsupervised = OneSource('antenna/contact messages', system='')                         # started by hand
+    assert unsupervised.accepts('/stray_sensor#7.aa', now_s=0.0) == (True, None)
+
+
 def test_of_two_systems_started_together_on_one_domain_the_second_is_refused_at_once_naming_the_first(tmp_path):
     """Both start at the same moment on one domain (the claim on it is atomic): the second exits 2
     before it starts a node, naming the first's supervisor, and the first runs on and stops cleanly."""

@@ -18,7 +18,8 @@ it is, and an empty name stops. ``~/save_model`` (std_srvs/Trigger) writes the m
 ``save_path``, and ``save_on_exit`` does so when the node stops.
 
 Events are taken from one CPG instance and points and distances from one sensing instance (their
-tags in frame_id; a stray publisher beside them is refused and counted), and paired with readings by stamp: a contact whose event or readings were lost is
+tags in frame_id; a stray publisher beside them is refused and counted), and paired with readings
+by stamp: a contact whose event or readings were lost is
 left out and said so in a warning, never paired with another contact's half.
 
 ``head: pair`` (beyond the paper) recognises a head's two antennae together: each antenna's topics

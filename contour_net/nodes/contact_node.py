@@ -9,7 +9,8 @@ and ``antenna/contact_normal`` (estimated from the contact
 history, contour_net.model.surface_normal, once two contacts are known), then ``antenna/contact``
 (sensor_msgs/Range, -inf touching, +inf not) every period,
 stamped with the joint state's time and tagged with this node's instance (joint states are taken
-from one driver instance: msg_docs/README.md, "Who sent it"). The first ``calibration_periods`` periods fit the
+from one driver instance: msg_docs/README.md, "Who sent it"). The first ``calibration_periods``
+periods fit the
 free-motion current model and report no contact. msg_docs/README.md has the contract.
 
 On a head (``head_side`` left or right, the node in that antenna's namespace) it reads its two
@@ -187,7 +188,8 @@ class ContactNode(Node):
                 msg_normal.header.stamp, msg_normal.header.frame_id = msg.header.stamp, self.tag
                 msg_normal.vector.x, msg_normal.vector.y = float(normal[0]), float(normal[1])
                 self.normal_pub.publish(msg_normal)
-        self.contact_pub.publish(contact_message(contact, msg.header.stamp, self.tag))   # last: the period's others are out
+        # last: the period's other messages are out
+        self.contact_pub.publish(contact_message(contact, msg.header.stamp, self.tag))
 
     def _publish_reading(self, stamp, joints, distance: float, low: float, high: float) -> None:
         """The contact point at ``distance`` along the shaft at ``joints``, and the distance as a

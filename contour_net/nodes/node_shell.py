@@ -305,10 +305,6 @@ class ReadingSources:
             self.node.get_logger().warning(line)
         return taken
 
-    @property
-    def refused_count(self) -> int:
-        return sum(source.refused_count for source in self.sources.values())
-
     def summary(self) -> str:
         """'' when nothing was refused, else '; refused ...' for each topic that refused some."""
         return ''.join(f'; {source.summary()}' for source in self.sources.values() if source.refused)
