@@ -17,6 +17,7 @@ pytest.importorskip('rclpy')
 from geometry_msgs.msg import PointStamped, Vector3Stamped  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.serialization import serialize_message  # noqa: E402
 from rclpy.time import Time  # noqa: E402
 from sensor_msgs.msg import JointState, Range  # noqa: E402
 from std_msgs.msg import Float32, String, UInt32  # noqa: E402
@@ -557,10 +558,13 @@ def test_a_contact_in_before_its_frames_joint_state_is_stepped_when_that_comes_a
     assert ros.spin_until(lambda: cpg.command_pub.get_subscription_count() > 0
                           and cpg.joint_sub.get_publisher_count() > 0, 10)
 
-    def frame(k):
+    def joint_state(k):
         msg = JointState(name=['j1', 'j2'], position=[0.0, 0.0])
         msg.header.stamp.sec = 100 + k
-        joint_pub.publish(msg)
+        return msg
+
+    def frame(k):
+        joint_pub.publish(joint_state(k))
         assert ros.spin_until(lambda: cpg.frame_ns == (100 + k) * 10 ** 9, 10)
 
     frame(0)
@@ -569,7 +573,9 @@ def test_a_contact_in_before_its_frames_joint_state_is_stepped_when_that_comes_a
     probe.contact_pub.publish(contact_message(False))                  # frame 1's contact, before frame 1
     assert ros.spin_until(lambda: cpg.early_contact is not None, 10)
     assert len(probe.commands) == 1
-    frame(1)
+    # Frame 1 comes before the half-period wait ends: handed to the subscription's callback before
+    # the executor spins again (its timer cannot fire between), so a loaded host cannot outwait it.
+    cpg._on_joint_state(serialize_message(joint_state(1)))
     assert ros.spin_until(lambda: len(probe.commands) == 2, 10)
     assert stamp_to_ns(probe.commands[1].header.stamp) == 101 * 10 ** 9
     assert cpg.early_contacts == 1 and cpg.repeated_frames == 0
