@@ -796,8 +796,11 @@ def test_calibrate_contact_measures_a_stiffness_and_torque_constant_it_was_not_t
     the k it writes is theirs, and the last torque write on the bus to each servo, in the
     emulator's log, is off. The routine times its readings by the servos' Realtime Tick, so an
     emulator that falls behind real time under load (which once made k 16 % low) changes the
-    stamps as it changes the motion."""
+    stamps as it changes the motion. The emulator is stopped now and then (SIGSTOP, up to 0.15 s,
+    every 0.4 s on average), as a loaded host stops it: a CI run once took every search's start
+    for a touch, and backed the shaft away from the post push by push."""
     import json
+    import random
 
     from contour_net.hardware.contact_distance import ShaftCalibration
     from sim_bridge.bending_rod import RodStiffness
@@ -816,9 +819,28 @@ def test_calibrate_contact_measures_a_stiffness_and_torque_constant_it_was_not_t
         while not link.exists():
             assert emulator.poll() is None and time.monotonic() < deadline, 'the emulator opened no bus'
             time.sleep(0.05)
-        done = subprocess.run([sys.executable, '-m', 'contour_net', 'calibrate-contact', '--port', str(link),
-                               '--distance', '25', '--touches', '6', '--output', str(output)],
-                              cwd=ROOT, env=env, capture_output=True, text=True, timeout=240)
+        running = threading.Event()
+        running.set()
+
+        def stall(rng=random.Random(3)):
+            while running.is_set():
+                time.sleep(rng.expovariate(1 / 0.4))
+                if not running.is_set() or emulator.poll() is not None:
+                    return
+                emulator.send_signal(signal.SIGSTOP)
+                time.sleep(rng.uniform(0, 0.15))
+                emulator.send_signal(signal.SIGCONT)
+
+        staller = threading.Thread(target=stall, daemon=True)
+        staller.start()
+        try:
+            done = subprocess.run([sys.executable, '-m', 'contour_net', 'calibrate-contact', '--port', str(link),
+                                   '--distance', '25', '--touches', '6', '--output', str(output)],
+                                  cwd=ROOT, env=env, capture_output=True, text=True, timeout=240)
+        finally:
+            running.clear()
+            staller.join(timeout=5)
+            emulator.send_signal(signal.SIGCONT)
     finally:
         emulator.send_signal(signal.SIGINT)
         emulator.communicate(timeout=30)
