@@ -7,3 +7,4 @@ pair:
     coordination: attention_beside  # independent | territory | attention | attention_beside
     attention_speed: 0.25           # how fast a searching antenna drifts to its target [rad/s]
     shaft_guard: 2.0                # coupled modes: within this of the other shaft an antenna slides along it
+    shafts: pass_through            # obstacles: a contact with the partner's shaft is no contact to the CPG (a real head's)

@@ -20,6 +20,7 @@ cpg_node:
     coordination: independent                   # a head's coupled modes over antenna/coordination (msg_docs/README.md)
     attention_speed: 0.25
     shaft_guard: 2.0
+    shafts: pass_through                        # a head's: obstacles (the partner's shaft is told from the object)
     partner_timeout: 1.0                        # coupled: a step waits this long at most for the partner's state [s]
 classifier_node:
   ros__parameters:

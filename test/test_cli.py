@@ -219,11 +219,11 @@ def test_trace_pair_reports_each_antennas_contacts_and_the_crossings(tmp_path):
     assert summary['min_clearance'] >= 1.0
     assert (tmp_path / 'pair.png').read_bytes()[:4] == b'\x89PNG'
     assert summary['shafts'] == 'pass_through' and summary['partner_contacts'] == 0
-    # on a real head's world independent antennae meet: stopped, never crossing; each meeting is a
-    # 180-degree forward of both (an event), never a contact on the object
+    # on a real head's world independent antennae meet: stopped, never crossing; each CPG tells the
+    # meeting from the object (both feel each), so its forwards are its object contacts only
     real = last_json(run_cli('trace', '--dims', '3', '--pair', '--shape', 'cube', '--seed', '4', '--steps', '1500',
                              '--coordination', 'independent', '--shafts', 'obstacles', '--json'))
     assert real['crossings'] == 0 and real['partner_contacts'] > 0 and real['min_clearance'] >= 1.0
-    assert all(forwards > contacts for forwards, contacts in zip(real['phase_forwards'], real['contacts']))
+    assert real['phase_forwards'] == real['contacts'] and min(real['partner_touches']) >= real['partner_contacts']
     refused = run_cli('trace', '--dims', '2', '--pair', check=False)
     assert refused.returncode == 2 and 'give --dims 3' in refused.stderr

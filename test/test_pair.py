@@ -114,20 +114,58 @@ def test_shafts_that_are_obstacles_stop_each_other_and_both_feel_it_as_a_partner
         assert world.crossings[0] >= 1 and not result.partner.any()
 
 
+def test_each_cpg_tells_its_partners_shaft_from_the_object_by_what_the_two_said_of_the_step_before():
+    """shafts='obstacles', independent: every period the world stopped a shaft at its partner's (its
+    own check, PairStep.partner) is a contact the CPG took for none, told from the two antennae's
+    joints and commands of the step before (AntennaCoupling.partner_touches), so each antenna's
+    180 degree forwards are exactly its contact events, and every event has a point on the object.
+    An object contact the CPG may take for the partner (the partner was stopped by the object
+    where the rule must guess) stays rare."""
+    from contour_net.experiments.pair import pair_scenes
+    scenes, _ = pair_scenes(1, 7)
+    coordinator = PairCoordinator(PairParams(coordination='independent', shafts='obstacles'),
+                                  start_controller(P3, [s.seen_by(side) for s in scenes for side in (0, 1)]))
+    stopped, told = [], []
+    with PairWorld(scenes, P3.dt, shafts='obstacles') as world:
+        world_step, cpg_step = world.step, coordinator.step
+
+        def step_world(velocity):
+            result = world_step(velocity)
+            stopped.append(result.partner.copy())
+            return result
+
+        def step_cpgs(*args, **kwargs):
+            before = coordinator.partner_touches.copy()
+            out = cpg_step(*args, **kwargs)
+            told.append(coordinator.partner_touches > before)
+            return out
+        world.step, coordinator.step = step_world, step_cpgs
+        run = run_closed_loop(coordinator, world, 1500)
+    stopped, told = np.array(stopped[:-1]), np.array(told[1:])      # the world's step k is the CPG's k + 1
+    assert stopped.sum() > 0 and np.array_equal(told & stopped, stopped)   # every partner stop told
+    assert (told & ~stopped).sum() <= 0.02 * stopped.sum()        # 43 in 5356 on 15 heads
+    for row in range(len(coordinator.phase_forwards)):
+        steps, points, *_ = run.events.for_antenna(row)
+        assert coordinator.phase_forwards[row] == len(steps) > 0
+        assert np.isfinite(points).all()
+
+
 def test_independent_pairs_on_shafts_that_block_each_other_give_the_recogniser_only_object_contacts():
-    """Traced on a real head's world (shafts='obstacles'), independent antennae meet: the CPG answers
-    each partner contact as a contact (its event), but no partner touch is a sample. Every sample
-    is a point on the object's surface (its distance to the placed mesh ~0, computed from the scene
-    apart from the world), the scan's count is object contacts only, the shafts never cross, and
-    the partner contacts are counted; on the default world the same scenes cross and count none."""
+    """Traced on a real head's world (shafts='obstacles'), independent antennae meet, and each CPG
+    tells its partner's shaft by the geometry: no partner touch is a contact event, nor a sample.
+    Every sample is a point on the object's surface (its distance to the placed mesh ~0, computed
+    from the scene apart from the world), the scan's count is object contacts only, the shafts never
+    cross, and the partner contacts are counted; on the default world the same scenes cross and
+    count none."""
     from contour_net.experiments.pair import pair_scenes, trace_pairs
     scenes, _ = pair_scenes(1, 7)
-    physical = trace_pairs(scenes, P3, PairParams(coordination='independent'), steps=1500, contacts=35,
-                           shafts='obstacles')
+    physical = trace_pairs(scenes, P3, PairParams(coordination='independent', shafts='obstacles'), steps=1500,
+                           contacts=35)
     passing = trace_pairs(scenes, P3, PairParams(coordination='independent'), steps=1500, contacts=35)
     assert physical['crossings'].sum() == 0 and passing['crossings'].sum() > 0
     assert physical['partner_contacts'].sum() > 0 and passing['partner_contacts'].sum() == 0
-    assert physical['partner_events'].sum() >= physical['partner_contacts'].sum()     # both antennae feel each
+    assert physical['partner_events'].sum() == 0                      # no partner touch taken for the object
+    assert physical['partner_touches'].sum() >= 2 * physical['partner_contacts'].sum()  # both antennae tell each
     for row in range(2 * len(scenes)):
         k = physical['n_contacts'][row]
         assert k > 0 and np.isfinite(physical['samples'][row, :k]).all()

@@ -76,8 +76,10 @@ def head_system(ros, seed, steps, classifier=False, coordination='independent', 
                             'commander': 'cpg_node', 'shafts': shafts,
                             'wait_for_subscribers': [f'{side}/antenna/{topic}@cpg_node' for side in SIDES
                                                      for topic in ('contact', 'joint_states')] + readings})
-    def coupling(side):
-        return {'coordination': coordination, 'head_side': side} if coordination != 'independent' else {}
+    def coupling(side):           # coupled, or telling the partner's shaft: each CPG knows its side
+        told = {'shafts': shafts} if shafts != 'pass_through' else {}
+        return {'coordination': coordination, 'head_side': side, **told} if told or coordination != 'independent' \
+            else {}
     cpgs = [ros.add(CpgNode, {'joint_names': [f'{side}_j1', f'{side}_j2'], 'contact_timeout': 30.0,
                               'initial_phase': HEAD_PLACED_FOR_PHASE, **coupling(side),
                               'wait_for_subscribers': ['antenna/joint_commands@sim_node']
@@ -131,23 +133,27 @@ def test_the_pair_over_dds_equals_the_offline_pair_and_marker_node_draws_it(ros)
 
 
 def test_shafts_that_stop_each_other_over_dds_never_give_a_partner_touch_to_the_recogniser(ros):
-    """sim_node with ``shafts: obstacles``: independent antennae meet, the shafts stop each other
-    (sampled densely along both, from the ROS joint states: never within the clearance), both
-    antennae's contact says touching, and no point is published for it. Every contact point that
-    crosses DDS is finite, one per object contact period of the offline run on the same world,
-    whose joint paths the ROS run equals."""
+    """sim_node and both cpg_nodes with ``shafts: obstacles``: independent antennae meet, the shafts
+    stop each other (sampled densely along both, from the ROS joint states: never within the
+    clearance), both antennae's contact says touching, and no point is published for it. Each CPG
+    tells its partner's shaft from what the two said on antenna/coordination: no oscillator event
+    for it, so the recogniser never has it; one 180 degree forward per object contact event. Every
+    contact point that crosses DDS is finite, one per object contact period of the offline run on
+    the same world, whose joint paths, events and told touches the ROS run equals."""
     from geometry_msgs.msg import PointStamped
     from test_pair import _dense_shaft_distance
     params, seed, steps = default_params(3), 4, 1200
     sim, cpgs, _, probe = head_system(ros, seed, steps, shafts='obstacles')
     points = {side: [] for side in SIDES}
+    events = {side: [] for side in SIDES}
     for side in SIDES:
         probe.create_subscription(PointStamped, f'{side}/antenna/contact_point', points[side].append, CONTROL_QOS)
+        probe.create_subscription(JointState, f'{side}/antenna/oscillator_event', events[side].append, CONTROL_QOS)
     assert ros.spin_until(lambda: all(len(probe.joint_states[side]) == steps + 1 for side in SIDES), timeout=180)
     assert ros.spin_until(lambda: all(len(probe.contacts[side]) == steps + 1 for side in SIDES), timeout=10)
     with SimulatedHead('random', seed, params.dt, shafts='obstacles') as head:     # offline, each step's partner flags
         world = _PartnerLog(head.world)
-        coordinator = PairCoordinator(PairParams(coordination='independent'),
+        coordinator = PairCoordinator(PairParams(coordination='independent', shafts='obstacles'),
                                       ContourNetController(params, 2, phase=HEAD_PLACED_FOR_PHASE))
         run = run_closed_loop(coordinator, world, steps)
         shape, crossings, partner = head.shape, head.world.crossings[0], np.array(world.partner)
@@ -160,6 +166,13 @@ def test_shafts_that_stop_each_other_over_dds_never_give_a_partner_touch_to_the_
         np.testing.assert_array_equal(np.array(probe.contacts[side][1:]), run.contact[:, row])
         assert all(np.isfinite([p.point.x, p.point.y, p.point.z]).all() for p in points[side])
         assert len(points[side]) == int(np.sum(run.contact[:, row] & ~partner[:, row]))   # the object's only
+        event_steps, event_points, *_ = run.events.for_antenna(row)
+        assert np.isfinite(event_points).all()                       # no event at a partner touch
+        assert ros.spin_until(lambda: len(events[side]) == len(event_steps), timeout=10)
+        assert [stamp_to_ns(m.header.stamp) for m in events[side]] == \
+            [stamp_to_ns(probe.joint_states[side][k].header.stamp) for k in event_steps]
+        assert cpgs[row].controller.phase_forwards[0] == len(event_steps) == coordinator.phase_forwards[row]
+        assert cpgs[row].partner_touches == coordinator.partner_touches[row] > 0
 
 
 class _PartnerLog:

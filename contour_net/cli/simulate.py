@@ -18,8 +18,9 @@ def cmd_trace(args) -> int:
         if args.pair:
             if args.dims != 3:
                 raise ValueError('a pair of feelers traces in 3D: give --dims 3')
-            summary = trace_pair(args.shape, model_params(args), PairParams(coordination=args.coordination),
-                                 seed=args.seed, steps=args.steps, png=args.png, shafts=args.shafts)
+            summary = trace_pair(args.shape, model_params(args),
+                                 PairParams(coordination=args.coordination, shafts=args.shafts),
+                                 seed=args.seed, steps=args.steps, png=args.png)
             emit(args, summary, pair_trace_lines(summary))
             return 0
         summary = trace_shape(args.dims, args.shape, model_params(args), seed=args.seed, steps=args.steps or TRACE_STEPS,
@@ -35,7 +36,8 @@ def pair_trace_lines(s: dict) -> list:
     lines = [f'traced {s["shape"]} with a pair of feelers ({s["coordination"]}, scale {s["scale"]:.2f}, seed '
              f'{s["seed"]}) for {s["steps"]} steps = {s["sim_time_s"]:.1f} s sim time',
              f'  contacts {" + ".join(f"{c} ({a})" for c, a in zip(s["contacts"], s["antennas"]))}, '
-             f'{s["crossings"]} crossings, {s["partner_contacts"]} partner contacts (shafts {s["shafts"]}), '
+             f'{s["crossings"]} crossings, {s["partner_contacts"]} partner contacts (shafts {s["shafts"]}; told '
+             f'{" + ".join(map(str, s["partner_touches"]))}), '
              f'closest shafts {s["min_clearance"]:.2f}, wall {s["wall_s"]:.2f} s']
     if 'png' in s:
         lines.append(f'  figure: {s["png"]}')
@@ -186,7 +188,8 @@ def add_verbs(verbs) -> None:
                    help='--pair: how the two are coupled (default attention_beside)')
     p.add_argument('--shafts', choices=SHAFT_RULES, default='pass_through',
                    help='--pair: pass_through, the shafts pass through each other and are counted (the default, '
-                        'for studies); obstacles, they stop each other as a real head\'s do (partner contacts)')
+                        'for studies); obstacles, they stop each other as a real head\'s do (partner contacts), and the CPGs tell '
+                        'the partner\'s shaft from the object')
     add_model_options(p)
     p.set_defaults(func=cmd_trace)
 

@@ -38,18 +38,18 @@ def pair_scenes(per_shape: int, seed: int, shapes=None, second: str = 'aimed'):
              for label, k in rows], np.array([label for label, _ in rows]))
 
 
-def trace_pair_chunk(scenes, params: ContourNetParams, pair: PairParams, steps: int, contacts: int,
-                     shafts: str = 'pass_through') -> dict:
+def trace_pair_chunk(scenes, params: ContourNetParams, pair: PairParams, steps: int, contacts: int) -> dict:
     """One task: trace ``scenes`` as heads of two antennae; per antenna row (2h + side) its first
     ``contacts`` contacts on the object (oscillator derivative, distance, step, point in its own
-    frame). ``shafts``: PairWorld's rule; with 'obstacles' a shaft stopped by its partner's is a
-    contact the CPG answers but no sample (no point), counted in ``partner_events`` (per antenna)
-    and ``partner_contacts`` (onsets, per head)."""
+    frame). ``pair.shafts`` is the world's rule and what the CPGs know of it: with 'obstacles' a
+    shaft stopped by its partner's is no sample (no point) and, told by the geometry
+    (``partner_touches``, per antenna), no contact to the CPG; ``partner_contacts`` counts the
+    world's (onsets, per head), ``partner_events`` any the CPGs took for the object (per antenna)."""
     from contour_net.experiments.tracing import run_closed_loop, start_controller
     from sim_bridge.pair_world import PairWorld
     starts = [scene.seen_by(side) for scene in scenes for side in (0, 1)]
     coordinator = PairCoordinator(pair, start_controller(params, starts))
-    with PairWorld(scenes, params.dt, shafts=shafts) as world:
+    with PairWorld(scenes, params.dt, shafts=pair.shafts) as world:
         run = run_closed_loop(coordinator, world, steps, record_path=False, enough_events=contacts)
         crossings, min_clearance = world.crossings.copy(), world.min_clearance.copy()
         partner_contacts = world.partner_contacts.copy()
@@ -58,7 +58,7 @@ def trace_pair_chunk(scenes, params: ContourNetParams, pair: PairParams, steps: 
            'event_steps': np.full((n, contacts), -1, np.int64), 'points': np.zeros((n, contacts, 3)),
            'crossings': crossings, 'min_clearance': min_clearance, 'guarded_steps': coordinator.guarded_steps.copy(),
            'forwards': coordinator.phase_forwards.copy(), 'partner_contacts': partner_contacts,
-           'partner_events': np.zeros(n, np.int64)}
+           'partner_events': np.zeros(n, np.int64), 'partner_touches': coordinator.partner_touches.copy()}
     for row, columns in enumerate(run.events.per_antenna(n)):
         (event_steps, points, derivative, distance), out['partner_events'][row] = on_the_object(columns)
         k = min(len(event_steps), contacts)
@@ -79,12 +79,12 @@ def on_the_object(columns) -> tuple:
 
 
 def trace_pairs(scenes, params: ContourNetParams, pair: PairParams, steps: int = PAIR_STEP_BUDGET,
-                contacts: int = SCAN_CONTACTS, progress=None, shafts: str = 'pass_through') -> dict:
+                contacts: int = SCAN_CONTACTS, progress=None) -> dict:
     """``trace_pair_chunk`` over all ``scenes`` in tasks, merged (rows stay in scene order)."""
     size = max(1, min(PAIR_CHUNK, -(-len(scenes) // max(1, 2 * capacity()))))
     bounds = list(range(0, len(scenes), size)) + [len(scenes)]
     chunks = [scenes[lo:hi] for lo, hi in zip(bounds[:-1], bounds[1:])]
-    parts = run_tasks(trace_pair_chunk, [(chunk, params, pair, steps, contacts, shafts) for chunk in chunks],
+    parts = run_tasks(trace_pair_chunk, [(chunk, params, pair, steps, contacts) for chunk in chunks],
                       progress=progress, sizes=[len(c) for c in chunks])
     return {key: np.concatenate([part[key] for part in parts]) for key in parts[0]}
 
@@ -222,7 +222,8 @@ def mode_summary(traced, labels, model, recognizer: Recognizer, steps: int, dt: 
                'guarded_share': float(traced['guarded_steps'].sum() / (heads * steps)),
                'partner_contacts': int(traced['partner_contacts'].sum()),
                'heads_with_partner_contacts': int((traced['partner_contacts'] > 0).sum()),
-               'partner_events_per_antenna': float(traced['partner_events'].mean())}
+               'partner_events_per_antenna': float(traced['partner_events'].mean()),
+               'partner_touches_per_antenna': float(traced['partner_touches'].mean())}
     return {**{k: v for k, v in decision.items() if k not in ('decision_s', 'correct')}, **row}, decision
 
 
@@ -252,8 +253,8 @@ def pair_study(scenes, labels, params: ContourNetParams, recognizer: Recognizer,
         result['modes'][name], curves[name] = row, accuracy_over_time(decision, grid)
 
     for mode in modes:
-        traced = trace_pairs(scenes, params, PairParams(coordination=mode), steps, recognizer.contacts, progress,
-                             shafts)
+        traced = trace_pairs(scenes, params, PairParams(coordination=mode, shafts=shafts), steps, recognizer.contacts,
+                             progress)
         traced['first'] = firsts
         if mode == 'independent':
             # one antenna alone: the first to touch, as it runs in independent mode with no partner's
@@ -307,7 +308,7 @@ def trace_training_pairs(per_shape: int, seed: int, params: ContourNetParams, mo
                          second: str = 'aimed', shafts: str = 'pass_through') -> tuple[dict, np.ndarray]:
     """(traced, labels): fresh pair scenes of ``seed`` traced in ``mode`` (training or calibration pairs)."""
     scenes, labels = pair_scenes(per_shape, seed, second=second)
-    traced = trace_pairs(scenes, params, PairParams(coordination=mode), steps, contacts, progress, shafts)
+    traced = trace_pairs(scenes, params, PairParams(coordination=mode, shafts=shafts), steps, contacts, progress)
     traced['first'] = np.array([scene.first for scene in scenes])
     traced['meta'] = {'per_shape': per_shape, 'seed': seed, 'coordination': mode, 'params': params.as_dict(),
                       'contacts': contacts, 'step_budget': steps, 'shafts': shafts}
@@ -325,10 +326,11 @@ def pair_training_scans(traced: dict, labels):
 
 
 def trace_pair(shape: str, params: ContourNetParams, pair: PairParams, seed: int = 0, steps: int | None = None,
-               png=None, shafts: str = 'pass_through') -> dict:
+               png=None) -> dict:
     """One head of two antennae against one object (`contour-net trace --dims 3 --pair`): its
-    summary (contacts per antenna on the object, crossings, partner contacts, smallest shaft
-    distance) and, with ``png``, its figure. ``shafts``: PairWorld's rule."""
+    summary (contacts per antenna on the object, crossings, partner contacts and the CPGs' told
+    partner touches, smallest shaft distance) and, with ``png``, its figure. ``pair.shafts``:
+    the world's rule, and what the CPGs know of it."""
     import time
 
     from contour_net.experiments.tracing import TRACE_STEPS, run_closed_loop, start_controller
@@ -341,7 +343,7 @@ def trace_pair(shape: str, params: ContourNetParams, pair: PairParams, seed: int
     scene = random_pair_scene(shape, np.random.default_rng(seed))
     t0 = time.perf_counter()
     coordinator = PairCoordinator(pair, start_controller(params, [scene.seen_by(side) for side in (0, 1)]))
-    with PairWorld([scene], params.dt, shafts=shafts) as world:
+    with PairWorld([scene], params.dt, shafts=pair.shafts) as world:
         run = run_closed_loop(coordinator, world, steps)
         crossings, clearance = int(world.crossings[0]), float(world.min_clearance[0])
         partner_contacts = int(world.partner_contacts[0])
@@ -349,8 +351,8 @@ def trace_pair(shape: str, params: ContourNetParams, pair: PairParams, seed: int
     summary = {'dims': 3, 'pair': True, 'shape': shape, 'seed': seed, 'scale': scene.scale,
                'position': list(scene.position), 'coordination': pair.coordination, 'steps': run.steps,
                'sim_time_s': run.steps * params.dt, 'antennas': list(SIDES),
-               'contacts': [len(columns[0]) for columns in events], 'shafts': shafts,
-               'partner_contacts': partner_contacts,
+               'contacts': [len(columns[0]) for columns in events], 'shafts': pair.shafts,
+               'partner_contacts': partner_contacts, 'partner_touches': [int(t) for t in coordinator.partner_touches],
                'phase_forwards': [int(f) for f in coordinator.phase_forwards],
                'crossings': crossings, 'min_clearance': clearance, 'wall_s': time.perf_counter() - t0}
     if png:

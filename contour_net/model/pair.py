@@ -32,6 +32,11 @@ The attention modes also keep the shafts apart: within ``shaft_guard`` of the ot
 the partner's last command takes it) an antenna's command loses the part that would bring them
 closer (it slides along the other one), and a move that would still end half-way to
 ``SHAFT_CLEARANCE`` is held back for the period, so no head's shafts come within the clearance.
+
+On a head whose shafts stop each other (``shafts='obstacles'``, a real head's) each antenna, in
+any mode, tells a contact with its partner's shaft from one with the object by what the two said
+of the step before (``AntennaCoupling.partner_touches``): that contact is none to its CPG, so it
+is no event, no forward and never a sample.
 """
 from __future__ import annotations
 
@@ -228,6 +233,10 @@ PAIR_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('shaft_guard', float, SHAFT_CLEARANCE, 20.0, default=2.0,
               description='coupled modes: within this distance of the other shaft an antenna slides along it instead '
                           'of closing in (above SHAFT_CLEARANCE by several periods\' motion of a tip)'),
+    ParamSpec('shafts', str, default='pass_through', choices=SHAFT_RULES,
+              description='what the head\'s shafts do to each other, as each CPG knows it: pass_through (studies), or '
+                          'obstacles (a real head\'s): a contact where the partner\'s shaft stopped this one is no '
+                          'contact to the CPG (no event, no forward, never a sample), told by the geometry'),
 )
 PAIR_SPECS = {spec.name: spec for spec in PAIR_PARAMS}
 
@@ -239,6 +248,7 @@ class PairParams:
     coordination: str = 'attention_beside'
     attention_speed: float = 0.25
     shaft_guard: float = 2.0
+    shafts: str = 'pass_through'
 
     def __post_init__(self):
         for f in fields(self):
@@ -256,6 +266,11 @@ class PairParams:
             return cls(**values)
         except ParameterError as exc:
             raise ParamsFileError(f'{path}: {exc}') from exc
+
+    @property
+    def hears_partner(self) -> bool:
+        """Whether each antenna needs its partner's state: to couple with it, or to tell its touches."""
+        return self.coordination != 'independent' or self.shafts == 'obstacles'
 
 
 @dataclass
@@ -324,7 +339,9 @@ class AntennaCoupling:
         """This step's joints (N, 2) and what each antenna heard: all the work the controller's
         output does not change."""
         joints = np.asarray(joints, float)
-        if self.pair.coordination == 'territory':
+        if self.pair.coordination == 'independent':
+            self.prepared = {}
+        elif self.pair.coordination == 'territory':
             self.prepared = self._prepare_territory(joints, heard)
         else:
             self.prepared = self._prepare_attention(joints, heard)
@@ -335,9 +352,31 @@ class AntennaCoupling:
         if self.prepared is None:
             raise RuntimeError('AntennaCoupling.command before prepare: the step\'s joints are not known')
         prepared, self.prepared = self.prepared, None
+        if self.pair.coordination == 'independent':
+            return velocity, np.zeros(self.n, dtype=bool)
         if self.pair.coordination == 'territory':
             return self._keep_to_territory(velocity, prepared)
         return self._guard(velocity + np.where(sampling[:, None], 0.0, prepared['drift']), prepared)
+
+    def partner_touches(self, own: PartnerStates, heard: PartnerStates) -> np.ndarray:
+        """(N,) whether each row's contact of this step is its partner's shaft, not the object:
+        the pair world's rule (sim_bridge.pair_world, 'obstacles'), worked out from what the two
+        said of the step before (``own``, and ``heard`` from the partner: joints and command).
+        The world stops both antennae where their shafts would end the step within
+        SHAFT_CLEARANCE and closer than they began; either may also have been stopped by the
+        object, so each end the step could have had is tried (each antenna moved by its command,
+        or not moved), but for neither moving. False where the partner is unheard."""
+        partner_sides = 1 - self.sides
+        moved_own = self.expected_joints(own.joints, own.velocity)
+        moved_partner = np.empty((self.n, 2))
+        for side in (0, 1):
+            rows = np.flatnonzero(partner_sides == side)
+            moved_partner[rows] = self.models[side].moved(heard.joints[rows], heard.velocity[rows], self.dt)
+        ends = self._distance(np.concatenate([moved_own, moved_own, own.joints, own.joints]),
+                              np.concatenate([moved_partner, heard.joints, moved_partner, heard.joints]))
+        ends = ends.reshape(4, self.n)
+        with np.errstate(invalid='ignore'):
+            return ((ends[:3] < SHAFT_CLEARANCE) & (ends[:3] < ends[3])).any(axis=0)
 
     # -- the two shafts of a row's head, its own and its partner's --------------------------------
     def _head_rows(self, own: np.ndarray, partner: np.ndarray) -> np.ndarray:
@@ -511,9 +550,15 @@ class PairCoordinator:
         self.coupling = AntennaCoupling(pair, np.arange(self.n) % 2, controller.params.dt, mounts, length)
         self.said = PartnerStates.unheard(self.n)      # what each antenna said at the step before
         self.guarded_steps = np.zeros(self.heads, dtype=np.int64)   # periods the coupling held or bent a head's antenna
-        self.needs_pose = pair.coordination != 'independent'
+        self.partner_touches = np.zeros(self.n, dtype=np.int64)    # contacts told the partner's shaft, per antenna
+        self.needs_pose = pair.hears_partner
 
     def step(self, contact, normal=None, joints=None, points=None) -> StepOutput:
+        if self.pair.shafts == 'obstacles':       # the partner's shaft is no contact to the CPG
+            partner = self.coupling.partner_touches(self.said, self.said.swapped()) & np.asarray(contact, bool)
+            if partner.any():
+                contact = np.asarray(contact, bool) & ~partner
+                self.partner_touches += partner
         out = self.controller.respond(contact, normal)
         if self.needs_pose:
             if joints is None:

@@ -69,10 +69,12 @@ class CpgNode(Node):
         self.controller = ContourNetController(self.params, 1, phase=self.settings['initial_phase'])
         # a single antenna, or one of a head: independent unless told to couple with its partner
         self.pair = PairParams(**{spec.name: self.settings[spec.name] for spec in PAIR_PARAMS})
-        self.coupled = self.pair.coordination != 'independent'
+        self.coupled = self.pair.hears_partner      # coupled with it, or telling its shaft's touches
         if self.coupled and self.settings['head_side'] == 'none':
-            raise ParameterError('coordination', f'{self.pair.coordination} couples the two antennae of a head: '
-                                 'set head_side (left or right) to say which this one is')
+            name, what = (('coordination', f'{self.pair.coordination} couples the two antennae of a head')
+                          if self.pair.coordination != 'independent' else
+                          ('shafts', 'obstacles tells the partner\'s shaft from the object'))
+            raise ParameterError(name, f'{what}: set head_side (left or right) to say which antenna this one is')
         specs = {s.name: s for s in CONTOUR_NET_PARAMS + CPG_NODE_SETTINGS}
         self.add_on_set_parameters_callback(refuse_or_accept(specs, self._check_changes))
         self.add_post_set_parameters_callback(self._apply_changes)
@@ -156,6 +158,8 @@ class CpgNode(Node):
         self.saying = None               # (stamp, joints, velocity) of an event frame waiting for its point
         self.say_timer = None
         self.partner_waits = self.uncoupled_steps = self.refused_partner = self.dropped_partner = 0
+        self.own_said = None             # what this antenna said of the frame before (shafts: obstacles)
+        self.partner_touches = 0         # contacts told the partner's shaft (shafts: obstacles)
         self.create_subscription(JointState, self.partner_topic, self._on_partner, CONTROL_QOS)
         self.create_subscription(PointStamped, 'antenna/contact_point', self._on_point, CONTROL_QOS)
 
@@ -291,6 +295,10 @@ class CpgNode(Node):
 
     def _step_frame(self, contact: bool) -> None:
         """The frame's step, once its inputs are in (a rising edge may still wait for its normal)."""
+        if contact and self.pair.shafts == 'obstacles' and self.own_said is not None \
+                and self.coupling.partner_touches(self.own_said, self._heard(self.step_ns))[0]:
+            contact = False              # the partner's shaft: no contact to the CPG, no event for the recogniser
+            self.partner_touches += 1
         rising = contact and not self.controller.in_contact[0]
         if rising and self.params.normal_phase and self.normal is None:
             self.pending_event = True
@@ -476,6 +484,7 @@ class CpgNode(Node):
     def _say(self, stamp, velocity: list, event: bool) -> None:
         """This antenna's state of the frame, for its partner: at an event once its point is in."""
         ns = stamp_to_ns(stamp)
+        self.own_said = PartnerStates(self.frame_joints[None].copy(), np.array([velocity], float), np.full((1, 3), np.nan))
         if self.saying is not None:      # an earlier event's point never came: that state goes as it is
             self._send_saying()
         self.saying = (ns, self.frame_joints.copy(), list(velocity))
@@ -527,7 +536,9 @@ class CpgNode(Node):
             repeated += (f'; {self.pair.coordination} with {self.partner_topic}: waited for it {self.partner_waits} '
                          f'times, {self.uncoupled_steps} steps without its state, {self.ahead_taken} prepared ahead'
                          + (f', refused {self.refused_partner} messages from others' if self.refused_partner else '')
-                         + (f', dropped {self.dropped_partner} malformed' if self.dropped_partner else ''))
+                         + (f', dropped {self.dropped_partner} malformed' if self.dropped_partner else '')
+                         + (f', {self.partner_touches} contacts told the partner\'s shaft (not the object)'
+                            if self.pair.shafts == 'obstacles' else ''))
         late = flush_publishers(self)
         repeated += f'; not every reader had {", ".join(late)} within {FLUSH_S:g} s' if late else ''
         say_on_exit(self, f'stopped after {self.controller.steps} steps, {self.commands_sent} commands{repeated}'

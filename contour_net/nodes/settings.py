@@ -54,6 +54,7 @@ CPG_NODE_SETTINGS: tuple[ParamSpec, ...] = (
     dataclasses.replace(PAIR_SPECS['coordination'], default='independent'),
     PAIR_SPECS['attention_speed'],
     PAIR_SPECS['shaft_guard'],
+    PAIR_SPECS['shafts'],
     ParamSpec('partner_timeout', float, 0.0, 60.0, unit='s', runtime=True, default=1.0,
               description='coupled modes: how long a step waits for the partner\'s state of the frame before; '
                           'past it the antenna steps uncoupled, with a warning, until the partner is heard again'),
