@@ -4,6 +4,7 @@
 dynamixel_emulator:
   ros__parameters:
     head: single                                # single: an antenna, two servos; pair: a head of two, four servos
+    shafts: pass_through                        # head pair: obstacles, rigid shafts stop each other (both motors stall)
     shape: random                               # object; random: one of the 3D recognition shapes
     seed: -1                                    # scene randomisation; -1: a fresh random seed
     free_start: 4.0                             # about this long of free motion before the first contact [s]

@@ -63,11 +63,15 @@ class EmulatorNode(Node):
                                  f'directions {s["directions"]}')
         seed = s['seed'] if s['seed'] >= 0 else int.from_bytes(os.urandom(4), 'little') >> 1
         rod = RodStiffness(s['bending_stiffness'], s['shaft_length_m']) if s['shaft'] == 'flexible' else None
+        if s['shafts'] == 'obstacles' and (not pair or rod is not None):
+            raise ParameterError('shafts', 'obstacles is for a head (head: pair) of rigid shafts (shaft: rigid): '
+                                 'two flexible rods stopping each other are not modelled')
         try:
             if s['calibration_post'] and pair:
                 raise ValueError('a calibration post stands beside one antenna: head single')
             post = post_scene(s['calibration_post']) if s['calibration_post'] else None
-            self.antenna = (SimulatedHead(s['shape'], seed, TICK_S, free_start_s=s['free_start'], rod=rod) if pair else
+            self.antenna = (SimulatedHead(s['shape'], seed, TICK_S, free_start_s=s['free_start'], rod=rod,
+                                          shafts=s['shafts']) if pair else
                             SimulatedAntenna(3, s['shape'], seed, TICK_S, free_start_s=s['free_start'], rod=rod,
                                              scene=post))
         except (ValueError, RuntimeError) as exc:
@@ -108,8 +112,10 @@ class EmulatorNode(Node):
         self.bus.stop(linger_s=DRIVER_CLOSE_WAIT_S)
         writes = len(self.bus.log.entries)
         self.antenna.close()
+        partner = (f', {self.antenna.partner_contacts} partner contacts (the shafts stopped each other)'
+                   if self.settings['shafts'] == 'obstacles' else '')
         say_on_exit(self, f'bus closed after {self.bus.ticks} ticks, {writes} writes, '
-                          f'{self.bus.contact_ticks} contact ticks')
+                          f'{self.bus.contact_ticks} contact ticks{partner}')
         return super().destroy_node()
 
 

@@ -115,6 +115,42 @@ def test_each_antenna_moves_by_its_own_command_and_stops_by_its_own_watchdog(tmp
     assert 'torque off on servos [1, 2, 3, 4]' in out                # at the stop, every one
 
 
+def test_rigid_shafts_of_an_emulated_head_stop_each_other_and_both_motors_stall_on_it(tmp_path, ros):
+    """The emulator with ``shafts: obstacles`` (sim_bridge.pair_world's rule at each 1 ms tick):
+    both antennae driven inward through the real driver meet; the shafts, sampled densely from
+    the servos' angles, never come within the clearance, the motors stall against each other (a
+    current that free motion does not draw, both alpha servos), and torque is off on all four at
+    the stop."""
+    from contour_net.model.pair import SHAFT_CLEARANCE
+    from test_pair import _dense_shaft_distance
+    harness, commander = ros
+    world = SimulatedHead('cube', 2, TICK_S, free_start_s=4.0, shafts='obstacles')
+    with emulated_bus(tmp_path, seed=2, world=world, mounts=MOUNTS) as (bus, port):
+        proc = start_driver(port, *HEAD_ARGS, domain=harness.context.get_domain_id())
+        try:
+            assert harness.spin_until(lambda: len(commander.states) >= 2, timeout=60), finish(proc)[1]
+            commander.velocity = {'left': [-0.3, 0.0], 'right': [-0.3, 0.0]}     # each alpha turns inward
+            assert harness.spin_until(lambda: all(torque(bus, side) == [True, True] for side in SERVOS), timeout=30)
+            harness.spin_for(0.5)
+            moving = np.abs(bus.current[[0, 2]]).copy()                         # free motion's current
+            assert harness.spin_until(lambda: world.partner_contacts > 0, timeout=30)
+            distances, stalled = [], []
+            deadline = time.monotonic() + 1.0
+            while time.monotonic() < deadline:
+                harness.spin_for(0.05)
+                distances.append(_dense_shaft_distance(bus.joints().reshape(2, 2)))
+                stalled.append(np.abs(bus.current[[0, 2]]))
+            assert min(distances) >= SHAFT_CLEARANCE
+            assert np.all(np.median(stalled, axis=0) > 3 * moving), (moving, np.median(stalled, axis=0))
+        finally:
+            commander.velocity = {'left': None, 'right': None}
+            proc.send_signal(signal.SIGINT)
+            code, out = finish(proc)
+    assert code == 0, out
+    assert world.world.crossings[0] == 0
+    assert 'torque off on servos [1, 2, 3, 4]' in out
+
+
 def test_bad_commands_never_reach_the_four_servos_and_a_limit_stops_only_its_joint(tmp_path, ros):
     harness, commander = ros
     with emulated_head(tmp_path) as (bus, port):

@@ -448,7 +448,7 @@ def test_fixed_parameters_say_read_only_and_a_change_of_one_is_refused_over_the_
         assert not refused.successful and 'read-only' in refused.reason, (node_class, refused.reason)
         assert taken.successful, (node_class, taken.reason)
         assert node.get_parameter(fixed.name).value == before
-    assert sum(not s.runtime for s in CPG_NODE_SETTINGS) == 9 and all(s.runtime for s in CONTOUR_NET_PARAMS)
+    assert sum(not s.runtime for s in CPG_NODE_SETTINGS) == 10 and all(s.runtime for s in CONTOUR_NET_PARAMS)
 
 
 def test_sim_and_classifier_refuse_bad_parameters(ros, tmp_path):

@@ -60,16 +60,19 @@ CPG_NODE_SETTINGS: tuple[ParamSpec, ...] = (
                           'past it the antenna steps uncoupled, with a warning, until the partner is heard again'),
 )
 
+# What a simulated head's shafts do to each other (sim_node's world, the emulator's): one spec for both.
+HEAD_SHAFTS = ParamSpec('shafts', str, default='pass_through', choices=SHAFT_RULES,
+                        description='head: pair: pass_through, the shafts pass through each other (counted, for '
+                                    'studies); obstacles, they stop each other as a real head\'s do, both antennae '
+                                    'feel a contact and no reading is published for it (rigid shafts only)')
+
 SIM_NODE_SETTINGS: tuple[ParamSpec, ...] = (
     ParamSpec('dims', int, 2, 3, low_inclusive=True, default=3, description='2: planar probe, 3: antenna'),
     ParamSpec('head', str, default='single', choices=('single', 'pair'),
               description='single: one antenna on antenna/...; pair (3D): a head of two antennae against one '
                           'object, on left/antenna/... and right/antenna/..., joints named left_<name>, '
                           'right_<name>, one lock-step over both'),
-    ParamSpec('shafts', str, default='pass_through', choices=SHAFT_RULES,
-              description='head: pair: pass_through, the shafts pass through each other (counted, for studies); '
-                          'obstacles, they stop each other as a real head\'s do, both antennae feel a contact and '
-                          'no reading is published for it'),
+    HEAD_SHAFTS,
     ParamSpec('shape', str, default='random',
               choices=('random', *WORLD_SHAPES[2], *WORLD_SHAPES[3]),
               description='object; random: one of the recognition shapes of dims'),
@@ -252,6 +255,7 @@ EMULATOR_NODE_SETTINGS: tuple[ParamSpec, ...] = (
     ParamSpec('head', str, default='single', choices=('single', 'pair'),
               description='single: one antenna, two servos; pair: a head of two antennae, four servos on the bus '
                           '(left alpha, left beta, right alpha, right beta)'),
+    HEAD_SHAFTS,
     ParamSpec('ids', list, 2, 4, element=int, default=[1, 2],
               description='the servos\' ids, alpha then beta (a head: the left antenna\'s, then the right\'s)'),
     ParamSpec('zero_offsets', list, 2, 4, element=int, default=[2048, 1024],
