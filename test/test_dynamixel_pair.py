@@ -209,3 +209,19 @@ def test_one_servos_fault_stops_the_driver_with_torque_off_on_all_four(tmp_path,
     for servo_id in others:
         assert torque_writes(bus, servo_id, 0, after=failed_at), f'servo {servo_id} was left with torque on'
         assert not bus.servos[servo_id].torque_on
+
+
+def test_an_emulated_head_of_flexible_rods_that_stop_each_other_is_refused_with_the_reason(tmp_path):
+    import os
+    import subprocess
+    import sys
+    from test_dynamixel import ROOT
+    env = {**os.environ, 'ROS_DOMAIN_ID': str(unique_domain_id())}
+    done = subprocess.run([sys.executable, '-m', 'sim_bridge.emulator_node', '--ros-args', '-p', 'head:=pair',
+                           '-p', 'shaft:=flexible', '-p', 'shafts:=obstacles', '-p', 'ids:=[1, 2, 3, 4]',
+                           '-p', 'zero_offsets:=[2048, 1024, 2048, 1024]', '-p', 'directions:=[1, -1, 1, -1]',
+                           '-p', f'link:={tmp_path / "bus"}'],
+                          cwd=ROOT, env=env, capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2, done.stdout + done.stderr
+    assert 'shafts' in done.stderr and 'flexible rods stopping each other are not modelled' in done.stderr
+    assert not (tmp_path / 'bus').exists()                   # no bus was opened
