@@ -16,4 +16,5 @@ cpg_node:
     attention_speed: 0.25                       # how fast a searching antenna drifts towards its target [rad/s]
     shaft_guard: 2.0                            # coupled modes: within this of the other shaft an antenna slides along it
     shafts: pass_through                        # obstacles: a contact with the partner's shaft, told by the geometry, is no contact to the CPG
+    search_anchor: 0.0                          # 1/s: while searching, pull the joints onto the circle the commands draw (real servos; 0: off)
     partner_timeout: 1.0                        # coupled modes: how long a step waits for the partner's state of the frame before [s]

@@ -21,6 +21,7 @@ cpg_node:
     attention_speed: 0.25
     shaft_guard: 2.0
     shafts: pass_through                        # a head's: obstacles (the partner's shaft is told from the object)
+    search_anchor: 1.0                          # servos that keep a goal through a stall do not move the searching circle for good [1/s]
     partner_timeout: 1.0                        # coupled: a step waits this long at most for the partner's state [s]
 classifier_node:
   ros__parameters:

@@ -68,8 +68,8 @@ def offline_run(dims, seed, steps, params, phase=0.0):
         return antenna.shape, run_closed_loop(controller, antenna.world, steps)
 
 
-def lockstep_system(ros, dims, seed, steps, model_params=None, classifier=True):
-    model_params = model_params or {}
+def lockstep_system(ros, dims, seed, steps, model_params=None, classifier=True, anchor=0.0):
+    model_params = {**(model_params or {}), **({'search_anchor': anchor} if anchor else {})}
     sim = ros.add(SimNode, {'dims': dims, 'seed': seed, 'max_steps': steps,
                             'joint_names': ['j1', 'j2'],
                             'wait_for_subscribers': ['antenna/contact', 'antenna/joint_states']
@@ -83,13 +83,16 @@ def lockstep_system(ros, dims, seed, steps, model_params=None, classifier=True):
     return sim, cpg, cls, probe
 
 
-@pytest.mark.parametrize('dims, seed, normal_phase, search_recovery',
-                         [(3, 3, False, False), (3, 5, True, False), (2, 1, True, False), (2, 1, False, True)])
-def test_lockstep_ros_run_equals_offline_core_run(ros, dims, seed, normal_phase, search_recovery):
+@pytest.mark.parametrize('dims, seed, normal_phase, search_recovery, anchor',
+                         [(3, 3, False, False, 0.0), (3, 5, True, False, 1.0), (2, 1, True, False, 0.0),
+                          (2, 1, False, True, 0.0)])
+def test_lockstep_ros_run_equals_offline_core_run(ros, dims, seed, normal_phase, search_recovery, anchor):
+    """... and with a search anchor (real servos' drift corrected): the simulator moves the joints
+    by the commands exactly, so the anchor never changes one."""
     params = default_params(dims)
     model = {**params.as_dict(), 'normal_phase': normal_phase, 'search_recovery': search_recovery}
     steps = 1500
-    sim, cpg, _, probe = lockstep_system(ros, dims, seed, steps, model, classifier=False)
+    sim, cpg, _, probe = lockstep_system(ros, dims, seed, steps, model, classifier=False, anchor=anchor)
     assert ros.spin_until(lambda: len(probe.joint_states) == steps + 1, timeout=120)
     ros.spin_for(0.2)                                        # nothing more may come
 
@@ -116,6 +119,54 @@ def test_lockstep_ros_run_equals_offline_core_run(ros, dims, seed, normal_phase,
     assert len(velocity) == steps + 1                        # one command per frame; the sim stops after `steps`
     free = ~run.contact[:, 0]                                # steps the antenna was not stopped by the object
     np.testing.assert_allclose(ros_path[1:][free], (ros_path[:-1] + params.dt * velocity[:-1])[free], atol=1e-12)
+    if anchor:
+        assert cpg.anchor.corrected == 0
+
+
+def test_a_search_anchor_pulls_a_drifted_antenna_back_onto_its_searching_circle(ros):
+    """Two cpg_nodes given the same frames, one anchored (gain 2/s): while the joints move by the
+    commands the two command the same to the bit; a frame 0.01 rad ahead in alpha (a servo that
+    kept its goal through a stall) makes the anchored one's command 2 x 0.01 rad/s slower in alpha,
+    beta unchanged; the same drift in a contact frame changes nothing (not searching)."""
+    from contour_net.model.antenna import AntennaModel
+    dt, names = default_params(3).dt, ['j1', 'j2']
+    plain = ros.add(CpgNode, {'joint_names': names, 'contact_timeout': 30.0})
+    anchored = ros.add(CpgNode, {'joint_names': names, 'contact_timeout': 30.0, 'search_anchor': 2.0},
+                       namespace='anchored')
+    probe = Probe(ros.context)
+    ros.add_node(probe)
+    pubs = {ns: (probe.create_publisher(JointState, f'{ns}antenna/joint_states', CONTROL_QOS),
+                 probe.create_publisher(Range, f'{ns}antenna/contact', CONTROL_QOS)) for ns in ('', 'anchored/')}
+    sent = {'': [], 'anchored/': []}
+    for ns in sent:
+        probe.create_subscription(JointState, f'{ns}antenna/joint_commands', sent[ns].append, CONTROL_QOS)
+    assert ros.spin_until(lambda: all(node.command_pub.get_subscription_count() > 0 and
+                                      node.joint_sub.get_publisher_count() > 0 for node in (plain, anchored)), 10)
+    joints = np.array([0.1, -0.05])
+
+    def frame(k, position, touching=False):
+        for ns, (joint_pub, contact_pub) in pubs.items():
+            msg = JointState(name=names, position=position.tolist())
+            msg.header.stamp.sec = 100 + k
+            joint_pub.publish(msg)
+            assert ros.spin_until(lambda: all(n.frame_ns == (100 + k) * 10 ** 9 for n in
+                                              ((plain,) if ns == '' else (anchored,))), 10)
+            contact_pub.publish(contact_message(touching))
+        assert ros.spin_until(lambda: all(len(c) == k + 1 for c in sent.values()), 10)
+        return [np.array(sent[ns][-1].velocity) for ns in sent]
+
+    model = AntennaModel()
+    for k in range(5):                                           # the joints go where the commands lead
+        v_plain, v_anchored = frame(k, joints)
+        np.testing.assert_array_equal(v_plain, v_anchored)
+        joints = model.moved(joints, v_anchored, dt)
+    v_plain, v_anchored = frame(5, joints + [0.01, 0.0])         # 0.01 rad further than commanded
+    np.testing.assert_allclose(v_anchored - v_plain, [-0.02, 0.0], atol=1e-12)
+    assert anchored.anchor.corrected == 1
+    drifted = model.moved(joints + [0.01, 0.0], v_anchored, dt)
+    v_plain, v_anchored = frame(6, drifted + [0.01, 0.0], touching=True)   # a contact: not searching
+    np.testing.assert_array_equal(v_plain, v_anchored)
+    assert anchored.anchor.corrected == 1 and anchored.anchor.intended is not None
 
 
 def test_a_stray_cpg_node_and_stale_commands_cannot_step_the_simulator(ros, capfd):
@@ -448,7 +499,7 @@ def test_fixed_parameters_say_read_only_and_a_change_of_one_is_refused_over_the_
         assert not refused.successful and 'read-only' in refused.reason, (node_class, refused.reason)
         assert taken.successful, (node_class, taken.reason)
         assert node.get_parameter(fixed.name).value == before
-    assert sum(not s.runtime for s in CPG_NODE_SETTINGS) == 10 and all(s.runtime for s in CONTOUR_NET_PARAMS)
+    assert sum(not s.runtime for s in CPG_NODE_SETTINGS) == 11 and all(s.runtime for s in CONTOUR_NET_PARAMS)
 
 
 def test_sim_and_classifier_refuse_bad_parameters(ros, tmp_path):

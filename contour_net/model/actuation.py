@@ -55,3 +55,45 @@ def named_velocities(names, velocity, joint_names) -> tuple[np.ndarray, np.ndarr
     if unknown or len(set(names)) != len(names):
         raise ValueError(f'joint names {names} are not distinct joints of {list(joint_names)}')
     return np.array([list(joint_names).index(name) for name in names]), velocity
+
+
+class SearchAnchor:
+    """A searching antenna held on the circle its own commands draw, for actuators that do not
+    move exactly by them.
+
+    In the paper's loop, and in the simulator, the joints move by the commands exactly, so the
+    searching circle lies where the CPG draws it. Servos do not: they keep the last goal through a
+    stall of the host, round the velocity to their unit, and lag. The CPG has no position feedback
+    while it searches, so a circle moved once stays moved; under load an emulated antenna so
+    searched beside its object for good. The anchor follows where the commands sent while
+    searching lead, from the pose the search began at (``sent``, the world's own ``moved``), and
+    adds ``gain`` times the gap between that and the joints (``command``). Where the joints move
+    by the commands exactly the gap is 0.0 and every command is unchanged, bit for bit. Outside
+    the search (sampling, or touching) it follows the joints."""
+
+    def __init__(self, gain: float, dt: float, model=None):
+        from contour_net.model.antenna import AntennaModel
+        if not (np.isfinite(gain) and gain >= 0 and np.isfinite(dt) and dt > 0):
+            raise ValueError(f'need gain >= 0 and dt > 0, got {gain!r}, {dt!r}')
+        self.gain, self.dt = float(gain), float(dt)
+        self.model = model or AntennaModel()
+        self.intended = None             # (2,) where the search's commands lead, None: not searching
+        self.corrected = 0               # steps whose command the anchor changed
+
+    def command(self, velocity: np.ndarray, joints: np.ndarray, searching: bool) -> np.ndarray:
+        """The velocity to send at a frame with ``joints``: ``velocity`` pulled towards the search's
+        circle while ``searching``; else ``velocity``, the anchor starting again from ``joints``."""
+        joints = np.asarray(joints, float)
+        if not searching or self.intended is None or not np.isfinite(joints).all():
+            self.intended = joints.copy() if np.isfinite(joints).all() else None
+            return velocity
+        gap = self.intended - joints
+        if not np.count_nonzero(gap):
+            return velocity
+        self.corrected += 1
+        return velocity + self.gain * gap
+
+    def sent(self, velocity) -> None:
+        """The command that went out for the frame ``command`` was asked about."""
+        if self.intended is not None:
+            self.intended = self.model.moved(self.intended, np.asarray(velocity, float), self.dt)

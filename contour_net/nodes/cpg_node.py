@@ -42,6 +42,7 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState, Range
 from std_msgs.msg import Float64MultiArray
 
+from contour_net.model.actuation import SearchAnchor
 from contour_net.model.controller import ContourNetController
 from contour_net.model.pair import PAIR_PARAMS, SIDES, AntennaCoupling, PairParams, PartnerStates
 from contour_net.nodes.settings import CPG_NODE_SETTINGS, defaults
@@ -70,6 +71,9 @@ class CpgNode(Node):
         # a single antenna, or one of a head: independent unless told to couple with its partner
         self.pair = PairParams(**{spec.name: self.settings[spec.name] for spec in PAIR_PARAMS})
         self.coupled = self.pair.hears_partner      # coupled with it, or telling its shaft's touches
+        gain = self.settings['search_anchor']
+        self.anchor = SearchAnchor(gain, self.params.dt) if gain > 0 else None
+        self.needs_joints = self.coupled or self.anchor is not None
         if self.coupled and self.settings['head_side'] == 'none':
             name, what = (('coordination', f'{self.pair.coordination} couples the two antennae of a head')
                           if self.pair.coordination != 'independent' else
@@ -201,15 +205,17 @@ class CpgNode(Node):
         if not self.readings.take('antenna/joint_states', cdr_frame_id(raw)):
             return
         self.frame_ns = cdr_stamp_ns(raw)
-        if self.coupled:                 # the coupling works on the joints too: this antenna's, by name
+        if self.needs_joints:            # the coupling and the anchor work on the joints too: this antenna's, by name
             msg = deserialize_message(raw, JointState)
             try:
                 self.frame_joints = np.array([msg.position[msg.name.index(n)] for n in self.settings['joint_names']])
             except (ValueError, IndexError):
                 self.frame_joints = np.full(2, np.nan)
                 self.get_logger().warning(f'a joint state without positions of {self.settings["joint_names"]}: '
-                                          'this frame is stepped uncoupled', throttle_duration_sec=WARN_EVERY_S)
-            self._prepare_if_heard()
+                                          'this frame is stepped uncoupled and unanchored',
+                                          throttle_duration_sec=WARN_EVERY_S)
+            if self.coupled:
+                self._prepare_if_heard()
         if self.early_contact is not None and self.frame_ns != self.answered_ns:   # its frame is in now
             self.early_contacts += self.early_timer is not None
             self._on_contact(self._take_early())
@@ -333,15 +339,19 @@ class CpgNode(Node):
         out = self.controller.respond(contact, normal)
         self.normal = None               # a normal serves one step; the next edge needs its own
         stamp = ns_to_stamp(self.step_ns) if self.step_ns is not None else self.get_clock().now().to_msg()
+        velocity = out.velocity
         if self.coupled:
             if self.prepared_ns != self.step_ns or self.step_ns is None:
                 self._prepare(self.step_ns)
             self.prepared_ns = None
             self.uncoupled_steps += not self.prepared_heard
-            velocity, _held = self.coupling.command(out.velocity, out.sampling)
-            sent = self._publish_command(velocity[0], stamp)
+            velocity, _held = self.coupling.command(velocity, out.sampling)
+        if self.anchor is not None:      # searching: on the circle its commands draw (real servos drift)
+            searching = not (contact or out.sampling[0])
+            sent = self._publish_command(self.anchor.command(velocity[0], self.frame_joints, searching), stamp)
+            self.anchor.sent(sent)
         else:
-            self._publish_command(out.velocity[0], stamp)
+            sent = self._publish_command(velocity[0], stamp)
         if out.event[0]:
             event = JointState(name=OSCILLATOR_NAMES, velocity=out.state_derivative[0].tolist())
             event.header.stamp, event.header.frame_id = stamp, self.tag
@@ -539,6 +549,8 @@ class CpgNode(Node):
                          + (f', dropped {self.dropped_partner} malformed' if self.dropped_partner else '')
                          + (f', {self.partner_touches} contacts told the partner\'s shaft (not the object)'
                             if self.pair.shafts == 'obstacles' else ''))
+        if self.anchor is not None:
+            repeated += f'; {self.anchor.corrected} searching commands anchored'
         late = flush_publishers(self)
         repeated += f'; not every reader had {", ".join(late)} within {FLUSH_S:g} s' if late else ''
         say_on_exit(self, f'stopped after {self.controller.steps} steps, {self.commands_sent} commands{repeated}'

@@ -55,6 +55,12 @@ CPG_NODE_SETTINGS: tuple[ParamSpec, ...] = (
     PAIR_SPECS['attention_speed'],
     PAIR_SPECS['shaft_guard'],
     PAIR_SPECS['shafts'],
+    ParamSpec('search_anchor', float, 0.0, 20.0, low_inclusive=True, unit='1/s', default=0.0,
+              description='while searching, add this times the gap between where the commands sent since the '
+                          'search began lead and the joints (contour_net.model.actuation.SearchAnchor): servos that '
+                          'keep a goal through a stall, round or lag do not move the searching circle for good; '
+                          'a simulator moves the joints by the commands exactly, so nothing changes there; '
+                          '0: off; fixed at start'),
     ParamSpec('partner_timeout', float, 0.0, 60.0, unit='s', runtime=True, default=1.0,
               description='coupled modes: how long a step waits for the partner\'s state of the frame before; '
                           'past it the antenna steps uncoupled, with a warning, until the partner is heard again'),
