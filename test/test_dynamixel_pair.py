@@ -116,7 +116,7 @@ def test_each_antenna_moves_by_its_own_command_and_stops_by_its_own_watchdog(tmp
 
 
 def test_rigid_shafts_of_an_emulated_head_stop_each_other_and_both_motors_stall_on_it(tmp_path, ros):
-    """The emulator with ``shafts: obstacles`` (sim_bridge.pair_world's rule at each 1 ms tick):
+    """The emulator with ``shafts: obstacles`` (sim_bridge.pair_world's rule at each 5 ms physics tick):
     both antennae driven inward through the real driver meet; the shafts, sampled densely from
     the servos' angles, never come within the clearance, the motors stall against each other (a
     current that free motion does not draw, both alpha servos), and torque is off on all four at
