@@ -338,7 +338,9 @@ def test_the_command_watchdog_turns_torque_off_and_the_next_command_turns_it_on(
 
 def test_with_write_at_after_read_commands_reach_the_bus_once_a_period_right_after_its_read(tmp_path, ros):
     """write_at: after_read: a driver at 5 Hz under commands at 50 Hz writes the newest once a period,
-    with its read (the joint state it publishes just before), not each as it comes."""
+    with its read (the joint state it publishes just before), not each as it comes. The periods are
+    the bus's own Sync Reads, timed on the clock of its write log: how late the joint states reach
+    this process (a loaded host delivers them in bursts) does not count."""
     harness, commander = ros
     with emulated_bus(tmp_path) as (bus, port):
         proc = start_driver(port, '-p', 'rate:=5.0', '-p', 'bus_watchdog:=0.5', '-p', 'write_at:=after_read',
@@ -346,12 +348,13 @@ def test_with_write_at_after_read_commands_reach_the_bus_once_a_period_right_aft
         try:
             commander.velocity = [0.1, 0.05]
             assert harness.spin_until(lambda: bus.servos[1].torque_on, timeout=60), finish(proc)[1]
-            start, sent, heard = time.monotonic(), commander.sent, len(commander.states)
-            assert harness.spin_until(lambda: len(commander.states) >= heard + 6, timeout=30)
-            periods = len(commander.states) - heard
-            writes = goal_writes(bus, 1, after=start)
-            assert commander.sent - sent >= 4 * periods            # ten commands a period came
-            assert periods - 1 <= len(writes) <= periods + 1, (len(writes), periods)
+            first, sent = len(bus.sync_reads), commander.sent
+            assert harness.spin_until(lambda: len(bus.sync_reads) >= first + 7, timeout=30)
+            reads = bus.sync_reads[first:first + 7]                 # six periods between the first and the last
+            writes = [w for w in goal_writes(bus, 1, after=reads[0]) if w['t'] <= reads[-1]]
+            assert commander.sent - sent >= 4 * 6                   # ten commands a period came
+            per_period = np.histogram([w['t'] for w in writes], bins=reads)[0]
+            assert per_period.max() <= 1 and per_period.sum() >= 5, (per_period.tolist(), np.diff(reads).round(3).tolist())
             assert writes[-1]['values']['goal_velocity'] == round(0.1 / VELOCITY_UNIT)
         finally:
             commander.velocity = None

@@ -53,6 +53,7 @@ class EmulatedAntennaBus:
         self.current = np.zeros(joints)                      # motor currents [A]
         self.contact = False                                 # the world's contact at the latest tick (any antenna)
         self.contact_ticks = 0
+        self.sync_reads = []                                 # when each Sync Read came (monotonic s): the driver's periods
         self.ticks = 0
         self.starved = 0                                     # times the host held the serving thread past MAX_BEHIND_S
         self.first_torque_on = None
@@ -176,6 +177,7 @@ class EmulatedAntennaBus:
                 self._sync_write(r.params)
                 return []
             if r.instruction == SYNC_READ:
+                self.sync_reads.append(time.monotonic())
                 return self._sync_read(r.params)
             if r.instruction == PING:
                 return [status_packet(s.id, s.alert(), s.table[0:2] + s.table[6:7])
