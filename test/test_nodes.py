@@ -130,6 +130,8 @@ def test_a_search_anchor_pulls_a_drifted_antenna_back_onto_its_searching_circle(
     beta unchanged; the same drift in a contact frame changes nothing (not searching)."""
     from contour_net.model.antenna import AntennaModel
     dt, names = default_params(3).dt, ['j1', 'j2']
+    with pytest.raises(ParameterError, match='search_anchor'):      # a timer's steps are not the frames
+        ros.add(CpgNode, {'step_mode': 'timer', 'search_anchor': 1.0})
     plain = ros.add(CpgNode, {'joint_names': names, 'contact_timeout': 30.0})
     anchored = ros.add(CpgNode, {'joint_names': names, 'contact_timeout': 30.0, 'search_anchor': 2.0},
                        namespace='anchored')

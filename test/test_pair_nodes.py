@@ -69,7 +69,7 @@ def offline_pair(seed, steps, params, coordination='independent', shafts='pass_t
         return head.shape, run, coordinator.phase_forwards.copy(), head.world.crossings[0]
 
 
-def head_system(ros, seed, steps, classifier=False, coordination='independent', shafts='pass_through'):
+def head_system(ros, seed, steps, classifier=False, coordination='independent', shafts='pass_through', anchor=0.0):
     readings = [f'{side}/antenna/{topic}@classifier_node' for side in SIDES
                 for topic in ('contact_point', 'contact_distance')] if classifier else []
     sim = ros.add(SimNode, {'head': 'pair', 'dims': 3, 'seed': seed, 'max_steps': steps, 'joint_names': ['j1', 'j2'],
@@ -82,6 +82,7 @@ def head_system(ros, seed, steps, classifier=False, coordination='independent', 
             else {}
     cpgs = [ros.add(CpgNode, {'joint_names': [f'{side}_j1', f'{side}_j2'], 'contact_timeout': 30.0,
                               'initial_phase': HEAD_PLACED_FOR_PHASE, **coupling(side),
+                              **({'search_anchor': anchor} if anchor else {}),
                               'wait_for_subscribers': ['antenna/joint_commands@sim_node']
                               + (['antenna/oscillator_event@classifier_node'] if classifier else [])}, namespace=side)
             for side in SIDES]
@@ -139,11 +140,12 @@ def test_shafts_that_stop_each_other_over_dds_never_give_a_partner_touch_to_the_
     tells its partner's shaft from what the two said on antenna/coordination: no oscillator event
     for it, so the recogniser never has it; one 180 degree forward per object contact event. Every
     contact point that crosses DDS is finite, one per object contact period of the offline run on
-    the same world, whose joint paths, events and told touches the ROS run equals."""
+    the same world, whose joint paths, events and told touches the ROS run equals; with the CPGs'
+    search anchor on, for a shaft stopped by its partner's is not a servo that drifted."""
     from geometry_msgs.msg import PointStamped
     from test_pair import _dense_shaft_distance
     params, seed, steps = default_params(3), 4, 1200
-    sim, cpgs, _, probe = head_system(ros, seed, steps, shafts='obstacles')
+    sim, cpgs, _, probe = head_system(ros, seed, steps, shafts='obstacles', anchor=1.0)
     points = {side: [] for side in SIDES}
     events = {side: [] for side in SIDES}
     for side in SIDES:
@@ -173,6 +175,7 @@ def test_shafts_that_stop_each_other_over_dds_never_give_a_partner_touch_to_the_
             [stamp_to_ns(probe.joint_states[side][k].header.stamp) for k in event_steps]
         assert cpgs[row].controller.phase_forwards[0] == len(event_steps) == coordinator.phase_forwards[row]
         assert cpgs[row].partner_touches == coordinator.partner_touches[row] > 0
+        assert cpgs[row].anchor.corrected == 0           # a partner's block is no drift: nothing anchored
 
 
 class _PartnerLog:

@@ -72,7 +72,11 @@ class CpgNode(Node):
         self.pair = PairParams(**{spec.name: self.settings[spec.name] for spec in PAIR_PARAMS})
         self.coupled = self.pair.hears_partner      # coupled with it, or telling its shaft's touches
         gain = self.settings['search_anchor']
+        if gain > 0 and self.settings['step_mode'] != 'contact':
+            raise ParameterError('search_anchor', 'anchors a search stepped by the frames (step_mode: contact): a '
+                                 'timer\'s steps are not the frames whose joints it compares')
         self.anchor = SearchAnchor(gain, self.params.dt) if gain > 0 else None
+        self.blocked = False             # the frame stepped was a contact of any kind (the partner's shaft too)
         self.needs_joints = self.coupled or self.anchor is not None
         if self.coupled and self.settings['head_side'] == 'none':
             name, what = (('coordination', f'{self.pair.coordination} couples the two antennae of a head')
@@ -301,6 +305,7 @@ class CpgNode(Node):
 
     def _step_frame(self, contact: bool) -> None:
         """The frame's step, once its inputs are in (a rising edge may still wait for its normal)."""
+        self.blocked = contact
         if contact and self.pair.shafts == 'obstacles' and self.own_said is not None \
                 and self.coupling.partner_touches(self.own_said, self._heard(self.step_ns))[0]:
             contact = False              # the partner's shaft: no contact to the CPG, no event for the recogniser
@@ -347,7 +352,7 @@ class CpgNode(Node):
             self.uncoupled_steps += not self.prepared_heard
             velocity, _held = self.coupling.command(velocity, out.sampling)
         if self.anchor is not None:      # searching: on the circle its commands draw (real servos drift)
-            searching = not (contact or out.sampling[0])
+            searching = not (contact or self.blocked or out.sampling[0])   # a partner's shaft blocks it too
             sent = self._publish_command(self.anchor.command(velocity[0], self.frame_joints, searching), stamp)
             self.anchor.sent(sent)
         else:
