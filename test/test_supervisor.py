@@ -316,15 +316,18 @@ def test_the_shipped_system_files_load():
 
 
 def test_the_pair_systems_name_each_cpg_nodes_side_and_the_demo_couples_both_or_refuses_saying_why(tmp_path):
-    from contour_net.system.demo import coordination_overrides
+    from contour_net.system.demo import head_overrides
     for name in ('system_pair_3d.yaml', 'system_pair_dynamixel.yaml', 'system_pair_dynamixel_emulated.yaml'):
-        system = load_system(os.path.join(CONFIG, name), overrides=coordination_overrides('attention'))
+        system = load_system(os.path.join(CONFIG, name), overrides=head_overrides('attention', 'pass_through'))
         for side in ('left', 'right'):
             cpg = system.node(f'{side}/cpg_node')
             assert (cpg.parameter('head_side'), cpg.parameter('coordination')) == (side, 'attention'), name
     proc = subprocess.run([sys.executable, '-m', 'contour_net', 'demo', '--coordination', 'territory'], cwd=tmp_path,
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and 'couples the two antennae of a head: add --pair' in proc.stderr
+    proc = subprocess.run([sys.executable, '-m', 'contour_net', 'demo', '--shafts', 'obstacles'], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and '--shafts obstacles is for the two antennae of a head: add --pair' in proc.stderr
 
 
 def first_contact_steps(phase, seeds, steps=400):
@@ -438,7 +441,8 @@ def test_a_node_still_starting_when_the_system_stops_is_no_failure(tmp_path, env
 # the paper's demo itself: test_determinism.py, which runs it three times and checks what it prints
 @pytest.mark.parametrize('variant', ['search_recovery', 'pair'])
 def test_the_demo_recognises_its_object_and_exits_cleanly(tmp_path, env, variant):
-    flags = {'search_recovery': ['--recover'], 'pair': ['--pair']}[variant]
+    # the head as a real one: its shafts stop each other, and both CPGs tell the partner's from the object
+    flags = {'search_recovery': ['--recover'], 'pair': ['--pair', '--shafts', 'obstacles']}[variant]
     proc = subprocess.run([sys.executable, '-m', 'contour_net', 'demo', '--seed', '7', '--out-dir', str(tmp_path)]
                           + flags, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=180)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
@@ -455,6 +459,11 @@ def test_the_demo_recognises_its_object_and_exits_cleanly(tmp_path, env, variant
         assert given and min(map(int, given.groups())) >= 1
         assert int(given.group(1)) + int(given.group(2)) == int(decided.group(1))
         assert '[left/cpg_node]' in proc.stdout and '[right/cpg_node]' in proc.stdout
+        assert '(independent; shafts obstacles)' in proc.stdout
+        told = re.findall(r'\[(left|right)/cpg_node\].*?(\d+) contacts told the partner', proc.stdout)
+        met = re.search(r'\[sim_node\].*?(\d+) partner contacts', proc.stdout)
+        assert met and int(met.group(1)) > 0 and sorted(side for side, _ in told) == ['left', 'right']
+        assert all(int(count) >= int(met.group(1)) for _, count in told)     # each felt every meeting
     png = tmp_path / ('demo_pair_trace.png' if variant == 'pair' else 'demo_trace.png')
     assert png.stat().st_size > 10_000
     assert 'stopped cleanly' in proc.stdout

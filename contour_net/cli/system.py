@@ -3,14 +3,14 @@ from __future__ import annotations
 
 import sys
 
-from contour_net.model.pair import COORDINATION_MODES
+from contour_net.model.pair import COORDINATION_MODES, SHAFT_RULES
 
 
 def cmd_demo(args) -> int:
     """The whole simulated system under the supervisor on a random object (``make demo``)."""
     from contour_net.system.demo import run_demo
     return run_demo(seed=args.seed, out_dir=args.out_dir, timeout=args.timeout, recover=args.recover,
-                    pair=args.pair, coordination=args.coordination, compose=not args.processes)
+                    pair=args.pair, coordination=args.coordination, compose=not args.processes, shafts=args.shafts)
 
 
 def cmd_up(args) -> int:
@@ -38,6 +38,10 @@ def add_verbs(verbs) -> None:
     p.add_argument('--coordination', choices=COORDINATION_MODES, default='independent',
                    help='with --pair: how its two cpg_nodes are coupled (docs/MODEL.md, "A pair of feelers"; '
                         'default independent, the fastest to a right decision)')
+    p.add_argument('--shafts', choices=SHAFT_RULES, default='pass_through',
+                   help='with --pair: pass_through, the shafts pass through each other (counted; the default); '
+                        'obstacles, they stop each other as a real head\'s do, and both CPGs tell the partner\'s '
+                        'shaft from the object')
     p.add_argument('--processes', action='store_true',
                    help='every node a process of its own (default: the system composed in one process, which gives '
                         'the same run and is faster; docs/SUPERVISOR.md, "Composition")')

@@ -134,14 +134,18 @@ def up_to(run: dict, until_ns: int) -> dict:
 RECOVER_OVERRIDES = {'cpg_node': {'search_recovery': True}, 'classifier_node': {'model': 'search_recovery'}}
 
 
-def coordination_overrides(coordination: str) -> dict:
-    """Both cpg_nodes of the pair system in one coordination mode (their sides are in the file)."""
+def head_overrides(coordination: str, shafts: str) -> dict:
+    """Both cpg_nodes of the pair system in one coordination mode (their sides are in the file), and
+    the head's shafts as the simulator makes them and both CPGs know them."""
     from contour_net.model.pair import SIDES
-    return {f'{side}/cpg_node': {'coordination': coordination} for side in SIDES}
+    cpg = {**({'coordination': coordination} if coordination != 'independent' else {}),
+           **({'shafts': shafts} if shafts != 'pass_through' else {})}
+    return {**({f'{side}/cpg_node': dict(cpg) for side in SIDES} if cpg else {}),
+            **({'sim_node': {'shafts': shafts}} if shafts != 'pass_through' else {})}
 
 
 def run_demo(seed=None, out_dir='out', timeout=120.0, recover=False, pair=False, coordination='independent',
-             compose=True) -> int:
+             compose=True, shafts='pass_through') -> int:
     """compose: the system's nodes in one process (the default: the same bags frame by frame as
     processes, test/test_composition.py, and faster, docs/BENCHMARKS.md); False: a process each."""
 
@@ -150,10 +154,13 @@ def run_demo(seed=None, out_dir='out', timeout=120.0, recover=False, pair=False,
     scene_seed = int(rng.integers(0, 2 ** 31 - 1))
     try:
         overrides = {'sim_node': {'shape': shape, 'seed': scene_seed}, **(RECOVER_OVERRIDES if recover else {})}
-        if coordination != 'independent':
+        if coordination != 'independent' or shafts != 'pass_through':
             if not pair:
-                raise SystemFileError(f'--coordination {coordination} couples the two antennae of a head: add --pair')
-            overrides.update(coordination_overrides(coordination))
+                what = (f'--coordination {coordination} couples' if coordination != 'independent'
+                        else f'--shafts {shafts} is for')
+                raise SystemFileError(f'{what} the two antennae of a head: add --pair')
+            for node, values in head_overrides(coordination, shafts).items():
+                overrides[node] = {**overrides.get(node, {}), **values}
         system = load_system(config_dir() / ('system_pair_3d.yaml' if pair else 'system_3d.yaml'), overrides=overrides,
                              compose=compose)
     except SystemFileError as exc:
@@ -200,7 +207,8 @@ def _run(system, domain, shape, scene_seed, bag, recorder, stop, out_dir, timeou
     who = 'a head of two antennae' if pair else 'the antenna'
     if pair:
         mode = system.node('left/cpg_node').parameter('coordination', 'independent')
-        who += f' ({mode})'
+        shafts = system.node('sim_node').parameter('shafts', 'pass_through')
+        who += f' ({mode}; shafts {shafts.replace("_", " ")})'
     supervisor.say(f'demo: a {shape} (seed {scene_seed}) for {who} to find; system {system.path}{recovering}')
     t0 = time.monotonic()
     ended_by_itself = False
