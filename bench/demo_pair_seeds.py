@@ -5,7 +5,8 @@ the pair's median sim time to the decision <= 0.55x one antenna's).
 Each demo is the whole system under the supervisor, as a user runs it; the sim time to the
 decision is what the demo prints, read from its bag.
 
-    .venv/bin/python bench/demo_pair_seeds.py [--seeds 0-9] [--coordination independent] [--out-dir out/seeds]
+    .venv/bin/python bench/demo_pair_seeds.py [--seeds 0-9] [--coordination independent] [--shafts obstacles]
+                                              [--out-dir out/seeds]
 """
 from __future__ import annotations
 
@@ -46,6 +47,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--seeds', default='0-9', help='a range, e.g. 0-9')
     parser.add_argument('--coordination', default='independent', help='the pair\'s mode (demo --coordination)')
+    parser.add_argument('--shafts', default='pass_through', help='the head\'s shafts (demo --shafts)')
     parser.add_argument('--out-dir', default=os.path.join('out', 'seeds'))
     args = parser.parse_args()
     rows, single_s, pair_s, right = [], [], [], {'single': 0, 'pair': 0}
@@ -53,7 +55,7 @@ def main() -> int:
     print('|---|---|---|---|---|')
     for seed in seeds_of(args.seeds):
         one = demo(seed, args.out_dir)
-        two = demo(seed, args.out_dir, '--pair', '--coordination', args.coordination)
+        two = demo(seed, args.out_dir, '--pair', '--coordination', args.coordination, '--shafts', args.shafts)
         cells = []
         for name, run in (('single', one), ('pair', two)):
             if not run['ok']:
