@@ -328,11 +328,13 @@ class AntennaCoupling:
         self.prepared = None                                # this step's part of the work done ahead
         self._left = None                                   # _left_rows, for the last row count asked
 
-    def expected_joints(self, joints: np.ndarray, velocity: np.ndarray) -> np.ndarray:
-        """(N, 2) where each row's ``velocity`` takes it from ``joints`` if nothing blocks it."""
+    def expected_joints(self, joints: np.ndarray, velocity: np.ndarray, partners: bool = False) -> np.ndarray:
+        """(N, 2) where each row's ``velocity`` takes it from ``joints`` if nothing blocks it; with
+        ``partners``, rows of each row's partner (the other side's kinematics)."""
         expected = np.empty((self.n, 2))
         for side, rows in enumerate(self.side_rows):
-            expected[rows] = self.models[side].moved(joints[rows], velocity[rows], self.dt)
+            model = self.models[1 - side if partners else side]
+            expected[rows] = model.moved(joints[rows], velocity[rows], self.dt)
         return expected
 
     def prepare(self, joints: np.ndarray, heard: PartnerStates) -> None:
@@ -364,14 +366,10 @@ class AntennaCoupling:
         said of the step before (``own``, and ``heard`` from the partner: joints and command).
         The world stops both antennae where their shafts would end the step within
         SHAFT_CLEARANCE and closer than they began; either may also have been stopped by the
-        object, so each end the step could have had is tried (each antenna moved by its command,
-        or not moved), but for neither moving. False where the partner is unheard."""
-        partner_sides = 1 - self.sides
+        object, so each end the step could have had is tried: each antenna moved by its command or
+        not moved, but not both unmoved (where they began). False where the partner is unheard."""
         moved_own = self.expected_joints(own.joints, own.velocity)
-        moved_partner = np.empty((self.n, 2))
-        for side in (0, 1):
-            rows = np.flatnonzero(partner_sides == side)
-            moved_partner[rows] = self.models[side].moved(heard.joints[rows], heard.velocity[rows], self.dt)
+        moved_partner = self.expected_joints(heard.joints, heard.velocity, partners=True)
         ends = self._distance(np.concatenate([moved_own, moved_own, own.joints, own.joints]),
                               np.concatenate([moved_partner, heard.joints, moved_partner, heard.joints]))
         ends = ends.reshape(4, self.n)
