@@ -64,8 +64,8 @@ class SearchAnchor:
     In the paper's loop, and in the simulator, the joints move by the commands exactly, so the
     searching circle lies where the CPG draws it. Servos do not: they keep the last goal through a
     stall of the host, round the velocity to their unit, and lag. The CPG has no position feedback
-    while it searches, so a circle moved once stays moved; under load an emulated antenna so
-    searched beside its object for good. The anchor follows where the commands sent while
+    while it searches, so a circle moved once stays moved (an emulated antenna under load once
+    searched beside its object for good, likely so). The anchor follows where the commands sent while
     searching lead, from the pose the search began at (``sent``, the world's own ``moved``), and
     adds ``gain`` times the gap between that and the joints (``command``). Where the joints move
     by the commands exactly the gap is 0.0 and every command is unchanged, bit for bit. Outside
@@ -84,8 +84,9 @@ class SearchAnchor:
         """The velocity to send at a frame with ``joints``: ``velocity`` pulled towards the search's
         circle while ``searching``; else ``velocity``, the anchor starting again from ``joints``."""
         joints = np.asarray(joints, float)
-        if not searching or self.intended is None or not np.isfinite(joints).all():
-            self.intended = joints.copy() if np.isfinite(joints).all() else None
+        finite = bool(np.isfinite(joints).all())
+        if not (searching and finite and self.intended is not None):
+            self.intended = joints.copy() if finite else None
             return velocity
         gap = self.intended - joints
         if not np.count_nonzero(gap):

@@ -552,10 +552,11 @@ class PairCoordinator:
         self.needs_pose = pair.hears_partner
 
     def step(self, contact, normal=None, joints=None, points=None) -> StepOutput:
-        if self.pair.shafts == 'obstacles':       # the partner's shaft is no contact to the CPG
-            partner = self.coupling.partner_touches(self.said, self.said.swapped()) & np.asarray(contact, bool)
+        if self.pair.shafts == 'obstacles' and np.count_nonzero(contact):   # the partner's shaft is no contact
+            contact = np.asarray(contact, bool)
+            partner = self.coupling.partner_touches(self.said, self.said.swapped()) & contact
             if partner.any():
-                contact = np.asarray(contact, bool) & ~partner
+                contact = contact & ~partner
                 self.partner_touches += partner
         out = self.controller.respond(contact, normal)
         if self.needs_pose:

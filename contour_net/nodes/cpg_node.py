@@ -499,7 +499,9 @@ class CpgNode(Node):
     def _say(self, stamp, velocity: list, event: bool) -> None:
         """This antenna's state of the frame, for its partner: at an event once its point is in."""
         ns = stamp_to_ns(stamp)
-        self.own_said = PartnerStates(self.frame_joints[None].copy(), np.array([velocity], float), np.full((1, 3), np.nan))
+        if self.pair.shafts == 'obstacles':      # the partner rule's own half, for the next frame
+            self.own_said = PartnerStates(self.frame_joints[None].copy(), np.array([velocity], float),
+                                          np.full((1, 3), np.nan))
         if self.saying is not None:      # an earlier event's point never came: that state goes as it is
             self._send_saying()
         self.saying = (ns, self.frame_joints.copy(), list(velocity))

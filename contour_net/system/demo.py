@@ -138,10 +138,15 @@ def head_overrides(coordination: str, shafts: str) -> dict:
     """Both cpg_nodes of the pair system in one coordination mode (their sides are in the file), and
     the head's shafts as the simulator makes them and both CPGs know them."""
     from contour_net.model.pair import SIDES
-    cpg = {**({'coordination': coordination} if coordination != 'independent' else {}),
-           **({'shafts': shafts} if shafts != 'pass_through' else {})}
-    return {**({f'{side}/cpg_node': dict(cpg) for side in SIDES} if cpg else {}),
-            **({'sim_node': {'shafts': shafts}} if shafts != 'pass_through' else {})}
+    cpg = {}
+    if coordination != 'independent':
+        cpg['coordination'] = coordination
+    if shafts != 'pass_through':
+        cpg['shafts'] = shafts
+    overrides = {f'{side}/cpg_node': dict(cpg) for side in SIDES} if cpg else {}
+    if shafts != 'pass_through':
+        overrides['sim_node'] = {'shafts': shafts}
+    return overrides
 
 
 def run_demo(seed=None, out_dir='out', timeout=120.0, recover=False, pair=False, coordination='independent',
